@@ -1,0 +1,74 @@
+"""Class names: instance suffixes, merges through a class map, the paper's class set."""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Mapping
+from pathlib import Path
+
+from .errors import DataFileError
+from .scene import TABLE_CLASS
+
+PAPER_CLASSES: tuple[str, ...] = (TABLE_CLASS, "Keyboard", "Monitor", "Mouse", "Mug", "Phone")
+"""The six classes of the paper's experiment (Section 5)."""
+
+DEFAULT_CLASS_MAP: dict[str, str] = {"Telephone": "Phone", "Mobile": "Phone"}
+"""Merges applied unless a class map overrides them: KTH desks have both kinds of phone."""
+
+_INSTANCE_SUFFIX = re.compile(r"_?\d+$")
+
+
+def class_of(name: str, class_map: Mapping[str, str] | None = None) -> str:
+    """The class of an annotated object name.
+
+    A trailing instance suffix is stripped (``Monitor_1`` and ``Monitor2`` are ``Monitor``), an
+    all-lower-case name is capitalised (``mouse1`` is ``Mouse``), and the class map is applied.
+
+    Parameters
+    ----------
+    name : str
+        The annotated name.
+    class_map : mapping of str to str, optional
+        Merges applied after stripping; it updates :data:`DEFAULT_CLASS_MAP`. To keep a
+        default-merged name as it is, map it to itself (``{"Mobile": "Mobile"}``).
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> class_of("Monitor_1"), class_of("mouse1"), class_of("Mobile"), class_of("Pencil_case")
+    ('Monitor', 'Mouse', 'Phone', 'Pencil_case')
+    """
+    stripped = _INSTANCE_SUFFIX.sub("", name.strip()) or name.strip()
+    if stripped.islower():
+        stripped = stripped[:1].upper() + stripped[1:]
+    merged = {**DEFAULT_CLASS_MAP, **(class_map or {})}
+    return merged.get(stripped, stripped)
+
+
+def load_class_map(path: str | Path) -> dict[str, str]:
+    """Read a class map: a JSON object from annotated class name to merged class name.
+
+    Raises
+    ------
+    DataFileError
+        If the file is missing, not JSON, or not a mapping of strings to strings.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise DataFileError(path, f"cannot read class map ({error.strerror})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise DataFileError(path, f"class map is not valid JSON ({error})") from None
+    if not isinstance(data, dict) or not all(
+        isinstance(k, str) and isinstance(v, str) and v for k, v in data.items()
+    ):
+        raise DataFileError(
+            path,
+            'class map must be a JSON object of names to class names, e.g. {"Mobile": "Phone"}',
+        )
+    return data

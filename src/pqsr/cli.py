@@ -1,0 +1,350 @@
+"""The ``pqsr`` command line: a thin layer over the library.
+
+Every command turns a :class:`pqsr.errors.PqsrError` (or a bad value) into one line on stderr
+and exit status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import time
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .classes import load_class_map
+from .errors import DataFileError, PqsrError
+from .io.annotations import AnnotationWarning, load_scenes
+from .io.atomic import write_text_atomic
+from .knowledge import SpatialKnowledge
+from .relations import RelationParams, relation_values
+from .scene import TABLE_CLASS, Scene
+
+app = typer.Typer(
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    help="Context-aware object recognition with probabilistic qualitative spatial relations.",
+)
+console = Console()
+if not console.is_terminal:
+    console = Console(width=140)  # piped output: wide enough that no table truncates
+errors = Console(stderr=True)
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _user_errors(command: F) -> F:
+    """Run a command; report user errors as one line and exit 2."""
+
+    @functools.wraps(command)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return command(*args, **kwargs)
+        except (PqsrError, ValueError) as error:
+            errors.print(f"error: {error}", highlight=False, markup=False)
+            raise typer.Exit(2) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+ClassMapOption = Annotated[
+    Path | None,
+    typer.Option("--class-map", help="JSON file mapping annotated class names to merged ones."),
+]
+
+
+def _scenes(paths: list[Path], class_map: Path | None) -> list[Scene]:
+    mapping = load_class_map(class_map) if class_map is not None else None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", AnnotationWarning)
+        scenes = load_scenes(paths, class_map=mapping)
+    for warning in caught:
+        if issubclass(warning.category, AnnotationWarning):
+            errors.print(f"warning: {warning.message}", highlight=False, markup=False)
+        else:
+            warnings.warn_explicit(
+                warning.message, warning.category, warning.filename, warning.lineno
+            )
+    return scenes
+
+
+def _one_scene(path: Path, scene_id: str | None, class_map: Path | None = None) -> Scene:
+    scenes = _scenes([path], class_map)
+    if scene_id is None:
+        if len(scenes) != 1:
+            raise DataFileError(
+                path,
+                f"holds {len(scenes)} scenes; choose one with --scene-id (e.g. {scenes[0].id})",
+            )
+        return scenes[0]
+    for scene in scenes:
+        if scene.id == scene_id:
+            return scene
+    raise DataFileError(path, f"no scene {scene_id!r}")
+
+
+@contextmanager
+def _timed() -> Iterator[list[float]]:
+    elapsed: list[float] = []
+    start = time.perf_counter()
+    yield elapsed
+    elapsed.append(time.perf_counter() - start)
+
+
+def _split_names(text: str | None) -> list[str] | None:
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ValueError("--classes needs at least one class name")
+    return names
+
+
+@app.command()
+@_user_errors
+def learn(
+    scenes: Annotated[list[Path], typer.Argument(help="KTH JSON bundles, XML files or folders.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Knowledge file to write (JSON).")],
+    classes: Annotated[
+        str | None, typer.Option(help="Comma-separated classes to learn (default: all seen).")
+    ] = None,
+    denominator: Annotated[
+        str, typer.Option(help="'targets' (Eq. 15 as printed) or 'pairs' (mean over pairs).")
+    ] = "targets",
+    smoothing: Annotated[float, typer.Option(help="Added to every learned value.")] = 1e-3,
+    paper: Annotated[
+        bool, typer.Option("--paper", help="Relations exactly as the paper (reference scale).")
+    ] = False,
+    top: Annotated[int, typer.Option(help="Rows per relation in the summary.")] = 3,
+    min_count: Annotated[
+        int, typer.Option(help="Summary shows only classes with at least this many objects.")
+    ] = 20,
+    with_table: Annotated[
+        bool, typer.Option("--with-table", help="Show pairs with the Table in the summary.")
+    ] = False,
+    class_map: ClassMapOption = None,
+) -> None:
+    """Learn spatial knowledge f(r, a, b) from labelled scenes and write it to a file."""
+    loaded = _scenes(scenes, class_map)
+    params = RelationParams.paper() if paper else RelationParams()
+    model = SpatialKnowledge(
+        classes=_split_names(classes),
+        relation_params=params,
+        denominator=denominator,  # type: ignore[arg-type]
+        smoothing=smoothing,
+    )
+    with _timed() as elapsed:
+        model.fit(loaded)
+    model.save(out)
+    _print_summary(model, sum(len(s) for s in loaded), top, min_count, with_table)
+    console.print(
+        f"learned from {len(loaded)} scenes in {elapsed[0] * 1000:.0f} ms; wrote {out}",
+        highlight=False,
+    )
+
+
+OPPOSITE = {"leftOf": "rightOf", "rightOf": "leftOf", "behind": "inFrontOf", "inFrontOf": "behind"}
+
+
+def _print_summary(
+    model: SpatialKnowledge, n_objects: int, top: int, min_count: int, with_table: bool
+) -> None:
+    counts = model.target_counts_
+    classes = Table(title=f"Classes ({int(counts.sum())} of {n_objects} objects used)")
+    classes.add_column("class")
+    classes.add_column("objects", justify="right")
+    for i in np.argsort(-counts, kind="stable"):
+        classes.add_row(model.classes_[i], f"{int(counts[i])}")
+    console.print(classes)
+    shown = [
+        i
+        for i, n in enumerate(counts)
+        if n >= min_count and (with_table or model.classes_[i] != TABLE_CLASS)
+    ]
+    if len(shown) < 2:
+        return
+    table = Table(
+        title=f"What the data says: strongest f(r, target, reference), classes with >= "
+        f"{min_count} objects; projective relations ranked by f minus the opposite's"
+    )
+    for column in ("relation", "target", "reference", "f", "opposite", "pairs seen"):
+        textual = column in ("relation", "target", "reference")
+        table.add_column(column, justify="left" if textual else "right")
+    index = np.ix_(shown, shown)
+    for r, name in enumerate(model.relation_names_):
+        other = OPPOSITE.get(name)
+        rank = model.f_[r][index].copy()
+        if other in model.relation_names_:
+            rank -= model.f_[model.relation_names_.index(other)][index]
+        np.fill_diagonal(rank, -np.inf)
+        for flat in np.argsort(-rank, axis=None, kind="stable")[:top]:
+            a, b = shown[flat // len(shown)], shown[flat % len(shown)]
+            opposite = (
+                f"{other}: {model.value(other, model.classes_[a], model.classes_[b]):.3f}"
+                if other in model.relation_names_
+                else ""
+            )
+            table.add_row(
+                name,
+                model.classes_[a],
+                model.classes_[b],
+                f"{model.f_[r, a, b]:.3f}",
+                opposite,
+                f"{int(model.pair_counts_[a, b])}",
+            )
+        table.add_section()
+    console.print(table)
+
+
+@app.command()
+@_user_errors
+def relations(
+    scene: Annotated[
+        Path, typer.Argument(help="A KTH XML file, or a JSON bundle with --scene-id.")
+    ],
+    scene_id: Annotated[str | None, typer.Option(help="Which scene of a bundle.")] = None,
+    show_all: Annotated[
+        bool, typer.Option("--all", help="Also list pairs with every relation 0.")
+    ] = False,
+    paper: Annotated[
+        bool, typer.Option("--paper", help="Relations exactly as the paper (reference scale).")
+    ] = False,
+    class_map: ClassMapOption = None,
+) -> None:
+    """Print the relation values between the objects of one scene."""
+    chosen = _one_scene(scene, scene_id, class_map)
+    params = RelationParams.paper() if paper else RelationParams()
+    rv = relation_values(chosen, params=params)
+    table = Table(title=f"Relations in {chosen.id}: value of r(target, reference)")
+    table.add_column("target")
+    table.add_column("reference")
+    for name in rv.names:
+        table.add_column(name, justify="right")
+    ids = rv.object_ids
+    for t in range(len(ids)):
+        for s in range(len(ids)):
+            if t == s:
+                continue
+            row = rv.values[:, t, s]
+            if not show_all and not np.any(row > 0):
+                continue
+            table.add_row(ids[t], ids[s], *[f"{v:.2f}" if v > 0 else "[dim]·[/dim]" for v in row])
+    console.print(table)
+
+
+@app.command()
+@_user_errors
+def rerank(
+    knowledge: Annotated[Path, typer.Option(help="Knowledge file from `pqsr learn`.")],
+    scene: Annotated[Path, typer.Option(help="Scene file (KTH XML, or a JSON bundle).")],
+    probs: Annotated[
+        Path,
+        typer.Option(help='JSON: {"object id": {"Class": probability, ...}, ...} per object.'),
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="JSON file to write.")],
+    scene_id: Annotated[str | None, typer.Option(help="Which scene of a bundle.")] = None,
+    class_map: ClassMapOption = None,
+) -> None:
+    """Re-rank a detector's class probabilities with learned spatial knowledge."""
+    model = SpatialKnowledge.load(knowledge)
+    chosen = _one_scene(scene, scene_id, class_map)
+    P = read_probabilities(probs, chosen, model.classes_)
+    intensity = model.field_intensity(chosen, P)
+    reranked = model.rerank(chosen, P)
+    classes = model.classes_
+    result = {
+        "scene": chosen.id,
+        "knowledge": str(knowledge),
+        "classes": list(classes),
+        "objects": {
+            object_id: {
+                "perception": dict(zip(classes, P[i].tolist(), strict=True)),
+                "field_intensity": dict(zip(classes, intensity[i].tolist(), strict=True)),
+                "reranked": dict(zip(classes, reranked[i].tolist(), strict=True)),
+                "label_before": classes[int(np.argmax(P[i]))],
+                "label": classes[int(np.argmax(reranked[i]))],
+            }
+            for i, object_id in enumerate(chosen.ids)
+        },
+    }
+    write_text_atomic(out, json.dumps(result, indent=1) + "\n")
+    table = Table(title=f"Re-ranked {chosen.id}")
+    for column in ("object", "perception", "p", "re-ranked", "p'"):
+        table.add_column(column, justify="right" if column in ("p", "p'") else "left")
+    for i, object_id in enumerate(chosen.ids):
+        before, after = int(np.argmax(P[i])), int(np.argmax(reranked[i]))
+        style = "bold" if before != after else ""
+        table.add_row(
+            object_id, classes[before], f"{P[i, before]:.2f}", classes[after],
+            f"{reranked[i, after]:.2f}", style=style,
+        )  # fmt: skip
+    console.print(table)
+    console.print(f"wrote {out}", highlight=False)
+
+
+def read_probabilities(path: Path, scene: Scene, classes: tuple[str, ...]) -> np.ndarray:
+    """Read a detector's per-object class probabilities into a ``(k, C)`` matrix.
+
+    The file is a JSON object from object id to ``{class: probability}``; classes the file does
+    not mention get 0; rows are normalised.
+
+    Raises
+    ------
+    DataFileError
+        On bad JSON, a missing object, an unknown class, or an invalid probability.
+    """
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise DataFileError(path, f"cannot read ({error.strerror})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise DataFileError(path, f"not valid JSON ({error})") from None
+    if not isinstance(data, dict):
+        raise DataFileError(path, 'expected {"object id": {"Class": probability}}')
+    missing = [i for i in scene.ids if i not in data]
+    if missing:
+        raise DataFileError(path, f"no probabilities for object(s) {missing} of {scene.id}")
+    extra = sorted(set(data) - set(scene.ids))
+    if extra:
+        raise DataFileError(path, f"object(s) {extra} are not in scene {scene.id}")
+    index = {c: j for j, c in enumerate(classes)}
+    P = np.zeros((len(scene), len(classes)))
+    for i, object_id in enumerate(scene.ids):
+        row = data[object_id]
+        if not isinstance(row, dict) or not row:
+            raise DataFileError(path, f"object {object_id!r}: expected a class-probability map")
+        for name, value in row.items():
+            if name not in index:
+                raise DataFileError(
+                    path, f"object {object_id!r}: unknown class {name!r}; known: {list(classes)}"
+                )
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not (np.isfinite(value) and value >= 0)
+            ):
+                raise DataFileError(
+                    path, f"object {object_id!r}: probability of {name} must be a number >= 0"
+                )
+            P[i, index[name]] = value
+        if P[i].sum() <= 0:
+            raise DataFileError(path, f"object {object_id!r}: probabilities sum to 0")
+    return P / P.sum(axis=1, keepdims=True)
+
+
+def main() -> None:
+    """Entry point of the ``pqsr`` console script."""
+    app()
+
+
+if __name__ == "__main__":
+    main()

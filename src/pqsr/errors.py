@@ -1,0 +1,34 @@
+"""Exceptions raised by pqsr.
+
+Every error a user can cause with bad input is a :class:`PqsrError`; the command-line
+interface turns it into one line on stderr and a non-zero exit status.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class PqsrError(Exception):
+    """Base class of every error pqsr raises on purpose."""
+
+
+class DataFileError(PqsrError, ValueError):
+    """A file could not be read or does not hold what it should.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file at fault; it is named at the start of the message.
+    problem : str
+        What is wrong with it, in words a user can act on.
+    """
+
+    def __init__(self, path: str | Path, problem: str) -> None:
+        self.path = Path(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+class KnowledgeFileError(DataFileError):
+    """A knowledge file is malformed, of another format version, or inconsistent."""

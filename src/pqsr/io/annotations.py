@@ -1,0 +1,356 @@
+"""Labelled scenes from KTH annotations: the JSON bundle, annotation XML files, or folders.
+
+Conventions (``shared/data/README.md``): the KTH frame is table-aligned, origin at a table
+corner, z = 0 on the top, +x to the seated user's right, +y away from the user. An object's
+pose ``(x, y, z)`` is the *minimum corner* of its box, which spans ``[0, length] x [0, width] x
+[0, height]`` in the object frame, rotated by ``(roll, pitch, yaw)`` about that corner; pqsr
+stores the box centre, the rotation and the extents ``(length, width, height)``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..classes import class_of
+from ..errors import DataFileError
+from ..scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, default_viewpoint
+
+MAX_DIMENSION = 10.0
+"""Box extents above this (metres) are annotation faults (the KTH tool wrote some near 1e35)."""
+MAX_COORDINATE = 1000.0
+"""Pose coordinates beyond this (metres) are annotation faults."""
+TABLE_ID = "Table"
+_POSE_KEYS = ("x", "y", "z", "roll", "pitch", "yaw")
+_DIMENSION_KEYS = ("length", "width", "height")
+
+
+class AnnotationWarning(UserWarning):
+    """A row of an annotation file was dropped because its values cannot be real."""
+
+
+def rpy_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """``Rz(yaw) @ Ry(pitch) @ Rx(roll)``: ndarray of shape (3, 3), ``R_world_object``."""
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+        math.cos(yaw), math.sin(yaw),
+    )  # fmt: skip
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def kth_object(
+    name: str,
+    pose: Mapping[str, float],
+    dimensions: Mapping[str, float],
+    class_map: Mapping[str, str] | None = None,
+    indices: Iterable[int] | None = None,
+) -> SceneObject:
+    """Convert one KTH annotation row (minimum corner, RPY, sizes) to a :class:`SceneObject`.
+
+    Examples
+    --------
+    >>> obj = kth_object("Mug_1", dict(x=1, y=2, z=0, roll=0, pitch=0, yaw=0),
+    ...                  dict(length=0.1, width=0.2, height=0.3))
+    >>> obj.label, obj.centre.tolist()
+    ('Mug', [1.05, 2.1, 0.15])
+    """
+    rotation = rpy_rotation(pose["roll"], pose["pitch"], pose["yaw"])
+    size = np.array([dimensions[k] for k in _DIMENSION_KEYS], dtype=float)
+    corner = np.array([pose["x"], pose["y"], pose["z"]], dtype=float)
+    centre = corner + rotation @ (size / 2.0)
+    return SceneObject(name, class_of(name, class_map), centre, rotation, size, indices)
+
+
+def _row_problem(pose: Mapping[str, float], dimensions: Mapping[str, float]) -> str | None:
+    values = [*pose.values(), *dimensions.values()]
+    if not all(math.isfinite(v) for v in values):
+        return "non-finite values"
+    size = [dimensions[k] for k in _DIMENSION_KEYS]
+    if min(size) <= 0 or max(size) > MAX_DIMENSION:
+        shown = [float(f"{v:.4g}") for v in size]
+        return f"absurd dimensions {shown} (each must be in (0, {MAX_DIMENSION}] m)"
+    if max(abs(pose[k]) for k in ("x", "y", "z")) > MAX_COORDINATE:
+        return "absurd position"
+    return None
+
+
+def table_from_dimensions(length: float, width: float) -> SceneObject:
+    """The table top as a plane patch spanning ``[0, length] x [0, width]`` at z = 0."""
+    return SceneObject(
+        TABLE_ID, TABLE_CLASS, [length / 2.0, width / 2.0, 0.0], np.eye(3), [length, width, 0.0]
+    )
+
+
+def estimate_table(objects: Sequence[SceneObject]) -> SceneObject | None:
+    """Estimate the table top when a file does not give its size.
+
+    The KTH frame's origin is a table corner and the table lies in the quadrant x >= 0, y >= 0,
+    so the estimate is the smallest axis-aligned rectangle at z = 0 that holds the origin and
+    every object's footprint (the four bottom corners of each box, rotated). It can only be
+    too small, never too large: a desk whose far part is empty is cut short.
+
+    Returns
+    -------
+    SceneObject or None
+        None when there are no objects to estimate from.
+    """
+    if not objects:
+        return None
+    half = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], dtype=float) / 2.0
+    corners = [np.zeros((1, 2))]
+    for obj in objects:
+        local = half * obj.extents[:2]
+        corners.append(obj.centre[:2] + local @ obj.rotation[:2, :2].T)
+    points = np.concatenate(corners)
+    low, high = points.min(axis=0), points.max(axis=0)
+    size = np.maximum(high - low, 1e-3)
+    centre = (low + high) / 2.0
+    return SceneObject(
+        TABLE_ID, TABLE_CLASS, [centre[0], centre[1], 0.0], np.eye(3), [size[0], size[1], 0.0]
+    )
+
+
+def _build_scene(
+    scene_id: str,
+    objects: list[SceneObject],
+    table: SceneObject | None,
+    source: Path,
+    viewpoint: Viewpoint | None,
+) -> Scene:
+    ids = {o.id for o in objects}
+    if table is not None:
+        if TABLE_ID in ids:
+            table = SceneObject(
+                f"{TABLE_ID}_surface", TABLE_CLASS, table.centre, table.rotation, table.extents
+            )
+        objects = [table, *objects]
+    view = default_viewpoint(table) if viewpoint is None else viewpoint
+    return Scene(scene_id, tuple(objects), view, str(source))
+
+
+def _unique_id(name: str, taken: set[str]) -> str:
+    candidate, n = name, 2
+    while candidate in taken:
+        candidate, n = f"{name}#{n}", n + 1
+    taken.add(candidate)
+    return candidate
+
+
+def _numbers(values: Mapping[str, object], keys: Sequence[str], where: str, path: Path) -> dict:
+    out = {}
+    for key in keys:
+        if key not in values:
+            raise DataFileError(path, f"{where}: missing '{key}'")
+        try:
+            out[key] = float(values[key])  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            problem = f"{where}: '{key}' is not a number ({values[key]!r})"
+            raise DataFileError(path, problem) from None
+    return out
+
+
+def _convert_rows(
+    rows: Iterable[tuple[str, dict, dict, np.ndarray | None]],
+    scene_id: str,
+    class_map: Mapping[str, str] | None,
+) -> list[SceneObject]:
+    objects: list[SceneObject] = []
+    taken: set[str] = set()
+    for name, pose, dimensions, indices in rows:
+        problem = _row_problem(pose, dimensions)
+        if problem is not None:
+            warnings.warn(
+                f"scene {scene_id}: dropped object {name!r}: {problem}",
+                AnnotationWarning,
+                stacklevel=4,
+            )
+            continue
+        obj = kth_object(name, pose, dimensions, class_map, indices)
+        unique = _unique_id(name, taken)
+        if unique != name:
+            obj = SceneObject(unique, obj.label, obj.centre, obj.rotation, obj.extents, indices)
+        objects.append(obj)
+    return objects
+
+
+def load_kth_json(
+    path: str | Path,
+    class_map: Mapping[str, str] | None = None,
+    viewpoint: Viewpoint | None = None,
+) -> list[Scene]:
+    """Read the KTH JSON bundle: a list of ``{"file", "objects": [{name, x..yaw, length..}]}``.
+
+    The bundle has no table sizes; each scene's table is estimated with
+    :func:`estimate_table`.
+    """
+    path = Path(path)
+    data = _read_json(path)
+    if not isinstance(data, list):
+        raise DataFileError(path, "expected a JSON list of scenes ({'file', 'objects'} each)")
+    scenes = []
+    for number, entry in enumerate(data):
+        where = f"scene {number}"
+        if not isinstance(entry, dict) or not isinstance(entry.get("objects"), list):
+            raise DataFileError(path, f"{where}: expected an object with an 'objects' list")
+        scene_id = Path(str(entry.get("file", f"scene_{number}"))).stem
+        rows = []
+        for row_number, row in enumerate(entry["objects"]):
+            if not isinstance(row, dict) or not isinstance(row.get("name"), str):
+                raise DataFileError(path, f"scene {scene_id}, object {row_number}: no 'name'")
+            where = f"scene {scene_id}, object {row['name']!r}"
+            rows.append(
+                (
+                    row["name"],
+                    _numbers(row, _POSE_KEYS, where, path),
+                    _numbers(row, _DIMENSION_KEYS, where, path),
+                    None,
+                )
+            )
+        objects = _convert_rows(rows, scene_id, class_map)
+        scenes.append(_build_scene(scene_id, objects, estimate_table(objects), path, viewpoint))
+    return scenes
+
+
+def _read_json(path: Path) -> object:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise DataFileError(path, f"cannot read ({error.strerror})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise DataFileError(path, f"not valid JSON ({error})") from None
+
+
+def _child_text(element: ET.Element, tag: str, where: str, path: Path) -> str:
+    child = element.find(tag)
+    if child is None or child.text is None or not child.text.strip():
+        raise DataFileError(path, f"{where}: missing <{tag}>")
+    return child.text.strip()
+
+
+def _xml_numbers(element: ET.Element | None, keys: Sequence[str], where: str, path: Path) -> dict:
+    if element is None:
+        raise DataFileError(path, f"{where}: missing element")
+    return _numbers({k: _child_text(element, k, where, path) for k in keys}, keys, where, path)
+
+
+def load_kth_xml(
+    path: str | Path,
+    class_map: Mapping[str, str] | None = None,
+    viewpoint: Viewpoint | None = None,
+) -> Scene:
+    """Read one KTH annotation XML file (``<scenario>``) as a scene.
+
+    The table comes from ``<scenario><dimensions>`` (length along x, width along y, from the
+    origin corner); without it, from :func:`estimate_table`. Objects keep their ``<indices>``.
+    """
+    path = Path(path)
+    try:
+        root = ET.parse(path).getroot()
+    except OSError as error:
+        raise DataFileError(path, f"cannot read ({error.strerror})") from None
+    except ET.ParseError as error:
+        raise DataFileError(path, f"not well-formed XML ({error})") from None
+    if root.tag != "scenario":
+        raise DataFileError(path, f"expected a KTH <scenario> document; got <{root.tag}>")
+    scene_id = path.stem
+    container = root.find("allObjects")
+    rows = []
+    for number, element in enumerate([] if container is None else container.findall("object")):
+        name_element = element.find("name")
+        name = (name_element.text or "").strip() if name_element is not None else ""
+        if not name:
+            raise DataFileError(path, f"object {number}: missing <name>")
+        where = f"object {name!r}"
+        pose = _xml_numbers(element.find("pose"), _POSE_KEYS, f"{where} <pose>", path)
+        dims = _xml_numbers(
+            element.find("dimensions"), _DIMENSION_KEYS, f"{where} <dimensions>", path
+        )
+        indices = None
+        index_element = element.find("indices")
+        if index_element is not None and index_element.text and index_element.text.strip():
+            try:
+                indices = np.array(index_element.text.split(), dtype=np.int64)
+            except ValueError:
+                raise DataFileError(path, f"{where}: <indices> must be whole numbers") from None
+            if np.any(indices < 0):
+                raise DataFileError(path, f"{where}: <indices> must not be negative")
+        rows.append((name, pose, dims, indices))
+    objects = _convert_rows(rows, scene_id, class_map)
+    table = None
+    dims_element = root.find("dimensions")
+    if dims_element is not None:
+        size = _xml_numbers(dims_element, ("length", "width"), "table <dimensions>", path)
+        if not all(math.isfinite(v) and 0 < v <= MAX_DIMENSION for v in size.values()):
+            raise DataFileError(path, f"table <dimensions> must be in (0, {MAX_DIMENSION}] m")
+        table = table_from_dimensions(size["length"], size["width"])
+    else:
+        table = estimate_table(objects)
+    return _build_scene(scene_id, objects, table, path, viewpoint)
+
+
+def load_scenes(
+    path: str | Path | Sequence[str | Path],
+    class_map: Mapping[str, str] | None = None,
+    viewpoint: Viewpoint | None = None,
+) -> list[Scene]:
+    """Read labelled scenes from a KTH JSON bundle, a KTH annotation XML file, or a folder.
+
+    Parameters
+    ----------
+    path : path or sequence of paths
+        A ``.json`` bundle, an ``.xml`` annotation, a folder (every ``.json`` and ``.xml``
+        below it, in sorted order), or a list of any of these.
+    class_map : mapping of str to str, optional
+        Class merges on top of :data:`pqsr.classes.DEFAULT_CLASS_MAP` (see
+        :func:`pqsr.classes.class_of`).
+    viewpoint : Viewpoint, optional
+        Viewer for every scene; by default :func:`pqsr.scene.default_viewpoint` of each
+        scene's table (the user's side of the desk, looking along +y).
+
+    Returns
+    -------
+    list of Scene
+        Each with its table as an object of class ``Table`` first, then the annotated objects.
+
+    Raises
+    ------
+    DataFileError
+        For a missing, unreadable or malformed file (the message names it). Rows with
+        non-finite or absurd values are dropped with an :class:`AnnotationWarning`.
+    """
+    if isinstance(path, str | Path):
+        paths: list[Path] = [Path(path)]
+    else:
+        paths = [Path(p) for p in path]
+    scenes: list[Scene] = []
+    for item in paths:
+        if item.is_dir():
+            files = sorted(
+                p for p in item.rglob("*") if p.suffix.lower() in (".json", ".xml") and p.is_file()
+            )
+            if not files:
+                raise DataFileError(item, "folder holds no .json or .xml annotation files")
+            scenes.extend(load_scenes(files, class_map, viewpoint))
+        elif item.suffix.lower() == ".xml":
+            scenes.append(load_kth_xml(item, class_map, viewpoint))
+        elif item.suffix.lower() == ".json":
+            scenes.extend(load_kth_json(item, class_map, viewpoint))
+        elif not item.exists():
+            raise DataFileError(item, "no such file or folder")
+        else:
+            raise DataFileError(
+                item, "unknown annotation format (expected .json, .xml or a folder)"
+            )
+    return scenes
