@@ -50,7 +50,7 @@ def _user_errors(command: F) -> F:
         try:
             return command(*args, **kwargs)
         except (PqsrError, ValueError) as error:
-            errors.print(f"error: {error}", highlight=False, markup=False)
+            errors.print(f"error: {error}", highlight=False, markup=False, soft_wrap=True)
             raise typer.Exit(2) from None
 
     return wrapper  # type: ignore[return-value]
@@ -69,7 +69,9 @@ def _scenes(paths: list[Path], class_map: Path | None) -> list[Scene]:
         scenes = load_scenes(paths, class_map=mapping)
     for warning in caught:
         if issubclass(warning.category, AnnotationWarning):
-            errors.print(f"warning: {warning.message}", highlight=False, markup=False)
+            errors.print(
+                f"warning: {warning.message}", highlight=False, markup=False, soft_wrap=True
+            )
         else:
             warnings.warn_explicit(
                 warning.message, warning.category, warning.filename, warning.lineno

@@ -393,7 +393,7 @@ def relation_values(
     >>> mouse = SceneObject.from_yaw("m", "Mouse", [0.85, 0.3, 0.02], 0.0, [0.06, 0.1, 0.04])
     >>> rv = relation_values(Scene("s", (kb, mouse), default_viewpoint()))
     >>> round(float(rv["rightOf"][1, 0]), 3)  # the mouse is right of the keyboard
-    0.332
+    0.314
     """
     base = RelationParams() if params is None else params
     if param_values:

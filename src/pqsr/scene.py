@@ -51,8 +51,8 @@ def yaw_rotation(yaw: float) -> np.ndarray:
 
     Examples
     --------
-    >>> yaw_rotation(0.0).tolist()
-    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    >>> (yaw_rotation(np.pi / 2) @ [1.0, 0.0, 0.0]).round(6).tolist()  # x turns into y
+    [0.0, 1.0, 0.0]
     """
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -1,0 +1,92 @@
+"""Shared fixtures: the real data in ../shared/data and random scenes for property tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pqsr.scene import Scene, SceneObject, Viewpoint, default_viewpoint
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+KTH_JSON = DATA / "kth3d_total" / "scenes.json"
+KTH_XML = DATA / "kth3d_total" / "Akshaya_Table_131023_Aft_seg.xml"
+TOOL_DIR = DATA / "kth_annotation_tool"
+
+
+def need(path: Path) -> Path:
+    """Skip the calling test with a message naming ``path`` when it is absent."""
+    if not path.exists():
+        pytest.skip(f"real data file {path} is absent (see shared/data/README.md)")
+    return path
+
+
+@pytest.fixture
+def kth_json() -> Path:
+    return need(KTH_JSON)
+
+
+@pytest.fixture
+def kth_xml() -> Path:
+    return need(KTH_XML)
+
+
+def box(id: str, label: str | None, centre, extents, yaw: float = 0.0) -> SceneObject:
+    return SceneObject.from_yaw(id, label, centre, yaw, extents)
+
+
+def scene_of(*objects: SceneObject, viewpoint: Viewpoint | None = None) -> Scene:
+    return Scene("test", tuple(objects), viewpoint or default_viewpoint())
+
+
+def random_scene(seed: int, k: int, labels: tuple[str, ...] = ("A", "B", "C")) -> Scene:
+    """A random desk-like scene: boxes on a table, some stacked on others, random viewer."""
+    rng = np.random.default_rng(seed)
+    objects = [SceneObject("table", "Table", [0.0, 0.0, 0.0], np.eye(3), [1.6, 0.8, 0.0])]
+    for i in range(k - 1):
+        extents = rng.uniform([0.03, 0.03, 0.01], [0.6, 0.4, 0.5])
+        yaw = rng.uniform(-np.pi, np.pi)
+        if i > 0 and rng.random() < 0.3:  # stack on an earlier object, maybe off-centre
+            base = objects[rng.integers(1, len(objects))]
+            xy = base.centre[:2] + rng.normal(0, 0.05, 2)
+            z = base.centre[2] + base.extents[2] / 2 + extents[2] / 2 + rng.uniform(-0.02, 0.1)
+        else:
+            xy = rng.uniform([-0.8, -0.4], [0.8, 0.4])
+            z = extents[2] / 2 + rng.uniform(-0.01, 0.05)
+        label = labels[rng.integers(len(labels))]
+        objects.append(SceneObject.from_yaw(f"o{i}", label, [*xy, z], yaw, extents))
+    position = [*rng.uniform(-2, 2, 2), rng.uniform(0.8, 1.8)]
+    direction = [*rng.normal(size=2), -rng.uniform(0, 1)]
+    return Scene(f"random{seed}", tuple(objects), Viewpoint(position, direction))
+
+
+def rigid_motion(seed: int, full_3d: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """A random rotation (about z, or any when ``full_3d``) and translation."""
+    rng = np.random.default_rng(seed)
+    if full_3d:
+        q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+        rotation = q * np.sign(np.diag(r))
+        if np.linalg.det(rotation) < 0:
+            rotation[:, 0] *= -1
+    else:
+        angle = rng.uniform(-np.pi, np.pi)
+        c, s = np.cos(angle), np.sin(angle)
+        rotation = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    return rotation, rng.uniform(-5, 5, 3)
+
+
+def moved(scene: Scene, rotation: np.ndarray, translation: np.ndarray, move_viewer: bool) -> Scene:
+    """The scene after a rigid motion of the world (and of the viewer, when asked)."""
+    objects = [
+        SceneObject(
+            o.id, o.label, rotation @ o.centre + translation, rotation @ o.rotation, o.extents
+        )
+        for o in scene.objects
+    ]
+    viewpoint = scene.viewpoint
+    if move_viewer:
+        viewpoint = Viewpoint(
+            rotation @ viewpoint.position + translation, rotation @ viewpoint.direction
+        )
+    return scene.replace(objects=objects, viewpoint=viewpoint)

@@ -1,0 +1,161 @@
+"""The command line: the README's commands, outputs, and one-line errors with exit status 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from test_io import write_xml
+from typer.testing import CliRunner
+
+from pqsr import SpatialKnowledge
+from pqsr.cli import app
+
+runner = CliRunner()
+
+
+def run(*args: str):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+@pytest.fixture
+def desk(tmp_path):
+    return write_xml(tmp_path)
+
+
+@pytest.fixture
+def knowledge(tmp_path, desk):
+    out = tmp_path / "k.json"
+    result = run("learn", desk, "--out", out, "--min-count", "1")
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_learn_writes_knowledge_and_prints_a_summary(knowledge, tmp_path):
+    model = SpatialKnowledge.load(knowledge)
+    assert model.classes_ == ("Monitor", "Mouse", "Table")
+    result = run("learn", tmp_path / "desk.xml", "--out", knowledge, "--min-count", "1",
+                 "--with-table")  # fmt: skip
+    assert "Strongest" not in result.output or "What the data says" in result.output
+    assert "What the data says" in result.output and "behind" in result.output
+    assert "learned from 1 scenes" in result.output
+
+
+def test_learn_options(tmp_path, desk):
+    out = tmp_path / "paper.json"
+    result = run("learn", desk, "--out", out, "--paper", "--denominator", "pairs",
+                 "--classes", "Mouse,Monitor")  # fmt: skip
+    assert result.exit_code == 0, result.output
+    model = SpatialKnowledge.load(out)
+    assert model.classes_ == ("Mouse", "Monitor") and model.denominator == "pairs"
+    assert model.relation_params_.projective_scale == "reference"
+
+
+def test_relations_prints_the_table(desk):
+    result = run("relations", desk)
+    assert result.exit_code == 0, result.output
+    assert "Relations in desk" in result.output
+    for name in ("near", "above", "on", "leftOf", "rightOf", "behind", "inFrontOf"):
+        assert name in result.output
+    assert "Monitor_1" in result.output
+
+
+def test_rerank_round_trip(tmp_path, desk, knowledge):
+    probs = tmp_path / "p.json"
+    probs.write_text(json.dumps({
+        "Table": {"Table": 1.0},
+        "Mouse": {"Mouse": 0.5, "Monitor": 0.5},
+        "Monitor_1": {"Monitor": 0.6, "Mouse": 0.4},
+    }))  # fmt: skip
+    out = tmp_path / "o.json"
+    result = run("rerank", "--knowledge", knowledge, "--scene", desk, "--probs", probs,
+                 "--out", out)  # fmt: skip
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    mouse = data["objects"]["Mouse"]
+    assert set(mouse) == {"perception", "field_intensity", "reranked", "label_before", "label"}
+    assert sum(mouse["reranked"].values()) == pytest.approx(1.0)
+    assert mouse["perception"]["Table"] == 0.0
+    assert data["classes"] == ["Monitor", "Mouse", "Table"]
+
+
+@pytest.mark.parametrize(
+    ("probs", "message"),
+    [
+        ({"Table": {"Table": 1}, "Mouse": {"Teapot": 1}, "Monitor_1": {"Monitor": 1}},
+         "unknown class 'Teapot'"),
+        ({"Table": {"Table": 1}, "Mouse": {"Mouse": 1}}, r"no probabilities for object\(s\)"),
+        ({"Table": {"Table": 1}, "Mouse": {"Mouse": -1}, "Monitor_1": {"Monitor": 1}},
+         "must be a number >= 0"),
+    ],
+)  # fmt: skip
+def test_rerank_bad_probabilities_leave_the_output_alone(tmp_path, desk, knowledge, probs, message):
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(probs))
+    out = tmp_path / "o.json"
+    out.write_text("precious")
+    result = run("rerank", "--knowledge", knowledge, "--scene", desk, "--probs", path,
+                 "--out", out)  # fmt: skip
+    assert result.exit_code == 2
+    assert message.replace("\\", "").split("(")[0] in result.stderr
+    assert str(path) in result.stderr
+    assert out.read_text() == "precious"
+
+
+def test_knowledge_of_another_version_is_refused(tmp_path, desk, knowledge):
+    data = json.loads(knowledge.read_text())
+    data["format_version"] = 99
+    knowledge.write_text(json.dumps(data))
+    result = run("rerank", "--knowledge", knowledge, "--scene", desk, "--probs", knowledge,
+                 "--out", tmp_path / "o.json")  # fmt: skip
+    assert result.exit_code == 2
+    assert "format version 99 is not supported" in result.stderr
+    assert not (tmp_path / "o.json").exists()
+
+
+def test_bundle_needs_a_scene_id(tmp_path):
+    bundle = tmp_path / "b.json"
+    row = {"name": "Mug", "x": 0.1, "y": 0.2, "z": 0, "roll": 0, "pitch": 0, "yaw": 0,
+           "length": 0.1, "width": 0.1, "height": 0.1}  # fmt: skip
+    bundle.write_text(json.dumps([{"file": "a.xml", "objects": [row]},
+                                  {"file": "b.xml", "objects": [row]}]))  # fmt: skip
+    result = run("relations", bundle)
+    assert result.exit_code == 2 and "choose one with --scene-id" in result.stderr
+    assert run("relations", bundle, "--scene-id", "b").exit_code == 0
+    assert "no scene 'c'" in run("relations", bundle, "--scene-id", "c").stderr
+
+
+def test_console_script_errors_are_one_line_without_traceback(tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<scenario>")
+    completed = subprocess.run(
+        [sys.executable, "-m", "pqsr.cli", "relations", str(bad)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert completed.returncode == 2
+    assert "Traceback" not in completed.stderr
+    assert completed.stderr.strip().startswith(f"error: {bad}: not well-formed XML")
+
+
+def test_readme_learn_command_on_real_data(kth_json, tmp_path):
+    out = tmp_path / "knowledge.json"
+    result = run("learn", kth_json, "--out", out)
+    assert result.exit_code == 0, result.output
+    assert "dropped object" in result.stderr  # the faulty rows are named, not hidden
+    model = SpatialKnowledge.load(out)
+    assert model.value("behind", "Monitor", "Keyboard") > 10 * model.value(
+        "inFrontOf", "Monitor", "Keyboard"
+    )
+    assert model.value("rightOf", "Mouse", "Keyboard") > 5 * model.value(
+        "leftOf", "Mouse", "Keyboard"
+    )
+
+
+def test_readme_relations_command_on_real_xml(kth_xml):
+    result = run("relations", kth_xml)
+    assert result.exit_code == 0
+    assert "Akshaya_Table_131023_Aft_seg" in result.output and "Keyboard" in result.output

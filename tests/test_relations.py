@@ -1,0 +1,240 @@
+"""Relations (Eq. 8-14): hand-computed values on each side of every threshold, and properties."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import box, moved, random_scene, rigid_motion, scene_of
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pqsr import RELATION_NAMES, RelationParams, Viewpoint, relation_values
+from pqsr.relations import RELATIONS, normalise
+from pqsr.scene import SceneObject
+
+PAPER = RelationParams.paper()
+
+
+def value(scene, name, t, s, **params):
+    return float(relation_values(scene, **params)[name][t, s])
+
+
+def test_registry_order_and_kinds():
+    assert RELATION_NAMES == ("near", "above", "on", "leftOf", "rightOf", "behind", "inFrontOf")
+    assert [RELATIONS[n].kind for n in RELATION_NAMES] == ["binary"] * 3 + ["projective"] * 4
+
+
+def test_normalise_eq8_edges():
+    v = np.array([[0.0, 0.0, 1.0, -0.1], [0.4, 0.0, 1.0000001, 0.0], [0, 0, 0, 0], [0, 0, 0, 0]])
+    holds = np.ones_like(v, dtype=bool)
+    holds[1, 0] = False
+    out = normalise(v, holds)
+    assert out[0, 1] == 1.0  # v = 0 -> 1
+    assert out[0, 2] == 0.0  # v = 1 -> 0
+    assert out[0, 3] == 0.0  # v < 0 -> 0
+    assert out[1, 2] == 0.0  # v > 1 -> 0
+    assert out[1, 0] == 0.0  # condition fails -> 0, not 1 - v
+    assert np.all(np.diag(out) == 0.0)
+
+
+# Two boxes on a table, seen by the default viewer (looking along +y, its left is world -x):
+# A: centre (0, 0, 0.05), extents (0.2, 0.1, 0.1), area 0.02
+# B: centre (0.3, 0.4, 0.05), extents (0.4, 0.2, 0.1), area 0.08
+# |A - B| = 0.5, combined area 0.1, sqrt(0.1 / 2) = 0.2236068
+A = box("A", None, [0.0, 0.0, 0.05], [0.2, 0.1, 0.1])
+B = box("B", None, [0.3, 0.4, 0.05], [0.4, 0.2, 0.1])
+AB = scene_of(A, B)
+
+
+def test_near_scaled_by_hand():
+    expected = 1 - 0.5 / (3 * np.sqrt(0.05))  # 0.2546440
+    assert value(AB, "near", 0, 1) == pytest.approx(expected)
+    assert value(AB, "near", 1, 0) == pytest.approx(expected)
+    assert value(AB, "near", 0, 1, k_near=0.5 / np.sqrt(0.05)) == pytest.approx(0.0)  # v = 1
+    assert value(AB, "near", 0, 1, k_near=2.0) == 0.0  # v = 1.118 > 1
+
+
+def test_near_literal_is_zero_for_desk_objects_and_one_at_the_same_place():
+    assert value(AB, "near", 0, 1, near_variant="literal") == 0.0  # v = 22.36
+    close = scene_of(A, box("C", None, [0.001, 0.0, 0.05], [0.2, 0.1, 0.1]))
+    # v = (0.001 / 0.04) / sqrt(0.02) = 0.1767767
+    assert value(close, "near", 0, 1, near_variant="literal") == pytest.approx(
+        1 - 0.025 / np.sqrt(0.02)
+    )
+
+
+def test_left_right_by_hand_both_scales():
+    # Viewer y: A 0, B -0.3, so A is left of B by 0.3.
+    assert value(AB, "leftOf", 0, 1) == pytest.approx(1 - 0.3 / (0.3 * 2))  # pair width 0.3
+    assert value(AB, "rightOf", 1, 0) == pytest.approx(0.5)
+    assert value(AB, "rightOf", 0, 1) == 0.0
+    assert value(AB, "leftOf", 1, 0) == 0.0
+    assert value(AB, "leftOf", 0, 1, params=PAPER) == pytest.approx(
+        1 - 0.3 / (0.4 * 2)
+    )  # s_w = 0.4
+    assert value(AB, "rightOf", 1, 0, params=PAPER) == pytest.approx(1 - 0.3 / (0.2 * 2))
+
+
+def test_behind_in_front_by_hand_and_threshold():
+    # Viewer x: B is 0.4 farther than A.
+    assert value(AB, "behind", 1, 0) == pytest.approx(1 - 0.4 / 0.6)
+    assert value(AB, "inFrontOf", 0, 1) == pytest.approx(1 - 0.4 / 0.6)
+    assert value(AB, "behind", 0, 1) == 0.0
+    # Paper scale: behind(B, A) divides by A's width 0.2: v = 0.4 / 0.4 = 1 exactly -> 0.
+    assert value(AB, "behind", 1, 0, params=PAPER) == 0.0
+    assert value(AB, "behind", 1, 0, params=PAPER, xi=2.0 * 1.01) == pytest.approx(1 - 1 / 1.01)
+    assert value(AB, "inFrontOf", 0, 1, params=PAPER) == pytest.approx(1 - 0.4 / 0.8)
+
+
+def test_projective_side_thresholds():
+    # Just inside and just outside xi widths: pair width 0.2, xi = 2 -> fades out at 0.4.
+    ref = box("s", None, [0.0, 0.0, 0.05], [0.2, 0.2, 0.1])
+    inside = scene_of(ref, box("t", None, [-0.39, 0.0, 0.05], [0.2, 0.2, 0.1]))
+    outside = scene_of(ref, box("t", None, [-0.41, 0.0, 0.05], [0.2, 0.2, 0.1]))
+    assert value(inside, "leftOf", 1, 0) == pytest.approx(0.025)
+    assert value(outside, "leftOf", 1, 0) == 0.0
+    level = scene_of(ref, box("t", None, [0.0, 0.0, 0.5], [0.2, 0.2, 0.1]))  # no separation
+    for name in ("leftOf", "rightOf", "behind", "inFrontOf"):
+        assert value(level, name, 1, 0) == 0.0
+
+
+# A table top (plane patch, d = 0) and a cup standing on it.
+TABLE = SceneObject("T", "Table", [0.0, 0.0, 0.0], np.eye(3), [1.0, 1.0, 0.0])
+CUP = box("C", None, [0.1, 0.2, 0.05], [0.1, 0.1, 0.1])
+
+
+def test_on_and_above_a_table_by_hand():
+    scene = scene_of(TABLE, CUP)
+    assert value(scene, "on", 1, 0) == pytest.approx(1 - 0.05 / 0.3)
+    near = 1 - np.sqrt(0.0525) / (3 * np.sqrt(1.01 / 2))  # 0.8925236
+    assert value(scene, "near", 1, 0) == pytest.approx(near)
+    assert value(scene, "above", 1, 0) == pytest.approx(near)
+    assert value(scene, "on", 0, 1) == 0.0  # the table is below the cup
+    assert value(scene, "above", 0, 1) == 0.0
+
+
+def test_on_thresholds_height_and_face():
+    high = box("C", None, [0.1, 0.2, 0.31], [0.1, 0.1, 0.1])
+    assert value(scene_of(TABLE, high), "on", 1, 0) == 0.0  # 0.31 > lambda
+    assert value(scene_of(TABLE, high), "above", 1, 0) > 0.0  # still over the face
+    edge_in = box("C", None, [0.5, 0.0, 0.05], [0.1, 0.1, 0.1])  # |x| = w / 2: inside
+    edge_out = box("C", None, [0.5001, 0.0, 0.05], [0.1, 0.1, 0.1])
+    assert value(scene_of(TABLE, edge_in), "on", 1, 0) == pytest.approx(1 - 0.05 / 0.3)
+    assert value(scene_of(TABLE, edge_out), "on", 1, 0) == 0.0
+    assert value(scene_of(TABLE, edge_out), "above", 1, 0) == 0.0
+
+
+def test_on_a_thick_box_measures_from_its_top():
+    base = box("S", None, [0.0, 0.0, 0.1], [0.4, 0.4, 0.2])  # top at z = 0.2
+    resting = box("T", None, [0.0, 0.0, 0.25], [0.1, 0.1, 0.1])
+    sunk = box("T", None, [0.0, 0.0, 0.15], [0.1, 0.1, 0.1])  # centre below the top face
+    assert value(scene_of(base, resting), "on", 1, 0) == pytest.approx(1 - 0.05 / 0.3)
+    assert value(scene_of(base, sunk), "on", 1, 0) == 0.0
+    assert value(scene_of(base, sunk), "above", 1, 0) > 0.0  # higher than s_p = 0.1
+
+
+def test_on_respects_the_reference_yaw():
+    strip = box("S", None, [0.0, 0.0, 0.0], [0.4, 0.1, 0.0], yaw=np.pi / 2)  # long along world y
+    along = box("T", None, [0.0, 0.15, 0.05], [0.05, 0.05, 0.1])
+    across = box("T", None, [0.15, 0.0, 0.05], [0.05, 0.05, 0.1])
+    assert value(scene_of(strip, along), "on", 1, 0) == pytest.approx(1 - 0.05 / 0.3)
+    assert value(scene_of(strip, across), "on", 1, 0) == 0.0
+
+
+def test_paper_mouse_right_of_keyboard():
+    keyboard = box("kb", "Keyboard", [0.5, 0.3, 0.02], [0.45, 0.15, 0.04])
+    mouse = box("m", "Mouse", [0.85, 0.3, 0.02], [0.06, 0.1, 0.04])
+    scene = scene_of(keyboard, mouse)
+    assert value(scene, "rightOf", 1, 0) > 0.0 and value(scene, "leftOf", 1, 0) == 0.0
+    turned = scene.replace(viewpoint=Viewpoint([0.5, 2.0, 1.2], [0.0, -1.0, -0.5]))
+    assert value(turned, "leftOf", 1, 0) == pytest.approx(value(scene, "rightOf", 1, 0))
+
+
+def test_unknown_parameter_and_bad_values_raise():
+    with pytest.raises(ValueError, match="unknown relation parameter"):
+        relation_values(AB, lambda_=0.2)
+    with pytest.raises(ValueError, match="xi must be positive"):
+        relation_values(AB, xi=0.0)
+    with pytest.raises(ValueError, match="near_variant"):
+        RelationParams(near_variant="loose")
+    with pytest.raises(ValueError, match="unknown relation"):
+        relation_values(AB, relations=["under"])
+
+
+def test_selection_and_empty_scene():
+    rv = relation_values(AB, relations=["behind", "near"])
+    assert rv.names == ("behind", "near") and rv.values.shape == (2, 2, 2)
+    with pytest.raises(KeyError, match="no relation"):
+        rv["on"]
+    assert relation_values(scene_of()).values.shape == (7, 0, 0)
+
+
+# -- properties on random scenes --------------------------------------------------------
+
+seeds = st.integers(0, 2**32 - 1)
+sizes = st.integers(2, 9)
+param_sets = st.sampled_from([RelationParams(), PAPER, RelationParams(near_variant="literal")])
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=seeds, k=sizes, params=param_sets)
+def test_range_and_zero_diagonal(seed, k, params):
+    values = relation_values(random_scene(seed, k), params=params).values
+    assert values.shape == (7, k, k)
+    assert np.all((values >= 0) & (values <= 1))
+    assert np.all(values[:, np.arange(k), np.arange(k)] == 0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=seeds, k=sizes)
+def test_mirror_pairs(seed, k):
+    rv = relation_values(random_scene(seed, k))
+    np.testing.assert_array_equal(rv["leftOf"], rv["rightOf"].T)
+    np.testing.assert_array_equal(rv["behind"], rv["inFrontOf"].T)
+    np.testing.assert_allclose(rv["near"], rv["near"].T)
+    paper = relation_values(random_scene(seed, k), params=PAPER)
+    # The paper's scale keeps the sides mirrored, though not the degrees:
+    for a, b in (("leftOf", "rightOf"), ("behind", "inFrontOf")):
+        assert not np.any((paper[a] > 0) & (paper[a].T > 0))  # never both ways
+        assert not np.any((paper[a] > 0) & (paper[b] > 0))  # never both sides
+    # With no fade-out the sides alone decide, and they mirror: t left of s <=> s right of t.
+    sides = relation_values(random_scene(seed, k), params=RelationParams.paper(xi=1e9))
+    for a, b in (("leftOf", "rightOf"), ("behind", "inFrontOf")):
+        np.testing.assert_array_equal(sides[a] > 0, sides[b].T > 0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=seeds, k=sizes, motion=seeds)
+def test_binary_relations_invariant_under_world_motion(seed, k, motion):
+    scene = random_scene(seed, k)
+    before = relation_values(scene)
+    rotation, translation = rigid_motion(motion)
+    after = relation_values(moved(scene, rotation, translation, move_viewer=False))
+    for name in ("near", "above", "on"):
+        np.testing.assert_allclose(after[name], before[name], atol=1e-9)
+    # near and on are measured in the objects' own frames: any rotation keeps them.
+    rotation, translation = rigid_motion(motion, full_3d=True)
+    tilted = relation_values(moved(scene, rotation, translation, move_viewer=False))
+    for name in ("near", "on"):
+        np.testing.assert_allclose(tilted[name], before[name], atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=seeds, k=sizes, motion=seeds, params=param_sets)
+def test_projective_relations_invariant_under_world_and_viewer_motion(seed, k, motion, params):
+    scene = random_scene(seed, k)
+    rotation, translation = rigid_motion(motion)
+    before = relation_values(scene, params=params)
+    after = relation_values(moved(scene, rotation, translation, move_viewer=True), params=params)
+    np.testing.assert_allclose(after.values, before.values, atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=seeds, k=sizes, order=seeds)
+def test_permutation_equivariance(seed, k, order):
+    scene = random_scene(seed, k)
+    permutation = np.random.default_rng(order).permutation(k)
+    shuffled = scene.replace(objects=[scene.objects[i] for i in permutation])
+    before = relation_values(scene).values
+    after = relation_values(shuffled).values
+    np.testing.assert_array_equal(after, before[:, permutation][:, :, permutation])
