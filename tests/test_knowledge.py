@@ -51,6 +51,15 @@ def test_eq15_as_printed_divides_by_targets():
         assert kb.value(relation, a, b) == pytest.approx(f), (relation, a, b)
 
 
+def test_typical_box_is_the_class_mean():
+    kb = fitted()
+    extents, elevation = kb.typical_box("Mug")
+    np.testing.assert_allclose(extents, SIZE)
+    assert elevation == pytest.approx(0.05)
+    with pytest.raises(ValueError, match="unknown class"):
+        kb.typical_box("Teapot")
+
+
 def test_pair_mean_and_smoothing():
     kb = fitted(denominator="pairs")
     assert kb.value("near", "Keyboard", "Mug") == pytest.approx(1.0 / 2)
@@ -190,7 +199,7 @@ def test_save_load_round_trip_is_exact(tmp_path):
     assert loaded.relation_names_ == kb.relation_names_
     assert loaded.relation_params_ == kb.relation_params_
     assert loaded.denominator == "pairs"
-    for name in ("f_", "sums_", "pair_counts_", "target_counts_"):
+    for name in ("f_", "sums_", "pair_counts_", "target_counts_", "size_sums_", "elevation_sums_"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(kb, name))
     text = path.read_text()
     assert '"format_version": 1' in text and '"xi": 2.5' in text  # human-readable

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pqsr import RELATION_NAMES, RelationParams, Viewpoint, relation_values
-from pqsr.relations import RELATIONS, normalise
+from pqsr.relations import RELATIONS, Boxes, compute_relations, normalise
 from pqsr.scene import SceneObject
 
 PAPER = RelationParams.paper()
@@ -34,7 +34,6 @@ def test_normalise_eq8_edges():
     assert out[0, 3] == 0.0  # v < 0 -> 0
     assert out[1, 2] == 0.0  # v > 1 -> 0
     assert out[1, 0] == 0.0  # condition fails -> 0, not 1 - v
-    assert np.all(np.diag(out) == 0.0)
 
 
 # Two boxes on a table, seen by the default viewer (looking along +y, its left is world -x):
@@ -238,3 +237,16 @@ def test_permutation_equivariance(seed, k, order):
     before = relation_values(scene).values
     after = relation_values(shuffled).values
     np.testing.assert_array_equal(after, before[:, permutation][:, :, permutation])
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=seeds, k=st.integers(3, 9))
+def test_targets_against_other_references_match_the_scene_matrix(seed, k):
+    scene = random_scene(seed, k)
+    boxes = Boxes.of(scene)
+    full = compute_relations(boxes, scene.viewpoint.rotation)
+    rows, cols = [0, 2], [1, *range(3, k)]  # disjoint: no object faces itself
+    part = compute_relations(
+        boxes.take(rows), scene.viewpoint.rotation, references=boxes.take(cols)
+    )
+    np.testing.assert_array_equal(part, full[:, rows][:, :, cols])

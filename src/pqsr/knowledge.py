@@ -37,12 +37,12 @@ from .fields import (
 from .io.atomic import write_text_atomic
 from .relations import (
     RELATION_NAMES,
-    Geometry,
+    Boxes,
     RelationParams,
     check_relation_names,
     compute_relations,
 )
-from .scene import Scene, Viewpoint
+from .scene import TABLE_CLASS, Scene, Viewpoint
 
 FORMAT_NAME = "pqsr-knowledge"
 FORMAT_VERSION = 1
@@ -78,6 +78,10 @@ class SpatialKnowledge:
     pair_counts_ : ndarray of shape (C, C)
     target_counts_ : ndarray of shape (C,)
     n_scenes_ : int
+    size_sums_ : ndarray of shape (C, 3)
+        Sums of the objects' extents per class (footprint sorted, longer side first).
+    elevation_sums_ : ndarray of shape (C,)
+        Sums of the objects' centre heights above the scene's table (above z = 0 without one).
     f_ : ndarray of shape (R, C, C)
         The learned ``f(r, a, b)``, target class a, reference class b.
 
@@ -158,24 +162,29 @@ class SpatialKnowledge:
         self.sums_ = np.zeros((n_r, n_c, n_c))
         self.pair_counts_ = np.zeros((n_c, n_c))
         self.target_counts_ = np.zeros(n_c)
+        self.size_sums_ = np.zeros((n_c, 3))
+        self.elevation_sums_ = np.zeros(n_c)
         index = {c: i for i, c in enumerate(classes)}
         for scene in scenes:
             keep = [i for i, o in enumerate(scene.objects) if o.label in index]
             if not keep:
                 continue
-            geometry = Geometry(
-                scene.centres[keep],
-                scene.rotations[keep],
-                scene.extents[keep],
+            values = compute_relations(
+                Boxes.of(scene).take(keep),
                 scene.viewpoint.rotation,
+                self.relation_params_,
+                self.relation_names_,
             )
-            values = compute_relations(geometry, self.relation_params_, self.relation_names_)
             onehot = np.zeros((len(keep), n_c))
             onehot[np.arange(len(keep)), [index[scene.objects[i].label] for i in keep]] = 1.0
             self.sums_ += onehot.T @ values @ onehot
             counts = onehot.sum(axis=0)
             self.target_counts_ += counts
             self.pair_counts_ += np.outer(counts, counts) - np.diag(counts)
+            sizes = scene.extents[keep].copy()
+            sizes[:, :2] = np.sort(sizes[:, :2], axis=1)[:, ::-1]
+            self.size_sums_ += onehot.T @ sizes
+            self.elevation_sums_ += onehot.T @ (scene.centres[keep, 2] - _table_height(scene))
         self.n_scenes_ = len(scenes)
         self.f_ = self._smoothed()
         return self
@@ -189,6 +198,22 @@ class SpatialKnowledge:
             self.sums_, denominator, out=np.zeros_like(self.sums_), where=denominator > 0
         )
         return mean + self.smoothing
+
+    def typical_box(self, label: str) -> tuple[np.ndarray, float]:
+        """Mean extents ``(w, h, d)`` (w the longer footprint side) and centre height of a class.
+
+        Returns
+        -------
+        extents : ndarray of shape (3,)
+        elevation : float
+            Mean height of the centre above the table, metres.
+        """
+        self._check_fitted()
+        i = self._index(self.classes_, label, "class")
+        n = max(self.target_counts_[i], 1.0)
+        if self.target_counts_[i] == 0:
+            raise ValueError(f"no {label} objects were seen in training; it has no typical size")
+        return self.size_sums_[i] / n, float(self.elevation_sums_[i] / n)
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "f_"):
@@ -222,8 +247,9 @@ class SpatialKnowledge:
         ndarray of shape (R, k, k)
         """
         self._check_fitted()
+        view = scene.viewpoint if viewpoint is None else viewpoint
         return compute_relations(
-            Geometry.of(scene, viewpoint), self.relation_params_, self.relation_names_
+            Boxes.of(scene), view.rotation, self.relation_params_, self.relation_names_
         )
 
     def field_intensity(
@@ -296,6 +322,8 @@ class SpatialKnowledge:
             "n_scenes": int(self.n_scenes_),
             "target_counts": self.target_counts_.tolist(),
             "pair_counts": self.pair_counts_.tolist(),
+            "size_sums": self.size_sums_.tolist(),
+            "elevation_sums": self.elevation_sums_.tolist(),
             "sums": {name: self.sums_[r].tolist() for r, name in enumerate(self.relation_names_)},
             "f": {name: self.f_[r].tolist() for r, name in enumerate(self.relation_names_)},
         }
@@ -340,7 +368,8 @@ class SpatialKnowledge:
             )
         required = (
             "classes", "relations", "relation_params", "denominator", "smoothing", "reference",
-            "fi_floor", "n_scenes", "target_counts", "pair_counts", "sums", "f",
+            "fi_floor", "n_scenes", "target_counts", "pair_counts", "size_sums", "elevation_sums",
+            "sums", "f",
         )  # fmt: skip
         missing = [k for k in required if k not in data]
         if missing:
@@ -393,6 +422,13 @@ class SpatialKnowledge:
         model.relation_params_ = params
         model.target_counts_ = array(data["target_counts"], (n_c,), "target_counts")
         model.pair_counts_ = array(data["pair_counts"], (n_c, n_c), "pair_counts")
+        model.size_sums_ = array(data["size_sums"], (n_c, 3), "size_sums")
+        try:
+            model.elevation_sums_ = np.array(data["elevation_sums"], dtype=float)
+        except (TypeError, ValueError):
+            raise fail("'elevation_sums' must hold numbers") from None
+        if model.elevation_sums_.shape != (n_c,) or not np.all(np.isfinite(model.elevation_sums_)):
+            raise fail(f"'elevation_sums' must be {n_c} finite numbers")
         model.sums_ = per_relation(data["sums"], "sums")
         if not isinstance(data["n_scenes"], int) or data["n_scenes"] < 0:
             raise fail("'n_scenes' must be a non-negative whole number")
@@ -407,6 +443,14 @@ class SpatialKnowledge:
     def __repr__(self) -> str:
         fitted = f", {len(self.classes_)} classes" if hasattr(self, "f_") else ", not fitted"
         return f"SpatialKnowledge(denominator={self.denominator!r}{fitted})"
+
+
+def _table_height(scene: Scene) -> float:
+    """Height of the scene's table top (its first object of class Table), or 0 without one."""
+    for obj in scene.objects:
+        if obj.label == TABLE_CLASS:
+            return float(obj.centre[2] + obj.extents[2] / 2.0)
+    return 0.0
 
 
 __all__ = ["FORMAT_VERSION", "RELATION_NAMES", "SpatialKnowledge"]

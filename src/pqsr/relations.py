@@ -113,107 +113,99 @@ class RelationParams:
         return asdict(self)
 
 
-class Geometry(NamedTuple):
-    """The arrays every relation is computed from.
+class Boxes(NamedTuple):
+    """The arrays every relation is computed from: k oriented boxes.
 
     Attributes
     ----------
     centres : ndarray of shape (k, 3)
     rotations : ndarray of shape (k, 3, 3)
-        ``R_world_object`` of each object.
+        ``R_world_object`` of each box.
     extents : ndarray of shape (k, 3)
-        ``(w, h, d)`` of each object.
-    viewer_rotation : ndarray of shape (3, 3)
-        ``R_viewer_world``: rows are the viewer's forward, left and up axes.
+        ``(w, h, d)`` of each box.
     """
 
     centres: np.ndarray
     rotations: np.ndarray
     extents: np.ndarray
-    viewer_rotation: np.ndarray
 
     @classmethod
-    def of(cls, scene: Scene, viewpoint: Viewpoint | None = None) -> Geometry:
-        """The geometry of a scene, seen from its own viewpoint unless another is given."""
-        view = scene.viewpoint if viewpoint is None else viewpoint
-        return cls(scene.centres, scene.rotations, scene.extents, view.rotation)
+    def of(cls, scene: Scene) -> Boxes:
+        """The boxes of a scene's objects, in scene order."""
+        return cls(scene.centres, scene.rotations, scene.extents)
+
+    def take(self, indices: Sequence[int] | np.ndarray) -> Boxes:
+        """A subset of the boxes."""
+        return Boxes(self.centres[indices], self.rotations[indices], self.extents[indices])
 
 
 def normalise(v: np.ndarray, holds: np.ndarray) -> np.ndarray:
-    """Eq. 8: ``1 - v`` where the condition holds and ``0 <= v <= 1``, else 0; zero diagonal.
+    """Eq. 8: ``1 - v`` where the condition holds and ``0 <= v <= 1``, else 0.
 
     Parameters
     ----------
-    v : ndarray of shape (k, k)
+    v : ndarray of shape (k_t, k_s)
         Raw measure of the relation for each (target, reference) pair.
-    holds : ndarray of bool, shape (k, k)
+    holds : ndarray of bool, shape (k_t, k_s)
         Where the relation's condition is met.
 
     Returns
     -------
-    ndarray of shape (k, k)
+    ndarray of shape (k_t, k_s)
         Degrees in [0, 1].
 
     Examples
     --------
-    >>> normalise(np.array([[0.0, 0.25], [1.5, 0.0]]), np.ones((2, 2), bool)).tolist()
-    [[0.0, 0.75], [0.0, 0.0]]
+    >>> normalise(np.array([[0.0, 0.25], [1.5, 0.5]]), np.array([[1, 1], [1, 0]], bool)).tolist()
+    [[1.0, 0.75], [0.0, 0.0]]
     """
     valid = holds & (v >= 0.0) & (v <= 1.0)
-    degree = np.where(valid, 1.0 - np.where(valid, v, 0.0), 0.0)
-    np.fill_diagonal(degree, 0.0)
-    return degree
+    return np.where(valid, 1.0 - np.where(valid, v, 0.0), 0.0)
 
 
 def near_measure(
-    centres: np.ndarray,
-    extents: np.ndarray,
+    targets: Boxes,
+    references: Boxes,
     *,
     k_near: float = 3.0,
     variant: NearVariant = "scaled",
 ) -> np.ndarray:
-    """Raw measure ``v_near`` of Eq. 9 for every ordered pair.
+    """Raw measure ``v_near`` of Eq. 9 for every (target, reference) pair.
 
     Parameters
     ----------
-    centres : ndarray of shape (k, 3)
-    extents : ndarray of shape (k, 3)
+    targets : Boxes of k_t boxes
+    references : Boxes of k_s boxes
     k_near : float
         Scale of the "scaled" variant.
     variant : {"scaled", "literal"}
 
     Returns
     -------
-    ndarray of shape (k, k)
-        ``v[t, s]``, symmetric.
+    ndarray of shape (k_t, k_s)
     """
-    area = extents[:, 0] * extents[:, 1]
-    combined = area[:, None] + area[None, :]
-    distance = np.linalg.norm(centres[:, None, :] - centres[None, :, :], axis=-1)
+    area_t = targets.extents[:, 0] * targets.extents[:, 1]
+    area_s = references.extents[:, 0] * references.extents[:, 1]
+    combined = area_t[:, None] + area_s[None, :]
+    distance = np.linalg.norm(targets.centres[:, None, :] - references.centres[None, :, :], axis=-1)
     if variant == "literal":
         return distance / combined / np.sqrt(combined / 2.0)
     return distance / (k_near * np.sqrt(combined / 2.0))
 
 
-def near(geometry: Geometry, params: RelationParams) -> np.ndarray:
-    """Degree to which ``t`` is near ``s`` (Eq. 9 through Eq. 8); symmetric."""
-    v = near_measure(
-        geometry.centres, geometry.extents, k_near=params.k_near, variant=params.near_variant
-    )
+def near(targets: Boxes, references: Boxes, view: np.ndarray, params: RelationParams) -> np.ndarray:
+    """Degree to which each target is near each reference (Eq. 9 through Eq. 8); symmetric."""
+    v = near_measure(targets, references, k_near=params.k_near, variant=params.near_variant)
     return normalise(v, np.ones(v.shape, dtype=bool))
 
 
-def _in_reference_frame(geometry: Geometry) -> np.ndarray:
-    """``s_o^T (t_p - s_p)`` for every pair: shape (k_t, k_s, 3)."""
-    diff = geometry.centres[:, None, :] - geometry.centres[None, :, :]
-    return np.einsum("sji,tsj->tsi", geometry.rotations, diff)
-
-
-def above(geometry: Geometry, params: RelationParams) -> np.ndarray:
-    """Degree to which ``t`` is above ``s`` (Eq. 10-11, ``t`` over the face of ``s``)."""
-    centres, rotations, extents = geometry.centres, geometry.rotations, geometry.extents
-    diff = centres[:, None, :] - centres[None, :, :]  # t_p - s_p, (t, s, 3)
-    normal = rotations[:, :, 2]  # face normal of each reference, world frame, (s, 3)
+def above(
+    targets: Boxes, references: Boxes, view: np.ndarray, params: RelationParams
+) -> np.ndarray:
+    """Degree to which each target is above each reference (Eq. 10-11, over its face)."""
+    rotations, extents = references.rotations, references.extents
+    diff = targets.centres[:, None, :] - references.centres[None, :, :]  # t_p - s_p
+    normal = rotations[:, :, 2]  # face normal of each reference, world frame, (k_s, 3)
     normal_z = normal[:, 2]
     upright = np.abs(normal_z) > 1e-9
     safe_z = np.where(upright, normal_z, 1.0)
@@ -229,14 +221,15 @@ def above(geometry: Geometry, params: RelationParams) -> np.ndarray:
         & (np.abs(eta) <= extents[None, :, 1] / 2.0)
         & (gamma < 0.0)  # t_p lies higher than the point where its vertical meets the face
     )
-    v = near_measure(centres, extents, k_near=params.k_near, variant=params.near_variant)
+    v = near_measure(targets, references, k_near=params.k_near, variant=params.near_variant)
     return normalise(v, holds)
 
 
-def on(geometry: Geometry, params: RelationParams) -> np.ndarray:
-    """Degree to which ``t`` is on ``s`` (Eq. 12-13, height over the top face of ``s``)."""
-    local = _in_reference_frame(geometry)
-    extents = geometry.extents
+def on(targets: Boxes, references: Boxes, view: np.ndarray, params: RelationParams) -> np.ndarray:
+    """Degree to which each target is on each reference (Eq. 12-13, over its top face)."""
+    diff = targets.centres[:, None, :] - references.centres[None, :, :]
+    local = np.einsum("sji,tsj->tsi", references.rotations, diff)  # s_o^T (t_p - s_p)
+    extents = references.extents
     height = local[..., 2] - extents[None, :, 2] / 2.0
     holds = (
         (height >= 0.0)
@@ -247,15 +240,21 @@ def on(geometry: Geometry, params: RelationParams) -> np.ndarray:
     return normalise(height / params.lam, holds)
 
 
-def _projective(axis: int, sign: float) -> Callable[[Geometry, RelationParams], np.ndarray]:
-    def relation(geometry: Geometry, params: RelationParams) -> np.ndarray:
-        coordinate = geometry.centres @ geometry.viewer_rotation[axis]
-        separation = coordinate[:, None] - coordinate[None, :]  # (c_o t_p) - (c_o s_p)
-        widths = geometry.extents[:, 0]
+RelationFunction = Callable[[Boxes, Boxes, np.ndarray, RelationParams], np.ndarray]
+
+
+def _projective(axis: int, sign: float) -> RelationFunction:
+    def relation(
+        targets: Boxes, references: Boxes, view: np.ndarray, params: RelationParams
+    ) -> np.ndarray:
+        separation = (targets.centres @ view[axis])[:, None] - (references.centres @ view[axis])[
+            None, :
+        ]  # (c_o t_p) - (c_o s_p) along the viewer axis
+        width_s = references.extents[None, :, 0]
         if params.projective_scale == "reference":
-            scale = np.broadcast_to(widths[None, :], separation.shape)
+            scale = width_s
         else:
-            scale = (widths[:, None] + widths[None, :]) / 2.0
+            scale = (targets.extents[:, None, 0] + width_s) / 2.0
         v = np.abs(separation) / (scale * params.xi)
         return normalise(v, sign * separation > 0.0)
 
@@ -263,13 +262,13 @@ def _projective(axis: int, sign: float) -> Callable[[Geometry, RelationParams], 
 
 
 left_of = _projective(axis=1, sign=+1.0)
-left_of.__doc__ = "Degree to which ``t`` is left of ``s`` as the viewer sees it (Eq. 14)."
+left_of.__doc__ = "Degree to which each target is left of each reference, as the viewer sees it."
 right_of = _projective(axis=1, sign=-1.0)
-right_of.__doc__ = "Degree to which ``t`` is right of ``s`` as the viewer sees it."
+right_of.__doc__ = "Degree to which each target is right of each reference, as the viewer sees it."
 behind = _projective(axis=0, sign=+1.0)
-behind.__doc__ = "Degree to which ``t`` is behind ``s``: farther from the viewer."
+behind.__doc__ = "Degree to which each target is behind each reference: farther from the viewer."
 in_front_of = _projective(axis=0, sign=-1.0)
-in_front_of.__doc__ = "Degree to which ``t`` is in front of ``s``: nearer the viewer."
+in_front_of.__doc__ = "Degree to which each target is in front of each reference: nearer."
 
 
 @dataclass(frozen=True)
@@ -278,7 +277,7 @@ class Relation:
 
     name: str
     kind: Literal["binary", "projective"]
-    compute: Callable[[Geometry, RelationParams], np.ndarray]
+    compute: RelationFunction
 
 
 RELATIONS: dict[str, Relation] = {
@@ -337,29 +336,43 @@ class RelationValues:
 
 
 def compute_relations(
-    geometry: Geometry,
+    targets: Boxes,
+    viewer_rotation: np.ndarray,
     params: RelationParams | None = None,
     relations: Sequence[str] | None = None,
+    references: Boxes | None = None,
 ) -> np.ndarray:
-    """Stack the chosen relations for one geometry.
+    """Stack the chosen relations between targets and references.
 
     Parameters
     ----------
-    geometry : Geometry
+    targets : Boxes of k_t boxes
+    viewer_rotation : ndarray of shape (3, 3)
+        ``R_viewer_world`` (:attr:`pqsr.scene.Viewpoint.rotation`).
     params : RelationParams, optional
     relations : sequence of str, optional
         Names from :data:`RELATIONS`; all by default.
+    references : Boxes of k_s boxes, optional
+        By default the targets themselves, and then the diagonal (an object with itself) is 0.
 
     Returns
     -------
-    ndarray of shape (R, k, k)
+    ndarray of shape (R, k_t, k_s)
     """
     params = RelationParams() if params is None else params
     names = check_relation_names(relations)
-    k = len(geometry.centres)
-    if k == 0:
-        return np.zeros((len(names), 0, 0))
-    return np.stack([RELATIONS[name].compute(geometry, params) for name in names])
+    same = references is None
+    references = targets if references is None else references
+    shape = (len(names), len(targets.centres), len(references.centres))
+    if 0 in shape:
+        return np.zeros(shape)
+    values = np.stack(
+        [RELATIONS[n].compute(targets, references, viewer_rotation, params) for n in names]
+    )
+    if same:
+        index = np.arange(shape[1])
+        values[:, index, index] = 0.0
+    return values
 
 
 def relation_values(
@@ -399,5 +412,6 @@ def relation_values(
     if param_values:
         base = RelationParams.from_dict({**base.to_dict(), **param_values})
     names = check_relation_names(relations)
-    values = compute_relations(Geometry.of(scene, viewpoint), base, names)
+    view = scene.viewpoint if viewpoint is None else viewpoint
+    values = compute_relations(Boxes.of(scene), view.rotation, base, names)
     return RelationValues(names, values, tuple(scene.ids))
