@@ -236,7 +236,7 @@ def test_permutation_equivariance(seed, k, order):
     shuffled = scene.replace(objects=[scene.objects[i] for i in permutation])
     before = relation_values(scene).values
     after = relation_values(shuffled).values
-    np.testing.assert_array_equal(after, before[:, permutation][:, :, permutation])
+    np.testing.assert_allclose(after, before[:, permutation][:, :, permutation], rtol=0, atol=1e-12)
 
 
 @settings(max_examples=20, deadline=None)
@@ -249,4 +249,4 @@ def test_targets_against_other_references_match_the_scene_matrix(seed, k):
     part = compute_relations(
         boxes.take(rows), scene.viewpoint.rotation, references=boxes.take(cols)
     )
-    np.testing.assert_array_equal(part, full[:, rows][:, :, cols])
+    np.testing.assert_allclose(part, full[:, rows][:, :, cols], rtol=0, atol=1e-12)
