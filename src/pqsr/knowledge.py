@@ -42,7 +42,7 @@ from .relations import (
     check_relation_names,
     compute_relations,
 )
-from .scene import TABLE_CLASS, Scene, Viewpoint
+from .scene import Scene, Viewpoint, table_height
 
 FORMAT_NAME = "pqsr-knowledge"
 FORMAT_VERSION = 1
@@ -184,7 +184,7 @@ class SpatialKnowledge:
             sizes = scene.extents[keep].copy()
             sizes[:, :2] = np.sort(sizes[:, :2], axis=1)[:, ::-1]
             self.size_sums_ += onehot.T @ sizes
-            self.elevation_sums_ += onehot.T @ (scene.centres[keep, 2] - _table_height(scene))
+            self.elevation_sums_ += onehot.T @ (scene.centres[keep, 2] - table_height(scene))
         self.n_scenes_ = len(scenes)
         self.f_ = self._smoothed()
         return self
@@ -443,14 +443,6 @@ class SpatialKnowledge:
     def __repr__(self) -> str:
         fitted = f", {len(self.classes_)} classes" if hasattr(self, "f_") else ", not fitted"
         return f"SpatialKnowledge(denominator={self.denominator!r}{fitted})"
-
-
-def _table_height(scene: Scene) -> float:
-    """Height of the scene's table top (its first object of class Table), or 0 without one."""
-    for obj in scene.objects:
-        if obj.label == TABLE_CLASS:
-            return float(obj.centre[2] + obj.extents[2] / 2.0)
-    return 0.0
 
 
 __all__ = ["FORMAT_VERSION", "RELATION_NAMES", "SpatialKnowledge"]

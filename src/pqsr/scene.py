@@ -344,6 +344,14 @@ class Scene:
         )
 
 
+def table_height(scene: Scene) -> float:
+    """Height of the scene's table top: the top face of its first ``Table`` object, else 0."""
+    for obj in scene.objects:
+        if obj.label == TABLE_CLASS:
+            return float(obj.centre[2] + obj.extents[2] / 2.0)
+    return 0.0
+
+
 def _stack(arrays: list[np.ndarray], empty_shape: tuple[int, ...]) -> np.ndarray:
     stacked = np.stack(arrays) if arrays else np.zeros(empty_shape)
     stacked.setflags(write=False)

@@ -1,0 +1,546 @@
+"""Evaluation of perception alone ("before") against perception re-ranked by context ("after").
+
+Protocols (:func:`desk_folds`, :func:`paper_folds`, :func:`explicit_fold`):
+
+* leave one desk out: each desk (group) is the test set once, the other desks train;
+* the paper's protocol: 6 training and 20 evaluation scenes drawn at random, repeated with
+  seeds; by default the two draws come from different desks (``desk_disjoint=True``), since a
+  desk's scenes share its owner's habits and a random draw would test on the training desks;
+* explicit training and test scenes.
+
+In every fold the perception model and the spatial knowledge are fitted on the training scenes
+only; nothing is tuned on the test scenes. The box front end measures features from noisy boxes
+(:func:`pqsr.features.box_features`), seeded per scene.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .classes import PAPER_CLASSES
+from .features import BOX_FEATURES, DEFAULT_NOISE, box_features, scene_seed
+from .knowledge import SpatialKnowledge
+from .perception import FeatureClassifier
+from .relations import RelationParams
+from .scene import Scene
+
+DEFAULT_GROUP = r"^([^_]+)"
+"""Default desk pattern: the first token of the scene id (``David_Table_131028_Aft_seg``)."""
+
+LOG_LOSS_EPS = 1e-15
+
+
+@dataclass(frozen=True)
+class Fold:
+    """One train/test split: its name, scenes, and the groups (desks) on each side."""
+
+    name: str
+    train: tuple[Scene, ...]
+    test: tuple[Scene, ...]
+    train_groups: tuple[str, ...] = ()
+    test_groups: tuple[str, ...] = ()
+
+
+def scene_group(scene: Scene, pattern: str = DEFAULT_GROUP) -> str:
+    """The group (desk) of a scene: the first capture group of ``pattern`` in its id.
+
+    Examples
+    --------
+    >>> from pqsr.scene import default_viewpoint
+    >>> scene_group(Scene("David_Table_131028_Aft_seg", (), default_viewpoint()))
+    'David'
+    """
+    match = re.search(pattern, scene.id)
+    if match is None:
+        raise ValueError(f"scene {scene.id!r} does not match the group pattern {pattern!r}")
+    return match.group(1) if match.groups() else match.group(0)
+
+
+def desk_folds(scenes: Sequence[Scene], pattern: str = DEFAULT_GROUP) -> list[Fold]:
+    """Leave one desk out: a fold per group, in sorted group order."""
+    groups = [scene_group(s, pattern) for s in scenes]
+    names = sorted(set(groups))
+    if len(names) < 2:
+        raise ValueError(f"leave-one-desk-out needs at least 2 desks; found {names}")
+    folds = []
+    for name in names:
+        train = tuple(s for s, g in zip(scenes, groups, strict=True) if g != name)
+        test = tuple(s for s, g in zip(scenes, groups, strict=True) if g == name)
+        folds.append(Fold(name, train, test, tuple(n for n in names if n != name), (name,)))
+    return folds
+
+
+def paper_folds(
+    scenes: Sequence[Scene],
+    repeats: int = 10,
+    seed: int = 0,
+    n_train: int = 6,
+    n_test: int = 20,
+    desk_disjoint: bool = True,
+    pattern: str = DEFAULT_GROUP,
+) -> list[Fold]:
+    """The paper's protocol: ``n_train`` training and ``n_test`` evaluation scenes at random.
+
+    Repeat ``r`` draws with ``numpy.random.default_rng([seed, r])``. With ``desk_disjoint``,
+    desks are shuffled and taken for training until they hold ``n_train`` scenes; the
+    evaluation scenes are drawn from the other desks.
+    """
+    if repeats < 1 or n_train < 1 or n_test < 1:
+        raise ValueError("repeats, n_train and n_test must be at least 1")
+    if n_train + n_test > len(scenes):
+        raise ValueError(f"need {n_train + n_test} scenes for one draw; have {len(scenes)}")
+    groups = np.array([scene_group(s, pattern) for s in scenes])
+    folds = []
+    for repeat in range(repeats):
+        rng = np.random.default_rng([seed, repeat])
+        if desk_disjoint:
+            order = rng.permutation(sorted(set(groups)))
+            taken, pool = [], []
+            for desk in order:
+                if len(pool) >= n_train:
+                    break
+                taken.append(desk)
+                pool.extend(np.flatnonzero(groups == desk))
+            rest = np.flatnonzero(~np.isin(groups, taken))
+            if len(rest) < n_test:
+                raise ValueError("not enough scenes on the other desks for a desk-disjoint draw")
+            train_index = rng.choice(pool, n_train, replace=False)
+            test_index = rng.choice(rest, n_test, replace=False)
+        else:
+            chosen = rng.choice(len(scenes), n_train + n_test, replace=False)
+            train_index, test_index = chosen[:n_train], chosen[n_train:]
+        train = tuple(scenes[i] for i in sorted(train_index))
+        test = tuple(scenes[i] for i in sorted(test_index))
+        folds.append(
+            Fold(
+                f"repeat {repeat}",
+                train,
+                test,
+                tuple(sorted({groups[i] for i in train_index})),
+                tuple(sorted({groups[i] for i in test_index})),
+            )
+        )
+    return folds
+
+
+def explicit_fold(
+    train: Sequence[Scene], test: Sequence[Scene], pattern: str = DEFAULT_GROUP
+) -> Fold:
+    """A single fold from given training and test scenes."""
+    if not train or not test:
+        raise ValueError("explicit evaluation needs training and test scenes")
+
+    def groups(scenes: Sequence[Scene]) -> tuple[str, ...]:
+        found = set()
+        for s in scenes:
+            match = re.search(pattern, s.id)
+            found.add(match.group(1) if match and match.groups() else s.id)
+        return tuple(sorted(found))
+
+    return Fold("explicit", tuple(train), tuple(test), groups(train), groups(test))
+
+
+def choose_classes(
+    scenes: Sequence[Scene], classes: Sequence[str] | str = "paper", min_count: int | None = None
+) -> tuple[str, ...]:
+    """The class set: ``"paper"``, an explicit list, or every class with ``min_count`` objects.
+
+    ``min_count`` counts objects in ``scenes`` (pass the training scenes) and takes precedence.
+    """
+    if min_count is not None:
+        if min_count < 1:
+            raise ValueError(f"min_count must be at least 1; got {min_count}")
+        labels, counts = np.unique(
+            [o.label for s in scenes for o in s.objects if o.label is not None], return_counts=True
+        )
+        chosen = tuple(str(c) for c, n in zip(labels, counts, strict=True) if n >= min_count)
+    elif isinstance(classes, str):
+        if classes != "paper":
+            raise ValueError(f"classes must be 'paper' or a list of names; got {classes!r}")
+        chosen = PAPER_CLASSES
+    else:
+        chosen = tuple(classes)
+    if len(chosen) < 2 or len(set(chosen)) != len(chosen):
+        raise ValueError(f"need at least two distinct classes; got {list(chosen)}")
+    return chosen
+
+
+# -- metrics -------------------------------------------------------------------------------
+
+
+def accuracy(y: np.ndarray, P: np.ndarray) -> float:
+    """Top-1 accuracy of class distributions ``P`` (n, C) against integer labels ``y`` (n,)."""
+    return float(np.mean(np.argmax(P, axis=1) == y)) if len(y) else float("nan")
+
+
+def log_loss(y: np.ndarray, P: np.ndarray) -> float:
+    """Mean negative log-probability of the true class (probabilities clipped at 1e-15)."""
+    if not len(y):
+        return float("nan")
+    return float(-np.mean(np.log(np.clip(P[np.arange(len(y)), y], LOG_LOSS_EPS, 1.0))))
+
+
+def recall_per_class(y: np.ndarray, P: np.ndarray, n_classes: int) -> np.ndarray:
+    """Recall of each class (NaN for a class with no objects): ndarray of shape (C,)."""
+    predicted = np.argmax(P, axis=1)
+    out = np.full(n_classes, np.nan)
+    for c in range(n_classes):
+        mask = y == c
+        if mask.any():
+            out[c] = np.mean(predicted[mask] == c)
+    return out
+
+
+def macro_f1(y: np.ndarray, P: np.ndarray, n_classes: int) -> float:
+    """F1 averaged over the classes that occur among the true labels."""
+    predicted = np.argmax(P, axis=1)
+    scores = []
+    for c in range(n_classes):
+        if not np.any(y == c):
+            continue
+        tp = np.sum((predicted == c) & (y == c))
+        fp = np.sum((predicted == c) & (y != c))
+        fn = np.sum((predicted != c) & (y == c))
+        scores.append(2 * tp / (2 * tp + fp + fn))
+    return float(np.mean(scores)) if scores else float("nan")
+
+
+def mean_score_table(y: np.ndarray, S: np.ndarray, n_classes: int) -> np.ndarray:
+    """The paper's Tables 2 and 3: ``T[i, j]`` = mean of ``S[:, i]`` over objects of class j.
+
+    Rows are predicted classes, columns true classes; a class with no objects gets NaN.
+
+    Returns
+    -------
+    ndarray of shape (C, C)
+    """
+    table = np.full((n_classes, n_classes), np.nan)
+    for j in range(n_classes):
+        mask = y == j
+        if mask.any():
+            table[:, j] = S[mask].mean(axis=0)
+    return table
+
+
+def headline(table: np.ndarray) -> list[bool | None]:
+    """For each true class (column), whether its highest mean score is on its own row."""
+    return [
+        None if np.all(np.isnan(table[:, j])) else bool(np.nanargmax(table[:, j]) == j)
+        for j in range(table.shape[1])
+    ]
+
+
+def summarise(y: np.ndarray, P: np.ndarray, classes: Sequence[str]) -> dict:
+    """Accuracy, macro-F1, log-loss and per-class recall of one set of predictions."""
+    return {
+        "accuracy": accuracy(y, P),
+        "macro_f1": macro_f1(y, P, len(classes)),
+        "log_loss": log_loss(y, P),
+        "recall": dict(
+            zip(classes, _nan_to_none(recall_per_class(y, P, len(classes))), strict=True)
+        ),
+    }
+
+
+def _nan_to_none(values: np.ndarray) -> list:
+    return [None if np.isnan(v) else float(v) for v in np.asarray(values, dtype=float).ravel()]
+
+
+def table_to_json(table: np.ndarray) -> list[list[float | None]]:
+    """A (C, C) table as nested lists with NaN written as null."""
+    return [_nan_to_none(row) for row in table]
+
+
+# -- running a fold ------------------------------------------------------------------------
+
+
+@dataclass
+class Predictions:
+    """What one fold (or all folds pooled) predicted for its evaluation objects.
+
+    Attributes
+    ----------
+    y : ndarray of shape (n,)
+        True class index of each evaluated object.
+    before : ndarray of shape (n, C)
+        Perception's distributions.
+    after : ndarray of shape (n, C)
+        Re-ranked distributions.
+    scores : ndarray of shape (n, C)
+        Unnormalised re-ranked scores ``P * FI`` (Table 3's values).
+    scene_ids, object_ids : list of str
+    n_scenes : int
+    """
+
+    y: np.ndarray
+    before: np.ndarray
+    after: np.ndarray
+    scores: np.ndarray
+    scene_ids: list[str] = field(default_factory=list)
+    object_ids: list[str] = field(default_factory=list)
+    n_scenes: int = 0
+
+    @classmethod
+    def pooled(cls, parts: Sequence[Predictions], n_classes: int) -> Predictions:
+        """All parts' objects together."""
+
+        def stack(name: str) -> np.ndarray:
+            arrays = [getattr(p, name) for p in parts]
+            return np.concatenate(arrays) if arrays else np.zeros((0, n_classes))
+
+        return cls(
+            np.concatenate([p.y for p in parts]).astype(int) if parts else np.zeros(0, int),
+            stack("before"),
+            stack("after"),
+            stack("scores"),
+            [s for p in parts for s in p.scene_ids],
+            [o for p in parts for o in p.object_ids],
+            sum(p.n_scenes for p in parts),
+        )
+
+
+Reranker = Callable[[Scene, np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""Given a scene and its perceived ``P`` (k, C), return (normalised, unnormalised) scores."""
+
+
+@dataclass(frozen=True)
+class EvaluationSettings:
+    """Everything an evaluation run depends on besides its folds.
+
+    Parameters
+    ----------
+    classes : tuple of str
+        The class set; objects of other classes are dropped, or kept as references.
+    others : {"drop", "reference"}
+        What happens to objects of other classes (and unlabelled ones): left out of the test
+        scenes, or kept as unlabelled neighbours whose perceived distribution over the known
+        classes makes them references in the field intensity. They are never scored.
+    noise : float
+        Box front end noise (metres).
+    seed : int
+        Seeds the box front end's noise, per scene.
+    relation_params : RelationParams
+    combination : {"mean", "product"}
+        Perception's combination (Eq. 1 is "mean").
+    denominator, smoothing, reference, fi_floor
+        Passed to :class:`pqsr.knowledge.SpatialKnowledge`.
+    """
+
+    classes: tuple[str, ...] = PAPER_CLASSES
+    others: str = "drop"
+    noise: float = DEFAULT_NOISE
+    seed: int = 0
+    relation_params: RelationParams = field(default_factory=RelationParams)
+    combination: str = "mean"
+    denominator: str = "targets"
+    smoothing: float = 1e-3
+    reference: str = "soft"
+    fi_floor: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.others not in ("drop", "reference"):
+            raise ValueError(f"others must be 'drop' or 'reference'; got {self.others!r}")
+
+    def to_dict(self) -> dict:
+        return {
+            "classes": list(self.classes),
+            "others": self.others,
+            "noise": self.noise,
+            "seed": self.seed,
+            "relation_params": self.relation_params.to_dict(),
+            "features": list(BOX_FEATURES),
+            "perception": {"combination": self.combination, "weights": "fit"},
+            "knowledge": {
+                "denominator": self.denominator,
+                "smoothing": self.smoothing,
+                "reference": self.reference,
+                "fi_floor": self.fi_floor,
+            },
+        }
+
+
+def restrict(scene: Scene, classes: Sequence[str], others: str) -> tuple[Scene, np.ndarray]:
+    """The scene as evaluated: objects of the class set, plus the others when kept.
+
+    Returns
+    -------
+    scene : Scene
+    scored : ndarray of bool, shape (k,)
+        Which objects of the returned scene are evaluated (those of the class set).
+    """
+    known = set(classes)
+    if others == "drop":
+        objects = [o for o in scene.objects if o.label in known]
+    else:
+        objects = list(scene.objects)
+    scored = np.array([o.label in known for o in objects], dtype=bool)
+    return scene.replace(objects=objects), scored
+
+
+def fit_fold(
+    fold: Fold, settings: EvaluationSettings
+) -> tuple[FeatureClassifier, SpatialKnowledge]:
+    """Fit perception and knowledge on a fold's training scenes."""
+    features, labels = [], []
+    known = set(settings.classes)
+    for scene in fold.train:
+        X = box_features(scene, settings.noise, scene_seed(settings.seed, scene))
+        for row, obj in zip(X, scene.objects, strict=True):
+            if obj.label in known:
+                features.append(row)
+                labels.append(obj.label)
+    if not labels:
+        raise ValueError(f"fold {fold.name}: no training objects of the classes {settings.classes}")
+    perception = FeatureClassifier(combination=settings.combination).fit(np.array(features), labels)
+    knowledge = SpatialKnowledge(
+        classes=settings.classes,
+        relation_params=settings.relation_params,
+        denominator=settings.denominator,  # type: ignore[arg-type]
+        smoothing=settings.smoothing,
+        reference=settings.reference,  # type: ignore[arg-type]
+        fi_floor=settings.fi_floor,
+    ).fit(restrict(s, settings.classes, "drop")[0] for s in fold.train)
+    return perception, knowledge
+
+
+def predict_fold(
+    fold: Fold,
+    settings: EvaluationSettings,
+    perception: FeatureClassifier,
+    rerank: Reranker,
+) -> Predictions:
+    """Perceive and re-rank every test scene of a fold."""
+    index = {c: i for i, c in enumerate(settings.classes)}
+    parts = []
+    for original in fold.test:
+        X_all = box_features(original, settings.noise, scene_seed(settings.seed, original))
+        scene, scored = restrict(original, settings.classes, settings.others)
+        if not scored.any():
+            continue
+        keep = [original.ids.index(i) for i in scene.ids]
+        P = perception.probabilities_for(X_all[keep], settings.classes)
+        P = np.where(P.sum(axis=1, keepdims=True) > 0, P, 1.0 / len(settings.classes))
+        after, scores = rerank(scene, P)
+        parts.append(
+            Predictions(
+                np.array([index[scene.objects[i].label] for i in np.flatnonzero(scored)]),
+                P[scored],
+                after[scored],
+                scores[scored],
+                [scene.id] * int(scored.sum()),
+                [scene.ids[i] for i in np.flatnonzero(scored)],
+                1,
+            )
+        )
+    return Predictions.pooled(parts, len(settings.classes))
+
+
+def paper_reranker(knowledge: SpatialKnowledge) -> Reranker:
+    """The paper's re-ranking: ``P * FI`` (Def. 9), normalised and unnormalised."""
+
+    def rerank(scene: Scene, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return knowledge.rerank(scene, P), knowledge.scores(scene, P)
+
+    return rerank
+
+
+def report_predictions(predictions: Predictions, classes: Sequence[str]) -> dict:
+    """Every figure of one fold or of the pool: metrics and the Table 2 / 3 analogues."""
+    n = len(classes)
+    y = predictions.y
+    table2 = mean_score_table(y, predictions.before, n)
+    table3 = mean_score_table(y, predictions.scores, n)
+    table3_normalised = mean_score_table(y, predictions.after, n)
+    before = summarise(y, predictions.before, classes)
+    after = summarise(y, predictions.after, classes)
+    return {
+        "n_objects": len(y),
+        "n_scenes": predictions.n_scenes,
+        "accuracy_before": before["accuracy"],
+        "accuracy_after": after["accuracy"],
+        "macro_f1_before": before["macro_f1"],
+        "macro_f1_after": after["macro_f1"],
+        "log_loss_before": before["log_loss"],
+        "log_loss_after": after["log_loss"],
+        "recall_before": before["recall"],
+        "recall_after": after["recall"],
+        "objects_per_class": {c: int(np.sum(y == i)) for i, c in enumerate(classes)},
+        "table2": {"mean_probability": table_to_json(table2)},
+        "table3": {
+            "mean_score": table_to_json(table3),
+            "mean_probability": table_to_json(table3_normalised),
+        },
+        "headline_before": dict(zip(classes, headline(table2), strict=True)),
+        "headline_after": dict(zip(classes, headline(table3), strict=True)),
+    }
+
+
+SPREAD_KEYS = (
+    "accuracy_before",
+    "accuracy_after",
+    "macro_f1_before",
+    "macro_f1_after",
+    "log_loss_before",
+    "log_loss_after",
+)
+
+
+def run_evaluation(
+    folds: Sequence[Fold],
+    settings: EvaluationSettings,
+    progress: Callable[[Fold], None] | None = None,
+) -> tuple[dict, Predictions, SpatialKnowledge | None]:
+    """Fit and evaluate every fold; report each fold and the pool.
+
+    Parameters
+    ----------
+    folds : sequence of Fold
+    settings : EvaluationSettings
+    progress : callable, optional
+        Called with each fold once it is done.
+
+    Returns
+    -------
+    report : dict
+        The pooled figures at the top level (see :func:`report_predictions`), ``folds`` with
+        each fold's figures and scenes, ``spread`` with the mean and standard deviation of the
+        per-fold figures, and ``settings``.
+    pooled : Predictions
+    knowledge : SpatialKnowledge or None
+        The last fold's knowledge (for plots).
+    """
+    if not folds:
+        raise ValueError("no folds to evaluate")
+    parts, fold_reports, knowledge = [], [], None
+    for fold in folds:
+        perception, knowledge = fit_fold(fold, settings)
+        predictions = predict_fold(fold, settings, perception, paper_reranker(knowledge))
+        parts.append(predictions)
+        fold_reports.append(
+            {
+                "name": fold.name,
+                "train_groups": list(fold.train_groups),
+                "test_groups": list(fold.test_groups),
+                "train_scenes": [s.id for s in fold.train],
+                "test_scenes": [s.id for s in fold.test],
+                **report_predictions(predictions, settings.classes),
+            }
+        )
+        if progress is not None:
+            progress(fold)
+    pooled = Predictions.pooled(parts, len(settings.classes))
+    report = report_predictions(pooled, settings.classes)
+    report["spread"] = {
+        key: {
+            "mean": float(np.nanmean([f[key] for f in fold_reports])),
+            "std": float(np.nanstd([f[key] for f in fold_reports])),
+        }
+        for key in SPREAD_KEYS
+    }
+    report["folds"] = fold_reports
+    report["settings"] = settings.to_dict()
+    return report, pooled, knowledge

@@ -1,0 +1,99 @@
+"""Per-object spatial features for the feature-based perception system (Section 3).
+
+This module is the one place where feature names are fixed. The *box front end* measures the
+features from each object's oriented box, as a stand-in for a sensor when only annotations
+are available: the box extents are perturbed by Gaussian sensor noise (default 1 cm standard
+deviation) under a seed, and every feature is computed from the noisy box.
+
+Box features (:data:`BOX_FEATURES`):
+
+``extent_major``, ``extent_minor``
+    The two footprint extents, sorted (longer first), metres.
+``height``
+    Box extent along the object's z axis, metres.
+``area``
+    Footprint area ``major * minor``, square metres.
+``volume``
+    ``area * height``, cubic metres.
+``top_height``
+    Height of the box's top above the table top, metres.
+"""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+
+from .scene import Scene, table_height
+
+BOX_FEATURES: tuple[str, ...] = (
+    "extent_major",
+    "extent_minor",
+    "height",
+    "area",
+    "volume",
+    "top_height",
+)
+
+DEFAULT_NOISE = 0.01
+"""Standard deviation of the sensor noise on box extents and heights, metres."""
+
+MIN_EXTENT = 1e-3
+"""Noisy extents are kept at least this large (metres): a sensor never measures a negative size."""
+
+
+def scene_seed(seed: int, scene: Scene) -> np.random.Generator:
+    """A random generator for one scene, fixed by ``seed`` and the scene's id.
+
+    The same scene gets the same noise whichever fold or model it is evaluated in, so models
+    compared on the same folds see the same measurements.
+    """
+    return np.random.default_rng([seed, zlib.crc32(scene.id.encode("utf-8"))])
+
+
+def box_features(
+    scene: Scene,
+    noise: float = DEFAULT_NOISE,
+    rng: np.random.Generator | int | None = 0,
+) -> np.ndarray:
+    """Measure :data:`BOX_FEATURES` of every object of a scene from its noisy box.
+
+    Parameters
+    ----------
+    scene : Scene
+    noise : float, default 0.01
+        Standard deviation (metres) of the Gaussian noise added to each box extent and to the
+        height of each box's bottom; 0 measures the boxes exactly.
+    rng : numpy Generator or int or None, default 0
+        Source of the noise; an int seeds :func:`scene_seed` so the noise depends on the scene.
+
+    Returns
+    -------
+    ndarray of shape (k, 6)
+        One row per object, columns in :data:`BOX_FEATURES` order.
+
+    Examples
+    --------
+    >>> from pqsr.scene import SceneObject, default_viewpoint
+    >>> mug = SceneObject.from_yaw("m", "Mug", [0, 0, 0.05], 0.3, [0.08, 0.1, 0.1])
+    >>> box_features(Scene("s", (mug,), default_viewpoint()), noise=0.0).round(4).tolist()
+    [[0.1, 0.08, 0.1, 0.008, 0.0008, 0.1]]
+    """
+    if not (np.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise must be a finite standard deviation >= 0; got {noise!r}")
+    if not isinstance(rng, np.random.Generator):
+        rng = scene_seed(0 if rng is None else int(rng), scene)
+    k = len(scene)
+    extents = np.array(scene.extents, dtype=float)
+    bottoms = scene.centres[:, 2] - extents[:, 2] / 2.0
+    if noise > 0 and k:
+        extents = extents + rng.normal(0.0, noise, size=(k, 3))
+        bottoms = bottoms + rng.normal(0.0, noise, size=k)
+    extents = np.maximum(extents, MIN_EXTENT)
+    footprint = np.sort(extents[:, :2], axis=1)[:, ::-1]
+    area = footprint[:, 0] * footprint[:, 1]
+    top = bottoms + extents[:, 2] - table_height(scene)
+    return np.column_stack(
+        [footprint[:, 0], footprint[:, 1], extents[:, 2], area, area * extents[:, 2], top]
+    )

@@ -1,0 +1,213 @@
+"""The feature-based perception system's classifier (Section 3, Eq. 1), as an estimator.
+
+For each class K and feature i a one-dimensional likelihood ``p(x_i | K)`` is learned from
+labelled training objects: a Gaussian on the logarithm of the feature (sizes, areas and volumes
+are positive and spread over orders of magnitude; a log-normal fits them far better than a
+normal), with a variance floor. Bayes' rule with the class priors gives the per-feature
+posterior ``P(K | x_i)``, and the object's distribution combines them:
+
+``combination="mean"`` (Eq. 1, the paper's)
+    ``P(K | Phi) = sum_i f_i P(K | x_i) / sum_i f_i``, a weighted mean of posteriors.
+``combination="product"`` (naive Bayes)
+    ``P(K | Phi) ∝ P(K) prod_i p(x_i | K)^{f_i}``, a weighted product of likelihoods, which keeps
+    what each feature knows instead of averaging it away.
+
+Feature weights ``f_i``: given as an array, ``"uniform"``, or ``"fit"`` (default): each
+feature's training accuracy when used alone, minus the majority-class rate, floored at 0.01,
+so features that tell classes apart count more and useless ones barely at all.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.special import logsumexp
+from sklearn.base import BaseEstimator, ClassifierMixin
+
+LOG_FLOOR = 1e-4
+"""Features are clipped at this value before their logarithm is taken."""
+
+
+class FeatureClassifier(ClassifierMixin, BaseEstimator):
+    """Per-feature likelihoods combined by Eq. 1 (or as naive Bayes).
+
+    Parameters
+    ----------
+    combination : {"mean", "product"}, default "mean"
+        Eq. 1's weighted mean of per-feature posteriors, or a weighted product of likelihoods.
+    weights : {"fit", "uniform"} or array_like of shape (n_features,), default "fit"
+        Feature weights ``f_i``.
+    priors : {"empirical", "uniform"}, default "empirical"
+        Class priors in Bayes' rule: training frequencies, or equal.
+    log_features : bool, default True
+        Model ``log(max(x, 1e-4))`` rather than ``x``.
+    var_floor : float, default 1e-3
+        Smallest variance of a class's (log-)feature, relative to the feature's overall
+        variance, so that a class seen with one value does not get a zero-width likelihood.
+
+    Attributes
+    ----------
+    classes_ : ndarray of shape (C,)
+    class_prior_ : ndarray of shape (C,)
+    theta_ : ndarray of shape (C, n_features)
+        Mean of each class's (log-)feature.
+    var_ : ndarray of shape (C, n_features)
+    weights_ : ndarray of shape (n_features,)
+        Normalised to sum to 1.
+
+    Examples
+    --------
+    >>> X = np.array([[0.1, 1.0], [0.12, 1.1], [0.5, 1.0], [0.55, 0.9]])
+    >>> model = FeatureClassifier().fit(X, ["Mug", "Mug", "Monitor", "Monitor"])
+    >>> model.predict(np.array([[0.11, 1.0]])).tolist()
+    ['Mug']
+    """
+
+    def __init__(
+        self,
+        combination: str = "mean",
+        weights: str | Sequence[float] = "fit",
+        priors: str = "empirical",
+        log_features: bool = True,
+        var_floor: float = 1e-3,
+    ) -> None:
+        self.combination = combination
+        self.weights = weights
+        self.priors = priors
+        self.log_features = log_features
+        self.var_floor = var_floor
+
+    def _transform(self, X: np.ndarray) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2:
+            raise ValueError(f"X must be a 2-D feature matrix (objects, features); got {X.shape}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("X must be finite")
+        return np.log(np.maximum(X, LOG_FLOOR)) if self.log_features else X
+
+    def fit(self, X: np.ndarray, y: Sequence[str]) -> FeatureClassifier:
+        """Learn the per-class, per-feature likelihoods and the feature weights.
+
+        Parameters
+        ----------
+        X : array_like of shape (n, n_features)
+        y : sequence of n class labels
+
+        Returns
+        -------
+        self
+        """
+        if self.combination not in ("mean", "product"):
+            raise ValueError(f"combination must be 'mean' or 'product'; got {self.combination!r}")
+        if self.priors not in ("empirical", "uniform"):
+            raise ValueError(f"priors must be 'empirical' or 'uniform'; got {self.priors!r}")
+        if not (isinstance(self.var_floor, int | float) and self.var_floor > 0):
+            raise ValueError(f"var_floor must be positive; got {self.var_floor!r}")
+        Z = self._transform(X)
+        y = np.asarray(y)
+        if len(y) != len(Z) or len(Z) == 0:
+            raise ValueError(f"X and y need the same, non-zero length; got {len(Z)} and {len(y)}")
+        self.classes_, codes = np.unique(y, return_inverse=True)
+        n_classes = len(self.classes_)
+        counts = np.bincount(codes, minlength=n_classes).astype(float)
+        self.class_prior_ = (
+            counts / counts.sum()
+            if self.priors == "empirical"
+            else np.full(n_classes, 1 / n_classes)
+        )
+        self.theta_ = np.stack([Z[codes == c].mean(axis=0) for c in range(n_classes)])
+        overall = Z.var(axis=0) if len(Z) > 1 else np.ones(Z.shape[1])
+        floor = self.var_floor * np.maximum(overall, 1e-12)
+        self.var_ = np.stack(
+            [np.maximum(Z[codes == c].var(axis=0), floor) for c in range(n_classes)]
+        )
+        self.n_features_in_ = Z.shape[1]
+        self.weights_ = self._fit_weights(Z, codes, counts)
+        return self
+
+    def _fit_weights(self, Z: np.ndarray, codes: np.ndarray, counts: np.ndarray) -> np.ndarray:
+        if isinstance(self.weights, str):
+            if self.weights == "uniform":
+                weights = np.ones(Z.shape[1])
+            elif self.weights == "fit":
+                posteriors = self._feature_posteriors(Z)  # (n, features, C)
+                alone = (np.argmax(posteriors, axis=2) == codes[:, None]).mean(axis=0)
+                weights = np.maximum(alone - counts.max() / counts.sum(), 0.0) + 0.01
+            else:
+                raise ValueError(
+                    f"weights must be 'fit', 'uniform' or an array; got {self.weights!r}"
+                )
+        else:
+            weights = np.asarray(self.weights, dtype=float)
+            if weights.shape != (Z.shape[1],) or np.any(weights < 0) or weights.sum() <= 0:
+                expected = f"{Z.shape[1]} non-negative numbers, not all 0"
+                raise ValueError(f"weights must be {expected}; got {self.weights!r}")
+        return weights / weights.sum()
+
+    def _log_likelihoods(self, Z: np.ndarray) -> np.ndarray:
+        """``log p(z_i | K)`` of shape (n, features, C)."""
+        diff = Z[:, :, None] - self.theta_.T[None, :, :]
+        var = self.var_.T[None, :, :]
+        return -0.5 * (np.log(2 * np.pi * var) + diff**2 / var)
+
+    def _feature_posteriors(self, Z: np.ndarray) -> np.ndarray:
+        """``P(K | z_i)`` of shape (n, features, C)."""
+        joint = self._log_likelihoods(Z) + np.log(self.class_prior_)[None, None, :]
+        return np.exp(joint - logsumexp(joint, axis=2, keepdims=True))
+
+    def predict_log_proba(self, X: np.ndarray) -> np.ndarray:
+        """Log of :meth:`predict_proba`."""
+        return np.log(np.maximum(self.predict_proba(X), 1e-300))
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        """Class distribution of each object.
+
+        Parameters
+        ----------
+        X : array_like of shape (n, n_features)
+
+        Returns
+        -------
+        ndarray of shape (n, C)
+            Rows sum to 1; columns in ``classes_`` order.
+        """
+        if not hasattr(self, "theta_"):
+            raise RuntimeError("this FeatureClassifier is not fitted; call fit() first")
+        Z = self._transform(X)
+        if Z.shape[1] != self.n_features_in_:
+            raise ValueError(
+                f"X has {Z.shape[1]} features; the model was fitted on {self.n_features_in_}"
+            )
+        if self.combination == "mean":
+            posteriors = self._feature_posteriors(Z)
+            P = np.einsum("nfc,f->nc", posteriors, self.weights_)
+            return P / P.sum(axis=1, keepdims=True)
+        joint = np.einsum("nfc,f->nc", self._log_likelihoods(Z), self.weights_ * Z.shape[1])
+        joint += np.log(self.class_prior_)[None, :]
+        return np.exp(joint - logsumexp(joint, axis=1, keepdims=True))
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """Most probable class of each object: ndarray of shape (n,)."""
+        return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+
+    def probabilities_for(self, X: np.ndarray, classes: Sequence[str]) -> np.ndarray:
+        """:meth:`predict_proba` with columns in the order of ``classes``.
+
+        Classes the model never saw get probability 0; a model class missing from ``classes``
+        is an error, since its mass would be lost silently.
+
+        Returns
+        -------
+        ndarray of shape (n, len(classes))
+        """
+        known = list(self.classes_)
+        missing = [c for c in known if c not in classes]
+        if missing:
+            raise ValueError(f"classes {missing} of the model are not in {list(classes)}")
+        P = self.predict_proba(X)
+        out = np.zeros((len(P), len(classes)))
+        for j, name in enumerate(classes):
+            if name in known:
+                out[:, j] = P[:, known.index(name)]
+        return out
