@@ -90,3 +90,35 @@ def moved(scene: Scene, rotation: np.ndarray, translation: np.ndarray, move_view
             rotation @ viewpoint.position + translation, rotation @ viewpoint.direction
         )
     return scene.replace(objects=objects, viewpoint=viewpoint)
+
+
+# Typical sizes (w, h, d) and places (x, y) of the paper's classes on a 1.6 x 0.8 m desk.
+_LAYOUT = {
+    "Keyboard": ((0.45, 0.15, 0.03), (0.8, 0.25)),
+    "Monitor": ((0.55, 0.18, 0.45), (0.8, 0.6)),
+    "Mouse": ((0.11, 0.07, 0.04), (1.15, 0.25)),
+    "Mug": ((0.09, 0.09, 0.10), (0.35, 0.3)),
+    "Phone": ((0.20, 0.18, 0.09), (1.4, 0.5)),
+}
+
+
+def synthetic_desks(n_desks: int = 4, scenes_per_desk: int = 3, seed: int = 0) -> list[Scene]:
+    """Small labelled desks with the paper's classes in habitual places, for fast tests."""
+    rng = np.random.default_rng(seed)
+    scenes = []
+    for desk in range(n_desks):
+        shift = rng.normal(0, 0.05, 2)
+        for number in range(scenes_per_desk):
+            objects = [SceneObject("Table", "Table", [0.8, 0.4, 0.0], np.eye(3), [1.6, 0.8, 0.0])]
+            for label, (size, place) in _LAYOUT.items():
+                extents = np.array(size) * rng.uniform(0.85, 1.15, 3)
+                xy = np.array(place) + shift + rng.normal(0, 0.04, 2)
+                objects.append(
+                    SceneObject.from_yaw(
+                        label, label, [*xy, extents[2] / 2], rng.normal(0, 0.1), extents
+                    )
+                )
+            scenes.append(
+                Scene(f"Desk{desk}_Table_{number}", tuple(objects), default_viewpoint(objects[0]))
+            )
+    return scenes

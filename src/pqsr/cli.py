@@ -22,6 +22,8 @@ from rich.table import Table
 
 from .classes import load_class_map
 from .errors import DataFileError, PqsrError
+from .evaluation import DEFAULT_GROUP
+from .features import DEFAULT_NOISE
 from .io.annotations import AnnotationWarning, load_scenes
 from .io.atomic import write_text_atomic
 from .knowledge import SpatialKnowledge
@@ -290,6 +292,221 @@ def rerank(
             f"{reranked[i, after]:.2f}", style=style,
         )  # fmt: skip
     console.print(table)
+    console.print(f"wrote {out}", highlight=False)
+
+
+def _paths(values: list[str] | None) -> list[Path]:
+    """Paths from repeated options, each of which may also be comma-separated."""
+    return [Path(p) for value in values or [] for p in value.split(",") if p.strip()]
+
+
+def _fmt(value: float | None, digits: int = 3) -> str:
+    return "-" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
+
+
+@app.command()
+@_user_errors
+def evaluate(
+    scenes: Annotated[
+        list[Path] | None,
+        typer.Argument(help="Labelled scenes for --split desk or paper (bundles, XML, folders)."),
+    ] = None,
+    split: Annotated[str, typer.Option(help="'desk' (leave one desk out) or 'paper'.")] = "desk",
+    train: Annotated[
+        list[str] | None, typer.Option(help="Training files or folders (repeat or comma-separate).")
+    ] = None,
+    test: Annotated[
+        list[str] | None, typer.Option(help="Test files or folders (with --train).")
+    ] = None,
+    group: Annotated[
+        str, typer.Option(help="Regex whose first group names a scene's desk.")
+    ] = DEFAULT_GROUP,
+    repeats: Annotated[int, typer.Option(help="Draws for --split paper.")] = 10,
+    seed: Annotated[int, typer.Option(help="Seed of the draws and of the sensor noise.")] = 0,
+    desk_disjoint: Annotated[
+        bool, typer.Option(help="--split paper: train and test scenes from different desks.")
+    ] = True,
+    classes: Annotated[
+        str, typer.Option(help="'paper' (the six classes) or a comma-separated list.")
+    ] = "paper",
+    min_count: Annotated[
+        int | None, typer.Option(help="Every class with at least this many training objects.")
+    ] = None,
+    others: Annotated[
+        str, typer.Option(help="Objects of other classes: 'drop' or keep as 'reference'.")
+    ] = "drop",
+    noise: Annotated[float, typer.Option(help="Box front end noise (m).")] = DEFAULT_NOISE,
+    combination: Annotated[
+        str, typer.Option(help="Perception: 'mean' (Eq. 1) or 'product' (naive Bayes).")
+    ] = "mean",
+    paper: Annotated[
+        bool, typer.Option("--paper", help="Relations exactly as the paper (reference scale).")
+    ] = False,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Write every figure here.")
+    ] = None,
+    report: Annotated[Path | None, typer.Option(help="Folder for the PNG report.")] = None,
+    class_map: ClassMapOption = None,
+) -> None:
+    """Measure perception alone and re-ranked on labelled scenes (Tables 2 and 3, accuracy)."""
+    from rich.progress import Progress
+
+    from .evaluation import (
+        EvaluationSettings,
+        choose_classes,
+        desk_folds,
+        explicit_fold,
+        paper_folds,
+        restrict,
+        run_evaluation,
+    )
+
+    if train or test:
+        if not (train and test):
+            raise ValueError("--train and --test go together")
+        if scenes:
+            raise ValueError(
+                "give scenes either as arguments (with --split) or with --train/--test"
+            )
+        train_scenes = _scenes(_paths(train), class_map)
+        test_scenes = _scenes(_paths(test), class_map)
+        folds = [explicit_fold(train_scenes, test_scenes, group)]
+        pool = train_scenes
+        split_info = {"kind": "explicit", "group_pattern": group,
+                      "train_sources": [str(p) for p in _paths(train)],
+                      "test_sources": [str(p) for p in _paths(test)]}  # fmt: skip
+    else:
+        if not scenes:
+            raise ValueError("no scenes given (arguments, or --train and --test)")
+        pool = _scenes(list(scenes), class_map)
+        if split == "desk":
+            folds = desk_folds(pool, group)
+            split_info = {"kind": "desk", "group_pattern": group}
+        elif split == "paper":
+            folds = paper_folds(pool, repeats, seed, desk_disjoint=desk_disjoint, pattern=group)
+            split_info = {"kind": "paper", "group_pattern": group, "repeats": repeats,
+                          "seed": seed, "n_train": 6, "n_test": 20,
+                          "desk_disjoint": desk_disjoint}  # fmt: skip
+        else:
+            raise ValueError(f"--split must be 'desk' or 'paper'; got {split!r}")
+        split_info["sources"] = [str(p) for p in scenes]
+    class_names = (
+        choose_classes(pool, min_count=min_count)
+        if min_count is not None
+        else choose_classes(pool, "paper" if classes == "paper" else _split_names(classes))
+    )
+    settings = EvaluationSettings(
+        classes=class_names,
+        others=others,
+        noise=noise,
+        seed=seed,
+        relation_params=RelationParams.paper() if paper else RelationParams(),
+        combination=combination,
+    )
+    with Progress(console=errors, transient=True) as bar:
+        task = bar.add_task(f"{split_info['kind']} folds", total=len(folds))
+        result, pooled, _ = run_evaluation(folds, settings, lambda _: bar.advance(task))
+    _print_evaluation(result, class_names, split_info)
+    if json_out is not None:
+        from .report import evaluation_document, write_json
+
+        write_json(json_out, evaluation_document(result, split_info))
+        console.print(f"wrote {json_out}", highlight=False)
+    if report is not None:
+        from .report import write_png_report
+
+        trained = {s.id: s for fold in folds for s in fold.train}
+        knowledge = SpatialKnowledge(
+            classes=class_names, relation_params=settings.relation_params
+        ).fit(restrict(s, class_names, "drop")[0] for s in trained.values())
+        written = write_png_report(
+            report, result, class_names, knowledge, pooled, folds,
+            lambda scene: restrict(scene, class_names, others),
+        )  # fmt: skip
+        console.print(f"wrote {len(written)} pictures into {report}", highlight=False)
+
+
+def _print_evaluation(result: dict, classes: tuple[str, ...], split: dict) -> None:
+    summary = Table(
+        title=f"{split['kind']} split: {result['n_objects']} objects in {result['n_scenes']} "
+        f"scenes, {len(result['folds'])} folds (before: perception alone, after: re-ranked)"
+    )
+    for column in ("", "before", "after", "fold mean ± std (before)", "fold mean ± std (after)"):
+        summary.add_column(column, justify="left" if not column else "right")
+    for key, label in (("accuracy", "top-1 accuracy"), ("macro_f1", "macro-F1"),
+                       ("log_loss", "log-loss")):  # fmt: skip
+        spread = result["spread"]
+        summary.add_row(
+            label,
+            _fmt(result[f"{key}_before"]),
+            _fmt(result[f"{key}_after"]),
+            f"{_fmt(spread[f'{key}_before']['mean'])} ± {_fmt(spread[f'{key}_before']['std'])}",
+            f"{_fmt(spread[f'{key}_after']['mean'])} ± {_fmt(spread[f'{key}_after']['std'])}",
+        )
+    console.print(summary)
+    recall = Table(title="Per-class recall")
+    recall.add_column("class")
+    for column in ("objects", "before", "after"):
+        recall.add_column(column, justify="right")
+    for c in classes:
+        recall.add_row(
+            c, str(result["objects_per_class"][c]), _fmt(result["recall_before"][c]),
+            _fmt(result["recall_after"][c]),
+        )  # fmt: skip
+    console.print(recall)
+    for title, table, marks, digits in (
+        ("Table 2 analogue: mean perception probability", result["table2"]["mean_probability"],
+         result["headline_before"], 3),
+        ("Table 3 analogue: mean re-ranked score P * FI (unnormalised)",
+         result["table3"]["mean_score"], result["headline_after"], 5),
+    ):  # fmt: skip
+        grid = Table(title=f"{title}; rows predicted, columns true; * = column's highest")
+        grid.add_column("predicted")
+        for c in classes:
+            grid.add_column(f"{c} {'ok' if marks[c] else 'NO' if marks[c] is False else ''}",
+                            justify="right")  # fmt: skip
+        values = np.array(table, dtype=float)
+        for i, c in enumerate(classes):
+            cells = []
+            for j in range(len(classes)):
+                v = values[i, j]
+                best = np.isfinite(values[:, j]).any() and np.nanargmax(values[:, j]) == i
+                cells.append(("*" if best else "") + _fmt(v, digits))
+            grid.add_row(c, *cells)
+        console.print(grid)
+    if len(result["folds"]) > 1:
+        per_fold = Table(title="Per fold")
+        for column in ("fold", "test groups", "objects", "before", "after"):
+            per_fold.add_column(
+                column, justify="right" if column in ("objects", "before", "after") else "left"
+            )
+        for fold in result["folds"]:
+            per_fold.add_row(
+                fold["name"], ",".join(fold["test_groups"]), str(fold["n_objects"]),
+                _fmt(fold["accuracy_before"]), _fmt(fold["accuracy_after"]),
+            )  # fmt: skip
+        console.print(per_fold)
+
+
+@app.command()
+@_user_errors
+def field(
+    knowledge: Annotated[Path, typer.Option(help="Knowledge file from `pqsr learn`.")],
+    relation: Annotated[str, typer.Option(help="Relation name, e.g. rightOf.")],
+    reference: Annotated[str, typer.Option(help="Reference class, e.g. Keyboard.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="PNG file to write.")],
+    target: Annotated[
+        str | None, typer.Option(help="Target class; by default the sum over all classes.")
+    ] = None,
+    half_width: Annotated[float, typer.Option(help="Half-width of the drawn area (m).")] = 0.8,
+) -> None:
+    """Draw a learned spatial potential field top-down around a reference (the paper's Fig. 2)."""
+    from .plots import plot_field
+
+    model = SpatialKnowledge.load(knowledge)
+    if not half_width > 0:
+        raise ValueError(f"--half-width must be positive; got {half_width}")
+    plot_field(model, relation, reference, out, target, half_width)
     console.print(f"wrote {out}", highlight=False)
 
 

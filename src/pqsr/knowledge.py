@@ -230,6 +230,16 @@ class SpatialKnowledge:
             ]
         )
 
+    def class_index(self, name: str) -> int:
+        """Position of a class in ``classes_``; an unknown class is a ValueError."""
+        self._check_fitted()
+        return self._index(self.classes_, name, "class")
+
+    def relation_index(self, name: str) -> int:
+        """Position of a relation in ``relation_names_``."""
+        self._check_fitted()
+        return self._index(self.relation_names_, name, "relation")
+
     @staticmethod
     def _index(names: Sequence[str], name: str, what: str) -> int:
         try:

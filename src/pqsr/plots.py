@@ -1,0 +1,228 @@
+"""Pictures: mean-score tables as heat maps, spatial potential fields (Fig. 2), labelled scenes.
+
+Matplotlib is imported inside each function (with the non-interactive Agg backend), so that
+importing pqsr stays cheap. Every function writes a PNG atomically and returns its path.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .io.atomic import write_bytes_atomic
+from .knowledge import SpatialKnowledge
+from .relations import Boxes, compute_relations
+from .scene import Scene, Viewpoint, yaw_rotation
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(figure, path: str | Path) -> Path:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    _pyplot().close(figure)
+    write_bytes_atomic(path, buffer.getvalue())
+    return Path(path)
+
+
+def plot_tables(
+    tables: Sequence[np.ndarray],
+    classes: Sequence[str],
+    path: str | Path,
+    titles: Sequence[str] = ("Perception (Table 2)", "Re-ranked (Table 3)"),
+) -> Path:
+    """Mean-score tables side by side, rows predicted and columns true classes.
+
+    Each cell shows its value; colours are scaled per column (true class) to the column's
+    largest value, so a dark diagonal means every class scores highest on its own row.
+
+    Parameters
+    ----------
+    tables : sequence of ndarray of shape (C, C)
+    classes : sequence of str
+    path : path of the PNG to write
+    titles : sequence of str
+    """
+    plt = _pyplot()
+    n = len(classes)
+    figure, axes = plt.subplots(
+        1, len(tables), figsize=(0.9 * n * len(tables) + 2, 0.8 * n + 1.6), squeeze=False
+    )
+    for ax, table, title in zip(axes[0], tables, titles, strict=True):
+        table = np.asarray(table, dtype=float)
+        peak = np.nanmax(table, axis=0, keepdims=True)
+        scaled = np.divide(table, peak, out=np.zeros_like(table), where=peak > 0)
+        ax.imshow(np.nan_to_num(scaled), cmap="Blues", vmin=0, vmax=1)
+        small = np.nanmax(np.abs(table)) < 0.01 if np.isfinite(table).any() else False
+        for i in range(n):
+            for j in range(n):
+                value = table[i, j]
+                text = "" if np.isnan(value) else (f"{value:.2e}" if small else f"{value:.3f}")
+                colour = "white" if scaled[i, j] > 0.6 else "black"
+                ax.text(j, i, text, ha="center", va="center", fontsize=7, color=colour)
+        ax.set_xticks(range(n), classes, rotation=45, ha="right")
+        ax.set_yticks(range(n), classes)
+        ax.set_xlabel("true class")
+        ax.set_ylabel("predicted class")
+        ax.set_title(title)
+    figure.tight_layout()
+    return _save(figure, path)
+
+
+def field_grid(
+    knowledge: SpatialKnowledge,
+    relation: str,
+    reference: str,
+    target: str | None = None,
+    half_width: float = 1.0,
+    resolution: int = 161,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The spatial potential field ``f(r, target, reference) * r(t, s)`` on a top-down grid.
+
+    The reference is a box of its class's typical size (:meth:`SpatialKnowledge.typical_box`)
+    at the origin, axis-aligned, on a table at z = 0; the viewer stands at the user's side
+    (y = -1.5 m) looking along +y. A target of its class's typical size and elevation is placed
+    at every grid point; with ``target=None`` the fields of every class seen in training are
+    summed.
+
+    Returns
+    -------
+    xs, ys : ndarray of shape (resolution,)
+    field : ndarray of shape (resolution, resolution)
+        ``field[iy, ix]``.
+    """
+    r = knowledge.relation_index(relation)
+    s = knowledge.class_index(reference)
+    ref_extents, ref_elevation = knowledge.typical_box(reference)
+    references = Boxes(
+        np.array([[0.0, 0.0, ref_elevation]]), yaw_rotation(0.0)[None], ref_extents[None]
+    )
+    viewer = Viewpoint([0.0, -1.5, 1.3], [0.0, 1.0, -0.8]).rotation
+    xs = np.linspace(-half_width, half_width, resolution)
+    ys = np.linspace(-half_width, half_width, resolution)
+    gx, gy = np.meshgrid(xs, ys)
+    targets = [target] if target is not None else [
+        c for c, n in zip(knowledge.classes_, knowledge.target_counts_, strict=True) if n > 0
+    ]  # fmt: skip
+    field = np.zeros_like(gx)
+    for name in targets:
+        t = knowledge.class_index(name)
+        extents, elevation = knowledge.typical_box(name)
+        count = gx.size
+        centres = np.column_stack([gx.ravel(), gy.ravel(), np.full(count, elevation)])
+        boxes = Boxes(
+            centres, np.broadcast_to(np.eye(3), (count, 3, 3)), np.tile(extents, (count, 1))
+        )
+        values = compute_relations(
+            boxes, viewer, knowledge.relation_params_, [relation], references=references
+        )[0, :, 0]
+        field += knowledge.f_[r, t, s] * values.reshape(gx.shape)
+    return xs, ys, field
+
+
+def plot_field(
+    knowledge: SpatialKnowledge,
+    relation: str,
+    reference: str,
+    path: str | Path,
+    target: str | None = None,
+    half_width: float = 1.0,
+) -> Path:
+    """Draw a spatial potential field as the paper's Fig. 2, top-down (see :func:`field_grid`)."""
+    plt = _pyplot()
+    from matplotlib.patches import Rectangle
+
+    xs, ys, field = field_grid(knowledge, relation, reference, target, half_width)
+    figure, ax = plt.subplots(figsize=(5.6, 4.8))
+    image = ax.imshow(
+        field, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), cmap="magma",
+        vmin=0, vmax=max(float(field.max()), 1e-12),
+    )  # fmt: skip
+    extents, _ = knowledge.typical_box(reference)
+    ax.add_patch(
+        Rectangle(
+            (-extents[0] / 2, -extents[1] / 2), extents[0], extents[1],
+            fill=False, edgecolor="cyan", linewidth=1.5,
+        )
+    )  # fmt: skip
+    ax.annotate(
+        "viewer", xy=(0, -half_width * 0.78), xytext=(0, -half_width * 0.97), color="white",
+        ha="center", arrowprops={"arrowstyle": "->", "color": "white"},
+    )  # fmt: skip
+    who = target if target is not None else "any class"
+    ax.set_title(f"SPF {relation}({who}, {reference})")
+    ax.set_xlabel("x: viewer's right (m)")
+    ax.set_ylabel("y: away from the viewer (m)")
+    figure.colorbar(image, ax=ax, label="f(r, target, reference) * r(t, s)")
+    return _save(figure, path)
+
+
+def plot_scene(
+    scene: Scene,
+    path: str | Path,
+    truth: Sequence[str | None] | None = None,
+    before: Sequence[str] | None = None,
+    after: Sequence[str] | None = None,
+) -> Path:
+    """Top-down view of a scene with each box and its labels; wrong labels in red.
+
+    Parameters
+    ----------
+    scene : Scene
+    path : path of the PNG
+    truth, before, after : sequences of labels, one per object, optional
+        True labels, perception's labels and re-ranked labels.
+    """
+    plt = _pyplot()
+    from matplotlib.patches import Polygon
+
+    figure, ax = plt.subplots(figsize=(8, 5.5))
+    corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float) / 2.0
+    for i, obj in enumerate(scene.objects):
+        outline = obj.centre[:2] + (corners * obj.extents[:2]) @ obj.rotation[:2, :2].T
+        ax.add_patch(Polygon(outline, closed=True, fill=False, edgecolor="0.3"))
+        if obj.extents[0] * obj.extents[1] >= 1.0:  # the table: no label over the scene
+            continue
+        true = truth[i] if truth is not None else obj.label
+        lines = [(obj.id, "black")]
+        for name, labels in (("perceived", before), ("re-ranked", after)):
+            if labels is not None:
+                wrong = true is not None and labels[i] != true
+                lines.append((f"{name}: {labels[i]}", "red" if wrong else "green"))
+        for row, (text, colour) in enumerate(lines):
+            ax.annotate(
+                text, xy=obj.centre[:2], xytext=(0, 4 - 8 * row + 4 * (len(lines) - 1)),
+                textcoords="offset points", fontsize=6.5, ha="center", va="center", color=colour,
+            )  # fmt: skip
+    points = np.concatenate(
+        [o.centre[:2] + (corners * o.extents[:2]) @ o.rotation[:2, :2].T for o in scene.objects]
+    ) if len(scene) else np.zeros((1, 2))  # fmt: skip
+    low, high = points.min(axis=0) - 0.1, points.max(axis=0) + 0.1
+    ax.set_xlim(low[0], high[0])
+    ax.set_ylim(low[1], high[1])
+    ax.set_aspect("equal")
+    ax.set_title(f"{scene.id} (red: a wrong label, green: right)")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    return _save(figure, path)
+
+
+PAPER_FIELDS: tuple[tuple[str, str, str | None], ...] = (
+    ("behind", "Monitor", None),
+    ("near", "Keyboard", None),
+    ("leftOf", "Table", None),
+    ("on", "Keyboard", None),
+    ("rightOf", "Keyboard", "Mouse"),
+    ("leftOf", "Keyboard", "Mug"),
+)
+"""The fields of the paper's Fig. 2 (summed over targets), and two that separate mice and mugs."""

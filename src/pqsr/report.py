@@ -1,0 +1,140 @@
+"""Evaluation output: the JSON document (schema ``pqsr-evaluation``) and the PNG report folder."""
+
+from __future__ import annotations
+
+import json
+import platform
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import DataFileError
+from .evaluation import Fold, Predictions
+from .io.atomic import write_text_atomic
+from .knowledge import SpatialKnowledge
+from .scene import Scene
+
+SCHEMA_NAME = "pqsr-evaluation"
+SCHEMA_VERSION = 1
+
+
+def versions() -> dict[str, str]:
+    """Versions of pqsr, Python and the numerical libraries, for the record."""
+    import scipy
+    import sklearn
+
+    return {
+        "pqsr": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "scikit-learn": sklearn.__version__,
+    }
+
+
+def evaluation_schema() -> dict:
+    """The JSON Schema of :func:`evaluation_document`'s output (shipped with the package)."""
+    text = resources.files("pqsr").joinpath("schemas/evaluation.schema.json").read_text("utf-8")
+    return json.loads(text)
+
+
+def evaluation_document(report: dict, split: dict) -> dict:
+    """The ``--json`` document: schema tag, pooled figures at the top level, split, versions."""
+    return {"schema": SCHEMA_NAME, "schema_version": SCHEMA_VERSION, **report, "split": split,
+            "versions": versions()}  # fmt: skip
+
+
+def write_json(path: str | Path, document: dict) -> None:
+    """Write a document as indented JSON, atomically; NaN is written as null."""
+    write_text_atomic(path, json.dumps(_finite(document), indent=1) + "\n")
+
+
+def _finite(value):
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
+def write_png_report(
+    directory: str | Path,
+    report: dict,
+    classes: Sequence[str],
+    knowledge: SpatialKnowledge,
+    pooled: Predictions,
+    folds: Sequence[Fold],
+    restrict_scene,
+) -> list[Path]:
+    """Write the report's pictures into ``directory`` (created if needed).
+
+    * ``tables.png``: Table 2 and Table 3 analogues side by side;
+    * ``field_<relation>_<reference>[_<target>].png``: the fields of
+      :data:`pqsr.plots.PAPER_FIELDS` from ``knowledge``;
+    * ``scene.png``: the evaluated scene where re-ranking changed most labels, with the
+      perceived and re-ranked labels and the errors marked.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    from .plots import PAPER_FIELDS, plot_field, plot_scene, plot_tables
+
+    directory = Path(directory)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise DataFileError(
+            directory, f"cannot create the report folder ({error.strerror})"
+        ) from None
+    written = [
+        plot_tables(
+            [np.array(report["table2"]["mean_probability"], dtype=float),
+             np.array(report["table3"]["mean_score"], dtype=float)],
+            classes,
+            directory / "tables.png",
+            ("Perception: mean probability (Table 2)", "Re-ranked: mean P * FI (Table 3)"),
+        )
+    ]  # fmt: skip
+    for relation, reference, target in PAPER_FIELDS:
+        if reference not in knowledge.classes_ or (target and target not in knowledge.classes_):
+            continue
+        if knowledge.target_counts_[knowledge.class_index(reference)] == 0:
+            continue
+        name = "_".join(p for p in ("field", relation, reference, target) if p)
+        half = 1.3 if reference == "Table" else 0.8
+        written.append(
+            plot_field(knowledge, relation, reference, directory / f"{name}.png", target, half)
+        )
+    scene = _most_changed_scene(pooled, folds)
+    if scene is not None:
+        evaluated, _ = restrict_scene(scene)
+        rows = [i for i, s in enumerate(pooled.scene_ids) if s == scene.id]
+        by_id = {pooled.object_ids[i]: i for i in rows}
+        before = [classes[int(np.argmax(pooled.before[by_id[o]]))] if o in by_id else "-"
+                  for o in evaluated.ids]  # fmt: skip
+        after = [classes[int(np.argmax(pooled.after[by_id[o]]))] if o in by_id else "-"
+                 for o in evaluated.ids]  # fmt: skip
+        written.append(plot_scene(evaluated, directory / "scene.png", None, before, after))
+    return written
+
+
+def _most_changed_scene(pooled: Predictions, folds: Sequence[Fold]) -> Scene | None:
+    if not len(pooled.y):
+        return None
+    changed = np.argmax(pooled.before, axis=1) != np.argmax(pooled.after, axis=1)
+    ids = np.array(pooled.scene_ids)
+    names, first = np.unique(ids, return_index=True)
+    counts = {n: int(changed[ids == n].sum()) for n in names}
+    best = max(names[np.argsort(first)], key=lambda n: counts[n])
+    for fold in folds:
+        for scene in fold.test:
+            if scene.id == best:
+                return scene
+    return None

@@ -1,0 +1,220 @@
+"""Evaluation: metrics by hand, folds, the JSON schema, the report's pictures, the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import jsonschema
+import numpy as np
+import pytest
+from conftest import synthetic_desks
+from typer.testing import CliRunner
+
+import pqsr
+from pqsr.cli import app
+from pqsr.evaluation import (
+    EvaluationSettings,
+    accuracy,
+    choose_classes,
+    desk_folds,
+    explicit_fold,
+    headline,
+    log_loss,
+    macro_f1,
+    mean_score_table,
+    paper_folds,
+    recall_per_class,
+    restrict,
+    run_evaluation,
+    scene_group,
+)
+from pqsr.plots import field_grid, plot_field, plot_scene, plot_tables
+from pqsr.report import evaluation_document, evaluation_schema
+
+runner = CliRunner()
+
+# Four objects, three classes: truth y, predictions argmax P = (0, 1, 1, 0).
+Y = np.array([0, 0, 1, 2])
+P = np.array([[0.7, 0.2, 0.1], [0.4, 0.5, 0.1], [0.1, 0.8, 0.1], [0.5, 0.3, 0.2]])
+
+
+def test_metrics_by_hand():
+    assert accuracy(Y, P) == 0.5
+    # F1: class 0: tp 1, fp 1, fn 1 -> 0.5; class 1: tp 1, fp 1, fn 0 -> 2/3; class 2: 0.
+    assert macro_f1(Y, P, 3) == pytest.approx((0.5 + 2 / 3 + 0) / 3)
+    assert log_loss(Y, P) == pytest.approx(-np.mean(np.log([0.7, 0.4, 0.8, 0.2])))
+    np.testing.assert_allclose(recall_per_class(Y, P, 3), [0.5, 1.0, 0.0])
+    assert np.isnan(recall_per_class(Y, P, 4)[3])  # a class without objects
+    assert log_loss(np.array([0]), np.array([[0.0, 1.0]])) == pytest.approx(-np.log(1e-15))
+
+
+def test_mean_score_table_and_headline_by_hand():
+    table = mean_score_table(Y, P, 3)
+    np.testing.assert_allclose(table[:, 0], [0.55, 0.35, 0.1])  # mean of rows 0 and 1
+    np.testing.assert_allclose(table[:, 1], P[2])
+    np.testing.assert_allclose(table[:, 2], P[3])
+    assert headline(table) == [True, True, False]
+    padded = np.hstack([P, np.zeros((4, 1))])  # a fourth class that no object has
+    assert headline(mean_score_table(Y, padded, 4))[3] is None
+
+
+def test_leave_one_desk_out_never_shares_a_desk():
+    scenes = synthetic_desks(4, 2)
+    folds = desk_folds(scenes)
+    assert [f.name for f in folds] == ["Desk0", "Desk1", "Desk2", "Desk3"]
+    for fold in folds:
+        train = {scene_group(s) for s in fold.train}
+        test = {scene_group(s) for s in fold.test}
+        assert train.isdisjoint(test) and test == {fold.name}
+        assert len(fold.train) + len(fold.test) == len(scenes)
+    with pytest.raises(ValueError, match="at least 2 desks"):
+        desk_folds(scenes[:2])
+
+
+def test_paper_folds_are_seeded_and_desk_disjoint():
+    scenes = synthetic_desks(8, 5)
+    folds = paper_folds(scenes, repeats=3, seed=4)
+    assert [f.name for f in folds] == ["repeat 0", "repeat 1", "repeat 2"]
+    again = paper_folds(scenes, repeats=3, seed=4)
+    for a, b in zip(folds, again, strict=True):
+        assert [s.id for s in a.test] == [s.id for s in b.test]
+    for fold in folds:
+        assert len(fold.train) == 6 and len(fold.test) == 20
+        assert set(fold.train_groups).isdisjoint(fold.test_groups)
+        assert {scene_group(s) for s in fold.train} == set(fold.train_groups)
+    mixed = paper_folds(scenes, repeats=1, seed=4, desk_disjoint=False)[0]
+    assert len({s.id for s in mixed.train} | {s.id for s in mixed.test}) == 26
+    with pytest.raises(ValueError, match="need 26 scenes"):
+        paper_folds(scenes[:10])
+
+
+def test_class_sets():
+    scenes = synthetic_desks(2, 2)
+    assert choose_classes(scenes) == pqsr.PAPER_CLASSES
+    assert choose_classes(scenes, ["Mug", "Mouse"]) == ("Mug", "Mouse")
+    assert choose_classes(scenes, min_count=4) == ("Keyboard", "Monitor", "Mouse", "Mug", "Phone",
+                                                   "Table")  # fmt: skip
+    with pytest.raises(ValueError, match="at least two"):
+        choose_classes(scenes, min_count=100)
+    with pytest.raises(ValueError, match="'paper' or a list"):
+        choose_classes(scenes, "all")
+
+
+def test_others_are_kept_as_references_but_never_scored():
+    scene = synthetic_desks(1, 1)[0]
+    dropped, scored = restrict(scene, ("Mug", "Mouse"), "drop")
+    assert dropped.labels == ["Mouse", "Mug"] and scored.all()
+    kept, scored = restrict(scene, ("Mug", "Mouse"), "reference")
+    assert len(kept) == len(scene) and scored.sum() == 2
+    with pytest.raises(ValueError, match="others"):
+        EvaluationSettings(others="ignore")
+
+
+def test_run_evaluation_reports_folds_and_pool_and_is_deterministic():
+    scenes = synthetic_desks(4, 3)
+    settings = EvaluationSettings(noise=0.01, seed=3)
+    report, pooled, knowledge = run_evaluation(desk_folds(scenes), settings)
+    assert report["n_objects"] == len(scenes) * 6 and report["n_scenes"] == len(scenes)
+    assert sum(f["n_objects"] for f in report["folds"]) == report["n_objects"]
+    assert 0 <= report["accuracy_before"] <= 1 and 0 <= report["accuracy_after"] <= 1
+    np.testing.assert_allclose(pooled.after.sum(axis=1), 1.0)
+    again, _, _ = run_evaluation(desk_folds(scenes), settings)
+    assert again["accuracy_after"] == report["accuracy_after"]
+    assert again["table3"] == report["table3"]
+    assert knowledge.classes_ == pqsr.PAPER_CLASSES
+    with_others, _, _ = run_evaluation(
+        [explicit_fold(scenes[:6], scenes[6:])],
+        EvaluationSettings(classes=("Mug", "Mouse"), others="reference"),
+    )
+    assert with_others["n_objects"] == 6 * 2
+
+
+def test_json_document_validates_against_its_schema(tmp_path):
+    scenes = synthetic_desks(3, 2)
+    report, _, _ = run_evaluation(desk_folds(scenes), EvaluationSettings())
+    document = evaluation_document(report, {"kind": "desk", "group_pattern": "x"})
+    jsonschema.validate(json.loads(json.dumps(document)), evaluation_schema())
+    broken = dict(document, accuracy_after=1.5)
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(broken, evaluation_schema())
+
+
+def test_plots_are_written_and_non_empty(tmp_path):
+    scenes = synthetic_desks(2, 2)
+    kb = pqsr.SpatialKnowledge().fit(scenes)
+    table = np.random.default_rng(0).random((6, 6))
+    paths = [
+        plot_tables([table, table / 100], list(kb.classes_), tmp_path / "t.png"),
+        plot_field(kb, "rightOf", "Keyboard", tmp_path / "f.png", target="Mouse"),
+        plot_scene(scenes[0], tmp_path / "s.png", before=scenes[0].labels,
+                   after=["Mug"] * len(scenes[0])),
+    ]  # fmt: skip
+    for path in paths:
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
+
+
+def test_field_grid_follows_the_learned_relation():
+    kb = pqsr.SpatialKnowledge().fit(synthetic_desks(2, 2))
+    xs, _, field = field_grid(kb, "rightOf", "Keyboard", "Mouse", resolution=41)
+    assert field.shape == (41, 41)
+    right, left = field[:, xs > 0.1].mean(), field[:, xs < -0.1].mean()
+    assert right > 0 and left == 0  # viewer's right is +x
+    with pytest.raises(ValueError, match="unknown relation"):
+        field_grid(kb, "under", "Keyboard")
+
+
+def test_cli_evaluate_explicit_split_writes_json_and_report(tmp_path):
+    folder = tmp_path / "desks"
+    folder.mkdir()
+    scenes = synthetic_desks(3, 2)
+    bundle = [
+        {"file": f"{s.id}.xml", "objects": [
+            {"name": o.id, "x": float(o.centre[0] - o.extents[0] / 2),
+             "y": float(o.centre[1] - o.extents[1] / 2), "z": 0.0, "roll": 0, "pitch": 0,
+             "yaw": 0.0, "length": float(o.extents[0]), "width": float(o.extents[1]),
+             "height": float(o.extents[2])} for o in s.objects if o.label != "Table"]}
+        for s in scenes
+    ]  # fmt: skip
+    (folder / "train.json").write_text(json.dumps(bundle[:4]))
+    (folder / "test.json").write_text(json.dumps(bundle[4:]))
+    out, report = tmp_path / "out.json", tmp_path / "rep"
+    result = runner.invoke(app, ["evaluate", "--train", str(folder / "train.json"), "--test",
+                                 str(folder / "test.json"), "--json", str(out), "--report",
+                                 str(report)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "Table 2 analogue" in result.output and "Table 3 analogue" in result.output
+    document = json.loads(out.read_text())
+    jsonschema.validate(document, evaluation_schema())
+    assert document["split"]["kind"] == "explicit" and document["n_scenes"] == 2
+    assert {p.name for p in report.iterdir()} >= {"tables.png", "scene.png"}
+
+
+def test_cli_evaluate_and_field_errors(tmp_path):
+    result = runner.invoke(app, ["evaluate"])
+    assert result.exit_code == 2 and "no scenes given" in result.stderr
+    result = runner.invoke(app, ["evaluate", "--train", "a.json"])
+    assert result.exit_code == 2 and "--train and --test go together" in result.stderr
+    kb = tmp_path / "k.json"
+    pqsr.SpatialKnowledge().fit(synthetic_desks(2, 1)).save(kb)
+    field = ["field", "--knowledge", str(kb), "--out", str(tmp_path / "f.png")]
+    result = runner.invoke(app, [*field, "--relation", "rightOf", "--reference", "Teapot"])
+    assert result.exit_code == 2 and "unknown class 'Teapot'" in result.stderr
+    result = runner.invoke(app, [*field, "--relation", "behind", "--reference", "Keyboard"])
+    assert result.exit_code == 0 and (tmp_path / "f.png").stat().st_size > 5000
+
+
+def test_real_desks_leave_one_desk_out(kth_json, tmp_path):
+    out, report = tmp_path / "out.json", tmp_path / "rep"
+    result = runner.invoke(app, ["evaluate", str(kth_json), "--split", "desk", "--json", str(out),
+                                 "--report", str(report)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    document = json.loads(out.read_text())
+    jsonschema.validate(document, evaluation_schema())
+    assert document["n_scenes"] == 351 and len(document["folds"]) == 15
+    for fold in document["folds"]:
+        assert set(fold["train_groups"]).isdisjoint(fold["test_groups"])
+        assert not set(fold["train_scenes"]) & set(fold["test_scenes"])
+    # Regression values (seed 0): perception alone about 0.90, re-ranked higher.
+    assert document["accuracy_before"] == pytest.approx(0.896, abs=0.01)
+    assert document["accuracy_after"] > document["accuracy_before"]
+    assert len(list(report.glob("field_*.png"))) >= 4

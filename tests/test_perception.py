@@ -1,0 +1,119 @@
+"""The Eq. 1 classifier and the box front end."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import box, scene_of, synthetic_desks
+from scipy.stats import norm
+
+from pqsr.features import BOX_FEATURES, box_features
+from pqsr.perception import FeatureClassifier
+
+# Two classes, two features, modelled without logarithms and with equal priors:
+#   A: feature 1 in {0, 2} (mean 1, var 1), feature 2 in {0, 2} (mean 1, var 1)
+#   B: feature 1 in {2, 4} (mean 3, var 1), feature 2 in {4, 6} (mean 5, var 1)
+X = np.array([[0.0, 0.0], [2.0, 2.0], [2.0, 4.0], [4.0, 6.0]])
+Y = ["A", "A", "B", "B"]
+
+
+def model(**kwargs) -> FeatureClassifier:
+    defaults = {"log_features": False, "priors": "uniform", "weights": [1.0, 3.0]}
+    return FeatureClassifier(**{**defaults, **kwargs}).fit(X, Y)
+
+
+def test_eq1_weighted_mean_of_posteriors_by_hand():
+    # At x = (2, 2): feature 1 is equally likely under A and B (P(A | x1) = 0.5);
+    # feature 2 gives P(A | x2) = N(2; 1, 1) / (N(2; 1, 1) + N(2; 5, 1)) = 1 / (1 + e^-4).
+    p2 = norm.pdf(2, 1, 1) / (norm.pdf(2, 1, 1) + norm.pdf(2, 5, 1))
+    assert p2 == pytest.approx(1 / (1 + np.exp(-4)))
+    expected = (1 * 0.5 + 3 * p2) / 4  # 0.8615
+    P = model().predict_proba(np.array([[2.0, 2.0]]))
+    np.testing.assert_allclose(P, [[expected, 1 - expected]])
+
+
+def test_product_combination_by_hand():
+    # Weights normalised to (0.25, 0.75), times 2 features: exponents (0.5, 1.5).
+    # log p(A) - log p(B) = 0.5 * 0 + 1.5 * (-0.5 + 4.5) = 6.
+    P = model(combination="product").predict_proba(np.array([[2.0, 2.0]]))
+    np.testing.assert_allclose(P[0, 0], 1 / (1 + np.exp(-6)))
+
+
+def test_fitted_weights_favour_informative_features():
+    rng = np.random.default_rng(0)
+    y = np.repeat(["A", "B"], 200)
+    informative = np.where(y == "A", 1.0, 3.0) + rng.normal(0, 0.3, 400)
+    noise = rng.normal(2.0, 1.0, 400)
+    clf = FeatureClassifier(log_features=False).fit(np.column_stack([informative, noise]), y)
+    assert clf.weights_[0] > 10 * clf.weights_[1]
+    assert clf.weights_.sum() == pytest.approx(1.0)
+
+
+def test_estimator_contract():
+    clf = FeatureClassifier()
+    assert clf.fit(X + 1, Y) is clf
+    P = clf.predict_proba(X + 1)
+    np.testing.assert_allclose(P.sum(axis=1), 1.0)
+    np.testing.assert_allclose(np.exp(clf.predict_log_proba(X + 1)), P)
+    assert clf.predict(X + 1).tolist() == Y
+    assert clf.get_params()["combination"] == "mean"
+    np.testing.assert_array_equal(FeatureClassifier().fit(X + 1, Y).predict_proba(X + 1), P)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"combination": "max"}, "combination"),
+        ({"priors": "flat"}, "priors"),
+        ({"weights": [1.0]}, "weights must be 2 non-negative numbers"),
+        ({"weights": "best"}, "weights must be"),
+        ({"var_floor": 0}, "var_floor"),
+    ],
+)
+def test_bad_parameters_raise(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        FeatureClassifier(**kwargs).fit(X, Y)
+
+
+def test_bad_input_raises():
+    with pytest.raises(ValueError, match="same, non-zero length"):
+        FeatureClassifier().fit(X, Y[:2])
+    with pytest.raises(ValueError, match="finite"):
+        FeatureClassifier().fit(np.array([[np.nan, 1.0]]), ["A"])
+    with pytest.raises(RuntimeError, match="not fitted"):
+        FeatureClassifier().predict_proba(X)
+    with pytest.raises(ValueError, match="fitted on 2"):
+        model().predict_proba(np.ones((1, 3)))
+
+
+def test_probabilities_for_reorders_and_pads_columns():
+    clf = model()
+    P = clf.predict_proba(X)
+    Q = clf.probabilities_for(X, ["B", "C", "A"])
+    np.testing.assert_array_equal(Q[:, [2, 0]], P)
+    assert np.all(Q[:, 1] == 0)
+    with pytest.raises(ValueError, match="not in"):
+        clf.probabilities_for(X, ["A"])
+
+
+def test_box_features_exact_without_noise():
+    mug = box("m", "Mug", [0.0, 0.0, 0.06], [0.08, 0.1, 0.1])
+    table = box("t", "Table", [0.0, 0.0, 0.01], [1.0, 0.5, 0.0])  # top at z = 0.01
+    X = box_features(scene_of(table, mug), noise=0.0)
+    assert X.shape == (2, len(BOX_FEATURES))
+    np.testing.assert_allclose(X[1], [0.1, 0.08, 0.1, 0.008, 0.0008, 0.1])
+    np.testing.assert_allclose(X[0], [1.0, 0.5, 1e-3, 0.5, 0.5e-3, 1e-3])  # thickness floored
+
+
+def test_box_features_noise_is_seeded_and_has_the_given_spread():
+    scenes = synthetic_desks(2, 2)
+    a = box_features(scenes[0], 0.01, 7)
+    np.testing.assert_array_equal(a, box_features(scenes[0], 0.01, 7))
+    assert not np.array_equal(a, box_features(scenes[0], 0.01, 8))
+    assert not np.array_equal(a, box_features(scenes[1], 0.01, 7))  # seeded per scene too
+    big = scene_of(*[box(f"o{i}", "A", [0, 0, 0.5], [0.5, 0.5, 1.0]) for i in range(2000)])
+    exact = box_features(big, 0.0)
+    noisy = box_features(big, 0.02, 1)
+    assert np.std(noisy[:, 2] - exact[:, 2]) == pytest.approx(0.02, rel=0.1)
+    with pytest.raises(ValueError, match="noise"):
+        box_features(big, -1.0)
