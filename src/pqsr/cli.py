@@ -482,10 +482,14 @@ def _print_evaluation(result: dict, classes: tuple[str, ...], split: dict) -> No
             )
         for fold in result["folds"]:
             per_fold.add_row(
-                fold["name"], ",".join(fold["test_groups"]), str(fold["n_objects"]),
+                fold["name"], _groups(fold["test_groups"]), str(fold["n_objects"]),
                 _fmt(fold["accuracy_before"]), _fmt(fold["accuracy_after"]),
             )  # fmt: skip
         console.print(per_fold)
+
+
+def _groups(names: list[str]) -> str:
+    return ",".join(names) if len(names) <= 3 else f"{len(names)} desks ({names[0]}, ...)"
 
 
 @app.command()
