@@ -110,28 +110,40 @@ def test_others_are_kept_as_references_but_never_scored():
         EvaluationSettings(others="ignore")
 
 
-def test_run_evaluation_reports_folds_and_pool_and_is_deterministic():
+@pytest.mark.parametrize("model", ["paper", "learned"])
+def test_run_evaluation_reports_folds_and_pool_and_is_deterministic(model):
     scenes = synthetic_desks(4, 3)
     settings = EvaluationSettings(noise=0.01, seed=3)
-    report, pooled, knowledge = run_evaluation(desk_folds(scenes), settings)
+    report, pooled = run_evaluation(desk_folds(scenes), settings, [model])[model]
+    assert report["model"]["name"] == model
     assert report["n_objects"] == len(scenes) * 6 and report["n_scenes"] == len(scenes)
     assert sum(f["n_objects"] for f in report["folds"]) == report["n_objects"]
     assert 0 <= report["accuracy_before"] <= 1 and 0 <= report["accuracy_after"] <= 1
     np.testing.assert_allclose(pooled.after.sum(axis=1), 1.0)
-    again, _, _ = run_evaluation(desk_folds(scenes), settings)
+    again, _ = run_evaluation(desk_folds(scenes), settings, [model])[model]
     assert again["accuracy_after"] == report["accuracy_after"]
     assert again["table3"] == report["table3"]
-    assert knowledge.classes_ == pqsr.PAPER_CLASSES
-    with_others, _, _ = run_evaluation(
+    with_others, _ = run_evaluation(
         [explicit_fold(scenes[:6], scenes[6:])],
         EvaluationSettings(classes=("Mug", "Mouse"), others="reference"),
-    )
+        [model],
+    )[model]
     assert with_others["n_objects"] == 6 * 2
+
+
+def test_models_share_folds_and_measurements():
+    scenes = synthetic_desks(4, 2)
+    results = run_evaluation(desk_folds(scenes), EvaluationSettings(), ["paper", "learned"])
+    paper, learned = results["paper"][1], results["learned"][1]
+    np.testing.assert_array_equal(paper.y, learned.y)
+    assert paper.object_ids == learned.object_ids
+    with pytest.raises(ValueError, match="unknown model"):
+        run_evaluation(desk_folds(scenes), EvaluationSettings(), ["best"])
 
 
 def test_json_document_validates_against_its_schema(tmp_path):
     scenes = synthetic_desks(3, 2)
-    report, _, _ = run_evaluation(desk_folds(scenes), EvaluationSettings())
+    report, _ = run_evaluation(desk_folds(scenes), EvaluationSettings())["learned"]
     document = evaluation_document(report, {"kind": "desk", "group_pattern": "x"})
     jsonschema.validate(json.loads(json.dumps(document)), evaluation_schema())
     broken = dict(document, accuracy_after=1.5)
@@ -206,15 +218,22 @@ def test_cli_evaluate_and_field_errors(tmp_path):
 def test_real_desks_leave_one_desk_out(kth_json, tmp_path):
     out, report = tmp_path / "out.json", tmp_path / "rep"
     result = runner.invoke(app, ["evaluate", str(kth_json), "--split", "desk", "--json", str(out),
-                                 "--report", str(report)])  # fmt: skip
+                                 "--report", str(report), "--model", "learned,paper"])  # fmt: skip
     assert result.exit_code == 0, result.output
+    assert "Models side by side" in result.output
     document = json.loads(out.read_text())
     jsonschema.validate(document, evaluation_schema())
     assert document["n_scenes"] == 351 and len(document["folds"]) == 15
     for fold in document["folds"]:
         assert set(fold["train_groups"]).isdisjoint(fold["test_groups"])
         assert not set(fold["train_scenes"]) & set(fold["test_scenes"])
-    # Regression values (seed 0): perception alone about 0.90, re-ranked higher.
-    assert document["accuracy_before"] == pytest.approx(0.896, abs=0.01)
-    assert document["accuracy_after"] > document["accuracy_before"]
+    # Regression values (seed 0). The paper's method: perception about 0.90, re-ranked higher.
+    paper = document["models"]["paper"]
+    assert paper["accuracy_before"] == pytest.approx(0.896, abs=0.01)
+    assert paper["accuracy_after"] > paper["accuracy_before"]
+    # The default model (issue 6 targets): >= 0.94, macro-F1 >= 0.85, lower log-loss.
+    assert document["model"]["name"] == "learned"
+    assert document["accuracy_after"] >= 0.94 and document["macro_f1_after"] >= 0.85
+    assert document["log_loss_after"] < document["log_loss_before"]
     assert len(list(report.glob("field_*.png"))) >= 4
+    assert len(list(report.glob("learned_*.png"))) >= 2

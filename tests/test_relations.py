@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pqsr import RELATION_NAMES, RelationParams, Viewpoint, relation_values
-from pqsr.relations import RELATIONS, Boxes, compute_relations, normalise
+from pqsr.relations import RELATIONS, Boxes, compute_relations, normalise, weighted_relations
 from pqsr.scene import SceneObject
 
 PAPER = RelationParams.paper()
@@ -250,3 +250,17 @@ def test_targets_against_other_references_match_the_scene_matrix(seed, k):
         boxes.take(rows), scene.viewpoint.rotation, references=boxes.take(cols)
     )
     np.testing.assert_allclose(part, full[:, rows][:, :, cols], rtol=0, atol=1e-12)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=seeds, k=st.integers(2, 150), params=param_sets)
+def test_weighted_relations_equal_the_product_with_the_full_tensor(seed, k, params):
+    scene = random_scene(seed, k)
+    boxes, view = Boxes.of(scene), scene.viewpoint.rotation
+    weights = np.random.default_rng(seed).random((k, 4))
+    expected = compute_relations(boxes, view, params) @ weights
+    np.testing.assert_allclose(
+        weighted_relations(boxes, view, weights, params), expected, rtol=1e-10, atol=1e-10
+    )
+    fast = weighted_relations(boxes, view, weights, params, dtype=np.float32)
+    np.testing.assert_allclose(fast, expected, rtol=1e-4, atol=1e-4)

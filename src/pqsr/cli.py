@@ -27,6 +27,7 @@ from .features import DEFAULT_NOISE
 from .io.annotations import AnnotationWarning, load_scenes
 from .io.atomic import write_text_atomic
 from .knowledge import SpatialKnowledge
+from .models import DEFAULT_MODEL
 from .relations import RelationParams, relation_values
 from .scene import TABLE_CLASS, Scene
 
@@ -336,12 +337,13 @@ def evaluate(
         str, typer.Option(help="Objects of other classes: 'drop' or keep as 'reference'.")
     ] = "drop",
     noise: Annotated[float, typer.Option(help="Box front end noise (m).")] = DEFAULT_NOISE,
-    combination: Annotated[
-        str, typer.Option(help="Perception: 'mean' (Eq. 1) or 'product' (naive Bayes).")
-    ] = "mean",
-    paper: Annotated[
-        bool, typer.Option("--paper", help="Relations exactly as the paper (reference scale).")
-    ] = False,
+    model: Annotated[
+        str,
+        typer.Option(
+            help="Model(s), comma-separated: 'learned' (default, strongest) or 'paper' "
+            "(the paper as METHOD.md reads it). The first is the one --json puts at the top."
+        ),
+    ] = DEFAULT_MODEL,
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Write every figure here.")
     ] = None,
@@ -357,9 +359,9 @@ def evaluate(
         desk_folds,
         explicit_fold,
         paper_folds,
-        restrict,
         run_evaluation,
     )
+    from .models import MODELS
 
     if train or test:
         if not (train and test):
@@ -395,41 +397,60 @@ def evaluate(
         if min_count is not None
         else choose_classes(pool, "paper" if classes == "paper" else _split_names(classes))
     )
+    models = [m.strip() for m in model.split(",") if m.strip()]
+    unknown = [m for m in models if m not in MODELS]
+    if unknown or not models:
+        raise ValueError(f"unknown model(s) {unknown}; known: {list(MODELS)}")
     settings = EvaluationSettings(
-        classes=class_names,
-        others=others,
-        noise=noise,
-        seed=seed,
-        relation_params=RelationParams.paper() if paper else RelationParams(),
-        combination=combination,
+        classes=class_names, others=others, noise=noise, seed=seed, group_pattern=group
     )
     with Progress(console=errors, transient=True) as bar:
         task = bar.add_task(f"{split_info['kind']} folds", total=len(folds))
-        result, pooled, _ = run_evaluation(folds, settings, lambda _: bar.advance(task))
-    _print_evaluation(result, class_names, split_info)
+        results = run_evaluation(folds, settings, models, lambda _: bar.advance(task))
+    for name in models:
+        _print_evaluation(results[name][0], class_names, split_info)
+    if len(models) > 1:
+        _print_comparison(results)
+    primary, pooled = results[models[0]]
     if json_out is not None:
         from .report import evaluation_document, write_json
 
-        write_json(json_out, evaluation_document(result, split_info))
+        document = evaluation_document(primary, split_info)
+        if len(models) > 1:
+            document["models"] = {name: results[name][0] for name in models}
+        write_json(json_out, document)
         console.print(f"wrote {json_out}", highlight=False)
     if report is not None:
         from .report import write_png_report
 
         trained = {s.id: s for fold in folds for s in fold.train}
-        knowledge = SpatialKnowledge(
-            classes=class_names, relation_params=settings.relation_params
-        ).fit(restrict(s, class_names, "drop")[0] for s in trained.values())
         written = write_png_report(
-            report, result, class_names, knowledge, pooled, folds,
-            lambda scene: restrict(scene, class_names, others),
+            report, primary, class_names, list(trained.values()), pooled, folds, settings,
         )  # fmt: skip
         console.print(f"wrote {len(written)} pictures into {report}", highlight=False)
 
 
+def _print_comparison(results: dict) -> None:
+    table = Table(title="Models side by side on the same folds (pooled)")
+    table.add_column("model")
+    for column in ("accuracy before", "accuracy after", "macro-F1 before", "macro-F1 after",
+                   "log-loss before", "log-loss after", "fold accuracy after"):  # fmt: skip
+        table.add_column(column, justify="right")
+    for name, (report, _) in results.items():
+        spread = report["spread"]["accuracy_after"]
+        table.add_row(
+            name, *[_fmt(report[f"{k}_{w}"]) for k in ("accuracy", "macro_f1", "log_loss")
+                    for w in ("before", "after")],
+            f"{_fmt(spread['mean'])} ± {_fmt(spread['std'])}",
+        )  # fmt: skip
+    console.print(table)
+
+
 def _print_evaluation(result: dict, classes: tuple[str, ...], split: dict) -> None:
     summary = Table(
-        title=f"{split['kind']} split: {result['n_objects']} objects in {result['n_scenes']} "
-        f"scenes, {len(result['folds'])} folds (before: perception alone, after: re-ranked)"
+        title=f"model {result['model']['name']}, {split['kind']} split: {result['n_objects']} "
+        f"objects in {result['n_scenes']} scenes, {len(result['folds'])} folds "
+        "(before: perception alone, after: with context)"
     )
     for column in ("", "before", "after", "fold mean ± std (before)", "fold mean ± std (after)"):
         summary.add_column(column, justify="left" if not column else "right")
@@ -457,7 +478,7 @@ def _print_evaluation(result: dict, classes: tuple[str, ...], split: dict) -> No
     for title, table, marks, digits in (
         ("Table 2 analogue: mean perception probability", result["table2"]["mean_probability"],
          result["headline_before"], 3),
-        ("Table 3 analogue: mean re-ranked score P * FI (unnormalised)",
+        ("Table 3 analogue: mean re-ranked score (P * FI unnormalised for the paper model)",
          result["table3"]["mean_score"], result["headline_after"], 5),
     ):  # fmt: skip
         grid = Table(title=f"{title}; rows predicted, columns true; * = column's highest")

@@ -18,15 +18,17 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from .classes import PAPER_CLASSES
 from .features import BOX_FEATURES, DEFAULT_NOISE, box_features, scene_seed
-from .knowledge import SpatialKnowledge
-from .perception import FeatureClassifier
-from .relations import RelationParams
+from .models import DEFAULT_MODEL, Observation, make_model
 from .scene import Scene
+
+Model = Any
+"""A fitted model of :mod:`pqsr.models`: ``predict(Observation) -> Recognition``."""
 
 DEFAULT_GROUP = r"^([^_]+)"
 """Default desk pattern: the first token of the scene id (``David_Table_131028_Aft_seg``)."""
@@ -135,11 +137,7 @@ def explicit_fold(
         raise ValueError("explicit evaluation needs training and test scenes")
 
     def groups(scenes: Sequence[Scene]) -> tuple[str, ...]:
-        found = set()
-        for s in scenes:
-            match = re.search(pattern, s.id)
-            found.add(match.group(1) if match and match.groups() else s.id)
-        return tuple(sorted(found))
+        return tuple(sorted({_group_or_id(s, pattern) for s in scenes}))
 
     return Fold("explicit", tuple(train), tuple(test), groups(train), groups(test))
 
@@ -303,43 +301,31 @@ class Predictions:
         )
 
 
-Reranker = Callable[[Scene, np.ndarray], tuple[np.ndarray, np.ndarray]]
-"""Given a scene and its perceived ``P`` (k, C), return (normalised, unnormalised) scores."""
-
-
 @dataclass(frozen=True)
 class EvaluationSettings:
-    """Everything an evaluation run depends on besides its folds.
+    """What an evaluation run depends on besides its folds and models.
 
     Parameters
     ----------
     classes : tuple of str
         The class set; objects of other classes are dropped, or kept as references.
     others : {"drop", "reference"}
-        What happens to objects of other classes (and unlabelled ones): left out of the test
+        What happens to objects of other classes (and unlabelled ones): left out of the
         scenes, or kept as unlabelled neighbours whose perceived distribution over the known
-        classes makes them references in the field intensity. They are never scored.
+        classes makes them references for context. They are never scored.
     noise : float
         Box front end noise (metres).
     seed : int
         Seeds the box front end's noise, per scene.
-    relation_params : RelationParams
-    combination : {"mean", "product"}
-        Perception's combination (Eq. 1 is "mean").
-    denominator, smoothing, reference, fi_floor
-        Passed to :class:`pqsr.knowledge.SpatialKnowledge`.
+    group_pattern : str
+        Regex naming a scene's desk.
     """
 
     classes: tuple[str, ...] = PAPER_CLASSES
     others: str = "drop"
     noise: float = DEFAULT_NOISE
     seed: int = 0
-    relation_params: RelationParams = field(default_factory=RelationParams)
-    combination: str = "mean"
-    denominator: str = "targets"
-    smoothing: float = 1e-3
-    reference: str = "soft"
-    fi_floor: float = 0.01
+    group_pattern: str = DEFAULT_GROUP
 
     def __post_init__(self) -> None:
         if self.others not in ("drop", "reference"):
@@ -351,15 +337,7 @@ class EvaluationSettings:
             "others": self.others,
             "noise": self.noise,
             "seed": self.seed,
-            "relation_params": self.relation_params.to_dict(),
             "features": list(BOX_FEATURES),
-            "perception": {"combination": self.combination, "weights": "fit"},
-            "knowledge": {
-                "denominator": self.denominator,
-                "smoothing": self.smoothing,
-                "reference": self.reference,
-                "fi_floor": self.fi_floor,
-            },
         }
 
 
@@ -381,71 +359,45 @@ def restrict(scene: Scene, classes: Sequence[str], others: str) -> tuple[Scene, 
     return scene.replace(objects=objects), scored
 
 
-def fit_fold(
-    fold: Fold, settings: EvaluationSettings
-) -> tuple[FeatureClassifier, SpatialKnowledge]:
-    """Fit perception and knowledge on a fold's training scenes."""
-    features, labels = [], []
-    known = set(settings.classes)
-    for scene in fold.train:
-        X = box_features(scene, settings.noise, scene_seed(settings.seed, scene))
-        for row, obj in zip(X, scene.objects, strict=True):
-            if obj.label in known:
-                features.append(row)
-                labels.append(obj.label)
-    if not labels:
-        raise ValueError(f"fold {fold.name}: no training objects of the classes {settings.classes}")
-    perception = FeatureClassifier(combination=settings.combination).fit(np.array(features), labels)
-    knowledge = SpatialKnowledge(
-        classes=settings.classes,
-        relation_params=settings.relation_params,
-        denominator=settings.denominator,  # type: ignore[arg-type]
-        smoothing=settings.smoothing,
-        reference=settings.reference,  # type: ignore[arg-type]
-        fi_floor=settings.fi_floor,
-    ).fit(restrict(s, settings.classes, "drop")[0] for s in fold.train)
-    return perception, knowledge
-
-
-def predict_fold(
-    fold: Fold,
-    settings: EvaluationSettings,
-    perception: FeatureClassifier,
-    rerank: Reranker,
-) -> Predictions:
-    """Perceive and re-rank every test scene of a fold."""
+def observe(scene: Scene, settings: EvaluationSettings) -> Observation:
+    """The scene through the box front end: features measured once, seeded by the scene."""
+    features = box_features(scene, settings.noise, scene_seed(settings.seed, scene))
+    evaluated, scored = restrict(scene, settings.classes, settings.others)
+    keep = [scene.ids.index(i) for i in evaluated.ids]
     index = {c: i for i, c in enumerate(settings.classes)}
+    labels = np.array([index.get(o.label, -1) if o.label else -1 for o in evaluated.objects])
+    return Observation(
+        evaluated, scored, features[keep], labels, _group_or_id(scene, settings.group_pattern)
+    )
+
+
+def _group_or_id(scene: Scene, pattern: str) -> str:
+    match = re.search(pattern, scene.id)
+    if match is None:
+        return scene.id
+    return match.group(1) if match.groups() else match.group(0)
+
+
+def predict_fold(model: Model, items: Sequence[Observation], n_classes: int) -> Predictions:
+    """Run a fitted model on every test scene and keep the scored objects."""
     parts = []
-    for original in fold.test:
-        X_all = box_features(original, settings.noise, scene_seed(settings.seed, original))
-        scene, scored = restrict(original, settings.classes, settings.others)
-        if not scored.any():
+    for item in items:
+        if not item.scored.any():
             continue
-        keep = [original.ids.index(i) for i in scene.ids]
-        P = perception.probabilities_for(X_all[keep], settings.classes)
-        P = np.where(P.sum(axis=1, keepdims=True) > 0, P, 1.0 / len(settings.classes))
-        after, scores = rerank(scene, P)
+        result = model.predict(item)
+        keep = item.scored
         parts.append(
             Predictions(
-                np.array([index[scene.objects[i].label] for i in np.flatnonzero(scored)]),
-                P[scored],
-                after[scored],
-                scores[scored],
-                [scene.id] * int(scored.sum()),
-                [scene.ids[i] for i in np.flatnonzero(scored)],
+                item.labels[keep],
+                result.before[keep],
+                result.after[keep],
+                result.scores[keep],
+                [item.scene.id] * int(keep.sum()),
+                [item.scene.ids[i] for i in np.flatnonzero(keep)],
                 1,
             )
         )
-    return Predictions.pooled(parts, len(settings.classes))
-
-
-def paper_reranker(knowledge: SpatialKnowledge) -> Reranker:
-    """The paper's re-ranking: ``P * FI`` (Def. 9), normalised and unnormalised."""
-
-    def rerank(scene: Scene, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return knowledge.rerank(scene, P), knowledge.scores(scene, P)
-
-    return rerank
+    return Predictions.pooled(parts, n_classes)
 
 
 def report_predictions(predictions: Predictions, classes: Sequence[str]) -> dict:
@@ -492,55 +444,77 @@ SPREAD_KEYS = (
 def run_evaluation(
     folds: Sequence[Fold],
     settings: EvaluationSettings,
+    models: Sequence[str] = (DEFAULT_MODEL,),
     progress: Callable[[Fold], None] | None = None,
-) -> tuple[dict, Predictions, SpatialKnowledge | None]:
-    """Fit and evaluate every fold; report each fold and the pool.
+) -> dict[str, tuple[dict, Predictions]]:
+    """Fit and evaluate each model on every fold; report each fold and the pool.
 
     Parameters
     ----------
     folds : sequence of Fold
     settings : EvaluationSettings
+    models : sequence of str
+        Names from :data:`pqsr.models.MODELS`, evaluated on the same folds and measurements.
     progress : callable, optional
-        Called with each fold once it is done.
+        Called with each fold once every model is done with it.
 
     Returns
     -------
-    report : dict
-        The pooled figures at the top level (see :func:`report_predictions`), ``folds`` with
-        each fold's figures and scenes, ``spread`` with the mean and standard deviation of the
-        per-fold figures, and ``settings``.
-    pooled : Predictions
-    knowledge : SpatialKnowledge or None
-        The last fold's knowledge (for plots).
+    dict of model name to (report, pooled predictions)
+        ``report`` holds the pooled figures at the top level (see :func:`report_predictions`),
+        ``folds`` with each fold's figures and scenes, ``spread`` with the mean and standard
+        deviation of the per-fold figures, ``model`` and ``settings``.
     """
     if not folds:
         raise ValueError("no folds to evaluate")
-    parts, fold_reports, knowledge = [], [], None
+    if not models:
+        raise ValueError("no models to evaluate")
+    makers = {name: (lambda n=name: make_model(n, settings.classes)) for name in models}
+    for name in models:
+        make_model(name, settings.classes)  # unknown names fail before any work
+    observed: dict[str, Observation] = {}
+
+    def items(scenes: Sequence[Scene]) -> list[Observation]:
+        for scene in scenes:
+            if scene.id not in observed:
+                observed[scene.id] = observe(scene, settings)
+        return [observed[s.id] for s in scenes]
+
+    parts: dict[str, list[Predictions]] = {name: [] for name in models}
+    fold_reports: dict[str, list[dict]] = {name: [] for name in models}
+    description: dict[str, dict] = {}
     for fold in folds:
-        perception, knowledge = fit_fold(fold, settings)
-        predictions = predict_fold(fold, settings, perception, paper_reranker(knowledge))
-        parts.append(predictions)
-        fold_reports.append(
-            {
-                "name": fold.name,
-                "train_groups": list(fold.train_groups),
-                "test_groups": list(fold.test_groups),
-                "train_scenes": [s.id for s in fold.train],
-                "test_scenes": [s.id for s in fold.test],
-                **report_predictions(predictions, settings.classes),
-            }
-        )
+        train, test = items(fold.train), items(fold.test)
+        for name in models:
+            model = makers[name]().fit(train)
+            description[name] = model.describe()
+            predictions = predict_fold(model, test, len(settings.classes))
+            parts[name].append(predictions)
+            fold_reports[name].append(
+                {
+                    "name": fold.name,
+                    "train_groups": list(fold.train_groups),
+                    "test_groups": list(fold.test_groups),
+                    "train_scenes": [s.id for s in fold.train],
+                    "test_scenes": [s.id for s in fold.test],
+                    **report_predictions(predictions, settings.classes),
+                }
+            )
         if progress is not None:
             progress(fold)
-    pooled = Predictions.pooled(parts, len(settings.classes))
-    report = report_predictions(pooled, settings.classes)
-    report["spread"] = {
-        key: {
-            "mean": float(np.nanmean([f[key] for f in fold_reports])),
-            "std": float(np.nanstd([f[key] for f in fold_reports])),
+    results = {}
+    for name in models:
+        pooled = Predictions.pooled(parts[name], len(settings.classes))
+        report = report_predictions(pooled, settings.classes)
+        report["spread"] = {
+            key: {
+                "mean": float(np.nanmean([f[key] for f in fold_reports[name]])),
+                "std": float(np.nanstd([f[key] for f in fold_reports[name]])),
+            }
+            for key in SPREAD_KEYS
         }
-        for key in SPREAD_KEYS
-    }
-    report["folds"] = fold_reports
-    report["settings"] = settings.to_dict()
-    return report, pooled, knowledge
+        report["folds"] = fold_reports[name]
+        report["model"] = description[name]
+        report["settings"] = settings.to_dict()
+        results[name] = (report, pooled)
+    return results

@@ -115,8 +115,22 @@ def field_intensity(
     [0.1, 0.4]
     """
     references = reference_distribution(probabilities, reference)
-    expected = relation_values @ references  # (R, t, k'): sum_s r(t, s) P[s, k']
-    return np.einsum("rtj,rkj->tk", expected, f) / relation_values.shape[0]
+    return field_intensity_from_expected(relation_values @ references, f)
+
+
+def field_intensity_from_expected(expected: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Definition 9 from ``expected[r, t, k'] = sum_s r(t, s) P[s, k']``.
+
+    Parameters
+    ----------
+    expected : ndarray of shape (R, k, C)
+    f : ndarray of shape (R, C, C)
+
+    Returns
+    -------
+    ndarray of shape (k, C)
+    """
+    return np.einsum("rtj,rkj->tk", expected, f) / expected.shape[0]
 
 
 def rerank_scores(

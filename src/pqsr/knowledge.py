@@ -30,8 +30,9 @@ from .fields import (
     DEFAULT_FI_FLOOR,
     ReferenceMode,
     check_probabilities,
-    field_intensity,
+    field_intensity_from_expected,
     normalise_scores,
+    reference_distribution,
     rerank_scores,
 )
 from .io.atomic import write_text_atomic
@@ -41,6 +42,7 @@ from .relations import (
     RelationParams,
     check_relation_names,
     compute_relations,
+    weighted_relations,
 )
 from .scene import Scene, Viewpoint, table_height
 
@@ -280,8 +282,12 @@ class SpatialKnowledge:
         """
         self._check_fitted()
         P = check_probabilities(probabilities, len(scene), len(self.classes_))
-        values = self.relation_values(scene, viewpoint)
-        return field_intensity(values, P, self.f_, self.reference)
+        view = scene.viewpoint if viewpoint is None else viewpoint
+        expected = weighted_relations(
+            Boxes.of(scene), view.rotation, reference_distribution(P, self.reference),
+            self.relation_params_, self.relation_names_,
+        )  # fmt: skip
+        return field_intensity_from_expected(expected, self.f_)
 
     def scores(
         self, scene: Scene, probabilities: np.ndarray, viewpoint: Viewpoint | None = None

@@ -11,6 +11,13 @@ posterior ``P(K | x_i)``, and the object's distribution combines them:
 ``combination="product"`` (naive Bayes)
     ``P(K | Phi) ∝ P(K) prod_i p(x_i | K)^{f_i}``, a weighted product of likelihoods, which keeps
     what each feature knows instead of averaging it away.
+``combination="multivariate"``
+    ``P(K | Phi) ∝ P(K) N(z; mu_K, Sigma_K)``: one full-covariance Gaussian per class over all
+    (log-)features, so that correlated features (area and volume follow from the extents) are
+    not counted twice. Each class covariance is shrunk toward the pooled one,
+    ``Sigma_K = (n_K S_K + tau S_pooled) / (n_K + tau)`` with ``tau = shrinkage`` (default 10
+    objects' worth), so a rare class still gets a well-conditioned ellipsoid. Feature weights
+    do not apply.
 
 Feature weights ``f_i``: given as an array, ``"uniform"``, or ``"fit"`` (default): each
 feature's training accuracy when used alone, minus the majority-class rate, floored at 0.01,
@@ -34,8 +41,9 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
 
     Parameters
     ----------
-    combination : {"mean", "product"}, default "mean"
-        Eq. 1's weighted mean of per-feature posteriors, or a weighted product of likelihoods.
+    combination : {"mean", "product", "multivariate"}, default "mean"
+        Eq. 1's weighted mean of per-feature posteriors, a weighted product of likelihoods, or
+        a full-covariance Gaussian per class.
     weights : {"fit", "uniform"} or array_like of shape (n_features,), default "fit"
         Feature weights ``f_i``.
     priors : {"empirical", "uniform"}, default "empirical"
@@ -45,6 +53,8 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
     var_floor : float, default 1e-3
         Smallest variance of a class's (log-)feature, relative to the feature's overall
         variance, so that a class seen with one value does not get a zero-width likelihood.
+    shrinkage : float, default 10.0
+        ``tau`` of the multivariate combination.
 
     Attributes
     ----------
@@ -71,12 +81,14 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         priors: str = "empirical",
         log_features: bool = True,
         var_floor: float = 1e-3,
+        shrinkage: float = 10.0,
     ) -> None:
         self.combination = combination
         self.weights = weights
         self.priors = priors
         self.log_features = log_features
         self.var_floor = var_floor
+        self.shrinkage = shrinkage
 
     def _transform(self, X: np.ndarray) -> np.ndarray:
         X = np.asarray(X, dtype=float)
@@ -98,8 +110,12 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         -------
         self
         """
-        if self.combination not in ("mean", "product"):
-            raise ValueError(f"combination must be 'mean' or 'product'; got {self.combination!r}")
+        if self.combination not in ("mean", "product", "multivariate"):
+            raise ValueError(
+                f"combination must be 'mean', 'product' or 'multivariate'; got {self.combination!r}"
+            )
+        if not (isinstance(self.shrinkage, int | float) and self.shrinkage >= 0):
+            raise ValueError(f"shrinkage must be >= 0; got {self.shrinkage!r}")
         if self.priors not in ("empirical", "uniform"):
             raise ValueError(f"priors must be 'empirical' or 'uniform'; got {self.priors!r}")
         if not (isinstance(self.var_floor, int | float) and self.var_floor > 0):
@@ -124,7 +140,32 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         )
         self.n_features_in_ = Z.shape[1]
         self.weights_ = self._fit_weights(Z, codes, counts)
+        if self.combination == "multivariate":
+            self._fit_covariances(Z, codes, counts)
         return self
+
+    def _fit_covariances(self, Z: np.ndarray, codes: np.ndarray, counts: np.ndarray) -> None:
+        d = Z.shape[1]
+        centred = Z - self.theta_[codes]
+        pooled = centred.T @ centred / max(len(Z) - 1, 1)
+        pooled += np.diag(self.var_floor * np.maximum(np.diag(pooled), 1e-12) + 1e-9)
+        self.covariance_ = np.empty((len(counts), d, d))
+        for c, n in enumerate(counts):
+            own = centred[codes == c]
+            scatter = own.T @ own
+            self.covariance_[c] = (scatter + self.shrinkage * pooled) / (n + self.shrinkage)
+        self._cholesky = np.linalg.cholesky(self.covariance_)
+
+    def _joint_log_likelihood(self, Z: np.ndarray) -> np.ndarray:
+        """``log N(z; mu_K, Sigma_K)`` of shape (n, C)."""
+        out = np.empty((len(Z), len(self.classes_)))
+        for c in range(len(self.classes_)):
+            solved = np.linalg.solve(self._cholesky[c], (Z - self.theta_[c]).T)
+            log_det = 2.0 * np.log(np.diag(self._cholesky[c])).sum()
+            out[:, c] = -0.5 * (
+                np.sum(solved**2, axis=0) + log_det + Z.shape[1] * np.log(2 * np.pi)
+            )
+        return out
 
     def _fit_weights(self, Z: np.ndarray, codes: np.ndarray, counts: np.ndarray) -> np.ndarray:
         if isinstance(self.weights, str):
@@ -179,6 +220,9 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             raise ValueError(
                 f"X has {Z.shape[1]} features; the model was fitted on {self.n_features_in_}"
             )
+        if self.combination == "multivariate":
+            joint = self._joint_log_likelihood(Z) + np.log(self.class_prior_)[None, :]
+            return np.exp(joint - logsumexp(joint, axis=1, keepdims=True))
         if self.combination == "mean":
             posteriors = self._feature_posteriors(Z)
             P = np.einsum("nfc,f->nc", posteriors, self.weights_)

@@ -14,7 +14,7 @@ import numpy as np
 
 from .io.atomic import write_bytes_atomic
 from .knowledge import SpatialKnowledge
-from .relations import Boxes, compute_relations
+from .relations import RELATION_NAMES, Boxes, compute_relations
 from .scene import Scene, Viewpoint, yaw_rotation
 
 
@@ -108,26 +108,75 @@ def field_grid(
         np.array([[0.0, 0.0, ref_elevation]]), yaw_rotation(0.0)[None], ref_extents[None]
     )
     viewer = Viewpoint([0.0, -1.5, 1.3], [0.0, 1.0, -0.8]).rotation
-    xs = np.linspace(-half_width, half_width, resolution)
-    ys = np.linspace(-half_width, half_width, resolution)
-    gx, gy = np.meshgrid(xs, ys)
     targets = [target] if target is not None else [
         c for c, n in zip(knowledge.classes_, knowledge.target_counts_, strict=True) if n > 0
     ]  # fmt: skip
-    field = np.zeros_like(gx)
+    field = np.zeros((resolution, resolution))
+    xs = np.linspace(-half_width, half_width, resolution)
     for name in targets:
         t = knowledge.class_index(name)
-        extents, elevation = knowledge.typical_box(name)
-        count = gx.size
-        centres = np.column_stack([gx.ravel(), gy.ravel(), np.full(count, elevation)])
-        boxes = Boxes(
-            centres, np.broadcast_to(np.eye(3), (count, 3, 3)), np.tile(extents, (count, 1))
-        )
+        _, _, boxes = _grid_targets(knowledge, name, half_width, resolution)
         values = compute_relations(
             boxes, viewer, knowledge.relation_params_, [relation], references=references
         )[0, :, 0]
-        field += knowledge.f_[r, t, s] * values.reshape(gx.shape)
-    return xs, ys, field
+        field += knowledge.f_[r, t, s] * values.reshape(field.shape)
+    return xs, xs, field
+
+
+def _grid_targets(
+    knowledge: SpatialKnowledge, name: str, half_width: float, resolution: int
+) -> tuple[np.ndarray, np.ndarray, Boxes]:
+    xs = np.linspace(-half_width, half_width, resolution)
+    gx, gy = np.meshgrid(xs, xs)
+    extents, elevation = knowledge.typical_box(name)
+    count = gx.size
+    centres = np.column_stack([gx.ravel(), gy.ravel(), np.full(count, elevation)])
+    boxes = Boxes(centres, np.broadcast_to(np.eye(3), (count, 3, 3)), np.tile(extents, (count, 1)))
+    return xs, gx, boxes
+
+
+def learned_field_grid(
+    model,
+    knowledge: SpatialKnowledge,
+    reference: str,
+    target: str,
+    relation: str | None = None,
+    half_width: float = 1.0,
+    resolution: int = 161,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The field a fitted :class:`pqsr.models.LearnedModel` uses, on a top-down grid.
+
+    At each grid point: how much a reference of class ``reference`` (typical size, at the origin)
+    raises the logit of ``target`` above the mean logit of all classes, through one relation
+    or (``relation=None``) all of them. Positive: the placement speaks for ``target``.
+
+    Returns
+    -------
+    xs, ys : ndarray of shape (resolution,)
+    field : ndarray of shape (resolution, resolution)
+    """
+    from .context import feature_names
+
+    classes = list(model.classes)
+    names = feature_names(classes)
+    context = model.context_
+    if context is None:
+        raise ValueError("this model learned no context (fewer than min_desks training desks)")
+    coef = context.coef_ / context.scale_[None, :]
+    rows = {int(c): i for i, c in enumerate(context.classes_)}
+    if classes.index(target) not in rows:
+        raise ValueError(f"the model never saw a {target}")
+    relative = coef[rows[classes.index(target)]] - coef.mean(axis=0)
+    relations = [relation] if relation is not None else list(RELATION_NAMES)
+    ref_extents, ref_elevation = knowledge.typical_box(reference)
+    references = Boxes(np.array([[0.0, 0.0, ref_elevation]]), np.eye(3)[None], ref_extents[None])
+    viewer = Viewpoint([0.0, -1.5, 1.3], [0.0, 1.0, -0.8]).rotation
+    xs, gx, boxes = _grid_targets(knowledge, target, half_width, resolution)
+    values = compute_relations(boxes, viewer, model.relation_params, relations, references)
+    field = np.zeros(gx.size)
+    for r, name in enumerate(relations):
+        field += relative[names.index(f"{name}(t, {reference})")] * values[r, :, 0]
+    return xs, xs, field.reshape(gx.shape)
 
 
 def plot_field(
@@ -139,15 +188,45 @@ def plot_field(
     half_width: float = 1.0,
 ) -> Path:
     """Draw a spatial potential field as the paper's Fig. 2, top-down (see :func:`field_grid`)."""
+    xs, ys, field = field_grid(knowledge, relation, reference, target, half_width)
+    who = target if target is not None else "any class"
+    return _draw_field(
+        xs, ys, field, knowledge, reference, path, f"SPF {relation}({who}, {reference})",
+        "f(r, target, reference) * r(t, s)", diverging=False,
+    )  # fmt: skip
+
+
+def plot_learned_field(
+    model,
+    knowledge: SpatialKnowledge,
+    reference: str,
+    target: str,
+    path: str | Path,
+    relation: str | None = None,
+    half_width: float = 1.0,
+) -> Path:
+    """Draw the field a learned model uses (see :func:`learned_field_grid`)."""
+    xs, ys, field = learned_field_grid(model, knowledge, reference, target, relation, half_width)
+    how = relation if relation is not None else "all relations"
+    return _draw_field(
+        xs, ys, field, knowledge, reference, path,
+        f"learned: a {reference} at the origin, evidence for {target} ({how})",
+        f"logit of {target} minus mean logit", diverging=True,
+    )  # fmt: skip
+
+
+def _draw_field(xs, ys, field, knowledge, reference, path, title, label, diverging) -> Path:
     plt = _pyplot()
     from matplotlib.patches import Rectangle
 
-    xs, ys, field = field_grid(knowledge, relation, reference, target, half_width)
+    half_width = float(xs[-1])
     figure, ax = plt.subplots(figsize=(5.6, 4.8))
-    image = ax.imshow(
-        field, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), cmap="magma",
-        vmin=0, vmax=max(float(field.max()), 1e-12),
-    )  # fmt: skip
+    if diverging:
+        bound = max(float(np.abs(field).max()), 1e-12)
+        limits = {"cmap": "RdBu_r", "vmin": -bound, "vmax": bound}
+    else:
+        limits = {"cmap": "magma", "vmin": 0.0, "vmax": max(float(field.max()), 1e-12)}
+    image = ax.imshow(field, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), **limits)
     extents, _ = knowledge.typical_box(reference)
     ax.add_patch(
         Rectangle(
@@ -159,11 +238,10 @@ def plot_field(
         "viewer", xy=(0, -half_width * 0.78), xytext=(0, -half_width * 0.97), color="white",
         ha="center", arrowprops={"arrowstyle": "->", "color": "white"},
     )  # fmt: skip
-    who = target if target is not None else "any class"
-    ax.set_title(f"SPF {relation}({who}, {reference})")
+    ax.set_title(title, fontsize=10)
     ax.set_xlabel("x: viewer's right (m)")
     ax.set_ylabel("y: away from the viewer (m)")
-    figure.colorbar(image, ax=ax, label="f(r, target, reference) * r(t, s)")
+    figure.colorbar(image, ax=ax, label=label)
     return _save(figure, path)
 
 
@@ -226,3 +304,11 @@ PAPER_FIELDS: tuple[tuple[str, str, str | None], ...] = (
     ("leftOf", "Keyboard", "Mug"),
 )
 """The fields of the paper's Fig. 2 (summed over targets), and two that separate mice and mugs."""
+
+LEARNED_FIELDS: tuple[tuple[str, str], ...] = (
+    ("Keyboard", "Mouse"),
+    ("Keyboard", "Mug"),
+    ("Keyboard", "Monitor"),
+    ("Monitor", "Phone"),
+)
+"""(reference, target) pairs whose learned fields the report draws."""

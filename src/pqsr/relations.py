@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
+from functools import cached_property
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -163,6 +164,137 @@ def normalise(v: np.ndarray, holds: np.ndarray) -> np.ndarray:
     return np.where(valid, 1.0 - np.where(valid, v, 0.0), 0.0)
 
 
+def _fade(v: np.ndarray) -> np.ndarray:
+    """Eq. 8 for a measure known to be >= 0 where every pair qualifies: ``max(1 - v, 0)``."""
+    np.subtract(1.0, v, out=v)
+    return np.maximum(v, 0.0, out=v)
+
+
+class PairGeometry:
+    """Intermediate quantities of every (target, reference) pair, each computed once.
+
+    The relations share most of their work: ``near`` and ``above`` the same measure, ``above``
+    and ``on`` the target's coordinates in the reference's frame and the footprint test, the
+    four projective relations one width scale. Each is a lazily cached array of shape
+    ``(k_t, k_s)``.
+
+    ``s_o^T (t_p - s_p)`` separates into a per-target and a per-reference term,
+    ``t_p . s_axis - s_p . s_axis``, so the reference-frame coordinates of all pairs take three
+    small matrix products instead of a ``(k_t, k_s, 3)`` array.
+
+    Parameters
+    ----------
+    targets, references : Boxes
+    view : ndarray of shape (3, 3)
+        ``R_viewer_world``.
+    params : RelationParams
+    """
+
+    def __init__(
+        self, targets: Boxes, references: Boxes, view: np.ndarray, params: RelationParams
+    ) -> None:
+        self.targets, self.references, self.view, self.params = targets, references, view, params
+
+    @cached_property
+    def local(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Coordinates of each target centre in each reference's frame: three (k_t, k_s)."""
+        axes = self.references.rotations  # axes[s, :, i] is the reference's axis i in the world
+        own = np.einsum("sj,sji->si", self.references.centres, axes)  # s_p . s_axis_i
+        coordinates = []
+        for i in range(3):
+            values = self.targets.centres @ axes[:, :, i].T
+            values -= own[:, i]
+            coordinates.append(values)
+        return tuple(coordinates)
+
+    @cached_property
+    def upright(self) -> bool:
+        """Every reference's z axis is the world's (things standing on a table)."""
+        return bool(np.all(self.references.rotations[:, 2, 2] == 1.0))
+
+    @cached_property
+    def near_measure(self) -> np.ndarray:
+        """``v_near`` of Eq. 9 in the chosen variant."""
+        x, y, z = self.local
+        squared = x * x
+        scratch = y * y
+        squared += scratch
+        np.multiply(z, z, out=scratch)
+        squared += scratch  # |t_p - s_p|^2: a rotation keeps lengths
+        area_t = self.targets.extents[:, 0] * self.targets.extents[:, 1]
+        area_s = self.references.extents[:, 0] * self.references.extents[:, 1]
+        combined = np.add.outer(area_t, area_s)
+        if self.params.near_variant == "literal":
+            combined **= 3  # v^2 = d^2 / (A^2 * A / 2)
+            combined *= 0.5
+        else:
+            combined *= self.params.k_near**2 / 2.0  # v^2 = d^2 / (k^2 A / 2)
+        np.divide(squared, combined, out=squared)
+        return np.sqrt(squared, out=squared)
+
+    @cached_property
+    def near_degree(self) -> np.ndarray:
+        return _fade(self.near_measure.copy())
+
+    @cached_property
+    def footprint(self) -> np.ndarray:
+        """``t_p`` lies over the face of ``s``: ``|x| <= s_w / 2`` and ``|y| <= s_h / 2``."""
+        x, y, _ = self.local
+        half = self.references.extents[:, :2] / 2.0
+        inside = np.abs(x) <= half[:, 0]
+        inside &= np.abs(y) <= half[:, 1]
+        return inside
+
+    @cached_property
+    def over_face(self) -> np.ndarray:
+        """The vertical line through ``t_p`` meets the face of ``s`` above ``s`` (Eq. 11)."""
+        x, y, z = self.local
+        if self.upright:  # the vertical meets the face at (x, y); t is above when z > 0
+            return self.footprint & (z > 0.0)
+        axes = self.references.rotations
+        normal_z = axes[:, 2, 2]
+        tilted = np.abs(normal_z) > 1e-9
+        safe = np.where(tilted, normal_z, 1.0)
+        # Meeting point of t_p + gamma e_z with the face plane: gamma = -z / n_z; in the face's
+        # axes it lies at (x + gamma e_z . s_x, y + gamma e_z . s_y).
+        gamma = z / -safe
+        alpha = x + gamma * axes[:, 2, 0]
+        eta = y + gamma * axes[:, 2, 1]
+        half = self.references.extents[:, :2] / 2.0
+        return (np.abs(alpha) <= half[:, 0]) & (np.abs(eta) <= half[:, 1]) & (gamma < 0.0) & tilted
+
+    @cached_property
+    def projective_scale(self) -> np.ndarray:
+        """``scale * xi``: the separation at which projective relations fade out."""
+        width_s = self.references.extents[:, 0]
+        if self.params.projective_scale == "reference":
+            return np.broadcast_to(
+                width_s * self.params.xi, (len(self.targets.centres), len(width_s))
+            )
+        scale = np.add.outer(self.targets.extents[:, 0], width_s)
+        scale *= self.params.xi / 2.0
+        return scale
+
+    def separation(self, axis: int) -> np.ndarray:
+        """``(c_o t_p) - (c_o s_p)`` along a viewer axis (0 forward, 1 left)."""
+        cache = self.__dict__.setdefault("_separation", {})
+        if axis not in cache:
+            direction = self.view[axis]
+            cache[axis] = np.subtract.outer(
+                self.targets.centres @ direction, self.references.centres @ direction
+            )
+        return cache[axis]
+
+    def projective_degree(self, axis: int) -> np.ndarray:
+        """Eq. 14's degree for the separation along ``axis``, before its side is chosen."""
+        cache = self.__dict__.setdefault("_projective", {})
+        if axis not in cache:
+            v = np.abs(self.separation(axis))
+            v /= self.projective_scale
+            cache[axis] = _fade(v)
+        return cache[axis]
+
+
 def near_measure(
     targets: Boxes,
     references: Boxes,
@@ -184,79 +316,39 @@ def near_measure(
     -------
     ndarray of shape (k_t, k_s)
     """
-    area_t = targets.extents[:, 0] * targets.extents[:, 1]
-    area_s = references.extents[:, 0] * references.extents[:, 1]
-    combined = area_t[:, None] + area_s[None, :]
-    distance = np.linalg.norm(targets.centres[:, None, :] - references.centres[None, :, :], axis=-1)
-    if variant == "literal":
-        return distance / combined / np.sqrt(combined / 2.0)
-    return distance / (k_near * np.sqrt(combined / 2.0))
+    params = RelationParams(k_near=k_near, near_variant=variant)
+    return PairGeometry(targets, references, np.eye(3), params).near_measure
 
 
-def near(targets: Boxes, references: Boxes, view: np.ndarray, params: RelationParams) -> np.ndarray:
+def near(pairs: PairGeometry) -> np.ndarray:
     """Degree to which each target is near each reference (Eq. 9 through Eq. 8); symmetric."""
-    v = near_measure(targets, references, k_near=params.k_near, variant=params.near_variant)
-    return normalise(v, np.ones(v.shape, dtype=bool))
+    return pairs.near_degree
 
 
-def above(
-    targets: Boxes, references: Boxes, view: np.ndarray, params: RelationParams
-) -> np.ndarray:
+def above(pairs: PairGeometry) -> np.ndarray:
     """Degree to which each target is above each reference (Eq. 10-11, over its face)."""
-    rotations, extents = references.rotations, references.extents
-    diff = targets.centres[:, None, :] - references.centres[None, :, :]  # t_p - s_p
-    normal = rotations[:, :, 2]  # face normal of each reference, world frame, (k_s, 3)
-    normal_z = normal[:, 2]
-    upright = np.abs(normal_z) > 1e-9
-    safe_z = np.where(upright, normal_z, 1.0)
-    # The vertical line t_p + gamma * e_z meets the face plane at gamma = -(diff . n) / n_z.
-    gamma = -np.einsum("tsj,sj->ts", diff, normal) / safe_z[None, :]
-    hit = diff.copy()
-    hit[..., 2] += gamma  # meeting point minus s_p
-    alpha = np.einsum("tsj,sj->ts", hit, rotations[:, :, 0])
-    eta = np.einsum("tsj,sj->ts", hit, rotations[:, :, 1])
-    holds = (
-        upright[None, :]
-        & (np.abs(alpha) <= extents[None, :, 0] / 2.0)
-        & (np.abs(eta) <= extents[None, :, 1] / 2.0)
-        & (gamma < 0.0)  # t_p lies higher than the point where its vertical meets the face
-    )
-    v = near_measure(targets, references, k_near=params.k_near, variant=params.near_variant)
-    return normalise(v, holds)
+    return pairs.near_degree * pairs.over_face
 
 
-def on(targets: Boxes, references: Boxes, view: np.ndarray, params: RelationParams) -> np.ndarray:
+def on(pairs: PairGeometry) -> np.ndarray:
     """Degree to which each target is on each reference (Eq. 12-13, over its top face)."""
-    diff = targets.centres[:, None, :] - references.centres[None, :, :]
-    local = np.einsum("sji,tsj->tsi", references.rotations, diff)  # s_o^T (t_p - s_p)
-    extents = references.extents
-    height = local[..., 2] - extents[None, :, 2] / 2.0
-    holds = (
-        (height >= 0.0)
-        & (height <= params.lam)
-        & (np.abs(local[..., 0]) <= extents[None, :, 0] / 2.0)
-        & (np.abs(local[..., 1]) <= extents[None, :, 1] / 2.0)
-    )
-    return normalise(height / params.lam, holds)
+    lam = pairs.params.lam
+    height = pairs.local[2] - pairs.references.extents[:, 2] / 2.0  # over the top face
+    holds = pairs.footprint & (height >= 0.0)
+    holds &= height <= lam
+    height *= -1.0 / lam
+    height += 1.0  # 1 - z / lambda
+    height *= holds
+    return height
 
 
-RelationFunction = Callable[[Boxes, Boxes, np.ndarray, RelationParams], np.ndarray]
+RelationFunction = Callable[[PairGeometry], np.ndarray]
 
 
 def _projective(axis: int, sign: float) -> RelationFunction:
-    def relation(
-        targets: Boxes, references: Boxes, view: np.ndarray, params: RelationParams
-    ) -> np.ndarray:
-        separation = (targets.centres @ view[axis])[:, None] - (references.centres @ view[axis])[
-            None, :
-        ]  # (c_o t_p) - (c_o s_p) along the viewer axis
-        width_s = references.extents[None, :, 0]
-        if params.projective_scale == "reference":
-            scale = width_s
-        else:
-            scale = (targets.extents[:, None, 0] + width_s) / 2.0
-        v = np.abs(separation) / (scale * params.xi)
-        return normalise(v, sign * separation > 0.0)
+    def relation(pairs: PairGeometry) -> np.ndarray:
+        side = pairs.separation(axis) > 0.0 if sign > 0 else pairs.separation(axis) < 0.0
+        return pairs.projective_degree(axis) * side
 
     return relation
 
@@ -296,6 +388,9 @@ RELATIONS: dict[str, Relation] = {
 
 RELATION_NAMES: tuple[str, ...] = tuple(RELATIONS)
 
+BLOCK = 128
+"""Targets per block in :func:`compute_relations` (measured by benchmarks/bench_context.py)."""
+
 
 def check_relation_names(names: Sequence[str] | None) -> tuple[str, ...]:
     """Validate a selection of relation names; None means all of them, in registry order."""
@@ -308,6 +403,75 @@ def check_relation_names(names: Sequence[str] | None) -> tuple[str, ...]:
     if not names or len(set(names)) != len(names):
         raise ValueError(f"relations must be a non-empty list without repeats; got {list(names)}")
     return names
+
+
+MIRRORS = {"rightOf": "leftOf", "inFrontOf": "behind"}
+"""With the symmetric "pair" scale, each of these is the transpose of its partner."""
+
+
+def weighted_relations(
+    targets: Boxes,
+    viewer_rotation: np.ndarray,
+    weights: np.ndarray,
+    params: RelationParams | None = None,
+    relations: Sequence[str] | None = None,
+    dtype: type = np.float64,
+) -> np.ndarray:
+    """``sum_s r(t, s) W[s, :]`` for every relation and target, objects related to each other.
+
+    The same as ``compute_relations(targets, ...) @ weights`` without holding the
+    ``(R, k, k)`` tensor: blocks of targets are related to all objects and multiplied at once,
+    which is what field intensity and context features need (``W`` = perceived distributions).
+    With the "pair" scale, ``rightOf`` and ``inFrontOf`` are the transposes of ``leftOf`` and
+    ``behind``, so their sums are taken from those blocks instead of computed again.
+
+    Parameters
+    ----------
+    targets : Boxes of k boxes
+    viewer_rotation : ndarray of shape (3, 3)
+    weights : ndarray of shape (k, C)
+    params : RelationParams, optional
+    relations : sequence of str, optional
+    dtype : numpy float type, default float64
+        Precision of the computation; float32 is about 1.5 times faster on large scenes and
+        changes the sums by about 1e-5 (for 1000 objects).
+
+    Returns
+    -------
+    ndarray of shape (R, k, C), float64
+    """
+    params = RelationParams() if params is None else params
+    names = check_relation_names(relations)
+    weights = np.asarray(weights, dtype=dtype)
+    k = len(targets.centres)
+    if weights.shape[0] != k:
+        raise ValueError(f"weights must have one row per object ({k}); got {weights.shape}")
+    everything = Boxes(*(np.asarray(a, dtype=dtype) for a in targets))
+    view = np.asarray(viewer_rotation, dtype=dtype)
+    mirrored = {
+        name: partner
+        for name, partner in MIRRORS.items()
+        if params.projective_scale == "pair" and name in names and partner in names
+    }
+    position = {name: r for r, name in enumerate(names)}
+    out = np.zeros((len(names), k, weights.shape[1]))
+    for start in range(0, k, BLOCK):
+        stop = min(start + BLOCK, k)
+        block = Boxes(*(a[start:stop] for a in everything))
+        pairs = PairGeometry(block, everything, view, params)
+        rows = np.arange(stop - start)
+        for name in names:
+            if name in mirrored:
+                continue
+            values = RELATIONS[name].compute(pairs)
+            # An object is not related to itself: take its own term back out of the sum.
+            diagonal = values[rows, start + rows][:, None] * weights[start:stop]
+            out[position[name], start:stop] += values @ weights - diagonal
+            for mirror, partner in mirrored.items():
+                if partner == name:  # mirror(s, t) = name(t, s): block rows are its columns
+                    out[position[mirror]] += values.T @ weights[start:stop]
+                    out[position[mirror], start:stop] -= diagonal
+    return out
 
 
 @dataclass(frozen=True)
@@ -363,14 +527,19 @@ def compute_relations(
     names = check_relation_names(relations)
     same = references is None
     references = targets if references is None else references
-    shape = (len(names), len(targets.centres), len(references.centres))
-    if 0 in shape:
-        return np.zeros(shape)
-    values = np.stack(
-        [RELATIONS[n].compute(targets, references, viewer_rotation, params) for n in names]
-    )
+    k_t, k_s = len(targets.centres), len(references.centres)
+    values = np.zeros((len(names), k_t, k_s))
+    functions = [RELATIONS[n].compute for n in names]
+    for start in range(0, k_t, BLOCK):  # blocks of targets keep the temporaries in cache
+        stop = min(start + BLOCK, k_t)
+        block = Boxes(
+            targets.centres[start:stop], targets.rotations[start:stop], targets.extents[start:stop]
+        )
+        pairs = PairGeometry(block, references, viewer_rotation, params)
+        for r, function in enumerate(functions):
+            values[r, start:stop] = function(pairs)
     if same:
-        index = np.arange(shape[1])
+        index = np.arange(k_t)
         values[:, index, index] = 0.0
     return values
 

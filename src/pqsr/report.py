@@ -12,7 +12,7 @@ import numpy as np
 
 from . import __version__
 from .errors import DataFileError
-from .evaluation import Fold, Predictions
+from .evaluation import EvaluationSettings, Fold, Predictions
 from .io.atomic import write_text_atomic
 from .knowledge import SpatialKnowledge
 from .scene import Scene
@@ -66,17 +66,19 @@ def write_png_report(
     directory: str | Path,
     report: dict,
     classes: Sequence[str],
-    knowledge: SpatialKnowledge,
+    training: Sequence[Scene],
     pooled: Predictions,
     folds: Sequence[Fold],
-    restrict_scene,
+    settings: EvaluationSettings,
 ) -> list[Path]:
     """Write the report's pictures into ``directory`` (created if needed).
 
     * ``tables.png``: Table 2 and Table 3 analogues side by side;
-    * ``field_<relation>_<reference>[_<target>].png``: the fields of
-      :data:`pqsr.plots.PAPER_FIELDS` from ``knowledge``;
-    * ``scene.png``: the evaluated scene where re-ranking changed most labels, with the
+    * ``field_<relation>_<reference>[_<target>].png``: the paper's fields
+      (:data:`pqsr.plots.PAPER_FIELDS`) from Eq. 15 knowledge learned on ``training``;
+    * ``learned_<reference>_<target>.png``, for the learned model: the fields it uses
+      (:data:`pqsr.plots.LEARNED_FIELDS`), from a model fitted on ``training``;
+    * ``scene.png``: the evaluated scene where context changed most labels, with the
       perceived and re-ranked labels and the errors marked.
 
     Returns
@@ -84,7 +86,16 @@ def write_png_report(
     list of Path
         The files written.
     """
-    from .plots import PAPER_FIELDS, plot_field, plot_scene, plot_tables
+    from .evaluation import observe, restrict
+    from .models import LearnedModel
+    from .plots import (
+        LEARNED_FIELDS,
+        PAPER_FIELDS,
+        plot_field,
+        plot_learned_field,
+        plot_scene,
+        plot_tables,
+    )
 
     directory = Path(directory)
     try:
@@ -93,28 +104,39 @@ def write_png_report(
         raise DataFileError(
             directory, f"cannot create the report folder ({error.strerror})"
         ) from None
+    title = "Re-ranked: mean P * FI (Table 3)" if report["model"]["name"] == "paper" else (
+        "With learned context: mean probability (Table 3)")  # fmt: skip
     written = [
         plot_tables(
             [np.array(report["table2"]["mean_probability"], dtype=float),
              np.array(report["table3"]["mean_score"], dtype=float)],
             classes,
             directory / "tables.png",
-            ("Perception: mean probability (Table 2)", "Re-ranked: mean P * FI (Table 3)"),
+            ("Perception: mean probability (Table 2)", title),
         )
     ]  # fmt: skip
+    knowledge = SpatialKnowledge(classes=classes).fit(
+        restrict(s, classes, "drop")[0] for s in training
+    )
+    seen = {c for c, n in zip(knowledge.classes_, knowledge.target_counts_, strict=True) if n > 0}
     for relation, reference, target in PAPER_FIELDS:
-        if reference not in knowledge.classes_ or (target and target not in knowledge.classes_):
-            continue
-        if knowledge.target_counts_[knowledge.class_index(reference)] == 0:
+        if reference not in seen or (target is not None and target not in seen):
             continue
         name = "_".join(p for p in ("field", relation, reference, target) if p)
         half = 1.3 if reference == "Table" else 0.8
         written.append(
             plot_field(knowledge, relation, reference, directory / f"{name}.png", target, half)
         )
+    if report["model"]["name"] == "learned":
+        model = LearnedModel(classes).fit([observe(s, settings) for s in training])
+        for reference, target in LEARNED_FIELDS if model.context_ is not None else ():
+            if reference in seen and target in seen:
+                path = directory / f"learned_{reference}_{target}.png"
+                written.append(plot_learned_field(model, knowledge, reference, target, path,
+                                                  half_width=0.8))  # fmt: skip
     scene = _most_changed_scene(pooled, folds)
     if scene is not None:
-        evaluated, _ = restrict_scene(scene)
+        evaluated, _ = restrict(scene, classes, settings.others)
         rows = [i for i, s in enumerate(pooled.scene_ids) if s == scene.id]
         by_id = {pooled.object_ids[i]: i for i in rows}
         before = [classes[int(np.argmax(pooled.before[by_id[o]]))] if o in by_id else "-"

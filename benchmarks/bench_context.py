@@ -1,0 +1,65 @@
+"""Speed of relations and context inference per scene (issue 6 targets: 100 objects < 1 ms,
+1000 objects < 30 ms), for the learned model and the paper's field intensity.
+
+Run: python benchmarks/bench_context.py [--repeats N]
+
+It fits both models on small generated desks (the inference cost does not depend on what was
+learned), then times, on scenes of 10 to 1000 random objects, the whole per-scene inference
+after perception: the seven relations, then the context model (learned) or the field
+intensity and re-ranking (paper). It prints the median and the ratio to the target.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from conftest import random_scene, synthetic_desks
+
+from pqsr.evaluation import EvaluationSettings, observe
+from pqsr.models import LearnedModel, PaperModel
+
+TARGETS_MS = {100: 1.0, 1000: 30.0}
+
+
+def median_ms(function, repeats: int) -> float:
+    function()  # warm up
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return 1000 * float(np.median(times))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=50)
+    args = parser.parse_args()
+    settings = EvaluationSettings()
+    items = [observe(s, settings) for s in synthetic_desks(4, 3)]
+    learned = LearnedModel(settings.classes).fit(items)
+    paper = PaperModel(settings.classes).fit(items)
+    n_classes = len(settings.classes)
+    header = ("objects", "learned ms", "paper ms", "target ms", "learned/target")
+    print("".join(f"{h:>16}" for h in header))
+    for k in (10, 100, 300, 1000):
+        scene = random_scene(k, k, labels=settings.classes)
+        P = np.random.default_rng(k).dirichlet(np.ones(n_classes), size=k)
+        repeats = args.repeats if k <= 300 else max(5, args.repeats // 5)
+        t_learned = median_ms(lambda s=scene, p=P: learned.rerank(s, p), repeats)
+        t_paper = median_ms(lambda s=scene, p=P: paper.rerank(s, p), repeats)
+        target = TARGETS_MS.get(k)
+        ratio = f"{t_learned / target:.2f}" if target else "-"
+        shown = f"{target:.0f}" if target else "-"
+        print("".join(f"{v:>16}" for v in (k, f"{t_learned:.3f}", f"{t_paper:.3f}", shown, ratio)))
+
+
+if __name__ == "__main__":
+    main()
