@@ -97,3 +97,84 @@ def box_features(
     return np.column_stack(
         [footprint[:, 0], footprint[:, 1], extents[:, 2], area, area * extents[:, 2], top]
     )
+
+
+CLOUD_FEATURES: tuple[str, ...] = (
+    *BOX_FEATURES,
+    "point_count",
+    "linearity",
+    "planarity",
+    "colour_r",
+    "colour_g",
+    "colour_b",
+)
+"""Features of a segmented cloud cluster: the box features measured from its upright box, then
+the number of points, linearity ``(l1 - l2) / l1`` and planarity ``(l2 - l3) / l1`` from the
+eigenvalues ``l1 >= l2 >= l3`` of its points' covariance, and its mean colour in [0, 1]."""
+
+RESTING = 0.03
+"""A cluster whose lowest points are within this height (m) of the table rests on it: its box
+starts at the table top (the sensor cannot see the part where it touches)."""
+
+
+def segment_box(points_table: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """The upright oriented box of a cluster, in the table frame.
+
+    The footprint is the minimum-area rectangle of the points' (x, y); the box spans from the
+    table top (or the cluster's 2nd-percentile height, if it does not rest on the table) to
+    its 98th-percentile height, so a few stray points do not make it taller.
+
+    Parameters
+    ----------
+    points_table : ndarray of shape (n, 3)
+
+    Returns
+    -------
+    centre : ndarray of shape (3,)
+    yaw : float
+        Direction of the box's x axis (its longer footprint side).
+    extents : ndarray of shape (3,)
+        ``(w, h, d)`` with ``w >= h``.
+    """
+    from .segmentation import minimum_area_rectangle
+
+    centre_xy, size, yaw = minimum_area_rectangle(points_table[:, :2])
+    bottom, top = np.percentile(points_table[:, 2], [2.0, 98.0])
+    bottom = 0.0 if bottom < RESTING else float(bottom)
+    top = max(float(top), bottom + MIN_EXTENT)
+    size = np.maximum(size, MIN_EXTENT)
+    centre = np.array([centre_xy[0], centre_xy[1], (bottom + top) / 2.0])
+    return centre, yaw, np.array([size[0], size[1], top - bottom])
+
+
+def cloud_features(
+    points_table: np.ndarray, colours: np.ndarray | None, extents: np.ndarray, top: float
+) -> np.ndarray:
+    """:data:`CLOUD_FEATURES` of one cluster.
+
+    Parameters
+    ----------
+    points_table : ndarray of shape (n, 3)
+    colours : ndarray of shape (n, 3) or None
+        Without colour the colour features are 0.5.
+    extents : ndarray of shape (3,)
+        Its box (:func:`segment_box`), ``w >= h``.
+    top : float
+        Height of the box top above the table.
+
+    Returns
+    -------
+    ndarray of shape (12,)
+    """
+    w, h, d = extents
+    eigen = np.sort(np.linalg.eigvalsh(np.cov(points_table.T)))[::-1] if len(points_table) > 3 else (
+        np.array([1.0, 0.0, 0.0]))  # fmt: skip
+    eigen = np.maximum(eigen, 0.0)
+    first = max(float(eigen[0]), 1e-12)
+    colour = (
+        colours.mean(axis=0) / 255.0 if colours is not None and len(colours) else np.full(3, 0.5)
+    )
+    return np.array(
+        [w, h, d, w * h, w * h * d, top, float(len(points_table)),
+         (eigen[0] - eigen[1]) / first, (eigen[1] - eigen[2]) / first, *colour]
+    )  # fmt: skip

@@ -1,0 +1,215 @@
+"""Point clouds: PCD (through pypcd4) and PLY (through plyfile), read and written.
+
+A Kinect writes NaN where it has no depth, and an organised cloud keeps those points so that
+its rows and columns stay an image. :func:`read_cloud` drops every non-finite point but keeps,
+for each point it returns, its 0-based position in the file (``indices``), so that every
+result (segments, labels) can refer back to the points of the input file.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataFileError
+from .atomic import write_bytes_atomic
+
+
+@dataclass(frozen=True, eq=False)
+class PointCloud:
+    """The finite points of a cloud file.
+
+    Attributes
+    ----------
+    points : ndarray of shape (n, 3), float64
+        Coordinates, metres.
+    colours : ndarray of shape (n, 3), uint8, or None
+        RGB of each point, when the file has colour.
+    indices : ndarray of shape (n,), int64
+        Position of each point in the file, 0-based, in file order.
+    n_input : int
+        Number of points in the file, finite or not.
+    width, height : int
+        The file's organisation (``height == 1`` for an unorganised cloud).
+    source : str or None
+    """
+
+    points: np.ndarray
+    colours: np.ndarray | None
+    indices: np.ndarray
+    n_input: int
+    width: int
+    height: int = 1
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        points = np.asarray(self.points, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ValueError(f"points must be an (n, 3) array; got shape {points.shape}")
+        if not np.all(np.isfinite(points)):
+            raise ValueError("points must be finite (read_cloud drops the others)")
+        indices = np.asarray(self.indices, dtype=np.int64)
+        if indices.shape != (len(points),):
+            raise ValueError(f"indices must have one entry per point; got {indices.shape}")
+        object.__setattr__(self, "points", points)
+        object.__setattr__(self, "indices", indices)
+        if self.colours is not None:
+            colours = np.asarray(self.colours, dtype=np.uint8)
+            if colours.shape != points.shape:
+                raise ValueError(f"colours must be an (n, 3) array; got {colours.shape}")
+            object.__setattr__(self, "colours", colours)
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    @classmethod
+    def from_points(
+        cls, points: np.ndarray, colours: np.ndarray | None = None, source: str | None = None
+    ) -> PointCloud:
+        """A cloud from arrays, dropping non-finite points as :func:`read_cloud` does."""
+        points = np.asarray(points, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ValueError(f"points must be an (n, 3) array; got shape {points.shape}")
+        finite = np.all(np.isfinite(points), axis=1)
+        kept = None if colours is None else np.asarray(colours)[finite]
+        return cls(
+            points[finite], kept, np.flatnonzero(finite), len(points), len(points), 1, source
+        )
+
+
+def _unpack_rgb(packed: np.ndarray) -> np.ndarray:
+    """PCL's float-packed RGB (0x00RRGGBB in the bits of a float32 or uint32) to (n, 3) uint8."""
+    bits = np.ascontiguousarray(packed).view(np.uint32) if packed.dtype.itemsize == 4 else (
+        packed.astype(np.uint32))  # fmt: skip
+    return np.column_stack([(bits >> 16) & 255, (bits >> 8) & 255, bits & 255]).astype(np.uint8)
+
+
+def _from_fields(data: np.ndarray, path: Path, width: int, height: int) -> PointCloud:
+    names = data.dtype.names or ()
+    missing = [n for n in ("x", "y", "z") if n not in names]
+    if missing:
+        raise DataFileError(path, f"no {', '.join(missing)} field (has {list(names)})")
+    xyz = np.column_stack([data[n].astype(float) for n in ("x", "y", "z")])
+    colours = None
+    if "rgb" in names or "rgba" in names:
+        colours = _unpack_rgb(data["rgb" if "rgb" in names else "rgba"])
+    elif all(n in names for n in ("r", "g", "b")):
+        colours = np.column_stack([data[n] for n in ("r", "g", "b")]).astype(np.uint8)
+    elif all(n in names for n in ("red", "green", "blue")):
+        colours = np.column_stack([data[n] for n in ("red", "green", "blue")]).astype(np.uint8)
+    finite = np.all(np.isfinite(xyz), axis=1)
+    return PointCloud(
+        xyz[finite],
+        None if colours is None else colours[finite],
+        np.flatnonzero(finite),
+        len(xyz),
+        width,
+        height,
+        str(path),
+    )
+
+
+def read_pcd(path: str | Path) -> PointCloud:
+    """Read a PCD file (ascii, binary or binary_compressed; rgb packed or r, g, b fields).
+
+    Raises
+    ------
+    DataFileError
+        If the file is missing, malformed or truncated.
+    """
+    import pypcd4
+
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as error:
+        raise DataFileError(path, f"cannot read ({error.strerror})") from None
+    try:
+        cloud = pypcd4.PointCloud.from_fileobj(io.BytesIO(raw))
+        data = cloud.pc_data
+        metadata = cloud.metadata
+    except Exception as error:  # the library raises many kinds on bad input
+        raise DataFileError(
+            path, f"not a readable PCD file ({type(error).__name__}: {error})"
+        ) from None
+    if len(data) != metadata.points:
+        raise DataFileError(
+            path, f"truncated: the header says {metadata.points} points, the data holds {len(data)}"
+        )
+    return _from_fields(data, path, int(metadata.width), int(metadata.height))
+
+
+def read_ply(path: str | Path) -> PointCloud:
+    """Read a PLY file (ascii or binary) with a ``vertex`` element holding x, y, z.
+
+    Raises
+    ------
+    DataFileError
+        If the file is missing, malformed or truncated.
+    """
+    import plyfile
+
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as error:
+        raise DataFileError(path, f"cannot read ({error.strerror})") from None
+    try:
+        ply = plyfile.PlyData.read(io.BytesIO(raw))
+        vertices = ply["vertex"].data
+    except KeyError:
+        raise DataFileError(path, "no 'vertex' element") from None
+    except Exception as error:
+        raise DataFileError(
+            path, f"not a readable PLY file ({type(error).__name__}: {error})"
+        ) from None
+    return _from_fields(np.asarray(vertices), path, len(vertices), 1)
+
+
+def read_cloud(path: str | Path) -> PointCloud:
+    """Read a ``.pcd`` or ``.ply`` point cloud; non-finite points are dropped, indices kept.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> folder = tempfile.mkdtemp()
+    >>> cloud = PointCloud.from_points(np.array([[0, 0, 0], [np.nan, 0, 0], [1, 2, 3.0]]))
+    >>> write_pcd(os.path.join(folder, "c.pcd"), cloud)
+    >>> read_cloud(os.path.join(folder, "c.pcd")).points.tolist()
+    [[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]]
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".pcd":
+        return read_pcd(path)
+    if suffix == ".ply":
+        return read_ply(path)
+    if not path.exists():
+        raise DataFileError(path, "no such file")
+    raise DataFileError(path, "unknown cloud format (expected .pcd or .ply)")
+
+
+def write_pcd(path: str | Path, cloud: PointCloud, encoding: str = "binary") -> None:
+    """Write a cloud as PCD (``binary`` by default, or ``ascii``, ``binary_compressed``),
+    atomically; colours are packed into an ``rgb`` float field as PCL does."""
+    import pypcd4
+
+    choices = {"binary": pypcd4.Encoding.BINARY, "ascii": pypcd4.Encoding.ASCII,
+               "binary_compressed": pypcd4.Encoding.BINARY_COMPRESSED}  # fmt: skip
+    if encoding not in choices:
+        raise ValueError(f"encoding must be one of {list(choices)}; got {encoding!r}")
+    points = cloud.points.astype(np.float32)
+    columns: list[np.ndarray] = [points[:, 0], points[:, 1], points[:, 2]]
+    fields, types = ["x", "y", "z"], [np.float32] * 3
+    if cloud.colours is not None:
+        c = cloud.colours.astype(np.uint32)
+        columns.append(((c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]).view(np.float32))
+        fields.append("rgb")
+        types.append(np.float32)
+    out = pypcd4.PointCloud.from_points(np.column_stack(columns), fields, types)
+    buffer = io.BytesIO()
+    out.save(buffer, encoding=choices[encoding])
+    write_bytes_atomic(path, buffer.getvalue())
