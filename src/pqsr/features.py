@@ -167,9 +167,10 @@ def cloud_features(
     ndarray of shape (12,)
     """
     w, h, d = extents
-    eigen = np.sort(np.linalg.eigvalsh(np.cov(points_table.T)))[::-1] if len(points_table) > 3 else (
-        np.array([1.0, 0.0, 0.0]))  # fmt: skip
-    eigen = np.maximum(eigen, 0.0)
+    if len(points_table) > 3:
+        eigen = np.maximum(np.sort(np.linalg.eigvalsh(np.cov(points_table.T)))[::-1], 0.0)
+    else:
+        eigen = np.array([1.0, 0.0, 0.0])
     first = max(float(eigen[0]), 1e-12)
     colour = (
         colours.mean(axis=0) / 255.0 if colours is not None and len(colours) else np.full(3, 0.5)

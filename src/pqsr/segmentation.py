@@ -285,7 +285,7 @@ def table_frame(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarra
     z = plane.normal
     e1, e2 = _plane_axes(z)
     on_plane = points[plane.inliers]
-    _, size, angle = _plane_rectangle(points, plane)
+    angle = _plane_rectangle(points, plane)[2]
     x = np.cos(angle) * e1 + np.sin(angle) * e2
     if x @ np.array([1.0, 0.0, 0.0]) < 0:  # point the way the cloud's own x points
         x = -x
