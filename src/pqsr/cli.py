@@ -535,6 +535,214 @@ def field(
     console.print(f"wrote {out}", highlight=False)
 
 
+def _segmentation_params(up: str, seed: int):
+    from .segmentation import SegmentationParams
+
+    try:
+        vector = tuple(float(v) for v in up.split(","))
+    except ValueError:
+        raise ValueError(f"--up must be three comma-separated numbers; got {up!r}") from None
+    if len(vector) != 3:
+        raise ValueError(f"--up must be three comma-separated numbers; got {up!r}")
+    return SegmentationParams(up=vector)  # type: ignore[arg-type]
+
+
+def _segment(cloud_path: Path, up: str, seed: int):
+    from .io.clouds import read_cloud
+    from .pipeline import scene_from_segmentation
+    from .segmentation import segment_cloud
+
+    cloud = read_cloud(cloud_path)
+    segmentation = segment_cloud(cloud, _segmentation_params(up, seed), seed)
+    return cloud, segmentation, scene_from_segmentation(cloud, segmentation, cloud_path.stem)
+
+
+def _segments_document(cloud, segmentation, segmented) -> dict:
+    from .features import CLOUD_FEATURES
+
+    return {
+        "source": str(cloud.source),
+        "n_points_file": int(cloud.n_input),
+        "n_points_finite": len(cloud),
+        "table": {
+            "plane": list(segmentation.plane.model),
+            "T_table_cloud": segmentation.T_table_cloud.tolist(),
+            "size": segmentation.table_size.tolist(),
+            "n_plane_points": len(segmentation.plane.inliers),
+        },
+        "segments": [
+            {
+                "id": obj.id,
+                "indices": segmented.indices[i].tolist(),
+                "box": {
+                    "centre": obj.centre.tolist(),
+                    "yaw": obj.yaw,
+                    "extents": obj.extents.tolist(),
+                },
+                "features": dict(zip(CLOUD_FEATURES, segmented.features[i].tolist(), strict=True)),
+            }
+            for i, obj in enumerate(segmented.scene.objects[1:])
+        ],
+        "params": {
+            k: (list(v) if isinstance(v, tuple) else v)
+            for k, v in vars(segmentation.params).items()
+        },
+    }
+
+
+UpOption = Annotated[
+    str, typer.Option(help="The cloud's up direction, x,y,z (a Kinect camera frame: 0,-1,0).")
+]
+
+
+@app.command()
+@_user_errors
+def segment(
+    cloud: Annotated[Path, typer.Argument(help="A .pcd or .ply cloud.")],
+    json_out: Annotated[Path, typer.Option("--json", help="Segments as JSON.")],
+    png: Annotated[Path | None, typer.Option(help="Top-down picture of the segments.")] = None,
+    up: UpOption = "0,0,1",
+    seed: Annotated[int, typer.Option(help="Seed of the plane RANSAC.")] = 0,
+) -> None:
+    """Find the table and the objects on it; write every segment with its points and box."""
+    loaded, segmentation, segmented = _segment(cloud, up, seed)
+    from .report import write_json
+
+    write_json(json_out, _segments_document(loaded, segmentation, segmented))
+    if png is not None:
+        from .plots import plot_segments
+
+        plot_segments(segmentation.to_table(loaded.points), segmentation.labels,
+                      segmented.scene, png)  # fmt: skip
+    console.print(
+        f"{segmentation.n_segments} segments on a {segmentation.table_size[0]:.2f} x "
+        f"{segmentation.table_size[1]:.2f} m table ({len(loaded)} points); wrote {json_out}",
+        highlight=False,
+    )
+
+
+def _cloud_of(annotation: Path) -> Path:
+    """The cloud an annotation file describes: <annotatedFrom>'s file name, or the same stem."""
+    import xml.etree.ElementTree as ET
+
+    candidates = []
+    try:
+        source = ET.parse(annotation).getroot().findtext("annotatedFrom")
+    except (OSError, ET.ParseError):
+        source = None
+    if source and source.strip():
+        candidates.append(annotation.parent / Path(source.strip()).name)
+    candidates += [annotation.with_suffix(".pcd"), annotation.with_suffix(".ply")]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise DataFileError(
+        annotation, f"no cloud found for it (looked for {', '.join(c.name for c in candidates)})"
+    )
+
+
+@app.command("train-perception")
+@_user_errors
+def train_perception(
+    labelled: Annotated[
+        list[Path],
+        typer.Argument(help="KTH annotation XML files; each cloud is found beside its XML."),
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Perception file to write.")],
+    combination: Annotated[
+        str, typer.Option(help="'mean' (Eq. 1), 'product' or 'multivariate'.")
+    ] = "mean",
+    up: UpOption = "0,0,1",
+    seed: Annotated[int, typer.Option(help="Seed of the plane RANSAC.")] = 0,
+    class_map: ClassMapOption = None,
+) -> None:
+    """Train the perception classifier on labelled clouds (segments matched to annotations)."""
+    from .features import CLOUD_FEATURES
+    from .io.perception_file import save_perception
+    from .perception import FeatureClassifier
+    from .pipeline import match_segments
+
+    rows, labels = [], []
+    table = Table(title="Training segments")
+    for column in ("cloud", "segments", "matched", "classes"):
+        table.add_column(column)
+    for annotation in labelled:
+        (annotated,) = _scenes([annotation], class_map)
+        cloud_path = _cloud_of(annotation)
+        _, _, segmented = _segment(cloud_path, up, seed)
+        matched = match_segments(segmented.indices, annotated, segmented.scene.objects[1:])
+        for features, label in zip(segmented.features, matched, strict=True):
+            if label is not None:
+                rows.append(features)
+                labels.append(label)
+        found = [m for m in matched if m is not None]
+        table.add_row(cloud_path.name, str(len(matched)), str(len(found)), ", ".join(sorted(found)))
+    if len(set(labels)) < 2:
+        raise ValueError(f"training needs matched segments of at least two classes; got {labels}")
+    model = FeatureClassifier(combination=combination).fit(np.array(rows), labels)
+    save_perception(out, model, CLOUD_FEATURES)
+    console.print(table)
+    console.print(f"trained on {len(labels)} segments of {len(set(labels))} classes; wrote {out}",
+                  highlight=False)  # fmt: skip
+
+
+@app.command()
+@_user_errors
+def detect(
+    cloud: Annotated[Path, typer.Argument(help="A .pcd or .ply cloud.")],
+    perception: Annotated[Path, typer.Option(help="File from `pqsr train-perception`.")],
+    knowledge: Annotated[Path, typer.Option(help="File from `pqsr learn`.")],
+    json_out: Annotated[Path, typer.Option("--json", help="Objects with their labels.")],
+    png: Annotated[Path | None, typer.Option(help="Top-down picture with labels.")] = None,
+    up: UpOption = "0,0,1",
+    seed: Annotated[int, typer.Option(help="Seed of the plane RANSAC.")] = 0,
+) -> None:
+    """Segment a cloud, perceive each object, re-rank with spatial knowledge, label it."""
+    from .features import CLOUD_FEATURES
+    from .io.perception_file import load_perception
+
+    model, features = load_perception(perception)
+    kb = SpatialKnowledge.load(knowledge)
+    if list(features) != list(CLOUD_FEATURES):
+        raise DataFileError(perception, f"its features {features} are not the cloud features")
+    unknown = [c for c in model.classes_ if c not in kb.classes_]
+    if unknown:
+        raise DataFileError(knowledge, f"has no classes {unknown} that the perception knows")
+    loaded, segmentation, segmented = _segment(cloud, up, seed)
+    scene = segmented.scene
+    classes = kb.classes_
+    P = np.zeros((len(scene), len(classes)))
+    P[1:] = model.probabilities_for(segmented.features, classes) if len(scene) > 1 else 0.0
+    if TABLE_CLASS in classes:
+        P[0, classes.index(TABLE_CLASS)] = 1.0
+    else:
+        P[0] = 1.0 / len(classes)
+    reranked = kb.rerank(scene, P)
+    document = _segments_document(loaded, segmentation, segmented)
+    for i, entry in enumerate(document["segments"], start=1):
+        entry["perception"] = dict(zip(classes, P[i].tolist(), strict=True))
+        entry["reranked"] = dict(zip(classes, reranked[i].tolist(), strict=True))
+        entry["label_before"] = classes[int(np.argmax(P[i]))]
+        entry["label"] = classes[int(np.argmax(reranked[i]))]
+    from .report import write_json
+
+    write_json(json_out, document)
+    out = Table(title=f"Objects in {cloud.name}")
+    for column in ("segment", "points", "perceived", "p", "label", "p'"):
+        out.add_column(column, justify="right" if column in ("points", "p", "p'") else "left")
+    for entry in document["segments"]:
+        out.add_row(entry["id"], str(len(entry["indices"])), entry["label_before"],
+                    _fmt(entry["perception"][entry["label_before"]], 2), entry["label"],
+                    _fmt(entry["reranked"][entry["label"]], 2))  # fmt: skip
+    console.print(out)
+    if png is not None:
+        from .plots import plot_segments
+
+        names = [e["label"] for e in document["segments"]]
+        plot_segments(segmentation.to_table(loaded.points), segmentation.labels, scene, png, names)
+    console.print(f"wrote {json_out}", highlight=False)
+
+
 def read_probabilities(path: Path, scene: Scene, classes: tuple[str, ...]) -> np.ndarray:
     """Read a detector's per-object class probabilities into a ``(k, C)`` matrix.
 

@@ -120,9 +120,12 @@ starts at the table top (the sensor cannot see the part where it touches)."""
 def segment_box(points_table: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """The upright oriented box of a cluster, in the table frame.
 
-    The footprint is the minimum-area rectangle of the points' (x, y); the box spans from the
-    table top (or the cluster's 2nd-percentile height, if it does not rest on the table) to
-    its 98th-percentile height, so a few stray points do not make it taller.
+    The footprint takes its orientation from the minimum-area rectangle of the points' (x, y)
+    and its extents from the 0.5th to 99.5th percentiles of the points along the rectangle's
+    axes (sensor noise would otherwise widen it by about three standard deviations a side);
+    the box spans from the table top (or the cluster's 2nd-percentile height, if it does not
+    rest on the table) to its 98th-percentile height, so a few stray points do not make it
+    taller.
 
     Parameters
     ----------
@@ -138,7 +141,12 @@ def segment_box(points_table: np.ndarray) -> tuple[np.ndarray, float, np.ndarray
     """
     from .segmentation import minimum_area_rectangle
 
-    centre_xy, size, yaw = minimum_area_rectangle(points_table[:, :2])
+    _, _, yaw = minimum_area_rectangle(points_table[:, :2])
+    axes = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
+    along = points_table[:, :2] @ axes.T
+    low, high = np.percentile(along, [0.5, 99.5], axis=0)
+    size = high - low
+    centre_xy = ((low + high) / 2.0) @ axes
     bottom, top = np.percentile(points_table[:, 2], [2.0, 98.0])
     bottom = 0.0 if bottom < RESTING else float(bottom)
     top = max(float(top), bottom + MIN_EXTENT)

@@ -312,3 +312,52 @@ LEARNED_FIELDS: tuple[tuple[str, str], ...] = (
     ("Monitor", "Phone"),
 )
 """(reference, target) pairs whose learned fields the report draws."""
+
+
+def plot_segments(
+    points_table: np.ndarray,
+    labels: np.ndarray,
+    scene: Scene,
+    path: str | Path,
+    names: Sequence[str] | None = None,
+    wrong: Sequence[bool] | None = None,
+) -> Path:
+    """Top-down view of a segmented cloud: points coloured by segment, boxes drawn.
+
+    Parameters
+    ----------
+    points_table : ndarray of shape (n, 3)
+        The cloud in the table frame.
+    labels : ndarray of int, shape (n,)
+        Segment of each point, -1 for table and noise (drawn grey).
+    scene : Scene
+        The table first, then one object per segment, in segment order.
+    names : sequence of str, optional
+        A caption per segment (its class, say).
+    wrong : sequence of bool, optional
+        Segments whose caption is wrong, drawn red.
+    """
+    plt = _pyplot()
+    from matplotlib.patches import Polygon
+
+    figure, ax = plt.subplots(figsize=(8, 5.5))
+    step = max(1, len(points_table) // 40000)
+    shown, shown_labels = points_table[::step], labels[::step]
+    background = shown_labels < 0
+    ax.scatter(*shown[background, :2].T, s=0.3, c="0.8", linewidths=0)
+    ax.scatter(*shown[~background, :2].T, s=0.5, c=shown_labels[~background] % 10,
+               cmap="tab10", vmin=0, vmax=9, linewidths=0)  # fmt: skip
+    corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float) / 2.0
+    for i, obj in enumerate(scene.objects[1:]):
+        outline = obj.centre[:2] + (corners * obj.extents[:2]) @ obj.rotation[:2, :2].T
+        bad = wrong is not None and wrong[i]
+        ax.add_patch(Polygon(outline, closed=True, fill=False,
+                             edgecolor="red" if bad else "black", linewidth=1.2))  # fmt: skip
+        caption = obj.id if names is None else f"{obj.id}\n{names[i]}"
+        ax.text(*obj.centre[:2], caption, fontsize=7, ha="center", va="center",
+                color="red" if bad else "black")  # fmt: skip
+    ax.set_aspect("equal")
+    ax.set_title(f"{scene.id}: {len(scene) - 1} segments, top-down in the table frame")
+    ax.set_xlabel("table x (m)")
+    ax.set_ylabel("table y (m)")
+    return _save(figure, path)

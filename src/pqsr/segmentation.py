@@ -4,7 +4,9 @@ Steps (:func:`segment_cloud`), with the paper's "starting parameters" as documen
 
 1. Support plane (:func:`find_support_plane`): seeded RANSAC for planes whose normal is within
    ``max_tilt`` (15 degrees) of ``up``, inlier distance ``plane_threshold`` (1 cm), refined by a
-   least-squares fit to its inliers. It is repeated on the remaining points to find up to three
+   least-squares fit to its inliers, which are then cut to the plane's largest connected
+   patch (cells of ``tolerance``), so a strip of wall at table height is not part of it. It is
+   repeated on the remaining points to find up to three
    horizontal planes; the support is the *highest* of those holding at least
    ``min_plane_fraction`` (20 %) of the largest one's inliers, spanning at least
    ``min_table_area`` (0.25 m², by their minimum-area rectangle), and not within
@@ -162,7 +164,32 @@ def _ransac_horizontal(
         if normal @ up < 0:
             normal, offset = -normal, -offset
     inliers = np.flatnonzero(np.abs(points @ normal + offset) < params.plane_threshold)
-    return Plane(normal, offset, inliers)
+    return Plane(normal, offset, _largest_patch(points, normal, inliers, params.tolerance))
+
+
+def _largest_patch(
+    points: np.ndarray, normal: np.ndarray, inliers: np.ndarray, cell: float
+) -> np.ndarray:
+    """The inliers of the largest connected patch of a plane (other things at the same height,
+    such as a strip of wall or another desk, are not the table)."""
+    from scipy import ndimage
+
+    if len(inliers) == 0:
+        return inliers
+    e1, e2 = _plane_axes(normal)
+    flat = np.column_stack([points[inliers] @ e1, points[inliers] @ e2])
+    cells = np.floor((flat - flat.min(axis=0)) / cell).astype(np.int64)
+    shape = cells.max(axis=0) + 1
+    if np.prod(shape) > 50_000_000:  # absurdly spread: skip the patch test
+        return inliers
+    grid = np.zeros(shape, dtype=bool)
+    grid[cells[:, 0], cells[:, 1]] = True
+    patches, count = ndimage.label(grid, structure=np.ones((3, 3)))
+    if count <= 1:
+        return inliers
+    patch_of = patches[cells[:, 0], cells[:, 1]]
+    largest = np.bincount(patch_of)[1:].argmax() + 1
+    return inliers[patch_of == largest]
 
 
 def find_support_plane(

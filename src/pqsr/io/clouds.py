@@ -82,8 +82,8 @@ class PointCloud:
 
 def _unpack_rgb(packed: np.ndarray) -> np.ndarray:
     """PCL's float-packed RGB (0x00RRGGBB in the bits of a float32 or uint32) to (n, 3) uint8."""
-    bits = np.ascontiguousarray(packed).view(np.uint32) if packed.dtype.itemsize == 4 else (
-        packed.astype(np.uint32))  # fmt: skip
+    packed = np.ascontiguousarray(packed)
+    bits = packed.view(np.uint32) if packed.dtype.itemsize == 4 else packed.astype(np.uint32)
     return np.column_stack([(bits >> 16) & 255, (bits >> 8) & 255, bits & 255]).astype(np.uint8)
 
 
@@ -129,7 +129,7 @@ def read_pcd(path: str | Path) -> PointCloud:
         raise DataFileError(path, f"cannot read ({error.strerror})") from None
     try:
         cloud = pypcd4.PointCloud.from_fileobj(io.BytesIO(raw))
-        data = cloud.pc_data
+        data = np.atleast_1d(cloud.pc_data)  # a one-point ascii file reads as a 0-d array
         metadata = cloud.metadata
     except Exception as error:  # the library raises many kinds on bad input
         raise DataFileError(
@@ -194,7 +194,9 @@ def read_cloud(path: str | Path) -> PointCloud:
 
 def write_pcd(path: str | Path, cloud: PointCloud, encoding: str = "binary") -> None:
     """Write a cloud as PCD (``binary`` by default, or ``ascii``, ``binary_compressed``),
-    atomically; colours are packed into an ``rgb`` float field as PCL does."""
+    atomically. Colours go into an ``rgb`` field packed as PCL packs them (0x00RRGGBB), typed
+    as an unsigned 32-bit integer: the float-typed form holds a denormal number that an ASCII
+    writer rounds away."""
     import pypcd4
 
     choices = {"binary": pypcd4.Encoding.BINARY, "ascii": pypcd4.Encoding.ASCII,
@@ -203,13 +205,13 @@ def write_pcd(path: str | Path, cloud: PointCloud, encoding: str = "binary") -> 
         raise ValueError(f"encoding must be one of {list(choices)}; got {encoding!r}")
     points = cloud.points.astype(np.float32)
     columns: list[np.ndarray] = [points[:, 0], points[:, 1], points[:, 2]]
-    fields, types = ["x", "y", "z"], [np.float32] * 3
+    fields, types = ["x", "y", "z"], [np.float32, np.float32, np.float32]
     if cloud.colours is not None:
         c = cloud.colours.astype(np.uint32)
-        columns.append(((c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]).view(np.float32))
+        columns.append((c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2])
         fields.append("rgb")
-        types.append(np.float32)
-    out = pypcd4.PointCloud.from_points(np.column_stack(columns), fields, types)
+        types.append(np.uint32)
+    out = pypcd4.PointCloud.from_points(columns, fields, types)
     buffer = io.BytesIO()
     out.save(buffer, encoding=choices[encoding])
     write_bytes_atomic(path, buffer.getvalue())

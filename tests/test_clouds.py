@@ -1,0 +1,253 @@
+"""Point clouds: files, the support plane, segmentation, boxes and features (Section 3)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import plyfile
+import pytest
+from cloudgen import BOXES, TABLE_HEIGHT, TABLE_SIZE, desk_cloud
+from conftest import TOOL_DIR, need
+from typer.testing import CliRunner
+
+import pqsr
+from pqsr.cli import app
+from pqsr.errors import DataFileError
+from pqsr.features import CLOUD_FEATURES
+from pqsr.io.clouds import PointCloud, read_cloud, write_pcd
+from pqsr.pipeline import match_segments, scene_from_segmentation
+from pqsr.segmentation import (
+    SegmentationError,
+    SegmentationParams,
+    minimum_area_rectangle,
+    segment_cloud,
+)
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def desk():
+    return desk_cloud()
+
+
+@pytest.fixture(scope="module")
+def segmented(desk):
+    cloud, _ = desk
+    segmentation = segment_cloud(cloud, seed=0)
+    return segmentation, scene_from_segmentation(cloud, segmentation, "desk")
+
+
+@pytest.mark.parametrize("encoding", ["binary", "ascii", "binary_compressed"])
+def test_pcd_round_trip_keeps_points_colours_and_file_indices(tmp_path, encoding):
+    points = np.array([[0.0, 0.0, 0.0], [np.nan, 1.0, 1.0], [1.0, 2.0, 3.0], [0.5, 0.25, 1.0]])
+    colours = np.array([[255, 0, 0], [1, 2, 3], [0, 255, 0], [10, 20, 30]], dtype=np.uint8)
+    cloud = PointCloud.from_points(points, colours)
+    assert cloud.indices.tolist() == [0, 2, 3] and cloud.n_input == 4
+    path = tmp_path / "c.pcd"
+    write_pcd(path, PointCloud(points[[0, 2, 3]], colours[[0, 2, 3]], np.arange(3), 3, 3),
+              encoding)  # fmt: skip
+    back = read_cloud(path)
+    np.testing.assert_allclose(back.points, points[[0, 2, 3]], atol=1e-6)
+    np.testing.assert_array_equal(back.colours, colours[[0, 2, 3]])
+
+
+def test_nan_points_are_dropped_with_their_file_positions_kept(tmp_path):
+    path = tmp_path / "nan.pcd"
+    path.write_text(
+        "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 2\n"
+        "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 4\nDATA ascii\n"
+        "nan nan nan\n1 2 3\n4 5 6\nnan 0 0\n"
+    )
+    cloud = read_cloud(path)
+    assert cloud.indices.tolist() == [1, 2] and (cloud.width, cloud.height) == (2, 2)
+    assert cloud.colours is None
+
+
+def test_separate_rgb_fields_and_ply_files(tmp_path):
+    path = tmp_path / "rgb.pcd"
+    path.write_text(
+        "VERSION 0.7\nFIELDS x y z r g b\nSIZE 4 4 4 1 1 1\nTYPE F F F U U U\nCOUNT 1 1 1 1 1 1\n"
+        "WIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\nDATA ascii\n1 2 3 10 20 30\n"
+    )
+    assert read_cloud(path).colours.tolist() == [[10, 20, 30]]
+    vertices = np.array(
+        [(0.0, 0.0, 0.0, 1, 2, 3), (np.nan, 0, 0, 0, 0, 0), (1.0, 1.0, 1.0, 4, 5, 6)],
+        dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("red", "u1"), ("green", "u1"),
+               ("blue", "u1")],
+    )  # fmt: skip
+    for text in (True, False):
+        ply = tmp_path / f"c{text}.ply"
+        plyfile.PlyData([plyfile.PlyElement.describe(vertices, "vertex")], text=text).write(ply)
+        cloud = read_cloud(ply)
+        assert cloud.indices.tolist() == [0, 2]
+        assert cloud.colours.tolist() == [[1, 2, 3], [4, 5, 6]]
+
+
+def test_bad_cloud_files_name_the_file_and_problem(tmp_path):
+    garbage = tmp_path / "garbage.pcd"
+    garbage.write_text("this is not a point cloud\n")
+    with pytest.raises(DataFileError, match="not a readable PCD file") as caught:
+        read_cloud(garbage)
+    assert str(garbage) in str(caught.value)
+    good = tmp_path / "good.pcd"
+    write_pcd(good, PointCloud.from_points(np.random.default_rng(0).random((100, 3))))
+    truncated = tmp_path / "truncated.pcd"
+    truncated.write_bytes(good.read_bytes()[:-200])
+    with pytest.raises(DataFileError, match=r"truncated|not a readable"):
+        read_cloud(truncated)
+    bad_ply = tmp_path / "bad.ply"
+    bad_ply.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n1\n")
+    with pytest.raises(DataFileError, match="PLY"):
+        read_cloud(bad_ply)
+    with pytest.raises(DataFileError, match="no such file"):
+        read_cloud(tmp_path / "absent.xyz")
+    with pytest.raises(DataFileError, match="cannot read"):
+        read_cloud(tmp_path / "absent.pcd")
+
+
+def test_minimum_area_rectangle_of_a_rotated_box():
+    rng = np.random.default_rng(0)
+    local = rng.uniform([-0.3, -0.1], [0.3, 0.1], size=(500, 2))
+    local = np.vstack([local, [[0.3, 0.1], [-0.3, -0.1], [0.3, -0.1], [-0.3, 0.1]]])
+    c, s = np.cos(0.4), np.sin(0.4)
+    points = local @ np.array([[c, s], [-s, c]]) + [1.0, 2.0]
+    centre, size, angle = minimum_area_rectangle(points)
+    np.testing.assert_allclose(centre, [1.0, 2.0], atol=1e-9)
+    np.testing.assert_allclose(size, [0.6, 0.2], atol=1e-9)
+    assert np.isclose(np.mod(angle - 0.4, np.pi), 0, atol=1e-9) or np.isclose(
+        np.mod(angle - 0.4, np.pi), np.pi, atol=1e-9)  # fmt: skip
+
+
+def test_generated_desk_is_segmented_and_measured(desk, segmented):
+    cloud, truth = desk
+    segmentation, result = segmented
+    # The table, not the larger floor, is the support; the wall never is.
+    assert abs(segmentation.plane.normal @ [0, 0, 1]) > 0.999
+    assert -segmentation.plane.offset == pytest.approx(TABLE_HEIGHT, abs=0.005)
+    np.testing.assert_allclose(segmentation.table_size, TABLE_SIZE, atol=0.02)
+    assert segmentation.n_segments == len(BOXES)
+    truth_of_file = np.full(cloud.n_input, -2)
+    truth_of_file[cloud.indices] = truth[cloud.indices] if len(truth) == cloud.n_input else truth
+    for s, obj in enumerate(result.scene.objects[1:]):
+        members = truth_of_file[result.indices[s]]
+        box = int(np.bincount(members[members >= 0]).argmax())
+        x, y, yaw, size, _ = BOXES[box]
+        assert np.mean(members == box) > 0.98
+        np.testing.assert_allclose(obj.centre[:2], [x, y], atol=0.01)
+        np.testing.assert_allclose(obj.extents, [*sorted(size[:2], reverse=True), size[2]],
+                                   atol=0.012)  # fmt: skip
+        long_axis = yaw if size[0] >= size[1] else yaw + np.pi / 2
+        assert abs(np.sin(obj.yaw - long_axis)) < np.sin(np.deg2rad(4))
+
+
+def test_same_seed_same_labels(desk, segmented):
+    cloud, _ = desk
+    again = segment_cloud(cloud, seed=0)
+    np.testing.assert_array_equal(again.labels, segmented[0].labels)
+
+
+def test_features_are_invariant_under_a_rigid_motion_of_the_cloud(desk, segmented):
+    cloud, _ = desk
+    angle = 0.7
+    c, s = np.cos(angle), np.sin(angle)
+    rotation = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    moved = PointCloud(cloud.points @ rotation.T + [3.0, -2.0, 0.5], cloud.colours,
+                       cloud.indices, cloud.n_input, cloud.width)  # fmt: skip
+    segmentation = segment_cloud(moved, seed=0)
+    result = scene_from_segmentation(moved, segmentation)
+    before = segmented[1].features[np.argsort(segmented[1].features[:, 6])]
+    after = result.features[np.argsort(result.features[:, 6])]
+    assert after.shape == before.shape
+    np.testing.assert_allclose(after[:, :6], before[:, :6], atol=0.01)  # sizes: within 1 cm
+    np.testing.assert_allclose(after[:, 6:], before[:, 6:], rtol=0.05, atol=0.02)
+
+
+def test_clouds_without_a_table_empty_or_all_nan_get_clear_errors():
+    rng = np.random.default_rng(0)
+    with pytest.raises(SegmentationError, match=r"no horizontal support plane|no horizontal plane"):
+        segment_cloud(PointCloud.from_points(rng.uniform(-1, 1, (20000, 3))))
+    with pytest.raises(SegmentationError, match="no finite points"):
+        segment_cloud(PointCloud.from_points(np.zeros((0, 3))))
+    with pytest.raises(SegmentationError, match=r"no finite points \(50 in the file\)"):
+        segment_cloud(PointCloud.from_points(np.full((50, 3), np.nan)))
+    with pytest.raises(ValueError, match="up must be"):
+        SegmentationParams(up=(0, 0, 0))
+
+
+def test_cli_segment_train_detect_on_a_labelled_cloud(tmp_path, desk):
+    cloud, truth = desk
+    write_pcd(tmp_path / "desk.pcd", cloud)
+    names = ["Keyboard", "Mug", "Phone"]
+    objects = "".join(
+        f"<object><name>{names[i]}</name><pose><x>0</x><y>0</y><z>0</z><roll>0</roll>"
+        f"<pitch>0</pitch><yaw>0</yaw></pose><dimensions><length>0.1</length><width>0.1</width>"
+        f"<height>0.1</height></dimensions><indices>"
+        + " ".join(map(str, np.flatnonzero(truth[cloud.indices] == i)))
+        + "</indices></object>"
+        for i in range(3)
+    )
+    (tmp_path / "desk.xml").write_text(
+        f"<scenario><annotatedFrom>/elsewhere/desk.pcd</annotatedFrom><allObjects>{objects}"
+        "</allObjects></scenario>"
+    )
+    result = runner.invoke(
+        app,
+        [
+            "segment",
+            str(tmp_path / "desk.pcd"),
+            "--json",
+            str(tmp_path / "s.json"),
+            "--png",
+            str(tmp_path / "s.png"),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    document = json.loads((tmp_path / "s.json").read_text())
+    assert len(document["segments"]) == 3 and set(document["segments"][0]["features"]) == set(
+        CLOUD_FEATURES)  # fmt: skip
+    indices = document["segments"][0]["indices"]
+    assert indices == sorted(indices) and max(indices) < cloud.n_input
+    result = runner.invoke(app, ["train-perception", str(tmp_path / "desk.xml"), "--out",
+                                 str(tmp_path / "p.json")])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "trained on 3 segments of 3 classes" in result.output
+    kb = pqsr.SpatialKnowledge(classes=["Table", *names]).fit(
+        [pqsr.load_scenes(tmp_path / "desk.xml")[0]]
+    )
+    kb.save(tmp_path / "k.json")
+    result = runner.invoke(app, ["detect", str(tmp_path / "desk.pcd"), "--perception",
+                                 str(tmp_path / "p.json"), "--knowledge", str(tmp_path / "k.json"),
+                                 "--json", str(tmp_path / "d.json"), "--png",
+                                 str(tmp_path / "d.png")])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    detected = json.loads((tmp_path / "d.json").read_text())["segments"]
+    assert all(abs(sum(d["reranked"].values()) - 1) < 1e-9 for d in detected)
+    assert sorted(d["label"] for d in detected) == sorted(names)
+    assert (tmp_path / "d.png").stat().st_size > 5000
+    result = runner.invoke(app, ["segment", str(tmp_path / "absent.pcd"), "--json", "x.json"])
+    assert result.exit_code == 2 and "cannot read" in result.stderr
+
+
+def test_real_desk_cloud_segments_match_the_labelled_points():
+    cloud_path = need(TOOL_DIR / "example_segmentated.pcd")
+    annotation = need(TOOL_DIR / "example_annotation.xml")
+    cloud = read_cloud(cloud_path)
+    assert len(cloud) == 77108
+    segmentation = segment_cloud(cloud, seed=0)
+    result = scene_from_segmentation(cloud, segmentation)
+    (annotated,) = pqsr.load_scenes(annotation)
+    for obj in annotated.objects[1:]:
+        ious = [
+            len(np.intersect1d(s, obj.indices)) / len(np.union1d(s, obj.indices))
+            for s in result.indices
+        ]
+        assert max(ious) >= 0.5, (obj.id, max(ious))
+    matched = match_segments(result.indices, annotated)
+    assert sorted(m for m in matched if m) == ["Book", "Laptop", "Mug", "Pencil_case"]
+
+
+def test_paths_are_paths():
+    assert isinstance(TOOL_DIR, Path)
