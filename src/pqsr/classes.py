@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Mapping
 from pathlib import Path
 
 from .errors import DataFileError
+from .io.files import read_json
 from .scene import TABLE_CLASS
 
 PAPER_CLASSES: tuple[str, ...] = (TABLE_CLASS, "Keyboard", "Monitor", "Mouse", "Mug", "Phone")
@@ -58,12 +58,7 @@ def load_class_map(path: str | Path) -> dict[str, str]:
         If the file is missing, not JSON, or not a mapping of strings to strings.
     """
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise DataFileError(path, f"cannot read class map ({error.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise DataFileError(path, f"class map is not valid JSON ({error})") from None
+    data = read_json(path)
     if not isinstance(data, dict) or not all(
         isinstance(k, str) and isinstance(v, str) and v for k, v in data.items()
     ):

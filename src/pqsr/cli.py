@@ -26,6 +26,7 @@ from .evaluation import DEFAULT_GROUP
 from .features import DEFAULT_NOISE
 from .io.annotations import AnnotationWarning, load_scenes
 from .io.atomic import write_text_atomic
+from .io.files import read_json
 from .knowledge import SpatialKnowledge
 from .models import DEFAULT_MODEL
 from .relations import RelationParams, relation_values
@@ -754,12 +755,7 @@ def read_probabilities(path: Path, scene: Scene, classes: tuple[str, ...]) -> np
     DataFileError
         On bad JSON, a missing object, an unknown class, or an invalid probability.
     """
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise DataFileError(path, f"cannot read ({error.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise DataFileError(path, f"not valid JSON ({error})") from None
+    data = read_json(path)
     if not isinstance(data, dict):
         raise DataFileError(path, 'expected {"object id": {"Class": probability}}')
     missing = [i for i in scene.ids if i not in data]

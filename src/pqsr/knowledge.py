@@ -36,6 +36,7 @@ from .fields import (
     rerank_scores,
 )
 from .io.atomic import write_text_atomic
+from .io.files import read_json
 from .relations import (
     RELATION_NAMES,
     Boxes,
@@ -359,13 +360,7 @@ class SpatialKnowledge:
             (shapes, unknown relations, invalid parameters, ``f`` not matching the sums).
         """
         path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except OSError as error:
-            raise KnowledgeFileError(path, f"cannot read ({error.strerror})") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as error:
-            raise KnowledgeFileError(path, f"not valid JSON ({error})") from None
-        return cls.from_dict(data, path)
+        return cls.from_dict(read_json(path, KnowledgeFileError), path)
 
     @classmethod
     def from_dict(cls, data: object, path: str | Path = "<knowledge>") -> SpatialKnowledge:

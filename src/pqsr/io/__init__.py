@@ -1,5 +1,1 @@
-"""Reading and writing files: annotations, knowledge, atomic writes."""
-
-from .annotations import load_scenes
-
-__all__ = ["load_scenes"]
+"""Reading and writing files: annotations, clouds, knowledge and perception files."""

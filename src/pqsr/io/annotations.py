@@ -9,7 +9,6 @@ stores the box centre, the rotation and the extents ``(length, width, height)``.
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 import xml.etree.ElementTree as ET
@@ -21,6 +20,7 @@ import numpy as np
 from ..classes import class_of
 from ..errors import DataFileError
 from ..scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, default_viewpoint
+from .files import read_json
 
 MAX_DIMENSION = 10.0
 """Box extents above this (metres) are annotation faults (the KTH tool wrote some near 1e35)."""
@@ -196,7 +196,7 @@ def load_kth_json(
     :func:`estimate_table`.
     """
     path = Path(path)
-    data = _read_json(path)
+    data = read_json(path)
     if not isinstance(data, list):
         raise DataFileError(path, "expected a JSON list of scenes ({'file', 'objects'} each)")
     scenes = []
@@ -221,15 +221,6 @@ def load_kth_json(
         objects = _convert_rows(rows, scene_id, class_map)
         scenes.append(_build_scene(scene_id, objects, estimate_table(objects), path, viewpoint))
     return scenes
-
-
-def _read_json(path: Path) -> object:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise DataFileError(path, f"cannot read ({error.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise DataFileError(path, f"not valid JSON ({error})") from None
 
 
 def _child_text(element: ET.Element, tag: str, where: str, path: Path) -> str:

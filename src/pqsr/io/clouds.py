@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import DataFileError
 from .atomic import write_bytes_atomic
+from .files import read_bytes
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,10 +124,7 @@ def read_pcd(path: str | Path) -> PointCloud:
     import pypcd4
 
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as error:
-        raise DataFileError(path, f"cannot read ({error.strerror})") from None
+    raw = read_bytes(path)
     try:
         cloud = pypcd4.PointCloud.from_fileobj(io.BytesIO(raw))
         data = np.atleast_1d(cloud.pc_data)  # a one-point ascii file reads as a 0-d array
@@ -153,10 +151,7 @@ def read_ply(path: str | Path) -> PointCloud:
     import plyfile
 
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as error:
-        raise DataFileError(path, f"cannot read ({error.strerror})") from None
+    raw = read_bytes(path)
     try:
         ply = plyfile.PlyData.read(io.BytesIO(raw))
         vertices = ply["vertex"].data

@@ -11,6 +11,7 @@ import numpy as np
 from ..errors import KnowledgeFileError
 from ..perception import FeatureClassifier
 from .atomic import write_text_atomic
+from .files import read_json
 
 FORMAT_NAME = "pqsr-perception"
 FORMAT_VERSION = 1
@@ -48,12 +49,7 @@ def load_perception(path: str | Path) -> tuple[FeatureClassifier, list[str]]:
         If the file is missing, not JSON, of another format or version, or inconsistent.
     """
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise KnowledgeFileError(path, f"cannot read ({error.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise KnowledgeFileError(path, f"not valid JSON ({error})") from None
+    data = read_json(path, KnowledgeFileError)
     if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
         raise KnowledgeFileError(
             path, f'not a pqsr perception file (expected "format": "{FORMAT_NAME}")'
