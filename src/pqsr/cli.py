@@ -744,6 +744,172 @@ def detect(
     console.print(f"wrote {json_out}", highlight=False)
 
 
+@app.command()
+@_user_errors
+def generate(
+    scenes: Annotated[int, typer.Option("--scenes", help="How many scenes.")] = 26,
+    seed: Annotated[int, typer.Option(help="Seed of the whole set.")] = 0,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write into.")] = Path(
+        "generated"
+    ),
+    per_owner: Annotated[int, typer.Option(help="Scenes per desk owner.")] = 2,
+) -> None:
+    """Simulate office desks seen by a Kinect V2: PCD, KTH annotation XML and viewpoint each."""
+    from rich.progress import Progress
+
+    from .simulate import generate_dataset
+
+    with Progress(console=errors, transient=True) as bar:
+        task = bar.add_task("simulating", total=scenes)
+        files = generate_dataset(scenes, seed, out, per_owner, lambda _: bar.advance(task))
+    console.print(f"wrote {len(files)} scenes (.pcd, .xml, .viewpoint.json) into {out}",
+                  highlight=False)  # fmt: skip
+
+
+@app.command()
+@_user_errors
+def demo(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for scenes and results.")] = (
+        Path("demo")
+    ),
+    scenes: Annotated[int, typer.Option("--scenes", help="Scenes in all.")] = 26,
+    train: Annotated[int, typer.Option("--train", help="Training scenes (the rest evaluate).")] = 6,
+    seed: Annotated[int, typer.Option(help="Seed of the simulated desks.")] = 0,
+    model: Annotated[str, typer.Option(help="Model(s), comma-separated.")] = "learned,paper",
+) -> None:
+    """The paper's experiment end to end on simulated Kinect V2 desks, with an HTML report."""
+    from rich.progress import Progress
+
+    from .demo import run_demo
+    from .models import MODELS
+    from .report import evaluation_document, write_html_report, write_json
+
+    models = [m.strip() for m in model.split(",") if m.strip()]
+    if not models or any(m not in MODELS for m in models):
+        raise ValueError(f"unknown model(s) in {model!r}; known: {list(MODELS)}")
+    out.mkdir(parents=True, exist_ok=True)
+    with Progress(console=errors, transient=True) as bar:
+        tasks: dict[str, object] = {}
+
+        def progress(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total)
+            bar.update(tasks[stage], completed=done)
+
+        results, split, all_scenes, observer = run_demo(out, models, scenes, train, seed, progress)
+    classes = results[models[0]][0]["settings"]["classes"]
+    for name in models:
+        _print_evaluation(results[name][0], tuple(classes), split)
+    if len(models) > 1:
+        _print_comparison(results)
+    document = evaluation_document(results[models[0]][0], split)
+    if len(models) > 1:
+        document["models"] = {name: results[name][0] for name in models}
+    write_json(out / "results.json", document)
+    pictures = _demo_pictures(out / "report_files", results, classes, all_scenes[:train],
+                              all_scenes[train:], observer)  # fmt: skip
+    missed = sum(len(v) for v in observer.missed.values())
+    report = write_html_report(out / "report.html", results, split, classes, pictures, missed)
+    console.print(f"wrote {out / 'results.json'} and {report}", highlight=False)
+
+
+def _demo_pictures(folder: Path, results, classes, training, testing, observer) -> dict:
+    from .evaluation import restrict
+    from .io.clouds import read_cloud
+    from .models import LearnedModel
+    from .plots import (
+        LEARNED_FIELDS,
+        PAPER_FIELDS,
+        plot_field,
+        plot_learned_field,
+        plot_segments,
+        plot_tables,
+    )
+    from .segmentation import segment_cloud
+
+    folder.mkdir(parents=True, exist_ok=True)
+    pictures: dict[str, list[Path]] = {}
+    for name, (report, _) in results.items():
+        pictures[f"tables:{name}"] = [
+            plot_tables(
+                [
+                    np.array(report["table2"]["mean_probability"], dtype=float),
+                    np.array(report["table3"]["mean_score"], dtype=float),
+                ],
+                classes,
+                folder / f"tables_{name}.png",
+                ("Perception (Table 2)", f"With context, {name} (Table 3)"),
+            )
+        ]
+    knowledge = SpatialKnowledge(classes=classes).fit(
+        restrict(s, classes, "drop")[0] for s in training
+    )
+    seen = {c for c, n in zip(knowledge.classes_, knowledge.target_counts_, strict=True) if n}
+    pictures["fields"] = [
+        plot_field(
+            knowledge,
+            r,
+            ref,
+            folder / f"field_{r}_{ref}_{t or 'all'}.png",
+            t,
+            1.3 if ref == TABLE_CLASS else 0.8,
+        )
+        for r, ref, t in PAPER_FIELDS
+        if ref in seen and (t is None or t in seen)
+    ]
+    if "learned" in results:
+        model = LearnedModel(classes).fit([observer(s) for s in training])
+        if model.context_ is not None:
+            pictures["learned"] = [
+                plot_learned_field(
+                    model, knowledge, ref, t, folder / f"learned_{ref}_{t}.png", half_width=0.8
+                )
+                for ref, t in LEARNED_FIELDS
+                if ref in seen and t in seen
+            ]
+    name = "paper" if "paper" in results else next(iter(results))
+    _, pooled = results[name]
+    before, after = np.argmax(pooled.before, axis=1), np.argmax(pooled.after, axis=1)
+    ids = np.array(pooled.scene_ids)
+    changed = {s: int(np.sum((before != after)[ids == s])) for s in set(pooled.scene_ids)}
+    chosen = max(testing, key=lambda s: (changed.get(s.id, 0), s.id == testing[0].id))
+    cloud = read_cloud(observer.clouds[chosen.id])
+    segmentation = segment_cloud(cloud, seed=0)
+    observed = observer(chosen)
+    rows = {
+        o: i
+        for i, (s, o) in enumerate(zip(pooled.scene_ids, pooled.object_ids, strict=True))
+        if s == chosen.id
+    }
+    captions, wrong = [], []
+    for obj in observed.scene.objects:
+        if not obj.id.startswith("segment_"):
+            continue
+        if obj.id in rows:
+            i = rows[obj.id]
+            perceived, reranked = classes[before[i]], classes[after[i]]
+            captions.append(f"{perceived} -> {reranked}")
+            wrong.append(reranked != obj.label)
+        else:
+            captions.append("(not scored)")
+            wrong.append(False)
+    segments_scene = observed.scene.replace(
+        objects=[observed.scene.objects[0]]
+        + [o for o in observed.scene.objects if o.id.startswith("segment_")]
+    )
+    pictures["scene"] = [
+        plot_segments(
+            segmentation.to_table(cloud.points),
+            segmentation.labels,
+            segments_scene,
+            folder / "scene.png",
+            captions,
+            wrong,
+        )
+    ]
+    return pictures
+
+
 def read_probabilities(path: Path, scene: Scene, classes: tuple[str, ...]) -> np.ndarray:
     """Read a detector's per-object class probabilities into a ``(k, C)`` matrix.
 

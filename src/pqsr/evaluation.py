@@ -446,6 +446,7 @@ def run_evaluation(
     settings: EvaluationSettings,
     models: Sequence[str] = (DEFAULT_MODEL,),
     progress: Callable[[Fold], None] | None = None,
+    observer: Callable[[Scene], Observation] | None = None,
 ) -> dict[str, tuple[dict, Predictions]]:
     """Fit and evaluate each model on every fold; report each fold and the pool.
 
@@ -457,6 +458,9 @@ def run_evaluation(
         Names from :data:`pqsr.models.MODELS`, evaluated on the same folds and measurements.
     progress : callable, optional
         Called with each fold once every model is done with it.
+    observer : callable, optional
+        How a scene is perceived; the box front end (:func:`observe`) by default. The demo
+        passes the point-cloud pipeline.
 
     Returns
     -------
@@ -477,7 +481,9 @@ def run_evaluation(
     def items(scenes: Sequence[Scene]) -> list[Observation]:
         for scene in scenes:
             if scene.id not in observed:
-                observed[scene.id] = observe(scene, settings)
+                observed[scene.id] = (
+                    observe(scene, settings) if observer is None else observer(scene)
+                )
         return [observed[s.id] for s in scenes]
 
     parts: dict[str, list[Predictions]] = {name: [] for name in models}

@@ -160,3 +160,121 @@ def _most_changed_scene(pooled: Predictions, folds: Sequence[Fold]) -> Scene | N
             if scene.id == best:
                 return scene
     return None
+
+
+def _image(path: Path) -> str:
+    import base64
+
+    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    return f'<img alt="{path.stem}" src="data:image/png;base64,{data}">'
+
+
+def _html_table(table, classes: Sequence[str], digits: int) -> str:
+    values = np.array(table, dtype=float)
+    rows = ["<tr><th>predicted \\ true</th>" + "".join(f"<th>{c}</th>" for c in classes) + "</tr>"]
+    for i, name in enumerate(classes):
+        cells = []
+        for j in range(len(classes)):
+            v = values[i, j]
+            best = np.isfinite(values[:, j]).any() and np.nanargmax(values[:, j]) == i
+            text = "" if not np.isfinite(v) else f"{v:.{digits}f}"
+            cells.append(f'<td class="{"best" if best else ""}">{text}</td>')
+        rows.append(f"<tr><th>{name}</th>{''.join(cells)}</tr>")
+    return '<table class="grid">' + "".join(rows) + "</table>"
+
+
+def write_html_report(
+    path: str | Path,
+    results: dict,
+    split: dict,
+    classes: Sequence[str],
+    pictures: dict[str, list[Path]],
+    missed: int,
+) -> Path:
+    """A self-contained HTML report (pictures embedded): the models' figures, Tables 2 and 3
+    with their heat maps, the potential fields, and a labelled scene.
+
+    Parameters
+    ----------
+    results : dict of model name to (report, pooled)
+    split : dict
+    classes : sequence of str
+    pictures : dict with keys "tables:<model>", "fields", "learned", "scene" (lists of PNGs)
+    missed : int
+        Annotated objects of the class set that no segment matched.
+    """
+    import html
+
+    path = Path(path)
+    names = list(results)
+    rows = []
+    for name in names:
+        report = results[name][0]
+        rows.append(
+            f"<tr><th>{name}</th>"
+            + "".join(
+                f"<td>{report[f'{k}_{w}']:.3f}</td>"
+                for k in ("accuracy", "macro_f1", "log_loss")
+                for w in ("before", "after")
+            )
+            + f"<td>{report['n_objects']}</td>"
+            + f"<td>{html.escape(report['model']['context'])}</td></tr>"
+        )
+    sections = [
+        "<h1>pqsr demo: the paper's experiment on simulated Kinect V2 desks</h1>",
+        f"<p>{split['n_train']} training and {split['n_test']} evaluation scenes (seed "
+        f"{split['seed']}), every cloud through the point-cloud pipeline; segments matched to "
+        f"the annotations by point indices; {missed} annotated objects were not segmented "
+        "and are not scored. <em>before</em>: perception alone; <em>after</em>: with spatial "
+        "context.</p>",
+        '<section id="summary"><h2>Accuracy before and after</h2><table class="grid">'
+        "<tr><th>model</th><th>accuracy before</th><th>accuracy after</th>"
+        "<th>macro-F1 before</th><th>macro-F1 after</th><th>log-loss before</th>"
+        "<th>log-loss after</th><th>objects</th><th>context</th></tr>"
+        + "".join(rows)
+        + "</table></section>",
+    ]
+    for name in names:
+        report = results[name][0]
+        third = "mean P * FI (unnormalised)" if name == "paper" else "mean probability"
+        sections.append(
+            f'<section id="tables-{name}"><h2>Tables 2 and 3, model {name}</h2>'
+            "<h3>Table 2: mean perception probability (rows predicted, columns true)</h3>"
+            + _html_table(report["table2"]["mean_probability"], classes, 3)
+            + f"<h3>Table 3: {third} after context</h3>"
+            + _html_table(report["table3"]["mean_score"], classes, 4)
+            + "".join(_image(p) for p in pictures.get(f"tables:{name}", []))
+            + "</section>"
+        )
+    sections.append(
+        '<section id="fields"><h2>Spatial potential fields (Fig. 2), learned from '
+        "the training scenes</h2>"
+        + "".join(_image(p) for p in pictures.get("fields", []))
+        + "</section>"
+    )
+    if pictures.get("learned"):
+        sections.append(
+            '<section id="learned-fields"><h2>The fields the learned model uses</h2>'
+            + "".join(_image(p) for p in pictures["learned"])
+            + "</section>"
+        )
+    sections.append(
+        '<section id="scene"><h2>One evaluation scene: perceived and re-ranked '
+        "labels (red: wrong)</h2>"
+        + "".join(_image(p) for p in pictures.get("scene", []))
+        + "</section>"
+    )
+    versions_text = ", ".join(f"{k} {v}" for k, v in versions().items())
+    sections.append(f"<footer><p>{html.escape(versions_text)}</p></footer>")
+    style = (
+        "body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}"
+        "table.grid{border-collapse:collapse;margin:0.5em 0}"
+        "table.grid td,table.grid th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
+        "td.best{background:#d8e8ff;font-weight:bold}img{max-width:100%;margin:0.5em 0}"
+    )
+    document = (
+        '<!DOCTYPE html><html><head><meta charset="utf-8"><title>pqsr demo</title>'
+        f"<style>{style}</style></head><body>" + "".join(sections) + "</body></html>"
+    )
+    write_text_atomic(path, document)
+    return path

@@ -345,3 +345,49 @@ def load_scenes(
                 item, "unknown annotation format (expected .json, .xml or a folder)"
             )
     return scenes
+
+
+def kth_xml(scene: Scene, annotated_from: str, colours: Sequence[str] | None = None) -> str:
+    """A scene as a KTH annotation XML document (the format :func:`load_kth_xml` reads).
+
+    The scene's first ``Table`` object gives ``<dimensions>`` (its extents; the table is
+    assumed to span ``[0, length] x [0, width]``); every other object is written with its box's
+    minimum corner as ``<pose>``, its extents as ``<dimensions>`` and its point indices.
+    """
+    tables = [o for o in scene.objects if o.label == TABLE_CLASS and o.extents[2] == 0]
+    lines = ['<?xml version="1.0" encoding="utf-8"?>', "<scenario>", "   <type>Table</type>",
+             f"   <annotatedFrom>{_escape(annotated_from)}</annotatedFrom>"]  # fmt: skip
+    if tables:
+        length, width = tables[0].extents[:2]
+        lines += ["   <dimensions>", f"      <length>{length:.7g}</length>",
+                  f"      <width>{width:.7g}</width>", "   </dimensions>"]  # fmt: skip
+    objects = [o for o in scene.objects if not (tables and o is tables[0])]
+    lines += ["   <allObjects>", f"      <numberOfObjects>{len(objects)}</numberOfObjects>"]
+    for number, obj in enumerate(objects):
+        corner = obj.centre - obj.rotation @ (obj.extents / 2)
+        roll = float(np.arctan2(obj.rotation[2, 1], obj.rotation[2, 2]))
+        pitch = float(-np.arcsin(np.clip(obj.rotation[2, 0], -1, 1)))
+        colour = colours[number % len(colours)] if colours else "red"
+        lines += [
+            "      <object>",
+            f"         <name>{_escape(obj.id)}</name>",
+            f"         <color>{colour}</color>",
+            "         <pose>",
+            *[f"            <{k}>{v:.9g}</{k}>" for k, v in zip(
+                _POSE_KEYS, (*corner, roll, pitch, obj.yaw), strict=True)],
+            "         </pose>",
+            "         <dimensions>",
+            *[f"            <{k}>{v:.9g}</{k}>" for k, v in zip(
+                _DIMENSION_KEYS, obj.extents, strict=True)],
+            "         </dimensions>",
+            "         <indices>"
+            + ("" if obj.indices is None else " ".join(map(str, obj.indices.tolist())))
+            + "</indices>",
+            "      </object>",
+        ]  # fmt: skip
+    lines += ["   </allObjects>", "</scenario>", ""]
+    return "\n".join(lines)
+
+
+def _escape(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")

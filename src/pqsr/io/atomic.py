@@ -25,7 +25,10 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
         handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     except OSError as error:
         raise DataFileError(path, f"cannot write here ({error.strerror})") from None
+    umask = os.umask(0)
+    os.umask(umask)
     try:
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it private; a plain file is not
         with os.fdopen(handle, "wb") as stream:
             stream.write(data)
             stream.flush()

@@ -188,25 +188,56 @@ def read_cloud(path: str | Path) -> PointCloud:
 
 
 def write_pcd(path: str | Path, cloud: PointCloud, encoding: str = "binary") -> None:
-    """Write a cloud as PCD (``binary`` by default, or ``ascii``, ``binary_compressed``),
-    atomically. Colours go into an ``rgb`` field packed as PCL packs them (0x00RRGGBB), typed
-    as an unsigned 32-bit integer: the float-typed form holds a denormal number that an ASCII
-    writer rounds away."""
+    """Write a cloud's finite points as PCD (``binary`` by default, or ``ascii``,
+    ``binary_compressed``), atomically; see :func:`write_pcd_arrays`."""
+    write_pcd_arrays(path, cloud.points, cloud.colours, encoding=encoding)
+
+
+def write_pcd_arrays(
+    path: str | Path,
+    points: np.ndarray,
+    colours: np.ndarray | None = None,
+    width: int | None = None,
+    height: int = 1,
+    viewpoint: tuple[float, ...] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0),
+    encoding: str = "binary",
+) -> None:
+    """Write points (NaN allowed: an organised cloud keeps them) as PCD, atomically.
+
+    Parameters
+    ----------
+    points : ndarray of shape (n, 3)
+    colours : ndarray of shape (n, 3), uint8, optional
+        Written into an ``rgb`` field packed as PCL packs it (0x00RRGGBB), typed as an unsigned
+        32-bit integer: the float-typed form holds a denormal number that an ASCII writer
+        rounds away.
+    width, height : int
+        Organisation; ``width * height`` must be ``n`` (default: ``n`` by 1).
+    viewpoint : 7 floats
+        PCD's VIEWPOINT: sensor position and orientation quaternion (w, x, y, z).
+    encoding : {"binary", "ascii", "binary_compressed"}
+    """
     import pypcd4
 
     choices = {"binary": pypcd4.Encoding.BINARY, "ascii": pypcd4.Encoding.ASCII,
                "binary_compressed": pypcd4.Encoding.BINARY_COMPRESSED}  # fmt: skip
     if encoding not in choices:
         raise ValueError(f"encoding must be one of {list(choices)}; got {encoding!r}")
-    points = cloud.points.astype(np.float32)
+    points = np.asarray(points, dtype=np.float32)
+    width = len(points) if width is None else int(width)
+    if width * height != len(points):
+        raise ValueError(f"width * height = {width * height} but there are {len(points)} points")
     columns: list[np.ndarray] = [points[:, 0], points[:, 1], points[:, 2]]
     fields, types = ["x", "y", "z"], [np.float32, np.float32, np.float32]
-    if cloud.colours is not None:
-        c = cloud.colours.astype(np.uint32)
+    if colours is not None:
+        c = np.asarray(colours).astype(np.uint32)
         columns.append((c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2])
         fields.append("rgb")
         types.append(np.uint32)
     out = pypcd4.PointCloud.from_points(columns, fields, types)
+    metadata = out.metadata.model_copy(
+        update={"width": width, "height": height, "viewpoint": tuple(map(float, viewpoint))}
+    )
     buffer = io.BytesIO()
-    out.save(buffer, encoding=choices[encoding])
+    pypcd4.PointCloud(metadata, out.pc_data).save(buffer, encoding=choices[encoding])
     write_bytes_atomic(path, buffer.getvalue())
