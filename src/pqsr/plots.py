@@ -221,8 +221,8 @@ def _draw_field(xs, ys, field, knowledge, reference, path, title, label, divergi
 
     half_width = float(xs[-1])
     figure, ax = plt.subplots(figsize=(5.6, 4.8))
-    if diverging:
-        bound = max(float(np.abs(field).max()), 1e-12)
+    if diverging:  # a robust scale: a few large on/above weights must not wash out the rest
+        bound = max(float(np.percentile(np.abs(field), 98)), 1e-12)
         limits = {"cmap": "RdBu_r", "vmin": -bound, "vmax": bound}
     else:
         limits = {"cmap": "magma", "vmin": 0.0, "vmax": max(float(field.max()), 1e-12)}

@@ -253,8 +253,16 @@ def write_html_report(
         + "</section>"
     )
     if pictures.get("learned"):
+        alpha = results.get("learned", ({"model": {}},))[0]["model"].get("alpha")
+        weight = (
+            ""
+            if alpha is None
+            else f"<p>Weight of this context against perception, chosen on the training desks: "
+            f"alpha = {alpha:.2f}{' (not used: it did not help there)' if alpha == 0 else ''}.</p>"
+        )
         sections.append(
             '<section id="learned-fields"><h2>The fields the learned model uses</h2>'
+            + weight
             + "".join(_image(p) for p in pictures["learned"])
             + "</section>"
         )

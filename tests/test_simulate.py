@@ -1,0 +1,149 @@
+"""Simulated Kinect V2 desks (pqsr.simulate), pqsr generate and a short pqsr demo."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import jsonschema
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import pqsr
+from pqsr.cli import app
+from pqsr.io.clouds import read_cloud
+from pqsr.report import evaluation_schema
+from pqsr.simulate import (
+    Camera,
+    Desk,
+    Owner,
+    Primitive,
+    _shape,
+    camera_rays,
+    depth_noise,
+    generate_dataset,
+    ray_cast,
+    scan,
+    simulate_scene,
+)
+
+runner = CliRunner()
+LOOK_ALONG_Y = np.column_stack([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # right, down, ahead
+
+
+def test_ray_cast_against_one_box_gives_exact_depths():
+    box = Primitive("box", (0.0, 2.0, 0.0), 0.3, (1.0, 1.0, 1.0), (0, 0, 0))
+    c, s = np.cos(0.3), np.sin(0.3)
+    # The face nearest the camera is at local y = -0.5: along the box's own axes, the ray
+    # along world +y meets it at 2 - 0.5 / cos(0.3) (the face is turned by the yaw).
+    rays = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    distance, which, normal = ray_cast([box], np.zeros(3), rays)
+    assert distance[0] == pytest.approx(2.0 - 0.5 / c)
+    np.testing.assert_allclose(normal[0], [s, -c, 0.0], atol=1e-12)
+    assert which.tolist() == [0, -1] and np.isinf(distance[1])
+    cylinder = Primitive("cylinder", (0.0, 3.0, 0.0), 0.0, (0.5, 0.5, 2.0), (0, 0, 0))
+    assert ray_cast([cylinder], np.zeros(3), rays[:1])[0][0] == pytest.approx(2.5)
+    dome = Primitive("ellipsoid", (0.0, 0.0, 0.0), 0.0, (0.1, 0.05, 0.04), (0, 0, 0))
+    down = ray_cast([dome], np.array([0.0, 0.0, 1.0]), np.array([[0.0, 0.0, -1.0]]))
+    assert down[0][0] == pytest.approx(1.0 - 0.04)
+
+
+def test_camera_has_the_kinect_v2_geometry():
+    camera = Camera(np.zeros(3), LOOK_ALONG_Y)
+    rays = camera_rays(camera).reshape(424, 512, 3)
+    horizontal = np.degrees(np.arctan2(rays[212, -1, 0], rays[212, -1, 1]) * 2)
+    vertical = np.degrees(np.arctan2(-rays[-1, 256, 2], rays[-1, 256, 1]) * 2)
+    assert horizontal == pytest.approx(70.6, abs=0.3) and vertical == pytest.approx(60.0, abs=0.3)
+
+
+def _bare_desk() -> Desk:
+    return Desk(length=1.6, width=0.8, table_height=0.72)
+
+
+def test_depth_noise_has_the_documented_spread():
+    assert depth_noise(1.0) == pytest.approx(0.0015 + 0.0025 * 0.25)
+    desk = _bare_desk()
+    camera = Camera(np.array([0.8, -0.6, 0.7]), np.column_stack(
+        [[1.0, 0, 0], [0, -0.6, -0.8], [0, 0.8, -0.6]]))  # fmt: skip
+    frame = scan(desk, camera, np.random.default_rng(0))
+    rays = camera_rays(camera)
+    on_table = np.isfinite(frame.points[:, 2]) & (np.abs(frame.points[:, 2]) < 0.05)
+    on_table &= (frame.points[:, 0] > 0.05) & (frame.points[:, 0] < 1.55)
+    on_table &= (frame.points[:, 1] > 0.05) & (frame.points[:, 1] < 0.75)
+    points, directions = frame.points[on_table], rays[on_table]
+    distance = np.linalg.norm(points - camera.position, axis=1)
+    depth = distance * (directions @ camera.rotation[:, 2])
+    standardised = points[:, 2] / (depth_noise(depth) * np.abs(directions[:, 2]))
+    assert len(standardised) > 10000
+    assert np.std(standardised) == pytest.approx(1.0, rel=0.1)
+
+
+def test_occluded_objects_get_no_points():
+    desk = _bare_desk()
+    camera = Camera(np.array([0.8, -0.6, 0.10]), LOOK_ALONG_Y)  # low, looking along +y
+    wall = np.array([0.5, 0.05, 0.4])
+    desk.add("Book", [0.8, 0.2, 0.2], 0.0, wall, _shape("Book", [0.8, 0.2, 0.2], 0.0, wall))
+    small = np.array([0.05, 0.05, 0.05])
+    desk.add("Mug", [0.8, 0.5, 0.025], 0.0, small, _shape("Book", [0.8, 0.5], 0.0, small))
+    frame = scan(desk, camera, np.random.default_rng(0))
+    assert np.sum(frame.object_of == 0) > 1000
+    assert np.sum(frame.object_of == 1) == 0
+
+
+def test_same_seed_same_scene():
+    owner = Owner.draw(np.random.default_rng(3))
+    a = simulate_scene(7, owner, "Owner00_Table_0")
+    b = simulate_scene(7, owner, "Owner00_Table_0")
+    np.testing.assert_array_equal(a[1].points, b[1].points)
+    np.testing.assert_array_equal(a[1].colours, b[1].colours)
+    assert all(x == y for x, y in zip(a[2].objects, b[2].objects, strict=True))
+    c = simulate_scene(8, owner, "Owner00_Table_0")
+    assert not np.array_equal(a[1].points, c[1].points, equal_nan=True)
+
+
+def test_written_scenes_load_back_to_the_same_objects(tmp_path):
+    files = generate_dataset(2, 5, tmp_path, scenes_per_owner=2)
+    assert [f.name for f in files] == ["Owner00_Table_0.xml", "Owner00_Table_1.xml"]
+    owners_rng = np.random.default_rng([5, 0])
+    owner = Owner.draw(owners_rng)
+    seed = int(np.random.default_rng([5, 1, 0]).integers(2**31))
+    _, frame, truth = simulate_scene(seed, owner, "Owner00_Table_0")
+    (loaded,) = pqsr.load_scenes(files[0])
+    assert loaded.ids == truth.ids and loaded.labels == truth.labels
+    for a, b in zip(loaded.objects, truth.objects, strict=True):
+        np.testing.assert_allclose(a.centre, b.centre, atol=1e-6)
+        np.testing.assert_allclose(a.extents, b.extents, atol=1e-6)
+        assert a.yaw == pytest.approx(b.yaw, abs=1e-6)
+        if b.indices is not None:
+            np.testing.assert_array_equal(a.indices, b.indices)
+    cloud = read_cloud(files[0].with_suffix(".pcd"))
+    assert (cloud.width, cloud.height, cloud.n_input) == (512, 424, 512 * 424)
+    np.testing.assert_allclose(cloud.points, frame.points[cloud.indices], atol=1e-6)
+    viewpoint = json.loads(files[0].with_suffix("").with_suffix(".viewpoint.json").read_text())
+    assert set(viewpoint) == {"position", "direction", "R_world_camera"}
+
+
+def test_generate_and_a_short_demo_with_its_report(tmp_path):
+    result = runner.invoke(app, ["generate", "--scenes", "2", "--out", str(tmp_path / "g")])
+    assert result.exit_code == 0, result.output
+    assert len(list((tmp_path / "g").glob("*.pcd"))) == 2
+    out = tmp_path / "demo"
+    result = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "8", "--train", "6"])
+    assert result.exit_code == 0, result.output
+    assert "Models side by side" in result.output
+    document = json.loads((out / "results.json").read_text())
+    jsonschema.validate(document, evaluation_schema())
+    assert document["split"]["kind"] == "demo" and document["n_scenes"] == 2
+    html = (out / "report.html").read_text()
+    for section in ("summary", "tables-learned", "tables-paper", "fields", "scene"):
+        assert f'id="{section}"' in html
+    images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,', html)
+    assert {"tables_learned", "tables_paper", "scene"} <= set(images)
+    assert sum(name.startswith("field_") for name in images) >= 4
+    again = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "8", "--train", "6"])
+    assert again.exit_code == 0  # the scenes are reused
+    assert (
+        json.loads((out / "results.json").read_text())["accuracy_after"]
+        == document["accuracy_after"]
+    )
