@@ -775,7 +775,10 @@ def demo(
     scenes: Annotated[int, typer.Option("--scenes", help="Scenes in all.")] = 26,
     train: Annotated[int, typer.Option("--train", help="Training scenes (the rest evaluate).")] = 6,
     seed: Annotated[int, typer.Option(help="Seed of the simulated desks.")] = 0,
-    model: Annotated[str, typer.Option(help="Model(s), comma-separated.")] = "learned,paper",
+    model: Annotated[
+        str,
+        typer.Option(help="Model(s), comma-separated; the first goes to the top of results.json."),
+    ] = "paper,learned",
 ) -> None:
     """The paper's experiment end to end on simulated Kinect V2 desks, with an HTML report."""
     from rich.progress import Progress

@@ -95,7 +95,7 @@ class CloudObserver:
 
 def run_demo(
     folder: Path,
-    models: Sequence[str] = ("learned", "paper"),
+    models: Sequence[str] = ("paper", "learned"),
     n_scenes: int = N_SCENES,
     n_train: int = N_TRAIN,
     seed: int = 0,
