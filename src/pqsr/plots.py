@@ -103,11 +103,7 @@ def field_grid(
     """
     r = knowledge.relation_index(relation)
     s = knowledge.class_index(reference)
-    ref_extents, ref_elevation = knowledge.typical_box(reference)
-    references = Boxes(
-        np.array([[0.0, 0.0, ref_elevation]]), yaw_rotation(0.0)[None], ref_extents[None]
-    )
-    viewer = Viewpoint([0.0, -1.5, 1.3], [0.0, 1.0, -0.8]).rotation
+    references, viewer = _reference_at_origin(knowledge, reference)
     targets = [target] if target is not None else [
         c for c, n in zip(knowledge.classes_, knowledge.target_counts_, strict=True) if n > 0
     ]  # fmt: skip
@@ -121,6 +117,14 @@ def field_grid(
         )[0, :, 0]
         field += knowledge.f_[r, t, s] * values.reshape(field.shape)
     return xs, xs, field
+
+
+def _reference_at_origin(knowledge: SpatialKnowledge, reference: str) -> tuple[Boxes, np.ndarray]:
+    """A reference of its class's typical size at the origin, and the viewer at y = -1.5 m
+    looking along +y (``R_viewer_world``)."""
+    extents, elevation = knowledge.typical_box(reference)
+    box = Boxes(np.array([[0.0, 0.0, elevation]]), yaw_rotation(0.0)[None], extents[None])
+    return box, Viewpoint([0.0, -1.5, 1.3], [0.0, 1.0, -0.8]).rotation
 
 
 def _grid_targets(
@@ -168,9 +172,7 @@ def learned_field_grid(
         raise ValueError(f"the model never saw a {target}")
     relative = coef[rows[classes.index(target)]] - coef.mean(axis=0)
     relations = [relation] if relation is not None else list(RELATION_NAMES)
-    ref_extents, ref_elevation = knowledge.typical_box(reference)
-    references = Boxes(np.array([[0.0, 0.0, ref_elevation]]), np.eye(3)[None], ref_extents[None])
-    viewer = Viewpoint([0.0, -1.5, 1.3], [0.0, 1.0, -0.8]).rotation
+    references, viewer = _reference_at_origin(knowledge, reference)
     xs, gx, boxes = _grid_targets(knowledge, target, half_width, resolution)
     values = compute_relations(boxes, viewer, model.relation_params, relations, references)
     field = np.zeros(gx.size)
