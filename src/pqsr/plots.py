@@ -223,8 +223,14 @@ def _draw_field(xs, ys, field, knowledge, reference, path, title, label, divergi
 
     half_width = float(xs[-1])
     figure, ax = plt.subplots(figsize=(5.6, 4.8))
-    if diverging:  # a robust scale: a few large on/above weights must not wash out the rest
-        bound = max(float(np.percentile(np.abs(field), 98)), 1e-12)
+    if diverging:
+        # Scale on the field around the reference: on and above live inside its footprint and
+        # their large weights would wash out the rest (they saturate there instead).
+        extents, _ = knowledge.typical_box(reference)
+        gx, gy = np.meshgrid(xs, ys)
+        around = (np.abs(gx) > extents[0] / 2) | (np.abs(gy) > extents[1] / 2)
+        values = np.abs(field[around]) if around.any() else np.abs(field)
+        bound = max(float(values.max()), 1e-12)
         limits = {"cmap": "RdBu_r", "vmin": -bound, "vmax": bound}
     else:
         limits = {"cmap": "magma", "vmin": 0.0, "vmax": max(float(field.max()), 1e-12)}
