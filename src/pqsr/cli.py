@@ -364,6 +364,10 @@ def evaluate(
     )
     from .models import MODELS
 
+    models = [m.strip() for m in model.split(",") if m.strip()]
+    unknown = [m for m in models if m not in MODELS]
+    if unknown or not models:
+        raise ValueError(f"unknown model(s) {unknown}; known: {list(MODELS)}")
     if train or test:
         if not (train and test):
             raise ValueError("--train and --test go together")
@@ -398,10 +402,6 @@ def evaluate(
         if min_count is not None
         else choose_classes(pool, "paper" if classes == "paper" else _split_names(classes))
     )
-    models = [m.strip() for m in model.split(",") if m.strip()]
-    unknown = [m for m in models if m not in MODELS]
-    if unknown or not models:
-        raise ValueError(f"unknown model(s) {unknown}; known: {list(MODELS)}")
     settings = EvaluationSettings(
         classes=class_names, others=others, noise=noise, seed=seed, group_pattern=group
     )

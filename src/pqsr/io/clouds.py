@@ -113,6 +113,12 @@ def _from_fields(data: np.ndarray, path: Path, width: int, height: int) -> Point
     )
 
 
+def _one_line(error: Exception, limit: int = 200) -> str:
+    """A library's error as one bounded line (pydantic's span several)."""
+    text = " ".join(f"{type(error).__name__}: {error}".split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def read_pcd(path: str | Path) -> PointCloud:
     """Read a PCD file (ascii, binary or binary_compressed; rgb packed or r, g, b fields).
 
