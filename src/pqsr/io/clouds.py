@@ -136,9 +136,7 @@ def read_pcd(path: str | Path) -> PointCloud:
         data = np.atleast_1d(cloud.pc_data)  # a one-point ascii file reads as a 0-d array
         metadata = cloud.metadata
     except Exception as error:  # the library raises many kinds on bad input
-        raise DataFileError(
-            path, f"not a readable PCD file ({type(error).__name__}: {error})"
-        ) from None
+        raise DataFileError(path, f"not a readable PCD file ({_one_line(error)})") from None
     if len(data) != metadata.points:
         raise DataFileError(
             path, f"truncated: the header says {metadata.points} points, the data holds {len(data)}"
@@ -164,9 +162,7 @@ def read_ply(path: str | Path) -> PointCloud:
     except KeyError:
         raise DataFileError(path, "no 'vertex' element") from None
     except Exception as error:
-        raise DataFileError(
-            path, f"not a readable PLY file ({type(error).__name__}: {error})"
-        ) from None
+        raise DataFileError(path, f"not a readable PLY file ({_one_line(error)})") from None
     return _from_fields(np.asarray(vertices), path, len(vertices), 1)
 
 
