@@ -1,9 +1,13 @@
 """The seven probabilistic qualitative spatial relations of the paper (Eq. 8-14).
 
-Each relation is a pure, vectorised function of the objects' boxes (and, for the projective
-ones, of the viewer's rotation) that returns a ``(k, k)`` array whose entry ``[t, s]`` is the
-degree in [0, 1] to which target ``t`` stands in the relation to reference ``s``; the diagonal
-is 0 (an object is not related to itself). All of them are listed once, in :data:`RELATIONS`.
+Each relation is a pure, vectorised function of a :class:`PairGeometry` (targets' and
+references' boxes, the viewer's rotation and the parameters, with the intermediates the
+relations share computed once) that returns a ``(k_t, k_s)`` array whose entry ``[t, s]`` is the
+degree in [0, 1] to which target ``t`` stands in the relation to reference ``s``. All of them
+are listed once, in :data:`RELATIONS`. :func:`compute_relations` stacks them for a scene (an
+object is not related to itself: the diagonal is 0), :func:`weighted_relations` gives
+``sum_s r(t, s) W[s]`` for large scenes without the ``(R, k, k)`` tensor, and
+:func:`relation_values` is the entry point for a :class:`pqsr.scene.Scene`.
 
 Reading of the formulas (``METHOD.md``):
 
