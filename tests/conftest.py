@@ -6,8 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from pqsr.scene import Scene, SceneObject, Viewpoint, default_viewpoint
+
+# The same examples on every run: CI must not meet a case no developer has seen.
+settings.register_profile("pqsr", derandomize=True, deadline=None)
+settings.load_profile("pqsr")
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 KTH_JSON = DATA / "kth3d_total" / "scenes.json"
