@@ -257,15 +257,17 @@ class PairGeometry:
             return self.footprint & (z > 0.0)
         axes = self.references.rotations
         normal_z = axes[:, 2, 2]
-        tilted = np.abs(normal_z) > 1e-9
-        safe = np.where(tilted, normal_z, 1.0)
+        crossable = np.abs(normal_z) > 1e-9  # a vertical line never meets a vertical face
+        safe = np.where(crossable, normal_z, 1.0)
         # Meeting point of t_p + gamma e_z with the face plane: gamma = -z / n_z; in the face's
         # axes it lies at (x + gamma e_z . s_x, y + gamma e_z . s_y).
         gamma = z / -safe
         alpha = x + gamma * axes[:, 2, 0]
         eta = y + gamma * axes[:, 2, 1]
         half = self.references.extents[:, :2] / 2.0
-        return (np.abs(alpha) <= half[:, 0]) & (np.abs(eta) <= half[:, 1]) & (gamma < 0.0) & tilted
+        return (
+            (np.abs(alpha) <= half[:, 0]) & (np.abs(eta) <= half[:, 1]) & (gamma < 0.0) & crossable
+        )
 
     @cached_property
     def projective_scale(self) -> np.ndarray:
