@@ -38,7 +38,6 @@ def test_learn_writes_knowledge_and_prints_a_summary(knowledge, tmp_path):
     assert model.classes_ == ("Monitor", "Mouse", "Table")
     result = run("learn", tmp_path / "desk.xml", "--out", knowledge, "--min-count", "1",
                  "--with-table")  # fmt: skip
-    assert "Strongest" not in result.output or "What the data says" in result.output
     assert "What the data says" in result.output and "behind" in result.output
     assert "learned from 1 scenes" in result.output
 

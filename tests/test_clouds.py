@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import plyfile
@@ -247,7 +246,3 @@ def test_real_desk_cloud_segments_match_the_labelled_points():
         assert max(ious) >= 0.5, (obj.id, max(ious))
     matched = match_segments(result.indices, annotated)
     assert sorted(m for m in matched if m) == ["Book", "Laptop", "Mug", "Pencil_case"]
-
-
-def test_paths_are_paths():
-    assert isinstance(TOOL_DIR, Path)

@@ -536,7 +536,7 @@ def field(
     console.print(f"wrote {out}", highlight=False)
 
 
-def _segmentation_params(up: str, seed: int):
+def _segmentation_params(up: str):
     from .segmentation import SegmentationParams
 
     try:
@@ -554,7 +554,7 @@ def _segment(cloud_path: Path, up: str, seed: int):
     from .segmentation import segment_cloud
 
     cloud = read_cloud(cloud_path)
-    segmentation = segment_cloud(cloud, _segmentation_params(up, seed), seed)
+    segmentation = segment_cloud(cloud, _segmentation_params(up), seed)
     return cloud, segmentation, scene_from_segmentation(cloud, segmentation, cloud_path.stem)
 
 

@@ -59,14 +59,29 @@ class CloudObserver:
 
     The observed scene holds the table (label ``Table``, its features measured from the plane's
     points) and every segment, labelled with the annotated class it matches (None otherwise).
+    Each scene is perceived once; asking again returns what was seen.
     """
 
-    def __init__(self, settings: EvaluationSettings, clouds: dict[str, Path]) -> None:
+    def __init__(
+        self,
+        settings: EvaluationSettings,
+        clouds: dict[str, Path],
+        progress: Callable[[int], None] | None = None,
+    ) -> None:
         self.settings = settings
         self.clouds = clouds
+        self.progress = progress
         self.missed: dict[str, list[str]] = {}
+        self.seen: dict[str, Observation] = {}
 
     def __call__(self, annotated: Scene) -> Observation:
+        if annotated.id not in self.seen:
+            self.seen[annotated.id] = self._perceive(annotated)
+            if self.progress is not None:
+                self.progress(len(self.seen))
+        return self.seen[annotated.id]
+
+    def _perceive(self, annotated: Scene) -> Observation:
         cloud = read_cloud(self.clouds[annotated.id])
         segmentation = segment_cloud(cloud, seed=0)
         segmented = scene_from_segmentation(cloud, segmentation, annotated.id)
@@ -122,19 +137,15 @@ def run_demo(
     files = ensure_scenes(scene_folder, n_scenes, seed, generated)
     scenes = load_scenes(files)
     settings = EvaluationSettings(classes=PAPER_CLASSES, others="reference", seed=seed)
-    observer = CloudObserver(settings, {s.id: Path(f).with_suffix(".pcd")
-                                        for s, f in zip(scenes, files, strict=True)})  # fmt: skip
+    clouds = {s.id: Path(f).with_suffix(".pcd") for s, f in zip(scenes, files, strict=True)}
+
+    def segmented(count: int) -> None:
+        if progress is not None:
+            progress("segmenting clouds", count, n_scenes)
+
+    observer = CloudObserver(settings, clouds, segmented)
     fold = explicit_fold(scenes[:n_train], scenes[n_train:])
-    cache: dict[str, Observation] = {}
-
-    def observe(scene: Scene) -> Observation:
-        if scene.id not in cache:
-            cache[scene.id] = observer(scene)
-            if progress is not None:
-                progress("segmenting clouds", len(cache), n_scenes)
-        return cache[scene.id]
-
-    results = run_evaluation([fold], settings, models, observer=observe)
+    results = run_evaluation([fold], settings, models, observer=observer)
     split = {
         "kind": "demo",
         "group_pattern": "^([^_]+)",

@@ -119,6 +119,24 @@ def _one_line(error: Exception, limit: int = 200) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def _parse(path: Path, kind: str, parse) -> tuple[np.ndarray, int, int, int]:
+    """Read a file and parse it with a library; any failure names the file and the problem.
+
+    ``parse(buffer)`` returns (structured points, declared point count, width, height).
+    """
+    raw = read_bytes(path)
+    try:
+        data, declared, width, height = parse(io.BytesIO(raw))
+    except Exception as error:  # the libraries raise many kinds on bad input
+        raise DataFileError(path, f"not a readable {kind} file ({_one_line(error)})") from None
+    data = np.atleast_1d(data)  # a one-point ascii file reads as a 0-d array
+    if len(data) != declared:
+        raise DataFileError(
+            path, f"truncated: the header says {declared} points, the data holds {len(data)}"
+        )
+    return data, declared, width, height
+
+
 def read_pcd(path: str | Path) -> PointCloud:
     """Read a PCD file (ascii, binary or binary_compressed; rgb packed or r, g, b fields).
 
@@ -129,19 +147,14 @@ def read_pcd(path: str | Path) -> PointCloud:
     """
     import pypcd4
 
+    def parse(buffer):
+        cloud = pypcd4.PointCloud.from_fileobj(buffer)
+        meta = cloud.metadata
+        return cloud.pc_data, meta.points, int(meta.width), int(meta.height)
+
     path = Path(path)
-    raw = read_bytes(path)
-    try:
-        cloud = pypcd4.PointCloud.from_fileobj(io.BytesIO(raw))
-        data = np.atleast_1d(cloud.pc_data)  # a one-point ascii file reads as a 0-d array
-        metadata = cloud.metadata
-    except Exception as error:  # the library raises many kinds on bad input
-        raise DataFileError(path, f"not a readable PCD file ({_one_line(error)})") from None
-    if len(data) != metadata.points:
-        raise DataFileError(
-            path, f"truncated: the header says {metadata.points} points, the data holds {len(data)}"
-        )
-    return _from_fields(data, path, int(metadata.width), int(metadata.height))
+    data, _, width, height = _parse(path, "PCD", parse)
+    return _from_fields(data, path, width, height)
 
 
 def read_ply(path: str | Path) -> PointCloud:
@@ -154,16 +167,16 @@ def read_ply(path: str | Path) -> PointCloud:
     """
     import plyfile
 
+    def parse(buffer):
+        ply = plyfile.PlyData.read(buffer)
+        if "vertex" not in [element.name for element in ply.elements]:
+            raise ValueError("no 'vertex' element")
+        vertices = np.asarray(ply["vertex"].data)
+        return vertices, len(vertices), len(vertices), 1
+
     path = Path(path)
-    raw = read_bytes(path)
-    try:
-        ply = plyfile.PlyData.read(io.BytesIO(raw))
-        vertices = ply["vertex"].data
-    except KeyError:
-        raise DataFileError(path, "no 'vertex' element") from None
-    except Exception as error:
-        raise DataFileError(path, f"not a readable PLY file ({_one_line(error)})") from None
-    return _from_fields(np.asarray(vertices), path, len(vertices), 1)
+    data, _, width, height = _parse(path, "PLY", parse)
+    return _from_fields(data, path, width, height)
 
 
 def read_cloud(path: str | Path) -> PointCloud:
