@@ -22,8 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from conftest import random_scene, synthetic_desks
 
-from pqsr.evaluation import EvaluationSettings, observe
 from pqsr.models import LearnedModel, PaperModel
+from pqsr.observers import BoxObserver
 
 TARGETS_MS = {100: 1.0, 1000: 30.0}
 
@@ -42,15 +42,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=50)
     args = parser.parse_args()
-    settings = EvaluationSettings()
-    items = [observe(s, settings) for s in synthetic_desks(4, 3)]
-    learned = LearnedModel(settings.classes).fit(items)
-    paper = PaperModel(settings.classes).fit(items)
-    n_classes = len(settings.classes)
+    observer = BoxObserver()
+    items = [observer(s) for s in synthetic_desks(4, 3)]
+    learned = LearnedModel().fit(items)
+    paper = PaperModel().fit(items)
+    n_classes = len(observer.classes)
     header = ("objects", "learned ms", "paper ms", "target ms", "learned/target")
     print("".join(f"{h:>16}" for h in header))
     for k in (10, 100, 300, 1000):
-        scene = random_scene(k, k, labels=settings.classes)
+        scene = random_scene(k, k, labels=observer.classes)
         P = np.random.default_rng(k).dirichlet(np.ones(n_classes), size=k)
         repeats = args.repeats if k <= 300 else max(5, args.repeats // 5)
         t_learned = median_ms(lambda s=scene, p=P: learned.rerank(s, p), repeats)

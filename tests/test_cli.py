@@ -10,7 +10,7 @@ import pytest
 from test_io import write_xml
 from typer.testing import CliRunner
 
-from pqsr import SpatialKnowledge
+from pqsr import SpatialKnowledge, load_scenes, relation_values
 from pqsr.cli import app
 
 runner = CliRunner()
@@ -52,13 +52,20 @@ def test_learn_options(tmp_path, desk):
     assert model.relation_params_.projective_scale == "reference"
 
 
-def test_relations_prints_the_table(desk):
+def test_relations_prints_the_values_of_each_pair(desk):
     result = run("relations", desk)
     assert result.exit_code == 0, result.output
-    assert "Relations in desk" in result.output
-    for name in ("near", "above", "on", "leftOf", "rightOf", "behind", "inFrontOf"):
-        assert name in result.output
-    assert "Monitor_1" in result.output
+    (scene,) = load_scenes(desk)
+    rv = relation_values(scene)
+    header = next(line for line in result.output.splitlines() if "┃ target" in line)
+    columns = [c.strip() for c in header.strip("┃│ ").split("┃")]
+    assert columns == ["target", "reference", *rv.names]
+    t, s = scene.ids.index("Mouse"), scene.ids.index("Monitor_1")
+    lines = result.output.splitlines()
+    row = next(x for x in lines if x.strip("│ ").startswith("Mouse ") and "Monitor_1" in x)
+    cells = [c.strip() for c in row.strip("│ ").split("│")][2:]
+    expected = [f"{v:.2f}" if v > 0 else "·" for v in rv.values[:, t, s]]
+    assert cells == expected
 
 
 def test_rerank_round_trip(tmp_path, desk, knowledge):
@@ -158,3 +165,19 @@ def test_readme_relations_command_on_real_xml(kth_xml):
     result = run("relations", kth_xml)
     assert result.exit_code == 0
     assert "Akshaya_Table_131023_Aft_seg" in result.output and "Keyboard" in result.output
+
+
+def test_cli_defaults_are_the_librarys():
+    """The CLI repeats three constants so that --help needs no numpy; they must agree."""
+    from pqsr import cli, features, models, scene
+
+    assert cli.DEFAULT_GROUP == scene.DEFAULT_GROUP
+    assert cli.DEFAULT_NOISE == features.DEFAULT_NOISE
+    assert cli.DEFAULT_MODEL == models.DEFAULT_MODEL
+
+
+def test_help_imports_no_numerical_library():
+    code = "import sys, pqsr.cli; print(sorted({'numpy', 'sklearn', 'scipy'} & set(sys.modules)))"
+    completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                               check=True)  # fmt: skip
+    assert completed.stdout.strip() == "[]"

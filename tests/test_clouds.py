@@ -15,14 +15,10 @@ import pqsr
 from pqsr.cli import app
 from pqsr.errors import DataFileError
 from pqsr.features import CLOUD_FEATURES
+from pqsr.geometry import minimum_area_rectangle
 from pqsr.io.clouds import PointCloud, read_cloud, write_pcd
 from pqsr.pipeline import match_segments, scene_from_segmentation
-from pqsr.segmentation import (
-    SegmentationError,
-    SegmentationParams,
-    minimum_area_rectangle,
-    segment_cloud,
-)
+from pqsr.segmentation import SegmentationError, SegmentationParams, segment_cloud
 
 runner = CliRunner()
 
@@ -217,7 +213,13 @@ def test_cli_segment_train_detect_on_a_labelled_cloud(tmp_path, desk):
         [pqsr.load_scenes(tmp_path / "desk.xml")[0]]
     )
     kb.save(tmp_path / "k.json")
-    result = runner.invoke(app, ["detect", str(tmp_path / "desk.pcd"), "--perception",
+    # Detect on another capture of the desk (other noise and missing points), moved and turned.
+    other, _ = desk_cloud(seed=1)
+    turn = np.array([[np.cos(0.5), -np.sin(0.5), 0], [np.sin(0.5), np.cos(0.5), 0], [0, 0, 1]])
+    moved = PointCloud(other.points @ turn.T + [2.0, -1.0, 0.3], other.colours, other.indices,
+                       other.n_input, other.width)  # fmt: skip
+    write_pcd(tmp_path / "other.pcd", moved)
+    result = runner.invoke(app, ["detect", str(tmp_path / "other.pcd"), "--perception",
                                  str(tmp_path / "p.json"), "--knowledge", str(tmp_path / "k.json"),
                                  "--json", str(tmp_path / "d.json"), "--png",
                                  str(tmp_path / "d.png")])  # fmt: skip

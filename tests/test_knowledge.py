@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pqsr import DataFileError, KnowledgeFileError, RelationParams, SpatialKnowledge
+from pqsr.errors import NotFittedError
 from pqsr.fields import field_intensity, rerank_scores
 
 # Three objects in a row along world x (the default viewer's right), all 0.2 x 0.2 x 0.1, so
@@ -86,7 +87,7 @@ def test_fit_contract_and_bad_parameters():
         SpatialKnowledge(smoothing=-1).fit([ROW])
     with pytest.raises(ValueError, match="no labelled objects"):
         SpatialKnowledge().fit([scene_of(box("X", None, [0, 0, 0.05], SIZE))])
-    with pytest.raises(RuntimeError, match="not fitted"):
+    with pytest.raises(NotFittedError, match="not fitted"):
         SpatialKnowledge().rerank(ROW, np.ones((3, 2)))
     with pytest.raises(ValueError, match="unknown class"):
         kb.value("near", "Mug", "Teapot")
@@ -249,11 +250,23 @@ def test_truncated_and_missing_files(tmp_path):
         SpatialKnowledge.load(tmp_path / "absent.json")
 
 
-def test_save_is_atomic_and_leaves_no_temporary(tmp_path):
+def test_save_is_atomic_and_leaves_no_temporary(tmp_path, monkeypatch):
     path = tmp_path / "k.json"
     path.write_text("precious")
     with pytest.raises(DataFileError, match="does not exist"):
         fitted().save(tmp_path / "missing-folder" / "k.json")
+
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    import pqsr.io.atomic
+
+    monkeypatch.setattr(pqsr.io.atomic.os, "fsync", full_disk)  # the write fails half-way
+    with pytest.raises(DataFileError, match="No space left"):
+        fitted().save(path)
+    assert path.read_text() == "precious"  # the old file survives a failed write
+    assert [p.name for p in tmp_path.iterdir()] == ["k.json"]  # and no temporary is left
+    monkeypatch.undo()
     fitted().save(path)
     assert json.loads(path.read_text())["format"] == "pqsr-knowledge"
     assert [p.name for p in tmp_path.iterdir()] == ["k.json"]

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from conftest import box, scene_of, synthetic_desks
 from scipy.stats import norm
+from sklearn.exceptions import NotFittedError
 
+from pqsr.errors import KnowledgeFileError
 from pqsr.features import BOX_FEATURES, box_features
 from pqsr.perception import FeatureClassifier
 
@@ -76,14 +80,38 @@ def test_bad_parameters_raise(kwargs, message):
 
 
 def test_bad_input_raises():
-    with pytest.raises(ValueError, match="same, non-zero length"):
+    with pytest.raises(ValueError, match="inconsistent numbers of samples"):
         FeatureClassifier().fit(X, Y[:2])
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ValueError, match="NaN"):
         FeatureClassifier().fit(np.array([[np.nan, 1.0]]), ["A"])
-    with pytest.raises(RuntimeError, match="not fitted"):
+    with pytest.raises(NotFittedError, match="not fitted"):
         FeatureClassifier().predict_proba(X)
-    with pytest.raises(ValueError, match="fitted on 2"):
+    with pytest.raises(ValueError, match="expecting 2 features"):
         model().predict_proba(np.ones((1, 3)))
+
+
+@pytest.mark.parametrize("combination", ["mean", "product", "multivariate"])
+def test_save_load_round_trip_and_damaged_files(tmp_path, combination):
+    clf = FeatureClassifier(combination=combination).fit(X, Y)
+    path = tmp_path / "p.json"
+    clf.save(path, ["size", "height"])
+    loaded, features = FeatureClassifier.load(path)
+    assert features == ["size", "height"] and loaded.get_params() == clf.get_params()
+    np.testing.assert_array_equal(loaded.predict_proba(X), clf.predict_proba(X))
+    document = json.loads(path.read_text())
+    for edit, message in (
+        ({"format_version": 2}, "format version 2"),
+        ({"format_version": True}, "format version True"),
+        ({"format": "other"}, "not a pqsr perception file"),
+        ({"theta": [[1.0]]}, "'theta' must be finite with shape"),
+        ({"var": [[0.0, 1.0]] * 2}, "'var' must be positive"),
+    ):
+        path.write_text(json.dumps({**document, **edit}))
+        with pytest.raises(KnowledgeFileError, match=message) as caught:
+            FeatureClassifier.load(path)
+        assert str(path) in str(caught.value)
+    with pytest.raises(ValueError, match="3 feature names for 2 features"):
+        clf.to_dict(["a", "b", "c"])
 
 
 def test_probabilities_for_reorders_and_pads_columns():
@@ -92,7 +120,7 @@ def test_probabilities_for_reorders_and_pads_columns():
     Q = clf.probabilities_for(X, ["B", "C", "A"])
     np.testing.assert_array_equal(Q[:, [2, 0]], P)
     assert np.all(Q[:, 1] == 0)
-    with pytest.raises(ValueError, match="not in"):
+    with pytest.raises(ValueError, match=r"classes B of the perception model are not among A$"):
         clf.probabilities_for(X, ["A"])
 
 

@@ -21,6 +21,7 @@ from pqsr.simulate import (
     Primitive,
     _shape,
     camera_rays,
+    dataset_scene,
     depth_noise,
     generate_dataset,
     ray_cast,
@@ -105,10 +106,7 @@ def test_same_seed_same_scene():
 def test_written_scenes_load_back_to_the_same_objects(tmp_path):
     files = generate_dataset(2, 5, tmp_path, scenes_per_owner=2)
     assert [f.name for f in files] == ["Owner00_Table_0.xml", "Owner00_Table_1.xml"]
-    owners_rng = np.random.default_rng([5, 0])
-    owner = Owner.draw(owners_rng)
-    seed = int(np.random.default_rng([5, 1, 0]).integers(2**31))
-    _, frame, truth = simulate_scene(seed, owner, "Owner00_Table_0")
+    _, frame, truth = dataset_scene(5, 0)
     (loaded,) = pqsr.load_scenes(files[0])
     assert loaded.ids == truth.ids and loaded.labels == truth.labels
     for a, b in zip(loaded.objects, truth.objects, strict=True):

@@ -12,16 +12,18 @@ context is worth. For each object ``t`` of a scene, given every object's perceiv
   ``METHOD.md`` without the class-pair table, which the classifier learns in its place);
 * ``sum_{s != t} P[s, k']`` (C values): how many k' the scene seems to hold (co-occurrence).
 
-A multinomial logistic regression on the standardised features gives a context distribution
-``Q``. It is trained on *perceived* distributions from perception models that did not see the
-training object (inner cross-validation, :class:`pqsr.models.LearnedModel`), so that its inputs
-at training time look like those at test time. The result is a geometric blend with perception,
+A multinomial logistic regression on the standardised features (:class:`ContextClassifier`)
+gives a context distribution ``Q``. It is trained on *perceived* distributions from perception
+models that did not see the training object (inner cross-validation,
+:class:`pqsr.models.LearnedModel`), so that its inputs at training time look like those at test
+time. The result is a geometric blend with perception (:func:`blend`),
 ``P_after ∝ P^(1 - alpha) Q^alpha``: with few training scenes the regression can overfit, and
 alpha then moves toward perception alone.
 
 Both the inverse regularisation strength ``C`` (from ``C_grid``) and the blend weight ``alpha``
-(from ``alpha_grid``) are chosen by grouped cross-validation on the training data, by log-loss,
-never on evaluation data.
+(from ``alpha_grid``, :func:`choose_blend_weight` on the classifier's out-of-fold
+probabilities) are chosen by grouped cross-validation on the training data, by log-loss, never
+on evaluation data.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.linear_model import LogisticRegression
 from sklearn.model_selection import GroupKFold
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 from .relations import RELATION_NAMES
 
@@ -95,74 +99,73 @@ def feature_names(classes: Sequence[str], relations: Sequence[str] = RELATION_NA
 
 
 class ContextClassifier(ClassifierMixin, BaseEstimator):
-    """Multinomial logistic regression on standardised context features, blended with perception.
-
-    The first ``n_classes`` columns of the features must be ``log P`` over every class (as
-    :func:`context_features` makes them): the blend reads perception from there.
+    """Multinomial logistic regression on standardised features, ``C`` chosen by grouped CV.
 
     Parameters
     ----------
     C : float or "auto", default "auto"
-        Inverse regularisation strength; "auto" picks from ``C_grid`` by grouped CV.
+        Inverse regularisation strength; "auto" picks from ``C_grid`` by the log-loss of
+        grouped cross-validation (the ``groups`` given to :meth:`fit`).
     C_grid : sequence of float
-    alpha : float or "auto", default "auto"
-        Weight of the context distribution in the geometric blend with perception.
-    alpha_grid : sequence of float in [0, 1]
     n_splits : int, default 3
         Folds of the grouped CV (fewer when there are fewer groups).
 
     Attributes
     ----------
-    classes_ : ndarray of shape (C,)
-        Integer class indices seen in training.
-    C_, alpha_ : float
-        The chosen values.
+    classes_ : ndarray of shape (L,)
+        The labels seen in training; the columns of :meth:`predict_proba`.
+    n_features_in_ : int
+    C_ : float
+        The chosen value.
     cv_log_loss_ : dict of float to float
-        Grouped-CV log-loss of each C candidate (context alone; empty when C is given).
+        Grouped-CV log-loss of each C candidate (empty when too few groups to split).
+    cv_proba_ : ndarray of shape (n, L) or None
+        Out-of-fold probabilities of the training rows at ``C_`` (floored at 1e-6), None when
+        there were too few groups to split: what a blend weight is chosen on.
     mean_, scale_ : ndarray of shape (n_features,)
         Standardisation.
-    coef_ : ndarray of shape (C, n_features), intercept_ : ndarray of shape (C,)
-        In standardised units.
+    coef_ : ndarray of shape (L, n_features), intercept_ : ndarray of shape (L,)
+        In standardised units, one row per class (also for two classes).
+
+    Examples
+    --------
+    >>> X = np.array([[0.0], [0.1], [1.0], [1.1], [0.05], [1.05]])
+    >>> ContextClassifier(C=1.0).fit(X, ["a", "a", "b", "b", "a", "b"]).predict([[0.9]]).tolist()
+    ['b']
     """
 
     def __init__(
         self,
         C: float | str = "auto",
         C_grid: Sequence[float] = DEFAULT_C_GRID,
-        alpha: float | str = "auto",
-        alpha_grid: Sequence[float] = DEFAULT_ALPHA_GRID,
         n_splits: int = 3,
     ) -> None:
         self.C = C
         self.C_grid = C_grid
-        self.alpha = alpha
-        self.alpha_grid = alpha_grid
         self.n_splits = n_splits
 
     def _standardise(self, X: np.ndarray) -> np.ndarray:
         return (X - self.mean_) / self.scale_
 
     def _check_parameters(self) -> None:
-        if self.C != "auto" and not (isinstance(self.C, int | float) and self.C > 0):
-            raise ValueError(f"C must be positive or 'auto'; got {self.C!r}")
-        if self.alpha != "auto" and not (
-            isinstance(self.alpha, int | float) and 0 <= self.alpha <= 1
+        if self.C != "auto" and not (
+            isinstance(self.C, int | float) and not isinstance(self.C, bool) and self.C > 0
         ):
-            raise ValueError(f"alpha must be in [0, 1] or 'auto'; got {self.alpha!r}")
-        if not self.C_grid or min(self.C_grid) <= 0:
+            raise ValueError(f"C must be positive or 'auto'; got {self.C!r}")
+        if not len(self.C_grid) or min(self.C_grid) <= 0:
             raise ValueError(f"C_grid must hold positive numbers; got {self.C_grid!r}")
-        if not self.alpha_grid or not all(0 <= a <= 1 for a in self.alpha_grid):
-            raise ValueError(f"alpha_grid must hold numbers in [0, 1]; got {self.alpha_grid!r}")
+        if not (isinstance(self.n_splits, int) and self.n_splits >= 2):
+            raise ValueError(f"n_splits must be an integer >= 2; got {self.n_splits!r}")
 
     def _cross_validate(
         self, Z: np.ndarray, y: np.ndarray, groups: np.ndarray, candidates: Sequence[float]
     ) -> dict[float, np.ndarray]:
-        """Out-of-fold context probabilities (n, n_labels) for each C, warm-started along C."""
+        """Out-of-fold probabilities (n, L) for each C, warm-started along C; {} if no split."""
         n_labels = int(y.max()) + 1
-        out = {c: np.full((len(y), n_labels), 1.0 / n_labels) for c in candidates}
         splits = min(self.n_splits, len(np.unique(groups)))
         if splits < 2:
             return {}
+        out = {c: np.full((len(y), n_labels), 1.0 / n_labels) for c in candidates}
         for train, test in GroupKFold(splits).split(Z, y, groups):
             if len(np.unique(y[train])) < 2:
                 continue
@@ -177,102 +180,153 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):
         return out
 
     def fit(
-        self,
-        X: np.ndarray,
-        y: np.ndarray,
-        groups: np.ndarray | None = None,
-        n_classes: int | None = None,
+        self, X: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None
     ) -> ContextClassifier:
-        """Fit on features ``X`` (n, F), integer labels ``y`` (n,), CV groups (n,).
+        """Fit on features ``X`` (n, F) and labels ``y`` (n,), with CV groups (n,).
 
-        ``n_classes`` is the size of the class set (the number of ``log P`` columns), which may
-        exceed ``y.max() + 1`` when the last classes have no training object.
+        Without ``groups`` every row is its own group.
 
         Returns
         -------
         self
         """
         self._check_parameters()
-        X, y = np.asarray(X, dtype=float), np.asarray(y)
-        if len(X) != len(y) or len(X) == 0:
-            raise ValueError(f"X and y need the same, non-zero length; got {len(X)} and {len(y)}")
-        self.n_classes_ = int(y.max()) + 1 if n_classes is None else int(n_classes)
-        if self.n_classes_ <= y.max() or X.shape[1] < self.n_classes_:
-            raise ValueError("the first n_classes columns of X must be log P over every class")
+        X, y = validate_data(self, X, y, dtype=float)
+        check_classification_targets(y)
+        self.classes_, codes = np.unique(y, return_inverse=True)
         self.mean_ = X.mean(axis=0)
         std = X.std(axis=0)
         self.scale_ = np.where(std > 1e-12, std, 1.0)
         Z = self._standardise(X)
-        groups = np.arange(len(y)) if groups is None else np.asarray(groups)
-        candidates = list(self.C_grid) if self.C == "auto" else [float(self.C)]
-        held_out = self._cross_validate(Z, y, groups, candidates)
-        rows = np.arange(len(y))
-        self.cv_log_loss_ = {
-            float(c): float(-np.mean(np.log(p[rows, y]))) for c, p in held_out.items()
-        }
-        if self.C == "auto":
-            self.C_ = (
-                min(self.cv_log_loss_, key=self.cv_log_loss_.get)
-                if self.cv_log_loss_
-                else float(np.median(self.C_grid))
+        groups = np.arange(len(codes)) if groups is None else np.asarray(groups)
+        if len(groups) != len(codes):
+            raise ValueError(
+                f"groups must have one entry per row ({len(codes)}); got {len(groups)}"
             )
-        else:
+        candidates = [float(c) for c in self.C_grid] if self.C == "auto" else [float(self.C)]
+        held_out = self._cross_validate(Z, codes, groups, candidates)
+        rows = np.arange(len(codes))
+        self.cv_log_loss_ = {
+            c: float(-np.mean(np.log(p[rows, codes]))) for c, p in held_out.items()
+        }
+        if self.C != "auto":
             self.C_ = float(self.C)
-        if self.alpha != "auto":
-            self.alpha_ = float(self.alpha)
-        elif self.C_ in held_out:
-            log_p = X[:, : self.n_classes_]
-            log_q = np.log(_spread(held_out[self.C_], self.n_classes_))
-            losses = {a: _blend_loss(log_p, log_q, y, a) for a in self.alpha_grid}
-            self.alpha_ = float(min(losses, key=losses.get))
-            self.cv_blend_log_loss_ = losses
-        else:  # too few groups to validate: trust perception
-            self.alpha_ = 0.0
-        self.classes_ = np.unique(y)
+        elif self.cv_log_loss_:
+            self.C_ = min(self.cv_log_loss_, key=self.cv_log_loss_.__getitem__)
+        else:
+            self.C_ = float(np.median(self.C_grid))
+        self.cv_proba_ = held_out.get(self.C_)
         if len(self.classes_) < 2:
             self.coef_ = np.zeros((1, X.shape[1]))
             self.intercept_ = np.zeros(1)
-        else:
-            model = LogisticRegression(C=self.C_, max_iter=1000, tol=1e-4).fit(Z, y)
-            self.coef_, self.intercept_ = model.coef_, model.intercept_
-            if len(self.classes_) == 2:  # sklearn stores one row for two classes
-                self.coef_ = np.vstack([-self.coef_[0] / 2, self.coef_[0] / 2])
-                self.intercept_ = np.array([-self.intercept_[0] / 2, self.intercept_[0] / 2])
+            return self
+        model = LogisticRegression(C=self.C_, max_iter=1000, tol=1e-4).fit(Z, codes)
+        self.coef_, self.intercept_ = model.coef_, model.intercept_
+        if len(self.classes_) == 2:  # sklearn stores one row for two classes
+            self.coef_ = np.vstack([-self.coef_[0] / 2, self.coef_[0] / 2])
+            self.intercept_ = np.array([-self.intercept_[0] / 2, self.intercept_[0] / 2])
         return self
 
     def decision_function(self, X: np.ndarray) -> np.ndarray:
-        """Context logits: ndarray of shape (n, len(classes_))."""
-        return self._standardise(np.asarray(X, dtype=float)) @ self.coef_.T + self.intercept_
+        """Logits, one column per class of ``classes_``: ndarray of shape (n, L).
 
-    def context_proba(self, X: np.ndarray) -> np.ndarray:
-        """The context distribution ``Q``: ndarray of shape (n, n_classes_); unseen classes 0."""
-        if not hasattr(self, "coef_"):
-            raise RuntimeError("this ContextClassifier is not fitted; call fit() first")
-        logits = self.decision_function(X)
-        logits -= logits.max(axis=1, keepdims=True)
-        odds = np.exp(logits)
-        out = np.zeros((len(X), self.n_classes_))
-        out[:, self.classes_] = odds / odds.sum(axis=1, keepdims=True)
-        return out
+        For two classes, the log-odds of the second (scikit-learn's convention): shape (n,).
+        """
+        check_is_fitted(self, "coef_")
+        X = validate_data(self, X, reset=False, dtype=float)
+        logits = self._standardise(X) @ self.coef_.T + self.intercept_
+        return logits[:, 1] - logits[:, 0] if len(self.classes_) == 2 else logits
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
-        """The blend ``P^(1 - alpha) Q^alpha``: ndarray of shape (n, n_classes_), rows sum to 1."""
-        X = np.asarray(X, dtype=float)
-        log_q = np.log(np.maximum(self.context_proba(X), PROBABILITY_FLOOR))
-        blended = (1 - self.alpha_) * X[:, : self.n_classes_] + self.alpha_ * log_q
-        blended -= blended.max(axis=1, keepdims=True)
-        out = np.exp(blended)
-        return out / out.sum(axis=1, keepdims=True)
+        """The context distribution ``Q``: ndarray of shape (n, L), rows sum to 1."""
+        check_is_fitted(self, "coef_")
+        X = validate_data(self, X, reset=False, dtype=float)
+        logits = self._standardise(X) @ self.coef_.T + self.intercept_
+        logits -= logits.max(axis=1, keepdims=True)
+        odds = np.exp(logits)
+        return odds / odds.sum(axis=1, keepdims=True)
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """The most probable class of each row: ndarray of shape (n,)."""
+        best = np.argmax(self.predict_proba(X), axis=1)
+        return self.classes_[best]
 
 
-def _spread(proba: np.ndarray, n_classes: int) -> np.ndarray:
+def spread_columns(proba: np.ndarray, columns: np.ndarray, n_classes: int) -> np.ndarray:
+    """Probabilities over some classes spread over the whole class set, the rest floored.
+
+    Parameters
+    ----------
+    proba : ndarray of shape (n, L)
+    columns : ndarray of int, shape (L,)
+        The class-set index of each column of ``proba``.
+    n_classes : int
+
+    Returns
+    -------
+    ndarray of shape (n, n_classes)
+        Floored at 1e-6 and normalised.
+
+    Examples
+    --------
+    >>> spread_columns(np.array([[0.5, 0.5]]), np.array([0, 2]), 3).round(4).tolist()
+    [[0.5, 0.0, 0.5]]
+    """
     out = np.full((len(proba), n_classes), PROBABILITY_FLOOR)
-    out[:, : proba.shape[1]] = proba
+    out[:, columns] = np.maximum(proba, PROBABILITY_FLOOR)
     return out / out.sum(axis=1, keepdims=True)
 
 
-def _blend_loss(log_p: np.ndarray, log_q: np.ndarray, y: np.ndarray, alpha: float) -> float:
+def blend(log_p: np.ndarray, log_q: np.ndarray, alpha: float) -> np.ndarray:
+    """The geometric blend ``P^(1 - alpha) Q^alpha``, normalised.
+
+    Parameters
+    ----------
+    log_p, log_q : ndarray of shape (n, C)
+        Log-probabilities of perception and of context over the same classes.
+    alpha : float in [0, 1]
+
+    Returns
+    -------
+    ndarray of shape (n, C)
+        Rows sum to 1.
+
+    Examples
+    --------
+    >>> blend(np.log([[0.5, 0.5]]), np.log([[0.9, 0.1]]), 1.0).round(3).tolist()
+    [[0.9, 0.1]]
+    """
+    blended = (1 - alpha) * log_p + alpha * log_q
+    blended -= blended.max(axis=1, keepdims=True)
+    out = np.exp(blended)
+    return out / out.sum(axis=1, keepdims=True)
+
+
+def blend_log_loss(log_p: np.ndarray, log_q: np.ndarray, y: np.ndarray, alpha: float) -> float:
+    """Mean negative log-probability of the true classes ``y`` (n,) under :func:`blend`."""
     blended = (1 - alpha) * log_p + alpha * log_q
     blended -= blended.max(axis=1, keepdims=True)
     log_norm = np.log(np.exp(blended).sum(axis=1))
     return float(-np.mean(blended[np.arange(len(y)), y] - log_norm))
+
+
+def choose_blend_weight(
+    log_p: np.ndarray,
+    log_q: np.ndarray,
+    y: np.ndarray,
+    grid: Sequence[float] = DEFAULT_ALPHA_GRID,
+) -> tuple[float, dict[float, float]]:
+    """The ``alpha`` of ``grid`` with the smallest :func:`blend_log_loss` (the first on ties).
+
+    ``log_q`` must come from a context model that did not see the rows (out of fold).
+
+    Returns
+    -------
+    alpha : float
+    losses : dict of float to float
+        The log-loss of every candidate.
+    """
+    if not len(grid) or not all(0 <= a <= 1 for a in grid):
+        raise ValueError(f"alpha_grid must hold numbers in [0, 1]; got {list(grid)!r}")
+    losses = {float(a): blend_log_loss(log_p, log_q, y, float(a)) for a in grid}
+    return min(losses, key=losses.__getitem__), losses

@@ -11,19 +11,18 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from .classes import PAPER_CLASSES
-from .evaluation import EvaluationSettings, explicit_fold, restrict, run_evaluation
-from .features import cloud_features, segment_box
+from .evaluation import explicit_fold, run_evaluation
+from .figures import report_figures
 from .io.annotations import load_scenes
-from .io.clouds import read_cloud
-from .models import Observation
-from .pipeline import match_segments, scene_from_segmentation
-from .scene import TABLE_CLASS, Scene
-from .segmentation import segment_cloud
+from .io.atomic import write_text_atomic
+from .models import make_model
+from .observers import CloudObserver
+from .report import evaluation_document, write_html_report, write_json, write_png_report
+from .scene import DEFAULT_GROUP
 from .simulate import generate_dataset
 
 N_SCENES, N_TRAIN, PER_OWNER = 26, 6, 2
@@ -48,64 +47,31 @@ def ensure_scenes(
         ):
             return files
     files = generate_dataset(n_scenes, seed, folder, PER_OWNER, progress)
-    from .io.atomic import write_text_atomic
-
     write_text_atomic(manifest, json.dumps({**expected, "files": [f.name for f in files]}))
     return files
 
 
-class CloudObserver:
-    """Perceives a scene through its cloud: segments matched to its annotation by indices.
+@dataclass(frozen=True)
+class DemoResult:
+    """What :func:`run_demo` measured and wrote.
 
-    The observed scene holds the table (label ``Table``, its features measured from the plane's
-    points) and every segment, labelled with the annotated class it matches (None otherwise).
-    Each scene is perceived once; asking again returns what was seen.
+    Attributes
+    ----------
+    results : dict of model name to (report, pooled predictions)
+    split : dict
+    document : dict
+        ``results.json``'s content.
+    missed : int
+        Annotated objects of the class set no segment matched (counted, not scored).
+    written : list of Path
+        ``results.json`` and ``report.html``.
     """
 
-    def __init__(
-        self,
-        settings: EvaluationSettings,
-        clouds: dict[str, Path],
-        progress: Callable[[int], None] | None = None,
-    ) -> None:
-        self.settings = settings
-        self.clouds = clouds
-        self.progress = progress
-        self.missed: dict[str, list[str]] = {}
-        self.seen: dict[str, Observation] = {}
-
-    def __call__(self, annotated: Scene) -> Observation:
-        if annotated.id not in self.seen:
-            self.seen[annotated.id] = self._perceive(annotated)
-            if self.progress is not None:
-                self.progress(len(self.seen))
-        return self.seen[annotated.id]
-
-    def _perceive(self, annotated: Scene) -> Observation:
-        cloud = read_cloud(self.clouds[annotated.id])
-        segmentation = segment_cloud(cloud, seed=0)
-        segmented = scene_from_segmentation(cloud, segmentation, annotated.id)
-        matched = match_segments(segmented.indices, annotated)
-        table_points = segmentation.to_table(cloud.points[segmentation.plane.inliers])
-        _, _, extents = segment_box(table_points)
-        colours = None if cloud.colours is None else cloud.colours[segmentation.plane.inliers]
-        table_features = cloud_features(table_points, colours, extents, 0.0)
-        objects = [segmented.scene.objects[0].with_label(TABLE_CLASS)] + [
-            obj.with_label(label)
-            for obj, label in zip(segmented.scene.objects[1:], matched, strict=True)
-        ]
-        scene = segmented.scene.replace(objects=objects)
-        features = np.vstack([table_features, segmented.features])
-        found = {m for m in matched if m is not None}
-        self.missed[annotated.id] = [
-            o.label for o in annotated.objects[1:]
-            if o.label in self.settings.classes and o.label not in found
-        ]  # fmt: skip
-        evaluated, scored = restrict(scene, self.settings.classes, self.settings.others)
-        keep = [scene.ids.index(i) for i in evaluated.ids]
-        index = {c: i for i, c in enumerate(self.settings.classes)}
-        labels = np.array([index.get(o.label, -1) if o.label else -1 for o in evaluated.objects])
-        return Observation(evaluated, scored, features[keep], labels, annotated.id.split("_")[0])
+    results: dict
+    split: dict
+    document: dict
+    missed: int
+    written: list[Path]
 
 
 def run_demo(
@@ -115,43 +81,44 @@ def run_demo(
     n_train: int = N_TRAIN,
     seed: int = 0,
     progress: Callable[[str, int, int], None] | None = None,
-) -> tuple[dict, dict, list[Scene], CloudObserver]:
-    """Generate (or reuse), segment, train on ``n_train`` scenes, evaluate on the rest.
-
-    Returns
-    -------
-    results : dict of model name to (report, pooled predictions)
-    split : dict
-    scenes : list of Scene
-        The annotated scenes, training ones first.
-    observer : CloudObserver
+) -> DemoResult:
+    """Generate (or reuse), segment, train on ``n_train`` scenes, evaluate on the rest, and
+    write ``results.json`` and ``report.html`` (pictures in ``report_files/``) into ``folder``.
     """
     if not 1 <= n_train < n_scenes:
         raise ValueError(f"need 1 <= train scenes < scenes; got {n_train} of {n_scenes}")
+    if not models:
+        raise ValueError("no models to run")
+    for name in models:
+        make_model(name)  # unknown names fail before any work
     scene_folder = folder / "scenes"
 
     def generated(number: int) -> None:
         if progress is not None:
             progress("generating scenes", number + 1, n_scenes)
 
-    files = ensure_scenes(scene_folder, n_scenes, seed, generated)
-    scenes = load_scenes(files)
-    settings = EvaluationSettings(classes=PAPER_CLASSES, others="reference", seed=seed)
-    clouds = {s.id: Path(f).with_suffix(".pcd") for s, f in zip(scenes, files, strict=True)}
-
     def segmented(count: int) -> None:
         if progress is not None:
             progress("segmenting clouds", count, n_scenes)
 
-    observer = CloudObserver(settings, clouds, segmented)
-    fold = explicit_fold(scenes[:n_train], scenes[n_train:])
-    results = run_evaluation([fold], settings, models, observer=observer)
+    files = ensure_scenes(scene_folder, n_scenes, seed, generated)
+    scenes = load_scenes(files)
+    clouds = {s.id: Path(f).with_suffix(".pcd") for s, f in zip(scenes, files, strict=True)}
+    observer = CloudObserver(clouds, PAPER_CLASSES, others="reference", progress=segmented)
+    folds = [explicit_fold(scenes[:n_train], scenes[n_train:])]
+    results = run_evaluation(folds, observer, models)
     split = {
         "kind": "demo",
-        "group_pattern": "^([^_]+)",
+        "group_pattern": DEFAULT_GROUP,
         "seed": seed,
         "n_train": n_train,
         "n_test": n_scenes - n_train,
         "sources": [str(scene_folder)],
     }
-    return results, split, scenes, observer
+    document = evaluation_document(results, split)
+    write_json(folder / "results.json", document)
+    figures = report_figures(results, folds, observer)
+    pictures = write_png_report(folder / "report_files", figures)
+    missed = sum(len(v) for v in observer.missed.values())
+    report = write_html_report(folder / "report.html", results, split, figures, pictures, missed)
+    return DemoResult(results, split, document, missed, [folder / "results.json", report])

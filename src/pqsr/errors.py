@@ -32,3 +32,7 @@ class DataFileError(PqsrError, ValueError):
 
 class KnowledgeFileError(DataFileError):
     """A knowledge file is malformed, of another format version, or inconsistent."""
+
+
+class NotFittedError(PqsrError, ValueError, AttributeError):
+    """A model was used before it was fitted or loaded (the same bases as scikit-learn's)."""

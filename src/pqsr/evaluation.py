@@ -8,30 +8,22 @@ Protocols (:func:`desk_folds`, :func:`paper_folds`, :func:`explicit_fold`):
   desk's scenes share its owner's habits and a random draw would test on the training desks;
 * explicit training and test scenes.
 
-In every fold the perception model and the spatial knowledge are fitted on the training scenes
-only; nothing is tuned on the test scenes. The box front end measures features from noisy boxes
-(:func:`pqsr.features.box_features`), seeded per scene.
+In every fold each model is fitted on the training scenes only; nothing is tuned on the test
+scenes. How a scene is perceived is the front end's business (:mod:`pqsr.observers`): each
+scene is observed once and every model and fold sees the same observation.
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from .classes import PAPER_CLASSES
-from .features import BOX_FEATURES, DEFAULT_NOISE, box_features, scene_seed
-from .models import DEFAULT_MODEL, Observation, make_model
-from .scene import Scene
-
-Model = Any
-"""A fitted model of :mod:`pqsr.models`: ``predict(Observation) -> Recognition``."""
-
-DEFAULT_GROUP = r"^([^_]+)"
-"""Default desk pattern: the first token of the scene id (``David_Table_131028_Aft_seg``)."""
+from .models import DEFAULT_MODEL, LearnedModel, PaperModel, make_model
+from .observers import Observation, Observer
+from .scene import DEFAULT_GROUP, Scene, scene_group
 
 LOG_LOSS_EPS = 1e-15
 
@@ -45,21 +37,6 @@ class Fold:
     test: tuple[Scene, ...]
     train_groups: tuple[str, ...] = ()
     test_groups: tuple[str, ...] = ()
-
-
-def scene_group(scene: Scene, pattern: str = DEFAULT_GROUP) -> str:
-    """The group (desk) of a scene: the first capture group of ``pattern`` in its id.
-
-    Examples
-    --------
-    >>> from pqsr.scene import default_viewpoint
-    >>> scene_group(Scene("David_Table_131028_Aft_seg", (), default_viewpoint()))
-    'David'
-    """
-    match = re.search(pattern, scene.id)
-    if match is None:
-        raise ValueError(f"scene {scene.id!r} does not match the group pattern {pattern!r}")
-    return match.group(1) if match.groups() else match.group(0)
 
 
 def desk_folds(scenes: Sequence[Scene], pattern: str = DEFAULT_GROUP) -> list[Fold]:
@@ -101,7 +78,8 @@ def paper_folds(
         rng = np.random.default_rng([seed, repeat])
         if desk_disjoint:
             order = rng.permutation(sorted(set(groups)))
-            taken, pool = [], []
+            taken: list[str] = []
+            pool: list[int] = []
             for desk in order:
                 if len(pool) >= n_train:
                     break
@@ -137,9 +115,34 @@ def explicit_fold(
         raise ValueError("explicit evaluation needs training and test scenes")
 
     def groups(scenes: Sequence[Scene]) -> tuple[str, ...]:
-        return tuple(sorted({_group_or_id(s, pattern) for s in scenes}))
+        return tuple(sorted({scene_group(s, pattern) for s in scenes}))
 
     return Fold("explicit", tuple(train), tuple(test), groups(train), groups(test))
+
+
+def make_folds(
+    split: str,
+    scenes: Sequence[Scene],
+    group: str = DEFAULT_GROUP,
+    repeats: int = 10,
+    seed: int = 0,
+    desk_disjoint: bool = True,
+) -> tuple[list[Fold], dict]:
+    """The folds of ``--split desk`` or ``--split paper``, and their description.
+
+    Returns
+    -------
+    folds : list of Fold
+    split : dict
+        ``kind`` and the protocol's settings, as the evaluation document records them.
+    """
+    if split == "desk":
+        return desk_folds(scenes, group), {"kind": "desk", "group_pattern": group}
+    if split == "paper":
+        folds = paper_folds(scenes, repeats, seed, desk_disjoint=desk_disjoint, pattern=group)
+        return folds, {"kind": "paper", "group_pattern": group, "repeats": repeats, "seed": seed,
+                       "n_train": 6, "n_test": 20, "desk_disjoint": desk_disjoint}  # fmt: skip
+    raise ValueError(f"--split must be 'desk' or 'paper'; got {split!r}")
 
 
 def choose_classes(
@@ -301,90 +304,15 @@ class Predictions:
         )
 
 
-@dataclass(frozen=True)
-class EvaluationSettings:
-    """What an evaluation run depends on besides its folds and models.
-
-    Parameters
-    ----------
-    classes : tuple of str
-        The class set; objects of other classes are dropped, or kept as references.
-    others : {"drop", "reference"}
-        What happens to objects of other classes (and unlabelled ones): left out of the
-        scenes, or kept as unlabelled neighbours whose perceived distribution over the known
-        classes makes them references for context. They are never scored.
-    noise : float
-        Box front end noise (metres).
-    seed : int
-        Seeds the box front end's noise, per scene.
-    group_pattern : str
-        Regex naming a scene's desk.
-    """
-
-    classes: tuple[str, ...] = PAPER_CLASSES
-    others: str = "drop"
-    noise: float = DEFAULT_NOISE
-    seed: int = 0
-    group_pattern: str = DEFAULT_GROUP
-
-    def __post_init__(self) -> None:
-        if self.others not in ("drop", "reference"):
-            raise ValueError(f"others must be 'drop' or 'reference'; got {self.others!r}")
-
-    def to_dict(self) -> dict:
-        return {
-            "classes": list(self.classes),
-            "others": self.others,
-            "noise": self.noise,
-            "seed": self.seed,
-            "features": list(BOX_FEATURES),
-        }
-
-
-def restrict(scene: Scene, classes: Sequence[str], others: str) -> tuple[Scene, np.ndarray]:
-    """The scene as evaluated: objects of the class set, plus the others when kept.
-
-    Returns
-    -------
-    scene : Scene
-    scored : ndarray of bool, shape (k,)
-        Which objects of the returned scene are evaluated (those of the class set).
-    """
-    known = set(classes)
-    if others == "drop":
-        objects = [o for o in scene.objects if o.label in known]
-    else:
-        objects = list(scene.objects)
-    scored = np.array([o.label in known for o in objects], dtype=bool)
-    return scene.replace(objects=objects), scored
-
-
-def observe(scene: Scene, settings: EvaluationSettings) -> Observation:
-    """The scene through the box front end: features measured once, seeded by the scene."""
-    features = box_features(scene, settings.noise, scene_seed(settings.seed, scene))
-    evaluated, scored = restrict(scene, settings.classes, settings.others)
-    keep = [scene.ids.index(i) for i in evaluated.ids]
-    index = {c: i for i, c in enumerate(settings.classes)}
-    labels = np.array([index.get(o.label, -1) if o.label else -1 for o in evaluated.objects])
-    return Observation(
-        evaluated, scored, features[keep], labels, _group_or_id(scene, settings.group_pattern)
-    )
-
-
-def _group_or_id(scene: Scene, pattern: str) -> str:
-    match = re.search(pattern, scene.id)
-    if match is None:
-        return scene.id
-    return match.group(1) if match.groups() else match.group(0)
-
-
-def predict_fold(model: Model, items: Sequence[Observation], n_classes: int) -> Predictions:
+def predict_fold(
+    model: PaperModel | LearnedModel, items: Sequence[Observation], n_classes: int
+) -> Predictions:
     """Run a fitted model on every test scene and keep the scored objects."""
     parts = []
     for item in items:
         if not item.scored.any():
             continue
-        result = model.predict(item)
+        result = model.recognise(item)
         keep = item.scored
         parts.append(
             Predictions(
@@ -443,47 +371,43 @@ SPREAD_KEYS = (
 
 def run_evaluation(
     folds: Sequence[Fold],
-    settings: EvaluationSettings,
+    observer: Observer,
     models: Sequence[str] = (DEFAULT_MODEL,),
     progress: Callable[[Fold], None] | None = None,
-    observer: Callable[[Scene], Observation] | None = None,
 ) -> dict[str, tuple[dict, Predictions]]:
     """Fit and evaluate each model on every fold; report each fold and the pool.
 
     Parameters
     ----------
     folds : sequence of Fold
-    settings : EvaluationSettings
+    observer : Observer
+        The front end (:mod:`pqsr.observers`): how a scene is perceived, and the class set.
+        Each scene is observed once.
     models : sequence of str
-        Names from :data:`pqsr.models.MODELS`, evaluated on the same folds and measurements.
+        Names from :data:`pqsr.models.MODELS`, evaluated on the same folds and observations.
     progress : callable, optional
         Called with each fold once every model is done with it.
-    observer : callable, optional
-        How a scene is perceived; the box front end (:func:`observe`) by default. The demo
-        passes the point-cloud pipeline.
 
     Returns
     -------
     dict of model name to (report, pooled predictions)
         ``report`` holds the pooled figures at the top level (see :func:`report_predictions`),
         ``folds`` with each fold's figures and scenes, ``spread`` with the mean and standard
-        deviation of the per-fold figures, ``model`` and ``settings``.
+        deviation of the per-fold figures, ``model`` and ``settings`` (the front end's).
     """
     if not folds:
         raise ValueError("no folds to evaluate")
     if not models:
         raise ValueError("no models to evaluate")
-    makers = {name: (lambda n=name: make_model(n, settings.classes)) for name in models}
     for name in models:
-        make_model(name, settings.classes)  # unknown names fail before any work
+        make_model(name)  # unknown names fail before any work
+    classes = observer.classes
     observed: dict[str, Observation] = {}
 
     def items(scenes: Sequence[Scene]) -> list[Observation]:
         for scene in scenes:
             if scene.id not in observed:
-                observed[scene.id] = (
-                    observe(scene, settings) if observer is None else observer(scene)
-                )
+                observed[scene.id] = observer(scene)
         return [observed[s.id] for s in scenes]
 
     parts: dict[str, list[Predictions]] = {name: [] for name in models}
@@ -492,9 +416,9 @@ def run_evaluation(
     for fold in folds:
         train, test = items(fold.train), items(fold.test)
         for name in models:
-            model = makers[name]().fit(train)
+            model = make_model(name).fit(train)
             description[name] = model.describe()
-            predictions = predict_fold(model, test, len(settings.classes))
+            predictions = predict_fold(model, test, len(classes))
             parts[name].append(predictions)
             fold_reports[name].append(
                 {
@@ -503,15 +427,15 @@ def run_evaluation(
                     "test_groups": list(fold.test_groups),
                     "train_scenes": [s.id for s in fold.train],
                     "test_scenes": [s.id for s in fold.test],
-                    **report_predictions(predictions, settings.classes),
+                    **report_predictions(predictions, classes),
                 }
             )
         if progress is not None:
             progress(fold)
     results = {}
     for name in models:
-        pooled = Predictions.pooled(parts[name], len(settings.classes))
-        report = report_predictions(pooled, settings.classes)
+        pooled = Predictions.pooled(parts[name], len(classes))
+        report = report_predictions(pooled, classes)
         report["spread"] = {
             key: {
                 "mean": float(np.nanmean([f[key] for f in fold_reports[name]])),
@@ -521,6 +445,6 @@ def run_evaluation(
         }
         report["folds"] = fold_reports[name]
         report["model"] = description[name]
-        report["settings"] = settings.to_dict()
+        report["settings"] = observer.describe()
         results[name] = (report, pooled)
     return results

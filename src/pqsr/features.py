@@ -25,6 +25,7 @@ import zlib
 
 import numpy as np
 
+from .geometry import minimum_area_rectangle
 from .scene import Scene, table_height
 
 BOX_FEATURES: tuple[str, ...] = (
@@ -91,11 +92,34 @@ def box_features(
         extents = extents + rng.normal(0.0, noise, size=(k, 3))
         bottoms = bottoms + rng.normal(0.0, noise, size=k)
     extents = np.maximum(extents, MIN_EXTENT)
+    return box_feature_rows(extents, bottoms + extents[:, 2] - table_height(scene))
+
+
+def box_feature_rows(extents: np.ndarray, tops: np.ndarray) -> np.ndarray:
+    """:data:`BOX_FEATURES` of boxes of the given extents whose tops are ``tops`` above the table.
+
+    The one place the box features are computed, for the box front end and for segments.
+
+    Parameters
+    ----------
+    extents : ndarray of shape (k, 3)
+        ``(w, h, d)`` of each box, in any footprint order.
+    tops : ndarray of shape (k,)
+
+    Returns
+    -------
+    ndarray of shape (k, 6)
+
+    Examples
+    --------
+    >>> box_feature_rows(np.array([[0.1, 0.2, 0.5]]), np.array([0.5])).round(4).tolist()
+    [[0.2, 0.1, 0.5, 0.02, 0.01, 0.5]]
+    """
+    extents = np.asarray(extents, dtype=float)
     footprint = np.sort(extents[:, :2], axis=1)[:, ::-1]
     area = footprint[:, 0] * footprint[:, 1]
-    top = bottoms + extents[:, 2] - table_height(scene)
     return np.column_stack(
-        [footprint[:, 0], footprint[:, 1], extents[:, 2], area, area * extents[:, 2], top]
+        [footprint[:, 0], footprint[:, 1], extents[:, 2], area, area * extents[:, 2], tops]
     )
 
 
@@ -139,8 +163,6 @@ def segment_box(points_table: np.ndarray) -> tuple[np.ndarray, float, np.ndarray
     extents : ndarray of shape (3,)
         ``(w, h, d)`` with ``w >= h``.
     """
-    from .segmentation import minimum_area_rectangle
-
     _, _, yaw = minimum_area_rectangle(points_table[:, :2])
     axes = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
     along = points_table[:, :2] @ axes.T
@@ -174,7 +196,6 @@ def cloud_features(
     -------
     ndarray of shape (12,)
     """
-    w, h, d = extents
     if len(points_table) > 3:
         eigen = np.maximum(np.sort(np.linalg.eigvalsh(np.cov(points_table.T)))[::-1], 0.0)
     else:
@@ -183,7 +204,8 @@ def cloud_features(
     colour = (
         colours.mean(axis=0) / 255.0 if colours is not None and len(colours) else np.full(3, 0.5)
     )
+    box = box_feature_rows(np.asarray(extents, dtype=float)[None], np.array([top]))[0]
     return np.array(
-        [w, h, d, w * h, w * h * d, top, float(len(points_table)),
-         (eigen[0] - eigen[1]) / first, (eigen[1] - eigen[2]) / first, *colour]
+        [*box, float(len(points_table)), (eigen[0] - eigen[1]) / first,
+         (eigen[1] - eigen[2]) / first, *colour]
     )  # fmt: skip

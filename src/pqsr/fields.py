@@ -17,13 +17,24 @@ object. Two guards, both ours:
 * fallback: an object whose ``FI`` is 0 for every class (no neighbour in any relation) keeps
   its perception distribution after normalisation, and scores 0 unnormalised (as the paper's
   product would).
+
+A field can also be looked at (:class:`FieldGrid`): a reference of its class's typical size at
+the origin, a target of its class's typical size placed at every point of a top-down grid
+(:func:`grid_targets`), and the field's value there. The models compute their grids
+(:meth:`pqsr.knowledge.SpatialKnowledge.field_grid`, :meth:`pqsr.models.LearnedModel.field_grid`);
+:mod:`pqsr.plots` draws them.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+
+from .geometry import yaw_rotation
+from .relations import Boxes
+from .scene import Viewpoint
 
 ReferenceMode = Literal["soft", "hard"]
 
@@ -161,3 +172,59 @@ def normalise_scores(scores: np.ndarray, probabilities: np.ndarray) -> np.ndarra
     totals = scores.sum(axis=1, keepdims=True)
     safe = np.where(totals > 0, totals, 1.0)
     return np.where(totals > 0, scores / safe, probabilities)
+
+
+VIEWER = Viewpoint(np.array([0.0, -1.5, 1.3]), np.array([0.0, 1.0, -0.8]))
+"""The viewer of every field grid: at y = -1.5 m, looking along +y (its right is +x)."""
+
+
+@dataclass(frozen=True)
+class FieldGrid:
+    """A field on a top-down grid around a reference at the origin.
+
+    Attributes
+    ----------
+    x, y : ndarray of shape (n,)
+        Grid coordinates, metres (+x the viewer's right, +y away from the viewer).
+    values : ndarray of shape (n, n)
+        ``values[iy, ix]``.
+    reference_extents : ndarray of shape (3,)
+        The reference box drawn at the origin, axis-aligned.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    values: np.ndarray
+    reference_extents: np.ndarray
+
+
+def reference_at_origin(extents: np.ndarray, elevation: float) -> Boxes:
+    """One axis-aligned box of the given extents (3,) at the origin, its centre at ``elevation``."""
+    centre = np.array([[0.0, 0.0, elevation]])
+    return Boxes(centre, yaw_rotation(0.0)[None], np.asarray(extents, dtype=float)[None])
+
+
+def grid_targets(
+    extents: np.ndarray, elevation: float, half_width: float, resolution: int
+) -> tuple[np.ndarray, Boxes]:
+    """Axis-aligned boxes of the given extents at every point of a square top-down grid.
+
+    Returns
+    -------
+    xs : ndarray of shape (resolution,)
+        The grid's coordinates along x and along y.
+    boxes : Boxes of resolution**2 boxes
+        Row-major over ``(y, x)``.
+    """
+    if not (np.isfinite(half_width) and half_width > 0):
+        raise ValueError(f"half_width must be a positive number of metres; got {half_width!r}")
+    if not (isinstance(resolution, int) and 2 <= resolution <= 2001):
+        raise ValueError(f"resolution must be an integer from 2 to 2001; got {resolution!r}")
+    xs = np.linspace(-half_width, half_width, resolution)
+    gx, gy = np.meshgrid(xs, xs)
+    count = gx.size
+    centres = np.column_stack([gx.ravel(), gy.ravel(), np.full(count, elevation)])
+    boxes = Boxes(
+        centres, np.broadcast_to(np.eye(3), (count, 3, 3)), np.tile(np.asarray(extents), (count, 1))
+    )
+    return xs, boxes

@@ -24,14 +24,18 @@ from typing import Literal
 
 import numpy as np
 
-from . import __version__
-from .errors import KnowledgeFileError
+from ._version import __version__
+from .errors import KnowledgeFileError, NotFittedError
 from .fields import (
     DEFAULT_FI_FLOOR,
+    VIEWER,
+    FieldGrid,
     ReferenceMode,
     check_probabilities,
     field_intensity_from_expected,
+    grid_targets,
     normalise_scores,
+    reference_at_origin,
     reference_distribution,
     rerank_scores,
 )
@@ -179,7 +183,8 @@ class SpatialKnowledge:
                 self.relation_names_,
             )
             onehot = np.zeros((len(keep), n_c))
-            onehot[np.arange(len(keep)), [index[scene.objects[i].label] for i in keep]] = 1.0
+            codes = [index[str(scene.objects[i].label)] for i in keep]
+            onehot[np.arange(len(keep)), codes] = 1.0
             self.sums_ += onehot.T @ values @ onehot
             counts = onehot.sum(axis=0)
             self.target_counts_ += counts
@@ -218,9 +223,48 @@ class SpatialKnowledge:
             raise ValueError(f"no {label} objects were seen in training; it has no typical size")
         return self.size_sums_[i] / n, float(self.elevation_sums_[i] / n)
 
+    def field_grid(
+        self,
+        relation: str,
+        reference: str,
+        target: str | None = None,
+        half_width: float = 1.0,
+        resolution: int = 161,
+    ) -> FieldGrid:
+        """The spatial potential field ``f(r, target, reference) * r(t, s)`` on a top-down grid.
+
+        The reference is a box of its class's typical size (:meth:`typical_box`) at the origin,
+        axis-aligned, on a table at z = 0; the viewer (:data:`pqsr.fields.VIEWER`) stands at
+        the user's side looking along +y. A target of its class's typical size and elevation is
+        placed at every grid point; with ``target=None`` the fields of every class seen in
+        training are summed (the paper's Fig. 2).
+
+        Returns
+        -------
+        FieldGrid
+            ``values`` of shape (resolution, resolution).
+        """
+        r = self.relation_index(relation)
+        s = self.class_index(reference)
+        extents, elevation = self.typical_box(reference)
+        references = reference_at_origin(extents, elevation)
+        targets = [target] if target is not None else [
+            c for c, n in zip(self.classes_, self.target_counts_, strict=True) if n > 0
+        ]  # fmt: skip
+        values = np.zeros((resolution, resolution))
+        xs = np.zeros(resolution)
+        for name in targets:
+            t = self.class_index(name)
+            xs, boxes = grid_targets(*self.typical_box(name), half_width, resolution)
+            degree = compute_relations(
+                boxes, VIEWER.rotation, self.relation_params_, [relation], references=references
+            )[0, :, 0]
+            values += self.f_[r, t, s] * degree.reshape(values.shape)
+        return FieldGrid(xs, xs, values, extents)
+
     def _check_fitted(self) -> None:
         if not hasattr(self, "f_"):
-            raise RuntimeError("this SpatialKnowledge is not fitted; call fit() or load() first")
+            raise NotFittedError("this SpatialKnowledge is not fitted; call fit() or load() first")
 
     def value(self, relation: str, target: str, reference: str) -> float:
         """``f(relation, target class, reference class)``."""

@@ -26,14 +26,28 @@ so features that tell classes apart count more and useless ones barely at all.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from ._version import __version__
+from .errors import KnowledgeFileError
+from .io.atomic import write_text_atomic
+from .io.files import read_json
 
 LOG_FLOOR = 1e-4
 """Features are clipped at this value before their logarithm is taken."""
+
+FORMAT_NAME = "pqsr-perception"
+FORMAT_VERSION = 1
+_FITTED_ARRAYS = ("class_prior_", "theta_", "var_", "weights_")
 
 
 class FeatureClassifier(ClassifierMixin, BaseEstimator):
@@ -91,14 +105,15 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         self.shrinkage = shrinkage
 
     def _transform(self, X: np.ndarray) -> np.ndarray:
-        X = np.asarray(X, dtype=float)
-        if X.ndim != 2:
-            raise ValueError(f"X must be a 2-D feature matrix (objects, features); got {X.shape}")
-        if not np.all(np.isfinite(X)):
-            raise ValueError("X must be finite")
-        return np.log(np.maximum(X, LOG_FLOOR)) if self.log_features else X
+        """Validated ``log(max(X, 1e-4))`` (or ``X``) of a fitted model's input."""
+        check_is_fitted(self, "theta_")
+        Z = validate_data(self, X, reset=False, dtype=float)
+        return self._log(Z)
 
-    def fit(self, X: np.ndarray, y: Sequence[str]) -> FeatureClassifier:
+    def _log(self, Z: np.ndarray) -> np.ndarray:
+        return np.log(np.maximum(Z, LOG_FLOOR)) if self.log_features else Z
+
+    def fit(self, X: ArrayLike, y: ArrayLike) -> FeatureClassifier:
         """Learn the per-class, per-feature likelihoods and the feature weights.
 
         Parameters
@@ -120,10 +135,9 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             raise ValueError(f"priors must be 'empirical' or 'uniform'; got {self.priors!r}")
         if not (isinstance(self.var_floor, int | float) and self.var_floor > 0):
             raise ValueError(f"var_floor must be positive; got {self.var_floor!r}")
-        Z = self._transform(X)
-        y = np.asarray(y)
-        if len(y) != len(Z) or len(Z) == 0:
-            raise ValueError(f"X and y need the same, non-zero length; got {len(Z)} and {len(y)}")
+        X, y = validate_data(self, X, y, dtype=float)
+        check_classification_targets(y)
+        Z = self._log(np.asarray(X))
         self.classes_, codes = np.unique(y, return_inverse=True)
         n_classes = len(self.classes_)
         counts = np.bincount(codes, minlength=n_classes).astype(float)
@@ -138,7 +152,6 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         self.var_ = np.stack(
             [np.maximum(Z[codes == c].var(axis=0), floor) for c in range(n_classes)]
         )
-        self.n_features_in_ = Z.shape[1]
         self.weights_ = self._fit_weights(Z, codes, counts)
         if self.combination == "multivariate":
             self._fit_covariances(Z, codes, counts)
@@ -213,13 +226,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         ndarray of shape (n, C)
             Rows sum to 1; columns in ``classes_`` order.
         """
-        if not hasattr(self, "theta_"):
-            raise RuntimeError("this FeatureClassifier is not fitted; call fit() first")
         Z = self._transform(X)
-        if Z.shape[1] != self.n_features_in_:
-            raise ValueError(
-                f"X has {Z.shape[1]} features; the model was fitted on {self.n_features_in_}"
-            )
         if self.combination == "multivariate":
             joint = self._joint_log_likelihood(Z) + np.log(self.class_prior_)[None, :]
             return np.exp(joint - logsumexp(joint, axis=1, keepdims=True))
@@ -233,7 +240,8 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Most probable class of each object: ndarray of shape (n,)."""
-        return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+        best = np.argmax(self.predict_proba(X), axis=1)
+        return self.classes_[best]
 
     def probabilities_for(self, X: np.ndarray, classes: Sequence[str]) -> np.ndarray:
         """:meth:`predict_proba` with columns in the order of ``classes``.
@@ -245,13 +253,109 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         -------
         ndarray of shape (n, len(classes))
         """
-        known = list(self.classes_)
+        known = [str(c) for c in self.classes_]
         missing = [c for c in known if c not in classes]
         if missing:
-            raise ValueError(f"classes {missing} of the model are not in {list(classes)}")
+            raise ValueError(
+                f"classes {', '.join(missing)} of the perception model are not among "
+                f"{', '.join(map(str, classes))}"
+            )
         P = self.predict_proba(X)
         out = np.zeros((len(P), len(classes)))
         for j, name in enumerate(classes):
             if name in known:
                 out[:, j] = P[:, known.index(name)]
         return out
+
+    # -- files ----------------------------------------------------------------------------
+
+    def to_dict(self, features: Sequence[str]) -> dict:
+        """The fitted classifier and the names of its features as a JSON-ready mapping.
+
+        Parameters
+        ----------
+        features : sequence of str
+            One name per column of ``X`` (for example :data:`pqsr.features.CLOUD_FEATURES`).
+        """
+        check_is_fitted(self, "theta_")
+        if len(features) != self.n_features_in_:
+            raise ValueError(f"{len(features)} feature names for {self.n_features_in_} features")
+        params = self.get_params()
+        if not isinstance(self.weights, str):
+            params["weights"] = [float(w) for w in self.weights]
+        document = {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "pqsr_version": __version__,
+            "features": [str(f) for f in features],
+            "params": params,
+            "classes": [str(c) for c in self.classes_],
+            **{name.rstrip("_"): getattr(self, name).tolist() for name in _FITTED_ARRAYS},
+        }
+        if self.combination == "multivariate":
+            document["covariance"] = self.covariance_.tolist()
+        return document
+
+    @classmethod
+    def from_dict(
+        cls, data: object, path: str | Path = "<perception>"
+    ) -> tuple[FeatureClassifier, list[str]]:
+        """Rebuild a classifier from :meth:`to_dict` output, checking every field.
+
+        Returns
+        -------
+        model : FeatureClassifier
+        features : list of str
+
+        Raises
+        ------
+        KnowledgeFileError
+            Naming ``path``, if the mapping is of another format or version, or inconsistent.
+        """
+        if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
+            raise KnowledgeFileError(
+                path, f'not a pqsr perception file (expected "format": "{FORMAT_NAME}")'
+            )
+        version = data.get("format_version")
+        if type(version) is not int or version != FORMAT_VERSION:
+            raise KnowledgeFileError(
+                path, f"format version {version!r} is not supported (expected {FORMAT_VERSION})"
+            )
+        try:
+            model = cls(**data["params"])
+            features = data["features"]
+            if not isinstance(features, list) or not all(isinstance(f, str) for f in features):
+                raise ValueError("'features' must be a list of names")
+            classes = data["classes"]
+            if not isinstance(classes, list) or not all(isinstance(c, str) for c in classes):
+                raise ValueError("'classes' must be a list of names")
+            n_c, n_f = len(classes), len(features)
+            shapes = {"class_prior_": (n_c,), "theta_": (n_c, n_f), "var_": (n_c, n_f),
+                      "weights_": (n_f,)}  # fmt: skip
+            for name, shape in shapes.items():
+                value = np.array(data[name.rstrip("_")], dtype=float)
+                if value.shape != shape or not np.all(np.isfinite(value)):
+                    raise ValueError(f"'{name.rstrip('_')}' must be finite with shape {shape}")
+                setattr(model, name, value)
+            if np.any(model.var_ <= 0):
+                raise ValueError("'var' must be positive")
+            model.classes_ = np.array(classes)
+            model.n_features_in_ = n_f
+            if model.combination == "multivariate":
+                covariance = np.array(data["covariance"], dtype=float)
+                if covariance.shape != (n_c, n_f, n_f):
+                    raise ValueError(f"'covariance' must have shape {(n_c, n_f, n_f)}")
+                model.covariance_ = covariance
+                model._cholesky = np.linalg.cholesky(covariance)
+        except (KeyError, TypeError, ValueError, np.linalg.LinAlgError) as error:
+            raise KnowledgeFileError(path, f"inconsistent perception file ({error})") from None
+        return model, list(features)
+
+    def save(self, path: str | Path, features: Sequence[str]) -> None:
+        """Write the classifier and its feature names to a JSON file, atomically."""
+        write_text_atomic(path, json.dumps(self.to_dict(features), indent=1) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> tuple[FeatureClassifier, list[str]]:
+        """Read a file written by :meth:`save`; errors name the file (see :meth:`from_dict`)."""
+        return cls.from_dict(read_json(path, KnowledgeFileError), path)

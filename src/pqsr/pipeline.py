@@ -1,55 +1,151 @@
-"""From a cloud file to labelled objects: segment, measure, perceive, re-rank.
+"""From a cloud file to labelled objects: the whole flow of the point-cloud front end.
 
-:func:`scene_from_segmentation` turns a :class:`pqsr.segmentation.Segmentation` into a
-:class:`pqsr.scene.Scene` in the table frame (the table first, then one unlabelled object per
-segment) and the :data:`pqsr.features.CLOUD_FEATURES` of each segment. The viewer is the
-default one for table-frame data (the user's side of the table, looking along table +y): a
-cloud file's own VIEWPOINT field is mostly left at the identity and cannot be trusted.
+Read top to bottom, :meth:`Recognizer.detect` is the program::
+
+    cloud file -> segments -> features -> distributions -> context -> labels
+    read_cloud    segment_cloud   scene_from_segmentation   FeatureClassifier   SpatialKnowledge
+
+* :func:`segment_file` reads a PCD or PLY cloud, finds the table and the objects on it
+  (:func:`pqsr.segmentation.segment_cloud`) and turns the segments into a
+  :class:`SegmentedCloud`: a :class:`pqsr.scene.Scene` in the table frame (the table first,
+  then one unlabelled object per segment) with the :data:`pqsr.features.CLOUD_FEATURES` of each
+  segment. The viewer is the default one for table-frame data (the user's side of the table,
+  looking along table +y): a cloud file's own VIEWPOINT field is mostly left at the identity
+  and cannot be trusted.
+* :class:`Recognizer` holds a perception classifier and spatial knowledge and labels the
+  segments of a cloud (:class:`Detection`).
+* :func:`train_perception` fits the perception classifier on labelled clouds: each annotation
+  XML's cloud is found beside it (:func:`cloud_of`), segmented, and its segments matched to the
+  annotated objects (:func:`match_segments`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .features import cloud_features, segment_box
-from .io.clouds import PointCloud
-from .scene import TABLE_CLASS, Scene, SceneObject, default_viewpoint, yaw_rotation
-from .segmentation import Segmentation
+from .errors import DataFileError
+from .features import CLOUD_FEATURES, cloud_features, segment_box
+from .geometry import yaw_rotation
+from .io.clouds import PointCloud, read_cloud
+from .knowledge import SpatialKnowledge
+from .scene import TABLE_CLASS, Scene, SceneObject, default_viewpoint, plane_patch
+from .segmentation import Segmentation, SegmentationParams, segment_cloud
+
+if TYPE_CHECKING:  # scikit-learn is imported only when perception is used
+    from .perception import FeatureClassifier
 
 TABLE_ID = "table"
 
 
+@dataclass(frozen=True)
+class TopView:
+    """What a picture of a segmented cloud needs: a subsample of its points from above.
+
+    Attributes
+    ----------
+    points : ndarray of shape (m, 2)
+        x, y of every ``step``-th finite point in the table frame.
+    segments : ndarray of int, shape (m,)
+        Segment of each point, -1 for the table and noise.
+    """
+
+    points: np.ndarray
+    segments: np.ndarray
+
+
 @dataclass(frozen=True, eq=False)
-class SegmentedScene:
+class SegmentedCloud:
     """A segmented cloud as a scene.
 
     Attributes
     ----------
+    cloud : PointCloud
+    segmentation : Segmentation
     scene : Scene
-        The table (id ``table``) and one object per segment (ids ``segment_0`` ...), in the
-        table frame.
+        The table (id ``table``, class ``Table``) and one unlabelled object per segment (ids
+        ``segment_0`` ...), in the table frame.
     features : ndarray of shape (m, len(CLOUD_FEATURES))
         Features of each segment (not of the table).
     indices : list of ndarray
         For each segment, the 0-based positions of its points in the cloud file.
     """
 
+    cloud: PointCloud
+    segmentation: Segmentation
     scene: Scene
     features: np.ndarray
     indices: list[np.ndarray]
 
+    @cached_property
+    def points_table(self) -> np.ndarray:
+        """Every finite point in the table frame: ndarray of shape (n, 3)."""
+        return self.segmentation.to_table(self.cloud.points)
+
+    @property
+    def point_segments(self) -> np.ndarray:
+        """Segment of each finite point, -1 for the table and noise: ndarray of shape (n,)."""
+        return self.segmentation.labels
+
+    @cached_property
+    def table_features(self) -> np.ndarray:
+        """:data:`CLOUD_FEATURES` of the table, measured from the plane's points: shape (F,)."""
+        inliers = self.segmentation.plane.inliers
+        points = self.points_table[inliers]
+        _, _, extents = segment_box(points)
+        colours = None if self.cloud.colours is None else self.cloud.colours[inliers]
+        return cloud_features(points, colours, extents, 0.0)
+
+    def top_view(self, max_points: int = 40000) -> TopView:
+        """Every ``step``-th point from above, at most about ``max_points`` of them."""
+        step = max(1, len(self.points_table) // max_points)
+        return TopView(self.points_table[::step, :2].copy(), self.point_segments[::step].copy())
+
+    def to_document(self) -> dict:
+        """The segmentation as ``pqsr segment`` writes it (JSON-ready)."""
+        segmentation = self.segmentation
+        return {
+            "source": str(self.cloud.source),
+            "n_points_file": int(self.cloud.n_input),
+            "n_points_finite": len(self.cloud),
+            "table": {
+                "plane": list(segmentation.plane.model),
+                "T_table_cloud": segmentation.T_table_cloud.tolist(),
+                "size": segmentation.table_size.tolist(),
+                "n_plane_points": len(segmentation.plane.inliers),
+            },
+            "segments": [
+                {
+                    "id": obj.id,
+                    "indices": self.indices[i].tolist(),
+                    "box": {
+                        "centre": obj.centre.tolist(),
+                        "yaw": obj.yaw,
+                        "extents": obj.extents.tolist(),
+                    },
+                    "features": dict(zip(CLOUD_FEATURES, self.features[i].tolist(), strict=True)),
+                }
+                for i, obj in enumerate(self.scene.objects[1:])
+            ],
+            "params": {
+                k: (list(v) if isinstance(v, tuple) else v)
+                for k, v in vars(segmentation.params).items()
+            },
+        }
+
 
 def scene_from_segmentation(
     cloud: PointCloud, segmentation: Segmentation, scene_id: str = "cloud"
-) -> SegmentedScene:
+) -> SegmentedCloud:
     """Boxes, features and file indices of every segment, as a scene in the table frame."""
     length, width = (float(v) for v in segmentation.table_size)
-    table = SceneObject(
-        TABLE_ID, TABLE_CLASS, [length / 2, width / 2, 0.0], np.eye(3), [length, width, 0.0]
-    )
+    table = plane_patch(TABLE_ID, [length / 2, width / 2], [length, width])
     objects, rows, indices = [table], [], []
     points_table = segmentation.to_table(cloud.points)
     for s in range(segmentation.n_segments):
@@ -63,9 +159,45 @@ def scene_from_segmentation(
         colours = None if cloud.colours is None else cloud.colours[mask]
         rows.append(cloud_features(points, colours, extents, float(centre[2] + extents[2] / 2)))
         indices.append(cloud.indices[mask])
-    features = np.array(rows) if rows else np.zeros((0, 12))
+    features = np.array(rows) if rows else np.zeros((0, len(CLOUD_FEATURES)))
     scene = Scene(scene_id, tuple(objects), default_viewpoint(table), cloud.source)
-    return SegmentedScene(scene, features, indices)
+    segmented = SegmentedCloud(cloud, segmentation, scene, features, indices)
+    segmented.__dict__["points_table"] = points_table  # computed already
+    return segmented
+
+
+def segment_file(
+    path: str | Path,
+    params: SegmentationParams | None = None,
+    seed: int = 0,
+    scene_id: str | None = None,
+) -> SegmentedCloud:
+    """Read a cloud file and segment it (cloud -> segments -> features).
+
+    Parameters
+    ----------
+    path : str or Path
+        A PCD or PLY file.
+    params : SegmentationParams, optional
+    seed : int, default 0
+        Seed of the plane RANSAC.
+    scene_id : str, optional
+        Id of the scene; the file's stem by default.
+
+    Raises
+    ------
+    DataFileError
+        If the file cannot be read or holds no table (naming the file).
+    """
+    from .segmentation import SegmentationError
+
+    path = Path(path)
+    cloud = read_cloud(path)
+    try:
+        segmentation = segment_cloud(cloud, params, seed)
+    except SegmentationError as error:
+        raise DataFileError(path, str(error)) from None
+    return scene_from_segmentation(cloud, segmentation, path.stem if scene_id is None else scene_id)
 
 
 def match_segments(
@@ -87,6 +219,7 @@ def match_segments(
         scores = []
         for s, points in enumerate(segment_indices):
             for a, obj in enumerate(with_indices):
+                assert obj.indices is not None
                 common = np.intersect1d(points, obj.indices, assume_unique=False).size
                 union = len(np.union1d(points, obj.indices))
                 if union and common / union >= min_iou:
@@ -107,3 +240,191 @@ def match_segments(
                 labels[s] = obj.label
                 break
     return labels
+
+
+def cloud_of(annotation: str | Path) -> Path:
+    """The cloud an annotation file describes: ``<annotatedFrom>``'s file name, or its stem.
+
+    Raises
+    ------
+    DataFileError
+        If no such cloud lies beside the annotation.
+    """
+    annotation = Path(annotation)
+    candidates = []
+    try:
+        source = ET.parse(annotation).getroot().findtext("annotatedFrom")
+    except (OSError, ET.ParseError):
+        source = None
+    if source and source.strip():
+        candidates.append(annotation.parent / Path(source.strip()).name)
+    candidates += [annotation.with_suffix(".pcd"), annotation.with_suffix(".ply")]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise DataFileError(
+        annotation, f"no cloud found for it (looked for {', '.join(c.name for c in candidates)})"
+    )
+
+
+@dataclass(frozen=True)
+class TrainingCloud:
+    """What one labelled cloud gave the perception training set."""
+
+    cloud: Path
+    n_segments: int
+    matched: tuple[str, ...]
+
+
+def train_perception(
+    annotations: Sequence[str | Path],
+    combination: str = "mean",
+    params: SegmentationParams | None = None,
+    seed: int = 0,
+    class_map: Mapping[str, str] | None = None,
+) -> tuple[FeatureClassifier, list[TrainingCloud]]:
+    """Fit the perception classifier on labelled clouds (segments matched to annotations).
+
+    Parameters
+    ----------
+    annotations : sequence of path
+        KTH annotation XML files; each one's cloud is found beside it (:func:`cloud_of`).
+    combination : {"mean", "product", "multivariate"}
+    params, seed
+        Segmentation parameters and RANSAC seed.
+    class_map : mapping, optional
+
+    Returns
+    -------
+    model : FeatureClassifier
+        Fitted on :data:`CLOUD_FEATURES`.
+    clouds : list of TrainingCloud
+    """
+    from .io.annotations import load_scenes
+    from .perception import FeatureClassifier
+
+    rows, labels, clouds = [], [], []
+    for annotation in annotations:
+        (annotated,) = load_scenes([annotation], class_map=class_map)
+        cloud_path = cloud_of(annotation)
+        segmented = segment_file(cloud_path, params, seed)
+        matched = match_segments(segmented.indices, annotated, segmented.scene.objects[1:])
+        for features, label in zip(segmented.features, matched, strict=True):
+            if label is not None:
+                rows.append(features)
+                labels.append(label)
+        found = tuple(sorted(m for m in matched if m is not None))
+        clouds.append(TrainingCloud(cloud_path, len(matched), found))
+    if len(set(labels)) < 2:
+        raise ValueError(
+            f"training needs matched segments of at least two classes; got {sorted(set(labels))}"
+        )
+    return FeatureClassifier(combination=combination).fit(np.array(rows), labels), clouds
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """The labelled objects of one cloud.
+
+    Attributes
+    ----------
+    segmented : SegmentedCloud
+    classes : tuple of str
+        Columns of the distributions.
+    perception : ndarray of shape (k, C)
+        Perception's distribution of every object of ``segmented.scene`` (the table first).
+    reranked : ndarray of shape (k, C)
+        After spatial context.
+    """
+
+    segmented: SegmentedCloud
+    classes: tuple[str, ...]
+    perception: np.ndarray
+    reranked: np.ndarray
+
+    @property
+    def labels_before(self) -> list[str]:
+        """Perception's label of every segment (not the table)."""
+        return [self.classes[int(i)] for i in np.argmax(self.perception[1:], axis=1)]
+
+    @property
+    def labels(self) -> list[str]:
+        """The re-ranked label of every segment (not the table)."""
+        return [self.classes[int(i)] for i in np.argmax(self.reranked[1:], axis=1)]
+
+    def to_document(self) -> dict:
+        """``pqsr detect``'s JSON: the segmentation, and per segment both distributions and
+        labels."""
+        document = self.segmented.to_document()
+        for i, entry in enumerate(document["segments"], start=1):
+            entry["perception"] = dict(zip(self.classes, self.perception[i].tolist(), strict=True))
+            entry["reranked"] = dict(zip(self.classes, self.reranked[i].tolist(), strict=True))
+            entry["label_before"] = self.labels_before[i - 1]
+            entry["label"] = self.labels[i - 1]
+        return document
+
+
+@dataclass
+class Recognizer:
+    """Perception and spatial context for clouds: ``detect(path)`` labels its objects.
+
+    Parameters
+    ----------
+    perception : FeatureClassifier
+        Fitted on :data:`pqsr.features.CLOUD_FEATURES` (``pqsr train-perception``).
+    knowledge : SpatialKnowledge
+        Knowing every class the perception knows (``pqsr learn``); the table counts as a known
+        ``Table`` when the knowledge has that class.
+    params : SegmentationParams
+    seed : int
+        Seed of the plane RANSAC.
+    """
+
+    perception: FeatureClassifier
+    knowledge: SpatialKnowledge
+    params: SegmentationParams = field(default_factory=SegmentationParams)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        unknown = [str(c) for c in self.perception.classes_ if c not in self.knowledge.classes_]
+        if unknown:
+            raise ValueError(f"the knowledge has no classes {unknown} that the perception knows")
+
+    @classmethod
+    def from_files(
+        cls,
+        perception: str | Path,
+        knowledge: str | Path,
+        params: SegmentationParams | None = None,
+        seed: int = 0,
+    ) -> Recognizer:
+        """Load a perception file and a knowledge file; errors name the file at fault."""
+        from .perception import FeatureClassifier
+
+        model, features = FeatureClassifier.load(perception)
+        if list(features) != list(CLOUD_FEATURES):
+            raise DataFileError(perception, f"its features {features} are not the cloud features")
+        kb = SpatialKnowledge.load(knowledge)
+        try:
+            return cls(model, kb, SegmentationParams() if params is None else params, seed)
+        except ValueError as error:
+            raise DataFileError(knowledge, str(error)) from None
+
+    def perceive(self, segmented: SegmentedCloud) -> np.ndarray:
+        """Perception's distribution of every object (the table first): shape (k, C)."""
+        classes = self.knowledge.classes_
+        P = np.zeros((len(segmented.scene), len(classes)))
+        if len(segmented.features):
+            P[1:] = self.perception.probabilities_for(segmented.features, classes)
+        if TABLE_CLASS in classes:
+            P[0, classes.index(TABLE_CLASS)] = 1.0
+        else:
+            P[0] = 1.0 / len(classes)
+        return P
+
+    def detect(self, path: str | Path) -> Detection:
+        """Label the objects of a cloud file."""
+        segmented = segment_file(path, self.params, self.seed)  # cloud -> segments -> features
+        perceived = self.perceive(segmented)  # -> distributions
+        reranked = self.knowledge.rerank(segmented.scene, perceived)  # -> context
+        return Detection(segmented, self.knowledge.classes_, perceived, reranked)  # -> labels

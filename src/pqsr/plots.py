@@ -1,21 +1,73 @@
 """Pictures: mean-score tables as heat maps, spatial potential fields (Fig. 2), labelled scenes.
 
-Matplotlib is imported inside each function (with the non-interactive Agg backend), so that
-importing pqsr stays cheap. Every function writes a PNG atomically and returns its path.
+Drawing only: every function takes arrays or the plain figures of :mod:`pqsr.figures` and
+computes nothing a model knows. Matplotlib is imported inside each function (with the
+non-interactive Agg backend), so that importing pqsr stays cheap. Every function writes a PNG
+atomically and returns its path.
 """
 
 from __future__ import annotations
 
 import io
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .fields import FieldGrid
+from .geometry import footprint_corners
 from .io.atomic import write_bytes_atomic
-from .knowledge import SpatialKnowledge
-from .relations import RELATION_NAMES, Boxes, compute_relations
-from .scene import Scene, Viewpoint, yaw_rotation
+from .pipeline import TopView
+from .scene import TABLE_CLASS, Scene
+
+
+@dataclass(frozen=True)
+class FieldFigure:
+    """One field to draw: its grid and how to label it."""
+
+    name: str
+    grid: FieldGrid
+    title: str
+    colour_label: str
+    diverging: bool
+
+
+@dataclass(frozen=True)
+class SceneFigure:
+    """A scene from above, each object with a caption; wrong ones marked.
+
+    Attributes
+    ----------
+    scene : Scene
+        The objects drawn, in the table frame; objects of class ``Table`` as outlines.
+    captions : list of str
+        One per object (empty for the table).
+    wrong : list of bool
+        One per object: is its label wrong.
+    view : TopView or None
+        The cloud's points from above, when the scene was segmented from one.
+    note : str
+        A sentence on what the picture shows.
+    """
+
+    scene: Scene
+    captions: list[str]
+    wrong: list[bool]
+    view: TopView | None = None
+    note: str = ""
+
+
+def segmentation_figure(
+    scene: Scene, view: TopView, names: Sequence[str] | None = None
+) -> SceneFigure:
+    """A segmented cloud: the table, every segment with its id (and a name, say its label)."""
+    captions = [""] + [
+        obj.id if names is None else f"{obj.id}\n{names[i]}"
+        for i, obj in enumerate(scene.objects[1:])
+    ]
+    note = f"{len(scene) - 1} segments, top-down in the table frame"
+    return SceneFigure(scene, captions, [False] * len(scene), view, note)
 
 
 def _pyplot():
@@ -79,154 +131,37 @@ def plot_tables(
     return _save(figure, path)
 
 
-def field_grid(
-    knowledge: SpatialKnowledge,
-    relation: str,
-    reference: str,
-    target: str | None = None,
-    half_width: float = 1.0,
-    resolution: int = 161,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The spatial potential field ``f(r, target, reference) * r(t, s)`` on a top-down grid.
+def plot_field(figure_or_grid: FieldFigure | FieldGrid, path: str | Path, title: str = "",
+               colour_label: str = "", diverging: bool = False) -> Path:  # fmt: skip
+    """Draw a field top-down around its reference, as the paper's Fig. 2.
 
-    The reference is a box of its class's typical size (:meth:`SpatialKnowledge.typical_box`)
-    at the origin, axis-aligned, on a table at z = 0; the viewer stands at the user's side
-    (y = -1.5 m) looking along +y. A target of its class's typical size and elevation is placed
-    at every grid point; with ``target=None`` the fields of every class seen in training are
-    summed.
-
-    Returns
-    -------
-    xs, ys : ndarray of shape (resolution,)
-    field : ndarray of shape (resolution, resolution)
-        ``field[iy, ix]``.
+    Parameters
+    ----------
+    figure_or_grid : FieldFigure or FieldGrid
+        A field figure (its title, colour label and scale are used) or a bare grid.
+    path : path of the PNG
+    title, colour_label : str
+        For a bare grid.
+    diverging : bool
+        For a bare grid: a red-blue scale symmetric about 0 (signed evidence) rather than
+        magma from 0.
     """
-    r = knowledge.relation_index(relation)
-    s = knowledge.class_index(reference)
-    references, viewer = _reference_at_origin(knowledge, reference)
-    targets = [target] if target is not None else [
-        c for c, n in zip(knowledge.classes_, knowledge.target_counts_, strict=True) if n > 0
-    ]  # fmt: skip
-    field = np.zeros((resolution, resolution))
-    xs = np.linspace(-half_width, half_width, resolution)
-    for name in targets:
-        t = knowledge.class_index(name)
-        _, _, boxes = _grid_targets(knowledge, name, half_width, resolution)
-        values = compute_relations(
-            boxes, viewer, knowledge.relation_params_, [relation], references=references
-        )[0, :, 0]
-        field += knowledge.f_[r, t, s] * values.reshape(field.shape)
-    return xs, xs, field
-
-
-def _reference_at_origin(knowledge: SpatialKnowledge, reference: str) -> tuple[Boxes, np.ndarray]:
-    """A reference of its class's typical size at the origin, and the viewer at y = -1.5 m
-    looking along +y (``R_viewer_world``)."""
-    extents, elevation = knowledge.typical_box(reference)
-    box = Boxes(np.array([[0.0, 0.0, elevation]]), yaw_rotation(0.0)[None], extents[None])
-    return box, Viewpoint([0.0, -1.5, 1.3], [0.0, 1.0, -0.8]).rotation
-
-
-def _grid_targets(
-    knowledge: SpatialKnowledge, name: str, half_width: float, resolution: int
-) -> tuple[np.ndarray, np.ndarray, Boxes]:
-    xs = np.linspace(-half_width, half_width, resolution)
-    gx, gy = np.meshgrid(xs, xs)
-    extents, elevation = knowledge.typical_box(name)
-    count = gx.size
-    centres = np.column_stack([gx.ravel(), gy.ravel(), np.full(count, elevation)])
-    boxes = Boxes(centres, np.broadcast_to(np.eye(3), (count, 3, 3)), np.tile(extents, (count, 1)))
-    return xs, gx, boxes
-
-
-def learned_field_grid(
-    model,
-    knowledge: SpatialKnowledge,
-    reference: str,
-    target: str,
-    relation: str | None = None,
-    half_width: float = 1.0,
-    resolution: int = 161,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The field a fitted :class:`pqsr.models.LearnedModel` uses, on a top-down grid.
-
-    At each grid point: how much a reference of class ``reference`` (typical size, at the origin)
-    raises the logit of ``target`` above the mean logit of all classes, through one relation
-    or (``relation=None``) all of them. Positive: the placement speaks for ``target``.
-
-    Returns
-    -------
-    xs, ys : ndarray of shape (resolution,)
-    field : ndarray of shape (resolution, resolution)
-    """
-    from .context import feature_names
-
-    classes = list(model.classes)
-    names = feature_names(classes)
-    context = model.context_
-    if context is None:
-        raise ValueError("this model learned no context (fewer than min_desks training desks)")
-    coef = context.coef_ / context.scale_[None, :]
-    rows = {int(c): i for i, c in enumerate(context.classes_)}
-    if classes.index(target) not in rows:
-        raise ValueError(f"the model never saw a {target}")
-    relative = coef[rows[classes.index(target)]] - coef.mean(axis=0)
-    relations = [relation] if relation is not None else list(RELATION_NAMES)
-    references, viewer = _reference_at_origin(knowledge, reference)
-    xs, gx, boxes = _grid_targets(knowledge, target, half_width, resolution)
-    values = compute_relations(boxes, viewer, model.relation_params, relations, references)
-    field = np.zeros(gx.size)
-    for r, name in enumerate(relations):
-        field += relative[names.index(f"{name}(t, {reference})")] * values[r, :, 0]
-    return xs, xs, field.reshape(gx.shape)
-
-
-def plot_field(
-    knowledge: SpatialKnowledge,
-    relation: str,
-    reference: str,
-    path: str | Path,
-    target: str | None = None,
-    half_width: float = 1.0,
-) -> Path:
-    """Draw a spatial potential field as the paper's Fig. 2, top-down (see :func:`field_grid`)."""
-    xs, ys, field = field_grid(knowledge, relation, reference, target, half_width)
-    who = target if target is not None else "any class"
-    return _draw_field(
-        xs, ys, field, knowledge, reference, path, f"SPF {relation}({who}, {reference})",
-        "f(r, target, reference) * r(t, s)", diverging=False,
-    )  # fmt: skip
-
-
-def plot_learned_field(
-    model,
-    knowledge: SpatialKnowledge,
-    reference: str,
-    target: str,
-    path: str | Path,
-    relation: str | None = None,
-    half_width: float = 1.0,
-) -> Path:
-    """Draw the field a learned model uses (see :func:`learned_field_grid`)."""
-    xs, ys, field = learned_field_grid(model, knowledge, reference, target, relation, half_width)
-    how = relation if relation is not None else "all relations"
-    return _draw_field(
-        xs, ys, field, knowledge, reference, path,
-        f"learned: a {reference} at the origin, evidence for {target} ({how})",
-        f"logit of {target} minus mean logit", diverging=True,
-    )  # fmt: skip
-
-
-def _draw_field(xs, ys, field, knowledge, reference, path, title, label, diverging) -> Path:
+    if isinstance(figure_or_grid, FieldFigure):
+        grid = figure_or_grid.grid
+        title, colour_label = figure_or_grid.title, figure_or_grid.colour_label
+        diverging = figure_or_grid.diverging
+    else:
+        grid = figure_or_grid
     plt = _pyplot()
     from matplotlib.patches import Rectangle
 
+    xs, ys, field = grid.x, grid.y, grid.values
+    extents = grid.reference_extents
     half_width = float(xs[-1])
     figure, ax = plt.subplots(figsize=(5.6, 4.8))
     if diverging:
         # Scale on the field around the reference: on and above live inside its footprint and
         # their large weights would wash out the rest (they saturate there instead).
-        extents, _ = knowledge.typical_box(reference)
         gx, gy = np.meshgrid(xs, ys)
         around = (np.abs(gx) > extents[0] / 2) | (np.abs(gy) > extents[1] / 2)
         values = np.abs(field[around]) if around.any() else np.abs(field)
@@ -235,7 +170,6 @@ def _draw_field(xs, ys, field, knowledge, reference, path, title, label, divergi
     else:
         limits = {"cmap": "magma", "vmin": 0.0, "vmax": max(float(field.max()), 1e-12)}
     image = ax.imshow(field, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), **limits)
-    extents, _ = knowledge.typical_box(reference)
     ax.add_patch(
         Rectangle(
             (-extents[0] / 2, -extents[1] / 2), extents[0], extents[1],
@@ -249,123 +183,47 @@ def _draw_field(xs, ys, field, knowledge, reference, path, title, label, divergi
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("x: viewer's right (m)")
     ax.set_ylabel("y: away from the viewer (m)")
-    figure.colorbar(image, ax=ax, label=label)
+    figure.colorbar(image, ax=ax, label=colour_label)
     return _save(figure, path)
 
 
-def plot_scene(
-    scene: Scene,
-    path: str | Path,
-    truth: Sequence[str | None] | None = None,
-    before: Sequence[str] | None = None,
-    after: Sequence[str] | None = None,
-) -> Path:
-    """Top-down view of a scene with each box and its labels; wrong labels in red.
+def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
+    """Top-down view of a scene: its cloud's points (if any), every box and its caption.
 
-    Parameters
-    ----------
-    scene : Scene
-    path : path of the PNG
-    truth, before, after : sequences of labels, one per object, optional
-        True labels, perception's labels and re-ranked labels.
+    Points of segments are coloured by segment, the table and noise grey; the table is an
+    outline; wrong objects are drawn and captioned in red.
     """
     plt = _pyplot()
     from matplotlib.patches import Polygon
 
+    scene = scene_figure.scene
     figure, ax = plt.subplots(figsize=(8, 5.5))
-    corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float) / 2.0
-    for i, obj in enumerate(scene.objects):
-        outline = obj.centre[:2] + (corners * obj.extents[:2]) @ obj.rotation[:2, :2].T
-        ax.add_patch(Polygon(outline, closed=True, fill=False, edgecolor="0.3"))
-        if obj.extents[0] * obj.extents[1] >= 1.0:  # the table: no label over the scene
-            continue
-        true = truth[i] if truth is not None else obj.label
-        lines = [(obj.id, "black")]
-        for name, labels in (("perceived", before), ("re-ranked", after)):
-            if labels is not None:
-                wrong = true is not None and labels[i] != true
-                lines.append((f"{name}: {labels[i]}", "red" if wrong else "green"))
-        for row, (text, colour) in enumerate(lines):
-            ax.annotate(
-                text, xy=obj.centre[:2], xytext=(0, 4 - 8 * row + 4 * (len(lines) - 1)),
-                textcoords="offset points", fontsize=6.5, ha="center", va="center", color=colour,
-            )  # fmt: skip
-    points = np.concatenate(
-        [o.centre[:2] + (corners * o.extents[:2]) @ o.rotation[:2, :2].T for o in scene.objects]
-    ) if len(scene) else np.zeros((1, 2))  # fmt: skip
-    low, high = points.min(axis=0) - 0.1, points.max(axis=0) + 0.1
-    ax.set_xlim(low[0], high[0])
-    ax.set_ylim(low[1], high[1])
+    view = scene_figure.view
+    if view is not None:
+        background = view.segments < 0
+        ax.scatter(*view.points[background].T, s=0.3, c="0.8", linewidths=0)
+        ax.scatter(*view.points[~background].T, s=0.5, c=view.segments[~background] % 10,
+                   cmap="tab10", vmin=0, vmax=9, linewidths=0)  # fmt: skip
+    corners = footprint_corners(scene.centres, scene.rotations, scene.extents)
+    for obj, outline, caption, bad in zip(
+        scene.objects, corners, scene_figure.captions, scene_figure.wrong, strict=True
+    ):
+        table = obj.label == TABLE_CLASS and not caption
+        colour = "red" if bad else ("0.3" if table else "black")
+        ax.add_patch(Polygon(outline, closed=True, fill=False, edgecolor=colour,
+                             linewidth=1.0 if table else 1.2))  # fmt: skip
+        if caption:
+            ax.text(*obj.centre[:2], caption, fontsize=6.5, ha="center", va="center",
+                    color=colour)  # fmt: skip
+    if view is None and len(scene):
+        flat = corners.reshape(-1, 2)
+        low, high = flat.min(axis=0) - 0.1, flat.max(axis=0) + 0.1
+        ax.set_xlim(low[0], high[0])
+        ax.set_ylim(low[1], high[1])
     ax.set_aspect("equal")
-    ax.set_title(f"{scene.id} (red: a wrong label, green: right)")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    return _save(figure, path)
-
-
-PAPER_FIELDS: tuple[tuple[str, str, str | None], ...] = (
-    ("behind", "Monitor", None),
-    ("near", "Keyboard", None),
-    ("leftOf", "Table", None),
-    ("on", "Keyboard", None),
-    ("rightOf", "Keyboard", "Mouse"),
-    ("leftOf", "Keyboard", "Mug"),
-)
-"""The fields of the paper's Fig. 2 (summed over targets), and two that separate mice and mugs."""
-
-LEARNED_FIELDS: tuple[tuple[str, str], ...] = (
-    ("Keyboard", "Mouse"),
-    ("Keyboard", "Mug"),
-    ("Keyboard", "Monitor"),
-    ("Monitor", "Phone"),
-)
-"""(reference, target) pairs whose learned fields the report draws."""
-
-
-def plot_segments(
-    points_table: np.ndarray,
-    labels: np.ndarray,
-    scene: Scene,
-    path: str | Path,
-    names: Sequence[str] | None = None,
-    wrong: Sequence[bool] | None = None,
-) -> Path:
-    """Top-down view of a segmented cloud: points coloured by segment, boxes drawn.
-
-    Parameters
-    ----------
-    points_table : ndarray of shape (n, 3)
-        The cloud in the table frame.
-    labels : ndarray of int, shape (n,)
-        Segment of each point, -1 for table and noise (drawn grey).
-    scene : Scene
-        The table first, then one object per segment, in segment order.
-    names : sequence of str, optional
-        A caption per segment (its class, say).
-    wrong : sequence of bool, optional
-        Segments whose caption is wrong, drawn red.
-    """
-    plt = _pyplot()
-    from matplotlib.patches import Polygon
-
-    figure, ax = plt.subplots(figsize=(8, 5.5))
-    step = max(1, len(points_table) // 40000)
-    shown, shown_labels = points_table[::step], labels[::step]
-    background = shown_labels < 0
-    ax.scatter(*shown[background, :2].T, s=0.3, c="0.8", linewidths=0)
-    ax.scatter(*shown[~background, :2].T, s=0.5, c=shown_labels[~background] % 10,
-               cmap="tab10", vmin=0, vmax=9, linewidths=0)  # fmt: skip
-    corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float) / 2.0
-    for i, obj in enumerate(scene.objects[1:]):
-        outline = obj.centre[:2] + (corners * obj.extents[:2]) @ obj.rotation[:2, :2].T
-        bad = wrong is not None and wrong[i]
-        ax.add_patch(Polygon(outline, closed=True, fill=False,
-                             edgecolor="red" if bad else "black", linewidth=1.2))  # fmt: skip
-        caption = obj.id if names is None else f"{obj.id}\n{names[i]}"
-        ax.text(*obj.centre[:2], caption, fontsize=7, ha="center", va="center",
-                color="red" if bad else "black")  # fmt: skip
-    ax.set_aspect("equal")
-    ax.set_title(f"{scene.id}: {len(scene) - 1} segments, top-down in the table frame")
+    title = scene.id if not scene_figure.note else f"{scene.id}: {scene_figure.note}"
+    ax.set_title(title + ("" if not any(scene_figure.wrong) else " (red: a wrong label)"),
+                 fontsize=9)  # fmt: skip
     ax.set_xlabel("table x (m)")
     ax.set_ylabel("table y (m)")
     return _save(figure, path)

@@ -144,34 +144,40 @@ class Boxes(NamedTuple):
         return Boxes(self.centres[indices], self.rotations[indices], self.extents[indices])
 
 
-def normalise(v: np.ndarray, holds: np.ndarray) -> np.ndarray:
+def normalise(
+    v: np.ndarray, holds: np.ndarray | None = None, out: np.ndarray | None = None
+) -> np.ndarray:
     """Eq. 8: ``1 - v`` where the condition holds and ``0 <= v <= 1``, else 0.
+
+    Every relation turns its raw measure into a degree through this function.
 
     Parameters
     ----------
     v : ndarray of shape (k_t, k_s)
         Raw measure of the relation for each (target, reference) pair.
-    holds : ndarray of bool, shape (k_t, k_s)
-        Where the relation's condition is met.
+    holds : ndarray of bool, shape (k_t, k_s), optional
+        Where the relation's condition is met; everywhere by default.
+    out : ndarray of shape (k_t, k_s), optional
+        Where to write the result (``v`` itself, to save memory on large scenes).
 
     Returns
     -------
     ndarray of shape (k_t, k_s)
-        Degrees in [0, 1].
+        Degrees in [0, 1], of ``v``'s float type.
 
     Examples
     --------
     >>> normalise(np.array([[0.0, 0.25], [1.5, 0.5]]), np.array([[1, 1], [1, 0]], bool)).tolist()
     [[1.0, 0.75], [0.0, 0.0]]
     """
-    valid = holds & (v >= 0.0) & (v <= 1.0)
-    return np.where(valid, 1.0 - np.where(valid, v, 0.0), 0.0)
-
-
-def _fade(v: np.ndarray) -> np.ndarray:
-    """Eq. 8 for a measure known to be >= 0 where every pair qualifies: ``max(1 - v, 0)``."""
-    np.subtract(1.0, v, out=v)
-    return np.maximum(v, 0.0, out=v)
+    # Branch-free where it matters: 1 - v is in [0, 1] exactly when v is; below 0 (v > 1, the
+    # common case far from the reference) it is clipped, above 1 (v < 0, rare) it is zeroed.
+    degree = np.subtract(1.0, v, out=out)
+    np.maximum(degree, 0.0, out=degree)
+    np.copyto(degree, 0.0, where=degree > 1.0)
+    if holds is not None:
+        degree *= holds
+    return degree
 
 
 class PairGeometry:
@@ -238,7 +244,8 @@ class PairGeometry:
 
     @cached_property
     def near_degree(self) -> np.ndarray:
-        return _fade(self.near_measure.copy())
+        """Eq. 8 of ``v_near``: shared by ``near`` and ``above``."""
+        return normalise(self.near_measure)
 
     @cached_property
     def footprint(self) -> np.ndarray:
@@ -297,33 +304,8 @@ class PairGeometry:
         if axis not in cache:
             v = np.abs(self.separation(axis))
             v /= self.projective_scale
-            cache[axis] = _fade(v)
+            cache[axis] = normalise(v, out=v)
         return cache[axis]
-
-
-def near_measure(
-    targets: Boxes,
-    references: Boxes,
-    *,
-    k_near: float = 3.0,
-    variant: NearVariant = "scaled",
-) -> np.ndarray:
-    """Raw measure ``v_near`` of Eq. 9 for every (target, reference) pair.
-
-    Parameters
-    ----------
-    targets : Boxes of k_t boxes
-    references : Boxes of k_s boxes
-    k_near : float
-        Scale of the "scaled" variant.
-    variant : {"scaled", "literal"}
-
-    Returns
-    -------
-    ndarray of shape (k_t, k_s)
-    """
-    params = RelationParams(k_near=k_near, near_variant=variant)
-    return PairGeometry(targets, references, np.eye(3), params).near_measure
 
 
 def near(pairs: PairGeometry) -> np.ndarray:
@@ -337,15 +319,14 @@ def above(pairs: PairGeometry) -> np.ndarray:
 
 
 def on(pairs: PairGeometry) -> np.ndarray:
-    """Degree to which each target is on each reference (Eq. 12-13, over its top face)."""
-    lam = pairs.params.lam
+    """Degree to which each target is on each reference (Eq. 12-13, over its top face).
+
+    ``v = z / lambda`` with ``z`` the height of ``t_p`` over the top face of ``s``; the
+    condition is that ``t_p`` lies over the face, at most ``lambda`` above it.
+    """
     height = pairs.local[2] - pairs.references.extents[:, 2] / 2.0  # over the top face
-    holds = pairs.footprint & (height >= 0.0)
-    holds &= height <= lam
-    height *= -1.0 / lam
-    height += 1.0  # 1 - z / lambda
-    height *= holds
-    return height
+    height *= 1.0 / pairs.params.lam  # v = z / lambda (as a product: the same bits in float32)
+    return normalise(height, pairs.footprint, out=height)
 
 
 RelationFunction = Callable[[PairGeometry], np.ndarray]
@@ -371,11 +352,26 @@ in_front_of.__doc__ = "Degree to which each target is in front of each reference
 
 @dataclass(frozen=True)
 class Relation:
-    """A named relation: ``kind`` is "binary" (R_beta) or "projective" (R_tau)."""
+    """A named relation, as the rest of the package knows it.
+
+    Attributes
+    ----------
+    name : str
+        Its name in files, tables and options (``"leftOf"``).
+    kind : {"binary", "projective"}
+        R_beta (depends on the two boxes only: unchanged by any rigid motion of the world) or
+        R_tau (judged from the viewer: unchanged when world and viewer move together).
+    compute : callable
+        ``compute(pairs: PairGeometry) -> ndarray (k_t, k_s)``, degrees in [0, 1].
+    mirror : str or None
+        The relation that holds with target and reference swapped (``rightOf`` for
+        ``leftOf``): with the symmetric "pair" scale ``mirror(s, t) == self(t, s)`` exactly.
+    """
 
     name: str
     kind: Literal["binary", "projective"]
     compute: RelationFunction
+    mirror: str | None = None
 
 
 RELATIONS: dict[str, Relation] = {
@@ -384,15 +380,28 @@ RELATIONS: dict[str, Relation] = {
         Relation("near", "binary", near),
         Relation("above", "binary", above),
         Relation("on", "binary", on),
-        Relation("leftOf", "projective", left_of),
-        Relation("rightOf", "projective", right_of),
-        Relation("behind", "projective", behind),
-        Relation("inFrontOf", "projective", in_front_of),
+        Relation("leftOf", "projective", left_of, mirror="rightOf"),
+        Relation("rightOf", "projective", right_of, mirror="leftOf"),
+        Relation("behind", "projective", behind, mirror="inFrontOf"),
+        Relation("inFrontOf", "projective", in_front_of, mirror="behind"),
     )
 }
-"""Every relation by name, in the paper's order: R_beta first, then R_tau."""
+"""Every relation by name, in the paper's order: R_beta first, then R_tau. The one registry: a
+new relation is a function of :class:`PairGeometry` and a line here."""
 
 RELATION_NAMES: tuple[str, ...] = tuple(RELATIONS)
+
+
+def relations_of_kind(kind: Literal["binary", "projective"]) -> tuple[str, ...]:
+    """Names of the relations of one kind, in registry order.
+
+    Examples
+    --------
+    >>> relations_of_kind("binary")
+    ('near', 'above', 'on')
+    """
+    return tuple(name for name, relation in RELATIONS.items() if relation.kind == kind)
+
 
 BLOCK = 128
 """Targets per block in :func:`compute_relations` (measured by benchmarks/bench_context.py)."""
@@ -411,8 +420,16 @@ def check_relation_names(names: Sequence[str] | None) -> tuple[str, ...]:
     return names
 
 
-MIRRORS = {"rightOf": "leftOf", "inFrontOf": "behind"}
-"""With the symmetric "pair" scale, each of these is the transpose of its partner."""
+def _mirrored(names: Sequence[str]) -> dict[str, str]:
+    """Of each mirror pair in ``names``, the later one (registry order) mapped to the earlier:
+    it is taken as the transpose of its partner instead of computed again."""
+    out: dict[str, str] = {}
+    for name in names:
+        partner = RELATIONS[name].mirror
+        earlier = partner is not None and RELATION_NAMES.index(partner) < RELATION_NAMES.index(name)
+        if earlier and partner in names:
+            out[name] = str(partner)
+    return out
 
 
 def weighted_relations(
@@ -428,8 +445,9 @@ def weighted_relations(
     The same as ``compute_relations(targets, ...) @ weights`` without holding the
     ``(R, k, k)`` tensor: blocks of targets are related to all objects and multiplied at once,
     which is what field intensity and context features need (``W`` = perceived distributions).
-    With the "pair" scale, ``rightOf`` and ``inFrontOf`` are the transposes of ``leftOf`` and
-    ``behind``, so their sums are taken from those blocks instead of computed again.
+    With the "pair" scale a relation whose mirror (:attr:`Relation.mirror`) is also asked for
+    is the transpose of it (``rightOf`` of ``leftOf``), so its sums are taken from the
+    mirror's blocks instead of computed again.
 
     Parameters
     ----------
@@ -453,12 +471,8 @@ def weighted_relations(
     if weights.shape[0] != k:
         raise ValueError(f"weights must have one row per object ({k}); got {weights.shape}")
     everything = Boxes(*(np.asarray(a, dtype=dtype) for a in targets))
-    view = np.asarray(viewer_rotation, dtype=dtype)
-    mirrored = {
-        name: partner
-        for name, partner in MIRRORS.items()
-        if params.projective_scale == "pair" and name in names and partner in names
-    }
+    view: np.ndarray = np.asarray(viewer_rotation, dtype=dtype)
+    mirrored = _mirrored(names) if params.projective_scale == "pair" else {}
     position = {name: r for r, name in enumerate(names)}
     out = np.zeros((len(names), k, weights.shape[1]))
     for start in range(0, k, BLOCK):

@@ -4,21 +4,24 @@ from __future__ import annotations
 
 import json
 import platform
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .errors import DataFileError
-from .evaluation import EvaluationSettings, Fold, Predictions
 from .io.atomic import write_text_atomic
-from .knowledge import SpatialKnowledge
-from .scene import Scene
+
+if TYPE_CHECKING:
+    from .evaluation import Fold
+    from .figures import ReportFigures
+    from .observers import Observer
 
 SCHEMA_NAME = "pqsr-evaluation"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 
 def versions() -> dict[str, str]:
@@ -41,10 +44,42 @@ def evaluation_schema() -> dict:
     return json.loads(text)
 
 
-def evaluation_document(report: dict, split: dict) -> dict:
-    """The ``--json`` document: schema tag, pooled figures at the top level, split, versions."""
-    return {"schema": SCHEMA_NAME, "schema_version": SCHEMA_VERSION, **report, "split": split,
-            "versions": versions()}  # fmt: skip
+def evaluation_document(results: Mapping[str, tuple[dict, object]], split: dict) -> dict:
+    """The ``--json`` document: schema tag, the first model's pooled figures at the top level,
+    every model's under ``models`` when there are several, the split and the versions."""
+    names = list(results)
+    document = {"schema": SCHEMA_NAME, "schema_version": SCHEMA_VERSION, **results[names[0]][0],
+                "split": split, "versions": versions()}  # fmt: skip
+    if len(names) > 1:
+        document["models"] = {name: results[name][0] for name in names}
+    return document
+
+
+def write_evaluation(
+    results: dict,
+    split: dict,
+    folds: Sequence[Fold],
+    observer: Observer,
+    json_path: str | Path | None = None,
+    report_dir: str | Path | None = None,
+) -> list[Path]:
+    """Write an evaluation's ``--json`` document and its ``--report`` pictures, as asked.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    written: list[Path] = []
+    if json_path is not None:
+        write_json(json_path, evaluation_document(results, split))
+        written.append(Path(json_path))
+    if report_dir is not None:
+        from .figures import report_figures
+
+        pictures = write_png_report(report_dir, report_figures(results, folds, observer))
+        written += [path for paths in pictures.values() for path in paths]
+    return written
 
 
 def write_json(path: str | Path, document: dict) -> None:
@@ -62,40 +97,24 @@ def _finite(value):
     return value
 
 
-def write_png_report(
-    directory: str | Path,
-    report: dict,
-    classes: Sequence[str],
-    training: Sequence[Scene],
-    pooled: Predictions,
-    folds: Sequence[Fold],
-    settings: EvaluationSettings,
-) -> list[Path]:
-    """Write the report's pictures into ``directory`` (created if needed).
+def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str, list[Path]]:
+    """Draw the report's pictures into ``directory`` (created if needed).
 
-    * ``tables.png``: Table 2 and Table 3 analogues side by side;
+    * ``tables_<model>.png``: Table 2 and Table 3 analogues side by side, for each model;
     * ``field_<relation>_<reference>[_<target>].png``: the paper's fields
-      (:data:`pqsr.plots.PAPER_FIELDS`) from Eq. 15 knowledge learned on ``training``;
-    * ``learned_<reference>_<target>.png``, for the learned model: the fields it uses
-      (:data:`pqsr.plots.LEARNED_FIELDS`), from a model fitted on ``training``;
+      (:data:`pqsr.figures.PAPER_FIELDS`);
+    * ``learned_<reference>_<target>.png``, when the learned model uses context: its fields
+      (:data:`pqsr.figures.LEARNED_FIELDS`);
     * ``scene.png``: the evaluated scene where context changed most labels, with the
       perceived and re-ranked labels and the errors marked.
 
     Returns
     -------
-    list of Path
-        The files written.
+    dict of str to list of Path
+        The files written, under ``"tables:<model>"``, ``"fields"``, ``"learned"`` and
+        ``"scene"``.
     """
-    from .evaluation import observe, restrict
-    from .models import LearnedModel
-    from .plots import (
-        LEARNED_FIELDS,
-        PAPER_FIELDS,
-        plot_field,
-        plot_learned_field,
-        plot_scene,
-        plot_tables,
-    )
+    from .plots import plot_field, plot_scene, plot_tables
 
     directory = Path(directory)
     try:
@@ -104,62 +123,19 @@ def write_png_report(
         raise DataFileError(
             directory, f"cannot create the report folder ({error.strerror})"
         ) from None
-    title = "Re-ranked: mean P * FI (Table 3)" if report["model"]["name"] == "paper" else (
-        "With learned context: mean probability (Table 3)")  # fmt: skip
-    written = [
-        plot_tables(
-            [np.array(report["table2"]["mean_probability"], dtype=float),
-             np.array(report["table3"]["mean_score"], dtype=float)],
-            classes,
-            directory / "tables.png",
-            ("Perception: mean probability (Table 2)", title),
-        )
-    ]  # fmt: skip
-    knowledge = SpatialKnowledge(classes=classes).fit(
-        restrict(s, classes, "drop")[0] for s in training
+    written: dict[str, list[Path]] = {}
+    for name, (table2, table3, titles) in figures.tables.items():
+        written[f"tables:{name}"] = [
+            plot_tables([table2, table3], figures.classes, directory / f"tables_{name}.png", titles)
+        ]
+    written["fields"] = [plot_field(f, directory / f"{f.name}.png") for f in figures.fields]
+    written["learned"] = [
+        plot_field(f, directory / f"{f.name}.png") for f in figures.learned_fields
+    ]
+    written["scene"] = (
+        [plot_scene(figures.scene, directory / "scene.png")] if figures.scene is not None else []
     )
-    seen = {c for c, n in zip(knowledge.classes_, knowledge.target_counts_, strict=True) if n > 0}
-    for relation, reference, target in PAPER_FIELDS:
-        if reference not in seen or (target is not None and target not in seen):
-            continue
-        name = "_".join(p for p in ("field", relation, reference, target) if p)
-        half = 1.3 if reference == "Table" else 0.8
-        written.append(
-            plot_field(knowledge, relation, reference, directory / f"{name}.png", target, half)
-        )
-    if report["model"]["name"] == "learned":
-        model = LearnedModel(classes).fit([observe(s, settings) for s in training])
-        for reference, target in LEARNED_FIELDS if model.context_ is not None else ():
-            if reference in seen and target in seen:
-                path = directory / f"learned_{reference}_{target}.png"
-                written.append(plot_learned_field(model, knowledge, reference, target, path,
-                                                  half_width=0.8))  # fmt: skip
-    scene = _most_changed_scene(pooled, folds)
-    if scene is not None:
-        evaluated, _ = restrict(scene, classes, settings.others)
-        rows = [i for i, s in enumerate(pooled.scene_ids) if s == scene.id]
-        by_id = {pooled.object_ids[i]: i for i in rows}
-        before = [classes[int(np.argmax(pooled.before[by_id[o]]))] if o in by_id else "-"
-                  for o in evaluated.ids]  # fmt: skip
-        after = [classes[int(np.argmax(pooled.after[by_id[o]]))] if o in by_id else "-"
-                 for o in evaluated.ids]  # fmt: skip
-        written.append(plot_scene(evaluated, directory / "scene.png", None, before, after))
     return written
-
-
-def _most_changed_scene(pooled: Predictions, folds: Sequence[Fold]) -> Scene | None:
-    if not len(pooled.y):
-        return None
-    changed = np.argmax(pooled.before, axis=1) != np.argmax(pooled.after, axis=1)
-    ids = np.array(pooled.scene_ids)
-    names, first = np.unique(ids, return_index=True)
-    counts = {n: int(changed[ids == n].sum()) for n in names}
-    best = max(names[np.argsort(first)], key=lambda n: counts[n])
-    for fold in folds:
-        for scene in fold.test:
-            if scene.id == best:
-                return scene
-    return None
 
 
 def _image(path: Path) -> str:
@@ -187,7 +163,7 @@ def write_html_report(
     path: str | Path,
     results: dict,
     split: dict,
-    classes: Sequence[str],
+    figures: ReportFigures,
     pictures: dict[str, list[Path]],
     missed: int,
 ) -> Path:
@@ -198,14 +174,16 @@ def write_html_report(
     ----------
     results : dict of model name to (report, pooled)
     split : dict
-    classes : sequence of str
+    figures : ReportFigures
     pictures : dict with keys "tables:<model>", "fields", "learned", "scene" (lists of PNGs)
+        As :func:`write_png_report` returns it.
     missed : int
         Annotated objects of the class set that no segment matched.
     """
     import html
 
     path = Path(path)
+    classes = figures.classes
     names = list(results)
     rows = []
     for name in names:
@@ -253,7 +231,7 @@ def write_html_report(
         + "</section>"
     )
     if pictures.get("learned"):
-        alpha = results.get("learned", ({"model": {}},))[0]["model"].get("alpha")
+        alpha = figures.learned_alpha
         weight = (
             ""
             if alpha is None
@@ -266,9 +244,10 @@ def write_html_report(
             + "".join(_image(p) for p in pictures["learned"])
             + "</section>"
         )
+    note = "" if figures.scene is None else f"<p>{html.escape(figures.scene.note)}</p>"
     sections.append(
         '<section id="scene"><h2>One evaluation scene: perceived and re-ranked '
-        "labels (red: wrong)</h2>"
+        "labels (red: wrong)</h2>" + note
         + "".join(_image(p) for p in pictures.get("scene", []))
         + "</section>"
     )

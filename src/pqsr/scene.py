@@ -10,11 +10,15 @@ All classes are frozen; their arrays are read-only copies, validated on construc
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from .geometry import footprint_corners, yaw_rotation
 
 TABLE_CLASS = "Table"
 """Class name of the support surface, which takes part in the relations like any object."""
@@ -34,28 +38,6 @@ def _frozen_array(value: object, shape: tuple[int, ...], what: str) -> np.ndarra
         raise ValueError(f"{what} must be finite; got {array.tolist()}")
     array.setflags(write=False)
     return array
-
-
-def yaw_rotation(yaw: float) -> np.ndarray:
-    """Rotation about the world z axis.
-
-    Parameters
-    ----------
-    yaw : float
-        Angle in radians, counter-clockwise seen from above.
-
-    Returns
-    -------
-    ndarray of shape (3, 3)
-        ``R_world_object`` for an object turned by ``yaw``.
-
-    Examples
-    --------
-    >>> (yaw_rotation(np.pi / 2) @ [1.0, 0.0, 0.0]).round(6).tolist()  # x turns into y
-    [0.0, 1.0, 0.0]
-    """
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,18 +110,25 @@ class SceneObject:
         cls,
         id: str,
         label: str | None,
-        centre: Sequence[float],
+        centre: ArrayLike,
         yaw: float,
-        extents: Sequence[float],
-        indices: Iterable[int] | None = None,
+        extents: ArrayLike,
+        indices: ArrayLike | None = None,
     ) -> SceneObject:
         """Build an upright object turned by ``yaw`` about the world z axis."""
-        return cls(id, label, centre, yaw_rotation(yaw), extents, indices)
+        return cls(id, label, np.asarray(centre, dtype=float), yaw_rotation(yaw),
+                   np.asarray(extents, dtype=float),
+                   None if indices is None else np.asarray(indices))  # fmt: skip
 
     @property
     def yaw(self) -> float:
         """Heading of the object's x axis about world z, radians in (-pi, pi]."""
         return float(np.arctan2(self.rotation[1, 0], self.rotation[0, 0]))
+
+    @property
+    def footprint(self) -> np.ndarray:
+        """The corners of the box seen from above: ndarray of shape (4, 2), counter-clockwise."""
+        return footprint_corners(self.centre[None], self.rotation[None], self.extents[None])[0]
 
     def with_label(self, label: str | None) -> SceneObject:
         """The same object with another class label."""
@@ -192,7 +181,7 @@ class Viewpoint:
     def __post_init__(self) -> None:
         position = _frozen_array(self.position, (3,), "viewpoint position")
         direction = _frozen_array(self.direction, (3,), "viewpoint direction")
-        if np.hypot(direction[0], direction[1]) < 1e-9 * max(1.0, np.linalg.norm(direction)):
+        if np.hypot(direction[0], direction[1]) < 1e-9 * max(1.0, float(np.linalg.norm(direction))):
             raise ValueError(
                 "viewpoint direction must have a horizontal component (a sensor looking straight "
                 f"up or down has no left or right); got {direction.tolist()}"
@@ -234,6 +223,21 @@ class Viewpoint:
     __hash__ = None  # type: ignore[assignment]
 
 
+def plane_patch(
+    id: str, centre_xy: ArrayLike, size: ArrayLike, label: str = TABLE_CLASS
+) -> SceneObject:
+    """A table top: an axis-aligned plane patch (``d = 0``) at z = 0.
+
+    Examples
+    --------
+    >>> plane_patch("table", [0.6, 0.4], [1.2, 0.8]).extents.tolist()
+    [1.2, 0.8, 0.0]
+    """
+    x, y = np.asarray(centre_xy, dtype=float)[:2]
+    length, width = np.asarray(size, dtype=float)[:2]
+    return SceneObject(id, label, np.array([x, y, 0.0]), np.eye(3), np.array([length, width, 0.0]))
+
+
 def default_viewpoint(table: SceneObject | None = None) -> Viewpoint:
     """The default viewer for table-frame data: at the user's side of the desk, looking along +y.
 
@@ -256,7 +260,7 @@ def default_viewpoint(table: SceneObject | None = None) -> Viewpoint:
     else:
         x = float(table.centre[0])
         near_edge = float(table.centre[1] - table.extents[1] / 2)
-    return Viewpoint(position=[x, near_edge - 0.6, 1.3], direction=[0.0, 1.0, -0.8])
+    return Viewpoint(np.array([x, near_edge - 0.6, 1.3]), np.array([0.0, 1.0, -0.8]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -342,6 +346,47 @@ class Scene:
             self.viewpoint if viewpoint is None else viewpoint,
             self.source,
         )
+
+
+DEFAULT_GROUP = r"^([^_]+)"
+"""Default desk pattern: the first token of the scene id (``David_Table_131028_Aft_seg``)."""
+
+
+def scene_group(scene: Scene | str, pattern: str = DEFAULT_GROUP) -> str:
+    r"""The group (desk) of a scene: the first capture group of ``pattern`` in its id.
+
+    The one rule for a scene's desk, used by every split and front end. A pattern without a
+    group gives the whole match; an id the pattern does not match is a group of its own.
+
+    Parameters
+    ----------
+    scene : Scene or str
+        A scene or its id.
+    pattern : str
+        A regular expression (``re.search``).
+
+    Raises
+    ------
+    ValueError
+        If ``pattern`` is not a valid regular expression.
+
+    Examples
+    --------
+    >>> scene_group("David_Table_131028_Aft_seg"), scene_group("desk7", r"desk(\d+)")
+    ('David', '7')
+    >>> scene_group("lab", r"^([^_]+)_")
+    'lab'
+    """
+    scene_id = scene if isinstance(scene, str) else scene.id
+    try:
+        match = re.search(pattern, scene_id)
+    except re.error as error:
+        raise ValueError(
+            f"the group pattern {pattern!r} is not a regular expression ({error})"
+        ) from None
+    if match is None:
+        return scene_id
+    return match.group(1) if match.groups() else match.group(0)
 
 
 def table_height(scene: Scene) -> float:

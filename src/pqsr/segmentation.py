@@ -40,9 +40,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import ConvexHull, QhullError, cKDTree
+from scipy.spatial import cKDTree
 
 from .errors import PqsrError
+from .geometry import minimum_area_rectangle
 from .io.clouds import PointCloud
 
 
@@ -97,7 +98,8 @@ class Plane:
     @property
     def model(self) -> tuple[float, float, float, float]:
         """``(a, b, c, d)`` with ``a x + b y + c z + d = 0``."""
-        return (*map(float, self.normal), float(self.offset))
+        a, b, c = (float(v) for v in self.normal)
+        return a, b, c, float(self.offset)
 
 
 @dataclass(frozen=True, eq=False)
@@ -263,44 +265,6 @@ def _plane_rectangle(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.n
     return minimum_area_rectangle(np.column_stack([on_plane @ e1, on_plane @ e2]))
 
 
-def minimum_area_rectangle(points_2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Smallest-area rectangle holding 2-D points (rotating calipers on the convex hull).
-
-    Returns
-    -------
-    centre : ndarray of shape (2,)
-    size : ndarray of shape (2,)
-        Extents along the rectangle's first and second axes; the first is the longer.
-    angle : float
-        Direction of the first axis, radians.
-    """
-    points_2d = np.asarray(points_2d, dtype=float)
-    try:
-        hull = points_2d[ConvexHull(points_2d).vertices]
-    except (QhullError, ValueError):
-        hull = points_2d  # collinear or too few points: every point is on the "hull"
-    edges = np.diff(np.vstack([hull, hull[:1]]), axis=0)
-    angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2))
-    if len(angles) == 0:
-        angles = np.zeros(1)
-    c, s = np.cos(angles), np.sin(angles)
-    u = hull @ np.stack([c, s])  # (h, a): coordinates along each candidate axis
-    v = hull @ np.stack([-s, c])
-    widths = u.max(axis=0) - u.min(axis=0)
-    heights = v.max(axis=0) - v.min(axis=0)
-    best = int(np.argmin(widths * heights))
-    axis_u, axis_v = np.array([c[best], s[best]]), np.array([-s[best], c[best]])
-    centre_uv = np.array(
-        [(u[:, best].max() + u[:, best].min()) / 2, (v[:, best].max() + v[:, best].min()) / 2]
-    )
-    centre = centre_uv[0] * axis_u + centre_uv[1] * axis_v
-    size = np.array([widths[best], heights[best]])
-    angle = float(np.arctan2(axis_u[1], axis_u[0]))
-    if size[1] > size[0]:
-        size, angle = size[::-1], angle + np.pi / 2
-    return centre, size, float(np.arctan2(np.sin(angle), np.cos(angle)))
-
-
 def table_frame(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray]:
     """``T_table_cloud`` and the table's size from the plane and its inliers.
 
@@ -401,7 +365,7 @@ def _grow_regions(
     indptr, neighbours = graph.indptr.tolist(), graph.indices.tolist()
     rgb = colour.tolist()  # plain floats: this loop touches every voxel once
     mass_of = weight.astype(float).tolist()
-    limit = params.colour_tolerance**2
+    limit = float(params.colour_tolerance or 0.0) ** 2
     count = 0
     for seed in np.argsort(-weight, kind="stable").tolist():  # dense voxels first: surfaces
         if region[seed] >= 0:
@@ -423,13 +387,13 @@ def _grow_regions(
                     r, g, b, m = r + cr * w, g + cg * w, b + cb * w, m + w
                     frontier.append(other)
         count += 1
-    region = np.array(region, dtype=np.int64)
+    labels = np.array(region, dtype=np.int64)
     # Merge regions too small to be objects into the large neighbour they touch most (one pass).
-    sizes = np.bincount(region, weights=weight, minlength=count)
+    sizes = np.bincount(labels, weights=weight, minlength=count)
     rows, cols = graph.nonzero()
-    across = region[rows] != region[cols]
+    across = labels[rows] != labels[cols]
     contact = coo_matrix(
-        (np.ones(int(across.sum())), (region[rows[across]], region[cols[across]])),
+        (np.ones(int(across.sum())), (labels[rows[across]], labels[cols[across]])),
         shape=(count, count),
     ).tocsr()
     large = sizes >= params.min_points

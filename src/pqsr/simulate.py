@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, yaw_rotation
+from .geometry import footprint_corners, yaw_rotation
+from .scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, plane_patch
 
 WIDTH, HEIGHT = 512, 424
 FOV_X, FOV_Y = np.deg2rad(70.6), np.deg2rad(60.0)
@@ -135,8 +136,9 @@ class Desk:
 
 
 def _corners(centre, yaw: float, size) -> np.ndarray:
-    half = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * np.asarray(size) / 2
-    return np.asarray(centre[:2]) + half @ yaw_rotation(yaw)[:2, :2].T
+    return footprint_corners(
+        np.asarray(centre, dtype=float)[None], yaw_rotation(yaw)[None], np.asarray(size)[None]
+    )[0]
 
 
 def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
@@ -437,9 +439,8 @@ def scan(desk: Desk, camera: Camera, rng: np.random.Generator) -> Scan:
 
 def annotation_scene(desk: Desk, frame: Scan, scene_id: str) -> Scene:
     """The desk's objects as an annotated scene (table first), with each object's pixels."""
-    table = SceneObject(TABLE_CLASS, TABLE_CLASS, [desk.length / 2, desk.width / 2, 0.0],
-                        np.eye(3), [desk.length, desk.width, 0.0])  # fmt: skip
-    objects, counts = [table], {}
+    table = plane_patch(TABLE_CLASS, [desk.length / 2, desk.width / 2], [desk.length, desk.width])
+    objects, counts = [table], dict[str, int]()
     for index, (name, centre, yaw, extents) in enumerate(desk.objects):
         counts[name] = counts.get(name, 0) + 1
         object_id = name if counts[name] == 1 else f"{name}_{counts[name] - 1}"
@@ -466,6 +467,29 @@ def _quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
             float((rotation[1, 0] - rotation[0, 1]) / (4 * w)))  # fmt: skip
 
 
+def dataset_scene(
+    seed: int, number: int, scenes_per_owner: int = 2
+) -> tuple[Desk, Scan, Scene]:
+    """Scene ``number`` of the data set :func:`generate_dataset` writes for ``seed``.
+
+    Owner ``k = number // scenes_per_owner`` is the k-th owner drawn from
+    ``default_rng([seed, 0])``; the scene's own seed comes from ``default_rng([seed, 1,
+    number])``, so any scene can be made alone, and the same seed always makes the same set.
+
+    Returns
+    -------
+    desk : Desk
+    scan : Scan
+    scene : Scene
+        The annotation, id ``Owner<k>_Table_<j>``.
+    """
+    k, j = divmod(number, scenes_per_owner)
+    owners_rng = np.random.default_rng([seed, 0])
+    owner = [Owner.draw(owners_rng) for _ in range(k + 1)][k]
+    scene_seed = int(np.random.default_rng([seed, 1, number]).integers(2**31))
+    return simulate_scene(scene_seed, owner, f"Owner{k:02d}_Table_{j}")
+
+
 def generate_dataset(
     n_scenes: int, seed: int, out: str | Path, scenes_per_owner: int = 2, progress=None
 ) -> list[Path]:
@@ -489,16 +513,10 @@ def generate_dataset(
         raise ValueError("n_scenes and scenes_per_owner must be at least 1")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    owners_rng = np.random.default_rng([seed, 0])
-    n_owners = -(-n_scenes // scenes_per_owner)
-    owners = [Owner.draw(owners_rng) for _ in range(n_owners)]
     written = []
     for number in range(n_scenes):
-        k, j = divmod(number, scenes_per_owner)
-        scene_id = f"Owner{k:02d}_Table_{j}"
-        _, frame, annotation = simulate_scene(
-            int(np.random.default_rng([seed, 1, number]).integers(2**31)), owners[k], scene_id
-        )
+        _, frame, annotation = dataset_scene(seed, number, scenes_per_owner)
+        scene_id = annotation.id
         camera = frame.camera
         write_pcd_arrays(out / f"{scene_id}.pcd", frame.points, frame.colours, WIDTH, HEIGHT,
                          (*camera.position, *_quaternion(camera.rotation)))  # fmt: skip

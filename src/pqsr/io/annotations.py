@@ -19,7 +19,7 @@ import numpy as np
 
 from ..classes import class_of
 from ..errors import DataFileError
-from ..scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, default_viewpoint
+from ..scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, default_viewpoint, plane_patch
 from .files import read_json
 
 MAX_DIMENSION = 10.0
@@ -70,7 +70,8 @@ def kth_object(
     size = np.array([dimensions[k] for k in _DIMENSION_KEYS], dtype=float)
     corner = np.array([pose["x"], pose["y"], pose["z"]], dtype=float)
     centre = corner + rotation @ (size / 2.0)
-    return SceneObject(name, class_of(name, class_map), centre, rotation, size, indices)
+    points = None if indices is None else np.fromiter(indices, dtype=np.int64)
+    return SceneObject(name, class_of(name, class_map), centre, rotation, size, points)
 
 
 def _row_problem(pose: Mapping[str, float], dimensions: Mapping[str, float]) -> str | None:
@@ -88,9 +89,7 @@ def _row_problem(pose: Mapping[str, float], dimensions: Mapping[str, float]) -> 
 
 def table_from_dimensions(length: float, width: float) -> SceneObject:
     """The table top as a plane patch spanning ``[0, length] x [0, width]`` at z = 0."""
-    return SceneObject(
-        TABLE_ID, TABLE_CLASS, [length / 2.0, width / 2.0, 0.0], np.eye(3), [length, width, 0.0]
-    )
+    return plane_patch(TABLE_ID, [length / 2.0, width / 2.0], [length, width])
 
 
 def estimate_table(objects: Sequence[SceneObject]) -> SceneObject | None:
@@ -108,18 +107,11 @@ def estimate_table(objects: Sequence[SceneObject]) -> SceneObject | None:
     """
     if not objects:
         return None
-    half = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], dtype=float) / 2.0
-    corners = [np.zeros((1, 2))]
-    for obj in objects:
-        local = half * obj.extents[:2]
-        corners.append(obj.centre[:2] + local @ obj.rotation[:2, :2].T)
-    points = np.concatenate(corners)
+    points = np.concatenate([np.zeros((1, 2)), *(obj.footprint for obj in objects)])
     low, high = points.min(axis=0), points.max(axis=0)
     size = np.maximum(high - low, 1e-3)
     centre = (low + high) / 2.0
-    return SceneObject(
-        TABLE_ID, TABLE_CLASS, [centre[0], centre[1], 0.0], np.eye(3), [size[0], size[1], 0.0]
-    )
+    return plane_patch(TABLE_ID, centre, size)
 
 
 def _build_scene(
@@ -391,3 +383,26 @@ def kth_xml(scene: Scene, annotated_from: str, colours: Sequence[str] | None = N
 
 def _escape(text: str) -> str:
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def choose_scene(scenes: Sequence[Scene], path: str | Path, scene_id: str | None) -> Scene:
+    """The one scene of a file, or the one named ``scene_id`` among those it holds.
+
+    Raises
+    ------
+    DataFileError
+        Naming ``path``, if it holds no scene, several without a ``scene_id``, or not that one.
+    """
+    if not scenes:
+        raise DataFileError(path, "holds no scene")
+    if scene_id is None:
+        if len(scenes) != 1:
+            raise DataFileError(
+                path,
+                f"holds {len(scenes)} scenes; choose one with --scene-id (e.g. {scenes[0].id})",
+            )
+        return scenes[0]
+    for scene in scenes:
+        if scene.id == scene_id:
+            return scene
+    raise DataFileError(path, f"no scene {scene_id!r}")

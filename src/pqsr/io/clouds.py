@@ -248,7 +248,7 @@ def write_pcd_arrays(
         c = np.asarray(colours).astype(np.uint32)
         columns.append((c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2])
         fields.append("rgb")
-        types.append(np.uint32)
+        types.append(np.uint32)  # type: ignore[arg-type]  # pypcd4 takes any numpy type
     out = pypcd4.PointCloud.from_points(columns, fields, types)
     metadata = out.metadata.model_copy(
         update={"width": width, "height": height, "viewpoint": tuple(map(float, viewpoint))}

@@ -1,0 +1,211 @@
+"""What the command line prints: rich tables of knowledge, relations, re-ranking and results.
+
+Printing only; every number comes from the library. Names from the user's files are printed
+literally (never as rich markup).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
+
+from .relations import RELATIONS
+from .scene import TABLE_CLASS
+
+if TYPE_CHECKING:
+    from .knowledge import SpatialKnowledge
+    from .pipeline import Detection
+    from .relations import RelationValues
+
+
+def fmt(value: float | None, digits: int = 3) -> str:
+    """A number with ``digits`` decimals; "-" for None or a non-finite value."""
+    return "-" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
+
+
+def knowledge_summary(
+    console: Console,
+    model: SpatialKnowledge, n_objects: int, top: int, min_count: int, with_table: bool
+) -> None:
+    counts = model.target_counts_
+    classes = Table(title=f"Classes ({int(counts.sum())} of {n_objects} objects used)")
+    classes.add_column("class")
+    classes.add_column("objects", justify="right")
+    for i in np.argsort(-counts, kind="stable"):
+        classes.add_row(Text(model.classes_[i]), f"{int(counts[i])}")
+    console.print(classes)
+    shown = [
+        i
+        for i, n in enumerate(counts)
+        if n >= min_count and (with_table or model.classes_[i] != TABLE_CLASS)
+    ]
+    if len(shown) < 2:
+        return
+    table = Table(
+        title=f"What the data says: strongest f(r, target, reference), classes with >= "
+        f"{min_count} objects; projective relations ranked by f minus the opposite's"
+    )
+    for column in ("relation", "target", "reference", "f", "opposite", "pairs seen"):
+        textual = column in ("relation", "target", "reference")
+        table.add_column(column, justify="left" if textual else "right")
+    index = np.ix_(shown, shown)
+    for r, name in enumerate(model.relation_names_):
+        other = RELATIONS[name].mirror
+        rank = model.f_[r][index].copy()
+        if other in model.relation_names_:
+            rank -= model.f_[model.relation_names_.index(other)][index]
+        np.fill_diagonal(rank, -np.inf)
+        for flat in np.argsort(-rank, axis=None, kind="stable")[:top]:
+            a, b = shown[flat // len(shown)], shown[flat % len(shown)]
+            opposite = (
+                f"{other}: {model.value(other, model.classes_[a], model.classes_[b]):.3f}"
+                if other in model.relation_names_
+                else ""
+            )
+            table.add_row(
+                name,
+                Text(model.classes_[a]),
+                Text(model.classes_[b]),
+                f"{model.f_[r, a, b]:.3f}",
+                opposite,
+                f"{int(model.pair_counts_[a, b])}",
+            )
+        table.add_section()
+    console.print(table)
+
+
+def comparison(console: Console, results: dict) -> None:
+    table = Table(title="Models side by side on the same folds (pooled)")
+    table.add_column("model")
+    for column in ("accuracy before", "accuracy after", "macro-F1 before", "macro-F1 after",
+                   "log-loss before", "log-loss after", "fold accuracy after"):  # fmt: skip
+        table.add_column(column, justify="right")
+    for name, (report, _) in results.items():
+        spread = report["spread"]["accuracy_after"]
+        table.add_row(
+            name, *[fmt(report[f"{k}_{w}"]) for k in ("accuracy", "macro_f1", "log_loss")
+                    for w in ("before", "after")],
+            f"{fmt(spread['mean'])} ± {fmt(spread['std'])}",
+        )  # fmt: skip
+    console.print(table)
+
+
+def evaluation(console: Console, result: dict, classes: Sequence[str], split: dict) -> None:
+    summary = Table(
+        title=f"model {result['model']['name']}, {split['kind']} split: {result['n_objects']} "
+        f"objects in {result['n_scenes']} scenes, {len(result['folds'])} folds "
+        "(before: perception alone, after: with context)"
+    )
+    for column in ("", "before", "after", "fold mean ± std (before)", "fold mean ± std (after)"):
+        summary.add_column(column, justify="left" if not column else "right")
+    for key, label in (("accuracy", "top-1 accuracy"), ("macro_f1", "macro-F1"),
+                       ("log_loss", "log-loss")):  # fmt: skip
+        spread = result["spread"]
+        summary.add_row(
+            label,
+            fmt(result[f"{key}_before"]),
+            fmt(result[f"{key}_after"]),
+            f"{fmt(spread[f'{key}_before']['mean'])} ± {fmt(spread[f'{key}_before']['std'])}",
+            f"{fmt(spread[f'{key}_after']['mean'])} ± {fmt(spread[f'{key}_after']['std'])}",
+        )
+    console.print(summary)
+    recall = Table(title="Per-class recall")
+    recall.add_column("class")
+    for column in ("objects", "before", "after"):
+        recall.add_column(column, justify="right")
+    for c in classes:
+        recall.add_row(
+            Text(c), str(result["objects_per_class"][c]), fmt(result["recall_before"][c]),
+            fmt(result["recall_after"][c]),
+        )  # fmt: skip
+    console.print(recall)
+    for title, table, marks, digits in (
+        ("Table 2 analogue: mean perception probability", result["table2"]["mean_probability"],
+         result["headline_before"], 3),
+        ("Table 3 analogue: mean re-ranked score (P * FI unnormalised for the paper model)",
+         result["table3"]["mean_score"], result["headline_after"], 5),
+    ):  # fmt: skip
+        grid = Table(title=f"{title}; rows predicted, columns true; * = column's highest")
+        grid.add_column("predicted")
+        for c in classes:
+            mark = "ok" if marks[c] else "NO" if marks[c] is False else ""
+            grid.add_column(Text(f"{c} {mark}"), justify="right")
+        values = np.array(table, dtype=float)
+        for i, c in enumerate(classes):
+            cells = []
+            for j in range(len(classes)):
+                v = values[i, j]
+                best = np.isfinite(values[:, j]).any() and np.nanargmax(values[:, j]) == i
+                cells.append(("*" if best else "") + fmt(v, digits))
+            grid.add_row(Text(c), *cells)
+        console.print(grid)
+    if len(result["folds"]) > 1:
+        per_fold = Table(title="Per fold")
+        for column in ("fold", "test groups", "objects", "before", "after"):
+            per_fold.add_column(
+                column, justify="right" if column in ("objects", "before", "after") else "left"
+            )
+        for fold in result["folds"]:
+            per_fold.add_row(
+                Text(fold["name"]), Text(groups(fold["test_groups"])), str(fold["n_objects"]),
+                fmt(fold["accuracy_before"]), fmt(fold["accuracy_after"]),
+            )  # fmt: skip
+        console.print(per_fold)
+
+
+def groups(names: list[str]) -> str:
+    """A fold's test desks, at most three named."""
+    return ",".join(names) if len(names) <= 3 else f"{len(names)} desks ({names[0]}, ...)"
+
+
+def relations_table(console: Console, scene_id: str, rv: RelationValues, show_all: bool) -> None:
+    """Every (target, reference) pair of a scene with its relation values."""
+    table = Table(title=Text(f"Relations in {scene_id}: value of r(target, reference)"))
+    table.add_column("target")
+    table.add_column("reference")
+    for name in rv.names:
+        table.add_column(name, justify="right")
+    ids = rv.object_ids
+    for t in range(len(ids)):
+        for s in range(len(ids)):
+            if t == s:
+                continue
+            row = rv.values[:, t, s]
+            if not show_all and not np.any(row > 0):
+                continue
+            table.add_row(Text(ids[t]), Text(ids[s]),
+                          *[f"{v:.2f}" if v > 0 else "[dim]·[/dim]" for v in row])  # fmt: skip
+    console.print(table)
+
+
+def reranked_table(console: Console, document: dict) -> None:
+    """Perceived and re-ranked label of every object (``pqsr rerank``'s output)."""
+    table = Table(title=Text(f"Re-ranked {document['scene']}"))
+    for column in ("object", "perception", "p", "re-ranked", "p'"):
+        table.add_column(column, justify="right" if column in ("p", "p'") else "left")
+    for object_id, entry in document["objects"].items():
+        before, after = entry["label_before"], entry["label"]
+        table.add_row(
+            Text(object_id), Text(before), f"{entry['perception'][before]:.2f}", Text(after),
+            f"{entry['reranked'][after]:.2f}", style="bold" if before != after else "",
+        )  # fmt: skip
+    console.print(table)
+
+
+def detection_table(console: Console, name: str, detection: Detection) -> None:
+    """Every segment of a cloud with its perceived and re-ranked label."""
+    out = Table(title=Text(f"Objects in {name}"))
+    for column in ("segment", "points", "perceived", "p", "label", "p'"):
+        out.add_column(column, justify="right" if column in ("points", "p", "p'") else "left")
+    classes = detection.classes
+    for i, obj in enumerate(detection.segmented.scene.objects[1:], start=1):
+        before, after = detection.labels_before[i - 1], detection.labels[i - 1]
+        out.add_row(obj.id, str(len(detection.segmented.indices[i - 1])), Text(before),
+                    fmt(detection.perception[i, classes.index(before)], 2), Text(after),
+                    fmt(detection.reranked[i, classes.index(after)], 2))  # fmt: skip
+    console.print(out)

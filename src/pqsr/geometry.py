@@ -1,0 +1,107 @@
+"""Plane geometry of boxes on a table: rotations about z, footprints, minimum-area rectangles.
+
+The one place where a box's footprint corners are computed; scenes, the simulator, the table
+estimate and the pictures all take them from here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_UNIT_SQUARE = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]]) / 2.0
+"""Corners of the unit square around the origin, counter-clockwise."""
+
+
+def yaw_rotation(yaw: float) -> np.ndarray:
+    """Rotation about the world z axis.
+
+    Parameters
+    ----------
+    yaw : float
+        Angle in radians, counter-clockwise seen from above.
+
+    Returns
+    -------
+    ndarray of shape (3, 3)
+        ``R_world_object`` for an object turned by ``yaw``.
+
+    Examples
+    --------
+    >>> (yaw_rotation(np.pi / 2) @ [1.0, 0.0, 0.0]).round(6).tolist()  # x turns into y
+    [0.0, 1.0, 0.0]
+    """
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def footprint_corners(
+    centres: np.ndarray, rotations: np.ndarray, extents: np.ndarray
+) -> np.ndarray:
+    """The four corners of each box's footprint, seen from above, counter-clockwise.
+
+    Parameters
+    ----------
+    centres : ndarray of shape (k, 2) or (k, 3)
+        Box centres (only x and y are used).
+    rotations : ndarray of shape (k, 3, 3) or (k, 2, 2)
+        ``R_world_object`` of each box (its top-left 2 x 2 block is used).
+    extents : ndarray of shape (k, 2) or (k, 3)
+        Box sizes along the box's own axes (only the first two are used).
+
+    Returns
+    -------
+    ndarray of shape (k, 4, 2)
+
+    Examples
+    --------
+    >>> footprint_corners(np.zeros((1, 2)), np.eye(3)[None], np.array([[2.0, 1.0]]))[0].tolist()
+    [[1.0, 0.5], [-1.0, 0.5], [-1.0, -0.5], [1.0, -0.5]]
+    """
+    centres = np.asarray(centres, dtype=float)[:, :2]
+    rotations = np.asarray(rotations, dtype=float)[:, :2, :2]
+    local = _UNIT_SQUARE[None] * np.asarray(extents, dtype=float)[:, None, :2]
+    return centres[:, None, :] + np.einsum("kij,kcj->kci", rotations, local)
+
+
+def minimum_area_rectangle(points_2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Smallest-area rectangle holding 2-D points (rotating calipers on the convex hull).
+
+    Parameters
+    ----------
+    points_2d : ndarray of shape (n, 2)
+
+    Returns
+    -------
+    centre : ndarray of shape (2,)
+    size : ndarray of shape (2,)
+        Extents along the rectangle's first and second axes; the first is the longer.
+    angle : float
+        Direction of the first axis, radians in (-pi, pi].
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    points_2d = np.asarray(points_2d, dtype=float)
+    try:
+        hull = points_2d[ConvexHull(points_2d).vertices]
+    except (QhullError, ValueError):
+        hull = points_2d  # collinear or too few points: every point is on the "hull"
+    edges = np.diff(np.vstack([hull, hull[:1]]), axis=0)
+    angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2))
+    if len(angles) == 0:
+        angles = np.zeros(1)
+    c, s = np.cos(angles), np.sin(angles)
+    u = hull @ np.stack([c, s])  # (h, a): coordinates along each candidate axis
+    v = hull @ np.stack([-s, c])
+    widths = u.max(axis=0) - u.min(axis=0)
+    heights = v.max(axis=0) - v.min(axis=0)
+    best = int(np.argmin(widths * heights))
+    axis_u, axis_v = np.array([c[best], s[best]]), np.array([-s[best], c[best]])
+    centre_uv = np.array(
+        [(u[:, best].max() + u[:, best].min()) / 2, (v[:, best].max() + v[:, best].min()) / 2]
+    )
+    centre = centre_uv[0] * axis_u + centre_uv[1] * axis_v
+    size = np.array([widths[best], heights[best]])
+    angle = float(np.arctan2(axis_u[1], axis_u[0]))
+    if size[1] > size[0]:
+        size, angle = size[::-1], angle + np.pi / 2
+    return centre, size, float(np.arctan2(np.sin(angle), np.cos(angle)))
