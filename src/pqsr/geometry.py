@@ -57,10 +57,10 @@ def footprint_corners(
     >>> footprint_corners(np.zeros((1, 2)), np.eye(3)[None], np.array([[2.0, 1.0]]))[0].tolist()
     [[1.0, 0.5], [-1.0, 0.5], [-1.0, -0.5], [1.0, -0.5]]
     """
-    centres = np.asarray(centres, dtype=float)[:, :2]
+    centres = np.asarray(centres, dtype=float)[:, None, :2]
     rotations = np.asarray(rotations, dtype=float)[:, :2, :2]
-    local = _UNIT_SQUARE[None] * np.asarray(extents, dtype=float)[:, None, :2]
-    return centres[:, None, :] + np.einsum("kij,kcj->kci", rotations, local)
+    local = _UNIT_SQUARE[None] * np.asarray(extents, dtype=float)[:, None, :2]  # (k, 4, 2)
+    return centres + local @ rotations.transpose(0, 2, 1)
 
 
 def minimum_area_rectangle(points_2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
