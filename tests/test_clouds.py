@@ -248,3 +248,20 @@ def test_real_desk_cloud_segments_match_the_labelled_points():
         assert max(ious) >= 0.5, (obj.id, max(ious))
     matched = match_segments(result.indices, annotated)
     assert sorted(m for m in matched if m) == ["Book", "Laptop", "Mug", "Pencil_case"]
+
+
+def test_segment_box_puts_the_longer_side_first_and_turns_with_it():
+    """Percentile extents can order the sides otherwise than the hull; the box never does."""
+    from pqsr.features import segment_box
+
+    rng = np.random.default_rng(4)
+    # A 10 x 11 cm patch, and three stray points that make the hull (not the 0.5-99.5
+    # percentiles) longest along x.
+    points = np.column_stack([rng.uniform(0, 0.10, 1000), rng.uniform(0, 0.11, 1000),
+                              rng.uniform(0, 0.05, 1000)])  # fmt: skip
+    points = np.vstack([points, [[0.3, 0.05, 0.02], [0.31, 0.06, 0.02], [0.29, 0.04, 0.02]]])
+    _, yaw, extents = segment_box(points)
+    assert extents[0] >= extents[1]
+    assert extents[0] == pytest.approx(0.11, abs=0.005)
+    axis = np.array([np.cos(yaw), np.sin(yaw)])
+    assert abs(axis[1]) > 0.99  # the longer side runs along y: the box turned with it

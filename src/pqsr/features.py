@@ -173,6 +173,9 @@ def segment_box(points_table: np.ndarray) -> tuple[np.ndarray, float, np.ndarray
     bottom = 0.0 if bottom < RESTING else float(bottom)
     top = max(float(top), bottom + MIN_EXTENT)
     size = np.maximum(size, MIN_EXTENT)
+    if size[1] > size[0]:  # the percentile extents can order the sides otherwise than the hull
+        size = size[::-1]
+        yaw = float(np.arctan2(np.cos(yaw), -np.sin(yaw)))  # yaw + 90 degrees, in (-pi, pi]
     centre = np.array([centre_xy[0], centre_xy[1], (bottom + top) / 2.0])
     return centre, yaw, np.array([size[0], size[1], top - bottom])
 
