@@ -126,7 +126,7 @@ def _segmentation_params(up: str) -> SegmentationParams:
         raise ValueError(f"--up must be three comma-separated numbers; got {up!r}") from None
     if len(vector) != 3:
         raise ValueError(f"--up must be three comma-separated numbers; got {up!r}")
-    return SegmentationParams(up=vector)  # type: ignore[arg-type]
+    return SegmentationParams(up=vector)
 
 
 @app.command()
