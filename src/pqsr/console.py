@@ -96,6 +96,9 @@ def comparison(console: Console, results: dict) -> None:
 
 
 def evaluation(console: Console, result: dict, classes: Sequence[str], split: dict) -> None:
+    """One model's evaluation: the summary, per-class recall, Tables 2 and 3, per fold."""
+    from .evaluation import column_best
+
     summary = Table(
         title=f"model {result['model']['name']}, {split['kind']} split: {result['n_objects']} "
         f"objects in {result['n_scenes']} scenes, {len(result['folds'])} folds "
@@ -136,12 +139,9 @@ def evaluation(console: Console, result: dict, classes: Sequence[str], split: di
             mark = "ok" if marks[c] else "NO" if marks[c] is False else ""
             grid.add_column(Text(f"{c} {mark}"), justify="right")
         values = np.array(table, dtype=float)
+        best = column_best(values)
         for i, c in enumerate(classes):
-            cells = []
-            for j in range(len(classes)):
-                v = values[i, j]
-                best = np.isfinite(values[:, j]).any() and np.nanargmax(values[:, j]) == i
-                cells.append(("*" if best else "") + fmt(v, digits))
+            cells = [("*" if best[i, j] else "") + fmt(v, digits) for j, v in enumerate(values[i])]
             grid.add_row(Text(c), *cells)
         console.print(grid)
     if len(result["folds"]) > 1:

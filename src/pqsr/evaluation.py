@@ -227,6 +227,27 @@ def mean_score_table(y: np.ndarray, S: np.ndarray, n_classes: int) -> np.ndarray
     return table
 
 
+def column_best(table: np.ndarray) -> np.ndarray:
+    """Where each column (true class) of a mean-score table has its highest value.
+
+    Returns
+    -------
+    ndarray of bool, shape (C, C)
+        One True per column with a finite value, at its first maximum.
+
+    Examples
+    --------
+    >>> column_best(np.array([[0.2, np.nan], [0.7, np.nan]])).tolist()
+    [[False, False], [True, False]]
+    """
+    table = np.asarray(table, dtype=float)
+    best = np.zeros(table.shape, dtype=bool)
+    for j in range(table.shape[1]):
+        if np.isfinite(table[:, j]).any():
+            best[np.nanargmax(table[:, j]), j] = True
+    return best
+
+
 def headline(table: np.ndarray) -> list[bool | None]:
     """For each true class (column), whether its highest mean score is on its own row."""
     return [

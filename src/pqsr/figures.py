@@ -173,7 +173,9 @@ def evaluated_scene_figure(
             after = classes[int(np.argmax(pooled.after[i]))]
             true = classes[int(label)]
             lines = [obj.id, f"{before} -> {after}"] + ([f"true: {true}"] if after != true else [])
-            captions.append("\n".join(lines))
+            # The table is the frame the others stand in: captioned only when it is wrong.
+            right_table = obj.label == TABLE_CLASS and after == true
+            captions.append("" if right_table else "\n".join(lines))
             wrong.append(after != true)
         else:
             captions.append(f"{obj.id}\n(not scored)")

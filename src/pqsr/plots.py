@@ -208,11 +208,14 @@ def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
     for obj, outline, caption, bad in zip(
         scene.objects, corners, scene_figure.captions, scene_figure.wrong, strict=True
     ):
-        table = obj.label == TABLE_CLASS and not caption
+        table = obj.label == TABLE_CLASS
         colour = "red" if bad else ("0.3" if table else "black")
         ax.add_patch(Polygon(outline, closed=True, fill=False, edgecolor=colour,
                              linewidth=1.0 if table else 1.2))  # fmt: skip
-        if caption:
+        if caption and obj.label == TABLE_CLASS:  # at its corner, clear of what stands on it
+            ax.text(*outline.min(axis=0) + 0.02, caption, fontsize=6.5, ha="left", va="bottom",
+                    color=colour)  # fmt: skip
+        elif caption:
             ax.text(*obj.centre[:2], caption, fontsize=6.5, ha="center", va="center",
                     color=colour)  # fmt: skip
     if view is None and len(scene):

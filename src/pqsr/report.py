@@ -146,15 +146,19 @@ def _image(path: Path) -> str:
 
 
 def _html_table(table, classes: Sequence[str], digits: int) -> str:
+    import html
+
+    from .evaluation import column_best
+
     values = np.array(table, dtype=float)
-    rows = ["<tr><th>predicted \\ true</th>" + "".join(f"<th>{c}</th>" for c in classes) + "</tr>"]
-    for i, name in enumerate(classes):
+    best = column_best(values)
+    names = [html.escape(c) for c in classes]
+    rows = ["<tr><th>predicted \\ true</th>" + "".join(f"<th>{c}</th>" for c in names) + "</tr>"]
+    for i, name in enumerate(names):
         cells = []
-        for j in range(len(classes)):
-            v = values[i, j]
-            best = np.isfinite(values[:, j]).any() and np.nanargmax(values[:, j]) == i
+        for j, v in enumerate(values[i]):
             text = "" if not np.isfinite(v) else f"{v:.{digits}f}"
-            cells.append(f'<td class="{"best" if best else ""}">{text}</td>')
+            cells.append(f'<td class="{"best" if best[i, j] else ""}">{text}</td>')
         rows.append(f"<tr><th>{name}</th>{''.join(cells)}</tr>")
     return '<table class="grid">' + "".join(rows) + "</table>"
 
