@@ -3,6 +3,10 @@
 
 Run: python benchmarks/bench_context.py [--repeats N]
 
+Then, for model files (issue 10 target: load a model file and re-rank a 100-object scene in
+under 5 ms after loading): each model's file size, the time to load it (with the libraries
+imported), and the time to re-rank another detector's distributions for 100 objects.
+
 It fits both models on small generated desks (the inference cost does not depend on what was
 learned), then times, on scenes of 10 to 1000 random objects, the whole per-scene inference
 after perception: the seven relations, then the context model (learned) or the field
@@ -13,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -22,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from conftest import random_scene, synthetic_desks
 
-from pqsr.models import LearnedModel, PaperModel
+from pqsr.models import LearnedModel, PaperModel, load_model, save_model
 from pqsr.observers import BoxObserver
 
 TARGETS_MS = {100: 1.0, 1000: 30.0}
@@ -59,6 +64,21 @@ def main() -> None:
         ratio = f"{t_learned / target:.2f}" if target else "-"
         shown = f"{target:.0f}" if target else "-"
         print("".join(f"{v:>16}" for v in (k, f"{t_learned:.3f}", f"{t_paper:.3f}", shown, ratio)))
+    print()
+    header = ("model file", "KB", "load ms", "rerank 100 ms", "ratio to 5 ms")
+    print("".join(f"{h:>16}" for h in header))
+    scene = random_scene(100, 100, labels=observer.classes)
+    P = np.random.default_rng(100).dirichlet(np.ones(n_classes), size=100)
+    with tempfile.TemporaryDirectory() as folder:
+        for model in (learned, paper):
+            path = Path(folder) / f"{model.name}.json"
+            save_model(model, path)
+            load_ms = median_ms(lambda p=path: load_model(p), args.repeats)
+            loaded = load_model(path)
+            rerank_ms = median_ms(lambda m=loaded: m.rerank(scene, P), args.repeats)
+            row = (model.name, f"{path.stat().st_size / 1024:.0f}", f"{load_ms:.2f}",
+                   f"{rerank_ms:.3f}", f"{(load_ms + rerank_ms) / 5.0:.2f}")  # fmt: skip
+            print("".join(f"{v:>16}" for v in row))
 
 
 if __name__ == "__main__":

@@ -91,7 +91,7 @@ def test_rerank_round_trip(tmp_path, desk, knowledge):
     ("probs", "message"),
     [
         ({"Table": {"Table": 1}, "Mouse": {"Teapot": 1}, "Monitor_1": {"Monitor": 1}},
-         "unknown class 'Teapot'"),
+         "object 'Mouse': no probability for any known class"),
         ({"Table": {"Table": 1}, "Mouse": {"Mouse": 1}}, r"no probabilities for object\(s\)"),
         ({"Table": {"Table": 1}, "Mouse": {"Mouse": -1}, "Monitor_1": {"Monitor": 1}},
          "must be a number >= 0"),
@@ -108,6 +108,23 @@ def test_rerank_bad_probabilities_leave_the_output_alone(tmp_path, desk, knowled
     assert message.replace("\\", "").split("(")[0] in result.stderr
     assert str(path) in result.stderr
     assert out.read_text() == "precious"
+
+
+def test_rerank_leaves_out_unknown_classes_with_a_warning_and_the_table_may_be_omitted(
+    tmp_path, desk, knowledge
+):
+    probs = tmp_path / "p.json"
+    probs.write_text(json.dumps({"Mouse": {"Mouse": 0.5, "Teapot": 0.5},
+                                 "Monitor_1": {"Monitor": 1}}))  # fmt: skip
+    out = tmp_path / "o.json"
+    result = run("rerank", "--knowledge", knowledge, "--scene", desk, "--probs", probs,
+                 "--out", out)  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "warning:" in result.stderr and "Teapot" in result.stderr
+    assert "np.str_" not in result.stderr
+    data = json.loads(out.read_text())
+    assert data["objects"]["Table"]["perception"]["Table"] == 1.0  # the omitted table row
+    assert data["objects"]["Mouse"]["perception"]["Mouse"] == 1.0  # Teapot's mass left out
 
 
 def test_knowledge_of_another_version_is_refused(tmp_path, desk, knowledge):

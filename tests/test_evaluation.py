@@ -11,10 +11,10 @@ from conftest import synthetic_desks
 from typer.testing import CliRunner
 
 import pqsr
+from pqsr.classes import choose_classes
 from pqsr.cli import app
 from pqsr.evaluation import (
     accuracy,
-    choose_classes,
     desk_folds,
     explicit_fold,
     headline,
@@ -96,8 +96,9 @@ def test_class_sets():
                                                    "Table")  # fmt: skip
     with pytest.raises(ValueError, match="at least two"):
         choose_classes(scenes, min_count=100)
-    with pytest.raises(ValueError, match="'paper' or a list"):
-        choose_classes(scenes, "all")
+    assert choose_classes(scenes, "all") == choose_classes(scenes, min_count=1)
+    with pytest.raises(ValueError, match="'paper', 'all' or a list"):
+        choose_classes(scenes, "most")
 
 
 def test_others_are_kept_as_references_but_never_scored():

@@ -56,7 +56,10 @@ _EXPORTS = {
     "desk_folds": "evaluation",
     "paper_folds": "evaluation",
     "explicit_fold": "evaluation",
-    "Recognizer": "pipeline",
+    "Recognizer": "recognizer",
+    "load_model": "models",
+    "save_model": "models",
+    "train_model": "training",
     "segment_file": "pipeline",
 }
 
@@ -93,14 +96,17 @@ __all__ = [
     "default_viewpoint",
     "desk_folds",
     "explicit_fold",
+    "load_model",
     "load_scenes",
     "make_model",
     "paper_folds",
     "read_cloud",
     "relation_values",
     "run_evaluation",
+    "save_model",
     "scene_group",
     "segment_file",
+    "train_model",
 ]
 
 
@@ -124,10 +130,11 @@ if TYPE_CHECKING:
     from .io.annotations import AnnotationWarning, load_scenes
     from .io.clouds import PointCloud, read_cloud
     from .knowledge import SpatialKnowledge
-    from .models import MODELS, LearnedModel, PaperModel, make_model
+    from .models import MODELS, LearnedModel, PaperModel, load_model, make_model, save_model
     from .observers import BoxObserver, CloudObserver, Observation
     from .perception import FeatureClassifier
-    from .pipeline import Recognizer, segment_file
+    from .pipeline import segment_file
+    from .recognizer import Recognizer
     from .relations import (
         RELATION_NAMES,
         RELATIONS,
@@ -144,3 +151,4 @@ if TYPE_CHECKING:
         default_viewpoint,
         scene_group,
     )
+    from .training import train_model

@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from .errors import DataFileError
 from .io.files import read_json
 from .scene import TABLE_CLASS
+
+if TYPE_CHECKING:
+    from .scene import Scene
 
 PAPER_CLASSES: tuple[str, ...] = (TABLE_CLASS, "Keyboard", "Monitor", "Mouse", "Mug", "Phone")
 """The six classes of the paper's experiment (Section 5)."""
@@ -67,3 +73,36 @@ def load_class_map(path: str | Path) -> dict[str, str]:
             'class map must be a JSON object of names to class names, e.g. {"Mobile": "Phone"}',
         )
     return data
+
+
+def choose_classes(
+    scenes: Sequence[Scene], classes: Sequence[str] | str = "paper", min_count: int | None = None
+) -> tuple[str, ...]:
+    """The class set: ``"paper"``, ``"all"``, a list, or every class with ``min_count`` objects.
+
+    ``min_count`` counts objects in ``scenes`` (pass the training scenes) and takes precedence;
+    ``"all"`` is every class with an object there.
+
+    Examples
+    --------
+    >>> choose_classes([], ["Mug", "Mouse"])
+    ('Mug', 'Mouse')
+    """
+    if classes == "all" and min_count is None:
+        min_count = 1
+    if min_count is not None:
+        if min_count < 1:
+            raise ValueError(f"min_count must be at least 1; got {min_count}")
+        labels, counts = np.unique(
+            [o.label for s in scenes for o in s.objects if o.label is not None], return_counts=True
+        )
+        chosen = tuple(str(c) for c, n in zip(labels, counts, strict=True) if n >= min_count)
+    elif isinstance(classes, str):
+        if classes != "paper":
+            raise ValueError(f"classes must be 'paper', 'all' or a list of names; got {classes!r}")
+        chosen = PAPER_CLASSES
+    else:
+        chosen = tuple(classes)
+    if len(chosen) < 2 or len(set(chosen)) != len(chosen):
+        raise ValueError(f"need at least two distinct classes; got {', '.join(chosen) or 'none'}")
+    return chosen

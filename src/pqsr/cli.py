@@ -14,7 +14,8 @@ from __future__ import annotations
 import functools
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
@@ -76,17 +77,16 @@ PaperOption = Annotated[
 ]
 
 
-def _scenes(paths: list[Path], class_map: Path | None) -> list[Scene]:
-    """Load scenes; annotation warnings become one line each on stderr."""
-    from .classes import load_class_map
-    from .io.annotations import AnnotationWarning, load_scenes
+@contextmanager
+def _warnings_printed() -> Iterator[None]:
+    """pqsr's warnings (data left out or changed) become one line each on stderr."""
+    from .errors import PqsrWarning
 
-    mapping = load_class_map(class_map) if class_map is not None else None
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", AnnotationWarning)
-        scenes = load_scenes(paths, class_map=mapping)
+        warnings.simplefilter("always", PqsrWarning)
+        yield
     for warning in caught:
-        if issubclass(warning.category, AnnotationWarning):
+        if issubclass(warning.category, PqsrWarning):
             errors.print(
                 f"warning: {warning.message}", highlight=False, markup=False, soft_wrap=True
             )
@@ -94,7 +94,20 @@ def _scenes(paths: list[Path], class_map: Path | None) -> list[Scene]:
             warnings.warn_explicit(
                 warning.message, warning.category, warning.filename, warning.lineno
             )
-    return scenes
+
+
+def _scenes(paths: list[Path], class_map: Path | None) -> list[Scene]:
+    """Load scenes; annotation warnings become one line each on stderr."""
+    from .io.annotations import load_scenes
+
+    with _warnings_printed():
+        return load_scenes(paths, class_map=_class_map(class_map))
+
+
+def _class_map(path: Path | None) -> dict[str, str] | None:
+    from .classes import load_class_map
+
+    return load_class_map(path) if path is not None else None
 
 
 def _one_scene(path: Path, scene_id: str | None, class_map: Path | None = None) -> Scene:
@@ -193,30 +206,53 @@ def relations(
     relations_table(console, chosen.id, relation_values(chosen, params=params), show_all)
 
 
+ModelOption = Annotated[
+    Path | None, typer.Option("--model", help="Model file from `pqsr train` (either model).")
+]
+
+
 @app.command()
 @_user_errors
 def rerank(
-    knowledge: Annotated[Path, typer.Option(help="Knowledge file from `pqsr learn`.")],
     scene: Annotated[Path, typer.Option(help="Scene file (KTH XML, or a JSON bundle).")],
     probs: Annotated[
         Path,
         typer.Option(help='JSON: {"object id": {"Class": probability, ...}, ...} per object.'),
     ],
     out: Annotated[Path, typer.Option("--out", "-o", help="JSON file to write.")],
+    model: ModelOption = None,
+    knowledge: Annotated[
+        Path | None, typer.Option(help="Or a knowledge file from `pqsr learn` (P * FI).")
+    ] = None,
     scene_id: Annotated[str | None, typer.Option(help="Which scene of a bundle.")] = None,
     class_map: ClassMapOption = None,
 ) -> None:
-    """Re-rank a detector's class probabilities with learned spatial knowledge."""
+    """Re-rank a detector's class probabilities with a model's spatial context."""
     from .console import reranked_table
     from .io.probabilities import read_probabilities, reranked_document
-    from .knowledge import SpatialKnowledge
     from .report import write_json
 
-    model = SpatialKnowledge.load(knowledge)
+    if (model is None) == (knowledge is None):
+        raise ValueError("give a model file (--model) or a knowledge file (--knowledge)")
     chosen = _one_scene(scene, scene_id, class_map)
-    P = read_probabilities(probs, chosen, model.classes_)
-    document = reranked_document(chosen, model.classes_, P, model.field_intensity(chosen, P),
-                                 model.rerank(chosen, P), str(knowledge))  # fmt: skip
+    if model is not None:
+        from .models import load_model
+
+        recognizer = load_model(model)
+        with _warnings_printed():
+            P = read_probabilities(probs, chosen, recognizer.classes_)
+        document = reranked_document(
+            chosen, recognizer.classes_, P, recognizer.context_log_ratio(chosen, P),
+            recognizer.rerank(chosen, P), str(model), "context_log_ratio", "model",
+        )  # fmt: skip
+    else:
+        from .knowledge import SpatialKnowledge
+
+        kb = SpatialKnowledge.load(knowledge)  # type: ignore[arg-type]
+        with _warnings_printed():
+            P = read_probabilities(probs, chosen, kb.classes_)
+        document = reranked_document(chosen, kb.classes_, P, kb.field_intensity(chosen, P),
+                                     kb.rerank(chosen, P), str(knowledge))  # fmt: skip
     write_json(out, document)
     reranked_table(console, document)
     _say(f"wrote {out}")
@@ -261,6 +297,14 @@ def evaluate(
             "(the paper as METHOD.md reads it). The first is the one --json puts at the top."
         ),
     ] = DEFAULT_MODEL,
+    detector: Annotated[
+        str | None,
+        typer.Option(help="Re-rank a simulated detector instead of perception: 'true:P' (the "
+                     "true class at P) or 'confusion' (drawn from perception's confusions)."),
+    ] = None,
+    calibrate: Annotated[
+        bool, typer.Option("--calibrate", help="With --detector: calibrate on held-out desks.")
+    ] = False,
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Write every figure here.")
     ] = None,
@@ -271,7 +315,8 @@ def evaluate(
     from rich.progress import Progress
 
     from . import console as show
-    from .evaluation import choose_classes, explicit_fold, make_folds, run_evaluation
+    from .classes import choose_classes
+    from .evaluation import explicit_fold, make_folds, run_evaluation
     from .models import make_model
     from .observers import BoxObserver
     from .report import write_evaluation
@@ -279,6 +324,11 @@ def evaluate(
     models = _names(model, "--model") or []
     for name in models:
         make_model(name)  # an unknown model fails before any data is read
+    if detector is not None:
+        from .detectors import make_detector
+
+        if detector != "confusion":
+            make_detector(detector, [])  # a bad spec fails before any data is read
     if train or test:
         if not (train and test):
             raise ValueError("--train and --test go together")
@@ -303,7 +353,8 @@ def evaluate(
     observer = BoxObserver(chosen, others, noise, seed, group)  # type: ignore[arg-type]
     with Progress(console=errors, transient=True) as bar:
         task = bar.add_task(f"{split_info['kind']} folds", total=len(folds))
-        results = run_evaluation(folds, observer, models, lambda _: bar.advance(task))
+        results = run_evaluation(folds, observer, models, lambda _: bar.advance(task),
+                                 detector, calibrate, seed)  # fmt: skip
     for name in models:
         show.evaluation(console, results[name][0], chosen, split_info)
     if len(models) > 1:
@@ -404,20 +455,40 @@ def train_perception(
 @_user_errors
 def detect(
     cloud: Annotated[Path, typer.Argument(help="A .pcd or .ply cloud.")],
-    perception: Annotated[Path, typer.Option(help="File from `pqsr train-perception`.")],
-    knowledge: Annotated[Path, typer.Option(help="File from `pqsr learn`.")],
     json_out: Annotated[Path, typer.Option("--json", help="Objects with their labels.")],
+    model: ModelOption = None,
+    perception: Annotated[
+        Path | None, typer.Option(help="Or a file from `pqsr train-perception` (with --knowledge).")
+    ] = None,
+    knowledge: Annotated[Path | None, typer.Option(help="File from `pqsr learn`.")] = None,
     png: Annotated[Path | None, typer.Option(help="Top-down picture with labels.")] = None,
+    unknown: Annotated[
+        str, typer.Option(help="'on': segments unlike every known class are Unknown; 'off'.")
+    ] = "on",
     up: UpOption = "0,0,1",
     seed: SeedOption = 0,
 ) -> None:
-    """Segment a cloud, perceive each object, re-rank with spatial knowledge, label it."""
+    """Segment a cloud, perceive each object, re-rank with spatial context, label it."""
     from .console import detection_table
-    from .pipeline import Recognizer
     from .plots import plot_scene, segmentation_figure
+    from .recognizer import Recognizer
     from .report import write_json
 
-    recognizer = Recognizer.from_files(perception, knowledge, _segmentation_params(up), seed)
+    if unknown not in ("on", "off"):
+        raise ValueError(f"--unknown must be 'on' or 'off'; got {unknown!r}")
+    params = _segmentation_params(up)
+    if model is not None:
+        if perception is not None or knowledge is not None:
+            raise ValueError("give --model, or --perception with --knowledge, not both")
+        from .models import load_model
+
+        recognizer = Recognizer(load_model(model), params, seed)
+    elif perception is not None and knowledge is not None:
+        recognizer = Recognizer.from_files(perception, knowledge, params, seed)
+    else:
+        raise ValueError("give a model file (--model, from `pqsr train`), or --perception "
+                         "with --knowledge")  # fmt: skip
+    recognizer.unknown = unknown == "on"
     detection = recognizer.detect(cloud)
     write_json(json_out, detection.to_document())
     detection_table(console, cloud.name, detection)
@@ -426,6 +497,86 @@ def detect(
         plot_scene(segmentation_figure(segmented.scene, segmented.top_view(), detection.labels),
                    png)  # fmt: skip
     _say(f"wrote {json_out}")
+
+
+@app.command()
+@_user_errors
+def train(
+    sources: Annotated[
+        list[Path],
+        typer.Argument(help="Box front end: KTH bundles, XML files, folders. Cloud front end: "
+                       "annotation XML files (or folders) with their clouds beside them."),
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (JSON).")],
+    model: Annotated[str, typer.Option("--model", help="'learned' or 'paper'.")] = DEFAULT_MODEL,
+    front_end: Annotated[
+        str, typer.Option(help="'box' (annotated boxes with noise) or 'cloud' (segmented clouds).")
+    ] = "box",
+    classes: Annotated[
+        str, typer.Option(help="'paper' (the six classes), 'all', or a comma-separated list.")
+    ] = "paper",
+    min_count: Annotated[
+        int | None, typer.Option(help="Every class with at least this many objects.")
+    ] = None,
+    others: Annotated[
+        str, typer.Option(help="Objects of other classes: 'drop' or keep as 'reference'.")
+    ] = "drop",
+    noise: Annotated[float, typer.Option(help="Box front end noise (m).")] = DEFAULT_NOISE,
+    seed: Annotated[int, typer.Option(help="Seed of the box noise or of the plane RANSAC.")] = 0,
+    group: Annotated[
+        str, typer.Option(help="Regex whose first group names a scene's desk.")
+    ] = DEFAULT_GROUP,
+    unknown_quantile: Annotated[
+        float, typer.Option(help="Share of known objects the Unknown threshold may reject.")
+    ] = 0.01,
+    up: UpOption = "0,0,1",
+    class_map: ClassMapOption = None,
+) -> None:
+    """Fit a whole recognizer (perception and context) and write it to one model file."""
+    from .models import save_model
+    from .training import train_model
+
+    chosen = "paper" if classes == "paper" else "all" if classes == "all" else _names(classes)
+    start = time.perf_counter()
+    with _warnings_printed():
+        fitted, provenance = train_model(
+            [str(s) for s in sources], model, front_end, chosen or [], min_count,  # type: ignore[arg-type]
+            others, noise, seed, group, _segmentation_params(up), _class_map(class_map),  # type: ignore[arg-type]
+            unknown_quantile=unknown_quantile,
+        )  # fmt: skip
+    save_model(fitted, out, **provenance)
+    summary: dict = fitted.training_
+    _say(f"trained {fitted.name} on {summary['n_objects']} objects of "
+         f"{len(fitted.classes_)} classes in {summary['n_scenes']} scenes "
+         f"({len(summary['groups'])} desks) in {time.perf_counter() - start:.1f} s; "
+         f"context: {fitted.describe()['context']}; wrote {out}")  # fmt: skip
+
+
+@app.command()
+@_user_errors
+def calibrate(
+    scenes: Annotated[
+        list[Path], typer.Argument(help="Held-out labelled scenes the model was not trained on.")
+    ],
+    model: Annotated[Path, typer.Option("--model", help="Model file from `pqsr train`.")],
+    probs: Annotated[
+        Path,
+        typer.Option(help='Your detector\'s outputs: {"scene id": {"object id": {"Class": p}}}.'),
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Calibrated model file to write.")],
+    class_map: ClassMapOption = None,
+) -> None:
+    """Fit how much context re-weighs a detector's outputs, on scenes held out from training."""
+    from .models import load_model, save_model
+    from .training import calibrate_from_files
+
+    fitted = load_model(model)
+    with _warnings_printed():
+        calibration = calibrate_from_files(fitted, _scenes(scenes, class_map), probs)
+    save_model(fitted, out)
+    _say(f"calibrated on {calibration['n_objects']} objects: tau {calibration['tau']:g}, "
+         f"beta {calibration['beta']:g}; log-loss {calibration['log_loss_detector']:.3f} "
+         f"(detector alone) -> {calibration['log_loss']:.3f}; wrote {out}")  # fmt: skip
 
 
 @app.command()

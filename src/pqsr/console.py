@@ -19,7 +19,7 @@ from .scene import TABLE_CLASS
 
 if TYPE_CHECKING:
     from .knowledge import SpatialKnowledge
-    from .pipeline import Detection
+    from .recognizer import Detection
     from .relations import RelationValues
 
 
@@ -202,10 +202,13 @@ def detection_table(console: Console, name: str, detection: Detection) -> None:
     out = Table(title=Text(f"Objects in {name}"))
     for column in ("segment", "points", "perceived", "p", "label", "p'"):
         out.add_column(column, justify="right" if column in ("points", "p", "p'") else "left")
-    classes = detection.classes
     for i, obj in enumerate(detection.segmented.scene.objects[1:], start=1):
         before, after = detection.labels_before[i - 1], detection.labels[i - 1]
         out.add_row(obj.id, str(len(detection.segmented.indices[i - 1])), Text(before),
-                    fmt(detection.perception[i, classes.index(before)], 2), Text(after),
-                    fmt(detection.reranked[i, classes.index(after)], 2))  # fmt: skip
+                    fmt(detection.perception[i].max(), 2), Text(after),
+                    fmt(detection.reranked[i].max(), 2))  # fmt: skip
     console.print(out)
+    n_unknown = int(detection.unknown.sum())
+    if n_unknown:
+        console.print(f"{n_unknown} segment(s) unlike every known class are Unknown (their best "
+                      "known class and its p' are kept in the JSON)", highlight=False)  # fmt: skip

@@ -252,6 +252,55 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):
         return self.classes_[best]
 
 
+    # -- files ----------------------------------------------------------------------------
+
+    def to_dict(self) -> dict:
+        """The fitted regression as a JSON-ready mapping (what prediction needs)."""
+        check_is_fitted(self, "coef_")
+        if not np.issubdtype(self.classes_.dtype, np.integer):
+            raise ValueError("only a classifier of integer class indices can be saved")
+        return {"C": self.C_, "classes": self.classes_.tolist(), "mean": self.mean_.tolist(),
+                "scale": self.scale_.tolist(), "coef": self.coef_.tolist(),
+                "intercept": self.intercept_.tolist()}  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, data: object) -> ContextClassifier:
+        """Rebuild from :meth:`to_dict` output.
+
+        Raises
+        ------
+        ValueError
+            Saying which field is missing or has the wrong shape.
+        """
+        if not isinstance(data, dict):
+            raise ValueError("the context model must be a mapping")
+        try:
+            classes = np.array(data["classes"], dtype=np.int64)
+            arrays = {k: np.array(data[k], dtype=float) for k in ("mean", "scale", "coef",
+                                                                   "intercept")}  # fmt: skip
+            C = float(data["C"])
+        except (KeyError, TypeError, ValueError, OverflowError) as error:
+            raise ValueError(f"incomplete context model ({error})") from None
+        n_features = arrays["mean"].shape[0] if arrays["mean"].ndim == 1 else -1
+        n_rows = max(len(classes), 1) if len(classes) > 1 else 1
+        shapes = {"mean": (n_features,), "scale": (n_features,), "coef": (n_rows, n_features),
+                  "intercept": (n_rows,)}  # fmt: skip
+        for name, shape in shapes.items():
+            if arrays[name].shape != shape or not np.all(np.isfinite(arrays[name])):
+                raise ValueError(f"context '{name}' must be finite with shape {shape}")
+        if classes.ndim != 1 or np.any(classes < 0) or not (np.isfinite(C) and C > 0):
+            raise ValueError("context 'classes' must be class indices and 'C' positive")
+        if np.any(arrays["scale"] <= 0):
+            raise ValueError("context 'scale' must be positive")
+        model = cls(C=C)
+        model.classes_, model.C_, model.n_features_in_ = classes, C, n_features
+        model.mean_, model.scale_ = arrays["mean"], arrays["scale"]
+        # Fortran order, as scikit-learn leaves a fitted coef_: the same matrix product, to the bit.
+        model.coef_, model.intercept_ = np.asfortranarray(arrays["coef"]), arrays["intercept"]
+        model.cv_log_loss_, model.cv_proba_ = {}, None
+        return model
+
+
 def spread_columns(proba: np.ndarray, columns: np.ndarray, n_classes: int) -> np.ndarray:
     """Probabilities over some classes spread over the whole class set, the rest floored.
 

@@ -34,5 +34,9 @@ class KnowledgeFileError(DataFileError):
     """A knowledge file is malformed, of another format version, or inconsistent."""
 
 
+class PqsrWarning(UserWarning):
+    """Something in the user's data was left out or changed; the command line prints it."""
+
+
 class NotFittedError(PqsrError, ValueError, AttributeError):
     """A model was used before it was fitted or loaded (the same bases as scikit-learn's)."""

@@ -20,10 +20,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .classes import PAPER_CLASSES
-from .models import DEFAULT_MODEL, LearnedModel, PaperModel, make_model
+from .detectors import ConfusionDetector, TrueClassDetector, make_detector
+from .model_base import Recognition, SceneModel
+from .models import DEFAULT_MODEL, make_model
 from .observers import Observation, Observer
 from .scene import DEFAULT_GROUP, Scene, scene_group
+
+Detector = TrueClassDetector | ConfusionDetector
 
 LOG_LOSS_EPS = 1e-15
 
@@ -143,31 +146,6 @@ def make_folds(
         return folds, {"kind": "paper", "group_pattern": group, "repeats": repeats, "seed": seed,
                        "n_train": 6, "n_test": 20, "desk_disjoint": desk_disjoint}  # fmt: skip
     raise ValueError(f"--split must be 'desk' or 'paper'; got {split!r}")
-
-
-def choose_classes(
-    scenes: Sequence[Scene], classes: Sequence[str] | str = "paper", min_count: int | None = None
-) -> tuple[str, ...]:
-    """The class set: ``"paper"``, an explicit list, or every class with ``min_count`` objects.
-
-    ``min_count`` counts objects in ``scenes`` (pass the training scenes) and takes precedence.
-    """
-    if min_count is not None:
-        if min_count < 1:
-            raise ValueError(f"min_count must be at least 1; got {min_count}")
-        labels, counts = np.unique(
-            [o.label for s in scenes for o in s.objects if o.label is not None], return_counts=True
-        )
-        chosen = tuple(str(c) for c, n in zip(labels, counts, strict=True) if n >= min_count)
-    elif isinstance(classes, str):
-        if classes != "paper":
-            raise ValueError(f"classes must be 'paper' or a list of names; got {classes!r}")
-        chosen = PAPER_CLASSES
-    else:
-        chosen = tuple(classes)
-    if len(chosen) < 2 or len(set(chosen)) != len(chosen):
-        raise ValueError(f"need at least two distinct classes; got {list(chosen)}")
-    return chosen
 
 
 # -- metrics -------------------------------------------------------------------------------
@@ -296,6 +274,9 @@ class Predictions:
         Unnormalised re-ranked scores ``P * FI`` (Table 3's values).
     scene_ids, object_ids : list of str
     n_scenes : int
+    unknown : ndarray of shape (2, 2), int
+        Objects judged Unknown: ``[[in-set kept, in-set rejected], [out-of-set kept,
+        out-of-set rejected]]`` (out of set: kept as references, of a class outside the set).
     """
 
     y: np.ndarray
@@ -305,6 +286,7 @@ class Predictions:
     scene_ids: list[str] = field(default_factory=list)
     object_ids: list[str] = field(default_factory=list)
     n_scenes: int = 0
+    unknown: np.ndarray = field(default_factory=lambda: np.zeros((2, 2), dtype=int))
 
     @classmethod
     def pooled(cls, parts: Sequence[Predictions], n_classes: int) -> Predictions:
@@ -322,19 +304,39 @@ class Predictions:
             [s for p in parts for s in p.scene_ids],
             [o for p in parts for o in p.object_ids],
             sum(p.n_scenes for p in parts),
+            sum((p.unknown for p in parts), np.zeros((2, 2), dtype=int)),
         )
 
 
 def predict_fold(
-    model: PaperModel | LearnedModel, items: Sequence[Observation], n_classes: int
+    model: SceneModel,
+    items: Sequence[Observation],
+    n_classes: int,
+    detector: Detector | None = None,
+    seed: int = 0,
 ) -> Predictions:
-    """Run a fitted model on every test scene and keep the scored objects."""
+    """Run a fitted model on every test scene and keep the scored objects.
+
+    With a ``detector``, its distributions replace the model's perception and the model
+    re-ranks them (:meth:`pqsr.model_base.SceneModel.rerank`).
+    """
     parts = []
     for item in items:
         if not item.scored.any():
             continue
-        result = model.recognise(item)
+        if detector is None:
+            result = model.recognise(item)
+        else:
+            given = detector(item, seed)
+            after = model.rerank(item.scene, given)
+            result = Recognition(given, after, after, model.unknown(item))
         keep = item.scored
+        known = item.scene.labels
+        outside = ~keep & np.array([label is not None for label in known], dtype=bool)
+        unknown = np.array(
+            [[np.sum(keep & ~result.unknown), np.sum(keep & result.unknown)],
+             [np.sum(outside & ~result.unknown), np.sum(outside & result.unknown)]], dtype=int
+        )  # fmt: skip
         parts.append(
             Predictions(
                 item.labels[keep],
@@ -344,9 +346,35 @@ def predict_fold(
                 [item.scene.id] * int(keep.sum()),
                 [item.scene.ids[i] for i in np.flatnonzero(keep)],
                 1,
+                unknown,
             )
         )
     return Predictions.pooled(parts, n_classes)
+
+
+def calibrate_on_held_out_desks(
+    name: str, train: Sequence[Observation], detector: Detector, seed: int = 0
+) -> dict | None:
+    """Calibration of model ``name`` to ``detector`` as a user would make it: a model fitted
+    on half of the training desks (every other one, sorted), calibrated on the other half.
+
+    Returns
+    -------
+    dict or None
+        ``calibration_`` of that model; None with fewer than two training desks.
+    """
+    desks = sorted({o.group for o in train})
+    if len(desks) < 2:
+        return None
+    fit_on = set(desks[0::2])
+    model = make_model(name).fit([o for o in train if o.group in fit_on])
+    held = [o for o in train if o.group not in fit_on and o.scored.any()]
+    model.calibrate(
+        [o.scene for o in held],
+        [detector(o, seed) for o in held],
+        [np.where(o.scored, o.labels, -1) for o in held],
+    )
+    return model.calibration_
 
 
 def report_predictions(predictions: Predictions, classes: Sequence[str]) -> dict:
@@ -377,6 +405,12 @@ def report_predictions(predictions: Predictions, classes: Sequence[str]) -> dict
         },
         "headline_before": dict(zip(classes, headline(table2), strict=True)),
         "headline_after": dict(zip(classes, headline(table3), strict=True)),
+        "unknown": {
+            "in_set": int(predictions.unknown[0].sum()),
+            "in_set_rejected": int(predictions.unknown[0, 1]),
+            "out_of_set": int(predictions.unknown[1].sum()),
+            "out_of_set_rejected": int(predictions.unknown[1, 1]),
+        },
     }
 
 
@@ -395,6 +429,9 @@ def run_evaluation(
     observer: Observer,
     models: Sequence[str] = (DEFAULT_MODEL,),
     progress: Callable[[Fold], None] | None = None,
+    detector: str | None = None,
+    calibrate: bool = False,
+    seed: int = 0,
 ) -> dict[str, tuple[dict, Predictions]]:
     """Fit and evaluate each model on every fold; report each fold and the pool.
 
@@ -408,6 +445,14 @@ def run_evaluation(
         Names from :data:`pqsr.models.MODELS`, evaluated on the same folds and observations.
     progress : callable, optional
         Called with each fold once every model is done with it.
+    detector : str, optional
+        A simulated external detector (:func:`pqsr.detectors.make_detector`) whose
+        distributions each model re-ranks instead of its own perception's.
+    calibrate : bool
+        With a detector: calibrate each model to it on held-out training desks first
+        (:func:`calibrate_on_held_out_desks`).
+    seed : int
+        Seeds the detector's draws.
 
     Returns
     -------
@@ -434,12 +479,18 @@ def run_evaluation(
     parts: dict[str, list[Predictions]] = {name: [] for name in models}
     fold_reports: dict[str, list[dict]] = {name: [] for name in models}
     description: dict[str, dict] = {}
+    if calibrate and detector is None:
+        raise ValueError("calibration needs a --detector to calibrate to")
     for fold in folds:
         train, test = items(fold.train), items(fold.test)
+        simulated = None if detector is None else make_detector(detector, train)
         for name in models:
             model = make_model(name).fit(train)
             description[name] = model.describe()
-            predictions = predict_fold(model, test, len(classes))
+            if simulated is not None and calibrate:
+                model.calibration_ = calibrate_on_held_out_desks(name, train, simulated, seed)
+                description[name]["calibration"] = model.calibration_
+            predictions = predict_fold(model, test, len(classes), simulated, seed)
             parts[name].append(predictions)
             fold_reports[name].append(
                 {
@@ -467,5 +518,7 @@ def run_evaluation(
         report["folds"] = fold_reports[name]
         report["model"] = description[name]
         report["settings"] = observer.describe()
+        if detector is not None:
+            report["detector"] = {"spec": detector, "calibrated": calibrate, "seed": seed}
         results[name] = (report, pooled)
     return results

@@ -55,6 +55,8 @@ class Observation:
         The scene's desk (:func:`pqsr.scene.scene_group`).
     classes : tuple of str
         The class set ``labels`` index.
+    feature_names : tuple of str
+        The names of the columns of ``features``.
     """
 
     scene: Scene
@@ -63,6 +65,7 @@ class Observation:
     labels: np.ndarray
     group: str
     classes: tuple[str, ...]
+    feature_names: tuple[str, ...]
 
 
 class Observer(Protocol):
@@ -114,6 +117,7 @@ def observation(
     classes: Sequence[str],
     others: Others,
     group_pattern: str,
+    feature_names: Sequence[str],
     group_of: str | None = None,
 ) -> Observation:
     """An observation of a labelled ``scene`` whose objects' features are ``features`` (k, F).
@@ -129,9 +133,8 @@ def observation(
         [index.get(o.label, -1) if o.label else -1 for o in evaluated.objects], dtype=int
     )
     group = scene_group(scene.id if group_of is None else group_of, group_pattern)
-    return Observation(
-        evaluated, scored, np.asarray(features)[keep], labels, group, tuple(classes)
-    )
+    return Observation(evaluated, scored, np.asarray(features)[keep], labels, group,
+                       tuple(classes), tuple(feature_names))  # fmt: skip
 
 
 class BoxObserver:
@@ -182,7 +185,8 @@ class BoxObserver:
 
     def __call__(self, scene: Scene) -> Observation:
         features = box_features(scene, self.noise, scene_seed(self.seed, scene))
-        return observation(scene, features, self.classes, self.others, self.group_pattern)
+        return observation(scene, features, self.classes, self.others, self.group_pattern,
+                           self.features)  # fmt: skip
 
     def describe(self) -> dict:
         """The front end's settings, as written into results."""
@@ -270,7 +274,7 @@ class CloudObserver:
         ]
         self.views[annotated.id] = segmented.top_view()
         return observation(scene, features, self.classes, self.others, self.group_pattern,
-                           annotated.id)  # fmt: skip
+                           self.features, annotated.id)  # fmt: skip
 
     def describe(self) -> dict:
         """The front end's settings, as written into results."""

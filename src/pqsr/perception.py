@@ -210,6 +210,19 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         joint = self._log_likelihoods(Z) + np.log(self.class_prior_)[None, None, :]
         return np.exp(joint - logsumexp(joint, axis=2, keepdims=True))
 
+    def log_likelihood(self, X: np.ndarray) -> np.ndarray:
+        """Class-conditional log-density of each object's (log-)features: shape (n, C).
+
+        The joint Gaussian for ``combination="multivariate"``; otherwise the features taken
+        as independent (the sum of the per-feature log-likelihoods), whatever the weights. An
+        object unlike every class has a low value in every column, which is what
+        :meth:`pqsr.models.PaperModel.unknown` thresholds.
+        """
+        Z = self._transform(X)
+        if self.combination == "multivariate":
+            return self._joint_log_likelihood(Z)
+        return self._log_likelihoods(Z).sum(axis=1)
+
     def predict_log_proba(self, X: np.ndarray) -> np.ndarray:
         """Log of :meth:`predict_proba`."""
         return np.log(np.maximum(self.predict_proba(X), 1e-300))
@@ -289,7 +302,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             "pqsr_version": __version__,
             "features": [str(f) for f in features],
             "params": params,
-            "classes": [str(c) for c in self.classes_],
+            "classes": [c if isinstance(c, int) else str(c) for c in self.classes_.tolist()],
             **{name.rstrip("_"): getattr(self, name).tolist() for name in _FITTED_ARRAYS},
         }
         if self.combination == "multivariate":
@@ -327,8 +340,10 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             if not isinstance(features, list) or not all(isinstance(f, str) for f in features):
                 raise ValueError("'features' must be a list of names")
             classes = data["classes"]
-            if not isinstance(classes, list) or not all(isinstance(c, str) for c in classes):
-                raise ValueError("'classes' must be a list of names")
+            names = all(isinstance(c, str) for c in classes)
+            indices = all(type(c) is int and c >= 0 for c in classes)
+            if not isinstance(classes, list) or not (names or indices) or not classes:
+                raise ValueError("'classes' must be a list of names or of class indices")
             n_c, n_f = len(classes), len(features)
             shapes = {"class_prior_": (n_c,), "theta_": (n_c, n_f), "var_": (n_c, n_f),
                       "weights_": (n_f,)}  # fmt: skip
@@ -339,7 +354,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
                 setattr(model, name, value)
             if np.any(model.var_ <= 0):
                 raise ValueError("'var' must be positive")
-            model.classes_ = np.array(classes)
+            model.classes_ = np.array(classes, dtype=np.int64 if indices and not names else None)
             model.n_features_in_ = n_f
             if model.combination == "multivariate":
                 covariance = np.array(data["covariance"], dtype=float)

@@ -1,9 +1,9 @@
-"""From a cloud file to labelled objects: the whole flow of the point-cloud front end.
+"""Segmented clouds: from a cloud file to a scene of segments with their features.
 
-Read top to bottom, :meth:`Recognizer.detect` is the program::
+The first half of the flow that :meth:`pqsr.recognizer.Recognizer.detect` runs::
 
     cloud file -> segments -> features -> distributions -> context -> labels
-    read_cloud    segment_cloud   scene_from_segmentation   FeatureClassifier   SpatialKnowledge
+    read_cloud    segment_cloud   scene_from_segmentation   (a model, pqsr.recognizer)
 
 * :func:`segment_file` reads a PCD or PLY cloud, finds the table and the objects on it
   (:func:`pqsr.segmentation.segment_cloud`) and turns the segments into a
@@ -12,8 +12,6 @@ Read top to bottom, :meth:`Recognizer.detect` is the program::
   segment. The viewer is the default one for table-frame data (the user's side of the table,
   looking along table +y): a cloud file's own VIEWPOINT field is mostly left at the identity
   and cannot be trusted.
-* :class:`Recognizer` holds a perception classifier and spatial knowledge and labels the
-  segments of a cloud (:class:`Detection`).
 * :func:`train_perception` fits the perception classifier on labelled clouds: each annotation
   XML's cloud is found beside it (:func:`cloud_of`), segmented, and its segments matched to the
   annotated objects (:func:`match_segments`).
@@ -23,7 +21,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -34,7 +32,6 @@ from .errors import DataFileError
 from .features import CLOUD_FEATURES, cloud_features, segment_box
 from .geometry import yaw_rotation
 from .io.clouds import PointCloud, read_cloud
-from .knowledge import SpatialKnowledge
 from .scene import TABLE_CLASS, Scene, SceneObject, default_viewpoint, plane_patch
 from .segmentation import Segmentation, SegmentationParams, segment_cloud
 
@@ -320,111 +317,3 @@ def train_perception(
             f"training needs matched segments of at least two classes; got {sorted(set(labels))}"
         )
     return FeatureClassifier(combination=combination).fit(np.array(rows), labels), clouds
-
-
-@dataclass(frozen=True, eq=False)
-class Detection:
-    """The labelled objects of one cloud.
-
-    Attributes
-    ----------
-    segmented : SegmentedCloud
-    classes : tuple of str
-        Columns of the distributions.
-    perception : ndarray of shape (k, C)
-        Perception's distribution of every object of ``segmented.scene`` (the table first).
-    reranked : ndarray of shape (k, C)
-        After spatial context.
-    """
-
-    segmented: SegmentedCloud
-    classes: tuple[str, ...]
-    perception: np.ndarray
-    reranked: np.ndarray
-
-    @property
-    def labels_before(self) -> list[str]:
-        """Perception's label of every segment (not the table)."""
-        return [self.classes[int(i)] for i in np.argmax(self.perception[1:], axis=1)]
-
-    @property
-    def labels(self) -> list[str]:
-        """The re-ranked label of every segment (not the table)."""
-        return [self.classes[int(i)] for i in np.argmax(self.reranked[1:], axis=1)]
-
-    def to_document(self) -> dict:
-        """``pqsr detect``'s JSON: the segmentation, and per segment both distributions and
-        labels."""
-        document = self.segmented.to_document()
-        for i, entry in enumerate(document["segments"], start=1):
-            entry["perception"] = dict(zip(self.classes, self.perception[i].tolist(), strict=True))
-            entry["reranked"] = dict(zip(self.classes, self.reranked[i].tolist(), strict=True))
-            entry["label_before"] = self.labels_before[i - 1]
-            entry["label"] = self.labels[i - 1]
-        return document
-
-
-@dataclass
-class Recognizer:
-    """Perception and spatial context for clouds: ``detect(path)`` labels its objects.
-
-    Parameters
-    ----------
-    perception : FeatureClassifier
-        Fitted on :data:`pqsr.features.CLOUD_FEATURES` (``pqsr train-perception``).
-    knowledge : SpatialKnowledge
-        Knowing every class the perception knows (``pqsr learn``); the table counts as a known
-        ``Table`` when the knowledge has that class.
-    params : SegmentationParams
-    seed : int
-        Seed of the plane RANSAC.
-    """
-
-    perception: FeatureClassifier
-    knowledge: SpatialKnowledge
-    params: SegmentationParams = field(default_factory=SegmentationParams)
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        unknown = [str(c) for c in self.perception.classes_ if c not in self.knowledge.classes_]
-        if unknown:
-            raise ValueError(f"the knowledge has no classes {unknown} that the perception knows")
-
-    @classmethod
-    def from_files(
-        cls,
-        perception: str | Path,
-        knowledge: str | Path,
-        params: SegmentationParams | None = None,
-        seed: int = 0,
-    ) -> Recognizer:
-        """Load a perception file and a knowledge file; errors name the file at fault."""
-        from .perception import FeatureClassifier
-
-        model, features = FeatureClassifier.load(perception)
-        if list(features) != list(CLOUD_FEATURES):
-            raise DataFileError(perception, f"its features {features} are not the cloud features")
-        kb = SpatialKnowledge.load(knowledge)
-        try:
-            return cls(model, kb, SegmentationParams() if params is None else params, seed)
-        except ValueError as error:
-            raise DataFileError(knowledge, str(error)) from None
-
-    def perceive(self, segmented: SegmentedCloud) -> np.ndarray:
-        """Perception's distribution of every object (the table first): shape (k, C)."""
-        classes = self.knowledge.classes_
-        P = np.zeros((len(segmented.scene), len(classes)))
-        if len(segmented.features):
-            P[1:] = self.perception.probabilities_for(segmented.features, classes)
-        if TABLE_CLASS in classes:
-            P[0, classes.index(TABLE_CLASS)] = 1.0
-        else:
-            P[0] = 1.0 / len(classes)
-        return P
-
-    def detect(self, path: str | Path) -> Detection:
-        """Label the objects of a cloud file."""
-        segmented = segment_file(path, self.params, self.seed)  # cloud -> segments -> features
-        perceived = self.perceive(segmented)  # -> distributions
-        reranked = self.knowledge.rerank(segmented.scene, perceived)  # -> context
-        return Detection(segmented, self.knowledge.classes_, perceived, reranked)  # -> labels

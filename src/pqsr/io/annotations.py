@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..classes import class_of
-from ..errors import DataFileError
+from ..errors import DataFileError, PqsrWarning
 from ..scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, default_viewpoint, plane_patch
 from .files import read_json
 
@@ -31,7 +31,7 @@ _POSE_KEYS = ("x", "y", "z", "roll", "pitch", "yaw")
 _DIMENSION_KEYS = ("length", "width", "height")
 
 
-class AnnotationWarning(UserWarning):
+class AnnotationWarning(PqsrWarning):
     """A row of an annotation file was dropped because its values cannot be real."""
 
 

@@ -1,20 +1,23 @@
 """A detector's class probabilities in, re-ranked distributions out (``pqsr rerank``'s files).
 
 The input is a JSON object from object id to ``{class: probability}``, one entry per object of
-the scene; classes an entry does not name get 0 and rows are normalised. The output is
+the scene (the table may be left out: it is then surely the ``Table``, when that is a known
+class); classes an entry does not name get 0, classes the model does not know are left out
+with a warning, and rows are normalised. The output is
 ``{"scene", "knowledge", "classes", "objects": {id: {"perception", "field_intensity",
 "reranked", "label_before", "label"}}}``.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import DataFileError
-from ..scene import Scene
+from ..errors import DataFileError, PqsrWarning
+from ..scene import TABLE_CLASS, Scene
 from .files import read_json
 
 
@@ -42,7 +45,19 @@ def read_probabilities(path: str | Path, scene: Scene, classes: Sequence[str]) -
     data = read_json(path)
     if not isinstance(data, dict):
         raise DataFileError(path, 'expected {"object id": {"Class": probability}}')
-    missing = [i for i in scene.ids if i not in data]
+    return probability_rows(data, scene, classes, path)
+
+
+def probability_rows(
+    data: dict, scene: Scene, classes: Sequence[str], path: str | Path
+) -> np.ndarray:
+    """One scene's ``{object id: {class: probability}}`` as a ``(k, C)`` matrix (see
+    :func:`read_probabilities`); errors name ``path``."""
+    classes = [str(c) for c in classes]
+    table = TABLE_CLASS in classes
+    missing = [
+        o.id for o in scene.objects if o.id not in data and not (table and o.label == TABLE_CLASS)
+    ]
     if missing:
         raise DataFileError(
             path, f"no probabilities for object(s) {', '.join(missing)} of {scene.id}"
@@ -52,16 +67,16 @@ def read_probabilities(path: str | Path, scene: Scene, classes: Sequence[str]) -
         raise DataFileError(path, f"object(s) {', '.join(extra)} are not in scene {scene.id}")
     index = {c: j for j, c in enumerate(classes)}
     P = np.zeros((len(scene), len(classes)))
-    for i, object_id in enumerate(scene.ids):
+    ignored: set[str] = set()
+    for i, obj in enumerate(scene.objects):
+        object_id = obj.id
+        if object_id not in data:  # the table, left out
+            P[i, index[TABLE_CLASS]] = 1.0
+            continue
         row = data[object_id]
         if not isinstance(row, dict) or not row:
             raise DataFileError(path, f"object {object_id!r}: expected a class-probability map")
         for name, value in row.items():
-            if name not in index:
-                raise DataFileError(
-                    path,
-                    f"object {object_id!r}: unknown class {name!r}; known: {', '.join(classes)}",
-                )
             if (
                 isinstance(value, bool)
                 or not isinstance(value, int | float)
@@ -70,9 +85,21 @@ def read_probabilities(path: str | Path, scene: Scene, classes: Sequence[str]) -
                 raise DataFileError(
                     path, f"object {object_id!r}: probability of {name} must be a number >= 0"
                 )
+            if name not in index:
+                ignored.add(str(name))
+                continue
             P[i, index[name]] = value
         if P[i].sum() <= 0:
-            raise DataFileError(path, f"object {object_id!r}: probabilities sum to 0")
+            raise DataFileError(
+                path, f"object {object_id!r}: no probability for any known class "
+                f"({', '.join(classes)})"
+            )  # fmt: skip
+    if ignored:
+        warnings.warn(
+            f"{path}: left out the class(es) {', '.join(sorted(ignored))}, which the model does "
+            f"not know (it knows {', '.join(classes)})", PqsrWarning, stacklevel=2,
+        )  # fmt: skip
+    P /= P.max(axis=1, keepdims=True)  # scores as large as 1e308 sum without overflow
     return P / P.sum(axis=1, keepdims=True)
 
 
@@ -80,20 +107,26 @@ def reranked_document(
     scene: Scene,
     classes: Sequence[str],
     perception: np.ndarray,
-    intensity: np.ndarray,
+    context: np.ndarray,
     reranked: np.ndarray,
-    knowledge: str,
+    source: str,
+    context_name: str = "field_intensity",
+    source_name: str = "knowledge",
 ) -> dict:
-    """``pqsr rerank``'s output for one scene (JSON-ready); arrays of shape (k, C)."""
+    """``pqsr rerank``'s output for one scene (JSON-ready); arrays of shape (k, C).
+
+    ``context`` is the field intensity (knowledge files) or the model's context log-ratio
+    (model files), stored under ``context_name``; ``source`` names the file.
+    """
     classes = list(classes)
     return {
         "scene": scene.id,
-        "knowledge": knowledge,
+        source_name: source,
         "classes": classes,
         "objects": {
             object_id: {
                 "perception": dict(zip(classes, perception[i].tolist(), strict=True)),
-                "field_intensity": dict(zip(classes, intensity[i].tolist(), strict=True)),
+                context_name: dict(zip(classes, context[i].tolist(), strict=True)),
                 "reranked": dict(zip(classes, reranked[i].tolist(), strict=True)),
                 "label_before": classes[int(np.argmax(perception[i]))],
                 "label": classes[int(np.argmax(reranked[i]))],

@@ -1,0 +1,396 @@
+"""The learned model (``--model learned``, the default): multivariate perception, learned context.
+
+Perception is a multivariate Gaussian per class over the log-features (correlated features
+are not double-counted, so perception alone is already stronger), mixed with 1 % of a uniform
+distribution so that a class missing from the training scenes is unlikely rather than
+impossible. Context is learned twice from the same inner cross-validation over the training
+desks (perception fitted without a desk perceives that desk, so context learns from the
+mistakes perception really makes; :mod:`pqsr.context`):
+
+* the *stacked* context, a logistic regression on ``log P`` and the relation features,
+  blended with perception: what re-ranks the model's own perception (``recognise``,
+  ``predict_proba``, evaluation);
+* the *detector-independent* context, the same regression without the object's own ``log P``
+  and with each neighbour taken as its most likely class: its ``log Q(k | context) -
+  log prior(k)`` multiplies any other detector's distribution (:meth:`LearnedModel.rerank`,
+  see :mod:`pqsr.model_base`). The stacked one learned how sharp this perception is and
+  overrules softer inputs (measured: a detector always right at p = 0.9 fell to 0.61
+  accuracy). Soft neighbours were not enough either: another detector's spread of 0.02 over
+  each wrong class, where this perception puts 0.002, shifted the standardised features of
+  rare classes far out of the training range (context-alone accuracy 0.84 with this
+  perception, 0.66 with that detector); the most likely class of a neighbour does not depend
+  on how sharp the detector is.
+
+Context learned on one owner's desk does not transfer to another's, and with fewer than
+``min_desks`` (3) training desks there is no held-out desk to find that out on: the inner
+cross-validation would run within a desk and trust context far too much (measured: 6 scenes of
+one desk, accuracy 0.88 falls to 0.78). Then the model uses no context: the paper's field
+intensity was measured as the alternative and, over this perception, gains 2 objects in 1038
+while raising log-loss from 0.64 to 0.85 (at any floor from 0.01 to 0.5).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .context import (
+    DEFAULT_ALPHA_GRID,
+    DEFAULT_C_GRID,
+    PROBABILITY_FLOOR,
+    ContextClassifier,
+    blend,
+    choose_blend_weight,
+    context_features,
+    feature_names,
+    normalised_probabilities,
+    spread_columns,
+)
+from .fields import VIEWER, FieldGrid, check_probabilities, grid_targets, reference_at_origin
+from .knowledge import SpatialKnowledge
+from .model_base import (
+    BETA_GRID,
+    Recognition,
+    SceneModel,
+    perceive_with,
+    scored_scene,
+    softmax,
+    training_set,
+)
+from .observers import Observation
+from .perception import FeatureClassifier
+from .relations import RELATION_NAMES, Boxes, RelationParams, compute_relations, weighted_relations
+from .scene import Scene
+
+
+class LearnedModel(SceneModel):
+    """Multivariate perception and a learned, stacked context model (``--model learned``).
+
+    Parameters
+    ----------
+    relation_params : RelationParams, optional
+        Relations of the context features; the symmetric default by default.
+    shrinkage : float, default 10.0
+        ``tau`` of the multivariate perception.
+    C : float or "auto", default "auto"
+        Inverse regularisation of the context regressions ("auto": chosen from ``C_grid`` by
+        cross-validation over the training desks).
+    alpha : float or "auto", default "auto"
+        Weight of context against perception (:func:`pqsr.context.blend`); "auto" chooses it
+        from ``alpha_grid`` on the out-of-fold context of the training desks.
+    uniform : float, default 0.01
+        Share of a uniform distribution mixed into perception.
+    min_desks : int, default 3
+        Fewest training desks on which context is learned at all.
+    C_grid, alpha_grid : sequence of float
+    unknown_quantile : float, default 0.01
+        Share of training objects (scored out of their desk) below the Unknown threshold; 0
+        disables Unknown.
+
+    Attributes
+    ----------
+    classes_, features_, training_, unknown_threshold_, calibration_
+        As :class:`pqsr.paper_model.PaperModel`.
+    perception_ : FeatureClassifier
+        Multivariate, fitted on the class indices.
+    context_ : ContextClassifier or None
+        The stacked context; None with fewer than ``min_desks`` training desks.
+    context_columns_ : ndarray of int
+        Class-set index of each of ``context_.classes_``.
+    alpha_ : float
+        The weight of the stacked context in the blend (0 without context).
+    cv_blend_log_loss_ : dict of float to float
+        Out-of-fold log-loss of each alpha candidate.
+    independent_context_ : ContextClassifier or None
+        The detector-independent context (no own ``log P``).
+    independent_columns_ : ndarray of int
+    prior_ : ndarray of shape (C,)
+        Class frequencies of the training objects (floored).
+    context_weight_ : float
+        ``beta`` of the detector-independent context, chosen out of fold (0 without context).
+    context_floor_ : float
+        Floor on its probabilities (:data:`FLOOR_GRID`), chosen with ``context_weight_``.
+    knowledge_ : SpatialKnowledge
+        Statistics of the training scenes (typical sizes, Eq. 15), for drawing its fields.
+    """
+
+    name = "learned"
+
+    def __init__(
+        self,
+        relation_params: RelationParams | None = None,
+        shrinkage: float = 10.0,
+        C: float | str = "auto",
+        alpha: float | str = "auto",
+        uniform: float = 0.01,
+        min_desks: int = 3,
+        C_grid: Sequence[float] = DEFAULT_C_GRID,
+        alpha_grid: Sequence[float] = DEFAULT_ALPHA_GRID,
+        unknown_quantile: float = 0.01,
+    ) -> None:
+        self.relation_params = relation_params
+        self.shrinkage = shrinkage
+        self.C = C
+        self.alpha = alpha
+        self.uniform = uniform
+        self.min_desks = min_desks
+        self.C_grid = C_grid
+        self.alpha_grid = alpha_grid
+        self.unknown_quantile = unknown_quantile
+
+    def _relation_params(self) -> RelationParams:
+        return RelationParams() if self.relation_params is None else self.relation_params
+
+    def describe(self) -> dict:
+        """What the model is and what it chose, for the results."""
+        context = getattr(self, "context_", None)
+        chosen = (
+            {"C": context.C_, "alpha": self.alpha_, "context_weight": self.context_weight_,
+             "context_floor": self.context_floor_}
+            if context is not None
+            else {}
+        )
+        return {"name": self.name, "perception": "multivariate Gaussian on log-features",
+                "context": "logistic regression on relation features (pqsr.context)"
+                if context is not None
+                else "none: fewer than min_desks training desks to validate it on",
+                "relation_params": self._relation_params().to_dict(),
+                "shrinkage": self.shrinkage, "uniform": self.uniform,
+                "min_desks": self.min_desks, **chosen}  # fmt: skip
+
+    def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
+        X, y = training_set(items)
+        return FeatureClassifier(combination="multivariate", shrinkage=self.shrinkage).fit(X, y)
+
+    def _independent_features(self, scene: Scene, P: np.ndarray) -> np.ndarray:
+        """Relation and co-occurrence features with every neighbour as its argmax class."""
+        hard = np.zeros_like(P, dtype=float)
+        hard[np.arange(len(P)), np.argmax(P, axis=1)] = 1.0
+        return self._features(scene, hard)[:, P.shape[1] :]
+
+    def _features(self, scene: Scene, P: np.ndarray) -> np.ndarray:
+        weighted = weighted_relations(
+            Boxes.of(scene), scene.viewpoint.rotation, normalised_probabilities(P),
+            self._relation_params(), dtype=np.float32,
+        )  # fmt: skip
+        return context_features(None, P, weighted)
+
+    def fit(self, items: Sequence[Observation]) -> LearnedModel:
+        """Fit perception, the Unknown threshold, and both contexts by inner CV over desks."""
+        if self.alpha != "auto" and not (
+            isinstance(self.alpha, int | float) and 0 <= self.alpha <= 1
+        ):
+            raise ValueError(f"alpha must be in [0, 1] or 'auto'; got {self.alpha!r}")
+        classes = self._fit_common(items)
+        n_classes = len(classes)
+        perception = self._perception(items)
+        inner = self._inner_perceptions(items, self._perception)
+        self._fit_unknown(items, perception, inner)
+        self.knowledge_ = SpatialKnowledge(
+            classes=classes, relation_params=self._relation_params()
+        ).fit(scored_scene(o) for o in items)
+        _, y_all = training_set(items)
+        counts = np.bincount(y_all, minlength=n_classes).astype(float)
+        prior = np.maximum(counts / counts.sum(), PROBABILITY_FLOOR)
+        self.prior_ = prior / prior.sum()
+        self.context_: ContextClassifier | None = None
+        self.independent_context_: ContextClassifier | None = None
+        self.context_columns_ = self.independent_columns_ = np.zeros(0, dtype=int)
+        self.alpha_ = self.context_weight_ = 0.0
+        self.context_floor_ = FLOOR_GRID[0]
+        self.cv_blend_log_loss_: dict[float, float] = {}
+        if len({o.group for o in items}) < self.min_desks:
+            self.perception_ = perception
+            return self
+        X, H, y, g = [], [], [], []
+        for held_out, inner_perception in inner.items():
+            for item in items:
+                if item.group != held_out or not item.scored.any():
+                    continue
+                P = perceive_with(inner_perception, item.features, n_classes, self.uniform)
+                X.append(self._features(item.scene, P)[item.scored])
+                H.append(self._independent_features(item.scene, P)[item.scored])
+                y.append(item.labels[item.scored])
+                g.extend([held_out] * int(item.scored.sum()))
+        features, labels, groups = np.concatenate(X), np.concatenate(y), np.array(g)
+        context = ContextClassifier(C=self.C, C_grid=self.C_grid).fit(features, labels, groups)
+        columns = context.classes_.astype(int)
+        if self.alpha != "auto":
+            self.alpha_ = float(self.alpha)
+        elif context.cv_proba_ is not None:
+            log_q = np.log(spread_columns(context.cv_proba_, columns, n_classes))
+            self.alpha_, self.cv_blend_log_loss_ = choose_blend_weight(
+                features[:, :n_classes], log_q, labels, self.alpha_grid
+            )
+        independent = ContextClassifier(C=self.C, C_grid=self.C_grid).fit(
+            np.concatenate(H), labels, groups
+        )
+        self.independent_columns_ = independent.classes_.astype(int)
+        if independent.cv_proba_ is not None:
+            Q = spread_columns(independent.cv_proba_, self.independent_columns_, n_classes)
+            self.context_weight_, self.context_floor_ = _best_weight(self.prior_, Q, labels)
+        self.independent_context_ = independent
+        self.context_, self.context_columns_ = context, columns
+        self.perception_ = perception
+        return self
+
+    def perceive(self, item: Observation) -> np.ndarray:
+        self.check_features(item)
+        return perceive_with(self.perception_, item.features, len(self.classes_), self.uniform)
+
+    def _stacked(self, scene: Scene, P: np.ndarray) -> np.ndarray:
+        """The stacked context's re-ranking of this model's own perception."""
+        P = np.asarray(P, dtype=float)
+        if self.context_ is None:
+            return P / P.sum(axis=1, keepdims=True)
+        features = self._features(scene, P)
+        Q = np.zeros((len(P), len(self.classes_)))
+        Q[:, self.context_columns_] = self.context_.predict_proba(features)
+        log_q = np.log(np.maximum(Q, PROBABILITY_FLOOR))
+        return blend(features[:, : len(self.classes_)], log_q, self.alpha_)
+
+    def context_log_ratio(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
+        """``log Q(k | context) - log prior(k)`` of the detector-independent context."""
+        self._check_fitted()
+        P = check_probabilities(probabilities, len(scene), len(self.classes_))
+        if self.independent_context_ is None:
+            return np.zeros_like(P)
+        features = self._independent_features(scene, P)
+        Q = np.zeros(P.shape)
+        Q[:, self.independent_columns_] = self.independent_context_.predict_proba(features)
+        return _log_ratio(Q, self.prior_, self.context_floor_)
+
+    def _context_weight(self) -> float:
+        return self.context_weight_
+
+    def recognise(self, item: Observation, perceived: np.ndarray | None = None) -> Recognition:
+        P = self.perceive(item) if perceived is None else np.asarray(perceived, dtype=float)
+        after = self._stacked(item.scene, P)
+        return Recognition(P, after, after, self.unknown(item))
+
+    def field_grid(
+        self,
+        reference: str,
+        target: str,
+        relation: str | None = None,
+        half_width: float = 1.0,
+        resolution: int = 161,
+    ) -> FieldGrid:
+        """The field the stacked context uses, on a top-down grid.
+
+        At each grid point: how much a reference of class ``reference`` (typical size, at the
+        origin) raises the logit of ``target`` above the mean logit of all classes, through one
+        relation or (``relation=None``) all of them. Positive: the placement speaks for
+        ``target``.
+
+        Raises
+        ------
+        ValueError
+            If the model learned no context, or never saw a ``target``.
+        """
+        self._check_fitted()
+        context = self.context_
+        if context is None:
+            raise ValueError("this model learned no context (fewer than min_desks training desks)")
+        classes = list(self.classes_)
+        names = feature_names(classes)
+        coef = context.coef_ / context.scale_[None, :]
+        rows = {int(c): i for i, c in enumerate(self.context_columns_)}
+        if target not in classes or classes.index(target) not in rows:
+            raise ValueError(f"the model never saw a {target}")
+        if reference not in classes:
+            raise ValueError(f"unknown class {reference!r}; known: {', '.join(classes)}")
+        relative = coef[rows[classes.index(target)]] - coef.mean(axis=0)
+        relations = [relation] if relation is not None else list(RELATION_NAMES)
+        extents, elevation = self.knowledge_.typical_box(reference)
+        references = reference_at_origin(extents, elevation)
+        xs, boxes = grid_targets(*self.knowledge_.typical_box(target), half_width, resolution)
+        values = compute_relations(
+            boxes, VIEWER.rotation, self._relation_params(), relations, references
+        )
+        field = np.zeros(len(xs) ** 2)
+        for r, name in enumerate(relations):
+            field += relative[names.index(f"{name}(t, {reference})")] * values[r, :, 0]
+        return FieldGrid(xs, xs, field.reshape(len(xs), len(xs)), extents)
+
+    def _fitted_to_dict(self) -> dict:
+        def context(model: ContextClassifier | None) -> dict | None:
+            return None if model is None else model.to_dict()
+
+        return {
+            "knowledge": self.knowledge_.to_dict(),
+            "prior": self.prior_.tolist(),
+            "context": context(self.context_),
+            "alpha": self.alpha_,
+            "independent_context": context(self.independent_context_),
+            "context_weight": self.context_weight_,
+            "context_floor": self.context_floor_,
+        }
+
+    def _fitted_from_dict(self, data: dict, path: Path) -> None:
+        n_classes = len(self.classes_)
+        knowledge = SpatialKnowledge.from_dict(data["knowledge"], path)
+        if knowledge.classes_ != self.classes_:
+            raise ValueError("the knowledge's classes are not the model's")
+        prior = np.array(data["prior"], dtype=float)
+        if prior.shape != (n_classes,) or np.any(prior <= 0) or not np.all(np.isfinite(prior)):
+            raise ValueError(f"'prior' must be {n_classes} positive numbers")
+        alpha, weight = float(data["alpha"]), float(data["context_weight"])
+        floor = float(data["context_floor"])
+        if not (0 <= alpha <= 1 and 0 <= weight < np.inf and 0 < floor < 1):
+            raise ValueError(
+                "'alpha' must be in [0, 1], 'context_weight' >= 0 and 'context_floor' in (0, 1)"
+            )
+        self.knowledge_, self.prior_ = knowledge, prior
+        self.alpha_, self.context_weight_, self.context_floor_ = alpha, weight, floor
+        self.cv_blend_log_loss_ = {}
+        width = n_classes + len(RELATION_NAMES) * n_classes + n_classes
+        self.context_, self.context_columns_ = self._context_from(data["context"], width)
+        self.independent_context_, self.independent_columns_ = self._context_from(
+            data["independent_context"], width - n_classes
+        )
+
+    def _context_from(
+        self, data: object, width: int
+    ) -> tuple[ContextClassifier | None, np.ndarray]:
+        if data is None:
+            return None, np.zeros(0, dtype=int)
+        model = ContextClassifier.from_dict(data)
+        if model.n_features_in_ != width:
+            raise ValueError(
+                f"a context model takes {width} features; this one {model.n_features_in_}"
+            )
+        columns = model.classes_.astype(int)
+        if np.any(columns >= len(self.classes_)):
+            raise ValueError("a context model knows classes outside the model's")
+        return model, columns
+
+
+FLOOR_GRID = (0.1, 0.03, 0.01, 0.001, 1e-6)
+"""Floors on the detector-independent context's probabilities, most cautious first: a
+regression's extreme probabilities are where it is least calibrated, and the floor bounds how
+far context can push a class down (to ``log(floor / prior)``)."""
+
+
+def _log_ratio(Q: np.ndarray, prior: np.ndarray, floor: float) -> np.ndarray:
+    """``log Q - log prior`` with ``Q`` floored at ``floor`` and renormalised: shape (n, C)."""
+    Q = np.maximum(Q, floor)
+    return np.log(Q / Q.sum(axis=1, keepdims=True)) - np.log(prior)
+
+
+def _best_weight(prior: np.ndarray, Q: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """The ``(beta, floor)`` of :data:`pqsr.model_base.BETA_GRID` x :data:`FLOOR_GRID` for
+    which ``softmax(log prior + beta * log_ratio)`` has the smallest log-loss, context alone on
+    out-of-fold ``Q`` (n, C); ties go to the smaller weight and the more cautious floor."""
+    rows = np.arange(len(y))
+    best: tuple[float, float, float] | None = None
+    for floor in FLOOR_GRID:
+        ratio = _log_ratio(Q, prior, floor)
+        for beta in BETA_GRID:
+            loss = float(-np.mean(np.log(softmax(np.log(prior) + beta * ratio)[rows, y])))
+            if best is None or loss < best[0] - 1e-12:
+                best = (loss, beta, floor)
+    assert best is not None
+    return best[1], best[2]

@@ -1,0 +1,236 @@
+"""The whole recognizer: model files, re-ranking any detector, calibration, Unknown."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from cloudgen import desk_cloud
+from conftest import KTH_JSON, need, synthetic_desks
+from test_evaluation import write_bundle
+from typer.testing import CliRunner
+
+from pqsr.cli import app
+from pqsr.detectors import ConfusionDetector, TrueClassDetector, make_detector
+from pqsr.errors import KnowledgeFileError
+from pqsr.evaluation import desk_folds, run_evaluation
+from pqsr.io.annotations import load_scenes
+from pqsr.io.clouds import write_pcd
+from pqsr.models import MODELS, load_model, make_model, save_model
+from pqsr.observers import BoxObserver
+from pqsr.scene import SceneObject
+from pqsr.training import train_model
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def observations():
+    observer = BoxObserver()
+    return [observer(s) for s in synthetic_desks(4, 3)]
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_model_file_round_trip_is_exact(tmp_path, observations, name):
+    model = make_model(name).fit(observations[:9])
+    path = tmp_path / "m.json"
+    save_model(model, path, front_end={"front_end": "box"}, sources=["x.json"])
+    loaded = load_model(path)
+    assert loaded.get_params() == model.get_params() and loaded.classes_ == model.classes_
+    item = observations[10]
+    before, after = model.recognise(item), loaded.recognise(item)
+    for a, b in zip(before.__dict__.values(), after.__dict__.values(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    P = np.random.default_rng(0).dirichlet(np.ones(6), size=len(item.scene))
+    np.testing.assert_array_equal(model.rerank(item.scene, P), loaded.rerank(item.scene, P))
+    document = json.loads(path.read_text())
+    assert document["front_end"] == {"front_end": "box"} and document["training"]["n_scenes"] == 9
+    assert document["features"] == list(BoxObserver.features)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda d: d.update(format="pqsr-knowledge"), "not a pqsr model file"),
+        (lambda d: d.update(format_version=2), "model format version 2 is not supported"),
+        (lambda d: d.update(format_version=True), "model format version True"),
+        (lambda d: d.pop("perception"), "missing field"),
+        (lambda d: d.update(model="best"), "unknown model 'best'"),
+        (lambda d: d["context"].update(coef=[[1.0]]), "context 'coef' must be finite"),
+        (lambda d: d.update(prior=[0.5, 0.5]), "'prior' must be 6 positive numbers"),
+        (lambda d: d.update(calibration={"tau": -1, "beta": 0}), "tau > 0"),
+        (lambda d: d["perception"].update(classes=[0, 1, 2, 3, 4, 9]), "outside the model's"),
+    ],
+)
+def test_damaged_model_files_are_refused_naming_the_file(tmp_path, observations, edit, message):
+    path = tmp_path / "m.json"
+    save_model(make_model("learned").fit(observations), path)
+    document = json.loads(path.read_text())
+    edit(document)
+    path.write_text(json.dumps(document))
+    with pytest.raises(KnowledgeFileError, match=message) as caught:
+        load_model(path)
+    assert str(caught.value).startswith(str(path))
+
+
+def test_detectors_by_hand(observations):
+    item = observations[0]
+    P = TrueClassDetector(0.6)(item)
+    assert P[0].tolist() == pytest.approx([0.6, 0.08, 0.08, 0.08, 0.08, 0.08])
+    np.testing.assert_allclose(P.sum(axis=1), 1.0)
+    confusion = np.diag([10.0] * 6)
+    confusion[3, 4] = confusion[4, 3] = 10.0  # mice and mugs taken for each other half the time
+    detector = ConfusionDetector(confusion)
+    Q = detector(item, seed=1)
+    np.testing.assert_array_equal(Q, detector(item, seed=1))  # seeded per scene
+    mouse = item.scene.labels.index("Mouse")
+    assert Q[mouse, 3] == pytest.approx(Q[mouse, 4])  # the posterior of either draw: 50/50
+    with pytest.raises(ValueError, match="true:P"):
+        make_detector("always", [])
+    with pytest.raises(ValueError, match=r"in \(0, 1\)"):
+        make_detector("true:1.5", [])
+
+
+def test_calibration_never_does_worse_than_the_detector_on_its_data(observations):
+    model = make_model("learned").fit(observations[:9])
+    held = observations[9:]
+    detector = TrueClassDetector(0.6)  # always right, and under-states itself
+    labels = [np.where(o.scored, o.labels, -1) for o in held]
+    model.calibrate([o.scene for o in held], [detector(o) for o in held], labels)
+    calibration = model.calibration_
+    assert calibration["log_loss"] <= calibration["log_loss_detector"]
+    assert calibration["tau"] > 1  # it learned to trust the detector more than it says
+    for item, y in zip(held, labels, strict=True):
+        after = model.rerank(item.scene, detector(item))
+        assert np.all(np.argmax(after, axis=1)[y >= 0] == y[y >= 0])
+    with pytest.raises(ValueError, match="tau = 1 and beta = 0"):
+        model.calibrate([held[0].scene], [detector(held[0])], [labels[0]], tau_grid=(2.0,))
+
+
+def test_the_learned_context_term_ignores_how_sharp_the_detector_is(observations):
+    """It sees neighbours as their most likely class and never the object's own row."""
+    model = make_model("learned").fit(observations[:9])
+    item = observations[10]
+    soft = TrueClassDetector(0.5)(item)
+    sharp = TrueClassDetector(0.99)(item)
+    np.testing.assert_allclose(model.context_log_ratio(item.scene, soft),
+                               model.context_log_ratio(item.scene, sharp))  # fmt: skip
+    changed = soft.copy()
+    changed[2] = np.roll(changed[2], 1)  # another class for one object: its own row is not used
+    np.testing.assert_allclose(model.context_log_ratio(item.scene, changed)[2],
+                               model.context_log_ratio(item.scene, soft)[2])  # fmt: skip
+
+
+def test_unknown_flags_what_is_unlike_every_class(observations):
+    model = make_model("learned").fit(observations)
+    observer = BoxObserver(others="reference")
+    scene = synthetic_desks(1, 1, seed=9)[0]
+    wardrobe = SceneObject.from_yaw("Wardrobe", "Wardrobe", [0.2, 0.6, 0.9], 0.0, [1.2, 0.6, 1.8])
+    item = observer(scene.replace(objects=[*scene.objects, wardrobe]))
+    unknown = model.unknown(item)
+    assert unknown[item.scene.ids.index("Wardrobe")] and not unknown[item.scored].any()
+    rejected = np.concatenate([model.unknown(o)[o.scored] for o in observations])
+    assert rejected.mean() <= 0.05  # about unknown_quantile of the training objects
+    never = make_model("learned", unknown_quantile=0.0).fit(observations)
+    assert not never.unknown(item).any()
+
+
+def test_detector_evaluation_reports_before_after_and_calibration(observations):
+    scenes = synthetic_desks(4, 3)
+    folds = desk_folds(scenes)
+    results = run_evaluation(folds, BoxObserver(), ["learned", "paper"], detector="true:0.75",
+                             calibrate=True)  # fmt: skip
+    for report, _ in results.values():
+        assert report["accuracy_before"] == 1.0  # the simulated detector is always right
+        assert report["detector"] == {"spec": "true:0.75", "calibrated": True, "seed": 0}
+        assert report["model"]["calibration"]["tau"] >= 1
+        assert report["log_loss_after"] <= report["log_loss_before"]
+    with pytest.raises(ValueError, match="calibration needs a --detector"):
+        run_evaluation(folds, BoxObserver(), ["learned"], calibrate=True)
+
+
+def test_cli_train_rerank_calibrate_and_detect_with_either_model(tmp_path):
+    scenes = synthetic_desks(4, 3)
+    bundle = write_bundle(tmp_path / "train.json", scenes[:9])
+    held = write_bundle(tmp_path / "held.json", scenes[9:])
+    for name in ("learned", "paper"):
+        model = tmp_path / f"{name}.json"
+        result = runner.invoke(app, ["train", str(bundle), "--model", name, "--out", str(model)])
+        assert result.exit_code == 0, result.output
+        assert f"trained {name} on" in result.output and load_model(model).name == name
+        (scene,) = [s for s in load_scenes(held) if s.id == scenes[9].id]
+        probs = {o.id: {o.label: 0.6, "Mug": 0.4} if o.label != "Mug" else {"Mug": 1.0}
+                 for o in scene.objects if o.label != "Table"}  # fmt: skip
+        (tmp_path / "p.json").write_text(json.dumps(probs))
+        out = tmp_path / "o.json"
+        result = runner.invoke(app, ["rerank", "--model", str(model), "--scene", str(held),
+                                     "--scene-id", scene.id, "--probs", str(tmp_path / "p.json"),
+                                     "--out", str(out)])  # fmt: skip
+        assert result.exit_code == 0, result.output
+        document = json.loads(out.read_text())
+        assert document["model"] == str(model) and "context_log_ratio" in document["objects"]["Mug"]
+        outputs = {s.id: {o.id: {o.label: 0.6, "Phone": 0.4} for o in s.objects}
+                   for s in load_scenes(held)}  # fmt: skip
+        (tmp_path / "outputs.json").write_text(json.dumps(outputs))
+        calibrated = tmp_path / f"{name}_cal.json"
+        result = runner.invoke(app, ["calibrate", str(held), "--model", str(model), "--probs",
+                                     str(tmp_path / "outputs.json"), "--out",
+                                     str(calibrated)])  # fmt: skip
+        assert result.exit_code == 0, result.output
+        assert load_model(calibrated).calibration_["tau"] > 1
+        assert json.loads(calibrated.read_text())["sources"] == [str(bundle)]  # kept
+    cloud, _ = desk_cloud()
+    write_pcd(tmp_path / "desk.pcd", cloud)
+    result = runner.invoke(app, ["detect", str(tmp_path / "desk.pcd"), "--model",
+                                 str(tmp_path / "learned.json"), "--json", str(tmp_path / "d.json"),
+                                 "--unknown", "off"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    segments = json.loads((tmp_path / "d.json").read_text())["segments"]
+    assert len(segments) == 3 and not any(s["unknown"] for s in segments)
+    result = runner.invoke(app, ["detect", str(tmp_path / "desk.pcd"), "--json", "x.json"])
+    assert result.exit_code == 2 and "give a model file" in result.stderr
+    result = runner.invoke(app, ["detect", str(tmp_path / "desk.pcd"), "--model",
+                                 str(tmp_path / "o.json"), "--json", "x.json"])  # fmt: skip
+    assert result.exit_code == 2 and "not a pqsr model file" in result.stderr
+
+
+def test_a_trained_file_scores_held_out_desks_as_evaluate_does(tmp_path):
+    """pqsr train on all desks but one, then the model file on that desk == pqsr evaluate."""
+    scenes = synthetic_desks(5, 3)
+    train_file = write_bundle(tmp_path / "train.json", scenes[:12])
+    test_file = write_bundle(tmp_path / "test.json", scenes[12:])
+    model, _ = train_model([train_file])
+    save_model(model, tmp_path / "m.json")
+    loaded = load_model(tmp_path / "m.json")
+    observer = BoxObserver()
+    right = total = 0
+    for scene in load_scenes(test_file):
+        item = observer(scene)
+        right += int(np.sum(np.argmax(loaded.predict_proba(item), axis=1)[item.scored]
+                            == item.labels[item.scored]))  # fmt: skip
+        total += int(item.scored.sum())
+    out = tmp_path / "e.json"
+    result = runner.invoke(app, ["evaluate", "--train", str(train_file), "--test",
+                                 str(test_file), "--json", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert json.loads(out.read_text())["accuracy_after"] == right / total
+
+
+def test_real_desks_a_model_file_reproduces_the_held_out_desk(tmp_path):
+    need(KTH_JSON)
+    from pqsr.evaluation import predict_fold
+
+    scenes = load_scenes(KTH_JSON)
+    fold = desk_folds(scenes)[0]
+    observer = BoxObserver()
+    train = [observer(s) for s in fold.train]
+    model = make_model("learned").fit(train)
+    save_model(model, tmp_path / "m.json")
+    test = [observer(s) for s in fold.test]
+    direct = predict_fold(model, test, 6)
+    through_file = predict_fold(load_model(tmp_path / "m.json"), test, 6)
+    np.testing.assert_array_equal(direct.after, through_file.after)
+    report = run_evaluation([fold], observer, ["learned"])["learned"][0]
+    accuracy = float(np.mean(np.argmax(through_file.after, axis=1) == through_file.y))
+    assert accuracy == report["accuracy_after"]
