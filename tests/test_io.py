@@ -223,3 +223,44 @@ def test_scene_validation_and_frozen_arrays():
     assert isinstance(scene.objects, tuple) and scene.centres.shape == (1, 3)
     assert a == SceneObject("a", "A", [0, 0, 0], np.eye(3), [1, 1, 1])
     assert a != a.with_label("B")
+
+
+def test_atomic_writes_keep_modes_follow_links_and_leave_devices_alone(tmp_path):
+    import os
+    import stat
+    import threading
+
+    from pqsr.io.atomic import write_text_atomic
+
+    kept = tmp_path / "kept.json"
+    kept.write_text("old")
+    kept.chmod(0o600)
+    write_text_atomic(kept, "new")
+    assert kept.read_text() == "new" and stat.S_IMODE(kept.stat().st_mode) == 0o600
+    target = tmp_path / "target.json"
+    target.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    write_text_atomic(link, "through the link")
+    assert link.is_symlink() and target.read_text() == "through the link"
+    write_text_atomic("/dev/null", "nothing")  # written in place, never replaced
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(DataFileError, match="a FIFO with no reader"):
+        write_text_atomic(fifo, "lost")
+    received = []
+    reader = threading.Thread(target=lambda: received.append(fifo.read_text()))
+    reader.start()
+    import time
+
+    for _ in range(100):  # wait until the reader has opened its end
+        try:
+            write_text_atomic(fifo, "streamed")
+            break
+        except DataFileError:
+            time.sleep(0.01)
+    reader.join(5)
+    assert received == ["streamed"] and stat.S_ISFIFO(os.stat(fifo).st_mode)
+    with pytest.raises(DataFileError, match="is a folder"):
+        write_text_atomic(tmp_path, "x")

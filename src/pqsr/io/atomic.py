@@ -1,8 +1,16 @@
-"""Write files so that a reader never sees half of one and a failure leaves the old one."""
+"""Write files so that a reader never sees half of one and a failure leaves the old one.
+
+* A regular file (or a new one) is written to a temporary file beside it, flushed to disk and
+  renamed over it; a file it replaces keeps its permission bits.
+* A symbolic link is followed: its target is replaced as above, the link stays a link.
+* Anything else that exists at the path (a device such as ``/dev/null``, a FIFO, a socket) is
+  opened and written in place: it is never replaced by a regular file.
+"""
 
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -10,7 +18,7 @@ from ..errors import DataFileError
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file beside ``path``, then rename it over ``path``.
+    """Write ``data`` to ``path`` as the module describes.
 
     Raises
     ------
@@ -18,27 +26,61 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
         If the folder does not exist or cannot be written; ``path`` is left as it was.
     """
     path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as error:
+        raise DataFileError(path, f"cannot write ({error.strerror})") from None
+    if mode is not None and not stat.S_ISREG(mode):
+        if stat.S_ISDIR(mode):
+            raise DataFileError(path, "is a folder, not a file")
+        _write_in_place(path, target, data)
+        return
+    folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise DataFileError(path, f"folder {folder} does not exist")
     try:
-        handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+        handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
     except OSError as error:
         raise DataFileError(path, f"cannot write here ({error.strerror})") from None
-    umask = os.umask(0)
-    os.umask(umask)
+    if mode is None:
+        umask = os.umask(0)
+        os.umask(umask)
+        bits = 0o666 & ~umask  # mkstemp makes it private; a plain new file is not
+    else:
+        bits = stat.S_IMODE(mode)  # the file it replaces keeps its permissions
     try:
-        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it private; a plain file is not
+        os.chmod(temporary, bits)
         with os.fdopen(handle, "wb") as stream:
             stream.write(data)
             stream.flush()
             os.fsync(stream.fileno())
-        os.replace(temporary, path)
+        os.replace(temporary, target)
     except BaseException as error:
         Path(temporary).unlink(missing_ok=True)
         if isinstance(error, OSError):
             raise DataFileError(path, f"cannot write ({error.strerror})") from None
         raise
+
+
+def _write_in_place(path: Path, target: Path, data: bytes) -> None:
+    try:
+        # Non-blocking open: a FIFO without a reader is an error, not a hang.
+        fd = os.open(target, os.O_WRONLY | os.O_NONBLOCK)
+    except OSError as error:
+        problem = "a FIFO with no reader" if error.errno == 6 else error.strerror  # ENXIO
+        raise DataFileError(path, f"cannot write ({problem})") from None
+    try:
+        os.set_blocking(fd, True)
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view) :]
+    except OSError as error:
+        raise DataFileError(path, f"cannot write ({error.strerror})") from None
+    finally:
+        os.close(fd)
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
