@@ -305,6 +305,9 @@ def evaluate(
     calibrate: Annotated[
         bool, typer.Option("--calibrate", help="With --detector: calibrate on held-out desks.")
     ] = False,
+    unknown_quantile: Annotated[
+        float, typer.Option(help="Share of known objects the Unknown threshold may reject.")
+    ] = 0.01,
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Write every figure here.")
     ] = None,
@@ -354,7 +357,8 @@ def evaluate(
     with Progress(console=errors, transient=True) as bar:
         task = bar.add_task(f"{split_info['kind']} folds", total=len(folds))
         results = run_evaluation(folds, observer, models, lambda _: bar.advance(task),
-                                 detector, calibrate, seed)  # fmt: skip
+                                 detector, calibrate, seed,
+                                 {"unknown_quantile": unknown_quantile})  # fmt: skip
     for name in models:
         show.evaluation(console, results[name][0], chosen, split_info)
     if len(models) > 1:

@@ -15,7 +15,7 @@ scene is observed once and every model and fold sees the same observation.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -353,7 +353,11 @@ def predict_fold(
 
 
 def calibrate_on_held_out_desks(
-    name: str, train: Sequence[Observation], detector: Detector, seed: int = 0
+    name: str,
+    train: Sequence[Observation],
+    detector: Detector,
+    seed: int = 0,
+    model_params: Mapping[str, object] | None = None,
 ) -> dict | None:
     """Calibration of model ``name`` to ``detector`` as a user would make it: a model fitted
     on half of the training desks (every other one, sorted), calibrated on the other half.
@@ -367,7 +371,7 @@ def calibrate_on_held_out_desks(
     if len(desks) < 2:
         return None
     fit_on = set(desks[0::2])
-    model = make_model(name).fit([o for o in train if o.group in fit_on])
+    model = make_model(name, **(model_params or {})).fit([o for o in train if o.group in fit_on])
     held = [o for o in train if o.group not in fit_on and o.scored.any()]
     model.calibrate(
         [o.scene for o in held],
@@ -432,6 +436,7 @@ def run_evaluation(
     detector: str | None = None,
     calibrate: bool = False,
     seed: int = 0,
+    model_params: Mapping[str, object] | None = None,
 ) -> dict[str, tuple[dict, Predictions]]:
     """Fit and evaluate each model on every fold; report each fold and the pool.
 
@@ -453,6 +458,8 @@ def run_evaluation(
         (:func:`calibrate_on_held_out_desks`).
     seed : int
         Seeds the detector's draws.
+    model_params : mapping, optional
+        Hyper-parameters every model is made with (``unknown_quantile``, say).
 
     Returns
     -------
@@ -465,8 +472,9 @@ def run_evaluation(
         raise ValueError("no folds to evaluate")
     if not models:
         raise ValueError("no models to evaluate")
+    params = dict(model_params or {})
     for name in models:
-        make_model(name)  # unknown names fail before any work
+        make_model(name, **params)  # unknown names and parameters fail before any work
     classes = observer.classes
     observed: dict[str, Observation] = {}
 
@@ -485,10 +493,12 @@ def run_evaluation(
         train, test = items(fold.train), items(fold.test)
         simulated = None if detector is None else make_detector(detector, train)
         for name in models:
-            model = make_model(name).fit(train)
+            model = make_model(name, **params).fit(train)
             description[name] = model.describe()
             if simulated is not None and calibrate:
-                model.calibration_ = calibrate_on_held_out_desks(name, train, simulated, seed)
+                model.calibration_ = calibrate_on_held_out_desks(
+                    name, train, simulated, seed, params
+                )
                 description[name]["calibration"] = model.calibration_
             predictions = predict_fold(model, test, len(classes), simulated, seed)
             parts[name].append(predictions)
