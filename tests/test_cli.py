@@ -168,7 +168,10 @@ def test_readme_learn_command_on_real_data(kth_json, tmp_path):
     out = tmp_path / "knowledge.json"
     result = run("learn", kth_json, "--out", out)
     assert result.exit_code == 0, result.output
-    assert "dropped object" in result.stderr  # the faulty rows are named, not hidden
+    assert "left out 8 annotation row(s)" in result.stderr  # counted, not hidden
+    assert result.stderr.count("warning") == 1  # one line, not eight
+    verbose = runner.invoke(app, ["--verbose", "learn", str(kth_json), "--out", str(out)])
+    assert verbose.stderr.count("dropped object") == 8  # --verbose names every row
     model = SpatialKnowledge.load(out)
     assert model.value("behind", "Monitor", "Keyboard") > 10 * model.value(
         "inFrontOf", "Monitor", "Keyboard"

@@ -264,3 +264,22 @@ def test_atomic_writes_keep_modes_follow_links_and_leave_devices_alone(tmp_path)
     assert received == ["streamed"] and stat.S_ISFIFO(os.stat(fifo).st_mode)
     with pytest.raises(DataFileError, match="is a folder"):
         write_text_atomic(tmp_path, "x")
+
+
+def test_a_generated_folder_loads_with_its_viewpoints_and_skips_pqsr_files(tmp_path):
+    from pqsr.io.annotations import kth_xml
+
+    scene = pqsr.load_scenes(write_xml(tmp_path))[0]
+    folder = tmp_path / "scenes"
+    folder.mkdir()
+    (folder / "Desk_1.xml").write_text(kth_xml(scene.replace(), "Desk_1.pcd"))
+    (folder / "Desk_1.viewpoint.json").write_text(json.dumps(
+        {"position": [0.2, -1.0, 1.5], "direction": [0.1, 1.0, -0.5], "R_world_camera": []}))
+    (folder / "manifest.json").write_text(json.dumps({"format": "pqsr-demo-scenes", "files": []}))
+    (loaded,) = pqsr.load_scenes(folder)
+    assert loaded.id == "Desk_1" and loaded.viewpoint.position.tolist() == [0.2, -1.0, 1.5]
+    with pytest.raises(DataFileError, match="is a viewpoint file, not scenes"):
+        pqsr.load_scenes(folder / "Desk_1.viewpoint.json")
+    (folder / "Desk_1.viewpoint.json").write_text("[]")
+    with pytest.raises(DataFileError, match="Desk_1.viewpoint.json: expected"):
+        pqsr.load_scenes(folder)

@@ -73,19 +73,38 @@ UpOption = Annotated[
 ]
 SeedOption = Annotated[int, typer.Option(help="Seed of the plane RANSAC.")]
 PaperOption = Annotated[
-    bool, typer.Option("--paper", help="Relations exactly as the paper (reference scale).")
+    bool, typer.Option("--paper/--no-paper", help="Relations exactly as the paper (reference scale).")
 ]
+
+
+VERBOSE = {"on": False}
+"""Set by ``pqsr --verbose``: every dropped annotation row is listed, not only counted."""
+
+
+@app.callback()
+def _options(
+    verbose: Annotated[
+        bool, typer.Option("--verbose/--quiet", help="List every annotation row left out.")
+    ] = False,
+) -> None:
+    """Context-aware object recognition with probabilistic qualitative spatial relations."""
+    VERBOSE["on"] = verbose
 
 
 @contextmanager
 def _warnings_printed() -> Iterator[None]:
-    """pqsr's warnings (data left out or changed) become one line each on stderr."""
+    """pqsr's warnings (data left out or changed) on stderr, one line each; dropped annotation
+    rows as one summary line unless ``--verbose``."""
     from .errors import PqsrWarning
+    from .io.annotations import AnnotationWarning
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", PqsrWarning)
         yield
+    dropped = [w for w in caught if issubclass(w.category, AnnotationWarning)]
     for warning in caught:
+        if issubclass(warning.category, AnnotationWarning) and not VERBOSE["on"]:
+            continue
         if issubclass(warning.category, PqsrWarning):
             errors.print(
                 f"warning: {warning.message}", highlight=False, markup=False, soft_wrap=True
@@ -94,6 +113,10 @@ def _warnings_printed() -> Iterator[None]:
             warnings.warn_explicit(
                 warning.message, warning.category, warning.filename, warning.lineno
             )
+    if dropped and not VERBOSE["on"]:
+        errors.print(f"warning: left out {len(dropped)} annotation row(s) with impossible values "
+                     "(pqsr --verbose ... lists them)", highlight=False, markup=False,
+                     soft_wrap=True)  # fmt: skip
 
 
 def _scenes(paths: list[Path], class_map: Path | None) -> list[Scene]:
@@ -160,7 +183,7 @@ def learn(
         int, typer.Option(help="Summary shows only classes with at least this many objects.")
     ] = 20,
     with_table: Annotated[
-        bool, typer.Option("--with-table", help="Show pairs with the Table in the summary.")
+        bool, typer.Option("--with-table/--no-table", help="Show pairs with the Table in the summary.")
     ] = False,
     class_map: ClassMapOption = None,
 ) -> None:
@@ -192,7 +215,7 @@ def relations(
     ],
     scene_id: Annotated[str | None, typer.Option(help="Which scene of a bundle.")] = None,
     show_all: Annotated[
-        bool, typer.Option("--all", help="Also list pairs with every relation 0.")
+        bool, typer.Option("--all/--nonzero", help="Also list pairs with every relation 0.")
     ] = False,
     paper: PaperOption = False,
     class_map: ClassMapOption = None,
@@ -303,7 +326,7 @@ def evaluate(
                      "true class at P) or 'confusion' (drawn from perception's confusions)."),
     ] = None,
     calibrate: Annotated[
-        bool, typer.Option("--calibrate", help="With --detector: calibrate on held-out desks.")
+        bool, typer.Option("--calibrate/--no-calibrate", help="With --detector: calibrate on held-out desks.")
     ] = False,
     unknown_quantile: Annotated[
         float, typer.Option(help="Share of known objects the Unknown threshold may reject.")

@@ -23,6 +23,10 @@ if TYPE_CHECKING:
     from .relations import RelationValues
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def fmt(value: float | None, digits: int = 3) -> str:
     """A number with ``digits`` decimals; "-" for None or a non-finite value."""
     return "-" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
@@ -101,7 +105,7 @@ def evaluation(console: Console, result: dict, classes: Sequence[str], split: di
 
     summary = Table(
         title=f"model {result['model']['name']}, {split['kind']} split: {result['n_objects']} "
-        f"objects in {result['n_scenes']} scenes, {len(result['folds'])} folds "
+        f"objects in {result['n_scenes']} scenes, {_count(len(result['folds']), 'fold')} "
         "(before: perception alone, after: with context)"
     )
     for column in ("", "before", "after", "fold mean ± std (before)", "fold mean ± std (after)"):
@@ -133,10 +137,14 @@ def evaluation(console: Console, result: dict, classes: Sequence[str], split: di
         ("Table 3 analogue: mean re-ranked score (P * FI unnormalised for the paper model)",
          result["table3"]["mean_score"], result["headline_after"], 5),
     ):  # fmt: skip
-        grid = Table(title=f"{title}; rows predicted, columns true; * = column's highest")
+        grid = Table(
+            title=f"{title}; rows predicted, columns true; * = the column's highest",
+            caption="a true class is marked ✓ when its column's highest value is on its own "
+            "row (the paper's test), ✗ when not",
+        )
         grid.add_column("predicted")
         for c in classes:
-            mark = "ok" if marks[c] else "NO" if marks[c] is False else ""
+            mark = "✓" if marks[c] else "✗" if marks[c] is False else ""
             grid.add_column(Text(f"{c} {mark}"), justify="right")
         values = np.array(table, dtype=float)
         best = column_best(values)

@@ -35,7 +35,8 @@ def ensure_scenes(
     """The annotation files of the demo's scenes, generated unless the folder already holds
     the same set (same count and seed, recorded in ``manifest.json``)."""
     manifest = folder / MANIFEST
-    expected = {"n_scenes": n_scenes, "seed": seed, "scenes_per_owner": PER_OWNER}
+    expected = {"format": "pqsr-demo-scenes", "n_scenes": n_scenes, "seed": seed,
+                "scenes_per_owner": PER_OWNER}  # fmt: skip
     if manifest.is_file():
         try:
             recorded = json.loads(manifest.read_text())

@@ -177,6 +177,18 @@ def _convert_rows(
     return objects
 
 
+def _pqsr_file(path: Path) -> bool:
+    """A JSON file pqsr wrote for itself (a model, knowledge, a manifest): not scenes."""
+    if path.suffix.lower() != ".json":
+        return False
+    try:
+        with open(path, "rb") as stream:
+            head = stream.read(200)
+    except OSError:
+        return False
+    return head.lstrip().startswith(b"{") and b'"format": "pqsr-' in head
+
+
 def load_kth_json(
     path: str | Path,
     class_map: Mapping[str, str] | None = None,
@@ -323,9 +335,21 @@ def load_scenes(
             files = sorted(
                 p for p in item.rglob("*") if p.suffix.lower() in (".json", ".xml") and p.is_file()
             )
+            views = {p.name[: -len(VIEWPOINT_SUFFIX)]: p for p in files
+                     if p.name.endswith(VIEWPOINT_SUFFIX)}  # fmt: skip
+            files = [p for p in files
+                     if not p.name.endswith(VIEWPOINT_SUFFIX) and not _pqsr_file(p)]  # fmt: skip
             if not files:
                 raise DataFileError(item, "folder holds no .json or .xml annotation files")
-            scenes.extend(load_scenes(files, class_map, viewpoint))
+            found = load_scenes(files, class_map, viewpoint)
+            if viewpoint is None:  # a scene's own viewpoint file (pqsr generate writes them)
+                found = [s.replace(viewpoint=read_viewpoint(views[s.id])) if s.id in views else s
+                         for s in found]  # fmt: skip
+            scenes.extend(found)
+        elif item.name.endswith(VIEWPOINT_SUFFIX):
+            raise DataFileError(
+                item, "is a viewpoint file, not scenes (give its folder, or the scene's XML)"
+            )
         elif item.suffix.lower() == ".xml":
             scenes.append(load_kth_xml(item, class_map, viewpoint))
         elif item.suffix.lower() == ".json":
@@ -337,6 +361,28 @@ def load_scenes(
                 item, "unknown annotation format (expected .json, .xml or a folder)"
             )
     return scenes
+
+
+VIEWPOINT_SUFFIX = ".viewpoint.json"
+"""A scene's sensor pose beside its annotation (``<scene id>.viewpoint.json``)."""
+
+
+def read_viewpoint(path: str | Path) -> Viewpoint:
+    """Read a viewpoint file: ``{"position": [x, y, z], "direction": [x, y, z], ...}``.
+
+    Raises
+    ------
+    DataFileError
+        Naming the file, if it is not such a mapping or its vectors are invalid.
+    """
+    data = read_json(path)
+    if not isinstance(data, dict) or not {"position", "direction"} <= set(data):
+        raise DataFileError(path, 'expected {"position": [x, y, z], "direction": [x, y, z]}')
+    try:
+        return Viewpoint(np.array(data["position"], dtype=float),
+                         np.array(data["direction"], dtype=float))  # fmt: skip
+    except (TypeError, ValueError) as error:
+        raise DataFileError(path, str(error)) from None
 
 
 def kth_xml(scene: Scene, annotated_from: str, colours: Sequence[str] | None = None) -> str:

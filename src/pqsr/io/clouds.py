@@ -113,9 +113,25 @@ def _from_fields(data: np.ndarray, path: Path, width: int, height: int) -> Point
     )
 
 
-def _one_line(error: Exception, limit: int = 200) -> str:
-    """A library's error as one bounded line (pydantic's span several)."""
-    text = " ".join(f"{type(error).__name__}: {error}".split())
+def _one_line(error: Exception, limit: int = 160) -> str:
+    """A library's error as one plain, bounded line.
+
+    pypcd4 validates headers with pydantic, whose errors span lines and link to its site: the
+    first problem is told as "header field X: what is wrong".
+    """
+    details = getattr(error, "errors", None)
+    if callable(details):
+        try:
+            first = details()[0]
+            where = ".".join(str(part) for part in first.get("loc", ()))
+            field = where.split(".")[0].upper() if where else "?"
+            text = f"header field {field}: {first.get('msg', error)}"
+            if where and "." in where:
+                text += f" (item {where.split('.', 1)[1]})"
+        except (IndexError, TypeError, AttributeError):
+            text = " ".join(str(error).split())
+    else:
+        text = " ".join(str(error).split()) or type(error).__name__
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
