@@ -278,8 +278,8 @@ def test_a_generated_folder_loads_with_its_viewpoints_and_skips_pqsr_files(tmp_p
     (folder / "manifest.json").write_text(json.dumps({"format": "pqsr-demo-scenes", "files": []}))
     (loaded,) = pqsr.load_scenes(folder)
     assert loaded.id == "Desk_1" and loaded.viewpoint.position.tolist() == [0.2, -1.0, 1.5]
-    with pytest.raises(DataFileError, match="is a viewpoint file, not scenes"):
+    with pytest.raises(DataFileError, match=r"is a viewpoint file, not scenes"):
         pqsr.load_scenes(folder / "Desk_1.viewpoint.json")
     (folder / "Desk_1.viewpoint.json").write_text("[]")
-    with pytest.raises(DataFileError, match="Desk_1.viewpoint.json: expected"):
+    with pytest.raises(DataFileError, match=r"Desk_1\.viewpoint\.json: expected"):
         pqsr.load_scenes(folder)

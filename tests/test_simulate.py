@@ -137,7 +137,7 @@ def test_generate_and_a_short_demo_with_its_report(tmp_path):
     for section in ("summary", "tables-learned", "tables-paper", "fields", "scene"):
         assert f'id="{section}"' in html
     images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,', html)
-    assert {"tables_learned", "tables_paper", "scene"} <= set(images)
+    assert "scene" in images
     assert sum(name.startswith("field_") for name in images) >= 4
     again = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "8", "--train", "6"])
     assert again.exit_code == 0  # the scenes are reused

@@ -73,7 +73,8 @@ UpOption = Annotated[
 ]
 SeedOption = Annotated[int, typer.Option(help="Seed of the plane RANSAC.")]
 PaperOption = Annotated[
-    bool, typer.Option("--paper/--no-paper", help="Relations exactly as the paper (reference scale).")
+    bool,
+    typer.Option("--paper/--no-paper", help="Relations exactly as the paper (reference scale)."),
 ]
 
 
@@ -183,7 +184,8 @@ def learn(
         int, typer.Option(help="Summary shows only classes with at least this many objects.")
     ] = 20,
     with_table: Annotated[
-        bool, typer.Option("--with-table/--no-table", help="Show pairs with the Table in the summary.")
+        bool,
+        typer.Option("--with-table/--no-table", help="Show pairs with the Table in the summary."),
     ] = False,
     class_map: ClassMapOption = None,
 ) -> None:
@@ -317,7 +319,7 @@ def evaluate(
         str,
         typer.Option(
             help="Model(s), comma-separated: 'learned' (default, strongest) or 'paper' "
-            "(the paper as METHOD.md reads it). The first is the one --json puts at the top."
+            "(the paper as docs/method.md reads it). The first is the one --json puts at the top."
         ),
     ] = DEFAULT_MODEL,
     detector: Annotated[
@@ -326,7 +328,10 @@ def evaluate(
                      "true class at P) or 'confusion' (drawn from perception's confusions)."),
     ] = None,
     calibrate: Annotated[
-        bool, typer.Option("--calibrate/--no-calibrate", help="With --detector: calibrate on held-out desks.")
+        bool,
+        typer.Option(
+            "--calibrate/--no-calibrate", help="With --detector: calibrate on held-out desks."
+        ),
     ] = False,
     unknown_quantile: Annotated[
         float, typer.Option(help="Share of known objects the Unknown threshold may reject.")
@@ -390,7 +395,8 @@ def evaluate(
     if json_out is not None:
         _say(f"wrote {json_out}")
     if report is not None:
-        _say(f"wrote {len(written) - (json_out is not None)} pictures into {report}")
+        pictures = len(written) - (json_out is not None) - 1
+        _say(f"wrote {pictures} pictures and report.html into {report}")
 
 
 @app.command()

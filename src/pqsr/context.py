@@ -9,7 +9,7 @@ context is worth. For each object ``t`` of a scene, given every object's perceiv
 * ``log P[t]`` (C values): what perception says;
 * ``sum_s r(t, s) P[s, k']`` for every relation r and reference class k' (R * C values): how
   strongly t stands in relation r to objects that look like a k' (the soft SPF of
-  ``METHOD.md`` without the class-pair table, which the classifier learns in its place);
+  ``docs/method.md`` without the class-pair table, which the classifier learns in its place);
 * ``sum_{s != t} P[s, k']`` (C values): how many k' the scene seems to hold (co-occurrence).
 
 A multinomial logistic regression on the standardised features (:class:`ContextClassifier`)

@@ -2,7 +2,7 @@
 
 ``SPF(r, t, s) = f(r, class(t), class(s)) * r(t, s)``. At test time classes are unknown, so
 for a hypothesis ``class(t) = k`` each reference ``s`` contributes its *expected* SPF under its
-own perceived distribution (``METHOD.md``; this "soft" reading is ours, the paper does not say;
+own perceived distribution (``docs/method.md``; this "soft" reading is ours, the paper does not say;
 "hard" takes the argmax class of each reference instead)::
 
     FI[t, k] = sum_r sum_{s != t} sum_k' P[s, k'] f[r, k, k'] r(t, s) / R

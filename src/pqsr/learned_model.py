@@ -153,7 +153,7 @@ class LearnedModel(SceneModel):
             else {}
         )
         return {"name": self.name, "perception": "multivariate Gaussian on log-features",
-                "context": "logistic regression on relation features (pqsr.context)"
+                "context": "a logistic regression on the relations to the neighbours"
                 if context is not None
                 else "none: fewer than min_desks training desks to validate it on",
                 "relation_params": self._relation_params().to_dict(),

@@ -1,7 +1,7 @@
 """The complete recognition models by name, and their files.
 
 ``paper`` (:class:`pqsr.paper_model.PaperModel`)
-    The paper as ``METHOD.md`` reads it: Eq. 1 perception and the field intensity re-ranking.
+    The paper as ``docs/method.md`` reads it: Eq. 1 perception and the field intensity re-ranking.
 ``learned`` (:class:`pqsr.learned_model.LearnedModel`, the default)
     Multivariate perception and a context model learned by inner cross-validation over desks.
 

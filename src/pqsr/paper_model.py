@@ -1,6 +1,6 @@
 """The paper's model (``--model paper``): Eq. 1 perception and field-intensity re-ranking.
 
-The paper exactly as ``METHOD.md`` reads it: the Eq. 1 classifier (weighted mean of
+The paper exactly as ``docs/method.md`` reads it: the Eq. 1 classifier (weighted mean of
 per-feature posteriors) and the field intensity re-ranking ``P * FI`` (Definition 9) with
 Eq. 15 knowledge and the relations of :meth:`pqsr.relations.RelationParams.paper`. For another
 detector's distributions the context term is ``log FI`` (floored as the re-ranking floors it),
@@ -79,7 +79,8 @@ class PaperModel(SceneModel):
     def describe(self) -> dict:
         """What the model is, for the results."""
         return {"name": self.name, "perception": "Eq. 1 (mean of per-feature posteriors)",
-                "context": "field intensity P * FI (Def. 9)",
+                "context": "the paper's field intensity: perception times how well the "
+                "layout fits each class",
                 "relation_params": self._relation_params().to_dict(),
                 "denominator": self.denominator, "smoothing": self.smoothing,
                 "reference": self.reference, "fi_floor": self.fi_floor}  # fmt: skip

@@ -114,7 +114,7 @@ def plot_tables(
         table = np.asarray(table, dtype=float)
         peak = np.nanmax(table, axis=0, keepdims=True)
         scaled = np.divide(table, peak, out=np.zeros_like(table), where=peak > 0)
-        ax.imshow(np.nan_to_num(scaled), cmap="Blues", vmin=0, vmax=1)
+        image = ax.imshow(np.nan_to_num(scaled), cmap="Blues", vmin=0, vmax=1)
         small = np.nanmax(np.abs(table)) < 0.01 if np.isfinite(table).any() else False
         for i in range(n):
             for j in range(n):
@@ -127,6 +127,11 @@ def plot_tables(
         ax.set_xlabel("true class")
         ax.set_ylabel("predicted class")
         ax.set_title(title)
+        figure.colorbar(image, ax=ax, fraction=0.046, pad=0.04,
+                        label="share of the column's highest value")  # fmt: skip
+    figure.suptitle("Rows: predicted class; columns: true class. Each column is coloured to its "
+                    "own highest value: a dark diagonal means every class scores highest as "
+                    "itself.", fontsize=9)  # fmt: skip
     figure.tight_layout()
     return _save(figure, path)
 
@@ -187,46 +192,69 @@ def plot_field(figure_or_grid: FieldFigure | FieldGrid, path: str | Path, title:
     return _save(figure, path)
 
 
-def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
-    """Top-down view of a scene: its cloud's points (if any), every box and its caption.
+SEGMENT_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2",
+                   "#17becf", "#bcbd22", "#7f7f7f", "#aec7e8")  # fmt: skip
+"""Segment colours: matplotlib's tab10 without its red, which marks wrong labels."""
 
-    Points of segments are coloured by segment, the table and noise grey; the table is an
-    outline; wrong objects are drawn and captioned in red.
+
+def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
+    """Top-down view of a scene: the table, every box numbered, a list of the captions.
+
+    The cloud's points over the table (if any) are drawn beneath, coloured by segment, the
+    table and noise grey. Each object's box carries its number; the list beside the picture
+    gives its caption, so that no two captions overlap. Wrong objects are red, in both.
     """
     plt = _pyplot()
+    from matplotlib.colors import ListedColormap
     from matplotlib.patches import Polygon
 
     scene = scene_figure.scene
-    figure, ax = plt.subplots(figsize=(8, 5.5))
+    listed = [i for i, caption in enumerate(scene_figure.captions) if caption]
+    figure, (ax, legend) = plt.subplots(
+        1, 2, figsize=(10.5, 5.5), gridspec_kw={"width_ratios": [2.3, 1.0]}
+    )
+    corners = footprint_corners(scene.centres, scene.rotations, scene.extents)
+    tables = [i for i, o in enumerate(scene.objects) if o.label == TABLE_CLASS]
+    flat = (corners[tables] if tables else corners).reshape(-1, 2)
+    low, high = flat.min(axis=0) - 0.05, flat.max(axis=0) + 0.05
     view = scene_figure.view
     if view is not None:
-        background = view.segments < 0
-        ax.scatter(*view.points[background].T, s=0.3, c="0.8", linewidths=0)
-        ax.scatter(*view.points[~background].T, s=0.5, c=view.segments[~background] % 10,
-                   cmap="tab10", vmin=0, vmax=9, linewidths=0)  # fmt: skip
-    corners = footprint_corners(scene.centres, scene.rotations, scene.extents)
-    for obj, outline, caption, bad in zip(
-        scene.objects, corners, scene_figure.captions, scene_figure.wrong, strict=True
-    ):
+        inside = np.all((view.points >= low) & (view.points <= high), axis=1)
+        points, segments = view.points[inside], view.segments[inside]
+        background = segments < 0
+        ax.scatter(*points[background].T, s=0.3, c="0.82", linewidths=0)
+        ax.scatter(*points[~background].T, s=0.5, c=segments[~background] % len(SEGMENT_COLOURS),
+                   cmap=ListedColormap(SEGMENT_COLOURS), vmin=0,
+                   vmax=len(SEGMENT_COLOURS) - 1, linewidths=0)  # fmt: skip
+    lines: list[tuple[str, str]] = []
+    for number, i in enumerate(listed, start=1):
+        obj, bad = scene.objects[i], scene_figure.wrong[i]
+        colour = "red" if bad else "black"
+        ax.text(*obj.centre[:2], str(number), fontsize=8, ha="center", va="center",
+                color=colour, fontweight="bold",
+                bbox={"boxstyle": "circle,pad=0.15", "fc": "white", "ec": colour, "lw": 0.8,
+                      "alpha": 0.85})  # fmt: skip
+        parts = scene_figure.captions[i].split("\n")
+        lines.append((f"{number}. {parts[0]}: " + "; ".join(parts[1:]), colour))
+    for i, (obj, outline) in enumerate(zip(scene.objects, corners, strict=True)):
         table = obj.label == TABLE_CLASS
-        colour = "red" if bad else ("0.3" if table else "black")
+        colour = "red" if scene_figure.wrong[i] else ("0.35" if table else "black")
         ax.add_patch(Polygon(outline, closed=True, fill=False, edgecolor=colour,
-                             linewidth=1.0 if table else 1.2))  # fmt: skip
-        if caption and obj.label == TABLE_CLASS:  # at its corner, clear of what stands on it
-            ax.text(*outline.min(axis=0) + 0.02, caption, fontsize=6.5, ha="left", va="bottom",
-                    color=colour)  # fmt: skip
-        elif caption:
-            ax.text(*obj.centre[:2], caption, fontsize=6.5, ha="center", va="center",
-                    color=colour)  # fmt: skip
-    if view is None and len(scene):
-        flat = corners.reshape(-1, 2)
-        low, high = flat.min(axis=0) - 0.1, flat.max(axis=0) + 0.1
-        ax.set_xlim(low[0], high[0])
-        ax.set_ylim(low[1], high[1])
+                             linewidth=1.0 if table else 1.3))  # fmt: skip
+    ax.set_xlim(low[0], high[0])
+    ax.set_ylim(low[1], high[1])
     ax.set_aspect("equal")
-    title = scene.id if not scene_figure.note else f"{scene.id}: {scene_figure.note}"
-    ax.set_title(title + ("" if not any(scene_figure.wrong) else " (red: a wrong label)"),
-                 fontsize=9)  # fmt: skip
+    ax.set_title(scene.id, fontsize=10)
     ax.set_xlabel("table x (m)")
     ax.set_ylabel("table y (m)")
+    legend.axis("off")
+    if lines and "->" in "".join(t for t, _ in lines):
+        lines.insert(0, ("object: perceived -> re-ranked (true: the class, where wrong)", "0.3"))
+    step = min(0.06, 0.95 / max(len(lines), 1))
+    for row, (text, colour) in enumerate(lines):
+        legend.text(0.0, 0.98 - row * step, text, fontsize=7.5, color=colour, va="top",
+                    transform=legend.transAxes)  # fmt: skip
+    if scene_figure.note:
+        figure.suptitle(scene_figure.note, fontsize=9)
+    figure.tight_layout()
     return _save(figure, path)

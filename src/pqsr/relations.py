@@ -9,7 +9,7 @@ object is not related to itself: the diagonal is 0), :func:`weighted_relations` 
 ``sum_s r(t, s) W[s]`` for large scenes without the ``(R, k, k)`` tensor, and
 :func:`relation_values` is the entry point for a :class:`pqsr.scene.Scene`.
 
-Reading of the formulas (``METHOD.md``):
+Reading of the formulas (``docs/method.md``):
 
 * Eq. 8 turns a raw measure ``v`` into a degree ``1 - v`` when ``0 <= v <= 1`` and 0 otherwise;
   where a relation's condition fails the degree is 0.
@@ -26,7 +26,7 @@ Reading of the formulas (``METHOD.md``):
   ``v = |dy| / (scale * xi)``. ``behind`` / ``inFrontOf``: the same on the viewer x axis,
   ``t`` farther / nearer than ``s``.
 
-The one choice of ours beyond ``METHOD.md`` is ``scale`` for the projective relations. The
+The one choice of ours beyond ``docs/method.md`` is ``scale`` for the projective relations. The
 paper divides by the reference's width ``s_w`` ("reference"), so ``leftOf(t, s)`` and
 ``rightOf(s, t)`` get different degrees for the same two objects, and a mouse can be clearly
 right of a keyboard while the keyboard is not at all left of the mouse. The default ("pair")
@@ -101,7 +101,7 @@ class RelationParams:
 
     @classmethod
     def paper(cls, **overrides: object) -> RelationParams:
-        """The paper's reading as ``METHOD.md`` fixes it: projective scale by ``s_w``."""
+        """The paper's reading as ``docs/method.md`` fixes it: projective scale by ``s_w``."""
         return cls(**{"projective_scale": "reference", **overrides})  # type: ignore[arg-type]
 
     @classmethod

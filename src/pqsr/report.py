@@ -77,8 +77,12 @@ def write_evaluation(
     if report_dir is not None:
         from .figures import report_figures
 
-        pictures = write_png_report(report_dir, report_figures(results, folds, observer))
+        figures = report_figures(results, folds, observer)
+        pictures = write_png_report(report_dir, figures)
         written += [path for paths in pictures.values() for path in paths]
+        written.append(
+            write_html_report(Path(report_dir) / "report.html", results, split, figures, pictures)
+        )
     return written
 
 
@@ -169,10 +173,11 @@ def write_html_report(
     split: dict,
     figures: ReportFigures,
     pictures: dict[str, list[Path]],
-    missed: int,
+    missed: int | None = None,
 ) -> Path:
-    """A self-contained HTML report (pictures embedded): the models' figures, Tables 2 and 3
-    with their heat maps, the potential fields, and a labelled scene.
+    """A self-contained HTML report (pictures embedded): the models' figures side by side,
+    Tables 2 and 3 of each, the potential fields, and a labelled scene, each with a sentence
+    on what it shows.
 
     Parameters
     ----------
@@ -181,8 +186,8 @@ def write_html_report(
     figures : ReportFigures
     pictures : dict with keys "tables:<model>", "fields", "learned", "scene" (lists of PNGs)
         As :func:`write_png_report` returns it.
-    missed : int
-        Annotated objects of the class set that no segment matched.
+    missed : int, optional
+        Annotated objects of the class set that no segment matched (the demo's clouds).
     """
     import html
 
@@ -193,7 +198,7 @@ def write_html_report(
     for name in names:
         report = results[name][0]
         rows.append(
-            f"<tr><th>{name}</th>"
+            f"<tr><th>{html.escape(name)}</th>"
             + "".join(
                 f"<td>{report[f'{k}_{w}']:.3f}</td>"
                 for k in ("accuracy", "macro_f1", "log_loss")
@@ -202,56 +207,83 @@ def write_html_report(
             + f"<td>{report['n_objects']}</td>"
             + f"<td>{html.escape(report['model']['context'])}</td></tr>"
         )
-    sections = [
-        "<h1>pqsr demo: the paper's experiment on simulated Kinect V2 desks</h1>",
-        f"<p>{split['n_train']} training and {split['n_test']} evaluation scenes (seed "
-        f"{split['seed']}), every cloud through the point-cloud pipeline; segments matched to "
-        f"the annotations by point indices; {missed} annotated objects were not segmented "
-        "and are not scored. <em>before</em>: perception alone; <em>after</em>: with spatial "
-        "context.</p>",
-        '<section id="summary"><h2>Accuracy before and after</h2><table class="grid">'
+    sections = [f"<h1>{html.escape(_title(split))}</h1>", f"<p>{_what_was_run(split, missed)}</p>"]
+    sections.append(
+        '<section id="summary"><h2>Accuracy before and after</h2>'
+        "<p><em>Before</em> is perception alone, <em>after</em> perception re-ranked with "
+        "spatial context; log-loss is the mean of -log(probability of the true class), lower "
+        "is better.</p><table class=\"grid\">"
         "<tr><th>model</th><th>accuracy before</th><th>accuracy after</th>"
         "<th>macro-F1 before</th><th>macro-F1 after</th><th>log-loss before</th>"
         "<th>log-loss after</th><th>objects</th><th>context</th></tr>"
         + "".join(rows)
-        + "</table></section>",
-    ]
+        + "</table></section>"
+    )
     for name in names:
         report = results[name][0]
-        third = "mean P * FI (unnormalised)" if name == "paper" else "mean probability"
+        third = (
+            "mean score P × FI, perception times field intensity, unnormalised as in the paper"
+            if report["model"]["name"] == "paper"
+            else "mean re-ranked probability"
+        )
         sections.append(
-            f'<section id="tables-{name}"><h2>Tables 2 and 3, model {name}</h2>'
-            "<h3>Table 2: mean perception probability (rows predicted, columns true)</h3>"
+            f'<section id="tables-{html.escape(name)}"><h2>Tables 2 and 3, model '
+            f"{html.escape(name)}</h2>"
+            "<p>Each column is a true class, each row a class the model could say: a cell is "
+            "the mean score the model gave to its row's class over the objects of its column's "
+            "class. The shaded cell is the column's highest; the paper's test is that it lies on "
+            "the diagonal for every class.</p>"
+            "<h3>Table 2: perception alone, mean probability</h3>"
             + _html_table(report["table2"]["mean_probability"], classes, 3)
-            + f"<h3>Table 3: {third} after context</h3>"
+            + f"<h3>Table 3: with context, {third}</h3>"
             + _html_table(report["table3"]["mean_score"], classes, 4)
-            + "".join(_image(p) for p in pictures.get(f"tables:{name}", []))
             + "</section>"
         )
+    fields = []
+    for figure, picture in zip(figures.fields, pictures.get("fields", []), strict=False):
+        peak = float(figure.grid.values.max())
+        empty = (
+            "<p class=\"note\">Nearly empty: no such pair was seen in the training scenes "
+            f"(the largest value, {peak:.4f}, is the smoothing).</p>"
+            if peak < 0.01
+            else ""
+        )
+        fields.append(f"<figure>{_image(picture)}{empty}</figure>")
     sections.append(
-        '<section id="fields"><h2>Spatial potential fields (Fig. 2), learned from '
-        "the training scenes</h2>"
-        + "".join(_image(p) for p in pictures.get("fields", []))
+        '<section id="fields"><h2>Spatial potential fields, learned from the training scenes'
+        "</h2><p>Seen from above, a reference object of typical size sits at the origin "
+        "(cyan box) and the viewer stands below the picture. The colour at each point is how "
+        "strongly an object placed there stands in the relation to the reference, weighted by "
+        "how often the training scenes had such a pair: bright where that class is expected. "
+        "These are the paper's Fig. 2 fields and two that tell mice from mugs.</p>"
+        + "".join(fields)
         + "</section>"
     )
-    if pictures.get("learned"):
-        alpha = figures.learned_alpha
-        weight = (
-            ""
-            if alpha is None
-            else f"<p>Weight of this context against perception, chosen on the training desks: "
-            f"alpha = {alpha:.2f}{' (not used: it did not help there)' if alpha == 0 else ''}.</p>"
-        )
+    alpha = figures.learned_alpha
+    if pictures.get("learned") and alpha:
         sections.append(
-            '<section id="learned-fields"><h2>The fields the learned model uses</h2>'
-            + weight
+            '<section id="learned-fields"><h2>What the learned context uses</h2>'
+            f"<p>Its weight against perception, chosen on the training desks: alpha = "
+            f"{alpha:.2f}. Red: a reference of the named class at that offset speaks for the "
+            "target class, blue: against it. The seams along x = 0 and y = 0 are where a target "
+            "passes from one side of the reference to the other (left of to right of, behind to "
+            "in front of): the relations are defined by sides. Inside the reference's footprint "
+            "on and above take over, and saturate.</p>"
             + "".join(_image(p) for p in pictures["learned"])
             + "</section>"
         )
-    note = "" if figures.scene is None else f"<p>{html.escape(figures.scene.note)}</p>"
+    elif "learned" in results:
+        sections.append(
+            '<section id="learned-fields"><h2>What the learned context uses</h2><p>Nothing '
+            "here: on these training desks the learned context did not beat perception alone "
+            "on held-out desks (its weight is 0), so the learned model uses perception alone "
+            "and its fields are not shown.</p></section>"
+        )
     sections.append(
-        '<section id="scene"><h2>One evaluation scene: perceived and re-ranked '
-        "labels (red: wrong)</h2>" + note
+        '<section id="scene"><h2>One evaluation scene</h2>'
+        "<p>Seen from above: the table's outline and each object's box, numbered; the list "
+        "beside gives each object's perceived and re-ranked label (perceived -> re-ranked) and, "
+        "where the re-ranked one is wrong, the true class. Wrong objects are red.</p>"
         + "".join(_image(p) for p in pictures.get("scene", []))
         + "</section>"
     )
@@ -262,10 +294,44 @@ def write_html_report(
         "table.grid{border-collapse:collapse;margin:0.5em 0}"
         "table.grid td,table.grid th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
         "td.best{background:#d8e8ff;font-weight:bold}img{max-width:100%;margin:0.5em 0}"
+        "figure{display:inline-block;margin:0 1em 1em 0;vertical-align:top;max-width:48%}"
+        "p.note{font-size:90%;color:#555;max-width:30em}"
     )
     document = (
-        '<!DOCTYPE html><html><head><meta charset="utf-8"><title>pqsr demo</title>'
+        '<!DOCTYPE html><html><head><meta charset="utf-8"><title>pqsr report</title>'
         f"<style>{style}</style></head><body>" + "".join(sections) + "</body></html>"
     )
     write_text_atomic(path, document)
     return path
+
+
+def _title(split: dict) -> str:
+    return {
+        "demo": "pqsr demo: the paper's experiment on simulated Kinect V2 desks",
+        "desk": "pqsr evaluation: leave one desk out",
+        "paper": "pqsr evaluation: the paper's protocol, 6 training and 20 evaluation scenes",
+        "explicit": "pqsr evaluation: given training and test scenes",
+    }.get(split.get("kind", ""), "pqsr evaluation")
+
+
+def _what_was_run(split: dict, missed: int | None) -> str:
+    import html
+
+    kind = split.get("kind")
+    if kind == "demo":
+        text = (f"{split['n_train']} training and {split['n_test']} evaluation scenes (seed "
+                f"{split['seed']}); every cloud went through the point-cloud pipeline and its "
+                "segments were matched to the annotations by point indices.")  # fmt: skip
+    elif kind == "desk":
+        text = ("Each desk was evaluated once with models trained on all the other desks "
+                "(a desk's scenes share its owner's habits).")  # fmt: skip
+    elif kind == "paper":
+        text = (f"{split.get('repeats')} random draws (seed {split.get('seed')}) of 6 training "
+                "and 20 evaluation scenes" + (", from different desks" if
+                split.get("desk_disjoint") else "") + ".")  # fmt: skip
+    else:
+        text = "Models trained on the training scenes, evaluated on the test scenes."
+    if missed:
+        text += f" {missed} annotated objects were not segmented and are not scored."
+    sources = ", ".join(split.get("sources", []) or split.get("train_sources", []))
+    return html.escape(text + (f" Scenes: {sources}." if sources else ""))

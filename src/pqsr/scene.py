@@ -1,6 +1,6 @@
 """Objects, viewpoints and scenes: the data model every other module works on.
 
-Frames follow ``METHOD.md``: metres, world z up (gravity), the table top is the support plane.
+Frames follow ``docs/method.md``: metres, world z up (gravity), the table top is the support plane.
 An object's ``rotation`` maps vectors from the object's own frame into the world frame
 (``R_world_object``); its ``extents`` ``(w, h, d)`` are the box's sizes along its own x, y and z
 axes, so ``w`` and ``h`` span the reference face (the footprint) and ``d`` is the thickness.
@@ -158,7 +158,7 @@ class SceneObject:
 class Viewpoint:
     """The sensor pose from which projective relations are judged.
 
-    The viewer frame (``METHOD.md``) has x forward (the viewing direction projected onto the
+    The viewer frame (``docs/method.md``) has x forward (the viewing direction projected onto the
     horizontal plane), y to the viewer's left and z up.
 
     Parameters
