@@ -498,6 +498,9 @@ def detect(
     unknown: Annotated[
         str, typer.Option(help="'on': segments unlike every known class are Unknown; 'off'.")
     ] = "on",
+    where_class: Annotated[
+        str | None, typer.Option("--where", help="Also map where an object of this class is.")
+    ] = None,
     up: UpOption = "0,0,1",
     seed: SeedOption = 0,
 ) -> None:
@@ -523,13 +526,94 @@ def detect(
                          "with --knowledge")  # fmt: skip
     recognizer.unknown = unknown == "on"
     detection = recognizer.detect(cloud)
-    write_json(json_out, detection.to_document())
+    document = detection.to_document()
+    if where_class is not None:
+        scene = detection.segmented.scene
+        found = recognizer.model.where(scene, where_class, probabilities=detection.reranked)
+        document["where"] = found.to_dict()
+    write_json(json_out, document)
     detection_table(console, cloud.name, detection)
     if png is not None:
         segmented = detection.segmented
         plot_scene(segmentation_figure(segmented.scene, segmented.top_view(), detection.labels),
                    png)  # fmt: skip
     _say(f"wrote {json_out}")
+
+
+@app.command()
+@_user_errors
+def where(
+    scene: Annotated[
+        Path, typer.Argument(help="A KTH XML file, or a JSON bundle with --scene-id.")
+    ],
+    model: Annotated[Path, typer.Option("--model", help="Model file from `pqsr train`.")],
+    class_name: Annotated[str, typer.Option("--class", help="The class to look for, e.g. Mug.")],
+    json_out: Annotated[Path, typer.Option("--json", help="The map and its peaks (JSON).")],
+    png: Annotated[Path | None, typer.Option(help="The table with the heat map.")] = None,
+    scene_id: Annotated[str | None, typer.Option(help="Which scene of a bundle.")] = None,
+    resolution: Annotated[float, typer.Option(help="Cell size (m).")] = 0.02,
+    class_map: ClassMapOption = None,
+) -> None:
+    """Where to look for an object of a class, from the objects of a scene (object search).
+
+    Objects of that class in the scene are taken out first: the map says where one would be,
+    and their true positions are marked.
+    """
+    from .models import load_model
+    from .plots import plot_search_map
+    from .report import write_json
+
+    fitted = load_model(model)
+    chosen = _one_scene(scene, scene_id, class_map)
+    hidden = [o for o in chosen.objects if o.label == class_name]
+    rest = chosen.replace(objects=[o for o in chosen.objects if o.label != class_name])
+    found = fitted.where(rest, class_name, resolution)
+    document = {"scene": chosen.id, "model": str(model), **found.to_dict(),
+                "true_positions": [o.centre[:2].tolist() for o in hidden]}  # fmt: skip
+    write_json(json_out, document)
+    if png is not None:
+        truth = hidden[0].centre[:2] if hidden else None
+        plot_search_map(found, rest, png, truth)
+    for number, peak in enumerate(document["peaks"], start=1):
+        _say(f"{number}. x {peak['x']:.2f} m, y {peak['y']:.2f} m: p {peak['p']:.4f}")
+    _say(f"wrote {json_out}")
+
+
+@app.command("evaluate-where")
+@_user_errors
+def evaluate_where(
+    scenes: Annotated[list[Path], typer.Argument(help="Labelled scenes (bundles, XML, folders).")],
+    model: Annotated[str, typer.Option("--model", help="Model(s), comma-separated.")] = (
+        "learned,paper"
+    ),
+    group: Annotated[
+        str, typer.Option(help="Regex whose first group names a scene's desk.")
+    ] = DEFAULT_GROUP,
+    resolution: Annotated[float, typer.Option(help="Cell size (m).")] = 0.02,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Every figure.")] = None,
+    class_map: ClassMapOption = None,
+) -> None:
+    """Object search, leave one desk out: each object removed, where each model says it is."""
+    from rich.progress import Progress
+
+    from .console import search_table
+    from .evaluation import desk_folds
+    from .models import make_model
+    from .report import write_json
+    from .search_study import search_study
+
+    models = _names(model, "--model") or []
+    for name in models:
+        make_model(name)
+    folds = desk_folds(_scenes(scenes, class_map), group)
+    with Progress(console=errors, transient=True) as bar:
+        task = bar.add_task("desks", total=len(folds))
+        result = search_study(folds, models, resolution=resolution,
+                              progress=lambda _: bar.advance(task))  # fmt: skip
+    search_table(console, result)
+    if json_out is not None:
+        write_json(json_out, result)
+        _say(f"wrote {json_out}")
 
 
 @app.command()

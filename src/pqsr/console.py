@@ -220,3 +220,20 @@ def detection_table(console: Console, name: str, detection: Detection) -> None:
     if n_unknown:
         console.print(f"{n_unknown} segment(s) unlike every known class are Unknown (their best "
                       "known class and its p' are kept in the JSON)", highlight=False)  # fmt: skip
+
+
+def search_table(console: Console, result: dict) -> None:
+    """Search-area fractions of each model and baseline, overall and per class."""
+    methods = result["methods"]
+    classes = sorted({c for m in methods.values() for c in m["per_class"]})
+    table = Table(title=Text(
+        f"Where to look, leave one desk out: share of the table searched before finding the "
+        f"object (median; {result['n_objects']} objects, {result['resolution']} m cells)"
+    ))  # fmt: skip
+    for column in ("method", "median", "mean", "log-density", *classes):
+        table.add_column(Text(column), justify="left" if column == "method" else "right")
+    for name, figures in methods.items():
+        table.add_row(Text(name), fmt(figures["median"]), fmt(figures["mean"]),
+                      fmt(figures["mean_log_density"], 2),
+                      *[fmt(figures["per_class"][c]["median"]) for c in classes])  # fmt: skip
+    console.print(table)

@@ -63,6 +63,7 @@ from .observers import Observation
 from .perception import FeatureClassifier
 from .relations import RELATION_NAMES, Boxes, RelationParams, compute_relations, weighted_relations
 from .scene import Scene
+from .search import OffsetModel, TableGrid
 
 
 class LearnedModel(SceneModel):
@@ -114,6 +115,8 @@ class LearnedModel(SceneModel):
         Floor on its probabilities (:data:`FLOOR_GRID`), chosen with ``context_weight_``.
     knowledge_ : SpatialKnowledge
         Statistics of the training scenes (typical sizes, Eq. 15), for drawing its fields.
+    search_ : OffsetModel
+        Where each class stands relative to the others and on the table, for :meth:`where`.
     """
 
     name = "learned"
@@ -188,9 +191,11 @@ class LearnedModel(SceneModel):
         perception = self._perception(items)
         inner = self._inner_perceptions(items, self._perception)
         self._fit_unknown(items, perception, inner)
+        scored = [scored_scene(o) for o in items]
         self.knowledge_ = SpatialKnowledge(
             classes=classes, relation_params=self._relation_params()
-        ).fit(scored_scene(o) for o in items)
+        ).fit(scored)
+        self.search_ = OffsetModel().fit(scored, [o.group for o in items])
         _, y_all = training_set(items)
         counts = np.bincount(y_all, minlength=n_classes).astype(float)
         prior = np.maximum(counts / counts.sum(), PROBABILITY_FLOOR)
@@ -265,6 +270,16 @@ class LearnedModel(SceneModel):
     def _context_weight(self) -> float:
         return self.context_weight_
 
+    def _map_scores(self, scene: Scene, class_name: str, grid: TableGrid, P: np.ndarray
+                    ) -> np.ndarray:  # fmt: skip
+        """Where the class stands relative to the objects present (each by its most likely
+        class), times its position prior on the table (:class:`pqsr.search.OffsetModel`)."""
+        labelled = scene.replace(objects=[  # an object like every class alike is no reference
+            obj.with_label(None if np.ptp(row) < 1e-12 else self.classes_[int(np.argmax(row))])
+            for obj, row in zip(scene.objects, P, strict=True)
+        ])  # fmt: skip
+        return self.search_.scores(labelled, class_name, grid.points, grid.resolution)
+
     def recognise(self, item: Observation, perceived: np.ndarray | None = None) -> Recognition:
         P = self.perceive(item) if perceived is None else np.asarray(perceived, dtype=float)
         after = self._stacked(item.scene, P)
@@ -327,6 +342,7 @@ class LearnedModel(SceneModel):
             "independent_context": context(self.independent_context_),
             "context_weight": self.context_weight_,
             "context_floor": self.context_floor_,
+            "search": self.search_.to_dict(),
         }
 
     def _fitted_from_dict(self, data: dict, path: Path) -> None:
@@ -343,6 +359,7 @@ class LearnedModel(SceneModel):
             raise ValueError(
                 "'alpha' must be in [0, 1], 'context_weight' >= 0 and 'context_floor' in (0, 1)"
             )
+        self.search_ = OffsetModel.from_dict(data["search"])
         self.knowledge_, self.prior_ = knowledge, prior
         self.alpha_, self.context_weight_, self.context_floor_ = alpha, weight, floor
         self.cv_blend_log_loss_ = {}

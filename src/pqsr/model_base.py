@@ -45,13 +45,17 @@ from ._version import __version__
 from .errors import KnowledgeFileError, NotFittedError
 from .observers import Observation
 from .perception import FeatureClassifier
+from .relations import Boxes, compute_relations
 from .scene import Scene
+from .search import SearchMap, TableGrid, search_map, table_grid
 
 FORMAT_NAME = "pqsr-model"
 FORMAT_VERSION = 1
 TAU_GRID = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0)
 BETA_GRID = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
 LOG_FLOOR = 1e-12
+SEARCH_BLOCK = 4096
+"""Cells scored at once by :meth:`SceneModel.where`."""
 UNKNOWN = "Unknown"
 """The label of an object unlike every known class."""
 
@@ -334,6 +338,87 @@ class SceneModel(BaseEstimator):
         self.calibration_ = {"tau": best[1], "beta": best[2], "log_loss": best[0],
                              "log_loss_detector": detector, "n_objects": len(y)}  # fmt: skip
         return self
+
+    # -- where to look ---------------------------------------------------------------------
+
+    def where(
+        self,
+        scene: Scene,
+        class_name: str,
+        resolution: float = 0.02,
+        probabilities: np.ndarray | None = None,
+    ) -> SearchMap:
+        """Where an object of ``class_name`` is likely to be on the scene's table.
+
+        A hypothetical object of the class, of its typical size and height, is placed at
+        every cell of a grid over the table top (:func:`pqsr.search.table_grid`) and scored
+        against the objects present (:meth:`_cell_scores`); cells other objects stand on get
+        nothing.
+
+        Parameters
+        ----------
+        scene : Scene
+            The objects present, in the table frame.
+        class_name : str
+        resolution : float, default 0.02
+            Cell size, metres.
+        probabilities : ndarray of shape (k, C), optional
+            The objects' perceived distributions; by default their labels (objects without a
+            known label count as every class alike).
+
+        Returns
+        -------
+        SearchMap
+        """
+        self._check_fitted()
+        if class_name not in self.classes_:
+            raise ValueError(f"unknown class {class_name!r}; known: {', '.join(self.classes_)}")
+        grid = table_grid(scene, resolution)
+        P = self._references(scene, probabilities)
+        return search_map(class_name, grid, self._map_scores(scene, class_name, grid, P),
+                          resolution)  # fmt: skip
+
+    def _map_scores(self, scene: Scene, class_name: str, grid: TableGrid, P: np.ndarray
+                    ) -> np.ndarray:  # fmt: skip
+        """Scores of the free cells (n_free,): a hypothetical object of the class, of its
+        typical size and height, at each cell, scored by :meth:`_cell_scores`."""
+        extents, elevation = self.knowledge_.typical_box(class_name)
+        points = grid.points
+        n = len(points)
+        centres = np.column_stack([points, np.full(n, grid.top + elevation)])
+        boxes = Boxes(centres, np.broadcast_to(np.eye(3), (n, 3, 3)), np.tile(extents, (n, 1)))
+        scores = np.zeros(n)
+        k = self.classes_.index(class_name)
+        for start in range(0, n, SEARCH_BLOCK):  # bounded memory on large grids and scenes
+            part = Boxes(*(a[start : start + SEARCH_BLOCK] for a in boxes))
+            scores[start : start + SEARCH_BLOCK] = self._cell_scores(scene, k, part, P)
+        return scores
+
+    def _references(self, scene: Scene, probabilities: np.ndarray | None) -> np.ndarray:
+        """How each object of the scene counts as a reference: shape (k, C)."""
+        n = len(self.classes_)
+        if probabilities is not None:
+            from .fields import check_probabilities
+
+            return check_probabilities(probabilities, len(scene), n)
+        P = np.full((len(scene), n), 1.0 / n)
+        for i, obj in enumerate(scene.objects):
+            if obj.label in self.classes_:
+                P[i] = np.eye(n)[self.classes_.index(obj.label)]
+        return P
+
+    def _cell_scores(self, scene: Scene, k: int, cells: Boxes, P: np.ndarray) -> np.ndarray:
+        """Non-negative score of class ``k`` at each cell: the paper's field intensity of a
+        hypothetical object there (Def. 9), from :attr:`knowledge_`."""
+        knowledge = self.knowledge_
+        if not len(scene):
+            return np.ones(len(cells.centres))
+        values = compute_relations(
+            cells, scene.viewpoint.rotation, knowledge.relation_params_,
+            knowledge.relation_names_, references=Boxes.of(scene),
+        )  # fmt: skip
+        weighted = values @ P  # (R, n, C): each relation's class mass around each cell
+        return np.einsum("rnj,rj->n", weighted, knowledge.f_[:, k, :]) / len(values)
 
     def predict_proba(self, item: Observation) -> np.ndarray:
         """The re-ranked distribution of every object: ndarray of shape (k, C), rows sum to 1."""

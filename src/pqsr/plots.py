@@ -20,6 +20,7 @@ from .geometry import footprint_corners
 from .io.atomic import write_bytes_atomic
 from .pipeline import TopView
 from .scene import TABLE_CLASS, Scene
+from .search import SearchMap
 
 
 @dataclass(frozen=True)
@@ -257,4 +258,49 @@ def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
     if scene_figure.note:
         figure.suptitle(scene_figure.note, fontsize=9)
     figure.tight_layout()
+    return _save(figure, path)
+
+
+def plot_search_map(
+    found: SearchMap,
+    scene: Scene,
+    path: str | Path,
+    truth: np.ndarray | None = None,
+    title: str = "",
+) -> Path:
+    """The table from above with its objects and the search map as a heat map; the true
+    position (if known) as a cross and the top peaks as numbered circles."""
+    plt = _pyplot()
+    from matplotlib.patches import Polygon
+
+    figure, ax = plt.subplots(figsize=(8, 5))
+    step = found.resolution
+    extent = (found.x[0] - step / 2, found.x[-1] + step / 2, found.y[0] - step / 2,
+              found.y[-1] + step / 2)  # fmt: skip
+    shown = np.where(found.free, found.density / max(found.density.max(), 1e-300), np.nan)
+    colours = plt.get_cmap("viridis").with_extremes(bad="0.85")  # occupied, off the table
+    image = ax.imshow(shown, origin="lower", extent=extent, cmap=colours, vmin=0, vmax=1)
+    corners = footprint_corners(scene.centres, scene.rotations, scene.extents)
+    for obj, outline in zip(scene.objects, corners, strict=True):
+        table = obj.label == TABLE_CLASS
+        ax.add_patch(Polygon(outline, closed=True, fill=False, linewidth=1.0 if table else 1.2,
+                             edgecolor="0.35" if table else "black"))  # fmt: skip
+        if not table and obj.label:
+            ax.text(*obj.centre[:2], obj.label, fontsize=7, ha="center", va="center",
+                    color="black")  # fmt: skip
+    for number, peak in enumerate(found.peaks(3), start=1):
+        ax.plot(peak["x"], peak["y"], "o", mfc="none", mec="orange", ms=12, mew=1.5)
+        ax.text(peak["x"], peak["y"], str(number), color="orange", fontsize=8, ha="center",
+                va="center")  # fmt: skip
+    if truth is not None:
+        ax.plot(truth[0], truth[1], "x", color="red", ms=12, mew=2.5, label="true position")
+        ax.legend(loc="upper right", fontsize=8)
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+    ax.set_aspect("equal")
+    ax.set_title(title or f"Where to look for a {found.class_name} (orange: the top three "
+                 "places; grey: occupied)", fontsize=10)  # fmt: skip
+    ax.set_xlabel("table x (m)")
+    ax.set_ylabel("table y (m)")
+    figure.colorbar(image, ax=ax, label="density, share of the highest")
     return _save(figure, path)
