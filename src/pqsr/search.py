@@ -160,7 +160,9 @@ def _inside(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return inside
 
 
-def search_map(class_name: str, grid: TableGrid, scores: np.ndarray, resolution: float) -> SearchMap:
+def search_map(
+    class_name: str, grid: TableGrid, scores: np.ndarray, resolution: float
+) -> SearchMap:
     """A map from non-negative scores of the free cells (n_free,), normalised; all-zero scores
     give the uniform map."""
     scores = np.nan_to_num(np.maximum(np.asarray(scores, dtype=float), 0.0))
@@ -325,8 +327,11 @@ class OffsetModel:
             "exponent": self.exponent_,
             "prior_bandwidth": self.prior_.bandwidth,
             "positions": {c: v.tolist() for c, v in self.prior_.positions_.items()},
-            "offsets": [{"target": t, "reference": r, "bandwidth": self.bandwidths_[(t, r)],
-                         "offsets": v.tolist()} for (t, r), v in self.offsets_.items()],  # fmt: skip
+            "offsets": [
+                {"target": t, "reference": r, "bandwidth": self.bandwidths_[(t, r)],
+                 "offsets": v.tolist()}
+                for (t, r), v in self.offsets_.items()
+            ],
         }
 
     @classmethod
