@@ -201,3 +201,36 @@ def test_help_imports_no_numerical_library():
     completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                                check=True)  # fmt: skip
     assert completed.stdout.strip() == "[]"
+
+
+def test_outputs_are_checked_before_any_work_and_never_replace_an_input(tmp_path, desk):
+    before = desk.read_bytes()
+    result = run("learn", desk, "--out", desk)
+    assert result.exit_code == 2 and "is also an input" in result.stderr
+    assert desk.read_bytes() == before
+    link = tmp_path / "alias.xml"
+    link.symlink_to(desk)
+    assert "is also an input" in run("learn", desk, "--out", link).stderr  # the same inode
+    result = run("learn", desk, "--out", tmp_path / "missing" / "k.json")
+    assert result.exit_code == 2 and "folder" in result.stderr and "does not exist" in result.stderr
+
+
+def test_console_script_exit_codes_and_internal_errors(tmp_path, desk):
+    bad = subprocess.run([sys.executable, "-m", "pqsr.cli", "nope"], capture_output=True,
+                         text=True, check=False)  # fmt: skip
+    assert bad.returncode == 2 and "No such command" in bad.stderr and "Traceback" not in bad.stderr
+    code = (
+        "import sys, pqsr.cli as c, pqsr.knowledge as k\n"
+        "def boom(*a, **kw): raise RuntimeError('a bug')\n"
+        "k.SpatialKnowledge.fit = boom\n"
+        f"sys.argv = ['pqsr', 'learn', {str(desk)!r}, '--out', 'y.json']\n"
+        "c.main()\n"
+    )  # fmt: skip
+    crashed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=False, cwd=tmp_path)  # fmt: skip
+    assert crashed.returncode == 70 and "internal error: RuntimeError: a bug" in crashed.stderr
+    assert "Traceback" not in crashed.stderr
+    debug = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           check=False, cwd=tmp_path, env={**__import__("os").environ,
+                                                            "PQSR_DEBUG": "1"})  # fmt: skip
+    assert "Traceback" in debug.stderr

@@ -265,3 +265,22 @@ def test_segment_box_puts_the_longer_side_first_and_turns_with_it():
     assert extents[0] == pytest.approx(0.11, abs=0.005)
     axis = np.array([np.cos(yaw), np.sin(yaw)])
     assert abs(axis[1]) > 0.99  # the longer side runs along y: the box turned with it
+
+
+def test_headers_that_promise_too_much_are_refused_before_allocating(tmp_path):
+    import struct
+
+    header = ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT {count}\nWIDTH {w}\n"
+              "HEIGHT 1\nPOINTS {n}\nDATA {data}\n")  # fmt: skip
+    bomb = tmp_path / "bomb.pcd"
+    bomb.write_bytes(header.format(count="1 1 1000000000", w=1, n=1, data="binary").encode()
+                     + bytes(16))  # fmt: skip
+    with pytest.raises(DataFileError, match="the header promises 4,000,000,008 bytes"):
+        read_cloud(bomb)
+    bomb.write_bytes(header.format(count="1 1 1", w=10**8, n=10**8, data="binary_compressed")
+                     .encode() + struct.pack("<II", 10, 12 * 10**8) + bytes(10))  # fmt: skip
+    with pytest.raises(DataFileError, match="compressed block sizes"):
+        read_cloud(bomb)
+    bomb.write_bytes(header.format(count="1 1 1", w=3, n=2, data="ascii").encode() + b"1 2 3\n")
+    with pytest.raises(DataFileError, match="WIDTH x HEIGHT = 3 x 1 but POINTS 2"):
+        read_cloud(bomb)

@@ -60,6 +60,13 @@ def _user_errors(command: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def _outputs(outputs: list, inputs: list) -> None:
+    """Check every output before any work (see :func:`pqsr.io.atomic.check_outputs`)."""
+    from .io.atomic import check_outputs
+
+    check_outputs(outputs, inputs)
+
+
 def _say(text: str) -> None:
     console.print(text, highlight=False, markup=False)
 
@@ -190,6 +197,7 @@ def learn(
     class_map: ClassMapOption = None,
 ) -> None:
     """Learn spatial knowledge f(r, a, b) from labelled scenes and write it to a file."""
+    _outputs([out], [*scenes, class_map])
     from .console import knowledge_summary
     from .knowledge import SpatialKnowledge
     from .relations import RelationParams
@@ -253,6 +261,7 @@ def rerank(
     class_map: ClassMapOption = None,
 ) -> None:
     """Re-rank a detector's class probabilities with a model's spatial context."""
+    _outputs([out], [scene, probs, model, knowledge, class_map])
     from .console import reranked_table
     from .io.probabilities import read_probabilities, reranked_document
     from .report import write_json
@@ -343,6 +352,9 @@ def evaluate(
     class_map: ClassMapOption = None,
 ) -> None:
     """Measure perception alone and re-ranked on labelled scenes (Tables 2 and 3, accuracy)."""
+    inputs = [*(scenes or []), *_paths(train), *_paths(test), class_map]
+    _outputs([json_out, None if report is None else report / "report.html"] if report is None
+             or report.exists() else [json_out, report], inputs)  # fmt: skip
     from rich.progress import Progress
 
     from . import console as show
@@ -412,6 +424,7 @@ def field(
     half_width: Annotated[float, typer.Option(help="Half-width of the drawn area (m).")] = 0.8,
 ) -> None:
     """Draw a learned spatial potential field top-down around a reference (the paper's Fig. 2)."""
+    _outputs([out], [knowledge])
     from .knowledge import SpatialKnowledge
     from .plots import plot_field
 
@@ -434,6 +447,7 @@ def segment(
     seed: SeedOption = 0,
 ) -> None:
     """Find the table and the objects on it; write every segment with its points and box."""
+    _outputs([json_out, png], [cloud])
     from .pipeline import segment_file
     from .plots import plot_scene, segmentation_figure
     from .report import write_json
@@ -463,6 +477,7 @@ def train_perception(
     class_map: ClassMapOption = None,
 ) -> None:
     """Train the perception classifier on labelled clouds (segments matched to annotations)."""
+    _outputs([out], [*labelled, class_map])
     from rich.table import Table
     from rich.text import Text
 
@@ -505,6 +520,7 @@ def detect(
     seed: SeedOption = 0,
 ) -> None:
     """Segment a cloud, perceive each object, re-rank with spatial context, label it."""
+    _outputs([json_out, png], [cloud, model, perception, knowledge])
     from .console import detection_table
     from .plots import plot_scene, segmentation_figure
     from .recognizer import Recognizer
@@ -559,6 +575,7 @@ def where(
     Objects of that class in the scene are taken out first: the map says where one would be,
     and their true positions are marked.
     """
+    _outputs([json_out, png], [scene, model, class_map])
     from .models import load_model
     from .plots import plot_search_map
     from .report import write_json
@@ -594,6 +611,7 @@ def evaluate_where(
     class_map: ClassMapOption = None,
 ) -> None:
     """Object search, leave one desk out: each object removed, where each model says it is."""
+    _outputs([json_out], [*scenes, class_map])
     from rich.progress import Progress
 
     from .console import search_table
@@ -650,6 +668,7 @@ def train(
     class_map: ClassMapOption = None,
 ) -> None:
     """Fit a whole recognizer (perception and context) and write it to one model file."""
+    _outputs([out], [*sources, class_map])
     from .models import save_model
     from .training import train_model
 
@@ -684,6 +703,7 @@ def calibrate(
     class_map: ClassMapOption = None,
 ) -> None:
     """Fit how much context re-weighs a detector's outputs, on scenes held out from training."""
+    _outputs([out], [*scenes, model, probs, class_map])
     from .models import load_model, save_model
     from .training import calibrate_from_files
 
@@ -760,8 +780,49 @@ def demo(
 
 
 def main() -> None:
-    """Entry point of the ``pqsr`` console script."""
-    app()
+    """Entry point of the ``pqsr`` console script.
+
+    User errors are one line and exit status 2 (each command's own handler); Ctrl-C is
+    "interrupted", status 130; SIGTERM ends the command as Ctrl-C would, so a file being
+    written is cleaned away and nothing half-written is left; any other exception is a bug:
+    one line and status 70, or the traceback with ``--debug`` or ``PQSR_DEBUG=1``.
+    """
+    import os
+    import signal
+    import sys
+
+    debug = os.environ.get("PQSR_DEBUG") == "1" or "--debug" in sys.argv
+    if "--debug" in sys.argv:
+        sys.argv.remove("--debug")
+
+    def terminated(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminated)
+    try:
+        code = app(standalone_mode=False)
+    except KeyboardInterrupt:
+        errors.print("interrupted", highlight=False)
+        sys.exit(130)
+    except typer.Exit as done:
+        sys.exit(done.exit_code)
+    except Exception as error:  # the last guard: a bug, told in one line
+        if type(error).__name__ == "Abort":  # Ctrl-C as the command-line library reports it
+            errors.print("interrupted", highlight=False)
+            sys.exit(130)
+        show = getattr(error, "show", None)
+        if callable(show) and hasattr(error, "exit_code"):
+            show()  # a usage error: the library's own message
+            sys.exit(error.exit_code)
+        if debug:
+            raise
+        errors.print(
+            f"internal error: {type(error).__name__}: {error} — a bug in pqsr; rerun with "
+            "--debug (or PQSR_DEBUG=1) for the traceback, and please report it",
+            highlight=False, markup=False, soft_wrap=True,
+        )
+        sys.exit(70)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

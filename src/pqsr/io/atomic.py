@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import stat
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 from ..errors import DataFileError
@@ -86,3 +87,41 @@ def _write_in_place(path: Path, target: Path, data: bytes) -> None:
 def write_text_atomic(path: str | Path, text: str) -> None:
     """Text version of :func:`write_bytes_atomic` (UTF-8)."""
     write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def check_outputs(
+    outputs: Sequence[str | Path | None], inputs: Sequence[str | Path | None] = ()
+) -> None:
+    """Refuse, before any work, outputs that cannot be written or would replace an input.
+
+    Each output's folder must exist; no output may be one of the inputs (the same file, by
+    resolved path or by inode), and no two outputs the same file.
+
+    Raises
+    ------
+    DataFileError
+        Naming the output at fault.
+    """
+    given = [Path(o) for o in outputs if o is not None]
+    sources = [Path(i) for i in inputs if i is not None]
+    seen: list[Path] = []
+    for output in given:
+        folder = output.parent if str(output.parent) else Path(".")
+        if not folder.is_dir():
+            raise DataFileError(output, f"folder {folder} does not exist")
+        for source in sources:
+            if _same(output, source):
+                raise DataFileError(output, f"is also an input ({source}); it would be replaced")
+        for other in seen:
+            if _same(output, other):
+                raise DataFileError(output, "is given twice as an output")
+        seen.append(output)
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        return False
+    return os.path.realpath(a) == os.path.realpath(b)

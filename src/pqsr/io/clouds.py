@@ -9,6 +9,7 @@ result (segments, labels) can refer back to the points of the input file.
 from __future__ import annotations
 
 import io
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -143,6 +144,8 @@ def _parse(path: Path, kind: str, parse) -> tuple[np.ndarray, int, int, int]:
     raw = read_bytes(path)
     try:
         data, declared, width, height = parse(io.BytesIO(raw))
+    except DataFileError:
+        raise
     except Exception as error:  # the libraries raise many kinds on bad input
         raise DataFileError(path, f"not a readable {kind} file ({_one_line(error)})") from None
     data = np.atleast_1d(data)  # a one-point ascii file reads as a 0-d array
@@ -151,6 +154,74 @@ def _parse(path: Path, kind: str, parse) -> tuple[np.ndarray, int, int, int]:
             path, f"truncated: the header says {declared} points, the data holds {len(data)}"
         )
     return data, declared, width, height
+
+
+MAX_CLOUD_BYTES = int(os.environ.get("PQSR_MAX_CLOUD_BYTES", 4 * 2**30))
+"""The most a cloud's points may take in memory (bytes; ``PQSR_MAX_CLOUD_BYTES`` raises it):
+a header that promises more is refused before anything is allocated."""
+
+
+def check_pcd_header(raw: bytes, path: Path) -> None:
+    """Refuse a PCD whose header promises more than the file can hold or memory allows.
+
+    A 142-byte file that claims a billion values per point, or a ``binary_compressed`` block
+    that would inflate to gigabytes, is refused here, before pypcd4 allocates for it.
+
+    Raises
+    ------
+    DataFileError
+        Naming the file and the header field at fault.
+    """
+    end = raw.find(b"\nDATA")
+    if end < 0:
+        return  # not a PCD header pqsr can check; pypcd4 will say what is wrong
+    line_end = raw.find(b"\n", end + 1)
+    header = raw[: line_end if line_end >= 0 else len(raw)].decode("ascii", "replace")
+    fields: dict[str, list[str]] = {}
+    for line in header.splitlines():
+        parts = line.split()
+        if parts and not parts[0].startswith("#"):
+            fields[parts[0].upper()] = parts[1:]
+    try:
+        sizes = [int(v) for v in fields.get("SIZE", [])]
+        counts = [int(v) for v in fields.get("COUNT", ["1"] * len(sizes))]
+        points = int(fields.get("POINTS", ["0"])[0])
+        width = int(fields.get("WIDTH", ["0"])[0])
+        height = int(fields.get("HEIGHT", ["1"])[0])
+    except (ValueError, IndexError):
+        return  # malformed numbers: pypcd4's own message names them
+    if any(n < 1 for n in counts) or any(s < 1 or s > 8 for s in sizes) or points < 0:
+        raise DataFileError(path, "header field SIZE or COUNT or POINTS is out of range")
+    if width * height != points:
+        raise DataFileError(
+            path, f"header says WIDTH x HEIGHT = {width} x {height} but POINTS {points}"
+        )
+    row = sum(s * n for s, n in zip(sizes, counts, strict=False))
+    promised = row * points
+    if promised > MAX_CLOUD_BYTES:
+        raise DataFileError(
+            path, f"header promises {promised:,} bytes of points, more than the "
+            f"{MAX_CLOUD_BYTES:,} allowed (set PQSR_MAX_CLOUD_BYTES to raise it)"
+        )  # fmt: skip
+    data = fields.get("DATA", [""])[0].lower()
+    body = len(raw) - (line_end + 1 if line_end >= 0 else len(raw))
+    if data == "binary" and promised > body:
+        raise DataFileError(
+            path, f"truncated: the header promises {promised:,} bytes of points, the file "
+            f"holds {body:,}"
+        )  # fmt: skip
+    if data == "binary_compressed" and body >= 8:
+        start = line_end + 1
+        compressed, uncompressed = np.frombuffer(raw[start : start + 8], dtype="<u4")
+        if (
+            int(uncompressed) != promised
+            or int(compressed) > body - 8
+            or int(uncompressed) > 100 * max(int(compressed), 1)  # LZF inflates less than 100x
+        ):
+            raise DataFileError(
+                path, f"compressed block sizes ({int(compressed):,} -> {int(uncompressed):,} "
+                f"bytes) do not fit the header ({promised:,} bytes) or the file"
+            )  # fmt: skip
 
 
 def read_pcd(path: str | Path) -> PointCloud:
@@ -164,6 +235,7 @@ def read_pcd(path: str | Path) -> PointCloud:
     import pypcd4
 
     def parse(buffer):
+        check_pcd_header(buffer.getvalue(), path)
         cloud = pypcd4.PointCloud.from_fileobj(buffer)
         meta = cloud.metadata
         return cloud.pc_data, meta.points, int(meta.width), int(meta.height)

@@ -3,17 +3,35 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from ..errors import DataFileError
 
+MAX_FILE_BYTES = int(os.environ.get("PQSR_MAX_FILE_BYTES", 4 * 2**30))
+"""The largest file pqsr reads (bytes; ``PQSR_MAX_FILE_BYTES`` raises it): a device or pipe
+that never ends is cut off there with an error, not read until memory runs out."""
 
-def read_bytes(path: str | Path, error: type[DataFileError] = DataFileError) -> bytes:
-    """The file's bytes; a missing or unreadable file raises ``error`` naming it."""
+
+def read_bytes(
+    path: str | Path, error: type[DataFileError] = DataFileError, limit: int | None = None
+) -> bytes:
+    """The file's bytes, at most ``limit`` (default :data:`MAX_FILE_BYTES`).
+
+    Raises
+    ------
+    DataFileError
+        (or ``error``) naming the file: missing, unreadable, or larger than the limit.
+    """
+    limit = MAX_FILE_BYTES if limit is None else limit
     try:
-        return Path(path).read_bytes()
+        with open(path, "rb") as stream:
+            data = stream.read(limit + 1)
     except OSError as failure:
         raise error(path, f"cannot read ({failure.strerror})") from None
+    if len(data) > limit:
+        raise error(path, f"larger than {limit:,} bytes (set PQSR_MAX_FILE_BYTES to read it)")
+    return data
 
 
 def read_json(path: str | Path, error: type[DataFileError] = DataFileError) -> object:
