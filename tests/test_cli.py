@@ -234,3 +234,40 @@ def test_console_script_exit_codes_and_internal_errors(tmp_path, desk):
                            check=False, cwd=tmp_path, env={**__import__("os").environ,
                                                             "PQSR_DEBUG": "1"})  # fmt: skip
     assert "Traceback" in debug.stderr
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "command", "message"),
+    [
+        ("deep.json", "[" * 100000 + "]" * 100000, ["learn", "{f}", "--out", "{o}"],
+         "nested too deep"),
+        ("enc.xml", '<?xml version="1.0" encoding="x-nonsense"?><scenario/>',
+         ["relations", "{f}"], "cannot decode the XML"),
+        ("big.xml", "<scenario><allObjects><object><name>Mug</name><pose><x>0</x><y>0</y><z>0"
+         "</z><roll>0</roll><pitch>0</pitch><yaw>0</yaw></pose><dimensions><length>0.1"
+         "</length><width>0.1</width><height>0.1</height></dimensions><indices>1 "
+         "99999999999999999999999</indices></object></allObjects></scenario>",
+         ["relations", "{f}"], "below 2^63"),
+        ("afile", "", ["generate", "--scenes", "1", "--out", "{f}"], "is a file, not a folder"),
+    ],
+    ids=["deep-json", "unknown-encoding", "huge-index", "out-is-a-file"],
+)  # fmt: skip
+def test_hostile_files_get_one_line_and_status_2(tmp_path, name, content, command, message):
+    path = tmp_path / name
+    path.write_text(content)
+    args = [a.format(f=path, o=tmp_path / "out.json") for a in command]
+    completed = subprocess.run([sys.executable, "-m", "pqsr.cli", *args], capture_output=True,
+                               text=True, check=False)  # fmt: skip
+    assert completed.returncode == 2, completed.stderr
+    assert message in completed.stderr and "Traceback" not in completed.stderr
+    assert completed.stderr.count("\n") == 1
+
+
+def test_numbers_too_large_and_booleans_as_versions_are_refused(tmp_path, knowledge):
+    data = json.loads(knowledge.read_text())
+    for edit, message in (({"format_version": True}, "format version True"),
+                          ({"n_scenes": 10**400}, "'n_scenes' must be")):  # fmt: skip
+        changed = tmp_path / "changed.json"
+        changed.write_text(json.dumps({**data, **edit}))
+        with pytest.raises(Exception, match=message):
+            SpatialKnowledge.load(changed)

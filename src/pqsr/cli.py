@@ -67,6 +67,17 @@ def _outputs(outputs: list, inputs: list) -> None:
     check_outputs(outputs, inputs)
 
 
+def _folder_output(folder: Path) -> None:
+    """A folder to write into: it may exist (as a folder); its parent must."""
+    from .errors import DataFileError
+
+    if folder.exists() and not folder.is_dir():
+        raise DataFileError(folder, "is a file, not a folder to write into")
+    parent = folder.parent if str(folder.parent) else Path(".")
+    if not folder.exists() and not parent.is_dir():
+        raise DataFileError(folder, f"folder {parent} does not exist")
+
+
 def _say(text: str) -> None:
     console.print(text, highlight=False, markup=False)
 
@@ -727,6 +738,7 @@ def generate(
     per_owner: Annotated[int, typer.Option(help="Scenes per desk owner.")] = 2,
 ) -> None:
     """Simulate office desks seen by a Kinect V2: PCD, KTH annotation XML and viewpoint each."""
+    _folder_output(out)
     from rich.progress import Progress
 
     from .simulate import generate_dataset
@@ -752,6 +764,7 @@ def demo(
     ] = "paper,learned",
 ) -> None:
     """The paper's experiment end to end on simulated Kinect V2 desks, with an HTML report."""
+    _folder_output(out)
     from rich.progress import Progress, TaskID
 
     from . import console as show

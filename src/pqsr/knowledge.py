@@ -416,7 +416,7 @@ class SpatialKnowledge:
         if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
             raise fail(f'not a pqsr knowledge file (expected "format": "{FORMAT_NAME}")')
         version = data.get("format_version")
-        if version != FORMAT_VERSION:
+        if type(version) is not int or version != FORMAT_VERSION:
             raise fail(
                 f"format version {version!r} is not supported; this pqsr reads version "
                 f"{FORMAT_VERSION} (relearn it with `pqsr learn`)"

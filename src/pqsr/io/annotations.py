@@ -257,6 +257,8 @@ def load_kth_xml(
         raise DataFileError(path, f"cannot read ({error.strerror})") from None
     except ET.ParseError as error:
         raise DataFileError(path, f"not well-formed XML ({error})") from None
+    except (LookupError, ValueError) as error:  # an encoding Python does not know
+        raise DataFileError(path, f"cannot decode the XML ({error})") from None
     if root.tag != "scenario":
         raise DataFileError(path, f"expected a KTH <scenario> document; got <{root.tag}>")
     scene_id = path.stem
@@ -277,8 +279,10 @@ def load_kth_xml(
         if index_element is not None and index_element.text and index_element.text.strip():
             try:
                 indices = np.array(index_element.text.split(), dtype=np.int64)
-            except ValueError:
-                raise DataFileError(path, f"{where}: <indices> must be whole numbers") from None
+            except (ValueError, OverflowError):
+                raise DataFileError(
+                    path, f"{where}: <indices> must be whole numbers below 2^63"
+                ) from None
             if np.any(indices < 0):
                 raise DataFileError(path, f"{where}: <indices> must not be negative")
         rows.append((name, pose, dims, indices))

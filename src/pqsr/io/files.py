@@ -38,6 +38,14 @@ def read_json(path: str | Path, error: type[DataFileError] = DataFileError) -> o
     """Parse a JSON file; a missing, unreadable or malformed file raises ``error`` naming it."""
     raw = read_bytes(path, error)
     try:
-        return json.loads(raw.decode("utf-8"))
+        return json.loads(raw.decode("utf-8"), parse_int=_bounded_int)
     except (json.JSONDecodeError, UnicodeDecodeError) as failure:
         raise error(path, f"not valid JSON ({failure})") from None
+    except RecursionError:
+        raise error(path, "not valid JSON here: nested too deep") from None
+
+
+def _bounded_int(text: str) -> int | float:
+    """A JSON integer; one of more than 18 digits becomes a float (inf beyond 1e308), which
+    every reader then checks, instead of an int too large for any array."""
+    return int(text) if len(text.lstrip("-")) <= 18 else float(text)
