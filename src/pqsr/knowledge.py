@@ -40,7 +40,7 @@ from .fields import (
     rerank_scores,
 )
 from .io.atomic import write_text_atomic
-from .io.files import read_json
+from .io.files import check_header, read_json
 from .relations import (
     RELATION_NAMES,
     Boxes,
@@ -413,14 +413,8 @@ class SpatialKnowledge:
         def fail(problem: str) -> KnowledgeFileError:
             return KnowledgeFileError(path, problem)
 
-        if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
-            raise fail(f'not a pqsr knowledge file (expected "format": "{FORMAT_NAME}")')
-        version = data.get("format_version")
-        if type(version) is not int or version != FORMAT_VERSION:
-            raise fail(
-                f"format version {version!r} is not supported; this pqsr reads version "
-                f"{FORMAT_VERSION} (relearn it with `pqsr learn`)"
-            )
+        data = check_header(data, path, FORMAT_NAME, FORMAT_VERSION, "knowledge",
+                            "relearn it with `pqsr learn`")  # fmt: skip
         required = (
             "classes", "relations", "relation_params", "denominator", "smoothing", "reference",
             "fi_floor", "n_scenes", "target_counts", "pair_counts", "size_sums", "elevation_sums",

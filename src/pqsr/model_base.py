@@ -43,6 +43,7 @@ from sklearn.base import BaseEstimator
 
 from ._version import __version__
 from .errors import KnowledgeFileError, NotFittedError
+from .io.files import check_header
 from .observers import Observation
 from .perception import FeatureClassifier
 from .relations import Boxes, compute_relations
@@ -518,19 +519,11 @@ def check_format(data: object, path: str | Path) -> dict:
     KnowledgeFileError
         Naming ``path``.
     """
-    if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
-        hint = ""
-        if isinstance(data, dict) and data.get("format") in ("pqsr-knowledge", "pqsr-perception"):
-            hint = " (a knowledge or perception file: use --knowledge/--perception, or pqsr train)"
-        raise KnowledgeFileError(
-            path, f'not a pqsr model file (expected "format": "{FORMAT_NAME}"){hint}'
-        )
-    version = data.get("format_version")
-    if type(version) is not int or version != FORMAT_VERSION:
-        raise KnowledgeFileError(
-            path, f"model format version {version!r} is not supported; this pqsr reads "
-            f"version {FORMAT_VERSION} (train it again with `pqsr train`)"
-        )  # fmt: skip
+    data = check_header(
+        data, path, FORMAT_NAME, FORMAT_VERSION, "model", "train it again with `pqsr train`",
+        " (another pqsr file: knowledge and perception files go with --knowledge and "
+        "--perception; pqsr train makes a model file)",
+    )
     required = ("model", "params", "classes", "features", "training", "unknown_threshold",
                 "calibration", "perception")  # fmt: skip
     missing = [k for k in required if k not in data]

@@ -40,7 +40,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from ._version import __version__
 from .errors import KnowledgeFileError
 from .io.atomic import write_text_atomic
-from .io.files import read_json
+from .io.files import check_header, read_json
 
 LOG_FLOOR = 1e-4
 """Features are clipped at this value before their logarithm is taken."""
@@ -325,15 +325,8 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         KnowledgeFileError
             Naming ``path``, if the mapping is of another format or version, or inconsistent.
         """
-        if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
-            raise KnowledgeFileError(
-                path, f'not a pqsr perception file (expected "format": "{FORMAT_NAME}")'
-            )
-        version = data.get("format_version")
-        if type(version) is not int or version != FORMAT_VERSION:
-            raise KnowledgeFileError(
-                path, f"format version {version!r} is not supported (expected {FORMAT_VERSION})"
-            )
+        data = check_header(data, path, FORMAT_NAME, FORMAT_VERSION, "perception",
+                            "train it again with `pqsr train-perception`")  # fmt: skip
         try:
             model = cls(**data["params"])
             features = data["features"]

@@ -49,3 +49,47 @@ def _bounded_int(text: str) -> int | float:
     """A JSON integer; one of more than 18 digits becomes a float (inf beyond 1e308), which
     every reader then checks, instead of an int too large for any array."""
     return int(text) if len(text.lstrip("-")) <= 18 else float(text)
+
+
+def check_header(
+    data: object,
+    path: str | Path,
+    name: str,
+    version: int,
+    what: str,
+    again: str,
+    hint: str = "",
+) -> dict:
+    """The first check of every file pqsr writes: its ``format`` name and ``format_version``.
+
+    Parameters
+    ----------
+    data : object
+        The parsed JSON.
+    name, version : the format's name and the version this pqsr reads.
+    what : str
+        What the file is, for the message ("knowledge", "model").
+    again : str
+        How to make a file of this version ("relearn it with `pqsr learn`").
+    hint : str
+        Appended when the file is another pqsr format.
+
+    Raises
+    ------
+    KnowledgeFileError
+        Naming ``path``.
+    """
+    from ..errors import KnowledgeFileError
+
+    if not isinstance(data, dict) or data.get("format") != name:
+        other = isinstance(data, dict) and str(data.get("format", "")).startswith("pqsr-")
+        raise KnowledgeFileError(
+            path, f'not a pqsr {what} file (expected "format": "{name}"){hint if other else ""}'
+        )
+    found = data.get("format_version")
+    if type(found) is not int or found != version:
+        raise KnowledgeFileError(
+            path, f"{what} format version {found!r} is not supported; this pqsr reads version "
+            f"{version} ({again})"
+        )  # fmt: skip
+    return data
