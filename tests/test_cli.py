@@ -10,7 +10,7 @@ import pytest
 from test_io import write_xml
 from typer.testing import CliRunner
 
-from pqsr import SpatialKnowledge, load_scenes, relation_values
+from pqsr import KnowledgeFileError, SpatialKnowledge, load_scenes, relation_values
 from pqsr.cli import app
 
 runner = CliRunner()
@@ -269,5 +269,5 @@ def test_numbers_too_large_and_booleans_as_versions_are_refused(tmp_path, knowle
                           ({"n_scenes": 10**400}, "'n_scenes' must be")):  # fmt: skip
         changed = tmp_path / "changed.json"
         changed.write_text(json.dumps({**data, **edit}))
-        with pytest.raises(Exception, match=message):
+        with pytest.raises(KnowledgeFileError, match=message):
             SpatialKnowledge.load(changed)

@@ -276,6 +276,7 @@ def test_a_generated_folder_loads_with_its_viewpoints_and_skips_pqsr_files(tmp_p
     (folder / "Desk_1.viewpoint.json").write_text(json.dumps(
         {"position": [0.2, -1.0, 1.5], "direction": [0.1, 1.0, -0.5], "R_world_camera": []}))
     (folder / "manifest.json").write_text(json.dumps({"format": "pqsr-demo-scenes", "files": []}))
+    (folder / "model.json").write_text('{"format":"pqsr-model","format_version":1}')  # compact
     (loaded,) = pqsr.load_scenes(folder)
     assert loaded.id == "Desk_1" and loaded.viewpoint.position.tolist() == [0.2, -1.0, 1.5]
     with pytest.raises(DataFileError, match=r"is a viewpoint file, not scenes"):

@@ -136,7 +136,7 @@ def test_unknown_flags_what_is_unlike_every_class(observations):
     assert not never.unknown(item).any()
 
 
-def test_detector_evaluation_reports_before_after_and_calibration(observations):
+def test_detector_evaluation_reports_before_after_and_calibration():
     scenes = synthetic_desks(4, 3)
     folds = desk_folds(scenes)
     results = run_evaluation(folds, BoxObserver(), ["learned", "paper"], detector="true:0.75",

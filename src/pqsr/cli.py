@@ -364,8 +364,9 @@ def evaluate(
 ) -> None:
     """Measure perception alone and re-ranked on labelled scenes (Tables 2 and 3, accuracy)."""
     inputs = [*(scenes or []), *_paths(train), *_paths(test), class_map]
-    _outputs([json_out, None if report is None else report / "report.html"] if report is None
-             or report.exists() else [json_out, report], inputs)  # fmt: skip
+    # The report folder may not exist yet (it is made); then its parent must.
+    page = None if report is None else report / "report.html" if report.is_dir() else report
+    _outputs([json_out, page], inputs)
     from rich.progress import Progress
 
     from . import console as show

@@ -282,7 +282,7 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):
         except (KeyError, TypeError, ValueError, OverflowError) as error:
             raise ValueError(f"incomplete context model ({error})") from None
         n_features = arrays["mean"].shape[0] if arrays["mean"].ndim == 1 else -1
-        n_rows = max(len(classes), 1) if len(classes) > 1 else 1
+        n_rows = len(classes) if len(classes) > 1 else 1
         shapes = {"mean": (n_features,), "scale": (n_features,), "coef": (n_rows, n_features),
                   "intercept": (n_rows,)}  # fmt: skip
         for name, shape in shapes.items():

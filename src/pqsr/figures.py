@@ -10,7 +10,7 @@ model's Eq. 15 knowledge, and, when the learned model uses context, the fields i
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -154,7 +154,7 @@ def _scene_figure(
         "evaluated scene." if counts[best] else f"Model {model}: context changed no label in "
         "any evaluated scene; this is the first one."
     )  # fmt: skip
-    return SceneFigure(figure.scene, figure.captions, figure.wrong, views.get(best), note)
+    return replace(figure, view=views.get(best), note=note)
 
 
 def evaluated_scene_figure(

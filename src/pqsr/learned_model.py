@@ -196,8 +196,7 @@ class LearnedModel(SceneModel):
             classes=classes, relation_params=self._relation_params()
         ).fit(scored)
         self.search_ = OffsetModel().fit(scored, [o.group for o in items])
-        _, y_all = training_set(items)
-        counts = np.bincount(y_all, minlength=n_classes).astype(float)
+        counts = np.array(list(self.training_["objects_per_class"].values()), dtype=float)
         prior = np.maximum(counts / counts.sum(), PROBABILITY_FLOOR)
         self.prior_ = prior / prior.sum()
         self.context_: ContextClassifier | None = None

@@ -165,7 +165,7 @@ class SceneModel(BaseEstimator):
         counts = np.bincount(y, minlength=len(classes))
         self.classes_ = classes
         self.features_ = tuple(names)
-        self.training_ = {
+        self.training_: dict[str, Any] = {
             "n_scenes": len(items),
             "n_objects": len(y),
             "objects_per_class": {c: int(n) for c, n in zip(classes, counts, strict=True)},

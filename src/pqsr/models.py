@@ -73,7 +73,10 @@ def save_model(model: SceneModel, path: str | Path, **provenance: Any) -> None:
 
     ``provenance`` (``front_end``, ``sources``) is stored with it.
     """
-    write_text_atomic(path, json.dumps(model.to_dict(**provenance), indent=1) + "\n")
+    # Compact: the learned model's search offsets are thousands of numbers (about 136 KB so,
+    # 320 KB indented); `python -m json.tool` shows the file laid out.
+    text = json.dumps(model.to_dict(**provenance), separators=(",", ":"))
+    write_text_atomic(path, text + "\n")
 
 
 def load_model(path: str | Path) -> PaperModel | LearnedModel:

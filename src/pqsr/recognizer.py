@@ -20,16 +20,13 @@ import numpy as np
 from .errors import DataFileError
 from .features import CLOUD_FEATURES
 from .knowledge import SpatialKnowledge
-from .model_base import SceneModel
+from .model_base import UNKNOWN, SceneModel
 from .observers import Observation
 from .paper_model import PaperModel
 from .perception import FeatureClassifier
 from .pipeline import SegmentedCloud, segment_file
 from .scene import TABLE_CLASS
 from .segmentation import SegmentationParams
-
-UNKNOWN = "Unknown"
-"""The label of a segment unlike every known class (:data:`pqsr.model_base.UNKNOWN`)."""
 
 
 @dataclass(frozen=True, eq=False)

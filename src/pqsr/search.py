@@ -218,7 +218,8 @@ class PositionPrior:
             for obj in scene.objects:
                 if obj.label is not None and obj.label != TABLE_CLASS:
                     found.setdefault(obj.label, []).append(obj.centre[:2])
-        self.positions_ = {k: np.array(v) for k, v in found.items()}
+        # To the millimetre, far below any kernel width: the model file stays small.
+        self.positions_ = {k: np.round(np.array(v), 3) for k, v in found.items()}
         return self
 
     def scores(self, class_name: str, points: np.ndarray, resolution: float = 0.01) -> np.ndarray:
@@ -394,16 +395,6 @@ def _points(value: object) -> np.ndarray:
     return array
 
 
-def _kde(points: np.ndarray, data: np.ndarray, bandwidth: float) -> np.ndarray:
-    """Gaussian kernel density (per m²) of ``data`` (m, 2) at ``points`` (n, 2)."""
-    out = np.zeros(len(points))
-    for start in range(0, len(data), 128):
-        block = data[start : start + 128]
-        d2 = ((points[:, None, :] - block[None, :, :]) ** 2).sum(axis=2)
-        out += np.exp(-0.5 * d2 / bandwidth**2).sum(axis=1)
-    return out / (len(data) * 2 * np.pi * bandwidth**2)
-
-
 def _offsets(scenes: Sequence[Scene]) -> tuple[dict, dict]:
     found: dict[tuple[str, str], list[np.ndarray]] = {}
     for scene in scenes:
@@ -417,7 +408,7 @@ def _offsets(scenes: Sequence[Scene]) -> tuple[dict, dict]:
     offsets, bandwidths = {}, {}
     rng = np.random.default_rng(0)
     for pair, values in sorted(found.items()):
-        data = np.array(values)
+        data = np.round(np.array(values), 3)  # millimetres, as the positions
         if len(data) > MAX_OFFSETS:
             data = data[np.sort(rng.choice(len(data), MAX_OFFSETS, replace=False))]
         spread = float(np.sqrt(np.mean(np.var(data, axis=0)))) if len(data) > 1 else 0.05

@@ -18,7 +18,7 @@ from .classes import PAPER_CLASSES
 from .evaluation import Fold
 from .models import make_model
 from .observers import BoxObserver, restrict
-from .scene import TABLE_CLASS, Scene
+from .scene import TABLE_CLASS
 from .search import PositionPrior, SearchMap, log_density, search_area_fraction, uniform_map
 
 BASELINES = ("uniform", "position prior")
@@ -84,11 +84,3 @@ def _summary(rows: Sequence[tuple[str, float, float]]) -> dict:
     classes = sorted({r[0] for r in rows})
     return {**stats(rows), "per_class": {c: stats([r for r in rows if r[0] == c]) for c in classes}}
 
-
-def scenes_of(folds: Sequence[Fold]) -> list[Scene]:
-    """Every test scene of the folds, once."""
-    seen: dict[str, Scene] = {}
-    for fold in folds:
-        for scene in fold.test:
-            seen.setdefault(scene.id, scene)
-    return list(seen.values())

@@ -10,6 +10,7 @@ stores the box centre, the rotation and the extents ``(length, width, height)``.
 from __future__ import annotations
 
 import math
+import re
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
@@ -177,6 +178,10 @@ def _convert_rows(
     return objects
 
 
+_PQSR_FORMAT = re.compile(rb'"format"\s*:\s*"pqsr-')
+"""How every file pqsr writes for itself begins, indented or compact."""
+
+
 def _pqsr_file(path: Path) -> bool:
     """A JSON file pqsr wrote for itself (a model, knowledge, a manifest): not scenes."""
     if path.suffix.lower() != ".json":
@@ -186,7 +191,7 @@ def _pqsr_file(path: Path) -> bool:
             head = stream.read(200)
     except OSError:
         return False
-    return head.lstrip().startswith(b"{") and b'"format": "pqsr-' in head
+    return head.lstrip().startswith(b"{") and _PQSR_FORMAT.search(head) is not None
 
 
 def load_kth_json(
