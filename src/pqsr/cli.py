@@ -460,14 +460,16 @@ def segment(
 ) -> None:
     """Find the table and the objects on it; write every segment with its points and box."""
     _outputs([json_out, png], [cloud])
+    from .io.atomic import all_or_none
     from .pipeline import segment_file
     from .plots import plot_scene, segmentation_figure
     from .report import write_json
 
     segmented = segment_file(cloud, _segmentation_params(up), seed)
-    write_json(json_out, segmented.to_document())
-    if png is not None:
-        plot_scene(segmentation_figure(segmented.scene, segmented.top_view()), png)
+    with all_or_none():
+        write_json(json_out, segmented.to_document())
+        if png is not None:
+            plot_scene(segmentation_figure(segmented.scene, segmented.top_view()), png)
     size = segmented.segmentation.table_size
     _say(f"{segmented.segmentation.n_segments} segments on a {size[0]:.2f} x {size[1]:.2f} m "
          f"table ({len(segmented.cloud)} points); wrote {json_out}")  # fmt: skip
@@ -534,6 +536,7 @@ def detect(
     """Segment a cloud, perceive each object, re-rank with spatial context, label it."""
     _outputs([json_out, png], [cloud, model, perception, knowledge])
     from .console import detection_table
+    from .io.atomic import all_or_none
     from .plots import plot_scene, segmentation_figure
     from .recognizer import Recognizer
     from .report import write_json
@@ -559,12 +562,13 @@ def detect(
         scene = detection.segmented.scene
         found = recognizer.model.where(scene, where_class, probabilities=detection.reranked)
         document["where"] = found.to_dict()
-    write_json(json_out, document)
+    with all_or_none():
+        write_json(json_out, document)
+        if png is not None:
+            segmented = detection.segmented
+            plot_scene(segmentation_figure(
+                segmented.scene, segmented.top_view(), detection.labels), png)  # fmt: skip
     detection_table(console, cloud.name, detection)
-    if png is not None:
-        segmented = detection.segmented
-        plot_scene(segmentation_figure(segmented.scene, segmented.top_view(), detection.labels),
-                   png)  # fmt: skip
     _say(f"wrote {json_out}")
 
 

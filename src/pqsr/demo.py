@@ -18,7 +18,7 @@ from .classes import PAPER_CLASSES
 from .evaluation import explicit_fold, run_evaluation
 from .figures import report_figures
 from .io.annotations import load_scenes
-from .io.atomic import write_text_atomic
+from .io.atomic import all_or_none, write_text_atomic
 from .models import make_model
 from .observers import CloudObserver
 from .report import evaluation_document, write_html_report, write_json, write_png_report
@@ -117,9 +117,12 @@ def run_demo(
         "sources": [str(scene_folder)],
     }
     document = evaluation_document(results, split)
-    write_json(folder / "results.json", document)
     figures = report_figures(results, folds, observer)
-    pictures = write_png_report(folder / "report_files", figures)
     missed = sum(len(v) for v in observer.missed.values())
-    report = write_html_report(folder / "report.html", results, split, figures, pictures, missed)
+    with all_or_none():
+        write_json(folder / "results.json", document)
+        pictures = write_png_report(folder / "report_files", figures)
+        report = write_html_report(
+            folder / "report.html", results, split, figures, pictures, missed
+        )
     return DemoResult(results, split, document, missed, [folder / "results.json", report])

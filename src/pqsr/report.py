@@ -13,7 +13,7 @@ import numpy as np
 
 from ._version import __version__
 from .errors import DataFileError
-from .io.atomic import write_text_atomic
+from .io.atomic import all_or_none, read_back, write_text_atomic
 
 if TYPE_CHECKING:
     from .evaluation import Fold
@@ -63,13 +63,19 @@ def write_evaluation(
     json_path: str | Path | None = None,
     report_dir: str | Path | None = None,
 ) -> list[Path]:
-    """Write an evaluation's ``--json`` document and its ``--report`` pictures, as asked.
+    """Write an evaluation's ``--json`` document and its ``--report`` pictures, as asked:
+    all of them, or none when one fails.
 
     Returns
     -------
     list of Path
         The files written.
     """
+    with all_or_none():
+        return _write_evaluation(results, split, folds, observer, json_path, report_dir)
+
+
+def _write_evaluation(results, split, folds, observer, json_path, report_dir) -> list[Path]:
     written: list[Path] = []
     if json_path is not None:
         write_json(json_path, evaluation_document(results, split))
@@ -145,7 +151,7 @@ def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str,
 def _image(path: Path) -> str:
     import base64
 
-    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    data = base64.b64encode(read_back(path)).decode("ascii")
     return f'<img alt="{path.stem}" src="data:image/png;base64,{data}">'
 
 

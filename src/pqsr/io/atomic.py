@@ -5,6 +5,7 @@
 * A symbolic link is followed: its target is replaced as above, the link stays a link.
 * Anything else that exists at the path (a device such as ``/dev/null``, a FIFO, a socket) is
   opened and written in place: it is never replaced by a regular file.
+* Inside :func:`all_or_none`, a command's outputs are all written, or none.
 """
 
 from __future__ import annotations
@@ -12,7 +13,10 @@ from __future__ import annotations
 import os
 import stat
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import DataFileError
@@ -21,12 +25,111 @@ from ..errors import DataFileError
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` as the module describes.
 
+    Inside :func:`all_or_none` the write is staged and happens when the block ends.
+
     Raises
     ------
     DataFileError
         If the folder does not exist or cannot be written; ``path`` is left as it was.
     """
-    path = Path(path)
+    staged = _stage(Path(path), data)
+    batch = _BATCH.get()
+    if batch is None:
+        staged.commit()
+    else:
+        batch.append(staged)
+
+
+@contextmanager
+def all_or_none() -> Iterator[None]:
+    """Write every file of a block, or none of them.
+
+    Each write inside the block goes to its temporary file at once (so that a full disk fails
+    inside the block); the files are renamed into place, and special files written, only when
+    the block ends without an error. An error or interrupt removes every temporary file and
+    leaves every output as it was. Blocks nest: an inner block joins the outer one.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> folder = tempfile.mkdtemp()
+    >>> try:
+    ...     with all_or_none():
+    ...         write_text_atomic(os.path.join(folder, "a.json"), "{}")
+    ...         raise ValueError("the second output failed")
+    ... except ValueError:
+    ...     pass
+    >>> os.listdir(folder)
+    []
+    """
+    if _BATCH.get() is not None:
+        yield
+        return
+    batch: list[_Staged] = []
+    token = _BATCH.set(batch)
+    try:
+        yield
+    except BaseException:
+        for staged in batch:
+            staged.discard()
+        raise
+    finally:
+        _BATCH.reset(token)
+    # Special files first: they are the writes that can still fail (a FIFO without reader).
+    batch.sort(key=lambda staged: staged.temporary is not None)
+    for number, staged in enumerate(batch):
+        try:
+            staged.commit()
+        except BaseException:
+            for rest in batch[number + 1 :]:
+                rest.discard()
+            raise
+
+
+def read_back(path: str | Path) -> bytes:
+    """The bytes at ``path`` as the current :func:`all_or_none` block will leave them (what
+    was written to it inside the block), or the file's own outside one; for outputs made from
+    other outputs, such as a page that embeds its pictures."""
+    wanted = os.path.realpath(path)
+    for staged in reversed(_BATCH.get() or []):
+        if os.path.realpath(staged.target) == wanted:
+            if staged.temporary is None:
+                return staged.data or b""
+            return staged.temporary.read_bytes()
+    return Path(path).read_bytes()
+
+
+_BATCH: ContextVar[list[_Staged] | None] = ContextVar("pqsr_output_batch", default=None)
+
+
+@dataclass
+class _Staged:
+    """One write made ready: a temporary file beside a regular target, or the bytes for a
+    special file (device, FIFO) to be written in place."""
+
+    path: Path
+    target: Path
+    temporary: Path | None = None
+    data: bytes | None = None
+
+    def commit(self) -> None:
+        if self.temporary is None:
+            _write_in_place(self.path, self.target, self.data or b"")
+            return
+        try:
+            os.replace(self.temporary, self.target)
+        except BaseException as error:
+            self.discard()
+            if isinstance(error, OSError):
+                raise DataFileError(self.path, f"cannot write ({error.strerror})") from None
+            raise
+
+    def discard(self) -> None:
+        if self.temporary is not None:
+            self.temporary.unlink(missing_ok=True)
+
+
+def _stage(path: Path, data: bytes) -> _Staged:
     target = Path(os.path.realpath(path)) if path.is_symlink() else path
     try:
         mode = os.stat(target).st_mode
@@ -37,15 +140,15 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
     if mode is not None and not stat.S_ISREG(mode):
         if stat.S_ISDIR(mode):
             raise DataFileError(path, "is a folder, not a file")
-        _write_in_place(path, target, data)
-        return
+        return _Staged(path, target, data=data)
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise DataFileError(path, f"folder {folder} does not exist")
     try:
-        handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+        handle, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
     except OSError as error:
         raise DataFileError(path, f"cannot write here ({error.strerror})") from None
+    temporary = Path(name)
     if mode is None:
         umask = os.umask(0)
         os.umask(umask)
@@ -58,12 +161,12 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
             stream.write(data)
             stream.flush()
             os.fsync(stream.fileno())
-        os.replace(temporary, target)
     except BaseException as error:
-        Path(temporary).unlink(missing_ok=True)
+        temporary.unlink(missing_ok=True)
         if isinstance(error, OSError):
             raise DataFileError(path, f"cannot write ({error.strerror})") from None
         raise
+    return _Staged(path, target, temporary)
 
 
 def _write_in_place(path: Path, target: Path, data: bytes) -> None:
