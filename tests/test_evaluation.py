@@ -193,8 +193,15 @@ def test_plots_are_written_and_non_empty(tmp_path):
     k, C = len(observed.scene), len(observed.classes)
     from pqsr.evaluation import Predictions
 
-    pooled = Predictions(observed.labels, np.eye(C)[observed.labels], np.full((k, C), 1 / C),
-                         np.full((k, C), 1 / C), [scenes[0].id] * k, observed.scene.ids, 1)
+    pooled = Predictions(
+        observed.labels,
+        np.eye(C)[observed.labels],
+        np.full((k, C), 1 / C),
+        np.full((k, C), 1 / C),
+        [scenes[0].id] * k,
+        observed.scene.ids,
+        1,
+    )
     figure = evaluated_scene_figure(observed, pooled, range(k), observed.classes)
     assert figure.wrong.count(True) == k - 1  # all but the first class after a uniform tie
     paths = [

@@ -273,8 +273,11 @@ def test_a_generated_folder_loads_with_its_viewpoints_and_skips_pqsr_files(tmp_p
     folder = tmp_path / "scenes"
     folder.mkdir()
     (folder / "Desk_1.xml").write_text(kth_xml(scene.replace(), "Desk_1.pcd"))
-    (folder / "Desk_1.viewpoint.json").write_text(json.dumps(
-        {"position": [0.2, -1.0, 1.5], "direction": [0.1, 1.0, -0.5], "R_world_camera": []}))
+    (folder / "Desk_1.viewpoint.json").write_text(
+        json.dumps(
+            {"position": [0.2, -1.0, 1.5], "direction": [0.1, 1.0, -0.5], "R_world_camera": []}
+        )
+    )
     (folder / "manifest.json").write_text(json.dumps({"format": "pqsr-demo-scenes", "files": []}))
     (folder / "model.json").write_text('{"format":"pqsr-model","format_version":1}')  # compact
     (loaded,) = pqsr.load_scenes(folder)

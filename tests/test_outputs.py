@@ -130,9 +130,9 @@ def test_an_output_that_is_an_input_is_refused_however_it_is_spelt(spelling):
 
 
 def test_segment_writes_its_json_and_picture_or_neither(tmp_path):
+    from cloudgen import desk_cloud
     from typer.testing import CliRunner
 
-    from cloudgen import desk_cloud
     from pqsr.cli import app
     from pqsr.io.clouds import write_pcd
 

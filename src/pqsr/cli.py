@@ -344,8 +344,10 @@ def evaluate(
     ] = DEFAULT_MODEL,
     detector: Annotated[
         str | None,
-        typer.Option(help="Re-rank a simulated detector instead of perception: 'true:P' (the "
-                     "true class at P) or 'confusion' (drawn from perception's confusions)."),
+        typer.Option(
+            help="Re-rank a simulated detector instead of perception: 'true:P' (the "
+            "true class at P) or 'confusion' (drawn from perception's confusions)."
+        ),
     ] = None,
     calibrate: Annotated[
         bool,
@@ -655,8 +657,10 @@ def evaluate_where(
 def train(
     sources: Annotated[
         list[Path],
-        typer.Argument(help="Box front end: KTH bundles, XML files, folders. Cloud front end: "
-                       "annotation XML files (or folders) with their clouds beside them."),
+        typer.Argument(
+            help="Box front end: KTH bundles, XML files, folders. Cloud front end: "
+            "annotation XML files (or folders) with their clouds beside them."
+        ),
     ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (JSON).")],
     model: Annotated[str, typer.Option("--model", help="'learned' or 'paper'.")] = DEFAULT_MODEL,
@@ -837,7 +841,9 @@ def main() -> None:
         errors.print(
             f"internal error: {type(error).__name__}: {error} — a bug in pqsr; rerun with "
             "--debug (or PQSR_DEBUG=1) for the traceback, and please report it",
-            highlight=False, markup=False, soft_wrap=True,
+            highlight=False,
+            markup=False,
+            soft_wrap=True,
         )
         sys.exit(70)
     sys.exit(code if isinstance(code, int) else 0)

@@ -34,7 +34,11 @@ def fmt(value: float | None, digits: int = 3) -> str:
 
 def knowledge_summary(
     console: Console,
-    model: SpatialKnowledge, n_objects: int, top: int, min_count: int, with_table: bool
+    model: SpatialKnowledge,
+    n_objects: int,
+    top: int,
+    min_count: int,
+    with_table: bool,
 ) -> None:
     counts = model.target_counts_
     classes = Table(title=f"Classes ({int(counts.sum())} of {n_objects} objects used)")

@@ -251,7 +251,6 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):
         best = np.argmax(self.predict_proba(X), axis=1)
         return self.classes_[best]
 
-
     # -- files ----------------------------------------------------------------------------
 
     def to_dict(self) -> dict:

@@ -116,8 +116,7 @@ def report_figures(
                 FieldFigure(
                     f"learned_{reference}_{target}",
                     learned.field_grid(reference, target, half_width=0.8),
-                    f"learned: a {reference} at the origin, evidence for {target} "
-                    "(all relations)",
+                    f"learned: a {reference} at the origin, evidence for {target} (all relations)",
                     f"logit of {target} minus mean logit",
                     diverging=True,
                 )
@@ -181,5 +180,3 @@ def evaluated_scene_figure(
             captions.append(f"{obj.id}\n(not scored)")
             wrong.append(False)
     return SceneFigure(observed.scene, captions, wrong)
-
-

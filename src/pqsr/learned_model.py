@@ -150,8 +150,12 @@ class LearnedModel(SceneModel):
         """What the model is and what it chose, for the results."""
         context = getattr(self, "context_", None)
         chosen = (
-            {"C": context.C_, "alpha": self.alpha_, "context_weight": self.context_weight_,
-             "context_floor": self.context_floor_}
+            {
+                "C": context.C_,
+                "alpha": self.alpha_,
+                "context_weight": self.context_weight_,
+                "context_floor": self.context_floor_,
+            }
             if context is not None
             else {}
         )

@@ -153,9 +153,7 @@ class SceneModel(BaseEstimator):
             )
 
     def _fit_common(self, items: Sequence[Observation]) -> tuple[str, ...]:
-        if not (
-            isinstance(self.unknown_quantile, int | float) and 0 <= self.unknown_quantile < 1
-        ):
+        if not (isinstance(self.unknown_quantile, int | float) and 0 <= self.unknown_quantile < 1):
             raise ValueError(f"unknown_quantile must be in [0, 1); got {self.unknown_quantile!r}")
         classes = class_set(items)
         names = items[0].feature_names
@@ -520,7 +518,12 @@ def check_format(data: object, path: str | Path) -> dict:
         Naming ``path``.
     """
     data = check_header(
-        data, path, FORMAT_NAME, FORMAT_VERSION, "model", "train it again with `pqsr train`",
+        data,
+        path,
+        FORMAT_NAME,
+        FORMAT_VERSION,
+        "model",
+        "train it again with `pqsr train`",
         " (another pqsr file: knowledge and perception files go with --knowledge and "
         "--perception; pqsr train makes a model file)",
     )

@@ -98,8 +98,8 @@ def restrict(scene: Scene, classes: Sequence[str], others: Others) -> tuple[Scen
     """
     check_others(others)
     known = set(classes)
-    objects = [o for o in scene.objects if o.label in known] if others == "drop" else list(
-        scene.objects
+    objects = (
+        [o for o in scene.objects if o.label in known] if others == "drop" else list(scene.objects)
     )
     scored = np.array([o.label in known for o in objects], dtype=bool)
     return scene.replace(objects=objects), scored

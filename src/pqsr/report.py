@@ -218,7 +218,7 @@ def write_html_report(
         '<section id="summary"><h2>Accuracy before and after</h2>'
         "<p><em>Before</em> is perception alone, <em>after</em> perception re-ranked with "
         "spatial context; log-loss is the mean of -log(probability of the true class), lower "
-        "is better.</p><table class=\"grid\">"
+        'is better.</p><table class="grid">'
         "<tr><th>model</th><th>accuracy before</th><th>accuracy after</th>"
         "<th>macro-F1 before</th><th>macro-F1 after</th><th>log-loss before</th>"
         "<th>log-loss after</th><th>objects</th><th>context</th></tr>"
@@ -249,7 +249,7 @@ def write_html_report(
     for figure, picture in zip(figures.fields, pictures.get("fields", []), strict=False):
         peak = float(figure.grid.values.max())
         empty = (
-            "<p class=\"note\">Nearly empty: no such pair was seen in the training scenes "
+            '<p class="note">Nearly empty: no such pair was seen in the training scenes '
             f"(the largest value, {peak:.4f}, is the smoothing).</p>"
             if peak < 0.01
             else ""

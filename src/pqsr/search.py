@@ -329,8 +329,12 @@ class OffsetModel:
             "prior_bandwidth": self.prior_.bandwidth,
             "positions": {c: v.tolist() for c, v in self.prior_.positions_.items()},
             "offsets": [
-                {"target": t, "reference": r, "bandwidth": self.bandwidths_[(t, r)],
-                 "offsets": v.tolist()}
+                {
+                    "target": t,
+                    "reference": r,
+                    "bandwidth": self.bandwidths_[(t, r)],
+                    "offsets": v.tolist(),
+                }
                 for (t, r), v in self.offsets_.items()
             ],
         }

@@ -54,8 +54,7 @@ def search_study(
                     continue
                 rest = scene.replace(objects=[o for j, o in enumerate(scene.objects) if j != i])
                 maps: dict[str, SearchMap] = {
-                    name: model.where(rest, obj.label, resolution)
-                    for name, model in fitted.items()
+                    name: model.where(rest, obj.label, resolution) for name, model in fitted.items()
                 }
                 maps["uniform"] = uniform_map(rest, obj.label, resolution)
                 maps["position prior"] = prior.where(rest, obj.label, resolution)
@@ -83,4 +82,3 @@ def _summary(rows: Sequence[tuple[str, float, float]]) -> dict:
 
     classes = sorted({r[0] for r in rows})
     return {**stats(rows), "per_class": {c: stats([r for r in rows if r[0] == c]) for c in classes}}
-

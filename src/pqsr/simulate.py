@@ -467,9 +467,7 @@ def _quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
             float((rotation[1, 0] - rotation[0, 1]) / (4 * w)))  # fmt: skip
 
 
-def dataset_scene(
-    seed: int, number: int, scenes_per_owner: int = 2
-) -> tuple[Desk, Scan, Scene]:
+def dataset_scene(seed: int, number: int, scenes_per_owner: int = 2) -> tuple[Desk, Scan, Scene]:
     """Scene ``number`` of the data set :func:`generate_dataset` writes for ``seed``.
 
     Owner ``k = number // scenes_per_owner`` is the k-th owner drawn from
