@@ -145,3 +145,34 @@ def test_generate_and_a_short_demo_with_its_report(tmp_path):
         json.loads((out / "results.json").read_text())["accuracy_after"]
         == document["accuracy_after"]
     )
+
+
+def test_demo_scenes_are_reused_only_when_every_file_is_the_one_recorded(tmp_path):
+    from pqsr.demo import MANIFEST, ensure_scenes
+
+    files = ensure_scenes(tmp_path, 2, seed=3)
+    recorded = json.loads((tmp_path / MANIFEST).read_text())
+    assert recorded["seed"] == 3 and len(recorded["sha256"]) == 6  # xml, pcd, viewpoint each
+    stamp = files[0].with_suffix(".pcd").stat().st_mtime_ns
+    assert ensure_scenes(tmp_path, 2, seed=3) == files  # reused: nothing written
+    assert files[0].with_suffix(".pcd").stat().st_mtime_ns == stamp
+    cloud = files[1].with_suffix(".pcd")
+    original = cloud.read_bytes()
+    cloud.write_bytes(original[:-10] + bytes(10))  # a file changed since (or half-written)
+    ensure_scenes(tmp_path, 2, seed=3)
+    assert cloud.read_bytes() == original  # made again
+    ensure_scenes(tmp_path, 2, seed=4)  # another seed: another set, never a mixture
+    assert json.loads((tmp_path / MANIFEST).read_text())["seed"] == 4
+    assert cloud.read_bytes() != original
+    (tmp_path / MANIFEST).write_text("{not json")
+    assert ensure_scenes(tmp_path, 2, seed=4) == files
+
+
+def test_a_demo_folder_is_held_by_one_run_at_a_time(tmp_path):
+    from pqsr.demo import folder_lock, run_demo
+
+    with folder_lock(tmp_path):
+        with pytest.raises(pqsr.DataFileError, match="another pqsr demo is writing"):
+            run_demo(tmp_path, n_scenes=3, n_train=1)
+    with folder_lock(tmp_path):  # released when the first run ends
+        pass

@@ -783,7 +783,6 @@ def demo(
     models = _names(model, "--model") or []
     for name in models:
         make_model(name)  # an unknown model fails before anything is written
-    out.mkdir(parents=True, exist_ok=True)
     with Progress(console=errors, transient=True) as bar:
         tasks: dict[str, TaskID] = {}
 

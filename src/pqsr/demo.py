@@ -9,12 +9,16 @@ models never saw). Objects the segmentation missed are counted, not scored.
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 from .classes import PAPER_CLASSES
+from .errors import DataFileError
 from .evaluation import explicit_fold, run_evaluation
 from .figures import report_figures
 from .io.annotations import load_scenes
@@ -27,29 +31,90 @@ from .simulate import generate_dataset
 
 N_SCENES, N_TRAIN, PER_OWNER = 26, 6, 2
 MANIFEST = "manifest.json"
+LOCK = ".pqsr-demo.lock"
 
 
 def ensure_scenes(
     folder: Path, n_scenes: int = N_SCENES, seed: int = 0, progress: Callable | None = None
 ) -> list[Path]:
     """The annotation files of the demo's scenes, generated unless the folder already holds
-    the same set (same count and seed, recorded in ``manifest.json``)."""
+    exactly the same set.
+
+    ``manifest.json`` records the count, the seed and the SHA-256 of every file of the set; it
+    is removed before a generation starts and written when it ends, so a generation that was
+    interrupted, a file changed since, or a set made with another seed is never reused: it is
+    generated again. Hold :func:`folder_lock` while calling this.
+    """
     manifest = folder / MANIFEST
     expected = {"format": "pqsr-demo-scenes", "n_scenes": n_scenes, "seed": seed,
                 "scenes_per_owner": PER_OWNER}  # fmt: skip
-    if manifest.is_file():
-        try:
-            recorded = json.loads(manifest.read_text())
-        except json.JSONDecodeError:
-            recorded = None
-        files = sorted(folder.glob("Owner*_Table_*.xml"))
-        if recorded == {**expected, "files": [f.name for f in files]} and all(
-            f.with_suffix(".pcd").is_file() for f in files
+    recorded = _read_manifest(manifest)
+    if recorded is not None and {k: recorded.get(k) for k in expected} == expected:
+        digests = recorded.get("sha256")
+        if isinstance(digests, dict) and digests and all(
+            isinstance(name, str) and "/" not in name and _sha256(folder / name) == digest
+            for name, digest in digests.items()
         ):
-            return files
+            files = [folder / name for name in recorded.get("files", [])]
+            if len(files) == n_scenes and all(f.name in digests for f in files):
+                return files
+    manifest.unlink(missing_ok=True)
     files = generate_dataset(n_scenes, seed, folder, PER_OWNER, progress)
-    write_text_atomic(manifest, json.dumps({**expected, "files": [f.name for f in files]}))
+    written = [p for f in files for p in (f, f.with_suffix(".pcd"),
+                                          f.with_suffix(".viewpoint.json"))]  # fmt: skip
+    write_text_atomic(manifest, json.dumps({
+        **expected, "files": [f.name for f in files],
+        "sha256": {p.name: _sha256(p) for p in written},
+    }, indent=1))  # fmt: skip
     return files
+
+
+def _read_manifest(path: Path) -> dict | None:
+    try:
+        recorded = json.loads(path.read_bytes())
+    except (OSError, ValueError, RecursionError):
+        return None
+    return recorded if isinstance(recorded, dict) else None
+
+
+def _sha256(path: Path) -> str | None:
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as stream:
+            for block in iter(lambda: stream.read(1 << 20), b""):
+                digest.update(block)
+    except OSError:
+        return None
+    return digest.hexdigest()
+
+
+@contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """Hold the demo folder for one run: a second run on the same folder is refused while the
+    first writes it (an advisory lock on ``folder/.pqsr-demo.lock``, released when the
+    process ends, however it ends).
+
+    Raises
+    ------
+    DataFileError
+        When another run holds the folder, or the folder cannot be made.
+    """
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        handle = open(folder / LOCK, "a")  # noqa: SIM115  # held for the whole block
+    except OSError as error:
+        raise DataFileError(folder, f"cannot write the demo folder ({error.strerror})") from None
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise DataFileError(
+                folder, "another pqsr demo is writing this folder; wait for it to end or give "
+                "another --out"
+            ) from None  # fmt: skip
+        yield
+    finally:
+        handle.close()
 
 
 @dataclass(frozen=True)
@@ -102,6 +167,11 @@ def run_demo(
         if progress is not None:
             progress("segmenting clouds", count, n_scenes)
 
+    with folder_lock(folder):
+        return _run(folder, scene_folder, models, n_scenes, n_train, seed, generated, segmented)
+
+
+def _run(folder, scene_folder, models, n_scenes, n_train, seed, generated, segmented):
     files = ensure_scenes(scene_folder, n_scenes, seed, generated)
     scenes = load_scenes(files)
     clouds = {s.id: Path(f).with_suffix(".pcd") for s, f in zip(scenes, files, strict=True)}
