@@ -101,7 +101,7 @@ def folder_lock(folder: Path) -> Iterator[None]:
     """
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        handle = open(folder / LOCK, "a")  # noqa: SIM115  # held for the whole block
+        handle = open(folder / LOCK, "a")  # held for the whole block
     except OSError as error:
         raise DataFileError(folder, f"cannot write the demo folder ({error.strerror})") from None
     try:
