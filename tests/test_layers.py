@@ -31,6 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("demo",),
     ("console",),
     ("cli",),
+    ("__main__",),
 )
 """Bottom to top; a module may import modules of lower layers only."""
 

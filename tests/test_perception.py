@@ -104,7 +104,10 @@ def test_save_load_round_trip_and_damaged_files(tmp_path, combination):
         ({"format_version": True}, "format version True"),
         ({"format": "other"}, "not a pqsr perception file"),
         ({"theta": [[1.0]]}, "'theta' must be finite with shape"),
-        ({"var": [[0.0, 1.0]] * 2}, "'var' must be positive"),
+        ({"var": [[0.0, 1.0]] * 2}, "'var' must be in"),
+        ({"class_prior": [-0.5, 1.5]}, "'class_prior' must be >= 0"),
+        ({"params": {**document["params"], "combination": "median"}}, "combination must be"),
+        ({"params": {**document["params"], "weights": [1.0, -1.0]}}, "weights must be finite"),
     ):
         path.write_text(json.dumps({**document, **edit}))
         with pytest.raises(KnowledgeFileError, match=message) as caught:

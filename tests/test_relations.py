@@ -152,7 +152,7 @@ def test_paper_mouse_right_of_keyboard():
 def test_unknown_parameter_and_bad_values_raise():
     with pytest.raises(ValueError, match="unknown relation parameter"):
         relation_values(AB, lambda_=0.2)
-    with pytest.raises(ValueError, match="xi must be positive"):
+    with pytest.raises(ValueError, match="xi must be in"):
         relation_values(AB, xi=0.0)
     with pytest.raises(ValueError, match="near_variant"):
         RelationParams(near_variant="loose")

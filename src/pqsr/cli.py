@@ -238,16 +238,22 @@ def relations(
     show_all: Annotated[
         bool, typer.Option("--all/--nonzero", help="Also list pairs with every relation 0.")
     ] = False,
+    max_rows: Annotated[
+        int, typer.Option(help="Show at most this many pairs (a large scene has millions).")
+    ] = 1000,
     paper: PaperOption = False,
     class_map: ClassMapOption = None,
 ) -> None:
     """Print the relation values between the objects of one scene."""
     from .console import relations_table
-    from .relations import RelationParams, relation_values
+    from .relations import RELATION_NAMES, RelationParams, relation_rows
 
+    if max_rows < 0:
+        raise ValueError(f"--max-rows must be >= 0; got {max_rows}")
     chosen = _one_scene(scene, scene_id, class_map)
     params = RelationParams.paper() if paper else RelationParams()
-    relations_table(console, chosen.id, relation_values(chosen, params=params), show_all)
+    rows = relation_rows(chosen, params, every_pair=show_all)
+    relations_table(console, chosen.id, RELATION_NAMES, rows, max_rows)
 
 
 ModelOption = Annotated[

@@ -6,7 +6,7 @@ literally (never as rich markup).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,7 +20,6 @@ from .scene import TABLE_CLASS
 if TYPE_CHECKING:
     from .knowledge import SpatialKnowledge
     from .recognizer import Detection
-    from .relations import RelationValues
 
 
 def _count(n: int, noun: str) -> str:
@@ -175,24 +174,39 @@ def groups(names: list[str]) -> str:
     return ",".join(names) if len(names) <= 3 else f"{len(names)} desks ({names[0]}, ...)"
 
 
-def relations_table(console: Console, scene_id: str, rv: RelationValues, show_all: bool) -> None:
-    """Every (target, reference) pair of a scene with its relation values."""
+def relations_table(
+    console: Console,
+    scene_id: str,
+    names: Sequence[str],
+    rows: Iterable[tuple[str, str, np.ndarray]],
+    max_rows: int,
+) -> int:
+    """Up to ``max_rows`` (target, reference) pairs of a scene with their relation values
+    (:func:`pqsr.relations.relation_rows`); a last line says when more were left out.
+
+    Returns
+    -------
+    int
+        The pairs shown.
+    """
     table = Table(title=Text(f"Relations in {scene_id}: value of r(target, reference)"))
     table.add_column("target")
     table.add_column("reference")
-    for name in rv.names:
+    for name in names:
         table.add_column(name, justify="right")
-    ids = rv.object_ids
-    for t in range(len(ids)):
-        for s in range(len(ids)):
-            if t == s:
-                continue
-            row = rv.values[:, t, s]
-            if not show_all and not np.any(row > 0):
-                continue
-            table.add_row(Text(ids[t]), Text(ids[s]),
-                          *[f"{v:.2f}" if v > 0 else "[dim]·[/dim]" for v in row])  # fmt: skip
+    shown, more = 0, False
+    for target, reference, values in rows:
+        if shown == max_rows:
+            more = True
+            break
+        cells = [f"{v:.2f}" if v > 0 else Text("·", style="dim") for v in values]
+        table.add_row(Text(target), Text(reference), *cells)
+        shown += 1
     console.print(table)
+    if more:
+        console.print(Text(f"... more pairs not shown: the first {max_rows} are above "
+                           "(raise --max-rows to see more)"))  # fmt: skip
+    return shown
 
 
 def reranked_table(console: Console, document: dict) -> None:

@@ -289,8 +289,15 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):
                 raise ValueError(f"context '{name}' must be finite with shape {shape}")
         if classes.ndim != 1 or np.any(classes < 0) or not (np.isfinite(C) and C > 0):
             raise ValueError("context 'classes' must be class indices and 'C' positive")
-        if np.any(arrays["scale"] <= 0):
-            raise ValueError("context 'scale' must be positive")
+        # Bounds far outside what a fit writes (scale >= 1e-12 by construction), inside which
+        # the standardised features and logits cannot overflow.
+        if np.any(arrays["scale"] < 1e-12) or np.any(arrays["scale"] > 1e6):
+            raise ValueError("context 'scale' must be in [1e-12, 1e6]")
+        for name in ("mean", "coef", "intercept"):
+            if np.any(np.abs(arrays[name]) > 1e6):
+                raise ValueError(f"context '{name}' must be within +-1e6")
+        if C > 1e6:
+            raise ValueError("context 'C' must be at most 1e6")
         model = cls(C=C)
         model.classes_, model.C_, model.n_features_in_ = classes, C, n_features
         model.mean_, model.scale_ = arrays["mean"], arrays["scale"]

@@ -51,9 +51,13 @@ def ensure_scenes(
     recorded = _read_manifest(manifest)
     if recorded is not None and {k: recorded.get(k) for k in expected} == expected:
         digests = recorded.get("sha256")
-        if isinstance(digests, dict) and digests and all(
-            isinstance(name, str) and "/" not in name and _sha256(folder / name) == digest
-            for name, digest in digests.items()
+        if (
+            isinstance(digests, dict)
+            and digests
+            and all(
+                isinstance(name, str) and "/" not in name and _sha256(folder / name) == digest
+                for name, digest in digests.items()
+            )
         ):
             files = [folder / name for name in recorded.get("files", [])]
             if len(files) == n_scenes and all(f.name in digests for f in files):

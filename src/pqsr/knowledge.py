@@ -56,6 +56,12 @@ FORMAT_VERSION = 1
 Denominator = Literal["targets", "pairs"]
 
 
+MAX_SUM = 1e12
+"""The largest count or sum a knowledge file may hold: far beyond any training set (a sum
+grows by at most 1 per pair of objects), and small enough that nothing computed from it
+overflows."""
+
+
 class SpatialKnowledge:
     """Spatial knowledge learned from labelled scenes, and the re-ranker built on it.
 
@@ -176,16 +182,16 @@ class SpatialKnowledge:
             keep = [i for i, o in enumerate(scene.objects) if o.label in index]
             if not keep:
                 continue
-            values = compute_relations(
-                Boxes.of(scene).take(keep),
-                scene.viewpoint.rotation,
-                self.relation_params_,
-                self.relation_names_,
-            )
             onehot = np.zeros((len(keep), n_c))
             codes = [index[str(scene.objects[i].label)] for i in keep]
             onehot[np.arange(len(keep)), codes] = 1.0
-            self.sums_ += onehot.T @ values @ onehot
+            # sum over pairs of r(t, s) by the classes of t and s: onehot^T R onehot, with
+            # R @ onehot taken a block of targets at a time (memory bounded in the objects).
+            by_reference_class = weighted_relations(
+                Boxes.of(scene).take(keep), scene.viewpoint.rotation, onehot,
+                self.relation_params_, self.relation_names_,
+            )  # fmt: skip
+            self.sums_ += np.einsum("tc,rtd->rcd", onehot, by_reference_class)
             counts = onehot.sum(axis=0)
             self.target_counts_ += counts
             self.pair_counts_ += np.outer(counts, counts) - np.diag(counts)
@@ -457,8 +463,10 @@ class SpatialKnowledge:
                 raise fail(f"'{what}' must hold numbers") from None
             if out.shape != shape:
                 raise fail(f"'{what}' has shape {out.shape}; expected {shape} for {n_c} classes")
-            if not np.all(np.isfinite(out)) or np.any(out < 0):
-                raise fail(f"'{what}' must be finite and non-negative")
+            if not np.all(np.isfinite(out)) or np.any(out < 0) or np.any(out > MAX_SUM):
+                raise fail(f"'{what}' must be numbers in [0, {MAX_SUM:g}]")
+            if what.endswith("counts") and np.any(out != np.round(out)):
+                raise fail(f"'{what}' must be whole numbers")
             return out
 
         def per_relation(value: object, what: str) -> np.ndarray:
@@ -476,10 +484,12 @@ class SpatialKnowledge:
             model.elevation_sums_ = np.array(data["elevation_sums"], dtype=float)
         except (TypeError, ValueError):
             raise fail("'elevation_sums' must hold numbers") from None
-        if model.elevation_sums_.shape != (n_c,) or not np.all(np.isfinite(model.elevation_sums_)):
-            raise fail(f"'elevation_sums' must be {n_c} finite numbers")
+        if model.elevation_sums_.shape != (n_c,) or not np.all(
+            np.abs(model.elevation_sums_) <= MAX_SUM
+        ):
+            raise fail(f"'elevation_sums' must be {n_c} numbers within +-{MAX_SUM:g}")
         model.sums_ = per_relation(data["sums"], "sums")
-        if not isinstance(data["n_scenes"], int) or data["n_scenes"] < 0:
+        if type(data["n_scenes"]) is not int or data["n_scenes"] < 0:
             raise fail("'n_scenes' must be a non-negative whole number")
         model.n_scenes_ = data["n_scenes"]
         stored = per_relation(data["f"], "f")

@@ -49,6 +49,7 @@ from .context import (
     spread_columns,
 )
 from .fields import VIEWER, FieldGrid, check_probabilities, grid_targets, reference_at_origin
+from .io.files import is_number as _number
 from .knowledge import SpatialKnowledge
 from .model_base import (
     BETA_GRID,
@@ -184,12 +185,28 @@ class LearnedModel(SceneModel):
         )  # fmt: skip
         return context_features(None, P, weighted)
 
+    def _check_params(self) -> None:
+        super()._check_params()
+        if self.alpha != "auto" and not (_number(self.alpha) and 0 <= self.alpha <= 1):
+            raise ValueError(f"alpha must be in [0, 1] or 'auto'; got {self.alpha!r}")
+        if self.C != "auto" and not (_number(self.C) and 0 < self.C <= 1e6):
+            raise ValueError(f"C must be in (0, 1e6] or 'auto'; got {self.C!r}")
+        if not (_number(self.shrinkage) and 0 <= self.shrinkage <= 1e6):
+            raise ValueError(f"shrinkage must be in [0, 1e6]; got {self.shrinkage!r}")
+        if not (_number(self.uniform) and 0 <= self.uniform < 1):
+            raise ValueError(f"uniform must be in [0, 1); got {self.uniform!r}")
+        if type(self.min_desks) is not int or not 2 <= self.min_desks <= 10**6:
+            raise ValueError(f"min_desks must be a whole number >= 2; got {self.min_desks!r}")
+        for name, low, high in (("C_grid", 0, 1e6), ("alpha_grid", 0, 1)):
+            grid = getattr(self, name)
+            if not (
+                isinstance(grid, Sequence) and grid
+                and all(_number(v) and low <= v <= high for v in grid)
+            ):  # fmt: skip
+                raise ValueError(f"{name} must be numbers in [{low}, {high:g}]; got {grid!r}")
+
     def fit(self, items: Sequence[Observation]) -> LearnedModel:
         """Fit perception, the Unknown threshold, and both contexts by inner CV over desks."""
-        if self.alpha != "auto" and not (
-            isinstance(self.alpha, int | float) and 0 <= self.alpha <= 1
-        ):
-            raise ValueError(f"alpha must be in [0, 1] or 'auto'; got {self.alpha!r}")
         classes = self._fit_common(items)
         n_classes = len(classes)
         perception = self._perception(items)

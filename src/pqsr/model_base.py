@@ -44,9 +44,10 @@ from sklearn.base import BaseEstimator
 from ._version import __version__
 from .errors import KnowledgeFileError, NotFittedError
 from .io.files import check_header
+from .io.files import is_number as _number
 from .observers import Observation
 from .perception import FeatureClassifier
-from .relations import Boxes, compute_relations
+from .relations import Boxes, RelationParams, weighted_relations
 from .scene import Scene
 from .search import SearchMap, TableGrid, search_map, table_grid
 
@@ -152,9 +153,19 @@ class SceneModel(BaseEstimator):
                 f"this {type(self).__name__} is not fitted; call fit() with observations first"
             )
 
-    def _fit_common(self, items: Sequence[Observation]) -> tuple[str, ...]:
-        if not (isinstance(self.unknown_quantile, int | float) and 0 <= self.unknown_quantile < 1):
+    def _check_params(self) -> None:
+        """Refuse hyper-parameters the model cannot use, naming the one (a ValueError); every
+        model adds its own. Run by ``fit`` and when a model file is read."""
+        if not (_number(self.unknown_quantile) and 0 <= self.unknown_quantile < 1):
             raise ValueError(f"unknown_quantile must be in [0, 1); got {self.unknown_quantile!r}")
+        relation_params = getattr(self, "relation_params", None)
+        if relation_params is not None and not isinstance(relation_params, RelationParams):
+            raise ValueError(
+                f"relation_params must be relation parameters; got {relation_params!r}"
+            )
+
+    def _fit_common(self, items: Sequence[Observation]) -> tuple[str, ...]:
+        self._check_params()
         classes = class_set(items)
         names = items[0].feature_names
         if any(o.feature_names != names for o in items):
@@ -412,12 +423,11 @@ class SceneModel(BaseEstimator):
         knowledge = self.knowledge_
         if not len(scene):
             return np.ones(len(cells.centres))
-        values = compute_relations(
-            cells, scene.viewpoint.rotation, knowledge.relation_params_,
+        weighted = weighted_relations(
+            cells, scene.viewpoint.rotation, P, knowledge.relation_params_,
             knowledge.relation_names_, references=Boxes.of(scene),
-        )  # fmt: skip
-        weighted = values @ P  # (R, n, C): each relation's class mass around each cell
-        return np.einsum("rnj,rj->n", weighted, knowledge.f_[:, k, :]) / len(values)
+        )  # fmt: skip  # (R, n, C): each relation's class mass around each cell
+        return np.einsum("rnj,rj->n", weighted, knowledge.f_[:, k, :]) / len(weighted)
 
     def predict_proba(self, item: Observation) -> np.ndarray:
         """The re-ranked distribution of every object: ndarray of shape (k, C), rows sum to 1."""
@@ -477,6 +487,7 @@ class SceneModel(BaseEstimator):
             if isinstance(params.get(key), list):
                 params[key] = tuple(params[key])
         model = cls(**params)
+        model._check_params()
         classes = data["classes"]
         features = data["features"]
         if not (isinstance(classes, list) and classes and all(isinstance(c, str) for c in classes)):

@@ -91,7 +91,7 @@ def load_model(path: str | Path) -> PaperModel | LearnedModel:
     path = Path(path)
     data = check_format(read_json(path, KnowledgeFileError), path)
     name = data["model"]
-    if name not in MODELS:
+    if not isinstance(name, str) or name not in MODELS:
         raise KnowledgeFileError(path, f"unknown model {name!r}; known: {', '.join(MODELS)}")
     try:
         model = MODELS[name].from_dict(data, path)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -72,6 +73,12 @@ class PaperModel(SceneModel):
         self.reference = reference
         self.fi_floor = fi_floor
         self.unknown_quantile = unknown_quantile
+
+    def _check_params(self) -> None:
+        super()._check_params()
+        same: dict[str, Any] = {"denominator": self.denominator, "smoothing": self.smoothing,
+                                "reference": self.reference, "fi_floor": self.fi_floor}  # fmt: skip
+        SpatialKnowledge(**same)._check_parameters()  # the knowledge's own checks of them
 
     def _relation_params(self) -> RelationParams:
         return RelationParams.paper() if self.relation_params is None else self.relation_params

@@ -27,6 +27,7 @@ so features that tell classes apart count more and useless ones barely at all.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -41,8 +42,14 @@ from ._version import __version__
 from .errors import KnowledgeFileError
 from .io.atomic import write_text_atomic
 from .io.files import check_header, read_json
+from .io.files import is_number as _number
 
 LOG_FLOOR = 1e-4
+MIN_VARIANCE = 1e-20
+"""The smallest variance of a class's (log-)feature that a fit makes or a file may hold."""
+MAX_MAGNITUDE = 1e6
+"""The largest mean or variance of a (log-)feature a file may hold (metres, their squares
+and logs lie far inside it); beyond it the Gaussians overflow."""
 """Features are clipped at this value before their logarithm is taken."""
 
 FORMAT_NAME = "pqsr-perception"
@@ -104,6 +111,30 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         self.var_floor = var_floor
         self.shrinkage = shrinkage
 
+    def _check_params(self) -> None:
+        """Refuse hyper-parameters no fit or file may have (a ValueError naming the one)."""
+        if self.combination not in ("mean", "product", "multivariate"):
+            raise ValueError(
+                f"combination must be 'mean', 'product' or 'multivariate'; got {self.combination!r}"
+            )
+        if not (_number(self.shrinkage) and 0 <= self.shrinkage < math.inf):
+            raise ValueError(f"shrinkage must be a finite number >= 0; got {self.shrinkage!r}")
+        if self.priors not in ("empirical", "uniform"):
+            raise ValueError(f"priors must be 'empirical' or 'uniform'; got {self.priors!r}")
+        if not (_number(self.var_floor) and 0 < self.var_floor < math.inf):
+            raise ValueError(f"var_floor must be a finite positive number; got {self.var_floor!r}")
+        if not isinstance(self.log_features, bool):
+            raise ValueError(f"log_features must be true or false; got {self.log_features!r}")
+        if isinstance(self.weights, str):
+            if self.weights not in ("fit", "uniform"):
+                raise ValueError(
+                    f"weights must be 'fit', 'uniform' or numbers; got {self.weights!r}"
+                )
+        elif not (
+            all(_number(w) and 0 <= w < math.inf for w in self.weights) and sum(self.weights) > 0
+        ):
+            raise ValueError("weights must be finite numbers >= 0, not all 0")
+
     def _transform(self, X: np.ndarray) -> np.ndarray:
         """Validated ``log(max(X, 1e-4))`` (or ``X``) of a fitted model's input."""
         check_is_fitted(self, "theta_")
@@ -125,16 +156,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         -------
         self
         """
-        if self.combination not in ("mean", "product", "multivariate"):
-            raise ValueError(
-                f"combination must be 'mean', 'product' or 'multivariate'; got {self.combination!r}"
-            )
-        if not (isinstance(self.shrinkage, int | float) and self.shrinkage >= 0):
-            raise ValueError(f"shrinkage must be >= 0; got {self.shrinkage!r}")
-        if self.priors not in ("empirical", "uniform"):
-            raise ValueError(f"priors must be 'empirical' or 'uniform'; got {self.priors!r}")
-        if not (isinstance(self.var_floor, int | float) and self.var_floor > 0):
-            raise ValueError(f"var_floor must be positive; got {self.var_floor!r}")
+        self._check_params()
         X, y = validate_data(self, X, y, dtype=float)
         check_classification_targets(y)
         Z = self._log(np.asarray(X))
@@ -148,7 +170,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         )
         self.theta_ = np.stack([Z[codes == c].mean(axis=0) for c in range(n_classes)])
         overall = Z.var(axis=0) if len(Z) > 1 else np.ones(Z.shape[1])
-        floor = self.var_floor * np.maximum(overall, 1e-12)
+        floor = np.maximum(self.var_floor * np.maximum(overall, 1e-12), MIN_VARIANCE)
         self.var_ = np.stack(
             [np.maximum(Z[codes == c].var(axis=0), floor) for c in range(n_classes)]
         )
@@ -345,14 +367,35 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
                 if value.shape != shape or not np.all(np.isfinite(value)):
                     raise ValueError(f"'{name.rstrip('_')}' must be finite with shape {shape}")
                 setattr(model, name, value)
-            if np.any(model.var_ <= 0):
-                raise ValueError("'var' must be positive")
+            model._check_params()
+            # Bounds beyond which no feature (metres, square metres, their logs) lies and the
+            # Gaussians overflow; a fit never writes values outside them.
+            if np.any(model.var_ < MIN_VARIANCE) or np.any(model.var_ > MAX_MAGNITUDE):
+                raise ValueError(f"'var' must be in [{MIN_VARIANCE:g}, {MAX_MAGNITUDE:g}]")
+            if np.any(np.abs(model.theta_) > MAX_MAGNITUDE):
+                raise ValueError(f"'theta' must be within +-{MAX_MAGNITUDE:g}")
+            for name in ("class_prior_", "weights_"):
+                value = getattr(model, name)
+                if np.any(value < 0) or abs(value.sum() - 1) > 1e-6:
+                    raise ValueError(f"'{name.rstrip('_')}' must be >= 0 and sum to 1")
+            if np.any(model.class_prior_ <= 0):
+                raise ValueError("'class_prior' must be positive")
             model.classes_ = np.array(classes, dtype=np.int64 if indices and not names else None)
             model.n_features_in_ = n_f
             if model.combination == "multivariate":
                 covariance = np.array(data["covariance"], dtype=float)
                 if covariance.shape != (n_c, n_f, n_f):
                     raise ValueError(f"'covariance' must have shape {(n_c, n_f, n_f)}")
+                if not (
+                    np.all(np.isfinite(covariance))
+                    and np.all(np.abs(covariance) <= MAX_MAGNITUDE)
+                    and np.allclose(covariance, covariance.transpose(0, 2, 1))
+                    and np.all(np.diagonal(covariance, axis1=1, axis2=2) >= MIN_VARIANCE)
+                ):
+                    raise ValueError(
+                        "'covariance' must be finite and symmetric, its diagonal >= "
+                        f"{MIN_VARIANCE:g}"
+                    )
                 model.covariance_ = covariance
                 model._cholesky = np.linalg.cholesky(covariance)
         except (KeyError, TypeError, ValueError, np.linalg.LinAlgError) as error:

@@ -37,7 +37,7 @@ uses the mean width ``(s_w + t_w) / 2``, which makes every mirror pair exact:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, fields
 from functools import cached_property
 from typing import Literal, NamedTuple
@@ -87,8 +87,10 @@ class RelationParams:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ValueError(f"relation parameter {name} must be a number; got {value!r}")
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"relation parameter {name} must be positive; got {value!r}")
+            if not 1e-6 <= value <= 1e12:  # scale factors near 1; far beyond, measures overflow
+                raise ValueError(
+                    f"relation parameter {name} must be in [1e-6, 1e12]; got {value!r}"
+                )
             object.__setattr__(self, name, float(value))
         if self.near_variant not in ("scaled", "literal"):
             raise ValueError(
@@ -404,7 +406,57 @@ def relations_of_kind(kind: Literal["binary", "projective"]) -> tuple[str, ...]:
 
 
 BLOCK = 128
-"""Targets per block in :func:`compute_relations` (measured by benchmarks/bench_context.py)."""
+"""Most targets per block (measured by benchmarks/bench_context.py): every relation is
+computed for a block of targets against all references at once."""
+
+BLOCK_ELEMENTS = 2**19
+"""Most (target, reference) pairs per block: with many references a block holds fewer
+targets, so that each temporary array stays within 4 MB (2^19 float64) and the memory of a
+relation computation is bounded (about 100 MB) whatever the number of objects
+(benchmarks/bench_scale.py)."""
+
+
+def block_rows(n_references: int) -> int:
+    """Targets per block against ``n_references`` references: :data:`BLOCK`, fewer when the
+    block would exceed :data:`BLOCK_ELEMENTS` pairs, at least 1."""
+    return max(1, min(BLOCK, BLOCK_ELEMENTS // max(n_references, 1)))
+
+
+def relation_blocks(
+    targets: Boxes,
+    viewer_rotation: np.ndarray,
+    params: RelationParams | None = None,
+    relations: Sequence[str] | None = None,
+    references: Boxes | None = None,
+) -> Iterator[tuple[int, int, np.ndarray]]:
+    """The relations between targets and references, a block of targets at a time.
+
+    Yields
+    ------
+    start, stop : int
+        The block's targets, ``targets[start:stop]``.
+    values : ndarray of shape (R, stop - start, k_s)
+        As :func:`compute_relations` returns them for those rows (an object with itself 0
+        when ``references`` is None); its memory is bounded by :data:`BLOCK_ELEMENTS`.
+    """
+    params = RelationParams() if params is None else params
+    names = check_relation_names(relations)
+    same = references is None
+    references = targets if references is None else references
+    k_t, k_s = len(targets.centres), len(references.centres)
+    functions = [RELATIONS[n].compute for n in names]
+    rows = block_rows(k_s)
+    for start in range(0, k_t, rows):
+        stop = min(start + rows, k_t)
+        block = Boxes(
+            targets.centres[start:stop], targets.rotations[start:stop], targets.extents[start:stop]
+        )
+        pairs = PairGeometry(block, references, viewer_rotation, params)
+        values = np.stack([function(pairs) for function in functions])
+        if same:
+            index = np.arange(stop - start)
+            values[:, index, start + index] = 0.0
+        yield start, stop, values
 
 
 def check_relation_names(names: Sequence[str] | None) -> tuple[str, ...]:
@@ -439,8 +491,10 @@ def weighted_relations(
     params: RelationParams | None = None,
     relations: Sequence[str] | None = None,
     dtype: type = np.float64,
+    references: Boxes | None = None,
 ) -> np.ndarray:
-    """``sum_s r(t, s) W[s, :]`` for every relation and target, objects related to each other.
+    """``sum_s r(t, s) W[s, :]`` for every relation and target, objects related to each other
+    (or, given ``references``, targets related to those).
 
     The same as ``compute_relations(targets, ...) @ weights`` without holding the
     ``(R, k, k)`` tensor: blocks of targets are related to all objects and multiplied at once,
@@ -459,14 +513,35 @@ def weighted_relations(
     dtype : numpy float type, default float64
         Precision of the computation; float32 is about 1.5 times faster on large scenes and
         changes the sums by about 1e-5 (for 1000 objects).
+    references : Boxes of k_s boxes, optional
+        Relate the targets to these (``W`` then has one row per reference) instead of to
+        each other.
 
     Returns
     -------
     ndarray of shape (R, k, C), float64
+
+    Notes
+    -----
+    Memory is bounded by :data:`BLOCK_ELEMENTS` pairs a block, whatever ``k``; time grows
+    with ``k * k_s``.
     """
     params = RelationParams() if params is None else params
     names = check_relation_names(relations)
     weights = np.asarray(weights, dtype=dtype)
+    if references is not None:
+        if weights.shape[0] != len(references.centres):
+            raise ValueError(
+                f"weights must have one row per reference ({len(references.centres)}); got "
+                f"{weights.shape}"
+            )  # fmt: skip
+        out = np.zeros((len(names), len(targets.centres), weights.shape[1]))
+        cast = Boxes(*(np.asarray(a, dtype=dtype) for a in targets))
+        others = Boxes(*(np.asarray(a, dtype=dtype) for a in references))
+        view_rotation: np.ndarray = np.asarray(viewer_rotation, dtype=dtype)
+        for start, stop, values in relation_blocks(cast, view_rotation, params, names, others):
+            out[:, start:stop] = values @ weights
+        return out
     k = len(targets.centres)
     if weights.shape[0] != k:
         raise ValueError(f"weights must have one row per object ({k}); got {weights.shape}")
@@ -475,8 +550,9 @@ def weighted_relations(
     mirrored = _mirrored(names) if params.projective_scale == "pair" else {}
     position = {name: r for r, name in enumerate(names)}
     out = np.zeros((len(names), k, weights.shape[1]))
-    for start in range(0, k, BLOCK):
-        stop = min(start + BLOCK, k)
+    step = block_rows(k)
+    for start in range(0, k, step):
+        stop = min(start + step, k)
         block = Boxes(*(a[start:stop] for a in everything))
         pairs = PairGeometry(block, everything, view, params)
         rows = np.arange(stop - start)
@@ -543,24 +619,11 @@ def compute_relations(
     -------
     ndarray of shape (R, k_t, k_s)
     """
-    params = RelationParams() if params is None else params
     names = check_relation_names(relations)
-    same = references is None
-    references = targets if references is None else references
-    k_t, k_s = len(targets.centres), len(references.centres)
-    values = np.zeros((len(names), k_t, k_s))
-    functions = [RELATIONS[n].compute for n in names]
-    for start in range(0, k_t, BLOCK):  # blocks of targets keep the temporaries in cache
-        stop = min(start + BLOCK, k_t)
-        block = Boxes(
-            targets.centres[start:stop], targets.rotations[start:stop], targets.extents[start:stop]
-        )
-        pairs = PairGeometry(block, references, viewer_rotation, params)
-        for r, function in enumerate(functions):
-            values[r, start:stop] = function(pairs)
-    if same:
-        index = np.arange(k_t)
-        values[:, index, index] = 0.0
+    k_s = len((targets if references is None else references).centres)
+    values = np.zeros((len(names), len(targets.centres), k_s))
+    for start, stop, block in relation_blocks(targets, viewer_rotation, params, names, references):
+        values[:, start:stop] = block
     return values
 
 
@@ -604,3 +667,34 @@ def relation_values(
     view = scene.viewpoint if viewpoint is None else viewpoint
     values = compute_relations(Boxes.of(scene), view.rotation, base, names)
     return RelationValues(names, values, tuple(scene.ids))
+
+
+def relation_rows(
+    scene: Scene, params: RelationParams | None = None, every_pair: bool = False
+) -> Iterator[tuple[str, str, np.ndarray]]:
+    """Each (target, reference) pair of a scene with its relation values, target by target.
+
+    Computed a block of targets at a time (:func:`relation_blocks`), so the first rows of a
+    scene of any size come at once and memory stays bounded.
+
+    Parameters
+    ----------
+    scene : Scene
+    params : RelationParams, optional
+    every_pair : bool, default False
+        Also the pairs whose relations are all 0.
+
+    Yields
+    ------
+    target_id, reference_id : str
+    values : ndarray of shape (R,)
+        In :data:`RELATION_NAMES` order.
+    """
+    ids = scene.ids
+    for start, _, values in relation_blocks(Boxes.of(scene), scene.viewpoint.rotation, params):
+        for row in range(values.shape[1]):
+            t = start + row
+            kept = np.arange(len(ids)) if every_pair else np.flatnonzero(values[:, row].max(0) > 0)
+            for s in kept:
+                if s != t:
+                    yield ids[t], ids[s], values[:, row, s]

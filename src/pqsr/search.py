@@ -348,15 +348,18 @@ class OffsetModel:
         model.exponent_ = float(data["exponent"])
         if not 0 < model.exponent_ <= 10:
             raise ValueError("the search model's exponent must be in (0, 10]")
-        model.prior_ = PositionPrior(float(data["prior_bandwidth"]))
+        bandwidth = float(data["prior_bandwidth"])
+        if not 1e-4 <= bandwidth <= 10:
+            raise ValueError("the search model's prior_bandwidth must be in [1e-4, 10] m")
+        model.prior_ = PositionPrior(bandwidth)
         model.prior_.positions_ = {str(c): _points(v) for c, v in data["positions"].items()}
         model.offsets_, model.bandwidths_ = {}, {}
         for entry in data["offsets"]:
             pair = (str(entry["target"]), str(entry["reference"]))
             model.offsets_[pair] = _points(entry["offsets"])
             model.bandwidths_[pair] = float(entry["bandwidth"])
-            if not model.bandwidths_[pair] > 0:
-                raise ValueError("search bandwidths must be positive")
+            if not 1e-4 <= model.bandwidths_[pair] <= 10:
+                raise ValueError("search bandwidths must be in [1e-4, 10] m")
         return model
 
 
@@ -394,8 +397,8 @@ class _DensityImage:
 
 def _points(value: object) -> np.ndarray:
     array = np.array(value, dtype=float).reshape(-1, 2)
-    if not np.all(np.isfinite(array)):
-        raise ValueError("search positions must be finite")
+    if not np.all(np.abs(array) <= 1e4):  # metres on a table; NaN fails too
+        raise ValueError("search positions must be finite, within 10 km")
     return array
 
 

@@ -94,7 +94,8 @@ def _from_fields(data: np.ndarray, path: Path, width: int, height: int) -> Point
     missing = [n for n in ("x", "y", "z") if n not in names]
     if missing:
         raise DataFileError(path, f"no {', '.join(missing)} field (has {list(names)})")
-    xyz = np.column_stack([data[n].astype(float) for n in ("x", "y", "z")])
+    with np.errstate(invalid="ignore"):  # a signalling NaN warns when cast; it is dropped
+        xyz = np.column_stack([data[n].astype(float) for n in ("x", "y", "z")])
     colours = None
     if "rgb" in names or "rgba" in names:
         colours = _unpack_rgb(data["rgb" if "rgb" in names else "rgba"])
