@@ -249,8 +249,22 @@ def test_console_script_exit_codes_and_internal_errors(tmp_path, desk):
          "99999999999999999999999</indices></object></allObjects></scenario>",
          ["relations", "{f}"], "below 2^63"),
         ("afile", "", ["generate", "--scenes", "1", "--out", "{f}"], "is a file, not a folder"),
+        ("bool.json", '[{"file": "a.xml", "objects": [{"name": "Mug", "x": true, "y": 0, "z": 0,'
+         ' "roll": 0, "pitch": 0, "yaw": 0, "length": 0.1, "width": 0.1, "height": 0.1}]}]',
+         ["relations", "{f}"], "'x' is not a number (True)"),
+        ("underscore.xml", "<scenario><allObjects><object><name>Mug</name><pose><x>1_000</x>"
+         "<y>0</y><z>0</z><roll>0</roll><pitch>0</pitch><yaw>0</yaw></pose><dimensions><length>"
+         "0.1</length><width>0.1</width><height>0.1</height></dimensions></object></allObjects>"
+         "</scenario>", ["relations", "{f}"], "'x' is not a number ('1_000')"),
+        ("two.json", json.dumps([{"file": f"D{i}_Table_{j}.xml", "objects": [
+            {"name": n, "x": x, "y": 0.3, "z": 0, "roll": 0, "pitch": 0, "yaw": 0,
+             "length": 0.1, "width": 0.1, "height": 0.1}
+            for n, x in (("Mug", 0.2), ("Mouse", 0.6))]} for i in range(3) for j in range(2)]),
+         ["evaluate", "{f}", "--classes", "Mug,Unicorn", "--model", "paper"],
+         "no object of class Unicorn in these scenes (classes: Mouse, Mug, Table)"),
     ],
-    ids=["deep-json", "unknown-encoding", "huge-index", "out-is-a-file"],
+    ids=["deep-json", "unknown-encoding", "huge-index", "out-is-a-file", "boolean-number",
+         "underscore-number", "unseen-class"],
 )  # fmt: skip
 def test_hostile_files_get_one_line_and_status_2(tmp_path, name, content, command, message):
     path = tmp_path / name

@@ -284,3 +284,21 @@ def test_headers_that_promise_too_much_are_refused_before_allocating(tmp_path):
     bomb.write_bytes(header.format(count="1 1 1", w=3, n=2, data="ascii").encode() + b"1 2 3\n")
     with pytest.raises(DataFileError, match="WIDTH x HEIGHT = 3 x 1 but POINTS 2"):
         read_cloud(bomb)
+
+
+def test_an_annotation_of_another_cloud_is_refused(tmp_path, desk):
+    cloud, _ = desk
+    write_pcd(tmp_path / "desk.pcd", cloud)
+    beyond = len(cloud) + 5  # write_pcd writes the finite points only
+    (tmp_path / "desk.xml").write_text(
+        "<scenario><annotatedFrom>desk.pcd</annotatedFrom><allObjects><object><name>Mug</name>"
+        "<pose><x>0</x><y>0</y><z>0</z><roll>0</roll><pitch>0</pitch><yaw>0</yaw></pose>"
+        "<dimensions><length>0.1</length><width>0.1</width><height>0.1</height></dimensions>"
+        f"<indices>1 2 {beyond}</indices></object></allObjects></scenario>"
+    )
+    result = runner.invoke(app, ["train-perception", str(tmp_path / "desk.xml"), "--out",
+                                 str(tmp_path / "p.json")])  # fmt: skip
+    assert result.exit_code == 2
+    assert f"object 'Mug': point index {beyond} is beyond the {len(cloud)} points" in (
+        result.output)  # fmt: skip
+    assert not (tmp_path / "p.json").exists()

@@ -287,8 +287,8 @@ def _run(name: str, data: bytes, folder: Path) -> None:
 @pytest.mark.parametrize("name", list(READERS))
 def test_every_reader_ends_in_a_result_or_its_own_error(name, folder):
     seeds = SEEDS[name]
+    suffix, read, use, _ = READERS[name]
     for seed in seeds:  # the seeds themselves are valid
-        suffix, read, use, _ = READERS[name]
         (folder / f"seed{suffix}").write_bytes(seed)
         use(read(folder / f"seed{suffix}"))
 
@@ -333,7 +333,6 @@ def _leaves(value, path=()):
 @pytest.mark.parametrize("name", ["knowledge", "perception", "model", "probabilities", "bundle"])
 def test_every_field_set_to_an_extreme_is_read_or_refused(name, folder):
     """Each field of each seed file, one at a time, set to each of :data:`SWEPT`."""
-    suffix, read, use, _ = READERS[name]
     for seed in SEEDS[name]:
         document = json.loads(seed)
         for path in _leaves(document):

@@ -30,7 +30,7 @@ import numpy as np
 
 from .classes import PAPER_CLASSES
 from .features import BOX_FEATURES, CLOUD_FEATURES, DEFAULT_NOISE, box_features, scene_seed
-from .pipeline import TopView, match_segments, segment_file
+from .pipeline import TopView, check_indices, match_segments, segment_file
 from .scene import DEFAULT_GROUP, Scene, scene_group
 from .segmentation import SegmentationParams
 
@@ -258,7 +258,9 @@ class CloudObserver:
     def _perceive(self, annotated: Scene) -> Observation:
         if annotated.id not in self.clouds:
             raise ValueError(f"no cloud was given for scene {annotated.id!r}")
-        segmented = segment_file(self.clouds[annotated.id], self.params, self.seed, annotated.id)
+        cloud = self.clouds[annotated.id]
+        segmented = segment_file(cloud, self.params, self.seed, annotated.id)
+        check_indices(annotated, segmented, cloud)
         matched = match_segments(segmented.indices, annotated)
         objects = [segmented.scene.objects[0]] + [
             obj.with_label(label)

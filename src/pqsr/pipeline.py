@@ -184,17 +184,32 @@ def segment_file(
     Raises
     ------
     DataFileError
-        If the file cannot be read or holds no table (naming the file).
+        If the file cannot be read (naming it).
+    SegmentationError
+        If it holds no table (naming the file).
     """
-    from .segmentation import SegmentationError
-
     path = Path(path)
     cloud = read_cloud(path)
-    try:
-        segmentation = segment_cloud(cloud, params, seed)
-    except SegmentationError as error:
-        raise DataFileError(path, str(error)) from None
+    segmentation = segment_cloud(cloud, params, seed)  # its errors name the file already
     return scene_from_segmentation(cloud, segmentation, path.stem if scene_id is None else scene_id)
+
+
+def check_indices(annotated: Scene, segmented: SegmentedCloud, cloud_path: str | Path) -> None:
+    """Refuse an annotation whose point indices go beyond its cloud's points.
+
+    Raises
+    ------
+    DataFileError
+        Naming the annotation file, the object and the cloud.
+    """
+    n_points = segmented.cloud.n_input
+    for obj in annotated.objects:
+        if obj.indices is not None and len(obj.indices) and int(obj.indices.max()) >= n_points:
+            raise DataFileError(
+                annotated.source or annotated.id,
+                f"object {obj.id!r}: point index {int(obj.indices.max())} is beyond the "
+                f"{n_points} points of {cloud_path} (another cloud's annotation?)",
+            )
 
 
 def match_segments(
@@ -305,6 +320,7 @@ def train_perception(
         (annotated,) = load_scenes([annotation], class_map=class_map)
         cloud_path = cloud_of(annotation)
         segmented = segment_file(cloud_path, params, seed)
+        check_indices(annotated, segmented, cloud_path)
         matched = match_segments(segmented.indices, annotated, segmented.scene.objects[1:])
         for features, label in zip(segmented.features, matched, strict=True):
             if label is not None:

@@ -21,7 +21,7 @@ import numpy as np
 from ..classes import class_of
 from ..errors import DataFileError, PqsrWarning
 from ..scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, default_viewpoint, plane_patch
-from .files import read_bytes, read_json
+from .files import is_number, read_bytes, read_json
 
 MAX_DIMENSION = 10.0
 """Box extents above this (metres) are annotation faults (the KTH tool wrote some near 1e35)."""
@@ -154,12 +154,18 @@ def _numbers(values: Mapping[str, object], keys: Sequence[str], where: str, path
     for key in keys:
         if key not in values:
             raise DataFileError(path, f"{where}: missing '{key}'")
-        try:
-            out[key] = float(values[key])  # type: ignore[arg-type]
-        except (TypeError, ValueError):
-            problem = f"{where}: '{key}' is not a number ({values[key]!r})"
-            raise DataFileError(path, problem) from None
+        value = values[key]
+        text = value.strip() if isinstance(value, str) else None
+        # A JSON number, or decimal text; not a boolean, not Python's "1_000" or "0x10".
+        if is_number(value) or (text is not None and _DECIMAL.fullmatch(text)):
+            out[key] = float(value)  # type: ignore[arg-type]
+        else:
+            raise DataFileError(path, f"{where}: '{key}' is not a number ({value!r})")
     return out
+
+
+_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)", re.I)
+"""A decimal number as annotation text writes one (non-finite ones are then dropped)."""
 
 
 def _convert_rows(
