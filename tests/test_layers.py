@@ -10,12 +10,12 @@ import pqsr
 PACKAGE = Path(pqsr.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_version", "errors"),
+    ("_version", "errors", "parallel"),
     ("geometry", "io.files", "io.atomic"),
     ("scene",),
     ("classes",),
     ("io.annotations", "io.clouds", "io.probabilities", "relations", "features"),
-    ("fields", "segmentation"),
+    ("fields", "segmentation", "io.bags"),
     ("search",),
     ("knowledge", "perception", "context"),
     ("pipeline",),
@@ -25,7 +25,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("detectors",),
     ("models",),
     ("recognizer", "training"),
-    ("evaluation",),
+    ("batch", "evaluation"),
     ("figures", "simulate", "search_study"),
     ("report",),
     ("demo",),

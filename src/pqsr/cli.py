@@ -12,6 +12,7 @@ and exit status 2, without a traceback.
 from __future__ import annotations
 
 import functools
+import os
 import time
 import warnings
 from collections.abc import Callable, Iterator
@@ -256,6 +257,14 @@ def relations(
     relations_table(console, chosen.id, RELATION_NAMES, rows, max_rows)
 
 
+WorkersOption = Annotated[
+    int, typer.Option(help="Processes on this machine (the model is loaded once in each).")
+]
+SchedulerOption = Annotated[
+    str | None,
+    typer.Option(help="A Dask scheduler address (tcp://host:8786), or 'local' for a "
+                 "LocalCluster of --workers processes (needs pqsr[dask])."),
+]  # fmt: skip
 ModelOption = Annotated[
     Path | None, typer.Option("--model", help="Model file from `pqsr train` (either model).")
 ]
@@ -524,8 +533,20 @@ def train_perception(
 @app.command()
 @_user_errors
 def detect(
-    cloud: Annotated[Path, typer.Argument(help="A .pcd or .ply cloud.")],
-    json_out: Annotated[Path, typer.Option("--json", help="Objects with their labels.")],
+    inputs: Annotated[
+        list[str],
+        typer.Argument(
+            help="Clouds (.pcd, .ply), folders, globs and ROS bags (.bag, .db3, "
+            ".mcap, a ROS 2 bag folder).",
+            metavar="INPUT...",
+        ),
+    ],
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="One cloud: its objects with their labels.")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Many: one JSON line a frame (.jsonl).")
+    ] = None,
     model: ModelOption = None,
     perception: Annotated[
         Path | None, typer.Option(help="Or a file from `pqsr train-perception` (with --knowledge).")
@@ -538,10 +559,40 @@ def detect(
     where_class: Annotated[
         str | None, typer.Option("--where", help="Also map where an object of this class is.")
     ] = None,
+    topic: Annotated[
+        str | None, typer.Option(help="Bags: the PointCloud2 topic (default: the only one).")
+    ] = None,
+    every: Annotated[int, typer.Option(help="Bags: every N-th frame.")] = 1,
+    start: Annotated[
+        float | None, typer.Option(help="Bags: from this many seconds after the bag starts.")
+    ] = None,
+    end: Annotated[float | None, typer.Option(help="Bags: up to this many seconds.")] = None,
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
+    resume: Annotated[
+        bool, typer.Option(help="--out: continue a results file, after the frames it holds.")
+    ] = False,
     up: UpOption = "0,0,1",
     seed: SeedOption = 0,
 ) -> None:
-    """Segment a cloud, perceive each object, re-rank with spatial context, label it."""
+    """Segment a cloud, perceive each object, re-rank with spatial context, label it.
+
+    One cloud with --json (and --png, --where); or any number of clouds, folders, globs and
+    bags with --out, one JSON line a frame, written as each frame finishes.
+    """
+    if out is not None:
+        if json_out is not None or png is not None or where_class is not None:
+            raise ValueError("--out labels many frames; --json, --png and --where are for one")
+        if model is None:
+            raise ValueError("--out needs a model file (--model, from `pqsr train`)")
+        _detect_many(inputs, out, model, unknown, topic, every, start, end, workers,
+                     scheduler, resume, up, seed)  # fmt: skip
+        return
+    if json_out is None:
+        raise ValueError("give --json OUT for one cloud, or --out RESULTS.jsonl for many")
+    if len(inputs) != 1 or not inputs[0].lower().endswith((".pcd", ".ply")):
+        raise ValueError("--json takes one .pcd or .ply cloud; use --out for many or for bags")
+    cloud = Path(inputs[0])
     _outputs([json_out, png], [cloud, model, perception, knowledge])
     from .console import detection_table
     from .io.atomic import all_or_none
@@ -578,6 +629,59 @@ def detect(
                 segmented.scene, segmented.top_view(), detection.labels), png)  # fmt: skip
     detection_table(console, cloud.name, detection)
     _say(f"wrote {json_out}")
+
+
+def _detect_many(inputs, out, model, unknown, topic, every, start, end, workers, scheduler,
+                 resume, up, seed) -> None:  # fmt: skip
+    import sys
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .batch import detect_many, expand_inputs
+
+    if unknown not in ("on", "off"):
+        raise ValueError(f"--unknown must be 'on' or 'off'; got {unknown!r}")
+    if every < 1:
+        raise ValueError(f"--every must be at least 1; got {every}")
+    paths = expand_inputs(inputs)
+    if not resume:
+        _outputs([out], [*paths, model])
+    show = errors.is_terminal and not os.environ.get("CI")
+    columns = [TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[rate]}"),
+               TimeElapsedColumn()]  # fmt: skip
+    began = time.perf_counter()
+    with Progress(*columns, console=errors, transient=True, disable=not show) as bar:
+        task = bar.add_task("frames", total=None, rate="")
+
+        def progress(done: int, failed: int, skipped: int) -> None:
+            rate = (done + failed) / max(time.perf_counter() - began, 1e-9)
+            bar.update(task, completed=done + failed, rate=f"{rate:.1f} frames/s, "
+                       f"{failed} failed, {skipped} already done")  # fmt: skip
+
+        summary = detect_many(
+            paths,
+            model,
+            out,
+            _segmentation_params(up),
+            seed,
+            unknown == "on",
+            topic,
+            every,
+            start,
+            end,
+            workers,
+            scheduler,
+            resume,
+            progress,
+        )
+    for problem in summary.errors or []:
+        errors.print(f"warning: {problem}", highlight=False, markup=False, soft_wrap=True)
+    rate = (summary.done + summary.failed) / max(summary.seconds, 1e-9)
+    _say(f"{summary.done} frames labelled, {summary.failed} failed, {summary.skipped} already "
+         f"in {out}; {rate:.2f} frames/s; wrote {out}")  # fmt: skip
+    if summary.done == 0 and summary.skipped == 0:
+        sys.stdout.flush()
+        raise typer.Exit(2)  # nothing could be read
 
 
 @app.command()

@@ -3,7 +3,7 @@
 :meth:`Recognizer.detect` is the program::
 
     cloud file -> segments -> features -> distributions -> context -> labels
-    segment_file (pqsr.pipeline)   model.perceive   model.recognise   Detection.labels
+    read_cloud, segment_cloud, scene_from_segmentation   model.perceive   model.recognise
 
 The model is any complete model (:mod:`pqsr.models`): one trained by ``pqsr train`` on
 annotated boxes (whose features a segment's box gives too) or on labelled clouds, or the paper
@@ -19,14 +19,15 @@ import numpy as np
 
 from .errors import DataFileError
 from .features import CLOUD_FEATURES
+from .io.clouds import PointCloud, read_cloud
 from .knowledge import SpatialKnowledge
 from .model_base import UNKNOWN, SceneModel
 from .observers import Observation
 from .paper_model import PaperModel
 from .perception import FeatureClassifier
-from .pipeline import SegmentedCloud, segment_file
+from .pipeline import SegmentedCloud, scene_from_segmentation
 from .scene import TABLE_CLASS
-from .segmentation import SegmentationParams
+from .segmentation import SegmentationParams, segment_cloud
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,7 +163,13 @@ class Recognizer:
 
     def detect(self, path: str | Path) -> Detection:
         """Label the objects of a cloud file."""
-        segmented = segment_file(path, self.params, self.seed)  # cloud -> segments -> features
+        path = Path(path)
+        return self.detect_cloud(read_cloud(path), path.stem)
+
+    def detect_cloud(self, cloud: PointCloud, scene_id: str = "cloud") -> Detection:
+        """Label the objects of a cloud (from a file, a ROS message or an array)."""
+        segmentation = segment_cloud(cloud, self.params, self.seed)  # cloud -> segments
+        segmented = scene_from_segmentation(cloud, segmentation, scene_id)  # -> features
         observed = self.observe(segmented)
         perceived = self.model.perceive(observed)  # -> distributions
         classes = self.model.classes_

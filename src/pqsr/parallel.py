@@ -1,0 +1,146 @@
+"""One engine for work that splits into independent items: serial, on local processes, or on
+a Dask cluster, with results in the order of the items.
+
+``map_ordered(task, items, setup)`` runs ``task(state, item)`` for each item, where ``state``
+is what ``setup()`` returns, made once per worker (a loaded model, for example) and never sent
+again. Items are taken from the iterable only as workers free up (at most a few per worker
+in flight), so a recording of thousands of frames is never held in memory at once, and
+results come back in item order, each as soon as it and those before it are done.
+
+* ``workers=1`` and no scheduler: a plain loop in this process.
+* ``workers=N``: N processes on this machine (``concurrent.futures``, spawn-safe).
+* ``scheduler="local"``: a Dask ``LocalCluster`` of ``workers`` single-threaded processes;
+  ``scheduler="tcp://host:8786"``: an existing Dask cluster. Needs ``pqsr[dask]``. Each
+  Dask task is a batch of ``batch`` items, to pay the scheduling cost once for several.
+
+``setup`` and ``task`` must be picklable (module-level functions, or ``functools.partial``
+of them) for anything but the serial loop.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import pickle
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+_STATE: dict[str, Any] = {}
+"""Each worker process's states, by the digest of the setup that made them."""
+
+
+def _state(setup: Callable[[], Any], key: str) -> Any:
+    if key not in _STATE:
+        _STATE.clear()  # one setup at a time per worker
+        _STATE[key] = setup()
+    return _STATE[key]
+
+
+def _run_batch(setup: Callable[[], Any], key: str, task: Callable, items: list) -> list:
+    state = _state(setup, key)
+    return [task(state, item) for item in items]
+
+
+def map_ordered(
+    task: Callable[[Any, Any], Any],
+    items: Iterable[Any],
+    setup: Callable[[], Any],
+    workers: int = 1,
+    scheduler: str | None = None,
+    batch: int = 1,
+) -> Iterator[Any]:
+    """``task(setup(), item)`` for every item, in item order (see the module docstring).
+
+    Parameters
+    ----------
+    task : callable (state, item) -> result
+    items : iterable
+    setup : callable () -> state
+        Run once per worker.
+    workers : int, default 1
+    scheduler : str, optional
+        ``"local"`` or a Dask scheduler address.
+    batch : int, default 1
+        Items per task sent to a worker.
+
+    Yields
+    ------
+    result
+        One per item, in order.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1; got {workers}")
+    if batch < 1:
+        raise ValueError(f"batch must be at least 1; got {batch}")
+    if scheduler is None and workers == 1:
+        state = setup()
+        for item in items:
+            yield task(state, item)
+        return
+    key = hashlib.sha256(pickle.dumps(setup)).hexdigest()
+    batches = _batches(items, batch)
+    if scheduler is None:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            yield from _ordered(lambda b: pool.submit(_run_batch, setup, key, task, b),
+                                batches, 2 * workers)  # fmt: skip
+        return
+    yield from _on_dask(task, batches, setup, key, workers, scheduler)
+
+
+def _batches(items: Iterable[Any], size: int) -> Iterator[list]:
+    current: list = []
+    for item in items:
+        current.append(item)
+        if len(current) == size:
+            yield current
+            current = []
+    if current:
+        yield current
+
+
+def _ordered(submit: Callable[[list], Any], batches: Iterator[list], window: int) -> Iterator:
+    """Keep ``window`` batches in flight; yield their results in order."""
+    pending: deque = deque()
+    for items in batches:
+        pending.append(submit(items))
+        if len(pending) >= window:
+            yield from pending.popleft().result()
+    while pending:
+        yield from pending.popleft().result()
+
+
+def _on_dask(
+    task: Callable, batches: Iterator[list], setup: Callable, key: str, workers: int,
+    scheduler: str,
+) -> Iterator:  # fmt: skip
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ValueError(
+            "--scheduler needs Dask: pip install 'pqsr[dask]' (dask[distributed])"
+        ) from None
+    if scheduler == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)  # fmt: skip
+        client = Client(cluster)
+    else:
+        cluster = None
+        try:
+            client = Client(scheduler, timeout=10)
+        except (OSError, TimeoutError) as error:
+            raise ValueError(f"cannot reach the Dask scheduler {scheduler} ({error})") from None
+    try:
+        size = max(len(client.scheduler_info().get("workers", {})), 1)
+
+        def submit(items: list) -> Any:
+            # The items go to the cluster first (scattered), then the task that names them:
+            # a task graph stays small however large the clouds.
+            scattered = client.scatter(items, hash=False)
+            return client.submit(_run_batch, setup, key, task, scattered, pure=False)
+
+        yield from _ordered(submit, batches, 2 * size)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

@@ -1,0 +1,168 @@
+"""ROS bags in (rosbags' own writer makes them), labelled frames out: serial, on two processes
+and on a local Dask cluster, the same lines."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from cloudgen import desk_cloud
+from conftest import synthetic_desks
+from typer.testing import CliRunner
+
+from pqsr.cli import app
+from pqsr.errors import DataFileError
+from pqsr.io.bags import BagFrame, read_bag, write_bag
+from pqsr.models import make_model, save_model
+from pqsr.observers import BoxObserver
+
+runner = CliRunner()
+
+
+def _organised(seed: int = 0):
+    """A desk cloud as an organised frame (NaN kept): points, colours, width, height."""
+    cloud, _ = desk_cloud(seed, spacing=0.01)
+    n = len(cloud.points) - len(cloud.points) % 64
+    points = cloud.points[:n].copy()
+    points[::37] = np.nan  # a sensor's missing depths
+    return points, cloud.colours[:n], 64, n // 64
+
+
+@pytest.mark.parametrize(
+    ("name", "ros", "big_endian", "organised"),
+    [("r1.bag", 1, False, True), ("r2", 2, False, False), ("r2.mcap", 2, True, True)],
+    ids=["ros1-bag", "ros2-sqlite-unorganised", "ros2-mcap-big-endian"],
+)
+def test_bag_frames_decode_to_the_clouds_written(tmp_path, name, ros, big_endian, organised):
+    points, colours, width, height = _organised()
+    if not organised:
+        width, height = len(points), 1
+    write_bag(tmp_path / name, [(points, colours, width, height), (points[:100], None, 100, 1)],
+              ros=ros, big_endian=big_endian)  # fmt: skip
+    frames = list(read_bag(tmp_path / name))
+    assert [type(f) for f in frames] == [BagFrame, BagFrame]
+    first = frames[0]
+    finite = np.flatnonzero(np.all(np.isfinite(points), axis=1))
+    np.testing.assert_array_equal(first.cloud.indices, finite)  # NaN dropped, positions kept
+    np.testing.assert_allclose(first.cloud.points, points[finite].astype(np.float32))
+    np.testing.assert_array_equal(first.cloud.colours, colours[finite])
+    assert (first.cloud.width, first.cloud.height, first.cloud.n_input) == (width, height,
+                                                                            len(points))  # fmt: skip
+    assert first.frame_id == "camera_depth_optical_frame" and first.stamp == 1_700_000_000 * 10**9
+    assert frames[1].cloud.colours is None and frames[1].index == 1
+    assert [f.index for f in read_bag(tmp_path / name, every=2)] == [0]
+    assert [f.index for f in read_bag(tmp_path / name, start=0.05)] == [1]  # 0.1 s apart
+
+
+def test_bad_bags_topics_and_messages_get_one_clear_line(tmp_path):
+    (tmp_path / "junk.bag").write_bytes(b"#ROSBAG V2.0\n" + bytes(range(256)) * 4)
+    with pytest.raises(DataFileError, match="junk.bag: not a readable ROS bag"):
+        list(read_bag(tmp_path / "junk.bag"))
+    points, colours, width, height = _organised()
+    write_bag(tmp_path / "one.bag", [(points, colours, width, height)] * 3, ros=1)
+    with pytest.raises(DataFileError, match="topic /other is not in the bag; PointCloud2 "
+                                            "topics: /camera/depth/points"):  # fmt: skip
+        list(read_bag(tmp_path / "one.bag", topic="/other"))
+    data = (tmp_path / "one.bag").read_bytes()
+    (tmp_path / "cut.bag").write_bytes(data[: len(data) * 2 // 3])
+    try:
+        items = list(read_bag(tmp_path / "cut.bag"))
+    except DataFileError as error:  # an index that is gone: the bag cannot be opened
+        assert "cut.bag" in str(error)
+    else:
+        assert all(isinstance(i, BagFrame | DataFileError) for i in items)
+
+
+def test_a_message_without_xyz_is_an_error_for_that_frame_only(tmp_path):
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    cls = store.types
+    message = cls["sensor_msgs/msg/PointCloud2"](
+        header=cls["std_msgs/msg/Header"](stamp=cls["builtin_interfaces/msg/Time"](sec=1,
+                                                                                nanosec=0),
+                                          frame_id="cam"),
+        height=1, width=2, fields=[cls["sensor_msgs/msg/PointField"](
+            name="intensity", offset=0, datatype=7, count=1)],
+        is_bigendian=False, point_step=4, row_step=8, data=np.zeros(8, dtype=np.uint8),
+        is_dense=True,
+    )  # fmt: skip
+    with Writer(tmp_path / "noxyz", version=9) as writer:
+        connection = writer.add_connection("/points", message.__msgtype__, typestore=store)
+        writer.write(connection, 1, store.serialize_cdr(message, message.__msgtype__))
+    (item,) = list(read_bag(tmp_path / "noxyz"))
+    assert isinstance(item, DataFileError) and "has no x, y, z field" in str(item)
+    assert "/points #0" in str(item)
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory):
+    observer = BoxObserver()
+    model = make_model("paper").fit([observer(s) for s in synthetic_desks(4, 2)])
+    path = tmp_path_factory.mktemp("model") / "model.json"
+    save_model(model, path)
+    return path
+
+
+def test_detect_on_bags_is_the_same_serially_on_processes_and_on_dask(tmp_path, model_file):
+    frames = [_organised(seed) for seed in range(3)]
+    write_bag(tmp_path / "desks.bag", frames, ros=1)
+    write_bag(tmp_path / "desks2", frames[:2], ros=2)
+    empty = np.full((64 * 10, 3), np.nan)
+    write_bag(tmp_path / "blank.bag", [(empty, None, 64, 10)], ros=1)  # a frame with no table
+    inputs = [str(tmp_path / n) for n in ("desks.bag", "blank.bag", "desks2")]
+    outputs = {}
+    for name, extra in (("serial", []), ("processes", ["--workers", "2"]),
+                        ("dask", ["--workers", "2", "--scheduler", "local"])):  # fmt: skip
+        out = tmp_path / f"{name}.jsonl"
+        result = runner.invoke(app, ["detect", *inputs, "--model", str(model_file), "--out",
+                                     str(out), *extra])  # fmt: skip
+        assert result.exit_code == 0, result.output
+        assert "5 frames labelled, 1 failed" in result.output
+        outputs[name] = out.read_text()
+    assert outputs["serial"] == outputs["processes"] == outputs["dask"]
+    lines = [json.loads(line) for line in outputs["serial"].splitlines()]
+    assert [(line["source"].rsplit("/", 1)[1], line["frame"]) for line in lines] == [
+        ("desks.bag", 0), ("desks.bag", 1), ("desks.bag", 2), ("blank.bag", 0),
+        ("desks2", 0), ("desks2", 1)]  # fmt: skip
+    assert "no finite points" in lines[3]["error"]
+    assert lines[0]["objects"] and {"box", "distribution", "label"} <= set(lines[0]["objects"][0])
+    # An interrupted run: the last line cut short; --resume completes it to the same file.
+    cut = tmp_path / "cut.jsonl"
+    text = outputs["serial"]
+    cut.write_text(text[: text.index("\n", len(text) // 2) + 40])
+    result = runner.invoke(app, ["detect", *inputs, "--model", str(model_file), "--out",
+                                 str(cut), "--resume"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert cut.read_text() == outputs["serial"]
+    again = runner.invoke(app, ["detect", *inputs, "--model", str(model_file), "--out", str(cut)])
+    assert again.exit_code == 2 and "exists; give --resume" in again.output
+    nothing = runner.invoke(app, ["detect", str(tmp_path / "blank.bag"), "--model",
+                                  str(model_file), "--out", str(tmp_path / "none.jsonl")])  # fmt: skip
+    assert nothing.exit_code == 2  # nothing could be read
+
+
+def test_detect_inputs_folders_globs_and_their_errors(tmp_path, model_file):
+    from pqsr.batch import expand_inputs
+    from pqsr.io.clouds import write_pcd_arrays
+
+    points, colours, width, height = _organised()
+    for i in range(2):
+        write_pcd_arrays(tmp_path / f"c{i}.pcd", points, colours, width, height)
+    (tmp_path / "notes.txt").write_text("x")
+    assert [p.name for p in expand_inputs([str(tmp_path)])] == ["c0.pcd", "c1.pcd"]
+    assert [p.name for p in expand_inputs([str(tmp_path / "c*.pcd")])] == ["c0.pcd", "c1.pcd"]
+    with pytest.raises(DataFileError, match="matches no file"):
+        expand_inputs([str(tmp_path / "*.ply")])
+    with pytest.raises(DataFileError, match="neither a cloud"):
+        expand_inputs([str(tmp_path / "notes.txt")])
+    result = runner.invoke(app, ["detect", str(tmp_path / "c*.pcd"), "--model", str(model_file),
+                                 "--out", str(tmp_path / "r.jsonl")])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    lines = [json.loads(x) for x in (tmp_path / "r.jsonl").read_text().splitlines()]
+    assert [line["frame"] for line in lines] == [None, None]
+    result = runner.invoke(app, ["detect", str(tmp_path / "c0.pcd"), "--model", str(model_file),
+                                 "--out", str(tmp_path / "c0.pcd")])  # fmt: skip
+    assert result.exit_code == 2 and "is also an input" in result.output
