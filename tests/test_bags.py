@@ -47,8 +47,8 @@ def test_bag_frames_decode_to_the_clouds_written(tmp_path, name, ros, big_endian
     np.testing.assert_array_equal(first.cloud.indices, finite)  # NaN dropped, positions kept
     np.testing.assert_allclose(first.cloud.points, points[finite].astype(np.float32))
     np.testing.assert_array_equal(first.cloud.colours, colours[finite])
-    assert (first.cloud.width, first.cloud.height, first.cloud.n_input) == (width, height,
-                                                                            len(points))  # fmt: skip
+    shape = (first.cloud.width, first.cloud.height, first.cloud.n_input)
+    assert shape == (width, height, len(points))
     assert first.frame_id == "camera_depth_optical_frame" and first.stamp == 1_700_000_000 * 10**9
     assert frames[1].cloud.colours is None and frames[1].index == 1
     assert [f.index for f in read_bag(tmp_path / name, every=2)] == [0]
@@ -57,7 +57,7 @@ def test_bag_frames_decode_to_the_clouds_written(tmp_path, name, ros, big_endian
 
 def test_bad_bags_topics_and_messages_get_one_clear_line(tmp_path):
     (tmp_path / "junk.bag").write_bytes(b"#ROSBAG V2.0\n" + bytes(range(256)) * 4)
-    with pytest.raises(DataFileError, match="junk.bag: not a readable ROS bag"):
+    with pytest.raises(DataFileError, match=r"junk\.bag: not a readable ROS bag"):
         list(read_bag(tmp_path / "junk.bag"))
     points, colours, width, height = _organised()
     write_bag(tmp_path / "one.bag", [(points, colours, width, height)] * 3, ros=1)
@@ -139,8 +139,9 @@ def test_detect_on_bags_is_the_same_serially_on_processes_and_on_dask(tmp_path, 
     assert cut.read_text() == outputs["serial"]
     again = runner.invoke(app, ["detect", *inputs, "--model", str(model_file), "--out", str(cut)])
     assert again.exit_code == 2 and "exists; give --resume" in again.output
-    nothing = runner.invoke(app, ["detect", str(tmp_path / "blank.bag"), "--model",
-                                  str(model_file), "--out", str(tmp_path / "none.jsonl")])  # fmt: skip
+    blank = str(tmp_path / "blank.bag")
+    none = str(tmp_path / "none.jsonl")
+    nothing = runner.invoke(app, ["detect", blank, "--model", str(model_file), "--out", none])
     assert nothing.exit_code == 2  # nothing could be read
 
 
