@@ -331,3 +331,16 @@ def test_real_desks_leave_one_desk_out(kth_json, tmp_path):
     assert document["log_loss_after"] < document["log_loss_before"]
     assert len(list(report.glob("field_*.png"))) >= 4
     assert len(list(report.glob("learned_*.png"))) >= 2
+
+
+def test_folds_on_two_processes_and_on_dask_give_the_same_results():
+    scenes = synthetic_desks(5, 2)
+    folds = desk_folds(scenes)
+    observer = BoxObserver()
+    serial = run_evaluation(folds, observer, ["learned", "paper"])
+    for where in ({"workers": 2}, {"workers": 2, "scheduler": "local"}):
+        other = run_evaluation(folds, observer, ["learned", "paper"], **where)
+        for name in ("learned", "paper"):
+            assert json.dumps(other[name][0], default=str) == json.dumps(
+                serial[name][0], default=str)  # fmt: skip
+            np.testing.assert_array_equal(other[name][1].after, serial[name][1].after)

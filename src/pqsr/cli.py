@@ -83,6 +83,14 @@ def _say(text: str) -> None:
     console.print(text, highlight=False, markup=False)
 
 
+WorkersOption = Annotated[
+    int, typer.Option(help="Processes on this machine (the model is loaded once in each).")
+]
+SchedulerOption = Annotated[
+    str | None,
+    typer.Option(help="A Dask scheduler address (tcp://host:8786), or 'local' for a "
+                 "LocalCluster of --workers processes (needs pqsr[dask])."),
+]  # fmt: skip
 ClassMapOption = Annotated[
     Path | None,
     typer.Option("--class-map", help="JSON file mapping annotated class names to merged ones."),
@@ -257,14 +265,6 @@ def relations(
     relations_table(console, chosen.id, RELATION_NAMES, rows, max_rows)
 
 
-WorkersOption = Annotated[
-    int, typer.Option(help="Processes on this machine (the model is loaded once in each).")
-]
-SchedulerOption = Annotated[
-    str | None,
-    typer.Option(help="A Dask scheduler address (tcp://host:8786), or 'local' for a "
-                 "LocalCluster of --workers processes (needs pqsr[dask])."),
-]  # fmt: skip
 ModelOption = Annotated[
     Path | None, typer.Option("--model", help="Model file from `pqsr train` (either model).")
 ]
@@ -336,6 +336,8 @@ def evaluate(
         str, typer.Option(help="Regex whose first group names a scene's desk.")
     ] = DEFAULT_GROUP,
     repeats: Annotated[int, typer.Option(help="Draws for --split paper.")] = 10,
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
     seed: Annotated[int, typer.Option(help="Seed of the draws and of the sensor noise.")] = 0,
     desk_disjoint: Annotated[
         bool, typer.Option(help="--split paper: train and test scenes from different desks.")
@@ -427,7 +429,8 @@ def evaluate(
         task = bar.add_task(f"{split_info['kind']} folds", total=len(folds))
         results = run_evaluation(folds, observer, models, lambda _: bar.advance(task),
                                  detector, calibrate, seed,
-                                 {"unknown_quantile": unknown_quantile})  # fmt: skip
+                                 {"unknown_quantile": unknown_quantile}, workers,
+                                 scheduler)  # fmt: skip
     for name in models:
         show.evaluation(console, results[name][0], chosen, split_info)
     if len(models) > 1:

@@ -24,6 +24,7 @@ from .detectors import ConfusionDetector, TrueClassDetector, make_detector
 from .model_base import Recognition, SceneModel
 from .models import DEFAULT_MODEL, make_model
 from .observers import Observation, Observer
+from .parallel import map_ordered
 from .scene import DEFAULT_GROUP, Scene, scene_group
 
 Detector = TrueClassDetector | ConfusionDetector
@@ -428,6 +429,48 @@ SPREAD_KEYS = (
 )
 
 
+@dataclass(frozen=True, eq=False)
+class FoldJob:
+    """Everything one fold's evaluation needs, so that it can run in another process."""
+
+    fold: Fold
+    train: list[Observation]
+    test: list[Observation]
+    models: tuple[str, ...]
+    params: dict
+    detector: str | None
+    calibrate: bool
+    seed: int
+    n_classes: int
+
+
+def _no_state() -> None:
+    return None
+
+
+def evaluate_fold(_: None, job: FoldJob) -> dict[str, tuple[Predictions, dict, dict]]:
+    """Fit every model on one fold's training observations and predict its test ones.
+
+    Returns
+    -------
+    dict of model name to (predictions, the fold's figures, the model's description)
+    """
+    classes = job.train[0].classes
+    simulated = None if job.detector is None else make_detector(job.detector, job.train)
+    out = {}
+    for name in job.models:
+        model = make_model(name, **job.params).fit(job.train)
+        described = model.describe()
+        if simulated is not None and job.calibrate:
+            model.calibration_ = calibrate_on_held_out_desks(
+                name, job.train, simulated, job.seed, job.params
+            )
+            described["calibration"] = model.calibration_
+        predictions = predict_fold(model, job.test, job.n_classes, simulated, job.seed)
+        out[name] = (predictions, report_predictions(predictions, classes), described)
+    return out
+
+
 def run_evaluation(
     folds: Sequence[Fold],
     observer: Observer,
@@ -437,8 +480,13 @@ def run_evaluation(
     calibrate: bool = False,
     seed: int = 0,
     model_params: Mapping[str, object] | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
 ) -> dict[str, tuple[dict, Predictions]]:
     """Fit and evaluate each model on every fold; report each fold and the pool.
+
+    The folds run one after another, or on ``workers`` processes, or on a Dask cluster
+    (``scheduler``, see :func:`pqsr.parallel.map_ordered`); the results are the same.
 
     Parameters
     ----------
@@ -460,6 +508,8 @@ def run_evaluation(
         Seeds the detector's draws.
     model_params : mapping, optional
         Hyper-parameters every model is made with (``unknown_quantile``, say).
+    workers, scheduler
+        Where the folds run.
 
     Returns
     -------
@@ -489,18 +539,16 @@ def run_evaluation(
     description: dict[str, dict] = {}
     if calibrate and detector is None:
         raise ValueError("calibration needs a --detector to calibrate to")
-    for fold in folds:
-        train, test = items(fold.train), items(fold.test)
-        simulated = None if detector is None else make_detector(detector, train)
-        for name in models:
-            model = make_model(name, **params).fit(train)
-            description[name] = model.describe()
-            if simulated is not None and calibrate:
-                model.calibration_ = calibrate_on_held_out_desks(
-                    name, train, simulated, seed, params
-                )
-                description[name]["calibration"] = model.calibration_
-            predictions = predict_fold(model, test, len(classes), simulated, seed)
+    # Observed here, once a scene; the folds then run anywhere (pqsr.parallel), in order.
+    jobs = (
+        FoldJob(fold, items(fold.train), items(fold.test), tuple(models), params, detector,
+                calibrate, seed, len(classes))
+        for fold in folds
+    )  # fmt: skip
+    for fold, outcome in zip(folds, map_ordered(evaluate_fold, jobs, _no_state, workers,
+                                                scheduler), strict=True):  # fmt: skip
+        for name, (predictions, figures, described) in outcome.items():
+            description[name] = described
             parts[name].append(predictions)
             fold_reports[name].append(
                 {
@@ -509,7 +557,7 @@ def run_evaluation(
                     "test_groups": list(fold.test_groups),
                     "train_scenes": [s.id for s in fold.train],
                     "test_scenes": [s.id for s in fold.test],
-                    **report_predictions(predictions, classes),
+                    **figures,
                 }
             )
         if progress is not None:
