@@ -24,7 +24,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("paper_model", "learned_model"),
     ("detectors",),
     ("models",),
-    ("recognizer", "training"),
+    ("recognizer", "training", "segment_score"),
     ("batch", "evaluation"),
     ("figures", "simulate", "search_study"),
     ("report",),

@@ -20,6 +20,7 @@ from .scene import TABLE_CLASS
 if TYPE_CHECKING:
     from .knowledge import SpatialKnowledge
     from .recognizer import Detection
+    from .segment_score import SegmentationScore
 
 
 def _count(n: int, noun: str) -> str:
@@ -255,3 +256,19 @@ def search_table(console: Console, result: dict) -> None:
                       fmt(figures["mean_log_density"], 2),
                       *[fmt(figures["per_class"][c]["median"]) for c in classes])  # fmt: skip
     console.print(table)
+
+
+def segment_score_table(console: Console, name: str, score: SegmentationScore) -> None:
+    """Each labelled part's best IoU, and the summary of a segmentation's score."""
+    table = Table(title=Text(f"Segments of {name} against its labels"))
+    for column in ("part", "object", "points", "best IoU", "found", "segments in object"):
+        table.add_column(column, justify="left" if column == "part" else "right")
+    for part in score.parts:
+        table.add_row(str(part.label), str(part.object), str(part.n_points),
+                      f"{part.best_iou:.2f}", "yes" if part.found else "no",
+                      str(score.segments_per_object.get(part.object, 0)))  # fmt: skip
+    console.print(table)
+    found = sum(p.found for p in score.parts)
+    console.print(Text(f"{found} of {len(score.parts)} parts found (IoU >= 0.5); "
+                       f"{score.n_segments} segments; table plane {100 * score.table_distance:.2f} "
+                       "cm from the labelled table (median)"))  # fmt: skip

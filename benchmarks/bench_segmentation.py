@@ -1,0 +1,96 @@
+"""Segmentation on the 45 labelled Kinect clouds of the modified Object Segmentation Database
+(``../shared/data/mosd/learn``): parts found, segments per object, table plane, seconds.
+
+Run: python benchmarks/bench_segmentation.py [--up exact|X,Y,Z] [--clouds 0-44]
+
+Each cloud (640 x 480, camera frame) is read, segmented (timed after reading, on one core)
+and scored against its per-point labels (``pqsr.segment_score``): a labelled part of at least
+100 points is found when one segment has IoU >= 0.5 with it. ``--up exact`` gives the
+segmentation the up direction of the labelled table points (the best it can be told; the
+default ``0,0,1`` of a z-up world frame finds no table in a camera frame). Figures are per
+category, as the data set groups its clouds: boxes 0-16, stacked boxes 17-24, occluded
+25-32, cylinders 33-44.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+MOSD = ROOT.parent / "shared" / "data" / "mosd" / "learn"
+CATEGORIES = {"boxes": range(0, 17), "stacked": range(17, 25), "occluded": range(25, 33),
+              "cylinders": range(33, 45)}  # fmt: skip
+
+
+def table_up(points: np.ndarray, labels: np.ndarray) -> tuple[float, float, float]:
+    """The labelled table's normal, towards the camera (the origin of a camera frame)."""
+    table = points[(labels >= 1) & (labels <= 9)]
+    table = table[np.all(np.isfinite(table), axis=1)]
+    centre = table.mean(axis=0)
+    normal = np.linalg.svd(table - centre, full_matrices=False)[2][-1]
+    if normal @ (-centre) < 0:
+        normal = -normal
+    return tuple(float(v) for v in normal)  # type: ignore[return-value]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--up", default="exact")
+    parser.add_argument("--clouds", default="0-44")
+    args = parser.parse_args()
+    if not MOSD.is_dir():
+        sys.exit(f"skipped: {MOSD} is absent (see shared/data/README.md)")
+    from pqsr.io.clouds import read_cloud
+    from pqsr.segment_score import read_point_labels, score_segmentation
+    from pqsr.segmentation import SegmentationError, SegmentationParams, segment_cloud
+
+    low, high = (int(v) for v in args.clouds.split("-"))
+    rows = []
+    for number in range(low, high + 1):
+        path = MOSD / f"learn{number}.pcd"
+        cloud = read_cloud(path)
+        labels = read_point_labels(path)
+        points = np.full((cloud.n_input, 3), np.nan)
+        points[cloud.indices] = cloud.points
+        if args.up == "exact":
+            up = table_up(points, labels)
+        else:
+            up = tuple(float(v) for v in args.up.split(","))
+        params = SegmentationParams(up=up)  # type: ignore[arg-type]
+        began = time.perf_counter()
+        try:
+            segmentation = segment_cloud(cloud, params, 0)
+        except SegmentationError as error:
+            rows.append((number, None, time.perf_counter() - began, str(error)))
+            continue
+        seconds = time.perf_counter() - began
+        indices = [cloud.indices[segmentation.labels == s] for s in range(segmentation.n_segments)]
+        plane = np.append(segmentation.plane.normal, segmentation.plane.offset)
+        rows.append((number, score_segmentation(labels, indices, points, plane), seconds, ""))
+    print(f"{'category':>10} {'clouds':>6} {'tables':>6} {'parts':>6} {'found':>6} "
+          f"{'fraction':>8} {'seg/obj':>8} {'plane cm':>8} {'s/cloud':>8}")  # fmt: skip
+    for name, members in [*CATEGORIES.items(), ("all", range(0, 45))]:
+        chosen = [r for r in rows if r[0] in members]
+        if not chosen:
+            continue
+        scored = [r[1] for r in chosen if r[1] is not None]
+        parts = [p for s in scored for p in s.parts]
+        found = sum(p.found for p in parts)
+        per_object = [n for s in scored for n in s.segments_per_object.values()]
+        plane = [s.table_distance for s in scored]
+        print(f"{name:>10} {len(chosen):>6} {len(scored):>6} {len(parts):>6} {found:>6} "
+              f"{found / max(len(parts), 1):>8.2f} {np.median(per_object) if per_object else 0:>8.1f} "
+              f"{100 * np.median(plane) if plane else float('nan'):>8.2f} "
+              f"{np.median([r[2] for r in chosen]):>8.3f}")  # fmt: skip
+    for number, score, _, error in rows:
+        if score is None:
+            print(f"learn{number}: {error}")
+
+
+if __name__ == "__main__":
+    main()
