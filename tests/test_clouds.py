@@ -316,25 +316,26 @@ def test_score_segments_on_a_hand_made_labelled_cloud(tmp_path, desk):
     on_table = (own < 0) & (np.abs(cloud.points[:, 2] - TABLE_HEIGHT) < 0.01)
     labels = np.where(own >= 0, 20 + 10 * own, np.where(on_table, 1, 0))  # floor, wall: 0
     columns = [cloud.points[:, 0], cloud.points[:, 1], cloud.points[:, 2], labels]
-    out = pypcd4.PointCloud.from_points(columns, ("x", "y", "z", "label"),
-                                        (np.float32, np.float32, np.float32, np.uint32))  # fmt: skip
+    types = (np.float32, np.float32, np.float32, np.uint32)
+    out = pypcd4.PointCloud.from_points(columns, ("x", "y", "z", "label"), types)
     out.save(tmp_path / "labelled.pcd")
     segments = tmp_path / "seg.json"
     result = runner.invoke(app, ["segment", str(tmp_path / "labelled.pcd"), "--json",
                                  str(segments)])  # fmt: skip
     assert result.exit_code == 0, result.output
-    result = runner.invoke(app, ["score-segments", str(tmp_path / "labelled.pcd"), "--segments",
-                                 str(segments), "--json", str(tmp_path / "score.json")])  # fmt: skip
+    labelled, scores = str(tmp_path / "labelled.pcd"), str(tmp_path / "score.json")
+    result = runner.invoke(app, ["score-segments", labelled, "--segments", str(segments),
+                                 "--json", scores])  # fmt: skip
     assert result.exit_code == 0, result.output
     assert "3 of 3 parts found" in result.output
     score = json.loads((tmp_path / "score.json").read_text())
     assert score["segments_per_object"] == {"2": 1, "3": 1, "4": 1}
     assert all(p["best_iou"] > 0.8 for p in score["parts"]) and score["table_distance"] < 0.005
-    # By hand: part 20 of 4 points, segment 0 holds 3 of them and 1 other: IoU 3 / 5.
+    # By hand: part 20 of 4 points, segment 0 holds 3 of them and 1 other: IoU 3 / (4 + 4 - 3).
     by_hand = score_segmentation(np.array([20, 20, 20, 20, 30, 1]), [np.array([0, 1, 2, 4])],
                                  min_points=1)  # fmt: skip
-    assert [(p.label, p.best_iou, p.found) for p in by_hand.parts] == [(20, 0.6, True),
-                                                                       (30, 0.0, False)]  # fmt: skip
+    found = [(p.label, p.best_iou, p.found) for p in by_hand.parts]
+    assert found == [(20, 0.6, True), (30, 0.25, False)]  # 30: 1 in common of 1 + 4 - 1
     assert by_hand.segments_per_object == {2: 1, 3: 0}
     result = runner.invoke(app, ["score-segments", str(tmp_path / "labelled.pcd"), "--segments",
                                  str(tmp_path / "labelled.pcd")])  # fmt: skip
