@@ -1,13 +1,14 @@
 """Segmentation on the 45 labelled Kinect clouds of the modified Object Segmentation Database
 (``../shared/data/mosd/learn``): parts found, segments per object, table plane, seconds.
 
-Run: python benchmarks/bench_segmentation.py [--up exact|X,Y,Z] [--clouds 0-44]
+Run: python benchmarks/bench_segmentation.py [--up exact|auto|X,Y,Z] [--clouds 0-44]
 
 Each cloud (640 x 480, camera frame) is read, segmented (timed after reading, on one core)
 and scored against its per-point labels (``pqsr.segment_score``): a labelled part of at least
 100 points is found when one segment has IoU >= 0.5 with it. ``--up exact`` gives the
 segmentation the up direction of the labelled table points (the best it can be told; the
-default ``0,0,1`` of a z-up world frame finds no table in a camera frame). Figures are per
+default ``0,0,1`` of a z-up world frame finds no table in a camera frame); ``--up auto``
+finds it from the cloud. Figures are per
 category, as the data set groups its clouds: boxes 0-16, stacked boxes 17-24, occluded
 25-32, cylinders 33-44.
 """
@@ -59,6 +60,8 @@ def main() -> None:
         points[cloud.indices] = cloud.points
         if args.up == "exact":
             up = table_up(points, labels)
+        elif args.up == "auto":
+            up = None  # found from the cloud (pqsr.segmentation.estimate_up)
         else:
             up = tuple(float(v) for v in args.up.split(","))
         params = SegmentationParams(up=up)  # type: ignore[arg-type]
@@ -83,8 +86,9 @@ def main() -> None:
         found = sum(p.found for p in parts)
         per_object = [n for s in scored for n in s.segments_per_object.values()]
         plane = [s.table_distance for s in scored]
+        per = np.median(per_object) if per_object else 0.0
         print(f"{name:>10} {len(chosen):>6} {len(scored):>6} {len(parts):>6} {found:>6} "
-              f"{found / max(len(parts), 1):>8.2f} {np.median(per_object) if per_object else 0:>8.1f} "
+              f"{found / max(len(parts), 1):>8.2f} {per:>8.1f} "
               f"{100 * np.median(plane) if plane else float('nan'):>8.2f} "
               f"{np.median([r[2] for r in chosen]):>8.3f}")  # fmt: skip
     for number, score, _, error in rows:

@@ -340,3 +340,45 @@ def test_score_segments_on_a_hand_made_labelled_cloud(tmp_path, desk):
     result = runner.invoke(app, ["score-segments", str(tmp_path / "labelled.pcd"), "--segments",
                                  str(tmp_path / "labelled.pcd")])  # fmt: skip
     assert result.exit_code == 2 and "not valid JSON" in result.output
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_up_is_found_at_any_rotation_of_the_world_and_sensor(desk, seed):
+    """A desk with a floor and a wall, turned any way with its sensor: the table, its up and
+    its segments are those found when up is given."""
+    from conftest import rigid_motion
+
+    cloud, _ = desk
+    given = segment_cloud(cloud, seed=0)
+    rotation, translation = rigid_motion(seed, full_3d=True)
+    sensor = rotation @ np.array([0.6, -1.0, 1.6]) + translation
+    moved = PointCloud(cloud.points @ rotation.T + translation, cloud.colours, cloud.indices,
+                       cloud.n_input, cloud.width, 1, None, tuple(sensor))  # fmt: skip
+    found = segment_cloud(moved, SegmentationParams(up=None), seed=0)
+    up = rotation.T @ np.asarray(found.params.up)
+    assert np.degrees(np.arccos(min(1.0, up @ [0, 0, 1]))) < 2.0
+    assert found.n_segments == given.n_segments
+    np.testing.assert_allclose(found.table_size, given.table_size, atol=0.01)
+
+
+def test_up_is_found_on_a_turned_real_kinect_cloud():
+    """A labelled mOSD cloud (camera frame, tilted about 40 degrees) turned at random, its
+    sensor with it: the table is found, its plane within 1.5 cm of the labelled table."""
+    from conftest import DATA, rigid_motion
+
+    from pqsr.io.clouds import read_cloud
+    from pqsr.segment_score import read_point_labels
+
+    path = need(DATA / "mosd" / "learn" / "learn20.pcd")
+    cloud, labels = read_cloud(path), read_point_labels(path)
+    table = np.isin(np.arange(cloud.n_input), cloud.indices) & (labels >= 1) & (labels <= 9)
+    rotation, translation = rigid_motion(3, full_3d=True)
+    turned = cloud.points @ rotation.T + translation
+    moved = PointCloud(turned, cloud.colours, cloud.indices, cloud.n_input, cloud.width,
+                       cloud.height, None, tuple(translation))  # fmt: skip
+    found = segment_cloud(moved, SegmentationParams(up=None), seed=0)
+    position = {int(i): row for row, i in enumerate(cloud.indices)}
+    on_table = moved.points[[position[i] for i in np.flatnonzero(table)]]
+    plane = found.plane
+    assert np.median(np.abs(on_table @ plane.normal + plane.offset)) < 0.015
+    assert found.n_segments >= 2

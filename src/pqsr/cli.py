@@ -184,6 +184,8 @@ def _paths(values: list[str] | None) -> list[Path]:
 def _segmentation_params(up: str) -> SegmentationParams:
     from .segmentation import SegmentationParams
 
+    if up.strip().lower() == "auto":
+        return SegmentationParams(up=None)
     try:
         vector = tuple(float(v) for v in up.split(","))
     except ValueError:

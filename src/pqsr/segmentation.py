@@ -35,7 +35,7 @@ Everything is plain data: per-point labels (-1 for the plane and noise), the pla
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -55,7 +55,7 @@ class SegmentationError(PqsrError, ValueError):
 class SegmentationParams:
     """Starting parameters of the segmentation (see the module docstring)."""
 
-    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    up: tuple[float, float, float] | None = (0.0, 0.0, 1.0)
     plane_threshold: float = 0.01
     max_tilt: float = np.deg2rad(15.0)
     ransac_iterations: int = 300
@@ -73,9 +73,10 @@ class SegmentationParams:
     min_points: int = 100
 
     def __post_init__(self) -> None:
-        up = np.asarray(self.up, dtype=float)
-        if up.shape != (3,) or not np.isfinite(up).all() or np.linalg.norm(up) == 0:
-            raise ValueError(f"up must be a non-zero 3-vector; got {self.up!r}")
+        if self.up is not None:  # None: found from the cloud (:func:`estimate_up`)
+            up = np.asarray(self.up, dtype=float)
+            if up.shape != (3,) or not np.isfinite(up).all() or np.linalg.norm(up) == 0:
+                raise ValueError(f"up must be a non-zero 3-vector; got {self.up!r}")
         for name in ("plane_threshold", "voxel", "tolerance", "max_height"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive; got {getattr(self, name)!r}")
@@ -138,8 +139,16 @@ def _fit_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def _ransac_horizontal(
-    points: np.ndarray, up: np.ndarray, params: SegmentationParams, rng: np.random.Generator
+    points: np.ndarray,
+    up: np.ndarray | None,
+    params: SegmentationParams,
+    rng: np.random.Generator,
+    sensor: np.ndarray | None = None,
+    patch: bool = True,
 ) -> Plane | None:
+    """The plane with most inliers among normals within ``max_tilt`` of ``up``; with ``up``
+    None, of any orientation, each normal turned towards ``sensor``. ``patch``: keep only the
+    inliers of its largest connected patch (not for a sparse sample of a cloud)."""
     n = len(points)
     if n < 3:
         return None
@@ -149,8 +158,13 @@ def _ransac_horizontal(
     lengths = np.linalg.norm(normals, axis=1)
     usable = lengths > 1e-12
     normals = normals[usable] / lengths[usable, None]
-    normals *= np.sign(normals @ up)[:, None]
-    level = normals @ up >= np.cos(params.max_tilt)
+    if up is None:
+        towards = sensor - triples[usable][:, 0]
+        normals *= np.where(np.einsum("ij,ij->i", normals, towards) < 0, -1.0, 1.0)[:, None]
+        level = np.ones(len(normals), dtype=bool)
+    else:
+        normals *= np.sign(normals @ up)[:, None]
+        level = normals @ up >= np.cos(params.max_tilt)
     if not level.any():
         return None
     normals, anchors = normals[level], triples[usable][level][:, 0]
@@ -163,9 +177,12 @@ def _ransac_horizontal(
         if len(inliers) < 3:
             return None
         normal, offset = _fit_plane(points[inliers])
-        if normal @ up < 0:
+        facing = normal @ up if up is not None else normal @ (sensor - points[inliers[0]])
+        if facing < 0:
             normal, offset = -normal, -offset
     inliers = np.flatnonzero(np.abs(points @ normal + offset) < params.plane_threshold)
+    if not patch:
+        return Plane(normal, offset, inliers)
     return Plane(normal, offset, _largest_patch(points, normal, inliers, params.tolerance))
 
 
@@ -212,6 +229,8 @@ def find_support_plane(
         When no horizontal plane with ``min_plane_points`` inliers exists.
     """
     params = SegmentationParams() if params is None else params
+    if params.up is None:  # a cloud in its sensor's frame: the sensor at the origin
+        params = replace(params, up=estimate_up(points, np.zeros(3), params, seed))
     up = np.asarray(params.up, dtype=float)
     up = up / np.linalg.norm(up)
     rng = np.random.default_rng(seed)
@@ -406,6 +425,51 @@ def _grow_regions(
     return np.unique(target[region], return_inverse=True)[1].ravel()
 
 
+UP_SAMPLE = 5000
+"""Points of the cloud :func:`estimate_up` looks at: a plane's direction needs few."""
+
+
+def estimate_up(
+    points: np.ndarray, sensor: np.ndarray, params: SegmentationParams, seed: int = 0
+) -> tuple[float, float, float]:
+    """The table's up direction, not given: the normal of the dominant plane orientation,
+    facing the sensor.
+
+    Up to four planes of any orientation are found by seeded RANSAC, one after another on the
+    points the others leave; each is oriented towards ``sensor`` (the PCD's VIEWPOINT, the
+    origin of a camera-frame cloud). A normal's support is the inliers of every plane parallel
+    to it (within ``max_tilt``): a floor adds to the table's, while a wall, however large,
+    stands alone. The best-supported normal is up; :func:`find_support_plane` then finds the
+    table with it as it would with a given ``up``, at any camera tilt.
+
+    Raises
+    ------
+    SegmentationError
+        When the cloud holds no plane of ``min_plane_points`` points.
+    """
+    rng = np.random.default_rng([seed, 7])
+    n, size = len(points), min(params.ransac_sample, UP_SAMPLE)
+    least = params.min_plane_points * min(1.0, size / max(n, 1))
+    if n > size:  # a direction needs no more than a sample of the cloud
+        points = points[rng.choice(n, size, replace=False)]
+    remaining = np.arange(len(points))
+    found: list[tuple[np.ndarray, int]] = []
+    for _ in range(4):
+        plane = _ransac_horizontal(points[remaining], None, params, rng, sensor, patch=False)
+        if plane is None or len(plane.inliers) < least:
+            break
+        found.append((plane.normal, len(plane.inliers)))
+        remaining = np.delete(remaining, plane.inliers)
+    if not found:
+        raise SegmentationError(
+            f"no plane with at least {params.min_plane_points} points to find up from"
+        )
+    cos = np.cos(params.max_tilt)
+    support = [sum(n for m, n in found if abs(float(normal @ m)) >= cos) for normal, _ in found]
+    best = found[int(np.argmax(support))][0]
+    return tuple(float(v) for v in best)  # type: ignore[return-value]
+
+
 def segment_cloud(
     cloud: PointCloud, params: SegmentationParams | None = None, seed: int = 0
 ) -> Segmentation:
@@ -423,6 +487,9 @@ def segment_cloud(
             f"{source}: the cloud has no finite points ({cloud.n_input} in the file)"
         )
     try:
+        if params.up is None:
+            sensor = np.zeros(3) if cloud.sensor is None else np.asarray(cloud.sensor, float)
+            params = replace(params, up=estimate_up(cloud.points, sensor, params, seed))
         plane = find_support_plane(cloud.points, params, seed)
     except SegmentationError as error:
         raise SegmentationError(f"{source}: {error}") from None

@@ -37,6 +37,9 @@ class PointCloud:
     width, height : int
         The file's organisation (``height == 1`` for an unorganised cloud).
     source : str or None
+    sensor : tuple of 3 floats, or None
+        Where the sensor was, in the cloud's frame (a PCD's VIEWPOINT); None when the file
+        does not say (a camera-frame cloud: the origin).
     """
 
     points: np.ndarray
@@ -46,6 +49,7 @@ class PointCloud:
     width: int
     height: int = 1
     source: str | None = None
+    sensor: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         points = np.asarray(self.points, dtype=float)
@@ -89,7 +93,13 @@ def _unpack_rgb(packed: np.ndarray) -> np.ndarray:
     return np.column_stack([(bits >> 16) & 255, (bits >> 8) & 255, bits & 255]).astype(np.uint8)
 
 
-def _from_fields(data: np.ndarray, path: Path, width: int, height: int) -> PointCloud:
+def _from_fields(
+    data: np.ndarray,
+    path: Path,
+    width: int,
+    height: int,
+    sensor: tuple[float, float, float] | None = None,
+) -> PointCloud:
     names = data.dtype.names or ()
     missing = [n for n in ("x", "y", "z") if n not in names]
     if missing:
@@ -112,6 +122,7 @@ def _from_fields(data: np.ndarray, path: Path, width: int, height: int) -> Point
         width,
         height,
         str(path),
+        sensor,
     )
 
 
@@ -239,11 +250,14 @@ def read_pcd(path: str | Path) -> PointCloud:
         check_pcd_header(buffer.getvalue(), path)
         cloud = pypcd4.PointCloud.from_fileobj(buffer)
         meta = cloud.metadata
+        sensor.extend(float(v) for v in tuple(meta.viewpoint)[:3])
         return cloud.pc_data, meta.points, int(meta.width), int(meta.height)
 
     path = Path(path)
+    sensor: list[float] = []
     data, _, width, height = _parse(path, "PCD", parse)
-    return _from_fields(data, path, width, height)
+    where = tuple(sensor) if len(sensor) == 3 and all(np.isfinite(sensor)) else None
+    return _from_fields(data, path, width, height, where)  # type: ignore[arg-type]
 
 
 def read_ply(path: str | Path) -> PointCloud:
