@@ -96,8 +96,10 @@ ClassMapOption = Annotated[
     typer.Option("--class-map", help="JSON file mapping annotated class names to merged ones."),
 ]
 UpOption = Annotated[
-    str, typer.Option(help="The cloud's up direction, x,y,z (a Kinect camera frame: 0,-1,0).")
-]
+    str,
+    typer.Option(help="The cloud's up direction, x,y,z, or 'auto': found from the cloud (the "
+                 "dominant plane orientation facing the sensor), at any camera tilt."),
+]  # fmt: skip
 SeedOption = Annotated[int, typer.Option(help="Seed of the plane RANSAC.")]
 PaperOption = Annotated[
     bool,
