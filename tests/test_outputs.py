@@ -146,3 +146,20 @@ def test_segment_writes_its_json_and_picture_or_neither(tmp_path):
     assert result.exit_code == 2 and "a FIFO with no reader" in result.output
     assert (tmp_path / "s.json").read_text() == "the old segments"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["desk.pcd", "picture.png", "s.json"]
+
+
+def test_a_temporary_file_of_a_killed_writer_is_removed_by_the_next_write(tmp_path):
+    import subprocess
+    import sys
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    orphan = tmp_path / f".out.json.{gone.stdout.strip()}.abcd1234.tmp"
+    orphan.write_bytes(b"half of a file")
+    live = tmp_path / f".out.json.{os.getppid()}.efgh5678.tmp"  # a writer still running
+    live.write_bytes(b"being written")
+    other = tmp_path / ".notes.txt.1.tmp"
+    other.write_bytes(b"not ours")
+    write_bytes_atomic(tmp_path / "out.json", b"{}")
+    assert not orphan.exists() and live.exists() and other.exists()
+    assert (tmp_path / "out.json").read_bytes() == b"{}"

@@ -6,6 +6,8 @@
 * Anything else that exists at the path (a device such as ``/dev/null``, a FIFO, a socket) is
   opened and written in place: it is never replaced by a regular file.
 * Inside :func:`all_or_none`, a command's outputs are all written, or none.
+* A temporary file left by a killed process (SIGKILL) is removed by the next write to the
+  same file.
 """
 
 from __future__ import annotations
@@ -144,8 +146,12 @@ def _stage(path: Path, data: bytes) -> _Staged:
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise DataFileError(path, f"folder {folder} does not exist")
+    _remove_orphans(folder, target.name)
     try:
-        handle, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+        # The writer's process id in the name: a file left by a killed run is known as such.
+        handle, name = tempfile.mkstemp(
+            prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp", dir=folder
+        )
     except OSError as error:
         raise DataFileError(path, f"cannot write here ({error.strerror})") from None
     temporary = Path(name)
@@ -167,6 +173,35 @@ def _stage(path: Path, data: bytes) -> _Staged:
             raise DataFileError(path, f"cannot write ({error.strerror})") from None
         raise
     return _Staged(path, target, temporary)
+
+
+def _remove_orphans(folder: Path, name: str) -> None:
+    """Remove the temporary files of writes to ``name`` whose process is gone (a run killed
+    with SIGKILL, which no handler sees, leaves its temporary file behind; the next write to
+    the same file takes it away). A live writer's file is never touched."""
+    prefix = f".{name}."
+    try:
+        entries = [e for e in os.listdir(folder) if e.startswith(prefix) and e.endswith(".tmp")]
+    except OSError:
+        return
+    for entry in entries:
+        pid_text = entry[len(prefix) :].split(".", 1)[0]
+        if not pid_text.isdigit() or int(pid_text) == os.getpid() or _alive(int(pid_text)):
+            continue
+        try:
+            (folder / entry).unlink()
+        except OSError:
+            pass
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True  # another user's process, or not a pid: leave its file alone
+    return True
 
 
 def _write_in_place(path: Path, target: Path, data: bytes) -> None:
