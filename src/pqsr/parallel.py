@@ -8,6 +8,9 @@ in flight), so a recording of thousands of frames is never held in memory at onc
 results come back in item order, each as soon as it and those before it are done.
 
 * ``workers=1`` and no scheduler: a plain loop in this process.
+
+Every mode computes on one thread per process (BLAS and OpenMP pools limited to 1), so the
+results are the same to the bit serially, on processes and on Dask.
 * ``workers=N``: N processes on this machine (``concurrent.futures``, spawn-safe).
 * ``scheduler="local"``: a Dask ``LocalCluster`` of ``workers`` single-threaded processes;
   ``scheduler="tcp://host:8786"``: an existing Dask cluster. Needs ``pqsr[dask]``. Each
@@ -24,10 +27,39 @@ import pickle
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from typing import Any
 
 _STATE: dict[str, Any] = {}
 """Each worker process's states, by the digest of the setup that made them."""
+
+
+_LIMITS: list[Any] = []
+
+
+@contextmanager
+def _one_thread() -> Iterator[None]:
+    """The serial loop computes on one thread too, as each worker does: the results are then
+    the same to the bit however the work runs (a BLAS on several threads sums in another
+    order), and small matrices go faster so (leave-one-desk-out with 20 classes: 65 s, not
+    146 s, on this 2-core machine)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - scikit-learn brings it
+        yield
+        return
+    with threadpool_limits(limits=1):
+        yield
+
+
+def _one_thread_each() -> None:
+    """Each worker process computes on one thread: N workers with a BLAS thread pool each on
+    N cores oversubscribe them (2 workers ran slower than 1 on this 2-core machine)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - scikit-learn brings it
+        return
+    _LIMITS.append(threadpool_limits(limits=1))
 
 
 def _state(setup: Callable[[], Any], key: str) -> Any:
@@ -74,14 +106,15 @@ def map_ordered(
     if batch < 1:
         raise ValueError(f"batch must be at least 1; got {batch}")
     if scheduler is None and workers == 1:
-        state = setup()
-        for item in items:
-            yield task(state, item)
+        with _one_thread():
+            state = setup()
+            for item in items:
+                yield task(state, item)
         return
     key = hashlib.sha256(pickle.dumps(setup)).hexdigest()
     batches = _batches(items, batch)
     if scheduler is None:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread_each) as pool:
             yield from _ordered(lambda b: pool.submit(_run_batch, setup, key, task, b),
                                 batches, 2 * workers)  # fmt: skip
         return
