@@ -626,8 +626,7 @@ def detect(
 ) -> None:
     """Segment a cloud, perceive each object, re-rank with spatial context, label it.
 
-    One cloud with --json (and --png, --where); or any number of clouds, folders, globs and
-    bags with --out, one JSON line a frame, written as each frame finishes.
+    One cloud with --json (and --png, --where); or clouds, folders, globs and bags with --out.
     """
     if out is not None:
         if json_out is not None or png is not None or where_class is not None:
