@@ -43,6 +43,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--up", default="exact")
     parser.add_argument("--clouds", default="0-44")
+    parser.add_argument(
+        "--colour-tolerance",
+        default="60",
+        help="RGB distance of colour region growing, or 'none' (geometry only)",
+    )
     args = parser.parse_args()
     if not MOSD.is_dir():
         sys.exit(f"skipped: {MOSD} is absent (see shared/data/README.md)")
@@ -64,7 +69,8 @@ def main() -> None:
             up = None  # found from the cloud (pqsr.segmentation.estimate_up)
         else:
             up = tuple(float(v) for v in args.up.split(","))
-        params = SegmentationParams(up=up)  # type: ignore[arg-type]
+        colour = None if args.colour_tolerance == "none" else float(args.colour_tolerance)
+        params = SegmentationParams(up=up, colour_tolerance=colour)  # type: ignore[arg-type]
         began = time.perf_counter()
         try:
             segmentation = segment_cloud(cloud, params, 0)
