@@ -167,3 +167,19 @@ def test_detect_inputs_folders_globs_and_their_errors(tmp_path, model_file):
     result = runner.invoke(app, ["detect", str(tmp_path / "c0.pcd"), "--model", str(model_file),
                                  "--out", str(tmp_path / "c0.pcd")])  # fmt: skip
     assert result.exit_code == 2 and "is also an input" in result.output
+
+
+def test_a_topic_of_another_type_is_named_with_its_type(tmp_path):
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    String = store.types["std_msgs/msg/String"]
+    with Writer(tmp_path / "chat", version=9) as writer:
+        connection = writer.add_connection("/chatter", String.__msgtype__, typestore=store)
+        writer.write(connection, 1, store.serialize_cdr(String(data="hi"), String.__msgtype__))
+    with pytest.raises(DataFileError, match="topic /chatter is a std_msgs/msg/String topic; "
+                                            "PointCloud2 topics: none"):  # fmt: skip
+        list(read_bag(tmp_path / "chat", topic="/chatter"))
+    with pytest.raises(DataFileError, match="give --topic: PointCloud2 topics in the bag: none"):
+        list(read_bag(tmp_path / "chat"))
