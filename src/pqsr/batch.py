@@ -255,9 +255,10 @@ def detect_many(
     load_model(model)  # a bad model file fails here, once, with its name
     text = read_bytes(model).decode("utf-8")
     done_before: set = set()
-    if out.exists() and not resume:
+    regular = out.is_file() or not out.exists()  # a FIFO or /dev/stdout is written as a stream
+    if regular and out.exists() and not resume:
         raise DataFileError(out, "exists; give --resume to continue it, or another --out")
-    if resume and out.exists():
+    if resume and regular and out.exists():
         done_before = written_keys(out)
         _cut_partial_line(out)
     params = SegmentationParams() if params is None else params
@@ -285,7 +286,8 @@ def detect_many(
                 summary.done += 1
             if progress is not None:
                 progress(summary.done, summary.failed, skipped)
-        os.fsync(stream.fileno())
+        if regular:
+            os.fsync(stream.fileno())
     summary.skipped = skipped
     summary.seconds = time.perf_counter() - began
     return summary

@@ -692,8 +692,7 @@ def _detect_many(inputs, out, model, unknown, topic, every, start, end, workers,
     if every < 1:
         raise ValueError(f"--every must be at least 1; got {every}")
     paths = expand_inputs(inputs)
-    if not resume:
-        _outputs([out], [*paths, model])
+    _outputs([out], [*paths, model])  # never an input, resumed or not
     show = errors.is_terminal and not os.environ.get("CI")
     columns = [TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[rate]}"),
                TimeElapsedColumn()]  # fmt: skip
@@ -725,8 +724,12 @@ def _detect_many(inputs, out, model, unknown, topic, every, start, end, workers,
     for problem in summary.errors or []:
         errors.print(f"warning: {problem}", highlight=False, markup=False, soft_wrap=True)
     rate = (summary.done + summary.failed) / max(summary.seconds, 1e-9)
-    _say(f"{summary.done} frames labelled, {summary.failed} failed, {summary.skipped} already "
-         f"in {out}; {rate:.2f} frames/s; wrote {out}")  # fmt: skip
+    line = (f"{summary.done} frames labelled, {summary.failed} failed, {summary.skipped} "
+            f"already in {out}; {rate:.2f} frames/s; wrote {out}")  # fmt: skip
+    if out.is_file():
+        _say(line)
+    else:  # the results stream to stdout or a pipe: the summary must not join them
+        errors.print(line, highlight=False, markup=False, soft_wrap=True)
     if summary.done == 0 and summary.skipped == 0:
         sys.stdout.flush()
         raise typer.Exit(2)  # nothing could be read
