@@ -382,3 +382,17 @@ def test_up_is_found_on_a_turned_real_kinect_cloud():
     plane = found.plane
     assert np.median(np.abs(on_table @ plane.normal + plane.offset)) < 0.015
     assert found.n_segments >= 2
+
+
+def test_segment_by_geometry_alone_and_a_smaller_table(tmp_path, desk):
+    cloud, _ = desk
+    write_pcd(tmp_path / "desk.pcd", cloud)
+    out = tmp_path / "s.json"
+    result = runner.invoke(app, ["segment", str(tmp_path / "desk.pcd"), "--json", str(out),
+                                 "--colour-tolerance", "none", "--min-table-area", "0.1",
+                                 "--up", "auto"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert len(json.loads(out.read_text())["segments"]) == 3  # three separate boxes
+    bad = runner.invoke(app, ["segment", str(tmp_path / "desk.pcd"), "--json", str(out),
+                              "--colour-tolerance", "-1"])  # fmt: skip
+    assert bad.exit_code == 2 and "--colour-tolerance must be positive" in bad.output

@@ -101,6 +101,14 @@ UpOption = Annotated[
                  "dominant plane orientation facing the sensor), at any camera tilt."),
 ]  # fmt: skip
 SeedOption = Annotated[int, typer.Option(help="Seed of the plane RANSAC.")]
+ColourOption = Annotated[
+    str,
+    typer.Option(help="RGB distance within which a voxel joins a region, or 'none': parts by "
+                 "geometry alone (textured objects, shaded faces)."),
+]  # fmt: skip
+TableAreaOption = Annotated[
+    float, typer.Option(help="Smallest table top (m²), as its rectangle; less for close-ups.")
+]
 PaperOption = Annotated[
     bool,
     typer.Option("--paper/--no-paper", help="Relations exactly as the paper (reference scale)."),
@@ -183,18 +191,34 @@ def _paths(values: list[str] | None) -> list[Path]:
     return [Path(p) for value in values or [] for p in value.split(",") if p.strip()]
 
 
-def _segmentation_params(up: str) -> SegmentationParams:
+def _segmentation_params(
+    up: str, colour_tolerance: str = "60", min_table_area: float = 0.25
+) -> SegmentationParams:
     from .segmentation import SegmentationParams
 
+    if colour_tolerance.strip().lower() == "none":
+        colour: float | None = None
+    else:
+        try:
+            colour = float(colour_tolerance)
+        except ValueError:
+            raise ValueError(
+                f"--colour-tolerance must be a number or 'none'; got {colour_tolerance!r}"
+            ) from None
+        if not colour > 0:
+            raise ValueError(f"--colour-tolerance must be positive; got {colour_tolerance!r}")
+    if not 0 < min_table_area < 1e4:
+        raise ValueError(f"--min-table-area must be a positive area (m²); got {min_table_area}")
+    extra = {"colour_tolerance": colour, "min_table_area": float(min_table_area)}
     if up.strip().lower() == "auto":
-        return SegmentationParams(up=None)
+        return SegmentationParams(up=None, **extra)  # type: ignore[arg-type]
     try:
         vector = tuple(float(v) for v in up.split(","))
     except ValueError:
         raise ValueError(f"--up must be three comma-separated numbers; got {up!r}") from None
     if len(vector) != 3:
         raise ValueError(f"--up must be three comma-separated numbers; got {up!r}")
-    return SegmentationParams(up=vector)
+    return SegmentationParams(up=vector, **extra)  # type: ignore[arg-type]
 
 
 @app.command()
@@ -480,6 +504,8 @@ def segment(
     json_out: Annotated[Path, typer.Option("--json", help="Segments as JSON.")],
     png: Annotated[Path | None, typer.Option(help="Top-down picture of the segments.")] = None,
     up: UpOption = "0,0,1",
+    colour_tolerance: ColourOption = "60",
+    min_table_area: TableAreaOption = 0.25,
     seed: SeedOption = 0,
 ) -> None:
     """Find the table and the objects on it; write every segment with its points and box."""
@@ -489,7 +515,8 @@ def segment(
     from .plots import plot_scene, segmentation_figure
     from .report import write_json
 
-    segmented = segment_file(cloud, _segmentation_params(up), seed)
+    params = _segmentation_params(up, colour_tolerance, min_table_area)
+    segmented = segment_file(cloud, params, seed)
     with all_or_none():
         write_json(json_out, segmented.to_document())
         if png is not None:
@@ -622,6 +649,8 @@ def detect(
         bool, typer.Option(help="--out: continue a results file, after the frames it holds.")
     ] = False,
     up: UpOption = "0,0,1",
+    colour_tolerance: ColourOption = "60",
+    min_table_area: TableAreaOption = 0.25,
     seed: SeedOption = 0,
 ) -> None:
     """Segment a cloud, perceive each object, re-rank with spatial context, label it.
@@ -633,8 +662,9 @@ def detect(
             raise ValueError("--out labels many frames; --json, --png and --where are for one")
         if model is None:
             raise ValueError("--out needs a model file (--model, from `pqsr train`)")
-        _detect_many(inputs, out, model, unknown, topic, every, start, end, workers,
-                     scheduler, resume, up, seed)  # fmt: skip
+        params = _segmentation_params(up, colour_tolerance, min_table_area)
+        _detect_many(inputs, out, model, unknown, topic, every, start, end, workers, scheduler,
+                     resume, params, seed)  # fmt: skip
         return
     if json_out is None:
         raise ValueError("give --json OUT for one cloud, or --out RESULTS.jsonl for many")
@@ -650,7 +680,7 @@ def detect(
 
     if unknown not in ("on", "off"):
         raise ValueError(f"--unknown must be 'on' or 'off'; got {unknown!r}")
-    params = _segmentation_params(up)
+    params = _segmentation_params(up, colour_tolerance, min_table_area)
     if model is not None:
         if perception is not None or knowledge is not None:
             raise ValueError("give --model, or --perception with --knowledge, not both")
@@ -680,7 +710,7 @@ def detect(
 
 
 def _detect_many(inputs, out, model, unknown, topic, every, start, end, workers, scheduler,
-                 resume, up, seed) -> None:  # fmt: skip
+                 resume, params, seed) -> None:  # fmt: skip
     import sys
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -709,7 +739,7 @@ def _detect_many(inputs, out, model, unknown, topic, every, start, end, workers,
             paths,
             model,
             out,
-            _segmentation_params(up),
+            params,
             seed,
             unknown == "on",
             topic,
