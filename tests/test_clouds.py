@@ -385,8 +385,11 @@ def test_up_is_found_on_a_turned_real_kinect_cloud():
 
 
 def test_segment_by_geometry_alone_and_a_smaller_table(tmp_path, desk):
-    cloud, _ = desk
-    write_pcd(tmp_path / "desk.pcd", cloud)
+    from pqsr.io.clouds import write_pcd_arrays
+
+    cloud, _ = desk  # a world-frame cloud: --up auto needs its sensor, the PCD's VIEWPOINT
+    write_pcd_arrays(tmp_path / "desk.pcd", cloud.points, cloud.colours,
+                     viewpoint=(0.6, -1.0, 1.6, 1.0, 0.0, 0.0, 0.0))  # fmt: skip
     out = tmp_path / "s.json"
     result = runner.invoke(app, ["segment", str(tmp_path / "desk.pcd"), "--json", str(out),
                                  "--colour-tolerance", "none", "--min-table-area", "0.1",
