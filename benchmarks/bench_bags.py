@@ -56,8 +56,7 @@ def main() -> None:
         def frames():
             for number in range(args.frames):
                 cloud = loaded[number % len(loaded)]
-                points = np.full((cloud.n_input, 3), np.nan)
-                points[cloud.indices] = cloud.points
+                points = cloud.file_points()
                 colours = np.zeros((cloud.n_input, 3), dtype=np.uint8)
                 colours[cloud.indices] = cloud.colours
                 yield points, colours, cloud.width, cloud.height

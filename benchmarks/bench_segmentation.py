@@ -61,8 +61,7 @@ def main() -> None:
         path = MOSD / f"learn{number}.pcd"
         cloud = read_cloud(path)
         labels = read_point_labels(path)
-        points = np.full((cloud.n_input, 3), np.nan)
-        points[cloud.indices] = cloud.points
+        points = cloud.file_points()
         if args.up == "exact":
             up = table_up(points, labels)
         elif args.up == "auto":

@@ -94,7 +94,7 @@ def test_a_message_without_xyz_is_an_error_for_that_frame_only(tmp_path):
         writer.write(connection, 1, store.serialize_cdr(message, message.__msgtype__))
     (item,) = list(read_bag(tmp_path / "noxyz"))
     assert isinstance(item, DataFileError) and "has no x, y, z field" in str(item)
-    assert "/points #0" in str(item)
+    assert "/points #0" in str(item) and item.index == 0
 
 
 @pytest.fixture(scope="module")

@@ -399,3 +399,17 @@ def test_segment_by_geometry_alone_and_a_smaller_table(tmp_path, desk):
     bad = runner.invoke(app, ["segment", str(tmp_path / "desk.pcd"), "--json", str(out),
                               "--colour-tolerance", "-1"])  # fmt: skip
     assert bad.exit_code == 2 and "--colour-tolerance must be positive" in bad.output
+
+
+def test_an_ascii_pcd_promising_more_values_than_its_text_holds_is_refused(tmp_path):
+    path = tmp_path / "bomb.pcd"
+    path.write_bytes(b"# .PCD v0.7\nVERSION 0.7\nFIELDS x\nSIZE 4\nTYPE F\nCOUNT 1000000000\n"
+                     b"WIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\n"
+                     b"DATA ascii\n1\n")  # fmt: skip
+    with pytest.raises(pqsr.DataFileError, match="promises 1,000,000,000 values"):
+        pqsr.read_cloud(path)
+    path.write_bytes(b"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
+                     b"COUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\n"
+                     b"DATA ascii\n1 2 3")  # fmt: skip
+    # (above: the shortest text that holds three values)
+    assert pqsr.read_cloud(path).points.tolist() == [[1.0, 2.0, 3.0]]

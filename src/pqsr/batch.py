@@ -25,9 +25,10 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from .errors import DataFileError, PqsrError
-from .io.bags import BagFrame, is_bag, read_bag
+from .io.bags import BagFrame, FrameError, is_bag, read_bag
 from .io.clouds import PointCloud, read_cloud
 from .parallel import map_ordered
 from .segmentation import SegmentationParams
@@ -108,33 +109,23 @@ def frames(
                     yield Frame(item.source, item.index, item.stamp, item.frame_id, item.topic,
                                 item.cloud)  # fmt: skip
                 else:
-                    yield Frame(str(path), _message_index(item), error=str(item))
+                    index = item.index if isinstance(item, FrameError) else None
+                    yield Frame(str(path), index, error=str(item))
         except DataFileError as error:
             yield Frame(str(path), error=str(error))
 
 
-def _message_index(error: DataFileError) -> int | None:
-    text = str(error.path)
-    if "#" in text and text.endswith("]"):
-        try:
-            return int(text.rsplit("#", 1)[1][:-1])
-        except ValueError:
-            return None
-    return None
-
-
-def load_recognizer(model_text: str, params: SegmentationParams, seed: int, unknown: bool):
-    """A :class:`~pqsr.recognizer.Recognizer` from a model file's text (each worker's setup:
-    the text travels, not a path, so a cluster needs no shared file system for it)."""
-    import tempfile
-
-    from .models import load_model
+def load_recognizer(
+    model_file: bytes, source: str, params: SegmentationParams, seed: int, unknown: bool
+):
+    """A :class:`~pqsr.recognizer.Recognizer` from a model file's bytes (each worker's setup:
+    the bytes travel, not a path, so a cluster needs no shared file system for them)."""
+    from .errors import KnowledgeFileError
+    from .io.files import parse_json
+    from .models import model_from_data
     from .recognizer import Recognizer
 
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "model.json"
-        path.write_text(model_text)
-        model = load_model(path)
+    model = model_from_data(parse_json(model_file, source, KnowledgeFileError), source)
     recognizer = Recognizer(model, params, seed)
     recognizer.unknown = unknown
     return recognizer
@@ -247,13 +238,15 @@ def detect_many(
         ``resume``. Bad frames are not raised: they are lines with an ``error``.
     """
     from .io.files import read_bytes
-    from .models import load_model
 
     began = time.perf_counter()
     out = Path(out)
     paths = expand_inputs(inputs)
-    load_model(model)  # a bad model file fails here, once, with its name
-    text = read_bytes(model).decode("utf-8")
+    params = SegmentationParams() if params is None else params
+    model_file = read_bytes(model)
+    # A bad model file fails here, once, naming it; the serial loop uses this recognizer,
+    # each worker loads its own from the same bytes.
+    loaded = load_recognizer(model_file, str(model), params, seed, unknown)
     done_before: set = set()
     regular = out.is_file() or not out.exists()  # a FIFO or /dev/stdout is written as a stream
     if regular and out.exists() and not resume:
@@ -261,7 +254,6 @@ def detect_many(
     if resume and regular and out.exists():
         done_before = written_keys(out)
         _cut_partial_line(out)
-    params = SegmentationParams() if params is None else params
     summary = BatchSummary(errors=[])
     skipped = 0
 
@@ -273,7 +265,11 @@ def detect_many(
                 continue
             yield frame
 
-    setup = functools.partial(load_recognizer, text, params, seed, unknown)
+    setup: Callable[[], Any] = functools.partial(
+        load_recognizer, model_file, str(model), params, seed, unknown
+    )
+    if workers == 1 and scheduler is None:
+        setup = functools.partial(_same, loaded)
     with open(out, "a", encoding="utf-8") as stream:
         for line in map_ordered(detect_frame, todo(), setup, workers, scheduler, batch=4):
             stream.write(json.dumps(line, separators=(",", ":")) + "\n")
@@ -291,6 +287,10 @@ def detect_many(
     summary.skipped = skipped
     summary.seconds = time.perf_counter() - began
     return summary
+
+
+def _same(value: Any) -> Any:
+    return value
 
 
 def _cut_partial_line(path: Path) -> None:

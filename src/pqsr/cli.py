@@ -539,29 +539,11 @@ def score_segments(
     """Score a segmentation against a labelled cloud: parts found (IoU >= 0.5), segments per
     object, the table plane's distance to the labelled table."""
     _outputs([json_out], [cloud, segments])
-    import numpy as np
-
     from .console import segment_score_table
-    from .errors import DataFileError
-    from .io.clouds import read_cloud
-    from .io.files import read_json
     from .report import write_json
-    from .segment_score import read_point_labels, score_segmentation
+    from .segment_score import score_file
 
-    labels = read_point_labels(cloud)
-    document: Any = read_json(segments)
-    try:
-        indices = [np.asarray(s["indices"], dtype=np.int64) for s in document["segments"]]
-        plane = np.array(document["table"]["plane"], dtype=np.float64)
-    except (KeyError, TypeError, ValueError, OverflowError):
-        raise DataFileError(segments, "not a segments file from `pqsr segment`") from None
-    loaded = read_cloud(cloud)
-    points = np.full((loaded.n_input, 3), np.nan)
-    points[loaded.indices] = loaded.points
-    try:
-        score = score_segmentation(labels, indices, points, plane, min_points)
-    except ValueError as error:
-        raise DataFileError(segments, str(error)) from None
+    score = score_file(cloud, segments, min_points)
     segment_score_table(console, cloud.name, score)
     if json_out is not None:
         write_json(json_out, score.to_dict())

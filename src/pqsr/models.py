@@ -51,6 +51,7 @@ __all__ = [
     "SceneModel",
     "load_model",
     "make_model",
+    "model_from_data",
     "save_model",
 ]
 
@@ -89,7 +90,14 @@ def load_model(path: str | Path) -> PaperModel | LearnedModel:
         malformed or inconsistent.
     """
     path = Path(path)
-    data = check_format(read_json(path, KnowledgeFileError), path)
+    return model_from_data(read_json(path, KnowledgeFileError), path)
+
+
+def model_from_data(data: object, path: str | Path) -> PaperModel | LearnedModel:
+    """A model from a model file's parsed JSON (:func:`load_model` without the reading);
+    errors name ``path``."""
+    path = Path(path)
+    data = check_format(data, path)
     name = data["model"]
     if not isinstance(name, str) or name not in MODELS:
         raise KnowledgeFileError(path, f"unknown model {name!r}; known: {', '.join(MODELS)}")

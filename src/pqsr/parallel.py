@@ -8,13 +8,13 @@ in flight), so a recording of thousands of frames is never held in memory at onc
 results come back in item order, each as soon as it and those before it are done.
 
 * ``workers=1`` and no scheduler: a plain loop in this process.
-
-Every mode computes on one thread per process (BLAS and OpenMP pools limited to 1), so the
-results are the same to the bit serially, on processes and on Dask.
 * ``workers=N``: N processes on this machine (``concurrent.futures``, spawn-safe).
 * ``scheduler="local"``: a Dask ``LocalCluster`` of ``workers`` single-threaded processes;
   ``scheduler="tcp://host:8786"``: an existing Dask cluster. Needs ``pqsr[dask]``. Each
   Dask task is a batch of ``batch`` items, to pay the scheduling cost once for several.
+
+Every mode computes on one thread per process (BLAS and OpenMP pools limited to 1), so the
+results are the same to the bit serially, on processes and on Dask.
 
 ``setup`` and ``task`` must be picklable (module-level functions, or ``functools.partial``
 of them) for anything but the serial loop.
@@ -27,42 +27,23 @@ import pickle
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
 from typing import Any
+
+from threadpoolctl import threadpool_limits
 
 _STATE: dict[str, Any] = {}
 """Each worker process's states, by the digest of the setup that made them."""
 
 
-_LIMITS: list[Any] = []
-
-
-@contextmanager
-def _one_thread() -> Iterator[None]:
-    """The serial loop computes on one thread too, as each worker does: the results are then
-    the same to the bit however the work runs (a BLAS on several threads sums in another
-    order), and small matrices go faster so (leave-one-desk-out with 20 classes: 65 s, not
-    146 s, on this 2-core machine)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - scikit-learn brings it
-        yield
-        return
-    with threadpool_limits(limits=1):
-        yield
-
-
-def _one_thread_each() -> None:
-    """Each worker process computes on one thread: N workers with a BLAS thread pool each on
-    N cores oversubscribe them (2 workers ran slower than 1 on this 2-core machine)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - scikit-learn brings it
-        return
-    _LIMITS.append(threadpool_limits(limits=1))
+_LIMITED: list[Any] = []
+"""The thread limit of this worker process, once it is set (kept so it stays in force)."""
 
 
 def _state(setup: Callable[[], Any], key: str) -> Any:
+    """A worker's state, made on its first task; the worker then computes on one thread, as
+    the serial loop does (see :func:`map_ordered`)."""
+    if not _LIMITED:
+        _LIMITED.append(threadpool_limits(limits=1))
     if key not in _STATE:
         _STATE.clear()  # one setup at a time per worker
         _STATE[key] = setup()
@@ -106,7 +87,10 @@ def map_ordered(
     if batch < 1:
         raise ValueError(f"batch must be at least 1; got {batch}")
     if scheduler is None and workers == 1:
-        with _one_thread():
+        # One thread, as every worker: a BLAS on several threads sums in another order (the
+        # results would differ in the last bits between modes) and, with N workers, N pools
+        # oversubscribe the cores (2 workers ran slower than 1 on a 2-core machine).
+        with threadpool_limits(limits=1):
             state = setup()
             for item in items:
                 yield task(state, item)
@@ -114,7 +98,7 @@ def map_ordered(
     key = hashlib.sha256(pickle.dumps(setup)).hexdigest()
     batches = _batches(items, batch)
     if scheduler is None:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread_each) as pool:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
             yield from _ordered(lambda b: pool.submit(_run_batch, setup, key, task, b),
                                 batches, 2 * workers)  # fmt: skip
         return

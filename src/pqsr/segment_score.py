@@ -190,3 +190,29 @@ def score_segmentation(
             distance = float(np.median(np.abs(on @ np.asarray(plane[:3]) + plane[3])))
     return SegmentationScore(parts, dict(sorted(per_object.items())), distance,
                              len(segment_indices))  # fmt: skip
+
+
+def score_file(cloud: str | Path, segments: str | Path, min_points: int = 100) -> SegmentationScore:
+    """Score ``pqsr segment``'s JSON of a labelled cloud against the cloud's labels.
+
+    Raises
+    ------
+    DataFileError
+        Naming the cloud (unreadable, no ``label`` field) or the segments file (not one
+        ``pqsr segment`` wrote, or of another cloud).
+    """
+    from .io.clouds import read_cloud
+    from .io.files import read_json
+
+    labels = read_point_labels(cloud)
+    document = read_json(segments)
+    try:
+        indices = [np.asarray(s["indices"], dtype=np.int64) for s in document["segments"]]  # type: ignore[index]
+        plane = np.array(document["table"]["plane"], dtype=np.float64)  # type: ignore[index]
+    except (KeyError, TypeError, ValueError, OverflowError):
+        raise DataFileError(segments, "not a segments file from `pqsr segment`") from None
+    try:
+        return score_segmentation(labels, indices, read_cloud(cloud).file_points(), plane,
+                                  min_points)  # fmt: skip
+    except ValueError as error:
+        raise DataFileError(segments, str(error)) from None

@@ -138,7 +138,7 @@ def _fit_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
     return normal, float(-normal @ centroid)
 
 
-def _ransac_horizontal(
+def _ransac_plane(
     points: np.ndarray,
     up: np.ndarray | None,
     params: SegmentationParams,
@@ -237,7 +237,7 @@ def find_support_plane(
     remaining = np.arange(len(points))
     planes: list[Plane] = []
     for _ in range(3):
-        plane = _ransac_horizontal(points[remaining], up, params, rng)
+        plane = _ransac_plane(points[remaining], up, params, rng)
         if plane is None or len(plane.inliers) < params.min_plane_points:
             break
         planes.append(Plane(plane.normal, plane.offset, remaining[plane.inliers]))
@@ -455,7 +455,7 @@ def estimate_up(
     remaining = np.arange(len(points))
     found: list[tuple[np.ndarray, int]] = []
     for _ in range(4):
-        plane = _ransac_horizontal(points[remaining], None, params, rng, sensor, patch=False)
+        plane = _ransac_plane(points[remaining], None, params, rng, sensor, patch=False)
         if plane is None or len(plane.inliers) < least:
             break
         found.append((plane.normal, len(plane.inliers)))

@@ -62,6 +62,15 @@ class BagFrame:
     cloud: PointCloud
 
 
+class FrameError(DataFileError):
+    """A message of a bag that could not be made a cloud; ``index`` is its position on the
+    topic (as :attr:`BagFrame.index`)."""
+
+    def __init__(self, path: str | Path, problem: str, index: int) -> None:
+        super().__init__(path, problem)
+        self.index = index
+
+
 def decode_pointcloud2(message: object, source: str = "<message>") -> PointCloud:
     """A ``sensor_msgs/PointCloud2`` message (as ``rosbags`` deserialises it) as a cloud.
 
@@ -159,8 +168,9 @@ def read_bag(
     Yields
     ------
     BagFrame, or DataFileError
-        A frame, or the error of a message that could not be decoded (naming the bag, the
-        topic and the message), so that a caller can count it and go on.
+        A frame, or the error of a message that could not be decoded (a :class:`FrameError`
+        naming the bag, the topic and the message), or of a chunk that could not be read (the
+        last item), so that a caller can count it and go on.
 
     Raises
     ------
@@ -225,10 +235,11 @@ def read_bag(
                 header = message.header  # type: ignore[attr-defined]
                 stamp = int(header.stamp.sec) * 10**9 + int(header.stamp.nanosec)
             except DataFileError as error:
-                yield error
+                yield FrameError(where, error.problem, index)
                 continue
             except Exception as error:  # a message that does not deserialise
-                yield DataFileError(where, f"not a PointCloud2 message ({_one_line(error)})")
+                problem = f"not a PointCloud2 message ({_one_line(error)})"
+                yield FrameError(where, problem, index)
                 continue
             yield BagFrame(str(path), topic, index, stamp, str(header.frame_id), cloud)
     finally:

@@ -71,6 +71,13 @@ class PointCloud:
     def __len__(self) -> int:
         return len(self.points)
 
+    def file_points(self) -> np.ndarray:
+        """Every point of the file in file order, NaN where it was not finite: shape
+        (n_input, 3) (an organised cloud's image again)."""
+        out = np.full((self.n_input, 3), np.nan)
+        out[self.indices] = self.points
+        return out
+
     @classmethod
     def from_points(
         cls, points: np.ndarray, colours: np.ndarray | None = None, source: str | None = None
@@ -217,6 +224,12 @@ def check_pcd_header(raw: bytes, path: Path) -> None:
         )  # fmt: skip
     data = fields.get("DATA", [""])[0].lower()
     body = len(raw) - (line_end + 1 if line_end >= 0 else len(raw))
+    values = points * sum(counts)
+    if data == "ascii" and values > (body + 1) // 2:  # each value takes a digit and a space
+        raise DataFileError(
+            path, f"truncated: the header promises {values:,} values, the file's "
+            f"{body:,} bytes of text hold at most {(body + 1) // 2:,}"
+        )  # fmt: skip
     if data == "binary" and promised > body:
         raise DataFileError(
             path, f"truncated: the header promises {promised:,} bytes of points, the file "

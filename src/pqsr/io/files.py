@@ -37,7 +37,11 @@ def read_bytes(
 
 def read_json(path: str | Path, error: type[DataFileError] = DataFileError) -> object:
     """Parse a JSON file; a missing, unreadable or malformed file raises ``error`` naming it."""
-    raw = read_bytes(path, error)
+    return parse_json(read_bytes(path, error), path, error)
+
+
+def parse_json(raw: bytes, path: str | Path, error: type[DataFileError] = DataFileError) -> object:
+    """Parse the bytes of a JSON file (as :func:`read_json` does; errors name ``path``)."""
     try:
         return json.loads(raw.decode("utf-8"), parse_int=_bounded_int)
     except (json.JSONDecodeError, UnicodeDecodeError) as failure:
