@@ -51,8 +51,11 @@ def main() -> None:
     args = parser.parse_args()
     if not MOSD.is_dir():
         sys.exit(f"skipped: {MOSD} is absent (see shared/data/README.md)")
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)  # one core, as the figures are quoted
     from pqsr.io.clouds import read_cloud
-    from pqsr.segment_score import read_point_labels, score_segmentation
+    from pqsr.segment_score import read_point_labels, score_segmentation, whole_objects
     from pqsr.segmentation import SegmentationError, SegmentationParams, segment_cloud
 
     low, high = (int(v) for v in args.clouds.split("-"))
@@ -74,14 +77,23 @@ def main() -> None:
         try:
             segmentation = segment_cloud(cloud, params, 0)
         except SegmentationError as error:
-            rows.append((number, None, time.perf_counter() - began, str(error)))
+            rows.append((number, None, time.perf_counter() - began, str(error), None))
             continue
         seconds = time.perf_counter() - began
-        indices = [cloud.indices[segmentation.labels == s] for s in range(segmentation.n_segments)]
+        parts = segmentation.labels if segmentation.parts is None else segmentation.parts
+        objects = [cloud.indices[segmentation.labels == s] for s in range(segmentation.n_segments)]
+        surfaces = [cloud.indices[parts == s] for s in range(int(parts.max()) + 1)]
         plane = np.append(segmentation.plane.normal, segmentation.plane.offset)
-        rows.append((number, score_segmentation(labels, indices, points, plane), seconds, ""))
+        whole = score_segmentation(whole_objects(labels), objects, points, plane)
+        rows.append((number, score_segmentation(labels, surfaces, points, plane), seconds, "",
+                     whole))  # fmt: skip
+    print(
+        "labelled parts (each label of 20 or more) against pqsr's parts, and whole objects "
+        "(label // 10) against its segments"
+    )
     print(f"{'category':>10} {'clouds':>6} {'tables':>6} {'parts':>6} {'found':>6} "
-          f"{'fraction':>8} {'seg/obj':>8} {'plane cm':>8} {'s/cloud':>8}")  # fmt: skip
+          f"{'fraction':>8} {'objects':>7} {'found':>6} {'fraction':>8} {'seg/obj':>8} "
+          f"{'plane cm':>8} {'s/cloud':>8}")  # fmt: skip
     for name, members in [*CATEGORIES.items(), ("all", range(0, 45))]:
         chosen = [r for r in rows if r[0] in members]
         if not chosen:
@@ -89,14 +101,18 @@ def main() -> None:
         scored = [r[1] for r in chosen if r[1] is not None]
         parts = [p for s in scored for p in s.parts]
         found = sum(p.found for p in parts)
-        per_object = [n for s in scored for n in s.segments_per_object.values()]
+        whole = [p for r in chosen if r[4] is not None for p in r[4].parts]
+        whole_found = sum(p.found for p in whole)
+        per_object = [n for r in chosen if r[4] is not None
+                      for n in r[4].segments_per_object.values()]  # fmt: skip
         plane = [s.table_distance for s in scored]
         per = np.median(per_object) if per_object else 0.0
         print(f"{name:>10} {len(chosen):>6} {len(scored):>6} {len(parts):>6} {found:>6} "
-              f"{found / max(len(parts), 1):>8.2f} {per:>8.1f} "
+              f"{found / max(len(parts), 1):>8.2f} {len(whole):>7} {whole_found:>6} "
+              f"{whole_found / max(len(whole), 1):>8.2f} {per:>8.1f} "
               f"{100 * np.median(plane) if plane else float('nan'):>8.2f} "
               f"{np.median([r[2] for r in chosen]):>8.3f}")  # fmt: skip
-    for number, score, _, error in rows:
+    for number, score, _, error, _ in rows:
         if score is None:
             print(f"learn{number}: {error}")
 

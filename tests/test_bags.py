@@ -21,7 +21,8 @@ runner = CliRunner()
 
 
 def _organised(seed: int = 0):
-    """A desk cloud as an organised frame (NaN kept): points, colours, width, height."""
+    """A desk cloud laid out as a 64-wide grid (NaN kept; its rows are not a sensor's image):
+    points, colours, width, height."""
     cloud, _ = desk_cloud(seed, spacing=0.01)
     n = len(cloud.points) - len(cloud.points) % 64
     points = cloud.points[:n].copy()
@@ -97,6 +98,16 @@ def test_a_message_without_xyz_is_an_error_for_that_frame_only(tmp_path):
     assert "/points #0" in str(item) and item.index == 0
 
 
+def _camera_frame(seed: int):
+    """A simulated Kinect V2 frame (512 x 424, NaN for missing depth) in the camera's optical
+    frame, as a robot's recording holds it: points, colours, width, height."""
+    from pqsr.simulate import HEIGHT, WIDTH, dataset_scene
+
+    _, frame, _ = dataset_scene(seed, 0)
+    points = (frame.points - frame.camera.position) @ frame.camera.rotation
+    return points, frame.colours, WIDTH, HEIGHT
+
+
 @pytest.fixture(scope="module")
 def model_file(tmp_path_factory):
     observer = BoxObserver()
@@ -107,7 +118,7 @@ def model_file(tmp_path_factory):
 
 
 def test_detect_on_bags_is_the_same_serially_on_processes_and_on_dask(tmp_path, model_file):
-    frames = [_organised(seed) for seed in range(3)]
+    frames = [_camera_frame(seed) for seed in range(3)]
     write_bag(tmp_path / "desks.bag", frames, ros=1)
     write_bag(tmp_path / "desks2", frames[:2], ros=2)
     empty = np.full((64 * 10, 3), np.nan)

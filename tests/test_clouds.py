@@ -162,8 +162,11 @@ def test_features_are_invariant_under_a_rigid_motion_of_the_cloud(desk, segmente
 
 def test_clouds_without_a_table_empty_or_all_nan_get_clear_errors():
     rng = np.random.default_rng(0)
-    with pytest.raises(SegmentationError, match=r"no horizontal support plane|no horizontal plane"):
+    with pytest.raises(SegmentationError, match=r"no plane with at least 500 points to find up"):
         segment_cloud(PointCloud.from_points(rng.uniform(-1, 1, (20000, 3))))
+    with pytest.raises(SegmentationError, match=r"no horizontal support plane"):
+        segment_cloud(PointCloud.from_points(rng.uniform(-1, 1, (20000, 3))),
+                      SegmentationParams(up=(0, 0, 1)))  # fmt: skip
     with pytest.raises(SegmentationError, match="no finite points"):
         segment_cloud(PointCloud.from_points(np.zeros((0, 3))))
     with pytest.raises(SegmentationError, match=r"no finite points \(50 in the file\)"):
@@ -309,7 +312,7 @@ def test_score_segments_on_a_hand_made_labelled_cloud(tmp_path, desk):
     each box whole, so every part is found with IoU near 1, one segment per object."""
     import pypcd4
 
-    from pqsr.segment_score import score_segmentation
+    from pqsr.segment_score import score_segmentation, whole_objects
 
     cloud, truth = desk
     own = truth[cloud.indices]
@@ -327,16 +330,37 @@ def test_score_segments_on_a_hand_made_labelled_cloud(tmp_path, desk):
     result = runner.invoke(app, ["score-segments", labelled, "--segments", str(segments),
                                  "--json", scores])  # fmt: skip
     assert result.exit_code == 0, result.output
-    assert "3 of 3 parts found" in result.output
+    assert "3 of 3 parts found" in result.output and "3 of 3 whole objects" in result.output
     score = json.loads((tmp_path / "score.json").read_text())
-    assert score["segments_per_object"] == {"2": 1, "3": 1, "4": 1}
-    assert all(p["best_iou"] > 0.8 for p in score["parts"]) and score["table_distance"] < 0.005
+    assert score["objects"]["segments_per_object"] == {"2": 1, "3": 1, "4": 1}
+    assert all(p["best_iou"] > 0.8 for p in score["parts"]["parts"])
+    assert score["parts"]["table_distance"] < 0.005
+    # A segment made of two parts: its parts are scored against the labelled parts, the
+    # segment against the whole object (labels 40 and 41 are one object).
+    document = json.loads(segments.read_text())
+    box = document["segments"][0]["indices"]
+    relabelled = labels.copy()
+    relabelled[box[: len(box) // 3]] = labels[box[0]] + 1  # a second part of that object
+    out = pypcd4.PointCloud.from_points([*columns[:3], relabelled], ("x", "y", "z", "label"),
+                                        types)  # fmt: skip
+    out.save(tmp_path / "parts.pcd")
+    document["segments"][0]["parts"] = [box[len(box) // 3 :], box[: len(box) // 3]]
+    (tmp_path / "parts.json").write_text(json.dumps(document))
+    result = runner.invoke(app, ["score-segments", str(tmp_path / "parts.pcd"), "--segments",
+                                 str(tmp_path / "parts.json"), "--json", scores])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "4 of 4 parts found" in result.output and "3 of 3 whole objects" in result.output
+    score = json.loads((tmp_path / "score.json").read_text())
+    first, second = score["parts"]["parts"][:2]  # the box's label, and its new part's
+    assert second["best_iou"] == 1.0 and first["best_iou"] > 0.8 and first["object"] == 2
     # By hand: part 20 of 4 points, segment 0 holds 3 of them and 1 other: IoU 3 / (4 + 4 - 3).
     by_hand = score_segmentation(np.array([20, 20, 20, 20, 30, 1]), [np.array([0, 1, 2, 4])],
                                  min_points=1)  # fmt: skip
     found = [(p.label, p.best_iou, p.found) for p in by_hand.parts]
     assert found == [(20, 0.6, True), (30, 0.25, False)]  # 30: 1 in common of 1 + 4 - 1
     assert by_hand.segments_per_object == {2: 1, 3: 0}
+    np.testing.assert_array_equal(whole_objects(np.array([0, 1, 5, 20, 21, 29, 30, 47])),
+                                  [0, 1, 5, 20, 20, 20, 30, 40])  # fmt: skip
     result = runner.invoke(app, ["score-segments", str(tmp_path / "labelled.pcd"), "--segments",
                                  str(tmp_path / "labelled.pcd")])  # fmt: skip
     assert result.exit_code == 2 and "not valid JSON" in result.output

@@ -15,6 +15,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("scene",),
     ("classes",),
     ("io.annotations", "io.clouds", "io.probabilities", "relations", "features"),
+    ("surfaces",),
     ("fields", "segmentation", "io.bags"),
     ("search",),
     ("knowledge", "perception", "context"),

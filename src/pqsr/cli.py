@@ -192,7 +192,7 @@ def _paths(values: list[str] | None) -> list[Path]:
 
 
 def _segmentation_params(
-    up: str, colour_tolerance: str = "60", min_table_area: float = 0.25
+    up: str, colour_tolerance: str = "60", min_table_area: float = 0.1
 ) -> SegmentationParams:
     from .segmentation import SegmentationParams
 
@@ -503,9 +503,9 @@ def segment(
     cloud: Annotated[Path, typer.Argument(help="A .pcd or .ply cloud.")],
     json_out: Annotated[Path, typer.Option("--json", help="Segments as JSON.")],
     png: Annotated[Path | None, typer.Option(help="Top-down picture of the segments.")] = None,
-    up: UpOption = "0,0,1",
+    up: UpOption = "auto",
     colour_tolerance: ColourOption = "60",
-    min_table_area: TableAreaOption = 0.25,
+    min_table_area: TableAreaOption = 0.1,
     seed: SeedOption = 0,
 ) -> None:
     """Find the table and the objects on it; write every segment with its points and box."""
@@ -536,17 +536,17 @@ def score_segments(
         int, typer.Option(help="Score parts of at least this many points.")
     ] = 100,
 ) -> None:
-    """Score a segmentation against a labelled cloud: parts found (IoU >= 0.5), segments per
-    object, the table plane's distance to the labelled table."""
+    """Score a segmentation against a labelled cloud: parts and whole objects found
+    (IoU >= 0.5), segments per object, the table plane's distance to the labelled table."""
     _outputs([json_out], [cloud, segments])
     from .console import segment_score_table
     from .report import write_json
     from .segment_score import score_file
 
-    score = score_file(cloud, segments, min_points)
-    segment_score_table(console, cloud.name, score)
+    parts, objects = score_file(cloud, segments, min_points)
+    segment_score_table(console, cloud.name, parts, objects)
     if json_out is not None:
-        write_json(json_out, score.to_dict())
+        write_json(json_out, {"parts": parts.to_dict(), "objects": objects.to_dict()})
         _say(f"wrote {json_out}")
 
 
@@ -561,7 +561,7 @@ def train_perception(
     combination: Annotated[
         str, typer.Option(help="'mean' (Eq. 1), 'product' or 'multivariate'.")
     ] = "mean",
-    up: UpOption = "0,0,1",
+    up: UpOption = "auto",
     seed: SeedOption = 0,
     class_map: ClassMapOption = None,
 ) -> None:
@@ -630,9 +630,9 @@ def detect(
     resume: Annotated[
         bool, typer.Option(help="--out: continue a results file, after the frames it holds.")
     ] = False,
-    up: UpOption = "0,0,1",
+    up: UpOption = "auto",
     colour_tolerance: ColourOption = "60",
-    min_table_area: TableAreaOption = 0.25,
+    min_table_area: TableAreaOption = 0.1,
     seed: SeedOption = 0,
 ) -> None:
     """Segment a cloud, perceive each object, re-rank with spatial context, label it.
@@ -857,7 +857,7 @@ def train(
     unknown_quantile: Annotated[
         float, typer.Option(help="Share of known objects the Unknown threshold may reject.")
     ] = 0.01,
-    up: UpOption = "0,0,1",
+    up: UpOption = "auto",
     class_map: ClassMapOption = None,
 ) -> None:
     """Fit a whole recognizer (perception and context) and write it to one model file."""

@@ -258,17 +258,23 @@ def search_table(console: Console, result: dict) -> None:
     console.print(table)
 
 
-def segment_score_table(console: Console, name: str, score: SegmentationScore) -> None:
-    """Each labelled part's best IoU, and the summary of a segmentation's score."""
-    table = Table(title=Text(f"Segments of {name} against its labels"))
+def segment_score_table(
+    console: Console, name: str, parts: SegmentationScore, objects: SegmentationScore
+) -> None:
+    """Each labelled part's best IoU with a part found, and the summary of the parts' and the
+    whole objects' scores."""
+    table = Table(title=Text(f"Parts of {name} against its labels"))
     for column in ("part", "object", "points", "best IoU", "found", "segments in object"):
         table.add_column(column, justify="left" if column == "part" else "right")
-    for part in score.parts:
+    for part in parts.parts:
         table.add_row(str(part.label), str(part.object), str(part.n_points),
                       f"{part.best_iou:.2f}", "yes" if part.found else "no",
-                      str(score.segments_per_object.get(part.object, 0)))  # fmt: skip
+                      str(objects.segments_per_object.get(part.object, 0)))  # fmt: skip
     console.print(table)
-    found = sum(p.found for p in score.parts)
-    console.print(Text(f"{found} of {len(score.parts)} parts found (IoU >= 0.5); "
-                       f"{score.n_segments} segments; table plane {100 * score.table_distance:.2f} "
-                       "cm from the labelled table (median)"))  # fmt: skip
+    found = sum(p.found for p in parts.parts)
+    whole = sum(p.found for p in objects.parts)
+    console.print(Text(f"{found} of {len(parts.parts)} parts found (IoU >= 0.5) among "
+                       f"{parts.n_segments} parts; {whole} of {len(objects.parts)} whole objects "
+                       f"among {objects.n_segments} segments; table plane "
+                       f"{100 * parts.table_distance:.2f} cm from the labelled table "
+                       "(median)"))  # fmt: skip

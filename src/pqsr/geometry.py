@@ -63,6 +63,27 @@ def footprint_corners(
     return centres + local @ rotations.transpose(0, 2, 1)
 
 
+def _outside_octagon(points_2d: np.ndarray) -> np.ndarray:
+    """The points that may be vertices of the convex hull: those not strictly inside the
+    convex polygon of the eight extreme points along x, y and the two diagonals (the
+    Akl-Toussaint heuristic; exact, and it leaves a few hundred of a plane's 10^5 points)."""
+    if len(points_2d) < 64:
+        return points_2d
+    x, y = points_2d[:, 0], points_2d[:, 1]
+    extremes = [np.argmin(x), np.argmin(x + y), np.argmin(y), np.argmax(x - y),
+                np.argmax(x), np.argmax(x + y), np.argmax(y), np.argmin(x - y)]  # fmt: skip
+    polygon = points_2d[extremes]  # counter-clockwise, possibly with repeats
+    edges = np.roll(polygon, -1, axis=0) - polygon
+    keep = np.linalg.norm(edges, axis=1) > 0
+    polygon, edges = polygon[keep], edges[keep]
+    if len(polygon) < 3:
+        return points_2d
+    inside = np.ones(len(points_2d), dtype=bool)
+    for corner, edge in zip(polygon, edges, strict=True):
+        inside &= edge[0] * (y - corner[1]) - edge[1] * (x - corner[0]) > 0
+    return points_2d[~inside]
+
+
 def minimum_area_rectangle(points_2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Smallest-area rectangle holding 2-D points (rotating calipers on the convex hull).
 
@@ -80,7 +101,7 @@ def minimum_area_rectangle(points_2d: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """
     from scipy.spatial import ConvexHull, QhullError
 
-    points_2d = np.asarray(points_2d, dtype=float)
+    points_2d = _outside_octagon(np.asarray(points_2d, dtype=float))
     try:
         hull = points_2d[ConvexHull(points_2d).vertices]
     except (QhullError, ValueError):
@@ -105,3 +126,21 @@ def minimum_area_rectangle(points_2d: np.ndarray) -> tuple[np.ndarray, np.ndarra
     if size[1] > size[0]:
         size, angle = size[::-1], angle + np.pi / 2
     return centre, size, float(np.arctan2(np.sin(angle), np.cos(angle)))
+
+
+def quaternion_matrix(quaternion: tuple[float, float, float, float] | np.ndarray) -> np.ndarray:
+    """The rotation matrix of a unit quaternion ``(w, x, y, z)``: shape (3, 3).
+
+    Examples
+    --------
+    >>> np.round(quaternion_matrix((np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4))), 6) + 0.0
+    array([[ 0., -1.,  0.],
+           [ 1.,  0.,  0.],
+           [ 0.,  0.,  1.]])
+    """
+    w, x, y, z = np.asarray(quaternion, dtype=float) / np.linalg.norm(quaternion)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip

@@ -91,6 +91,20 @@ class SegmentedCloud:
         return self.segmentation.labels
 
     @cached_property
+    def part_indices(self) -> list[list[np.ndarray]]:
+        """Each segment's parts (:attr:`pqsr.segmentation.Segmentation.parts`), as file
+        positions: one list per segment, one array per part, largest part first."""
+        segmentation = self.segmentation
+        parts = segmentation.labels if segmentation.parts is None else segmentation.parts
+        out: list[list[np.ndarray]] = []
+        for s in range(segmentation.n_segments):
+            inside = segmentation.labels == s
+            numbers, sizes = np.unique(parts[inside], return_counts=True)
+            order = [int(n) for n in numbers[np.argsort(-sizes, kind="stable")] if n >= 0]
+            out.append([self.cloud.indices[inside & (parts == n)] for n in order])
+        return out
+
+    @cached_property
     def table_features(self) -> np.ndarray:
         """:data:`CLOUD_FEATURES` of the table, measured from the plane's points: shape (F,)."""
         inliers = self.segmentation.plane.inliers
@@ -127,6 +141,11 @@ class SegmentedCloud:
                         "extents": obj.extents.tolist(),
                     },
                     "features": dict(zip(CLOUD_FEATURES, self.features[i].tolist(), strict=True)),
+                    **(
+                        {"parts": [p.tolist() for p in self.part_indices[i]]}
+                        if len(self.part_indices[i]) > 1
+                        else {}
+                    ),
                 }
                 for i, obj in enumerate(self.scene.objects[1:])
             ],

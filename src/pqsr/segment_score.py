@@ -192,8 +192,19 @@ def score_segmentation(
                              len(segment_indices))  # fmt: skip
 
 
-def score_file(cloud: str | Path, segments: str | Path, min_points: int = 100) -> SegmentationScore:
-    """Score ``pqsr segment``'s JSON of a labelled cloud against the cloud's labels.
+def whole_objects(labels: np.ndarray) -> np.ndarray:
+    """Labels with every part of an object given the object's first label (``31 -> 30``),
+    so that :func:`score_segmentation` scores whole objects: shape (n,)."""
+    labels = np.asarray(labels, dtype=np.int64)
+    return np.where(labels >= FIRST_OBJECT_LABEL, labels // 10 * 10, labels)
+
+
+def score_file(
+    cloud: str | Path, segments: str | Path, min_points: int = 100
+) -> tuple[SegmentationScore, SegmentationScore]:
+    """Score ``pqsr segment``'s JSON of a labelled cloud against the cloud's labels: its
+    parts against the labelled parts, its segments against the whole objects
+    (:func:`whole_objects`). A segment the file gives no ``parts`` of is one part.
 
     Raises
     ------
@@ -207,12 +218,23 @@ def score_file(cloud: str | Path, segments: str | Path, min_points: int = 100) -
     labels = read_point_labels(cloud)
     document = read_json(segments)
     try:
-        indices = [np.asarray(s["indices"], dtype=np.int64) for s in document["segments"]]  # type: ignore[index]
+        entries = document["segments"]  # type: ignore[index]
+        indices = [np.asarray(s["indices"], dtype=np.int64) for s in entries]
+        parts = [
+            np.asarray(p, dtype=np.int64)
+            for s, whole in zip(entries, indices, strict=True)
+            for p in (s["parts"] if "parts" in s else [whole])
+        ]
         plane = np.array(document["table"]["plane"], dtype=np.float64)  # type: ignore[index]
+        if any(i.ndim != 1 for i in [*indices, *parts]) or plane.shape != (4,):
+            raise ValueError
     except (KeyError, TypeError, ValueError, OverflowError):
         raise DataFileError(segments, "not a segments file from `pqsr segment`") from None
+    points = read_cloud(cloud).file_points()
     try:
-        return score_segmentation(labels, indices, read_cloud(cloud).file_points(), plane,
-                                  min_points)  # fmt: skip
+        return (
+            score_segmentation(labels, parts, points, plane, min_points),
+            score_segmentation(whole_objects(labels), indices, points, plane, min_points),
+        )
     except ValueError as error:
         raise DataFileError(segments, str(error)) from None

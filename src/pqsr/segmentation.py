@@ -43,7 +43,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .errors import PqsrError
-from .geometry import minimum_area_rectangle
+from .geometry import minimum_area_rectangle, quaternion_matrix
 from .io.clouds import PointCloud
 
 
@@ -55,22 +55,29 @@ class SegmentationError(PqsrError, ValueError):
 class SegmentationParams:
     """Starting parameters of the segmentation (see the module docstring)."""
 
-    up: tuple[float, float, float] | None = (0.0, 0.0, 1.0)
+    up: tuple[float, float, float] | None = None
     plane_threshold: float = 0.01
     max_tilt: float = np.deg2rad(15.0)
     ransac_iterations: int = 300
-    ransac_sample: int = 20000
+    ransac_sample: int = 4000
     min_plane_fraction: float = 0.2
     min_plane_points: int = 500
-    min_table_area: float = 0.25
+    min_table_area: float = 0.1
     min_plane_gap: float = 0.15
-    min_height: float = 0.01
+    min_height: float | None = None
     max_height: float = 1.2
     margin: float = 0.05
     voxel: float = 0.01
     tolerance: float = 0.02
     colour_tolerance: float | None = 60.0
     min_points: int = 100
+    grid: bool | None = None
+    normal_radius: int = 3
+    fold_step: int = 5
+    concave_angle: float = np.deg2rad(40.0)
+    sharp_angle: float = np.deg2rad(120.0)
+    min_patch: int = 100
+    attach_fraction: float = 0.25
 
     def __post_init__(self) -> None:
         if self.up is not None:  # None: found from the cloud (:func:`estimate_up`)
@@ -117,6 +124,12 @@ class Segmentation:
     table_size : ndarray of shape (2,)
         The table rectangle's extents along table x and y; it spans ``[0, size]``.
     n_segments : int
+    params : SegmentationParams
+        The parameters, with the ``up`` found when it was not given.
+    parts : ndarray of int, shape (n,), or None
+        Part of each cloud point, -1 for none: the surfaces each segment is made of (the
+        image-grid segmentation, :mod:`pqsr.surfaces`; a handle, a bowl's inside), each in
+        one segment; the segments themselves when the cloud was clustered.
     """
 
     labels: np.ndarray
@@ -125,6 +138,7 @@ class Segmentation:
     table_size: np.ndarray
     n_segments: int
     params: SegmentationParams = field(default_factory=SegmentationParams)
+    parts: np.ndarray | None = None
 
     def to_table(self, points: np.ndarray) -> np.ndarray:
         """Cloud points (n, 3) in the table frame."""
@@ -132,9 +146,11 @@ class Segmentation:
 
 
 def _fit_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares plane: the scatter matrix's least eigenvector (as an SVD of the points
+    would give, in a fraction of its time)."""
     centroid = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - centroid, full_matrices=False)
-    normal = vt[2]
+    centred = points - centroid
+    normal = np.linalg.eigh(centred.T @ centred)[1][:, 0]
     return normal, float(-normal @ centroid)
 
 
@@ -147,7 +163,8 @@ def _ransac_plane(
     patch: bool = True,
 ) -> Plane | None:
     """The plane with most inliers among normals within ``max_tilt`` of ``up``; with ``up``
-    None, of any orientation, each normal turned towards ``sensor``. ``patch``: keep only the
+    None, of any orientation, each normal turned towards ``sensor`` (along ``WORLD_UP`` when
+    it is None). ``patch``: keep only the
     inliers of its largest connected patch (not for a sparse sample of a cloud)."""
     n = len(points)
     if n < 3:
@@ -159,7 +176,8 @@ def _ransac_plane(
     usable = lengths > 1e-12
     normals = normals[usable] / lengths[usable, None]
     if up is None:
-        towards = sensor - triples[usable][:, 0]
+        anchors = triples[usable][:, 0]
+        towards = np.broadcast_to(WORLD_UP, anchors.shape) if sensor is None else sensor - anchors
         normals *= np.where(np.einsum("ij,ij->i", normals, towards) < 0, -1.0, 1.0)[:, None]
         level = np.ones(len(normals), dtype=bool)
     else:
@@ -177,7 +195,10 @@ def _ransac_plane(
         if len(inliers) < 3:
             return None
         normal, offset = _fit_plane(points[inliers])
-        facing = normal @ up if up is not None else normal @ (sensor - points[inliers[0]])
+        facing = (
+            normal @ up if up is not None
+            else normal @ (WORLD_UP if sensor is None else sensor - points[inliers[0]])
+        )  # fmt: skip
         if facing < 0:
             normal, offset = -normal, -offset
     inliers = np.flatnonzero(np.abs(points @ normal + offset) < params.plane_threshold)
@@ -229,16 +250,20 @@ def find_support_plane(
         When no horizontal plane with ``min_plane_points`` inliers exists.
     """
     params = SegmentationParams() if params is None else params
-    if params.up is None:  # a cloud in its sensor's frame: the sensor at the origin
-        params = replace(params, up=estimate_up(points, np.zeros(3), params, seed))
+    if params.up is None:  # bare points: where they were seen from is not known
+        params = replace(params, up=estimate_up(points, None, params, seed))
     up = np.asarray(params.up, dtype=float)
     up = up / np.linalg.norm(up)
     rng = np.random.default_rng(seed)
+    every = points
+    if len(points) > PLANE_SAMPLE:  # candidates on a sample; the chosen plane on every point
+        points = points[np.sort(rng.choice(len(points), PLANE_SAMPLE, replace=False))]
+    least = params.min_plane_points * len(points) / len(every)
     remaining = np.arange(len(points))
     planes: list[Plane] = []
     for _ in range(3):
         plane = _ransac_plane(points[remaining], up, params, rng)
-        if plane is None or len(plane.inliers) < params.min_plane_points:
+        if plane is None or len(plane.inliers) < least:
             break
         planes.append(Plane(plane.normal, plane.offset, remaining[plane.inliers]))
         remaining = np.delete(remaining, plane.inliers)
@@ -268,7 +293,15 @@ def find_support_plane(
         raise SegmentationError(
             f"no horizontal plane spans a table (at least {params.min_table_area} m²)"
         )
-    return max(sizeable, key=lambda p: heights[id(p)])
+    chosen = max(sizeable, key=lambda p: heights[id(p)])
+    if every is points:
+        return chosen
+    inliers = np.flatnonzero(np.abs(every @ chosen.normal + chosen.offset) < params.plane_threshold)
+    normal, offset = _fit_plane(every[inliers])
+    if normal @ up < 0:
+        normal, offset = -normal, -offset
+    inliers = np.flatnonzero(np.abs(every @ normal + offset) < params.plane_threshold)
+    return Plane(normal, offset, _largest_patch(every, normal, inliers, params.tolerance))
 
 
 def _plane_axes(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -294,20 +327,64 @@ def table_frame(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarra
     """
     z = plane.normal
     e1, e2 = _plane_axes(z)
-    on_plane = points[plane.inliers]
-    angle = _plane_rectangle(points, plane)[2]
+    centre, size, angle = _plane_rectangle(points, plane)
     x = np.cos(angle) * e1 + np.sin(angle) * e2
     if x @ np.array([1.0, 0.0, 0.0]) < 0:  # point the way the cloud's own x points
         x = -x
     y = np.cross(z, x)
     rotation = np.stack([x, y, z])  # rows: table axes in cloud coordinates
-    local = on_plane @ rotation.T
-    corner = np.array([local[:, 0].min(), local[:, 1].min(), -plane.offset])
+    # The rectangle's centre on the plane, in table axes; the corner is half its size back
+    # (the rectangle's sides are the extents of the inliers along x and y).
+    middle = rotation @ (centre[0] * e1 + centre[1] * e2 - plane.offset * z)
+    corner = np.array([middle[0] - size[0] / 2, middle[1] - size[1] / 2, -plane.offset])
     transform = np.eye(4)
     transform[:3, :3] = rotation
     transform[:3, 3] = -corner
-    extent = local[:, :2].max(axis=0) - local[:, :2].min(axis=0)
-    return transform, extent
+    return transform, np.array(size, dtype=float)
+
+
+def over_table(
+    points_table: np.ndarray,
+    table_size: np.ndarray,
+    params: SegmentationParams,
+    distance: np.ndarray | None = None,
+) -> np.ndarray:
+    """The points that may belong to objects: over the table (its rectangle grown by
+    ``margin``), higher than the table's noise and lower than ``max_height``.
+
+    Parameters
+    ----------
+    points_table : ndarray of shape (n, 3)
+        Points in the table frame.
+    table_size : ndarray of shape (2,)
+    params : SegmentationParams
+    distance : ndarray of shape (n,), optional
+        Each point's distance from the sensor. With ``min_height`` None the least height
+        is three standard deviations of a depth camera's noise at that distance
+        (:func:`pqsr.surfaces.depth_noise`), at least ``MIN_HEIGHT``; without distances,
+        ``MIN_HEIGHT`` plus 5 mm.
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+    """
+    from .surfaces import depth_noise
+
+    if params.min_height is not None:
+        least: np.ndarray | float = params.min_height
+    elif distance is None:
+        least = MIN_HEIGHT + 0.005
+    else:
+        least = np.maximum(MIN_HEIGHT, 3.0 * depth_noise(distance))
+    z = points_table[:, 2]
+    return (
+        (z > least)
+        & (z < params.max_height)
+        & (points_table[:, 0] > -params.margin)
+        & (points_table[:, 0] < table_size[0] + params.margin)
+        & (points_table[:, 1] > -params.margin)
+        & (points_table[:, 1] < table_size[1] + params.margin)
+    )
 
 
 def cluster_objects(
@@ -315,6 +392,7 @@ def cluster_objects(
     table_size: np.ndarray,
     params: SegmentationParams | None = None,
     colours: np.ndarray | None = None,
+    distance: np.ndarray | None = None,
 ) -> np.ndarray:
     """Euclidean clusters of the points over the table, in the table frame.
 
@@ -326,6 +404,8 @@ def cluster_objects(
     params : SegmentationParams, optional
     colours : ndarray of shape (n, 3), optional
         RGB of each point; voxels of different colour are then not connected.
+    distance : ndarray of shape (n,), optional
+        Distance of each point from the sensor (see :func:`over_table`).
 
     Returns
     -------
@@ -333,15 +413,7 @@ def cluster_objects(
         Cluster of each point, ``0 .. m - 1`` ordered by size (largest first), -1 otherwise.
     """
     params = SegmentationParams() if params is None else params
-    z = points_table[:, 2]
-    inside = (
-        (z > params.min_height)
-        & (z < params.max_height)
-        & (points_table[:, 0] > -params.margin)
-        & (points_table[:, 0] < table_size[0] + params.margin)
-        & (points_table[:, 1] > -params.margin)
-        & (points_table[:, 1] < table_size[1] + params.margin)
-    )
+    inside = over_table(points_table, table_size, params, distance)
     labels = np.full(len(points_table), -1, dtype=np.int64)
     candidates = np.flatnonzero(inside)
     if len(candidates) == 0:
@@ -425,12 +497,36 @@ def _grow_regions(
     return np.unique(target[region], return_inverse=True)[1].ravel()
 
 
+PLANE_SAMPLE = 20_000
+"""Points of a larger cloud on which :func:`find_support_plane` looks for candidate planes;
+the chosen plane is then refitted to the inliers among every point."""
+
+MIN_HEIGHT = 0.005
+"""Least height of an object's point over the table, metres, however close the sensor."""
+
+SENSOR_OFF_PLANE = 0.05
+"""Metres: a sensor closer than this to the planes it sees is taken for no sensor at all."""
+
+WORLD_UP = np.array([0.0, 0.0, 1.0])
+"""Up of a world frame (z up, as ROS's REP 103 has it), for a cloud whose sensor is unknown."""
+
+OPTICAL_UP = np.array([0.0, -1.0, 0.0])
+"""Rough up of a camera's optical frame (x right, y down, z forward, REP 103): up to about
+60 degrees off the table's up for a camera tilted down at a desk."""
+
+UP_SUPPORT = 0.3
+"""Share of the best-supported plane orientation's inliers another must hold to be up."""
+
 UP_SAMPLE = 5000
 """Points of the cloud :func:`estimate_up` looks at: a plane's direction needs few."""
 
 
 def estimate_up(
-    points: np.ndarray, sensor: np.ndarray, params: SegmentationParams, seed: int = 0
+    points: np.ndarray,
+    sensor: np.ndarray | None,
+    params: SegmentationParams,
+    seed: int = 0,
+    prior: np.ndarray | None = None,
 ) -> tuple[float, float, float]:
     """The table's up direction, not given: the normal of the dominant plane orientation,
     facing the sensor.
@@ -438,9 +534,15 @@ def estimate_up(
     Up to four planes of any orientation are found by seeded RANSAC, one after another on the
     points the others leave; each is oriented towards ``sensor`` (the PCD's VIEWPOINT, the
     origin of a camera-frame cloud). A normal's support is the inliers of every plane parallel
-    to it (within ``max_tilt``): a floor adds to the table's, while a wall, however large,
-    stands alone. The best-supported normal is up; :func:`find_support_plane` then finds the
-    table with it as it would with a given ``up``, at any camera tilt.
+    to it (within ``max_tilt``): a floor adds to the table's, while a wall stands alone. Of the
+    orientations with at least ``UP_SUPPORT`` of the best one's support, up is the one nearest
+    ``prior``, the frame's rough up when it is known (:func:`rough_up`), so a wall larger
+    than the desk in view is not taken for its floor; without a prior, the best-supported.
+    :func:`find_support_plane` then finds the
+    table with it as it would with a given ``up``, at any camera tilt. When ``sensor`` is None
+    (not known) or lies within ``SENSOR_OFF_PLANE`` of one of those planes, so cannot be where
+    the cloud was seen from (a world frame's origin on the floor or at the table's corner), the
+    sign is the side the objects stand on (:func:`_side_with_objects`).
 
     Raises
     ------
@@ -448,26 +550,63 @@ def estimate_up(
         When the cloud holds no plane of ``min_plane_points`` points.
     """
     rng = np.random.default_rng([seed, 7])
+    every = points
     n, size = len(points), min(params.ransac_sample, UP_SAMPLE)
     least = params.min_plane_points * min(1.0, size / max(n, 1))
     if n > size:  # a direction needs no more than a sample of the cloud
         points = points[rng.choice(n, size, replace=False)]
     remaining = np.arange(len(points))
-    found: list[tuple[np.ndarray, int]] = []
+    found: list[Plane] = []
     for _ in range(4):
         plane = _ransac_plane(points[remaining], None, params, rng, sensor, patch=False)
         if plane is None or len(plane.inliers) < least:
             break
-        found.append((plane.normal, len(plane.inliers)))
+        found.append(plane)
         remaining = np.delete(remaining, plane.inliers)
     if not found:
         raise SegmentationError(
             f"no plane with at least {params.min_plane_points} points to find up from"
         )
     cos = np.cos(params.max_tilt)
-    support = [sum(n for m, n in found if abs(float(normal @ m)) >= cos) for normal, _ in found]
-    best = found[int(np.argmax(support))][0]
-    return tuple(float(v) for v in best)  # type: ignore[return-value]
+    group = [[m for m in found if abs(float(p.normal @ m.normal)) >= cos] for p in found]
+    support = np.array([sum(len(m.inliers) for m in g) for g in group], dtype=float)
+    if prior is None:
+        best = int(np.argmax(support))
+    else:
+        sizeable = support >= UP_SUPPORT * support.max()
+        alignment = np.array([abs(float(p.normal @ prior)) for p in found])
+        best = int(np.argmax(np.where(sizeable, alignment, -1.0)))
+    up = found[best].normal
+    if sensor is not None and all(
+        abs(float(m.normal @ sensor) + m.offset) >= SENSOR_OFF_PLANE for m in group[best]
+    ):
+        return tuple(float(v) for v in up)  # type: ignore[return-value]
+    # No sensor, or one lying in a plane it sees (no camera does: a world frame's origin on
+    # the floor or at a table's corner): up is the side the objects stand on.
+    return _side_with_objects(every, up, params, seed)
+
+
+def _side_with_objects(
+    points: np.ndarray, axis: np.ndarray, params: SegmentationParams, seed: int
+) -> tuple[float, float, float]:
+    """Of ``axis`` and ``-axis``, the up under which more points stand on the support plane
+    (within ``max_height`` above it, over its rectangle): turned upside down, the "table"
+    is the lowest plane, with nothing on it. A tie goes to the side along ``WORLD_UP``."""
+    axis = axis * (1.0 if axis @ WORLD_UP >= 0 else -1.0)
+    standing = []
+    for side in (axis, -axis):
+        trial = replace(params, up=(float(side[0]), float(side[1]), float(side[2])))
+        try:
+            plane = find_support_plane(points, trial, seed)
+        except SegmentationError:
+            standing.append(-1)
+            continue
+        transform, size = table_frame(points, plane)
+        local = points @ transform[:3, :3].T + transform[:3, 3]
+        inside = over_table(local, size, replace(trial, min_height=MIN_HEIGHT + 0.005))
+        standing.append(int(inside.sum()))
+    chosen = axis if standing[0] >= standing[1] else -axis
+    return tuple(float(v) for v in chosen)  # type: ignore[return-value]
 
 
 def segment_cloud(
@@ -486,14 +625,111 @@ def segment_cloud(
         raise SegmentationError(
             f"{source}: the cloud has no finite points ({cloud.n_input} in the file)"
         )
+    grid = use_grid(cloud, params)
+    # Where the cloud was seen from: the origin of an image (a camera frame) or a VIEWPOINT
+    # set in the file; not known for other points (a file's default VIEWPOINT is the origin
+    # whatever the frame).
+    known = grid or (cloud.sensor is not None and any(v != 0 for v in cloud.sensor))
+    sensor = np.zeros(3) if cloud.sensor is None else np.asarray(cloud.sensor, float)
     try:
         if params.up is None:
-            sensor = np.zeros(3) if cloud.sensor is None else np.asarray(cloud.sensor, float)
-            params = replace(params, up=estimate_up(cloud.points, sensor, params, seed))
+            where = sensor if known else None
+            prior = rough_up(cloud, grid)
+            params = replace(params, up=estimate_up(cloud.points, where, params, seed, prior))
         plane = find_support_plane(cloud.points, params, seed)
     except SegmentationError as error:
         raise SegmentationError(f"{source}: {error}") from None
     transform, size = table_frame(cloud.points, plane)
     points_table = cloud.points @ transform[:3, :3].T + transform[:3, 3]
-    labels = cluster_objects(points_table, size, params, cloud.colours)
-    return Segmentation(labels, plane, transform, size, int(labels.max() + 1), params)
+    # The noise, so the least height, grows with the distance from the sensor.
+    distance = np.linalg.norm(cloud.points - sensor, axis=1) if known else None
+    if grid:
+        labels, parts = grid_objects(cloud, points_table, size, params, sensor, distance)
+    else:
+        labels = cluster_objects(points_table, size, params, cloud.colours, distance)
+        parts = labels
+    return Segmentation(labels, plane, transform, size, int(labels.max() + 1), params, parts)
+
+
+def rough_up(cloud: PointCloud, grid: bool) -> np.ndarray | None:
+    """The frame's rough up, from how the sensor was held: its camera's up (``OPTICAL_UP``,
+    a camera being tilted but seldom rolled) turned by the VIEWPOINT's orientation, or as it
+    is for an image in its own optical frame; None when the cloud does not tell (points with
+    the default orientation, or none, that are not an image seen from the origin)."""
+    position = cloud.sensor is not None and any(v != 0 for v in cloud.sensor)
+    turn = cloud.sensor_orientation
+    # The identity is every file's default orientation, so it says nothing.
+    if turn is not None and not np.allclose(np.abs(turn), (1.0, 0.0, 0.0, 0.0)):
+        return quaternion_matrix(turn) @ OPTICAL_UP
+    if grid and not position:
+        return OPTICAL_UP
+    return None
+
+
+def use_grid(cloud: PointCloud, params: SegmentationParams) -> bool:
+    """Whether the cloud is segmented on its image grid (:mod:`pqsr.surfaces`): when
+    ``params.grid`` says so, or, with ``grid`` None, when the cloud is organised (a
+    ``width x height`` image with every pixel in the file)."""
+    organised = cloud.height > 1 and cloud.width * cloud.height == cloud.n_input
+    if params.grid and not organised:
+        raise SegmentationError(
+            f"{cloud.source or 'cloud'}: grid segmentation needs an organised cloud "
+            f"(this one is {cloud.width} x {cloud.height} for {cloud.n_input} points)"
+        )
+    return organised if params.grid is None else params.grid
+
+
+def grid_objects(
+    cloud: PointCloud,
+    points_table: np.ndarray,
+    table_size: np.ndarray,
+    params: SegmentationParams,
+    sensor: np.ndarray,
+    distance: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Objects and their parts over the table of an organised cloud, found on its image
+    grid (:func:`pqsr.surfaces.grid_segments`).
+
+    Returns
+    -------
+    objects, parts : ndarray of int, shape (n,)
+        Object and part of each cloud point (rows of ``cloud.points``), each ``0 .. m - 1``
+        by size (largest first), -1 for the plane, noise and segments under ``min_points``.
+    """
+    from .surfaces import grid_segments
+
+    inside = over_table(points_table, table_size, params, distance)
+    mask = np.zeros(cloud.n_input, dtype=bool)
+    mask[cloud.indices[inside]] = True
+    image = cloud.file_points().reshape(cloud.height, cloud.width, 3)
+    parts, objects = grid_segments(
+        image,
+        mask.reshape(cloud.height, cloud.width),
+        sensor,
+        radius=params.normal_radius,
+        step=params.fold_step,
+        concave_angle=params.concave_angle,
+        sharp_angle=params.sharp_angle,
+        min_patch=params.min_patch,
+        attach_fraction=params.attach_fraction,
+    )
+    return (
+        _by_size(objects.ravel()[cloud.indices], params.min_points),
+        _by_size(parts.ravel()[cloud.indices], params.min_points),
+    )
+
+
+def _by_size(segments: np.ndarray, min_points: int) -> np.ndarray:
+    """Segment numbers ``0 .. m - 1`` from the largest, -1 for segments of fewer than
+    ``min_points`` points (and for -1)."""
+    labels = np.full(len(segments), -1, dtype=np.int64)
+    found = segments >= 0
+    if not found.any():
+        return labels
+    sizes = np.bincount(segments[found])
+    order = np.argsort(-sizes, kind="stable")
+    rank = np.full(len(sizes), -1)
+    kept = order[sizes[order] >= min_points]
+    rank[kept] = np.arange(len(kept))
+    labels[found] = rank[segments[found]]
+    return labels

@@ -40,6 +40,10 @@ class PointCloud:
     sensor : tuple of 3 floats, or None
         Where the sensor was, in the cloud's frame (a PCD's VIEWPOINT); None when the file
         does not say (a camera-frame cloud: the origin).
+    sensor_orientation : tuple of 4 floats, or None
+        The sensor's orientation in the cloud's frame, a unit quaternion ``(w, x, y, z)`` (a
+        PCD's VIEWPOINT); it turns the sensor's optical frame (x right, y down, z ahead) into
+        the cloud's. None when the file does not say.
     """
 
     points: np.ndarray
@@ -50,6 +54,7 @@ class PointCloud:
     height: int = 1
     source: str | None = None
     sensor: tuple[float, float, float] | None = None
+    sensor_orientation: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
         points = np.asarray(self.points, dtype=float)
@@ -106,6 +111,7 @@ def _from_fields(
     width: int,
     height: int,
     sensor: tuple[float, float, float] | None = None,
+    orientation: tuple[float, float, float, float] | None = None,
 ) -> PointCloud:
     names = data.dtype.names or ()
     missing = [n for n in ("x", "y", "z") if n not in names]
@@ -130,6 +136,7 @@ def _from_fields(
         height,
         str(path),
         sensor,
+        orientation,
     )
 
 
@@ -263,14 +270,18 @@ def read_pcd(path: str | Path) -> PointCloud:
         check_pcd_header(buffer.getvalue(), path)
         cloud = pypcd4.PointCloud.from_fileobj(buffer)
         meta = cloud.metadata
-        sensor.extend(float(v) for v in tuple(meta.viewpoint)[:3])
+        sensor.extend(float(v) for v in tuple(meta.viewpoint)[:7])
         return cloud.pc_data, meta.points, int(meta.width), int(meta.height)
 
     path = Path(path)
     sensor: list[float] = []
     data, _, width, height = _parse(path, "PCD", parse)
-    where = tuple(sensor) if len(sensor) == 3 and all(np.isfinite(sensor)) else None
-    return _from_fields(data, path, width, height, where)  # type: ignore[arg-type]
+    where = tuple(sensor[:3]) if len(sensor) >= 3 and all(np.isfinite(sensor[:3])) else None
+    turn = np.array(sensor[3:7]) if len(sensor) == 7 else np.zeros(0)
+    orientation = None
+    if len(turn) == 4 and np.all(np.isfinite(turn)) and 0.5 < np.linalg.norm(turn) < 2:
+        orientation = tuple(float(v) for v in turn / np.linalg.norm(turn))
+    return _from_fields(data, path, width, height, where, orientation)  # type: ignore[arg-type]
 
 
 def read_ply(path: str | Path) -> PointCloud:

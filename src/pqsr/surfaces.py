@@ -1,0 +1,415 @@
+"""Objects of an organised cloud (a depth image), parted where their surfaces fold inwards.
+
+A range camera's cloud is an image: each pixel's neighbours are its neighbours on the
+surface, found without a k-d tree. :func:`grid_segments` uses that grid in four steps, all of
+them whole-array numpy operations on the crop of the image that holds the points over the
+table:
+
+1. **Normals** (:func:`grid_normals`): the covariance of the points in a
+   ``(2 radius + 1)``-pixel square window (box filters of the coordinates and their
+   products, as integral-image normal estimation does), its least eigenvector turned towards
+   the sensor. A window of pixels spans more of the surface the farther it is, as the noise
+   it must average grows.
+2. **Folds** (:func:`fold_pixels`): a pixel lies on a fold when the normals ``step`` pixels
+   to either side of it (along rows, columns or a diagonal), on the same surface, meet
+   *concavely* at more than ``concave_angle`` — ``(n_a - n_b) . (x_a - x_b) < 0``, the
+   convexity test of locally convex connected patches (LCCP) — or turn by more than
+   ``sharp_angle`` (a rim: the inside and the outside of a bowl's wall). Where one box
+   stands on another, or a pot on a tin, or a handle meets its pot, the surfaces fold
+   inwards; the edges of one box fold outwards and stay joined. The normals are taken
+   ``step`` pixels away, beyond their own window, so a fold is seen at its full angle
+   rather than blurred by the window.
+3. **Patches**: pixels off the folds are joined to their 8 neighbours closer than the
+   depth-scaled step ``step_limit`` (:func:`step_limit`), so depth jumps between an object
+   and the one behind it part them; connected components are the patches, and patches of
+   fewer than ``min_patch`` pixels are dropped to be regrown.
+4. **Regrowing**: pixels on folds and of dropped patches take the label of a labelled
+   neighbour, one pixel ring at a time, so each object gets its folds' pixels back.
+
+The thresholds were chosen on the 45 labelled Kinect clouds of the Object Segmentation
+Database's learn set as a whole (``benchmarks/bench_segmentation.py``), and the score holds
+over a range around each of them rather than at one point; see the README.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
+"""Pixel offsets (rows, columns) of the 8-neighbourhood, each pair once."""
+
+
+def depth_noise(distance: np.ndarray) -> np.ndarray:
+    """Standard deviation of a structured-light depth camera's depth, metres, at range
+    ``distance`` (metres): the axial noise model of Nguyen, Izadi and Lovell (2012) for the
+    Kinect, ``0.0012 + 0.0019 (d - 0.4)^2``; it grows with the square of the range."""
+    distance = np.asarray(distance, dtype=float)
+    return 0.0012 + 0.0019 * (distance - 0.4) ** 2
+
+
+def step_limit(distance: np.ndarray, angle: float) -> np.ndarray:
+    """Largest distance between neighbouring pixels on one surface, metres, at range
+    ``distance``, for pixels of ``angle`` radians: four pixel footprints (``distance *
+    angle`` each: a surface seen at up to about 75 degrees) plus three standard deviations of
+    the depth noise on each of the two pixels."""
+    distance = np.asarray(distance, dtype=float)
+    return 4.0 * angle * distance + 3.0 * np.sqrt(2.0) * depth_noise(distance)
+
+
+def _shifted(array: np.ndarray, rows: int, cols: int, fill: float = np.nan) -> np.ndarray:
+    """``out[r, c] = array[r + rows, c + cols]``, ``fill`` beyond the image's edge."""
+    out = np.full_like(array, fill)
+    h, w = array.shape[:2]
+    src_r = slice(max(0, rows), h + min(0, rows))
+    dst_r = slice(max(0, -rows), h + min(0, -rows))
+    src_c = slice(max(0, cols), w + min(0, cols))
+    dst_c = slice(max(0, -cols), w + min(0, -cols))
+    out[dst_r, dst_c] = array[src_r, src_c]
+    return out
+
+
+def pixel_angle(points: np.ndarray, sensor: np.ndarray) -> float:
+    """The angle one pixel spans, radians, measured from the image: the median angle between
+    the sensor's rays to horizontally neighbouring points (a Kinect at 640 x 480: 1/525).
+
+    Parameters
+    ----------
+    points : ndarray of shape (h, w, 3)
+        NaN where there is no point.
+    sensor : ndarray of shape (3,)
+    """
+    rays = points[:: max(1, len(points) // 32)] - sensor  # 32 rows are plenty
+    rays = rays / np.linalg.norm(rays, axis=2, keepdims=True)
+    with np.errstate(invalid="ignore"):
+        cosine = np.einsum("hwi,hwi->hw", rays[:, :-1], rays[:, 1:])
+    cosine = cosine[np.isfinite(cosine)]
+    if len(cosine) == 0:
+        return 1.0 / 525.0
+    return float(np.median(np.arccos(np.clip(cosine, -1.0, 1.0))))
+
+
+def least_eigenvectors(matrices: np.ndarray) -> np.ndarray:
+    """Unit eigenvectors of the least eigenvalues of symmetric 3 x 3 matrices, in closed form
+    (the trigonometric solution of the characteristic cubic, then the largest cross product
+    of two rows of ``A - lambda I``); ten times faster than ``numpy.linalg.eigh`` on many
+    small matrices.
+
+    Parameters
+    ----------
+    matrices : ndarray of shape (n, 3, 3)
+
+    Returns
+    -------
+    ndarray of shape (n, 3)
+        Unit vectors (sign arbitrary); NaN for a matrix whose least eigenvalue is not single
+        (all three equal, as in a zero matrix).
+    """
+    a = matrices
+    a00, a11, a22 = a[:, 0, 0], a[:, 1, 1], a[:, 2, 2]
+    a01, a02, a12 = a[:, 0, 1], a[:, 0, 2], a[:, 1, 2]
+    q = (a00 + a11 + a22) / 3.0
+    p1 = a01**2 + a02**2 + a12**2
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((b00**2 + b11**2 + b22**2 + 2.0 * p1) / 6.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        det = (
+            b00 * (b11 * b22 - a12 * a12)
+            - a01 * (a01 * b22 - a12 * a02)
+            + a02 * (a01 * a12 - b11 * a02)
+        )
+        r = np.clip(det / (2.0 * p**3), -1.0, 1.0)
+        phi = np.arccos(r) / 3.0
+        least = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+        d0, d1, d2 = a00 - least, a11 - least, a22 - least
+        # rows (d0, a01, a02), (a01, d1, a12), (a02, a12, d2); their cross products
+        c01 = np.stack([a01 * a12 - a02 * d1, a02 * a01 - d0 * a12, d0 * d1 - a01 * a01])
+        c02 = np.stack([a01 * d2 - a02 * a12, a02 * a02 - d0 * d2, d0 * a12 - a01 * a02])
+        c12 = np.stack([d1 * d2 - a12 * a12, a12 * a02 - a01 * d2, a01 * a12 - d1 * a02])
+        candidates = np.stack([c01, c02, c12])  # (3 products, 3 components, n)
+        lengths = np.sqrt(np.einsum("pcn,pcn->pn", candidates, candidates))
+        best = np.argmax(lengths, axis=0)
+        columns = np.arange(len(a))
+        return (candidates[best, :, columns] / lengths[best, columns][:, None]).reshape(-1, 3)
+
+
+def grid_normals(
+    points: np.ndarray, mask: np.ndarray, sensor: np.ndarray, radius: int
+) -> np.ndarray:
+    """Surface normals of an organised cloud from its pixels' square neighbourhoods.
+
+    Parameters
+    ----------
+    points : ndarray of shape (h, w, 3)
+        The image's points (any value where ``mask`` is False).
+    mask : ndarray of bool, shape (h, w)
+        Pixels to use; a window's normal is fitted to its masked pixels only.
+    sensor : ndarray of shape (3,)
+        Where the sensor is; each normal is turned towards it.
+    radius : int
+        The window is ``2 radius + 1`` pixels square.
+
+    Returns
+    -------
+    ndarray of shape (h, w, 3)
+        Unit normals, NaN off the mask and where a window holds fewer than three pixels.
+    """
+    size = 2 * radius + 1
+    weight = mask.astype(float)
+    centre = points[mask].mean(axis=0) if mask.any() else np.zeros(3)
+    local = np.where(mask[..., None], points - centre, 0.0)  # centred: sums stay accurate
+
+    def box(values: np.ndarray) -> np.ndarray:
+        return ndimage.uniform_filter(values, size, mode="constant")
+
+    count = box(weight)[mask]
+    usable = count * size * size >= 2.5  # at least three pixels in the window
+    mean = np.stack([box(local[..., i])[mask] for i in range(3)], axis=-1) / count[:, None]
+    covariance = np.empty((len(count), 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            moment = box(local[..., i] * local[..., j])[mask] / count
+            covariance[:, i, j] = covariance[:, j, i] = moment - mean[:, i] * mean[:, j]
+    normals = least_eigenvectors(covariance)
+    towards = sensor - points[mask]
+    normals *= np.where(np.einsum("ij,ij->i", normals, towards) < 0, -1.0, 1.0)[:, None]
+    normals[~usable] = np.nan
+    out = np.full(points.shape, np.nan)
+    out[mask] = normals
+    return out
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot products along the last axis of two (h, w, 3) arrays."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def fold_pixels(
+    points: np.ndarray,
+    normals: np.ndarray,
+    limit: np.ndarray,
+    step: int,
+    concave_angle: float,
+    sharp_angle: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels where the surface folds inwards or turns sharply (see the module docstring).
+
+    Parameters
+    ----------
+    points, normals : ndarray of shape (h, w, 3)
+        NaN where there is no point (or no normal).
+    limit : ndarray of shape (h, w)
+        Neighbour step of each pixel (:func:`step_limit`); the two pixels compared must be
+        within ``2 step`` such steps of each other, so on one surface.
+    step : int
+        Pixels to either side whose normals are compared.
+    concave_angle, sharp_angle : float
+        Radians.
+
+    Returns
+    -------
+    concave, sharp : ndarray of bool, shape (h, w)
+        Pixels on an inward fold, and on a sharp turn (a rim) that is not one.
+    """
+    cos_concave, cos_sharp = np.cos(concave_angle), np.cos(sharp_angle)
+    h, w = points.shape[:2]
+    fold = np.zeros((h, w), dtype=bool)
+    sharp_turn = np.zeros((h, w), dtype=bool)
+    if h <= 2 * step or w <= 2 * step:
+        return fold, sharp_turn
+    reach = 2 * step
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for rows, cols in NEIGHBOURS:
+            # views of the pixels `step` before (a) and after (b) each centre pixel
+            ra, rb = slice(0, h - reach * rows), slice(reach * rows, h)
+            if cols >= 0:
+                ca, cb = slice(0, w - reach * cols), slice(reach * cols, w)
+            else:
+                ca, cb = slice(reach, w), slice(0, w - reach)
+            x_a, x_b, n_a, n_b = points[ra, ca], points[rb, cb], normals[ra, ca], normals[rb, cb]
+            across = x_a - x_b
+            distance = np.sqrt(_dot(across, across))
+            cosine = _dot(n_a, n_b)
+            convexity = _dot(n_a - n_b, across) / distance
+            centre = limit[
+                step * rows : h - step * rows,
+                slice(step * abs(cols), w - step * abs(cols)) if cols else slice(0, w),
+            ]
+            same_surface = distance < 2 * step * centre
+            concave = (convexity < -0.02) & (cosine < cos_concave)
+            centres = (
+                slice(step * rows, h - step * rows),
+                slice(step * abs(cols), w - step * abs(cols)) if cols else slice(0, w),
+            )
+            fold[centres] |= same_surface & concave
+            sharp_turn[centres] |= same_surface & (cosine < cos_sharp)
+    return fold, sharp_turn & ~fold
+
+
+def _regrow(patch: np.ndarray, i: np.ndarray, j: np.ndarray, rings: int) -> np.ndarray:
+    """Each unlabelled node (-1) takes the label of the nearest labelled node, in hops along
+    the edges ``(i, j)``, within ``rings`` hops (one multi-source breadth-first search)."""
+    from scipy.sparse.csgraph import dijkstra
+
+    sources = np.flatnonzero(patch >= 0)
+    if len(sources) == 0 or len(sources) == len(patch):
+        return patch
+    touching = (patch[i] < 0) | (patch[j] < 0)  # edges inside a labelled patch never matter
+    n = len(patch)
+    graph = coo_matrix(
+        (np.ones(int(touching.sum())), (i[touching], j[touching])), shape=(n, n)
+    ).tocsr()
+    _, _, nearest = dijkstra(
+        graph,
+        directed=False,
+        indices=sources,
+        limit=rings + 0.5,
+        min_only=True,
+        return_predecessors=True,
+    )
+    grown = patch.copy()
+    reached = (patch < 0) & (nearest >= 0)
+    grown[reached] = patch[nearest[reached]]
+    return grown
+
+
+def grid_segments(
+    points: np.ndarray,
+    mask: np.ndarray,
+    sensor: np.ndarray,
+    radius: int = 3,
+    step: int = 5,
+    concave_angle: float = np.deg2rad(40.0),
+    sharp_angle: float = np.deg2rad(120.0),
+    min_patch: int = 100,
+    regrow: int = 20,
+    attach_fraction: float = 0.25,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Parts and objects of the masked pixels of an organised cloud (see the module
+    docstring).
+
+    Parameters
+    ----------
+    points : ndarray of shape (h, w, 3)
+        The image's points, in the sensor's frame or any other (NaN or anything off the mask).
+    mask : ndarray of bool, shape (h, w)
+        Pixels to segment: the points over the table.
+    sensor : ndarray of shape (3,)
+        Where the sensor is, in the points' frame.
+    radius, step, concave_angle, sharp_angle, min_patch, regrow, attach_fraction
+        See the module docstring; angles in radians, ``regrow`` the pixel rings regrown.
+
+    Returns
+    -------
+    parts, objects : ndarray of int, shape (h, w)
+        A part and an object per pixel, each ``0 .. m - 1`` in no particular order, -1 off
+        the mask and for pixels no part reached; every part lies in one object.
+    """
+    h, w = mask.shape
+    labels = np.full((h, w), -1, dtype=np.int64)
+    rows, cols = np.nonzero(mask)
+    if len(rows) == 0:
+        return labels, labels.copy()
+    pad = radius + step + 1  # work on the crop around the masked pixels
+    r0, r1 = max(rows.min() - pad, 0), min(rows.max() + pad + 1, h)
+    c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, w)
+    crop_mask = mask[r0:r1, c0:c1]
+    crop = np.where(crop_mask[..., None], points[r0:r1, c0:c1], np.nan)
+    normals = grid_normals(crop, crop_mask, sensor, radius)
+    distance = np.linalg.norm(crop - sensor, axis=2)
+    limit = step_limit(distance, pixel_angle(crop, sensor))
+    concave, sharp = fold_pixels(crop, normals, limit, step, concave_angle, sharp_angle)
+    fold = (concave | sharp) & crop_mask
+
+    node = np.full(crop_mask.shape, -1, dtype=np.int64)
+    node[crop_mask] = np.arange(int(crop_mask.sum()))
+    first, second = [], []
+    ch, cw = crop_mask.shape
+    for dr, dc in NEIGHBOURS:  # views of each pixel (a) and its neighbour (b)
+        ca, cb = (slice(0, cw - dc), slice(dc, cw)) if dc >= 0 else (slice(1, cw), slice(0, cw - 1))
+        a, b = node[: ch - dr, ca], node[dr:, cb]
+        both = (a >= 0) & (b >= 0)
+        first.append(a[both])
+        second.append(b[both])
+    i, j = np.concatenate(first), np.concatenate(second)
+    flat = crop[crop_mask]
+    gap = flat[i] - flat[j]
+    near = np.einsum("ij,ij->i", gap, gap) < limit[crop_mask][i] ** 2
+    i, j = i[near], j[near]
+    off_fold = ~fold[crop_mask]
+    joined = off_fold[i] & off_fold[j]
+    n = len(flat)
+    graph = coo_matrix((np.ones(int(joined.sum())), (i[joined], j[joined])), shape=(n, n))
+    _, patch = connected_components(graph, directed=False)
+    size = np.bincount(patch[off_fold], minlength=patch.max() + 1)
+    patch[~off_fold] = -1
+    patch[off_fold & (size[np.maximum(patch, 0)] < min_patch)] = -1
+    patch = _regrow(patch, i, j, regrow)
+    kept = patch >= 0
+    patch[kept] = np.unique(patch[kept], return_inverse=True)[1].ravel()
+    whole = _objects_of_parts(patch, i, j, concave[crop_mask], attach_fraction)
+    parts = np.full((h, w), -1, dtype=np.int64)
+    parts[r0:r1, c0:c1][crop_mask] = patch
+    labels[r0:r1, c0:c1][crop_mask] = whole
+    return parts, labels
+
+
+def _objects_of_parts(
+    part: np.ndarray,
+    i: np.ndarray,
+    j: np.ndarray,
+    concave: np.ndarray,
+    attach_fraction: float,
+) -> np.ndarray:
+    """Objects as unions of neighbouring parts (see the module docstring): two parts are one
+    object unless most of their border is an inward fold; across a fold, a part of fewer than
+    ``attach_fraction`` of a neighbour's pixels joins the one neighbour it shares most border
+    with.
+
+    Parameters
+    ----------
+    part : ndarray of int, shape (n,)
+        Part of each pixel, ``0 .. k - 1``, -1 for none.
+    i, j : ndarray of int, shape (e,)
+        Neighbouring pixels (on one surface).
+    concave : ndarray of bool, shape (n,)
+        Pixels on an inward fold.
+    attach_fraction : float
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Object of each pixel, ``0 .. m - 1``, -1 where ``part`` is.
+    """
+    kept = part >= 0
+    if not kept.any():
+        return part.copy()
+    count = int(part.max()) + 1
+    size = np.bincount(part[kept], minlength=count)
+    border = (part[i] >= 0) & (part[j] >= 0) & (part[i] != part[j])
+    a, b = np.minimum(part[i], part[j])[border], np.maximum(part[i], part[j])[border]
+    inward = (concave[i] | concave[j])[border]
+    pair = a * count + b
+    pairs, where = np.unique(pair, return_inverse=True)
+    edges = np.bincount(where, minlength=len(pairs))
+    folded = np.bincount(where, weights=inward, minlength=len(pairs))
+    first, second = pairs // count, pairs % count
+    join = folded <= edges / 2  # a rim, or no fold at all: one surface goes on
+    # A small part folded against a larger one is attached to it (a handle, a monitor's
+    # neck), to the one it shares most border with only, so it never bridges two objects.
+    smaller = np.where(size[first] <= size[second], first, second)
+    larger = np.where(size[first] <= size[second], second, first)
+    attached = np.flatnonzero(size[smaller] < attach_fraction * size[larger])
+    if len(attached):
+        order = attached[np.lexsort((-edges[attached], smaller[attached]))]
+        first_of_each = np.r_[True, smaller[order][1:] != smaller[order][:-1]]
+        join[order[first_of_each]] = True  # by small part, its longest border
+    graph = coo_matrix(
+        (np.ones(int(join.sum())), (first[join], second[join])), shape=(count, count)
+    )
+    _, whole = connected_components(graph, directed=False)
+    out = np.full(len(part), -1, dtype=np.int64)
+    out[kept] = np.unique(whole, return_inverse=True)[1][part[kept]]
+    return out

@@ -1,0 +1,210 @@
+"""The image-grid segmentation (pqsr.surfaces) and the support plane found without an up:
+formulas by hand, folds on hand-made surfaces, a rendered scene of stacked boxes and a mug,
+and the labelled Kinect clouds of the Object Segmentation Database when they are there."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import DATA, need
+from scipy.spatial import ConvexHull
+
+from pqsr.geometry import minimum_area_rectangle, quaternion_matrix
+from pqsr.io.clouds import PointCloud
+from pqsr.segmentation import (
+    OPTICAL_UP,
+    SegmentationError,
+    SegmentationParams,
+    rough_up,
+    segment_cloud,
+)
+from pqsr.surfaces import depth_noise, fold_pixels, least_eigenvectors, step_limit
+
+MOSD = DATA / "mosd" / "learn"
+
+
+@pytest.fixture(scope="module")
+def desk():
+    from cloudgen import desk_cloud
+
+    return desk_cloud()
+
+
+def test_least_eigenvectors_are_numpys():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(500, 3, 3))
+    matrices = a @ a.transpose(0, 2, 1)
+    matrices[0] = np.diag([3.0, 1e-9, 2.0])  # a flat patch: least along y
+    matrices[1] = np.diag([1e-4, 1e-4, 1e-12])  # noise-free plane at a metre's scale
+    ours = least_eigenvectors(matrices)
+    theirs = np.linalg.eigh(matrices)[1][:, :, 0]
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", ours, theirs)), 1.0, atol=1e-9)
+    np.testing.assert_allclose(np.abs(ours[0]), [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(np.abs(ours[1]), [0, 0, 1], atol=1e-9)
+
+
+def test_depth_noise_and_step_limit_by_hand():
+    assert depth_noise(1.4) == pytest.approx(0.0012 + 0.0019 * 1.0)
+    assert depth_noise(0.4) == pytest.approx(0.0012)
+    # 4 footprints of 2 mm, plus 3 sqrt(2) sigma at 1 m: 0.0012 + 0.0019 * 0.36 = 0.001884.
+    assert step_limit(1.0, 0.002) == pytest.approx(0.008 + 3 * np.sqrt(2) * 0.001884)
+
+
+def test_quaternion_matrix_undoes_the_simulators_quaternion():
+    from pqsr.simulate import _quaternion
+
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+        rotation = q * np.sign(np.diag(r))
+        if np.linalg.det(rotation) < 0:
+            rotation[:, 0] *= -1
+        np.testing.assert_allclose(quaternion_matrix(_quaternion(rotation)), rotation, atol=1e-9)
+
+
+def test_the_rectangle_is_the_hulls_whatever_the_prefilter_keeps():
+    rng = np.random.default_rng(2)
+    for n in (10, 100, 5000):
+        points = rng.normal(size=(n, 2)) * [2.0, 0.5] @ [[0.8, 0.6], [-0.6, 0.8]]
+        hull = points[ConvexHull(points).vertices]
+        for a, b in zip(minimum_area_rectangle(points), minimum_area_rectangle(hull), strict=True):
+            np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def _surface(height) -> tuple[np.ndarray, np.ndarray]:
+    """A 2 mm grid of points z = height(x) seen from 1 m above: (h, w, 3) and normals."""
+    x, y = np.meshgrid(np.arange(-40, 41) * 0.002, np.arange(-20, 21) * 0.002)
+    points = np.stack([x, y, height(x)], axis=-1)
+    slope = np.gradient(height(x), 0.002, axis=1)
+    normals = np.stack([-slope, np.zeros_like(x), np.ones_like(x)], axis=-1)
+    return points, normals / np.linalg.norm(normals, axis=-1, keepdims=True)
+
+
+def test_a_valley_folds_and_a_ridge_does_not():
+    """Two 45-degree slopes meeting at x = 0 turn the normal by 90 degrees: inwards in a
+    valley (seen from above), outwards on a ridge. Only the valley's middle is a fold."""
+    limit = np.full((41, 81), 0.01)
+    concave, sharp = fold_pixels(*_surface(np.abs), limit, 5, np.deg2rad(40), np.deg2rad(120))
+    columns = np.flatnonzero(concave.any(axis=0)) - 40
+    assert columns.min() >= -5 and columns.max() <= 5 and concave[:, 40].all()
+    assert not sharp.any()
+    concave, sharp = fold_pixels(*_surface(lambda x: -np.abs(x)), limit, 5, np.deg2rad(40),
+                                 np.deg2rad(120))  # fmt: skip
+    assert not concave.any() and not sharp.any()
+    # A thin wall's rim (the normal turns by 180 degrees) is a sharp turn, not a fold.
+    points, normals = _surface(lambda x: np.zeros_like(x))
+    normals[:, 41:] *= -1
+    concave, sharp = fold_pixels(points, normals, limit, 5, np.deg2rad(40), np.deg2rad(120))
+    assert sharp[:, 40].all() and not concave[:, 40].any()
+
+
+def _rendered_desk():
+    """A table with a box on a larger box, a mug with a handle and a box apart, ray-cast
+    from a camera 0.9 m away through the simulator's Kinect V2 (1 mm noise), in the
+    camera's optical frame. Returns the cloud and each point's object (-1: the table)."""
+    from pqsr.simulate import HEIGHT, WIDTH, Camera, Primitive, camera_rays, ray_cast
+
+    solids = [
+        Primitive("box", (0.6, 0.4, -0.015), 0.0, (1.2, 0.8, 0.03), (150, 120, 90)),
+        Primitive("box", (0.6, 0.45, 0.05), 0.2, (0.3, 0.2, 0.1), (200, 0, 0), 0),
+        Primitive("box", (0.6, 0.45, 0.14), 0.2, (0.15, 0.1, 0.08), (0, 200, 0), 1),
+        Primitive("cylinder", (0.3, 0.3, 0.05), 0.0, (0.04, 0.04, 0.1), (0, 0, 200), 2),
+        Primitive("box", (0.35, 0.3, 0.05), 0.0, (0.03, 0.012, 0.06), (0, 0, 200), 2),
+        Primitive("box", (0.92, 0.35, 0.04), -0.3, (0.12, 0.18, 0.08), (200, 200, 0), 3),
+    ]
+    position = np.array([0.55, -0.35, 0.65])
+    forward = np.array([0.6, 0.4, 0.0]) - position
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0, 0, 1.0])
+    right /= np.linalg.norm(right)
+    camera = Camera(position, np.column_stack([right, np.cross(forward, right), forward]))
+    directions = camera_rays(camera)
+    distance, which, _ = ray_cast(solids, camera.position, directions)
+    distance = distance + np.random.default_rng(0).normal(0, 0.001, distance.shape)
+    with np.errstate(invalid="ignore"):
+        points = directions * distance[:, None] @ camera.rotation  # camera frame
+    finite = np.flatnonzero(np.isfinite(points).all(axis=1))
+    owner = np.array([-1] + [s.owner for s in solids])[np.asarray(which) + 1]
+    cloud = PointCloud(points[finite], None, finite, len(points), WIDTH, HEIGHT)
+    return cloud, owner[finite], camera
+
+
+def _composition(labels: np.ndarray, owner: np.ndarray) -> list[dict[int, int]]:
+    """For each segment, how many of its points each object holds."""
+    out = []
+    for k in range(int(labels.max()) + 1):
+        kinds, counts = np.unique(owner[labels == k], return_counts=True)
+        out.append(dict(zip(kinds.tolist(), counts.tolist(), strict=True)))
+    return out
+
+
+def test_stacked_boxes_are_parted_and_a_mug_keeps_its_handle():
+    cloud, owner, camera = _rendered_desk()
+    segmentation = segment_cloud(cloud)  # up found: no --up for a camera-frame image
+    table_up = camera.rotation.T @ [0.0, 0.0, 1.0]
+    assert np.degrees(np.arccos(np.asarray(segmentation.params.up) @ table_up)) < 1.0
+    objects = _composition(segmentation.labels, owner)
+    assert len(objects) == 4
+    for members in objects:  # each segment is almost all one object
+        assert max(members.values()) >= 0.95 * sum(members.values())
+    assert sorted(max(m, key=m.get) for m in objects) == [0, 1, 2, 3]
+    parts = _composition(segmentation.parts, owner)
+    assert len(parts) == 5  # the handle is a part of the mug's segment
+    mug = next(m for m in objects if max(m, key=m.get) == 2)
+    assert mug[2] >= 0.95 * np.sum(owner == 2)
+
+
+def test_the_rough_up_comes_from_how_the_sensor_was_held():
+    points = np.zeros((4, 3))
+    image = PointCloud(points, None, np.arange(4), 4, 2, 2)
+    assert np.array_equal(rough_up(image, grid=True), OPTICAL_UP)
+    assert rough_up(PointCloud.from_points(points), grid=False) is None
+    turn = (np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0)  # 90 degrees about x
+    held = PointCloud(points, None, np.arange(4), 4, 4, 1, None, (1.0, 2.0, 3.0), turn)
+    np.testing.assert_allclose(rough_up(held, grid=False), [0, 0, -1], atol=1e-12)
+    default = PointCloud(points, None, np.arange(4), 4, 4, 1, None, (1.0, 2.0, 3.0),
+                         (1.0, 0.0, 0.0, 0.0))  # fmt: skip
+    assert rough_up(default, grid=False) is None  # every file's default says nothing
+
+
+def test_grid_segmentation_needs_an_image(desk):
+    cloud, _ = desk
+    with pytest.raises(SegmentationError, match="grid segmentation needs an organised cloud"):
+        segment_cloud(cloud, SegmentationParams(grid=True))
+
+
+def test_an_upside_down_world_without_a_sensor_is_read_by_where_the_objects_stand(desk):
+    """Turned over (z down) with no sensor to face, the up is the side the boxes stand on."""
+    cloud, _ = desk
+    upright = segment_cloud(cloud)
+    flip = np.diag([1.0, -1.0, -1.0])
+    turned = segment_cloud(PointCloud(cloud.points @ flip.T, cloud.colours, cloud.indices,
+                                      cloud.n_input, cloud.width))  # fmt: skip
+    np.testing.assert_allclose(flip @ np.asarray(turned.params.up), upright.params.up, atol=1e-3)
+    assert turned.n_segments == upright.n_segments == 3
+
+
+@pytest.mark.parametrize(
+    ("number", "least", "objects"),
+    [(3, 2, 2), (18, 3, 2), (22, 3, 3), (29, 3, 2), (36, 6, 2), (40, 5, 3)],
+    ids=["boxes", "stacked", "three-stacked", "occluded", "cylinders", "pot-handles"],
+)  # fmt: skip
+def test_real_kinect_clouds_keep_their_parts(number, least, objects):
+    """Regression on labelled learn clouds (no up given): the table within 1.5 cm, at least
+    ``least`` labelled parts found among the parts and ``objects`` whole objects among the
+    segments (IoU >= 0.5), as measured when the defaults were chosen."""
+    from pqsr.io.clouds import read_cloud
+    from pqsr.segment_score import read_point_labels, score_segmentation, whole_objects
+
+    path = need(MOSD / f"learn{number}.pcd")
+    cloud, labels = read_cloud(path), read_point_labels(path)
+    segmentation = segment_cloud(cloud)
+    points = cloud.file_points()
+    plane = np.append(segmentation.plane.normal, segmentation.plane.offset)
+    parts = [cloud.indices[segmentation.parts == k] for k in range(segmentation.parts.max() + 1)]
+    score = score_segmentation(labels, parts, points, plane)
+    assert score.table_distance < 0.015
+    assert sum(p.found for p in score.parts) >= least
+    segments = [cloud.indices[segmentation.labels == k] for k in range(segmentation.n_segments)]
+    whole = score_segmentation(whole_objects(labels), segments)
+    assert sum(p.found for p in whole.parts) >= objects
