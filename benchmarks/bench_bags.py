@@ -5,7 +5,8 @@ workers at least 1.7x one; per-frame cost in a long run close to the in-process 
 Run: python benchmarks/bench_bags.py [--frames 200] [--scenes 20]
 
 ``pqsr generate`` makes ``--scenes`` desks (512 x 424 organised, NaN for missing depth);
-they are written round-robin as ``--frames`` PointCloud2 messages into a ROS 1 bag. A model is
+they are turned into their camera's optical frame, as a robot records them, and written
+round-robin as ``--frames`` PointCloud2 messages into a ROS 1 bag. A model is
 trained on the real KTH desks when ``../shared/data`` is there, else on the simulated desks'
 annotations. Each run is the whole command in a fresh process (start-up included), so the
 figures are what a user sees; the in-process figure times ``Recognizer.detect_cloud`` alone.
@@ -33,6 +34,20 @@ def pqsr(*args: str) -> float:
     return time.perf_counter() - began
 
 
+def in_camera_frame(cloud):
+    """The cloud in its sensor's optical frame (x right, y down, z ahead), from its
+    VIEWPOINT, with no VIEWPOINT of its own (as a PointCloud2 message gives it)."""
+    import numpy as np
+
+    from pqsr.geometry import quaternion_matrix
+    from pqsr.io.clouds import PointCloud
+
+    rotation = quaternion_matrix(cloud.sensor_orientation)
+    points = (cloud.points - np.asarray(cloud.sensor)) @ rotation
+    return PointCloud(points, cloud.colours, cloud.indices, cloud.n_input, cloud.width,
+                      cloud.height, cloud.source)  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200)
@@ -52,6 +67,9 @@ def main() -> None:
         source = str(KTH) if KTH.exists() else str(folder / "desks")
         pqsr("train", source, "--out", str(folder / "model.json"))
         loaded = [read_cloud(p) for p in clouds]
+        # A recording holds each frame in its camera's optical frame: the generated clouds
+        # are in the table frame, with the camera's pose as their VIEWPOINT.
+        loaded = [in_camera_frame(cloud) for cloud in loaded]
 
         def frames():
             for number in range(args.frames):

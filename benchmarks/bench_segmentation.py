@@ -2,15 +2,16 @@
 (``../shared/data/mosd/learn``): parts found, segments per object, table plane, seconds.
 
 Run: python benchmarks/bench_segmentation.py [--up exact|auto|X,Y,Z] [--clouds 0-44]
+[--set NAME=VALUE ...]
 
-Each cloud (640 x 480, camera frame) is read, segmented (timed after reading, on one core)
-and scored against its per-point labels (``pqsr.segment_score``): a labelled part of at least
-100 points is found when one segment has IoU >= 0.5 with it. ``--up exact`` gives the
-segmentation the up direction of the labelled table points (the best it can be told; the
-default ``0,0,1`` of a z-up world frame finds no table in a camera frame); ``--up auto``
-finds it from the cloud. Figures are per
-category, as the data set groups its clouds: boxes 0-16, stacked boxes 17-24, occluded
-25-32, cylinders 33-44.
+Each cloud (640 x 480, camera frame) is read, segmented with the defaults (timed after
+reading, on one core) and scored against its per-point labels (``pqsr.segment_score``): a
+labelled part (each label of 20 or more) of at least 100 points is found when one of pqsr's
+parts has IoU >= 0.5 with it, a whole object (``label // 10``) when one of its segments has.
+``--up auto`` (the default) finds up from the cloud; ``--up exact`` gives the segmentation the
+up direction of the labelled table points (the best it can be told). ``--set`` changes a
+parameter, to see how the figures hold around the defaults. Figures are per category, as the
+data set groups its clouds: boxes 0-16, stacked boxes 17-24, occluded 25-32, cylinders 33-44.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,12 +43,20 @@ def table_up(points: np.ndarray, labels: np.ndarray) -> tuple[float, float, floa
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--up", default="exact")
+    parser.add_argument("--up", default="auto")
     parser.add_argument("--clouds", default="0-44")
     parser.add_argument(
         "--colour-tolerance",
         default="60",
         help="RGB distance of colour region growing, or 'none' (geometry only)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="another value of a SegmentationParams field (angles in degrees), e.g. "
+        "--set concave_angle=30; repeatable",
     )
     args = parser.parse_args()
     if not MOSD.is_dir():
@@ -58,6 +68,12 @@ def main() -> None:
     from pqsr.segment_score import read_point_labels, score_segmentation, whole_objects
     from pqsr.segmentation import SegmentationError, SegmentationParams, segment_cloud
 
+    changes = {}
+    for item in args.set:
+        name, value = item.split("=", 1)
+        number = float(value)
+        changes[name] = np.deg2rad(number) if name.endswith("_angle") else type(
+            getattr(SegmentationParams(), name) or 0.0)(number)  # fmt: skip
     low, high = (int(v) for v in args.clouds.split("-"))
     rows = []
     for number in range(low, high + 1):
@@ -72,7 +88,7 @@ def main() -> None:
         else:
             up = tuple(float(v) for v in args.up.split(","))
         colour = None if args.colour_tolerance == "none" else float(args.colour_tolerance)
-        params = SegmentationParams(up=up, colour_tolerance=colour)  # type: ignore[arg-type]
+        params = replace(SegmentationParams(up=up, colour_tolerance=colour), **changes)  # type: ignore[arg-type]
         began = time.perf_counter()
         try:
             segmentation = segment_cloud(cloud, params, 0)

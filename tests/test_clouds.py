@@ -248,7 +248,7 @@ def test_real_desk_cloud_segments_match_the_labelled_points():
             len(np.intersect1d(s, obj.indices)) / len(np.union1d(s, obj.indices))
             for s in result.indices
         ]
-        assert max(ious) >= 0.5, (obj.id, max(ious))
+        assert max(ious) >= 0.8, (obj.id, max(ious))
     matched = match_segments(result.indices, annotated)
     assert sorted(m for m in matched if m) == ["Book", "Laptop", "Mug", "Pencil_case"]
 

@@ -521,9 +521,14 @@ def segment(
         write_json(json_out, segmented.to_document())
         if png is not None:
             plot_scene(segmentation_figure(segmented.scene, segmented.top_view()), png)
-    size = segmented.segmentation.table_size
-    _say(f"{segmented.segmentation.n_segments} segments on a {size[0]:.2f} x {size[1]:.2f} m "
-         f"table ({len(segmented.cloud)} points); wrote {json_out}")  # fmt: skip
+    segmentation = segmented.segmentation
+    size = segmentation.table_size
+    parts = sum(len(p) for p in segmented.part_indices)
+    written = " and ".join(str(p) for p in (json_out, png) if p is not None)
+    up = ", ".join(f"{v:.2f}" for v in segmentation.params.up or ())
+    _say(f"{segmentation.n_segments} segments ({parts} parts) on a {size[0]:.2f} x "
+         f"{size[1]:.2f} m table ({len(segmented.cloud)} points), up {up}; "
+         f"wrote {written}")  # fmt: skip
 
 
 @app.command("score-segments")

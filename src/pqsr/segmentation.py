@@ -583,29 +583,31 @@ def estimate_up(
         return tuple(float(v) for v in up)  # type: ignore[return-value]
     # No sensor, or one lying in a plane it sees (no camera does: a world frame's origin on
     # the floor or at a table's corner): up is the side the objects stand on.
-    return _side_with_objects(every, up, params, seed)
+    return _side_with_objects(every, up, group[best], params)
 
 
 def _side_with_objects(
-    points: np.ndarray, axis: np.ndarray, params: SegmentationParams, seed: int
+    points: np.ndarray, axis: np.ndarray, planes: list[Plane], params: SegmentationParams
 ) -> tuple[float, float, float]:
-    """Of ``axis`` and ``-axis``, the up under which more points stand on the support plane
-    (within ``max_height`` above it, over its rectangle): turned upside down, the "table"
-    is the lowest plane, with nothing on it. A tie goes to the side along ``WORLD_UP``."""
+    """Of ``axis`` and ``-axis``, the up under which more points stand on the support: the
+    points within ``min_height`` to ``max_height`` above the highest of ``planes`` (those
+    parallel to ``axis`` holding at least ``min_plane_fraction`` of the largest's inliers),
+    against those as far below the lowest: turned upside down, the "table" is the lowest
+    plane, with nothing on it. A tie goes to the side along ``WORLD_UP``."""
     axis = axis * (1.0 if axis @ WORLD_UP >= 0 else -1.0)
-    standing = []
-    for side in (axis, -axis):
-        trial = replace(params, up=(float(side[0]), float(side[1]), float(side[2])))
-        try:
-            plane = find_support_plane(points, trial, seed)
-        except SegmentationError:
-            standing.append(-1)
-            continue
-        transform, size = table_frame(points, plane)
-        local = points @ transform[:3, :3].T + transform[:3, 3]
-        inside = over_table(local, size, replace(trial, min_height=MIN_HEIGHT + 0.005))
-        standing.append(int(inside.sum()))
-    chosen = axis if standing[0] >= standing[1] else -axis
+    largest = max(len(p.inliers) for p in planes)
+    levels = [
+        -p.offset * float(np.sign(p.normal @ axis))
+        for p in planes
+        if len(p.inliers) >= params.min_plane_fraction * largest
+    ]
+    heights = points @ axis
+    least = MIN_HEIGHT + 0.005
+    above = heights - max(levels)
+    below = min(levels) - heights
+    standing_up = np.count_nonzero((above > least) & (above < params.max_height))
+    standing_down = np.count_nonzero((below > least) & (below < params.max_height))
+    chosen = axis if standing_up >= standing_down else -axis
     return tuple(float(v) for v in chosen)  # type: ignore[return-value]
 
 
