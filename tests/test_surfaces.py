@@ -208,3 +208,23 @@ def test_real_kinect_clouds_keep_their_parts(number, least, objects):
     segments = [cloud.indices[segmentation.labels == k] for k in range(segmentation.n_segments)]
     whole = score_segmentation(whole_objects(labels), segments)
     assert sum(p.found for p in whole.parts) >= objects
+
+
+def test_objects_of_parts_by_hand():
+    """Pixels 0-9 part 0, 10-11 part 1 (small), 12-21 part 2. Part 1 borders part 0 by two
+    folded edges and part 2 by one: it joins part 0 only, never bridging 0 and 2."""
+    from pqsr.surfaces import _objects_of_parts
+
+    part = np.array([0] * 10 + [1] * 2 + [2] * 10)
+    i = np.array([9, 9, 11, 0])
+    j = np.array([10, 11, 12, 1])  # the last edge lies inside part 0
+    concave = np.zeros(22, dtype=bool)
+    concave[[9, 10, 11, 12]] = True  # every border between parts is an inward fold
+    objects = _objects_of_parts(part, i, j, concave, attach_fraction=0.25)
+    assert objects[0] == objects[10] != objects[12]
+    grey = np.array([[100.0, 100, 100], [110, 100, 100], [100, 100, 100]])
+    red = np.array([[100.0, 100, 100], [250, 20, 20], [100, 100, 100]])
+    assert _objects_of_parts(part, i, j, concave, 0.25, grey, 40.0)[10] == objects[0]
+    assert len(set(_objects_of_parts(part, i, j, concave, 0.25, red, 40.0))) == 3
+    # Not folded (a rim, or no fold): one object whatever the sizes.
+    assert len(set(_objects_of_parts(part, i, j, np.zeros(22, bool), 0.25))) == 1

@@ -1,36 +1,52 @@
-"""Section 3, first step: the support plane, the table frame, and object clusters above it.
+"""Section 3, first step: the support plane, the table frame, and the objects above it.
 
-Steps (:func:`segment_cloud`), with the paper's "starting parameters" as documented defaults:
+Steps (:func:`segment_cloud`), with documented defaults:
 
-1. Support plane (:func:`find_support_plane`): seeded RANSAC for planes whose normal is within
-   ``max_tilt`` (15 degrees) of ``up``, inlier distance ``plane_threshold`` (1 cm), refined by a
-   least-squares fit to its inliers, which are then cut to the plane's largest connected
-   patch (cells of ``tolerance``), so a strip of wall at table height is not part of it. It is
-   repeated on the remaining points to find up to three
-   horizontal planes; the support is the *highest* of those holding at least
-   ``min_plane_fraction`` (20 %) of the largest one's inliers, spanning at least
-   ``min_table_area`` (0.25 m², by their minimum-area rectangle), and not within
-   ``min_plane_gap`` (15 cm) above a larger plane. So a floor in view, larger but lower, is not
-   taken for the table; nor is what lies on the table (a laptop's base, or the leftover
-   points of the table's own noise, which RANSAC finds as a "plane" 2-3 cm above it); walls,
-   not horizontal, never are.
+0. Up (:func:`estimate_up`, when ``up`` is None, the default): the dominant plane orientation
+   of the cloud, facing the sensor, at any camera tilt; the nearest to the frame's rough up
+   (:func:`rough_up`) among the well-supported ones; the side the objects stand on when the
+   sensor is not known. A given ``up`` is a hint: planes within ``max_tilt`` of it count.
+1. Support plane (:func:`find_support_plane`): seeded RANSAC (hypotheses scored on
+   ``ransac_sample`` points of a ``PLANE_SAMPLE``-point sample) for planes whose normal is
+   within ``max_tilt`` (15 degrees) of up, inlier distance ``plane_threshold`` (1 cm),
+   refined by least squares and cut to the plane's largest connected patch (cells of
+   ``tolerance``), so a strip of wall at table height is not part of it. It is repeated on
+   the remaining points to find up to three horizontal planes; the support is the *highest*
+   of those holding at least ``min_plane_fraction`` (20 %) of the largest one's inliers,
+   spanning at least ``min_table_area`` (0.1 m², by their minimum-area rectangle: less than a
+   small table's visible top, more than a laptop's base) and not within ``min_plane_gap``
+   (15 cm) above a larger plane. So a floor in view, larger but lower, is not taken for the
+   table; nor is what lies on the table (a laptop's base, or the leftover points of the
+   table's own noise, which RANSAC finds as a "plane" 2-3 cm above it). The chosen plane is
+   refitted to every point of the cloud.
 2. Table frame (:func:`table_frame`): z along the plane normal pointing up, x and y along the
    edges of the minimum-area rectangle of the plane's inliers (x the longer edge, pointing the
    way the cloud's own x points), origin at the rectangle's corner with the smallest x and y,
    as in the KTH annotations.
-3. Objects (:func:`cluster_objects`): points between ``min_height`` (1 cm) and ``max_height``
-   (1.2 m) above the plane and over the table (its rectangle grown by ``margin``, 5 cm) are put
-   on a voxel grid of ``voxel`` (1 cm) and Euclidean-clustered: voxels closer than
-   ``tolerance`` (2 cm) are neighbours (a k-d tree finds them). Without colour, clusters are the
-   connected components. With colour, regions grow as in PCL's colour region growing: a
-   neighbour joins a region when its colour is within ``colour_tolerance`` (RGB distance 60) of
-   the *region's* mean colour, which parts objects that touch (a pencil case against a book)
-   without chaining through the blended colours at their boundary; regions of fewer than
-   ``min_points`` points are then merged into the neighbouring region they touch most.
-   Clusters with fewer than ``min_points`` (100) points are noise.
+3. Objects: the points over the table (its rectangle grown by ``margin``, 5 cm), from
+   ``min_height`` (None: three standard deviations of the depth noise at each point's range,
+   at least ``MIN_HEIGHT``; 1 cm when the sensor is not known) to ``max_height`` (1.2 m)
+   above it (:func:`over_table`).
 
-Everything is plain data: per-point labels (-1 for the plane and noise), the plane model, and
-``T_table_cloud``, the transform taking cloud points into the table frame.
+   * An organised cloud (an image) is parted on its pixel grid (:func:`grid_objects`,
+     :mod:`pqsr.surfaces`): at inward folds (``concave_angle``, 40 degrees, the normals
+     ``fold_step`` pixels to either side, from windows of ``normal_radius``) and rims
+     (``sharp_angle``, 120 degrees) into parts; parts meeting at a rim are one object, and a
+     part of less than ``attach_fraction`` (25 %) of a neighbour, of a colour within
+     ``attach_colour`` (RGB distance 40) of it, is attached to it.
+   * An unorganised cloud (:func:`cluster_objects`) is put on a voxel grid of ``voxel``
+     (1 cm) and Euclidean-clustered: voxels closer than ``tolerance`` (2 cm) are neighbours
+     (a k-d tree finds them). Without colour, clusters are the connected components. With
+     colour, regions grow as in PCL's colour region growing: a neighbour joins a region when
+     its colour is within ``colour_tolerance`` (RGB distance 60) of the *region's* mean
+     colour, which parts objects that touch (a pencil case against a book) without chaining
+     through the blended colours at their boundary; regions of fewer than ``min_points``
+     points are then merged into the neighbouring region they touch most.
+
+   Segments with fewer than ``min_points`` (100) points are noise.
+
+Everything is plain data: per-point labels (-1 for the plane and noise) and parts, the plane
+model, and ``T_table_cloud``, the transform taking cloud points into the table frame.
 """
 
 from __future__ import annotations
@@ -78,6 +94,7 @@ class SegmentationParams:
     sharp_angle: float = np.deg2rad(120.0)
     min_patch: int = 100
     attach_fraction: float = 0.25
+    attach_colour: float | None = 40.0
 
     def __post_init__(self) -> None:
         if self.up is not None:  # None: found from the cloud (:func:`estimate_up`)
@@ -714,11 +731,21 @@ def grid_objects(
         sharp_angle=params.sharp_angle,
         min_patch=params.min_patch,
         attach_fraction=params.attach_fraction,
+        colours=None if cloud.colours is None else _image_colours(cloud),
+        colour_tolerance=params.attach_colour,
     )
     return (
         _by_size(objects.ravel()[cloud.indices], params.min_points),
         _by_size(parts.ravel()[cloud.indices], params.min_points),
     )
+
+
+def _image_colours(cloud: PointCloud) -> np.ndarray:
+    """The cloud's colours as its image, shape (height, width, 3); black where no point."""
+    image = np.zeros((cloud.n_input, 3), dtype=np.uint8)
+    if cloud.colours is not None:
+        image[cloud.indices] = cloud.colours
+    return image.reshape(cloud.height, cloud.width, 3)
 
 
 def _by_size(segments: np.ndarray, min_points: int) -> np.ndarray:

@@ -24,7 +24,13 @@ table:
    and the one behind it part them; connected components are the patches, and patches of
    fewer than ``min_patch`` pixels are dropped to be regrown.
 4. **Regrowing**: pixels on folds and of dropped patches take the label of a labelled
-   neighbour, one pixel ring at a time, so each object gets its folds' pixels back.
+   neighbour, one pixel ring at a time, so each part gets its folds' pixels back.
+5. **Objects** (:func:`_objects_of_parts`): parts whose border is mostly not an inward fold
+   (a rim: a bowl's inside and outside) are one object; across a fold, a part of less than
+   ``attach_fraction`` of a neighbour's pixels and of its colour is attached to the one
+   neighbour it shares most border with (a handle, a monitor's neck), so it never bridges
+   two objects; parts of similar size, or of other colours, folded against each other are
+   separate objects (a box on a box, a pot on a tin).
 
 The thresholds were chosen on the 45 labelled Kinect clouds of the Object Segmentation
 Database's learn set as a whole (``benchmarks/bench_segmentation.py``), and the score holds
@@ -286,6 +292,8 @@ def grid_segments(
     min_patch: int = 100,
     regrow: int = 20,
     attach_fraction: float = 0.25,
+    colours: np.ndarray | None = None,
+    colour_tolerance: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Parts and objects of the masked pixels of an organised cloud (see the module
     docstring).
@@ -300,6 +308,9 @@ def grid_segments(
         Where the sensor is, in the points' frame.
     radius, step, concave_angle, sharp_angle, min_patch, regrow, attach_fraction
         See the module docstring; angles in radians, ``regrow`` the pixel rings regrown.
+    colours : ndarray of shape (h, w, 3), optional
+        RGB of each pixel: a small part is attached to a larger only when their mean colours
+        are within ``colour_tolerance`` (RGB distance; None: whatever their colours).
 
     Returns
     -------
@@ -349,7 +360,16 @@ def grid_segments(
     patch = _regrow(patch, i, j, regrow)
     kept = patch >= 0
     patch[kept] = np.unique(patch[kept], return_inverse=True)[1].ravel()
-    whole = _objects_of_parts(patch, i, j, concave[crop_mask], attach_fraction)
+    mean_colour = None
+    if colours is not None and colour_tolerance is not None and patch.max() >= 0:
+        rgb = colours[r0:r1, c0:c1][crop_mask].astype(float)
+        kept = patch >= 0
+        count = np.bincount(patch[kept], minlength=patch.max() + 1)
+        sums = [np.bincount(patch[kept], rgb[kept, c], len(count)) for c in range(3)]
+        mean_colour = np.stack(sums, axis=1) / np.maximum(count, 1)[:, None]
+    whole = _objects_of_parts(
+        patch, i, j, concave[crop_mask], attach_fraction, mean_colour, colour_tolerance
+    )
     parts = np.full((h, w), -1, dtype=np.int64)
     parts[r0:r1, c0:c1][crop_mask] = patch
     labels[r0:r1, c0:c1][crop_mask] = whole
@@ -362,6 +382,8 @@ def _objects_of_parts(
     j: np.ndarray,
     concave: np.ndarray,
     attach_fraction: float,
+    mean_colour: np.ndarray | None = None,
+    colour_tolerance: float | None = None,
 ) -> np.ndarray:
     """Objects as unions of neighbouring parts (see the module docstring): two parts are one
     object unless most of their border is an inward fold; across a fold, a part of fewer than
@@ -377,6 +399,10 @@ def _objects_of_parts(
     concave : ndarray of bool, shape (n,)
         Pixels on an inward fold.
     attach_fraction : float
+    mean_colour : ndarray of shape (k, 3), optional
+        Each part's mean RGB; a part is then attached only to one of a colour within
+        ``colour_tolerance`` (a handle is its mug's colour; a small box on a large one seldom).
+    colour_tolerance : float, optional
 
     Returns
     -------
@@ -401,7 +427,11 @@ def _objects_of_parts(
     # neck), to the one it shares most border with only, so it never bridges two objects.
     smaller = np.where(size[first] <= size[second], first, second)
     larger = np.where(size[first] <= size[second], second, first)
-    attached = np.flatnonzero(size[smaller] < attach_fraction * size[larger])
+    small = size[smaller] < attach_fraction * size[larger]
+    if mean_colour is not None and colour_tolerance is not None:
+        apart = np.linalg.norm(mean_colour[smaller] - mean_colour[larger], axis=1)
+        small &= apart < colour_tolerance
+    attached = np.flatnonzero(small)
     if len(attached):
         order = attached[np.lexsort((-edges[attached], smaller[attached]))]
         first_of_each = np.r_[True, smaller[order][1:] != smaller[order][:-1]]
