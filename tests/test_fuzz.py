@@ -93,7 +93,7 @@ def _seed_files() -> dict[str, list[bytes]]:
     perception.save(folder / "p.json", list(observer.features))
     seeds["perception"] = [(folder / "p.json").read_bytes()]
     models = []
-    for name in ("paper", "learned"):
+    for name in ("paper", "learned", "metric"):
         save_model(make_model(name).fit(items), folder / "m.json")
         models.append((folder / "m.json").read_bytes())
     seeds["model"] = models

@@ -10,7 +10,7 @@ import pqsr
 PACKAGE = Path(pqsr.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_version", "errors", "parallel"),
+    ("_version", "errors", "parallel", "joint"),
     ("geometry", "io.files", "io.atomic"),
     ("scene",),
     ("classes",),
@@ -22,7 +22,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pipeline",),
     ("observers", "plots"),
     ("model_base",),
-    ("paper_model", "learned_model"),
+    ("paper_model", "learned_model", "metric_model"),
     ("detectors",),
     ("models",),
     ("recognizer", "training", "segment_score"),

@@ -293,8 +293,31 @@ def relations(
     relations_table(console, chosen.id, RELATION_NAMES, rows, max_rows)
 
 
+JointOption = Annotated[
+    str | None,
+    typer.Option(help="How the metric model labels a scene: 'anneal' (simulated annealing, its "
+                 "default), 'icm', 'exact' (small scenes; larger are annealed) or 'none' (each "
+                 "object alone)."),
+]  # fmt: skip
+
+
+def _joint_params(joint: str | None, models: list[str]) -> dict:
+    """``--joint`` as model parameters; it applies to the metric model only."""
+    if joint is None:
+        return {}
+    from .joint import JOINT_METHODS
+
+    if joint not in JOINT_METHODS:
+        raise ValueError(f"--joint must be one of {', '.join(JOINT_METHODS)}; got {joint!r}")
+    others = [m for m in models if m != "metric"]
+    if others:
+        raise ValueError(f"--joint applies to the metric model; {', '.join(others)} label "
+                         "each object alone")  # fmt: skip
+    return {"joint": joint}
+
+
 ModelOption = Annotated[
-    Path | None, typer.Option("--model", help="Model file from `pqsr train` (either model).")
+    Path | None, typer.Option("--model", help="Model file from `pqsr train` (any model).")
 ]
 
 
@@ -408,6 +431,7 @@ def evaluate(
     ] = None,
     report: Annotated[Path | None, typer.Option(help="Folder for the PNG report.")] = None,
     class_map: ClassMapOption = None,
+    joint: JointOption = None,
 ) -> None:
     """Measure perception alone and re-ranked on labelled scenes (Tables 2 and 3, accuracy)."""
     inputs = [*(scenes or []), *_paths(train), *_paths(test), class_map]
@@ -426,6 +450,7 @@ def evaluate(
     models = _names(model, "--model") or []
     for name in models:
         make_model(name)  # an unknown model fails before any data is read
+    model_params = {"unknown_quantile": unknown_quantile, **_joint_params(joint, models)}
     if detector is not None:
         from .detectors import make_detector
 
@@ -456,8 +481,7 @@ def evaluate(
     with Progress(console=errors, transient=True) as bar:
         task = bar.add_task(f"{split_info['kind']} folds", total=len(folds))
         results = run_evaluation(folds, observer, models, lambda _: bar.advance(task),
-                                 detector, calibrate, seed,
-                                 {"unknown_quantile": unknown_quantile}, workers,
+                                 detector, calibrate, seed, model_params, workers,
                                  scheduler)  # fmt: skip
     for name in models:
         show.evaluation(console, results[name][0], chosen, split_info)
@@ -841,7 +865,9 @@ def train(
         ),
     ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (JSON).")],
-    model: Annotated[str, typer.Option("--model", help="'learned' or 'paper'.")] = DEFAULT_MODEL,
+    model: Annotated[
+        str, typer.Option("--model", help="'learned', 'paper' or 'metric'.")
+    ] = DEFAULT_MODEL,
     front_end: Annotated[
         str, typer.Option(help="'box' (annotated boxes with noise) or 'cloud' (segmented clouds).")
     ] = "box",
@@ -864,6 +890,7 @@ def train(
     ] = 0.01,
     up: UpOption = "auto",
     class_map: ClassMapOption = None,
+    joint: JointOption = None,
 ) -> None:
     """Fit a whole recognizer (perception and context) and write it to one model file."""
     _outputs([out], [*sources, class_map])
@@ -876,7 +903,7 @@ def train(
         fitted, provenance = train_model(
             [str(s) for s in sources], model, front_end, chosen or [], min_count,  # type: ignore[arg-type]
             others, noise, seed, group, _segmentation_params(up), _class_map(class_map),  # type: ignore[arg-type]
-            unknown_quantile=unknown_quantile,
+            unknown_quantile=unknown_quantile, **_joint_params(joint, [model]),
         )  # fmt: skip
     save_model(fitted, out, **provenance)
     summary: dict = fitted.training_

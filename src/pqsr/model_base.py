@@ -483,7 +483,7 @@ class SceneModel(BaseEstimator):
             from .relations import RelationParams
 
             params["relation_params"] = RelationParams.from_dict(params["relation_params"])
-        for key in ("C_grid", "alpha_grid"):
+        for key in ("C_grid", "alpha_grid", "weight_grid"):
             if isinstance(params.get(key), list):
                 params[key] = tuple(params[key])
         model = cls(**params)

@@ -4,6 +4,9 @@
     The paper as ``docs/method.md`` reads it: Eq. 1 perception and the field intensity re-ranking.
 ``learned`` (:class:`pqsr.learned_model.LearnedModel`, the default)
     Multivariate perception and a context model learned by inner cross-validation over desks.
+``metric`` (:class:`pqsr.metric_model.MetricModel`)
+    Kunze et al.'s metric model: Gaussian mixtures of relative positions, co-occurrence, and
+    the whole scene labelled at once (simulated annealing by default).
 
 Both follow scikit-learn's estimator contract where it fits data that are scenes rather than
 one feature matrix: hyper-parameters are set in ``__init__`` and nothing else happens there
@@ -30,12 +33,14 @@ from .errors import KnowledgeFileError
 from .io.atomic import write_text_atomic
 from .io.files import read_json
 from .learned_model import LearnedModel
+from .metric_model import MetricModel
 from .model_base import UNKNOWN, Recognition, SceneModel, check_format
 from .paper_model import PaperModel
 
-MODELS: dict[str, type[PaperModel] | type[LearnedModel]] = {
+MODELS: dict[str, type[PaperModel] | type[LearnedModel] | type[MetricModel]] = {
     "paper": PaperModel,
     "learned": LearnedModel,
+    "metric": MetricModel,
 }
 """Every model by the name ``--model`` takes."""
 
@@ -46,6 +51,7 @@ __all__ = [
     "MODELS",
     "UNKNOWN",
     "LearnedModel",
+    "MetricModel",
     "PaperModel",
     "Recognition",
     "SceneModel",
@@ -56,7 +62,7 @@ __all__ = [
 ]
 
 
-def make_model(name: str, **params: Any) -> PaperModel | LearnedModel:
+def make_model(name: str, **params: Any) -> PaperModel | LearnedModel | MetricModel:
     """A model by name, with its hyper-parameters.
 
     Examples
@@ -80,7 +86,7 @@ def save_model(model: SceneModel, path: str | Path, **provenance: Any) -> None:
     write_text_atomic(path, text + "\n")
 
 
-def load_model(path: str | Path) -> PaperModel | LearnedModel:
+def load_model(path: str | Path) -> PaperModel | LearnedModel | MetricModel:
     """Read a model file written by :func:`save_model` (``pqsr train``).
 
     Raises
@@ -93,7 +99,7 @@ def load_model(path: str | Path) -> PaperModel | LearnedModel:
     return model_from_data(read_json(path, KnowledgeFileError), path)
 
 
-def model_from_data(data: object, path: str | Path) -> PaperModel | LearnedModel:
+def model_from_data(data: object, path: str | Path) -> PaperModel | LearnedModel | MetricModel:
     """A model from a model file's parsed JSON (:func:`load_model` without the reading);
     errors name ``path``."""
     path = Path(path)

@@ -24,11 +24,9 @@ from .features import DEFAULT_NOISE
 from .io.annotations import load_scenes
 from .io.files import read_json
 from .io.probabilities import probability_rows
-from .learned_model import LearnedModel
 from .model_base import SceneModel
 from .models import make_model
 from .observers import BoxObserver, CloudObserver, Observer, Others
-from .paper_model import PaperModel
 from .pipeline import cloud_of
 from .scene import DEFAULT_GROUP, TABLE_CLASS, Scene
 from .segmentation import SegmentationParams
@@ -57,7 +55,7 @@ def train_model(
     params: SegmentationParams | None = None,
     class_map: Mapping[str, str] | None = None,
     **model_params: object,
-) -> tuple[PaperModel | LearnedModel, dict]:
+) -> tuple[SceneModel, dict]:
     """Fit a complete model on every scene of ``sources``.
 
     Parameters
@@ -65,7 +63,7 @@ def train_model(
     sources : sequence of path
         Box front end: bundles, XML files, folders. Cloud front end: XML files or folders of
         them, each with its cloud beside it.
-    model : {"learned", "paper"}
+    model : {"learned", "paper", "metric"}
     front_end : {"box", "cloud"}
     classes, min_count
         The class set (:func:`pqsr.classes.choose_classes`), counted in these scenes.

@@ -1,0 +1,475 @@
+"""A metric context model (``--model metric``): where objects stand relative to each other, as
+Gaussian mixtures, and the whole scene labelled at once, after Kunze et al., "Combining
+top-down spatial reasoning and bottom-up object class recognition for scene understanding"
+(IROS 2014), from the KTH/STRANDS group that recorded the KTH desks.
+
+* Perception: the learned model's (a multivariate Gaussian per class over the log-features,
+  1 % uniform mixed in), so that the two compare context alone.
+* Pairs: for every ordered pair of classes ``(a, b)``, a Gaussian mixture over the offset of a
+  ``b`` from an ``a`` (centre to centre, in the table frame: x to the user's right, y away,
+  z up), its number of components (1 to ``max_components``) chosen by BIC on the training
+  scenes; a pair seen fewer than ``min_pairs`` times has none. *Choice:* the table frame, not
+  the landmark's: the KTH table frames all face the user, while a landmark's own yaw is only
+  known up to a half turn (a keyboard's box has no front).
+* Background: one mixture over the offsets of all pairs (up to ``BACKGROUND_COMPONENTS``);
+  each pair's density is mixed with it (``background`` share), so that an offset never seen
+  for a pair costs at most ``log background``, and the pair score is the log-ratio
+  ``log p(x | a, b) - log p_bg(x)``.
+* Co-occurrence: the pointwise mutual information of two classes being on one desk,
+  ``log P(a, b) - log P(a) P(b)`` over the training scenes (add-one smoothed).
+* Scene score (:mod:`pqsr.joint`): ``sum_i log P_i(L_i) + weight / (k - 1) * sum_{i<j}
+  [s(x_ij | L_i, L_j) + s(x_ji | L_j, L_i) + PMI(L_i, L_j)]``. *Choice:* the pair terms are
+  averaged over an object's neighbours (``weight / (k - 1)``), not summed as in a plain product
+  of densities, so a desk of 30 objects does not drown perception; ``weight`` is chosen on the
+  training desks (each desk perceived by a perception fitted without it) from
+  ``weight_grid``, by the log-loss of labelling each object alone.
+* Labelling (``joint``): ``anneal`` (the paper's simulated annealing, seeded by ``seed``),
+  ``icm``, ``exact`` (small scenes), or ``none``: each object alone, its neighbours weighed by
+  their perceived distributions (one mean-field step).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .io.files import is_number as _number
+from .joint import JOINT_METHODS, conditionals, label_scene, symmetric
+from .model_base import (
+    SEARCH_BLOCK,
+    Recognition,
+    SceneModel,
+    perceive_with,
+    scored_scene,
+    training_set,
+)
+from .observers import Observation
+from .perception import FeatureClassifier
+from .scene import Scene
+from .search import TableGrid
+
+BACKGROUND_COMPONENTS = 5
+"""Most components of the background mixture over every pair's offset."""
+
+REG_COVAR = 1e-4
+"""Added to each mixture covariance's diagonal (m², a centimetre's spread)."""
+
+WEIGHT_GRID = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+
+MAX_ABS = 1e6
+"""Bound on every number read from a model file (offsets, log-weights, scores)."""
+
+
+class Mixture:
+    """A Gaussian mixture's parameters and log-density (the fitted ones of scikit-learn's
+    ``GaussianMixture``, kept as arrays so a model file holds them).
+
+    Parameters
+    ----------
+    weights : ndarray of shape (m,)
+    means : ndarray of shape (m, d)
+    covariances : ndarray of shape (m, d, d)
+        Symmetric positive definite.
+    """
+
+    def __init__(self, weights: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> None:
+        weights = np.asarray(weights, dtype=float)
+        means = np.asarray(means, dtype=float)
+        covariances = np.asarray(covariances, dtype=float)
+        m = len(weights)
+        if means.ndim != 2 or len(means) != m or covariances.shape != (m, *means.shape[1:] * 2):
+            raise ValueError("a mixture needs weights (m,), means (m, d), covariances (m, d, d)")
+        if m == 0 or not (np.isfinite(weights).all() and (weights > 0).all()):
+            raise ValueError("a mixture's weights must be positive")
+        if not (np.isfinite(means).all() and np.abs(means).max() <= MAX_ABS):
+            raise ValueError("a mixture's means must be finite")
+        if not np.allclose(covariances, covariances.transpose(0, 2, 1), atol=1e-12):
+            raise ValueError("a mixture's covariances must be symmetric")
+        try:
+            cholesky = np.linalg.cholesky(covariances)
+        except np.linalg.LinAlgError:
+            raise ValueError("a mixture's covariances must be positive definite") from None
+        diagonal = np.diagonal(cholesky, axis1=1, axis2=2)
+        if not (np.isfinite(diagonal).all() and diagonal.min() > 1e-4):
+            raise ValueError("a mixture's covariances must spread at least 0.1 mm")
+        self.weights = weights / weights.sum()
+        self.means = means
+        self.covariances = covariances
+        self._inverse_cholesky = np.linalg.inv(cholesky)
+        self._log_norm = (
+            np.log(self.weights)
+            - np.log(diagonal).sum(axis=1)
+            - 0.5 * means.shape[1] * np.log(2 * np.pi)
+        )
+
+    @classmethod
+    def fit(cls, x: np.ndarray, max_components: int, min_per_component: int, seed: int) -> Mixture:
+        """The mixture of 1 to ``max_components`` components (at least ``min_per_component``
+        samples each) with the least BIC on ``x`` (n, d)."""
+        from sklearn.mixture import GaussianMixture
+
+        best, best_bic = None, np.inf
+        for n in range(1, max_components + 1):
+            if n > 1 and len(x) < n * min_per_component:
+                break
+            gmm = GaussianMixture(n, covariance_type="full", reg_covar=REG_COVAR,
+                                  random_state=seed, max_iter=200).fit(x)  # fmt: skip
+            bic = gmm.bic(x)
+            if bic < best_bic:
+                best, best_bic = gmm, bic
+        assert best is not None
+        return cls(best.weights_, best.means_, best.covariances_)
+
+    def log_density(self, x: np.ndarray) -> np.ndarray:
+        """``log p(x)`` of each row of ``x`` (..., d): shape (...)."""
+        centred = x[..., None, :] - self.means  # (..., m, d)
+        z = np.einsum("mij,...mj->...mi", self._inverse_cholesky, centred)
+        terms = self._log_norm - 0.5 * np.einsum("...mi,...mi->...m", z, z)
+        top = terms.max(axis=-1, keepdims=True)
+        return (top + np.log(np.exp(terms - top).sum(axis=-1, keepdims=True)))[..., 0]
+
+    def to_dict(self) -> dict:
+        return {"weights": self.weights.tolist(), "means": self.means.tolist(),
+                "covariances": self.covariances.tolist()}  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, data: Any) -> Mixture:
+        if not isinstance(data, dict) or set(data) != {"weights", "means", "covariances"}:
+            raise ValueError("a mixture must hold weights, means and covariances")
+        return cls(np.asarray(data["weights"], float), np.asarray(data["means"], float),
+                   np.asarray(data["covariances"], float))  # fmt: skip
+
+
+def pair_offsets(scene: Scene) -> np.ndarray:
+    """``x[i, j]``: centre of object ``j`` minus centre of object ``i``, table frame: (k, k, 3)."""
+    centres = np.array([o.centre for o in scene.objects], dtype=float).reshape(-1, 3)
+    return centres[None, :, :] - centres[:, None, :]
+
+
+class MetricModel(SceneModel):
+    """Gaussian mixtures of relative positions and joint labelling (``--model metric``).
+
+    Parameters
+    ----------
+    joint : {"anneal", "icm", "exact", "none"}, default "anneal"
+        How a scene is labelled (:mod:`pqsr.joint`); "none": each object alone.
+    weight : float or "auto", default "auto"
+        Weight of the averaged pair terms; "auto" chooses it from ``weight_grid`` on the
+        training desks.
+    max_components : int, default 3
+        Most mixture components per class pair (BIC chooses).
+    min_pairs : int, default 8
+        Fewest training pairs of two classes for a mixture, and per component.
+    background : float, default 0.05
+        Share of the background density in each pair's.
+    shrinkage, uniform
+        Perception's, as :class:`pqsr.learned_model.LearnedModel`.
+    weight_grid : sequence of float
+    seed : int, default 0
+        Seeds the mixtures' fits and the annealing.
+    unknown_quantile : float, default 0.01
+
+    Attributes
+    ----------
+    classes_, features_, training_, unknown_threshold_, calibration_, perception_
+        As the other models.
+    pairs_ : dict of (int, int) to Mixture
+        The offset mixture of each class pair seen ``min_pairs`` times.
+    background_ : Mixture
+    pmi_ : ndarray of shape (C, C)
+        Co-occurrence (pointwise mutual information, symmetric).
+    heights_ : ndarray of shape (C,)
+        Median height of each class's centre above the table, for :meth:`where`.
+    weight_ : float
+    cv_log_loss_ : dict of float to float
+        Training-desk log-loss of each weight candidate.
+    """
+
+    name = "metric"
+
+    def __init__(
+        self,
+        joint: str = "anneal",
+        weight: float | str = "auto",
+        max_components: int = 3,
+        min_pairs: int = 8,
+        background: float = 0.05,
+        shrinkage: float = 10.0,
+        uniform: float = 0.01,
+        weight_grid: Sequence[float] = WEIGHT_GRID,
+        seed: int = 0,
+        unknown_quantile: float = 0.01,
+    ) -> None:
+        self.joint = joint
+        self.weight = weight
+        self.max_components = max_components
+        self.min_pairs = min_pairs
+        self.background = background
+        self.shrinkage = shrinkage
+        self.uniform = uniform
+        self.weight_grid = weight_grid
+        self.seed = seed
+        self.unknown_quantile = unknown_quantile
+
+    def _check_params(self) -> None:
+        super()._check_params()
+        if self.joint not in JOINT_METHODS:
+            raise ValueError(f"joint must be one of {', '.join(JOINT_METHODS)}; got {self.joint!r}")
+        if self.weight != "auto" and not (_number(self.weight) and 0 <= self.weight <= 1e3):
+            raise ValueError(f"weight must be in [0, 1000] or 'auto'; got {self.weight!r}")
+        for name, low, high in (("max_components", 1, 20), ("min_pairs", 2, 10**6),
+                                ("seed", 0, 2**32 - 1)):  # fmt: skip
+            value = getattr(self, name)
+            if type(value) is not int or not low <= value <= high:
+                raise ValueError(f"{name} must be a whole number in [{low}, {high}]; got {value!r}")
+        if not (_number(self.background) and 1e-6 <= self.background < 1):
+            raise ValueError(f"background must be in [1e-6, 1); got {self.background!r}")
+        if not (_number(self.shrinkage) and 0 <= self.shrinkage <= 1e6):
+            raise ValueError(f"shrinkage must be in [0, 1e6]; got {self.shrinkage!r}")
+        if not (_number(self.uniform) and 0 <= self.uniform < 1):
+            raise ValueError(f"uniform must be in [0, 1); got {self.uniform!r}")
+        grid = self.weight_grid
+        if not (isinstance(grid, Sequence) and grid
+                and all(_number(v) and 0 <= v <= 1e3 for v in grid)):  # fmt: skip
+            raise ValueError(f"weight_grid must be numbers in [0, 1000]; got {grid!r}")
+
+    def describe(self) -> dict:
+        """What the model is and what it chose, for the results."""
+        return {"name": self.name, "perception": "multivariate Gaussian on log-features",
+                "context": "Gaussian mixtures of relative positions (BIC) and co-occurrence, "
+                f"labelled {'jointly by ' + self.joint if self.joint != 'none' else 'alone'}",
+                "joint": self.joint, "weight": getattr(self, "weight_", self.weight),
+                "max_components": self.max_components, "min_pairs": self.min_pairs,
+                "background": self.background,
+                "pairs_modelled": len(getattr(self, "pairs_", {}))}  # fmt: skip
+
+    def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
+        X, y = training_set(items)
+        return FeatureClassifier(combination="multivariate", shrinkage=self.shrinkage).fit(X, y)
+
+    def fit(self, items: Sequence[Observation]) -> MetricModel:
+        """Fit perception, the pair mixtures, co-occurrence and the weight."""
+        classes = self._fit_common(items)
+        n_classes = len(classes)
+        perception = self._perception(items)
+        inner = self._inner_perceptions(items, self._perception)
+        self._fit_unknown(items, perception, inner)
+        offsets: dict[tuple[int, int], list[np.ndarray]] = {}
+        present = np.zeros((len(items), n_classes), dtype=bool)
+        for s, item in enumerate(items):
+            scene = scored_scene(item)
+            labels = item.labels[item.scored]
+            present[s, labels] = True
+            x = pair_offsets(scene)
+            for i, a in enumerate(labels):
+                for j, b in enumerate(labels):
+                    if i != j:
+                        offsets.setdefault((int(a), int(b)), []).append(x[i, j])
+        every = np.array([v for rows in offsets.values() for v in rows]).reshape(-1, 3)
+        if len(every) < 2:
+            raise ValueError("the training scenes hold fewer than two pairs of objects")
+        self.background_ = Mixture.fit(every, BACKGROUND_COMPONENTS, self.min_pairs, self.seed)
+        self.pairs_ = {
+            pair: Mixture.fit(np.array(rows), self.max_components, self.min_pairs, self.seed)
+            for pair, rows in sorted(offsets.items())
+            if len(rows) >= self.min_pairs
+        }
+        heights: list[list[float]] = [[] for _ in classes]  # each class's centre, for `where`
+        for item in items:
+            for row in np.flatnonzero(item.scored).tolist():
+                heights[int(item.labels[row])].append(float(item.scene.objects[row].centre[2]))
+        self.heights_ = np.array([np.median(h) if h else 0.0 for h in heights])
+        n = len(items)
+        single = (present.sum(axis=0) + 1.0) / (n + 2.0)
+        both = (present.T.astype(float) @ present + 1.0) / (n + 2.0)
+        self.pmi_ = np.log(both) - np.log(np.outer(single, single))
+        self.perception_ = perception
+        self.weight_ = 1.0 if self.weight == "auto" else float(self.weight)
+        self.cv_log_loss_: dict[float, float] = {}
+        if self.weight == "auto" and inner:
+            self.weight_, self.cv_log_loss_ = self._choose_weight(items, inner)
+        return self
+
+    def _choose_weight(self, items, inner) -> tuple[float, dict[float, float]]:
+        """The weight of least log-loss, each object labelled alone, every training desk
+        perceived by a perception fitted without it."""
+        unary, pair_terms, truth = [], [], []
+        for item in items:
+            judge = inner.get(item.group)
+            if judge is None or not item.scored.any():
+                continue
+            P = perceive_with(judge, item.features, len(self.classes_), self.uniform)
+            unary.append(np.log(P)[item.scored])
+            pair_terms.append(self._mean_field(item.scene, P, 1.0)[item.scored])
+            truth.append(item.labels[item.scored])
+        u, c, y = np.concatenate(unary), np.concatenate(pair_terms), np.concatenate(truth)
+        losses = {}
+        for w in self.weight_grid:
+            logits = u + w * c
+            logits -= logits.max(axis=1, keepdims=True)
+            log_p = logits - np.log(np.exp(logits).sum(axis=1, keepdims=True))
+            losses[float(w)] = float(-log_p[np.arange(len(y)), y].mean())
+        return min(losses, key=lambda w: (losses[w], w)), losses
+
+    # -- using -----------------------------------------------------------------------------
+
+    def pair_scores(self, scene: Scene) -> np.ndarray:
+        """``s[i, j, a, b]``: how much more likely object ``j`` stands where it does from
+        ``i`` if they are ``a`` and ``b`` than any pair, plus half their co-occurrence;
+        shape (k, k, C, C), zero on the diagonal."""
+        self._check_fitted()
+        k, n_classes = len(scene), len(self.classes_)
+        out = np.zeros((k, k, n_classes, n_classes))
+        if k < 2:
+            return out
+        x = pair_offsets(scene).reshape(-1, 3)
+        background = self.background_.log_density(x)  # (k * k,)
+        if self.pairs_:
+            pairs = np.array(list(self.pairs_))
+            densities = self._pair_log_densities(x)  # (k * k, P)
+            ratio = np.exp(np.clip(densities - background[:, None], -50.0, 50.0))
+            share = self.background
+            scores = np.log((1.0 - share) * ratio + share).reshape(k, k, -1)
+            out[:, :, pairs[:, 0], pairs[:, 1]] = scores
+        out += 0.5 * self.pmi_[None, None]
+        out[np.arange(k), np.arange(k)] = 0.0
+        return out
+
+    def _pair_log_densities(self, x: np.ndarray) -> np.ndarray:
+        """``log p(x | a, b)`` of every offset (n, 3) under every pair's mixture, in the
+        order of ``pairs_``: shape (n, P). All components at once, in blocks of offsets."""
+        mixtures = list(self.pairs_.values())
+        sizes = np.array([len(m.weights) for m in mixtures])
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        means = np.concatenate([m.means for m in mixtures])  # (M, 3)
+        inverse = np.concatenate([m._inverse_cholesky for m in mixtures])  # (M, 3, 3)
+        log_norm = np.concatenate([m._log_norm for m in mixtures])  # (M,)
+        # z = L^-1 (x - mean) of every component as one product: x @ [L^-1]^T - L^-1 mean
+        project = inverse.transpose(2, 0, 1).reshape(3, -1)  # (3, M * 3)
+        shift = np.einsum("mij,mj->mi", inverse, means).reshape(-1)  # (M * 3,)
+        out = np.empty((len(x), len(mixtures)))
+        block = max(1, 2**20 // len(means))
+        for start in range(0, len(x), block):
+            z = (x[start : start + block] @ project - shift).reshape(-1, len(means), 3)
+            terms = log_norm - 0.5 * np.einsum("bmi,bmi->bm", z, z)
+            top = np.maximum.reduceat(terms, starts, axis=1)
+            spread = np.exp(terms - np.repeat(top, sizes, axis=1))
+            out[start : start + block] = top + np.log(np.add.reduceat(spread, starts, axis=1))
+        return out
+
+    def _pairwise(self, scene: Scene, weight: float) -> np.ndarray:
+        """The joint score's pairwise term (:func:`pqsr.joint.symmetric`), weighted and
+        averaged over the neighbours."""
+        k = len(scene)
+        return symmetric(self.pair_scores(scene)) * (weight / max(k - 1, 1))
+
+    def _mean_field(self, scene: Scene, P: np.ndarray, weight: float) -> np.ndarray:
+        """Each object's pair terms, its neighbours weighed by ``P``: (k, C)."""
+        return np.einsum("ijab,jb->ia", self._pairwise(scene, weight), P)
+
+    def _map_scores(
+        self, scene: Scene, class_name: str, grid: TableGrid, P: np.ndarray
+    ) -> np.ndarray:
+        """Scores of the free cells (n_free,): ``exp`` of the weighted mean pair terms a
+        ``class_name`` at the cell (its centre at the class's median height) would have with
+        the objects present, each weighed by ``P``."""
+        c = self.classes_.index(class_name)
+        n = len(grid.points)
+        if not len(scene) or not n:
+            return np.ones(n)
+        cells = np.column_stack([grid.points, np.full(n, grid.top + self.heights_[c])])
+        references = np.array([o.centre for o in scene.objects], dtype=float)
+        scores = np.zeros(n)
+        for start in range(0, n, SEARCH_BLOCK):  # bounded memory on large grids and scenes
+            x = cells[None, start : start + SEARCH_BLOCK] - references[:, None]  # (k, m, 3)
+            background = self.background_.log_density(x)
+            total = 0.5 * (P @ self.pmi_[:, c])[:, None] * np.ones(x.shape[1])
+            for (b, target), mixture in self.pairs_.items():
+                if target != c:
+                    continue
+                ratio = np.exp(np.clip(mixture.log_density(x) - background, -50.0, 50.0))
+                share = self.background
+                total += P[:, b, None] * np.log((1.0 - share) * ratio + share)
+            scores[start : start + SEARCH_BLOCK] = np.exp(self.weight_ * total.mean(axis=0))
+        return scores
+
+    def perceive(self, item: Observation) -> np.ndarray:
+        self.check_features(item)
+        return perceive_with(self.perception_, item.features, len(self.classes_), self.uniform)
+
+    def context_log_ratio(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
+        """The pair terms of each object, its neighbours weighed by ``probabilities``."""
+        from .fields import check_probabilities
+
+        self._check_fitted()
+        P = check_probabilities(probabilities, len(scene), len(self.classes_))
+        return self._mean_field(scene, P, 1.0)
+
+    def _context_weight(self) -> float:
+        return self.weight_
+
+    def label(self, scene: Scene, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint labels (``joint``) and each object's distribution given the others' labels:
+        shapes (k,) and (k, C)."""
+        P = np.asarray(P, dtype=float)
+        unary = np.log(np.maximum(P / P.sum(axis=1, keepdims=True), 1e-300))
+        if self.joint == "none":
+            logits = unary + self._mean_field(scene, P, self.weight_)
+            logits -= logits.max(axis=1, keepdims=True)
+            after = np.exp(logits)
+            after /= after.sum(axis=1, keepdims=True)
+            return np.argmax(after, axis=1), after
+        pairwise = self._pairwise(scene, self.weight_)
+        labels, _ = label_scene(unary, pairwise, self.joint, self.seed)
+        return labels, conditionals(labels, unary, pairwise)
+
+    def recognise(self, item: Observation, perceived: np.ndarray | None = None) -> Recognition:
+        P = self.perceive(item) if perceived is None else np.asarray(perceived, dtype=float)
+        _, after = self.label(item.scene, P)
+        return Recognition(P, after, after, self.unknown(item))
+
+    def _fitted_to_dict(self) -> dict:
+        return {
+            "weight": self.weight_,
+            "background": self.background_.to_dict(),
+            "pairs": [{"classes": [a, b], **m.to_dict()} for (a, b), m in self.pairs_.items()],
+            "pmi": self.pmi_.tolist(),
+            "heights": self.heights_.tolist(),
+        }
+
+    def _fitted_from_dict(self, data: dict, path: Path) -> None:
+        n_classes = len(self.classes_)
+        weight = data["weight"]
+        if not (_number(weight) and 0 <= weight <= 1e3):
+            raise ValueError("'weight' must be a number in [0, 1000]")
+        pmi = np.asarray(data["pmi"], dtype=float)
+        if pmi.shape != (n_classes, n_classes) or not np.isfinite(pmi).all():
+            raise ValueError(f"'pmi' must be a finite {n_classes} x {n_classes} table")
+        if np.abs(pmi).max(initial=0.0) > 50:
+            raise ValueError("'pmi' holds values no fit writes (beyond +-50)")
+        pairs = {}
+        if not isinstance(data["pairs"], list):
+            raise ValueError("'pairs' must be a list")
+        for entry in data["pairs"]:
+            if not isinstance(entry, dict) or "classes" not in entry:
+                raise ValueError("each pair must name its classes")
+            a, b = entry["classes"]
+            if not all(type(c) is int and 0 <= c < n_classes for c in (a, b)):
+                raise ValueError("a pair's classes must be class indices")
+            mixture = Mixture.from_dict({k: v for k, v in entry.items() if k != "classes"})
+            if mixture.means.shape[1] != 3:
+                raise ValueError("a pair's mixture must be over 3-D offsets")
+            pairs[(a, b)] = mixture
+        background = Mixture.from_dict(data["background"])
+        if background.means.shape[1] != 3:
+            raise ValueError("the background mixture must be over 3-D offsets")
+        heights = np.asarray(data["heights"], dtype=float)
+        if heights.shape != (n_classes,) or not (np.abs(heights) <= 100).all():
+            raise ValueError(f"'heights' must be {n_classes} heights in [-100, 100] m")
+        self.heights_ = heights
+        self.weight_, self.pmi_ = float(weight), pmi
+        self.pairs_, self.background_ = pairs, background
+        self.cv_log_loss_ = {}
