@@ -344,3 +344,38 @@ def test_folds_on_two_processes_and_on_dask_give_the_same_results():
             assert json.dumps(other[name][0], default=str) == json.dumps(
                 serial[name][0], default=str)  # fmt: skip
             np.testing.assert_array_equal(other[name][1].after, serial[name][1].after)
+
+
+def test_the_model_study_trains_on_fewer_desks_and_noisier_boxes(tmp_path):
+    from pqsr.cli import app
+    from pqsr.model_study import fewer_desks, model_study
+
+    scenes = synthetic_desks(4, 2)
+    folds = desk_folds(scenes)
+    cut = fewer_desks(folds[0], 1, seed=0)
+    assert len(cut.train_groups) == 1 and len(cut.train) == 2 and cut.test == folds[0].test
+    assert fewer_desks(folds[0], 1, seed=0) == cut  # seeded
+    assert fewer_desks(folds[0], 9, seed=0) is folds[0]
+    result = model_study(scenes, ["paper", "metric"], desks=[1, 3], noises=[0.0, 0.04])
+    assert set(result["desks"]) == {"1", "3"} and set(result["noise"]) == {"0", "0.04"}
+    for point in [*result["desks"].values(), *result["noise"].values()]:
+        for figures in point.values():
+            assert 0 <= figures["accuracy_after"] <= 1 and figures["log_loss_after"] >= 0
+    # Noisier boxes make perception worse.
+    noisy, clean = result["noise"]["0.04"]["paper"], result["noise"]["0"]["paper"]
+    assert noisy["accuracy_before"] <= clean["accuracy_before"]
+    from pqsr.io.annotations import kth_xml
+
+    bundle = tmp_path / "desks"
+    bundle.mkdir()
+    for scene in scenes:
+        (bundle / f"{scene.id}.xml").write_text(kth_xml(scene, f"{scene.id}.pcd"))
+    command = ["study", str(bundle), "--out", str(tmp_path / "s"), "--model", "paper",
+               "--desks", "1", "--noise", "0.01"]  # fmt: skip
+    outcome = CliRunner().invoke(app, command)
+    assert outcome.exit_code == 0, outcome.output
+    assert (tmp_path / "s" / "study.png").stat().st_size > 10000
+    assert json.loads((tmp_path / "s" / "study.json").read_text())["desks"]["1"]["paper"]
+    bad = CliRunner().invoke(app, ["study", str(bundle), "--out", str(tmp_path / "t"),
+                                   "--desks", "one"])  # fmt: skip
+    assert bad.exit_code == 2 and "--desks takes whole numbers" in bad.output

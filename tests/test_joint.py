@@ -170,3 +170,53 @@ def test_the_metric_model_says_where_a_missing_mouse_is(fitted):
     assert np.isclose(found.density.sum(), 1.0) and np.all(np.isfinite(found.density))
     row, column = np.unravel_index(np.argmax(found.density), found.density.shape)
     assert np.hypot(found.x[column] - mouse.centre[0], found.y[row] - mouse.centre[1]) < 0.15
+
+
+def _local_of(W):
+    """A context function of the others' labels, from a pairwise table (k, k, C, C)."""
+
+    def local(labels):
+        k = len(labels)
+        return W[:, np.arange(k), :, labels].sum(axis=0)
+
+    return local
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_searches_through_a_context_function_match_the_table_ones(seed):
+    from pqsr.joint import icm_local, label_scene_local
+
+    unary, W = _problem(seed, k=4)
+    local = _local_of(W)
+    np.testing.assert_array_equal(icm_local(unary, local), icm(unary, W))
+    exact_labels, used = label_scene_local(unary, local, "exact")
+    assert used == "exact"
+    assert scene_score(exact_labels, unary, W) == pytest.approx(
+        scene_score(exact(unary, W), unary, W)
+    )
+    annealed, used = label_scene_local(unary, local, "anneal", seed=seed)
+    assert (
+        used == "anneal"
+        and scene_score(annealed, unary, W) >= scene_score(icm(unary, W), unary, W) - 2.0
+    )  # a local maximum, seldom far from ICM's
+    big_unary, big_W = _problem(seed, k=6, n_classes=6)  # 6^6 labellings: annealed
+    assert label_scene_local(big_unary, _local_of(big_W), "exact")[1] == "anneal"
+
+
+@pytest.mark.parametrize("name", ["paper", "learned"])
+@pytest.mark.parametrize("joint", ["icm", "anneal", "exact"])
+def test_every_model_labels_a_scene_jointly(name, joint):
+    from pqsr.models import make_model
+
+    observer = BoxObserver()
+    train = [observer(s) for s in synthetic_desks(4, 2)]
+    model = make_model(name, joint=joint).fit(train)
+    item = train[0]
+    recognition = model.recognise(item)
+    np.testing.assert_allclose(recognition.after.sum(axis=1), 1.0)
+    labels, after = model.label_jointly(item.scene, model.perceive(item))
+    np.testing.assert_array_equal(np.argmax(after, axis=1), labels)  # a local maximum
+    again = make_model(name, joint=joint).fit(train).recognise(item)
+    np.testing.assert_array_equal(again.after, recognition.after)  # seeded
+    with pytest.raises(ValueError, match="joint must be one of"):
+        make_model(name, joint="greedy").fit(train)

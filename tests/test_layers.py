@@ -27,7 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("models",),
     ("recognizer", "training", "segment_score"),
     ("batch", "evaluation"),
-    ("figures", "simulate", "search_study"),
+    ("figures", "simulate", "search_study", "model_study"),
     ("report",),
     ("demo",),
     ("console",),

@@ -295,24 +295,20 @@ def relations(
 
 JointOption = Annotated[
     str | None,
-    typer.Option(help="How the metric model labels a scene: 'anneal' (simulated annealing, its "
-                 "default), 'icm', 'exact' (small scenes; larger are annealed) or 'none' (each "
-                 "object alone)."),
+    typer.Option(help="Label each scene at once: 'anneal' (simulated annealing; the metric "
+                 "model's default), 'icm', 'exact' (small scenes; larger are annealed), or "
+                 "'none' (each object alone; the paper's and the learned model's default)."),
 ]  # fmt: skip
 
 
-def _joint_params(joint: str | None, models: list[str]) -> dict:
-    """``--joint`` as model parameters; it applies to the metric model only."""
+def _joint_params(joint: str | None) -> dict:
+    """``--joint`` as model parameters (every model takes it)."""
     if joint is None:
         return {}
     from .joint import JOINT_METHODS
 
     if joint not in JOINT_METHODS:
         raise ValueError(f"--joint must be one of {', '.join(JOINT_METHODS)}; got {joint!r}")
-    others = [m for m in models if m != "metric"]
-    if others:
-        raise ValueError(f"--joint applies to the metric model; {', '.join(others)} label "
-                         "each object alone")  # fmt: skip
     return {"joint": joint}
 
 
@@ -450,7 +446,7 @@ def evaluate(
     models = _names(model, "--model") or []
     for name in models:
         make_model(name)  # an unknown model fails before any data is read
-    model_params = {"unknown_quantile": unknown_quantile, **_joint_params(joint, models)}
+    model_params = {"unknown_quantile": unknown_quantile, **_joint_params(joint)}
     if detector is not None:
         from .detectors import make_detector
 
@@ -816,6 +812,69 @@ def where(
     _say(f"wrote {json_out}")
 
 
+@app.command()
+@_user_errors
+def study(
+    scenes: Annotated[list[Path], typer.Argument(help="Labelled scenes (bundles, XML, folders).")],
+    out: Annotated[Path, typer.Option(help="Folder for study.json and study.png.")],
+    model: Annotated[str, typer.Option("--model", help="Model(s), comma-separated.")] = (
+        "paper,learned,metric"
+    ),
+    desks: Annotated[str, typer.Option(help="Numbers of training desks, comma-separated.")] = (
+        "1,2,4,8,14"
+    ),
+    noise: Annotated[str, typer.Option(help="Box noises (m), comma-separated.")] = (
+        "0.005,0.01,0.02,0.04"
+    ),
+    classes: Annotated[
+        str, typer.Option(help="'paper' (the six classes) or a comma-separated list.")
+    ] = "paper",
+    min_count: Annotated[
+        int | None, typer.Option(help="Every class with at least this many objects.")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seeds the desks drawn and the box noise.")] = 0,
+    group: Annotated[
+        str, typer.Option(help="Regex whose first group names a scene's desk.")
+    ] = DEFAULT_GROUP,
+    workers: Annotated[int, typer.Option(help="Processes for the folds.")] = 1,
+    class_map: ClassMapOption = None,
+) -> None:
+    """Qualitative against metric context: every model, leave one desk out, trained on fewer
+    desks and on noisier boxes; accuracy and log-loss as curves."""
+    json_out, png = out / "study.json", out / "study.png"
+    # The folder may not exist yet (it is made); then its parent must.
+    _outputs([json_out, png] if out.is_dir() else [out], [*scenes, class_map])
+    from .classes import choose_classes
+    from .console import study_table
+    from .io.atomic import all_or_none
+    from .model_study import model_study
+    from .models import make_model
+    from .plots import plot_study
+    from .report import write_json
+
+    models = _names(model, "--model") or []
+    for name in models:
+        make_model(name)
+    try:
+        counts = [int(v) for v in desks.split(",") if v.strip()]
+        noises = [float(v) for v in noise.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(
+            "--desks takes whole numbers and --noise numbers, comma-separated"
+        ) from None
+    pool = _scenes(scenes, class_map)
+    chosen = choose_classes(pool, "paper" if classes == "paper" else _names(classes) or [],
+                            min_count)  # fmt: skip
+    result = model_study(pool, models, chosen, counts, noises, seed, group, workers,
+                         lambda step: errors.print(f"done: {step}", highlight=False))  # fmt: skip
+    study_table(console, result)
+    out.mkdir(parents=True, exist_ok=True)
+    with all_or_none():
+        write_json(json_out, result)
+        plot_study(result, png)
+    _say(f"wrote {json_out} and {png}")
+
+
 @app.command("evaluate-where")
 @_user_errors
 def evaluate_where(
@@ -903,7 +962,7 @@ def train(
         fitted, provenance = train_model(
             [str(s) for s in sources], model, front_end, chosen or [], min_count,  # type: ignore[arg-type]
             others, noise, seed, group, _segmentation_params(up), _class_map(class_map),  # type: ignore[arg-type]
-            unknown_quantile=unknown_quantile, **_joint_params(joint, [model]),
+            unknown_quantile=unknown_quantile, **_joint_params(joint),
         )  # fmt: skip
     save_model(fitted, out, **provenance)
     summary: dict = fitted.training_

@@ -278,3 +278,19 @@ def segment_score_table(
                        f"among {objects.n_segments} segments; table plane "
                        f"{100 * parts.table_distance:.2f} cm from the labelled table "
                        "(median)"))  # fmt: skip
+
+
+def study_table(console: Console, study: dict) -> None:
+    """Accuracy and log-loss after context of each model, per training desks and noise."""
+    for key, title in (("desks", "training desks"), ("noise", "box noise (m)")):
+        table = Table(title=Text(f"Leave one desk out: accuracy / log-loss with context, "
+                                 f"by {title} (perception alone in brackets)"))  # fmt: skip
+        table.add_column(title)
+        for model in study["models"]:
+            table.add_column(model, justify="right")
+        for point, figures in study[key].items():
+            table.add_row(point, *[
+                f"{figures[m]['accuracy_after']:.3f} / {figures[m]['log_loss_after']:.3f} "
+                f"({figures[m]['accuracy_before']:.3f})" for m in study["models"]
+            ])  # fmt: skip
+        console.print(table)

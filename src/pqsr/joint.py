@@ -26,6 +26,7 @@ object's distribution (its argmax is the joint label at a local maximum), for lo
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -39,7 +40,7 @@ EXACT_LIMIT = 200_000
 T0, T1 = 2.0, 0.02
 """Start and end temperature of :func:`anneal`, in units of the score (log-probability)."""
 
-SWEEPS = 300
+SWEEPS = 200
 """Proposals per object in :func:`anneal`."""
 
 
@@ -201,3 +202,95 @@ def label_scene(
     if method == "icm":
         return icm(unary, pairwise), "icm"
     return anneal(unary, pairwise, seed), "anneal"
+
+
+LOCAL_SWEEPS = 20
+"""Proposals per object of :func:`anneal_local`, and most sweeps of :func:`icm_local`."""
+
+LOCAL_EXACT_LIMIT = 1296
+"""Most labellings :func:`label_scene_local` enumerates (each costs one context call)."""
+
+
+def icm_local(
+    unary: np.ndarray,
+    local: Callable[[np.ndarray], np.ndarray],
+    start: np.ndarray | None = None,
+) -> np.ndarray:
+    """ICM for a model whose context is a function of the others' labels: ``local(L)`` gives
+    every object's context (k, C) given the labels of the others (an object's own label does
+    not enter its own row). From ``start`` (each object's own best class), each object in
+    turn takes its best class given the others, for at most :data:`LOCAL_SWEEPS` sweeps."""
+    labels = np.argmax(unary, axis=1) if start is None else np.array(start, dtype=np.int64)
+    scores = unary + local(labels)
+    for _ in range(LOCAL_SWEEPS):
+        changed = False
+        for i in range(len(labels)):
+            best = int(np.argmax(scores[i]))
+            if best != labels[i] and scores[i, best] > scores[i, labels[i]] + 1e-12:
+                labels[i] = best
+                scores = unary + local(labels)
+                changed = True
+        if not changed:
+            break
+    return labels
+
+
+def anneal_local(
+    unary: np.ndarray, local: Callable[[np.ndarray], np.ndarray], seed: int = 0
+) -> np.ndarray:
+    """Annealed Gibbs sampling for such a model: each proposal draws an object's class from
+    its conditional at temperature ``T`` (falling from ``T0`` to ``T1``); the labels of the
+    best score seen (:func:`local_score`) are polished by :func:`icm_local`."""
+    k, n_classes = unary.shape
+    labels = np.argmax(unary, axis=1)
+    if k < 2:
+        return labels
+    rng = np.random.default_rng(seed)
+    steps = LOCAL_SWEEPS * k
+    temperatures = T0 * (T1 / T0) ** (np.arange(steps) / max(steps - 1, 1))
+    context = local(labels)
+    scores = unary + context
+    best_score, best = local_score(labels, unary, context), labels.copy()
+    for step in range(steps):
+        i = int(rng.integers(k))
+        logits = scores[i] / temperatures[step]
+        p = np.exp(logits - logits.max())
+        new = int(rng.choice(n_classes, p=p / p.sum()))
+        if new != labels[i]:
+            labels[i] = new
+            context = local(labels)
+            scores = unary + context
+            score = local_score(labels, unary, context)
+            if score > best_score + 1e-12:
+                best_score, best = score, labels.copy()
+    return icm_local(unary, local, best)
+
+
+def local_score(labels: np.ndarray, unary: np.ndarray, context: np.ndarray) -> float:
+    """``sum_i u_i(L_i) + 1/2 sum_i c_i(L)(L_i)``, the context ``c = local(L)`` at the labels:
+    for a context that sums symmetric pair terms, :func:`scene_score` (each pair is in two
+    objects' contexts)."""
+    rows = np.arange(len(labels))
+    return float(unary[rows, labels].sum() + 0.5 * context[rows, labels].sum())
+
+
+def label_scene_local(
+    unary: np.ndarray, local: Callable[[np.ndarray], np.ndarray], method: str, seed: int = 0
+) -> tuple[np.ndarray, str]:
+    """:func:`label_scene` for a model whose context is a function of the others' labels
+    (see :func:`icm_local`); ``exact`` maximises :func:`local_score` over every labelling of
+    scenes of at most :data:`LOCAL_EXACT_LIMIT` labellings, larger ones are annealed."""
+    if method not in JOINT_METHODS:
+        raise ValueError(f"unknown joint labelling {method!r}; choose from {JOINT_METHODS}")
+    k = len(unary)
+    if method == "none" or k == 0:
+        return np.argmax(unary, axis=1) if k else np.zeros(0, np.int64), "none"
+    n_classes = unary.shape[1]
+    if method == "exact" and n_classes**k <= LOCAL_EXACT_LIMIT:
+        rows = np.arange(k)
+        every = (np.arange(n_classes**k)[:, None] // n_classes ** rows[None, ::-1]) % n_classes
+        scores = [local_score(labels, unary, local(labels)) for labels in every]
+        return every[int(np.argmax(scores))].copy(), "exact"
+    if method == "icm":
+        return icm_local(unary, local), "icm"
+    return anneal_local(unary, local, seed), "anneal"

@@ -90,6 +90,10 @@ class LearnedModel(SceneModel):
     unknown_quantile : float, default 0.01
         Share of training objects (scored out of their desk) below the Unknown threshold; 0
         disables Unknown.
+    joint : {"none", "icm", "anneal", "exact"}, default "none"
+        "none": the stacked context re-ranks each object; otherwise the scene is labelled at
+        once with the detector-independent context, each object's context that of the
+        others' labels (:meth:`pqsr.model_base.SceneModel.label_jointly`).
 
     Attributes
     ----------
@@ -133,7 +137,9 @@ class LearnedModel(SceneModel):
         C_grid: Sequence[float] = DEFAULT_C_GRID,
         alpha_grid: Sequence[float] = DEFAULT_ALPHA_GRID,
         unknown_quantile: float = 0.01,
+        joint: str = "none",
     ) -> None:
+        self.joint = joint
         self.relation_params = relation_params
         self.shrinkage = shrinkage
         self.C = C
@@ -166,7 +172,7 @@ class LearnedModel(SceneModel):
                 else "none: fewer than min_desks training desks to validate it on",
                 "relation_params": self._relation_params().to_dict(),
                 "shrinkage": self.shrinkage, "uniform": self.uniform,
-                "min_desks": self.min_desks, **chosen}  # fmt: skip
+                "min_desks": self.min_desks, "joint": self.joint, **chosen}  # fmt: skip
 
     def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
         X, y = training_set(items)
@@ -302,6 +308,9 @@ class LearnedModel(SceneModel):
 
     def recognise(self, item: Observation, perceived: np.ndarray | None = None) -> Recognition:
         P = self.perceive(item) if perceived is None else np.asarray(perceived, dtype=float)
+        if self.joint != "none":
+            after = self.label_jointly(item.scene, P)[1]
+            return Recognition(P, after, after, self.unknown(item))
         after = self._stacked(item.scene, P)
         return Recognition(P, after, after, self.unknown(item))
 

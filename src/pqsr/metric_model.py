@@ -20,9 +20,13 @@ top-down spatial reasoning and bottom-up object class recognition for scene unde
 * Scene score (:mod:`pqsr.joint`): ``sum_i log P_i(L_i) + weight / (k - 1) * sum_{i<j}
   [s(x_ij | L_i, L_j) + s(x_ji | L_j, L_i) + PMI(L_i, L_j)]``. *Choice:* the pair terms are
   averaged over an object's neighbours (``weight / (k - 1)``), not summed as in a plain product
-  of densities, so a desk of 30 objects does not drown perception; ``weight`` is chosen on the
-  training desks (each desk perceived by a perception fitted without it) from
-  ``weight_grid``, by the log-loss of labelling each object alone.
+  of densities, so a desk of 30 objects does not drown perception; ``weight`` is chosen from
+  ``weight_grid`` (0 included: no context) by the log-loss of labelling each object alone on
+  the training desks, in three groups of desks, each perceived by a perception fitted
+  without its desk and scored by pair mixtures fitted without its group. With one training
+  desk there is nothing to validate on, and the weight is 0. (Choosing it with mixtures
+  fitted on every training desk, the held-out ones included, trusted context far too much:
+  on 2 training desks the accuracy fell from 0.931 to 0.776.)
 * Labelling (``joint``): ``anneal`` (the paper's simulated annealing, seeded by ``seed``),
   ``icm``, ``exact`` (small scenes), or ``none``: each object alone, its neighbours weighed by
   their perceived distributions (one mean-field step).
@@ -57,7 +61,10 @@ BACKGROUND_COMPONENTS = 5
 REG_COVAR = 1e-4
 """Added to each mixture covariance's diagonal (m², a centimetre's spread)."""
 
-WEIGHT_GRID = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+WEIGHT_GRID = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+
+INNER_FOLDS = 3
+"""Groups of training desks the weight is validated on (pair mixtures refitted without each)."""
 
 MAX_ABS = 1e6
 """Bound on every number read from a model file (offsets, log-weights, scores)."""
@@ -253,10 +260,30 @@ class MetricModel(SceneModel):
     def fit(self, items: Sequence[Observation]) -> MetricModel:
         """Fit perception, the pair mixtures, co-occurrence and the weight."""
         classes = self._fit_common(items)
-        n_classes = len(classes)
         perception = self._perception(items)
         inner = self._inner_perceptions(items, self._perception)
         self._fit_unknown(items, perception, inner)
+        self.background_, self.pairs_, self.pmi_ = self._fit_tables(items)
+        heights: list[list[float]] = [[] for _ in classes]  # each class's centre, for `where`
+        for item in items:
+            for row in np.flatnonzero(item.scored).tolist():
+                heights[int(item.labels[row])].append(float(item.scene.objects[row].centre[2]))
+        self.heights_ = np.array([np.median(h) if h else 0.0 for h in heights])
+        self.perception_ = perception
+        self.cv_log_loss_: dict[float, float] = {}
+        if self.weight != "auto":
+            self.weight_ = float(self.weight)
+        elif len({o.group for o in items}) < 2:
+            self.weight_ = 0.0  # no held-out desk to validate context on: perception alone
+        else:
+            self.weight_, self.cv_log_loss_ = self._choose_weight(items, inner)
+        return self
+
+    def _fit_tables(
+        self, items: Sequence[Observation]
+    ) -> tuple[Mixture, dict[tuple[int, int], Mixture], np.ndarray]:
+        """The background mixture, the pair mixtures and the co-occurrence of ``items``."""
+        n_classes = len(self.classes_)
         offsets: dict[tuple[int, int], list[np.ndarray]] = {}
         present = np.zeros((len(items), n_classes), dtype=bool)
         for s, item in enumerate(items):
@@ -271,40 +298,45 @@ class MetricModel(SceneModel):
         every = np.array([v for rows in offsets.values() for v in rows]).reshape(-1, 3)
         if len(every) < 2:
             raise ValueError("the training scenes hold fewer than two pairs of objects")
-        self.background_ = Mixture.fit(every, BACKGROUND_COMPONENTS, self.min_pairs, self.seed)
-        self.pairs_ = {
+        background = Mixture.fit(every, BACKGROUND_COMPONENTS, self.min_pairs, self.seed)
+        pairs = {
             pair: Mixture.fit(np.array(rows), self.max_components, self.min_pairs, self.seed)
             for pair, rows in sorted(offsets.items())
             if len(rows) >= self.min_pairs
         }
-        heights: list[list[float]] = [[] for _ in classes]  # each class's centre, for `where`
-        for item in items:
-            for row in np.flatnonzero(item.scored).tolist():
-                heights[int(item.labels[row])].append(float(item.scene.objects[row].centre[2]))
-        self.heights_ = np.array([np.median(h) if h else 0.0 for h in heights])
         n = len(items)
         single = (present.sum(axis=0) + 1.0) / (n + 2.0)
         both = (present.T.astype(float) @ present + 1.0) / (n + 2.0)
-        self.pmi_ = np.log(both) - np.log(np.outer(single, single))
-        self.perception_ = perception
-        self.weight_ = 1.0 if self.weight == "auto" else float(self.weight)
-        self.cv_log_loss_: dict[float, float] = {}
-        if self.weight == "auto" and inner:
-            self.weight_, self.cv_log_loss_ = self._choose_weight(items, inner)
-        return self
+        return background, pairs, np.log(both) - np.log(np.outer(single, single))
 
     def _choose_weight(self, items, inner) -> tuple[float, dict[float, float]]:
-        """The weight of least log-loss, each object labelled alone, every training desk
-        perceived by a perception fitted without it."""
+        """The weight of least log-loss, each object labelled alone: the training desks in
+        ``INNER_FOLDS`` groups, each group's scenes perceived by a perception fitted without
+        their desk and scored by pair mixtures fitted without the group."""
+        import copy
+
+        desks = sorted({o.group for o in items})
+        folds = min(INNER_FOLDS, len(desks))
         unary, pair_terms, truth = [], [], []
-        for item in items:
-            judge = inner.get(item.group)
-            if judge is None or not item.scored.any():
+        for f in range(folds):
+            held = set(desks[f::folds])
+            rest = [o for o in items if o.group not in held]
+            if not any(o.scored.sum() > 1 for o in rest):
                 continue
-            P = perceive_with(judge, item.features, len(self.classes_), self.uniform)
-            unary.append(np.log(P)[item.scored])
-            pair_terms.append(self._mean_field(item.scene, P, 1.0)[item.scored])
-            truth.append(item.labels[item.scored])
+            judge_tables = copy.copy(self)
+            judge_tables.background_, judge_tables.pairs_, judge_tables.pmi_ = self._fit_tables(
+                rest
+            )
+            for item in items:
+                judge = inner.get(item.group)
+                if item.group not in held or judge is None or not item.scored.any():
+                    continue
+                P = perceive_with(judge, item.features, len(self.classes_), self.uniform)
+                unary.append(np.log(P)[item.scored])
+                pair_terms.append(judge_tables._mean_field(item.scene, P, 1.0)[item.scored])
+                truth.append(item.labels[item.scored])
+        if not truth:
+            return 0.0, {}
         u, c, y = np.concatenate(unary), np.concatenate(pair_terms), np.concatenate(truth)
         losses = {}
         for w in self.weight_grid:
@@ -347,9 +379,12 @@ class MetricModel(SceneModel):
         means = np.concatenate([m.means for m in mixtures])  # (M, 3)
         inverse = np.concatenate([m._inverse_cholesky for m in mixtures])  # (M, 3, 3)
         log_norm = np.concatenate([m._log_norm for m in mixtures])  # (M,)
-        # z = L^-1 (x - mean) of every component as one product: x @ [L^-1]^T - L^-1 mean
-        project = inverse.transpose(2, 0, 1).reshape(3, -1)  # (3, M * 3)
-        shift = np.einsum("mij,mj->mi", inverse, means).reshape(-1)  # (M * 3,)
+        # z = L^-1 (x - mean) of every component as one product: x @ [L^-1]^T - L^-1 mean,
+        # in float32 (log-densities to 1e-6, twice as fast as float64)
+        project = inverse.transpose(2, 0, 1).reshape(3, -1).astype(np.float32)  # (3, M * 3)
+        shift = np.einsum("mij,mj->mi", inverse, means).reshape(-1).astype(np.float32)
+        log_norm = log_norm.astype(np.float32)
+        x = np.asarray(x, dtype=np.float32)
         out = np.empty((len(x), len(mixtures)))
         block = max(1, 2**20 // len(means))
         for start in range(0, len(x), block):

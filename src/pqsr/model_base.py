@@ -158,6 +158,11 @@ class SceneModel(BaseEstimator):
         model adds its own. Run by ``fit`` and when a model file is read."""
         if not (_number(self.unknown_quantile) and 0 <= self.unknown_quantile < 1):
             raise ValueError(f"unknown_quantile must be in [0, 1); got {self.unknown_quantile!r}")
+        from .joint import JOINT_METHODS
+
+        joint = getattr(self, "joint", "none")
+        if joint not in JOINT_METHODS:
+            raise ValueError(f"joint must be one of {', '.join(JOINT_METHODS)}; got {joint!r}")
         relation_params = getattr(self, "relation_params", None)
         if relation_params is not None and not isinstance(relation_params, RelationParams):
             raise ValueError(
@@ -279,6 +284,36 @@ class SceneModel(BaseEstimator):
         P = check_probabilities(probabilities, len(scene), len(self.classes_))
         tau, beta = self.rerank_weights()
         return softmax(tau * normalised_log(P) + beta * self.context_log_ratio(scene, P))
+
+    def label_jointly(
+        self, scene: Scene, probabilities: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The scene labelled at once by ``joint`` (:func:`pqsr.joint.label_scene_local`):
+        each object's score is ``tau log P + beta * context``, its context that of the
+        others' *labels* (:meth:`context_log_ratio` of one-hot rows), so labels that agree
+        with each other are sought together rather than each object alone.
+
+        Returns
+        -------
+        labels : ndarray of int, shape (k,)
+        after : ndarray of shape (k, C)
+            Each object's distribution given the others' labels (rows sum to 1).
+        """
+        from .fields import check_probabilities
+        from .joint import label_scene_local
+
+        self._check_fitted()
+        n = len(self.classes_)
+        P = check_probabilities(probabilities, len(scene), n)
+        tau, beta = self.rerank_weights()
+        unary = tau * normalised_log(P)
+
+        def local(labels: np.ndarray) -> np.ndarray:
+            return beta * self.context_log_ratio(scene, np.eye(n)[labels])
+
+        method = getattr(self, "joint", "none")
+        labels, _ = label_scene_local(unary, local, method, int(getattr(self, "seed", 0)))
+        return labels, softmax(unary + local(labels))
 
     def rerank_weights(self) -> tuple[float, float]:
         """``(tau, beta)`` of :meth:`rerank`: the calibrated ones, or ``(1, own weight)``."""

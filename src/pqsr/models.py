@@ -8,7 +8,7 @@
     Kunze et al.'s metric model: Gaussian mixtures of relative positions, co-occurrence, and
     the whole scene labelled at once (simulated annealing by default).
 
-Both follow scikit-learn's estimator contract where it fits data that are scenes rather than
+All follow scikit-learn's estimator contract where it fits data that are scenes rather than
 one feature matrix: hyper-parameters are set in ``__init__`` and nothing else happens there
 (``get_params``, ``set_params`` and ``sklearn.base.clone`` work), ``fit`` takes a sequence of
 :class:`pqsr.observers.Observation` and returns the model, fitted attributes end in ``_``, a

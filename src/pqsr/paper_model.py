@@ -41,6 +41,9 @@ class PaperModel(SceneModel):
     unknown_quantile : float, default 0.01
         Share of training objects (scored out of their desk) below the Unknown threshold; 0
         disables Unknown.
+    joint : {"none", "icm", "anneal", "exact"}, default "none"
+        "none": each object re-ranked alone, as the paper does; otherwise the scene is
+        labelled at once (:meth:`pqsr.model_base.SceneModel.label_jointly`).
 
     Attributes
     ----------
@@ -66,7 +69,9 @@ class PaperModel(SceneModel):
         reference: str = "soft",
         fi_floor: float = 0.01,
         unknown_quantile: float = 0.01,
+        joint: str = "none",
     ) -> None:
+        self.joint = joint
         self.relation_params = relation_params
         self.denominator = denominator
         self.smoothing = smoothing
@@ -90,7 +95,8 @@ class PaperModel(SceneModel):
                 "layout fits each class",
                 "relation_params": self._relation_params().to_dict(),
                 "denominator": self.denominator, "smoothing": self.smoothing,
-                "reference": self.reference, "fi_floor": self.fi_floor}  # fmt: skip
+                "reference": self.reference, "fi_floor": self.fi_floor,
+                "joint": self.joint}  # fmt: skip
 
     def fit(self, items: Sequence[Observation]) -> PaperModel:
         """Fit Eq. 1 perception, Eq. 15 knowledge and the Unknown threshold."""
@@ -130,6 +136,9 @@ class PaperModel(SceneModel):
 
     def recognise(self, item: Observation, perceived: np.ndarray | None = None) -> Recognition:
         P = self.perceive(item) if perceived is None else np.asarray(perceived, dtype=float)
+        if self.joint != "none":
+            after = self.label_jointly(item.scene, P)[1]
+            return Recognition(P, after, self.knowledge_.scores(item.scene, P), self.unknown(item))
         return Recognition(P, self.knowledge_.rerank(item.scene, P),
                            self.knowledge_.scores(item.scene, P), self.unknown(item))  # fmt: skip
 

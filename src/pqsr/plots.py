@@ -304,3 +304,36 @@ def plot_search_map(
     ax.set_ylabel("table y (m)")
     figure.colorbar(image, ax=ax, label="density, share of the highest")
     return _save(figure, path)
+
+
+def plot_study(study: dict, path: str | Path) -> Path:
+    """Accuracy and log-loss of each model against training desks and box noise
+    (:func:`pqsr.model_study.model_study`'s result): a 2 x 2 figure; solid lines with
+    context, dashed perception alone."""
+    plt = _pyplot()
+    figure, axes = plt.subplots(2, 2, figsize=(10, 7.5), sharex="col")
+    colours = plt.get_cmap("tab10")
+    for column, (key, label, scale) in enumerate(
+        [("desks", "training desks", "log"), ("noise", "box noise (cm)", "log")]
+    ):
+        points = study[key]
+        xs = np.array([float(x) for x in points]) * (100 if key == "noise" else 1)
+        for row, figure_name in enumerate(("accuracy", "log_loss")):
+            ax = axes[row, column]
+            for m, model in enumerate(study["models"]):
+                after = [points[x][model][f"{figure_name}_after"] for x in points]
+                before = [points[x][model][f"{figure_name}_before"] for x in points]
+                ax.plot(xs, after, "o-", color=colours(m), label=f"{model} (with context)")
+                ax.plot(xs, before, "x--", color=colours(m), alpha=0.5,
+                        label=f"{model} (perception alone)")  # fmt: skip
+            ax.set_xscale(scale)
+            ax.set_xticks(xs, [f"{x:g}" for x in xs])
+            ax.minorticks_off()
+            ax.set_ylabel("accuracy" if figure_name == "accuracy" else "log-loss")
+            ax.grid(alpha=0.3)
+            if row == 1:
+                ax.set_xlabel(label)
+    axes[0, 0].legend(fontsize=7, loc="lower right")
+    figure.suptitle(f"Leave one desk out on {study['n_desks']} desks, "
+                    f"{len(study['classes'])} classes: fewer desks, noisier boxes")  # fmt: skip
+    return _save(figure, path)
