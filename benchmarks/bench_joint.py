@@ -87,9 +87,7 @@ def main() -> None:
     for method in ("icm", "anneal", "exact"):
         search = median_ms(lambda m=method: label_scene(unary, pairwise, m, 0))
         used = label_scene(unary, pairwise, method, 0)[1]
-        total = median_ms(
-            lambda m=method: MetricModel.label(model.set_params(joint=m), scene, full)
-        )
+        total = median_ms(lambda m=method: model.set_params(joint=m).label_jointly(scene, full))
         note = "" if used == method else f" (ran {used}: {n_classes}^{k} labellings)"
         print(f"  {method:>6}: search {search:6.1f} ms, whole labelling {total:6.1f} ms "
               f"(ratio to 50 ms: {total / 50:.2f}){note}")  # fmt: skip

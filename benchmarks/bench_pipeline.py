@@ -1,12 +1,15 @@
-"""Per-stage time of the point-cloud pipeline (`pqsr detect`), on a Kinect V2-sized frame
-(512 x 424 = 217,088 points, generated here) and on the real desk cloud of shared/data.
+"""Per-stage time of the point-cloud pipeline (`pqsr detect`), on a Kinect V2-sized
+unorganised cloud (512 x 424 = 217,088 points, generated here), on a simulated Kinect V2
+frame in its camera's optical frame (organised, so segmented on its image grid) and on the
+real desk cloud of shared/data.
 
 Run: python benchmarks/bench_pipeline.py [--repeats N]
 
-Stages: read (binary PCD for the generated frame, the ASCII file for the real one), support
-plane, segmentation (table frame and clustering), features (boxes and cluster features),
-classification (Eq. 1), relations and re-ranking (field intensity). The aim (issue 4): all of
-detect after reading under 0.3 s on one core; the ratio to that is printed.
+Stages: read (binary PCD for the generated clouds, the ASCII file for the real one),
+segmentation as ``pqsr segment`` runs it (:func:`pqsr.segmentation.segment_cloud`: up found,
+support plane, table frame, objects), features (boxes and cluster features), classification
+(Eq. 1), relations and re-ranking (field intensity). The aim (issue 4): all of detect after
+reading under 0.3 s on one core; the ratio to that is printed.
 """
 
 from __future__ import annotations
@@ -25,17 +28,11 @@ sys.path.insert(0, str(HERE / "tests"))
 
 from cloudgen import desk_cloud  # noqa: E402
 
-from pqsr.io.clouds import PointCloud, read_cloud, write_pcd  # noqa: E402
+from pqsr.io.clouds import PointCloud, read_cloud, write_pcd, write_pcd_arrays  # noqa: E402
 from pqsr.knowledge import SpatialKnowledge  # noqa: E402
 from pqsr.perception import FeatureClassifier  # noqa: E402
 from pqsr.pipeline import scene_from_segmentation  # noqa: E402
-from pqsr.segmentation import (  # noqa: E402
-    Segmentation,
-    SegmentationParams,
-    cluster_objects,
-    find_support_plane,
-    table_frame,
-)
+from pqsr.segmentation import segment_cloud  # noqa: E402
 
 KINECT_POINTS = 512 * 424
 TARGET_S = 0.3
@@ -53,20 +50,22 @@ def kinect_frame() -> PointCloud:
     return PointCloud.from_points(points[order], colours[order])
 
 
+def camera_frame() -> tuple[np.ndarray, np.ndarray]:
+    """A simulated Kinect V2 frame (``pqsr.simulate``) turned into its camera's optical frame,
+    as a robot records it: points (NaN kept) and colours, 424 rows of 512."""
+    from pqsr.simulate import dataset_scene
+
+    _, frame, _ = dataset_scene(0, 0)
+    return (frame.points - frame.camera.position) @ frame.camera.rotation, frame.colours
+
+
 def stages(path: Path, perception: FeatureClassifier | None, knowledge: SpatialKnowledge | None):
     times = {}
     start = time.perf_counter()
     cloud = read_cloud(path)
     times["read"] = time.perf_counter() - start
-    params = SegmentationParams()
     start = time.perf_counter()
-    plane = find_support_plane(cloud.points, params, seed=0)
-    times["plane"] = time.perf_counter() - start
-    start = time.perf_counter()
-    transform, size = table_frame(cloud.points, plane)
-    points_table = cloud.points @ transform[:3, :3].T + transform[:3, 3]
-    labels = cluster_objects(points_table, size, params, cloud.colours)
-    segmentation = Segmentation(labels, plane, transform, size, int(labels.max() + 1), params)
+    segmentation = segment_cloud(cloud, seed=0)
     times["segmentation"] = time.perf_counter() - start
     start = time.perf_counter()
     segmented = scene_from_segmentation(cloud, segmentation)
@@ -112,7 +111,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         frame = Path(folder) / "kinect.pcd"
         write_pcd(frame, kinect_frame())
-        report(f"generated Kinect V2 frame ({KINECT_POINTS} points)", frame, args.repeats)
+        report(f"generated Kinect V2-sized cloud ({KINECT_POINTS} points)", frame, args.repeats)
+        points, colours = camera_frame()
+        write_pcd_arrays(Path(folder) / "camera.pcd", points, colours, 512, 424)
+        report("simulated Kinect V2 frame, camera frame, organised (512 x 424)",
+               Path(folder) / "camera.pcd", args.repeats)  # fmt: skip
     real = HERE.parent / "shared" / "data" / "kth_annotation_tool" / "example_segmentated.pcd"
     if real.exists():
         report("real desk cloud (example_segmentated.pcd)", real, args.repeats)

@@ -41,6 +41,21 @@ def table_up(points: np.ndarray, labels: np.ndarray) -> tuple[float, float, floa
     return tuple(float(v) for v in normal)  # type: ignore[return-value]
 
 
+def parse_value(name: str, value: str):
+    """A ``--set`` value: ``none``, ``true``/``false``, or a number of the field's type
+    (angles given in degrees)."""
+    from pqsr.segmentation import SegmentationParams
+
+    words = {"none": None, "true": True, "false": False}
+    if value.lower() in words:
+        return words[value.lower()]
+    number = float(value)
+    if name.endswith("_angle"):
+        return float(np.deg2rad(number))
+    default = getattr(SegmentationParams(), name)
+    return int(number) if isinstance(default, int) and not isinstance(default, bool) else number
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--up", default="auto")
@@ -55,8 +70,8 @@ def main() -> None:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="another value of a SegmentationParams field (angles in degrees), e.g. "
-        "--set concave_angle=30; repeatable",
+        help="another value of a SegmentationParams field (angles in degrees; none, true, "
+        "false), e.g. --set concave_angle=30 or --set grid=false; repeatable",
     )
     args = parser.parse_args()
     if not MOSD.is_dir():
@@ -68,12 +83,9 @@ def main() -> None:
     from pqsr.segment_score import read_point_labels, score_segmentation, whole_objects
     from pqsr.segmentation import SegmentationError, SegmentationParams, segment_cloud
 
-    changes = {}
-    for item in args.set:
-        name, value = item.split("=", 1)
-        number = float(value)
-        changes[name] = np.deg2rad(number) if name.endswith("_angle") else type(
-            getattr(SegmentationParams(), name) or 0.0)(number)  # fmt: skip
+    changes = {
+        name: parse_value(name, value) for name, value in (s.split("=", 1) for s in args.set)
+    }
     low, high = (int(v) for v in args.clouds.split("-"))
     rows = []
     for number in range(low, high + 1):

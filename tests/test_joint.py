@@ -153,8 +153,8 @@ def test_joint_labelling_is_invariant_to_the_order_of_the_objects(fitted):
     order = np.random.default_rng(0).permutation(len(item.scene))
     P = model.perceive(item)
     moved = item.scene.replace(objects=[item.scene.objects[i] for i in order])
-    labels, after = model.label(item.scene, P)
-    labels_moved, after_moved = model.label(moved, P[order])
+    labels, after = model.label_jointly(item.scene, P)
+    labels_moved, after_moved = model.label_jointly(moved, P[order])
     np.testing.assert_array_equal(labels_moved, labels[order])
     np.testing.assert_allclose(after_moved, after[order], atol=1e-9)
 

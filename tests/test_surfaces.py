@@ -102,7 +102,7 @@ def _rendered_desk():
     """A table with a box on a larger box, a mug with a handle and a box apart, ray-cast
     from a camera 0.9 m away through the simulator's Kinect V2 (1 mm noise), in the
     camera's optical frame. Returns the cloud and each point's object (-1: the table)."""
-    from pqsr.simulate import HEIGHT, WIDTH, Camera, Primitive, camera_rays, ray_cast
+    from pqsr.simulate import HEIGHT, WIDTH, Primitive, camera_rays, look_at, ray_cast
 
     solids = [
         Primitive("box", (0.6, 0.4, -0.015), 0.0, (1.2, 0.8, 0.03), (150, 120, 90)),
@@ -112,12 +112,7 @@ def _rendered_desk():
         Primitive("box", (0.35, 0.3, 0.05), 0.0, (0.03, 0.012, 0.06), (0, 0, 200), 2),
         Primitive("box", (0.92, 0.35, 0.04), -0.3, (0.12, 0.18, 0.08), (200, 200, 0), 3),
     ]
-    position = np.array([0.55, -0.35, 0.65])
-    forward = np.array([0.6, 0.4, 0.0]) - position
-    forward /= np.linalg.norm(forward)
-    right = np.cross(forward, [0, 0, 1.0])
-    right /= np.linalg.norm(right)
-    camera = Camera(position, np.column_stack([right, np.cross(forward, right), forward]))
+    camera = look_at([0.55, -0.35, 0.65], [0.6, 0.4, 0.0])
     directions = camera_rays(camera)
     distance, which, _ = ray_cast(solids, camera.position, directions)
     distance = distance + np.random.default_rng(0).normal(0, 0.001, distance.shape)

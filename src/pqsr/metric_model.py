@@ -41,13 +41,15 @@ from typing import Any
 import numpy as np
 
 from .io.files import is_number as _number
-from .joint import JOINT_METHODS, conditionals, label_scene, symmetric
+from .joint import conditionals, label_scene, symmetric
 from .model_base import (
     SEARCH_BLOCK,
     Recognition,
     SceneModel,
+    normalised_log,
     perceive_with,
     scored_scene,
+    softmax,
     training_set,
 )
 from .observers import Observation
@@ -222,9 +224,7 @@ class MetricModel(SceneModel):
         self.unknown_quantile = unknown_quantile
 
     def _check_params(self) -> None:
-        super()._check_params()
-        if self.joint not in JOINT_METHODS:
-            raise ValueError(f"joint must be one of {', '.join(JOINT_METHODS)}; got {self.joint!r}")
+        super()._check_params()  # ``joint`` among them
         if self.weight != "auto" and not (_number(self.weight) and 0 <= self.weight <= 1e3):
             raise ValueError(f"weight must be in [0, 1000] or 'auto'; got {self.weight!r}")
         for name, low, high in (("max_components", 1, 20), ("min_pairs", 2, 10**6),
@@ -340,10 +340,8 @@ class MetricModel(SceneModel):
         u, c, y = np.concatenate(unary), np.concatenate(pair_terms), np.concatenate(truth)
         losses = {}
         for w in self.weight_grid:
-            logits = u + w * c
-            logits -= logits.max(axis=1, keepdims=True)
-            log_p = logits - np.log(np.exp(logits).sum(axis=1, keepdims=True))
-            losses[float(w)] = float(-log_p[np.arange(len(y)), y].mean())
+            right = softmax(u + w * c)[np.arange(len(y)), y]
+            losses[float(w)] = float(-np.log(np.maximum(right, 1e-300)).mean())
         return min(losses, key=lambda w: (losses[w], w)), losses
 
     # -- using -----------------------------------------------------------------------------
@@ -357,38 +355,55 @@ class MetricModel(SceneModel):
         out = np.zeros((k, k, n_classes, n_classes))
         if k < 2:
             return out
-        x = pair_offsets(scene).reshape(-1, 3)
-        background = self.background_.log_density(x)  # (k * k,)
         if self.pairs_:
             pairs = np.array(list(self.pairs_))
-            densities = self._pair_log_densities(x)  # (k * k, P)
-            ratio = np.exp(np.clip(densities - background[:, None], -50.0, 50.0))
-            share = self.background
-            scores = np.log((1.0 - share) * ratio + share).reshape(k, k, -1)
-            out[:, :, pairs[:, 0], pairs[:, 1]] = scores
+            ratios = self._log_ratios(pair_offsets(scene).reshape(-1, 3))
+            out[:, :, pairs[:, 0], pairs[:, 1]] = ratios.reshape(k, k, -1)
         out += 0.5 * self.pmi_[None, None]
         out[np.arange(k), np.arange(k)] = 0.0
         return out
 
-    def _pair_log_densities(self, x: np.ndarray) -> np.ndarray:
-        """``log p(x | a, b)`` of every offset (n, 3) under every pair's mixture, in the
-        order of ``pairs_``: shape (n, P). All components at once, in blocks of offsets."""
+    def _log_ratios(self, x: np.ndarray) -> np.ndarray:
+        """Each pair's score of every offset (n, 3): ``log((1 - b) p(x | a, b) / p_bg(x) +
+        b)`` with ``b`` the ``background`` share, in the order of ``pairs_``: shape (n, P)."""
+        background = self.background_.log_density(x)
+        ratio = np.exp(np.clip(self._pair_log_densities(x) - background[:, None], -50.0, 50.0))
+        return np.log((1.0 - self.background) * ratio + self.background)
+
+    def _components(self) -> tuple[np.ndarray, ...]:
+        """Every pair mixture's components stacked, for :meth:`_pair_log_densities`: sizes,
+        starts, ``L^-1`` as one (3, M * 3) projection, ``L^-1 mean`` (M * 3,) and the log
+        normalisers (M,), in float32 (log-densities to 1e-6, twice as fast as float64).
+        Kept until ``pairs_`` is another table."""
+        cached = getattr(self, "_stacked_components", None)
+        if cached is not None and cached[0] is self.pairs_:
+            return cached[1]
         mixtures = list(self.pairs_.values())
         sizes = np.array([len(m.weights) for m in mixtures])
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         means = np.concatenate([m.means for m in mixtures])  # (M, 3)
         inverse = np.concatenate([m._inverse_cholesky for m in mixtures])  # (M, 3, 3)
-        log_norm = np.concatenate([m._log_norm for m in mixtures])  # (M,)
-        # z = L^-1 (x - mean) of every component as one product: x @ [L^-1]^T - L^-1 mean,
-        # in float32 (log-densities to 1e-6, twice as fast as float64)
-        project = inverse.transpose(2, 0, 1).reshape(3, -1).astype(np.float32)  # (3, M * 3)
-        shift = np.einsum("mij,mj->mi", inverse, means).reshape(-1).astype(np.float32)
-        log_norm = log_norm.astype(np.float32)
+        stack = (
+            sizes,
+            starts,
+            inverse.transpose(2, 0, 1).reshape(3, -1).astype(np.float32),
+            np.einsum("mij,mj->mi", inverse, means).reshape(-1).astype(np.float32),
+            np.concatenate([m._log_norm for m in mixtures]).astype(np.float32),
+        )
+        self._stacked_components = (self.pairs_, stack)
+        return stack
+
+    def _pair_log_densities(self, x: np.ndarray) -> np.ndarray:
+        """``log p(x | a, b)`` of every offset (n, 3) under every pair's mixture, in the
+        order of ``pairs_``: shape (n, P). All components at once (z = L^-1 (x - mean) of
+        every component as one product), in blocks of offsets."""
+        sizes, starts, project, shift, log_norm = self._components()
         x = np.asarray(x, dtype=np.float32)
-        out = np.empty((len(x), len(mixtures)))
-        block = max(1, 2**20 // len(means))
+        n_components = len(log_norm)
+        out = np.empty((len(x), len(sizes)))
+        block = max(1, 2**20 // n_components)
         for start in range(0, len(x), block):
-            z = (x[start : start + block] @ project - shift).reshape(-1, len(means), 3)
+            z = (x[start : start + block] @ project - shift).reshape(-1, n_components, 3)
             terms = log_norm - 0.5 * np.einsum("bmi,bmi->bm", z, z)
             top = np.maximum.reduceat(terms, starts, axis=1)
             spread = np.exp(terms - np.repeat(top, sizes, axis=1))
@@ -417,17 +432,16 @@ class MetricModel(SceneModel):
             return np.ones(n)
         cells = np.column_stack([grid.points, np.full(n, grid.top + self.heights_[c])])
         references = np.array([o.centre for o in scene.objects], dtype=float)
+        pairs = np.array(list(self.pairs_)).reshape(-1, 2)
+        landmarks = pairs[pairs[:, 1] == c, 0]  # the pairs (b, c): c seen from a b
+        columns = np.flatnonzero(pairs[:, 1] == c)
         scores = np.zeros(n)
         for start in range(0, n, SEARCH_BLOCK):  # bounded memory on large grids and scenes
             x = cells[None, start : start + SEARCH_BLOCK] - references[:, None]  # (k, m, 3)
-            background = self.background_.log_density(x)
             total = 0.5 * (P @ self.pmi_[:, c])[:, None] * np.ones(x.shape[1])
-            for (b, target), mixture in self.pairs_.items():
-                if target != c:
-                    continue
-                ratio = np.exp(np.clip(mixture.log_density(x) - background, -50.0, 50.0))
-                share = self.background
-                total += P[:, b, None] * np.log((1.0 - share) * ratio + share)
+            if len(columns):
+                ratios = self._log_ratios(x.reshape(-1, 3))[:, columns].reshape(*x.shape[:2], -1)
+                total += np.einsum("kmp,kp->km", ratios, P[:, landmarks])
             scores[start : start + SEARCH_BLOCK] = np.exp(self.weight_ * total.mean(axis=0))
         return scores
 
@@ -446,24 +460,29 @@ class MetricModel(SceneModel):
     def _context_weight(self) -> float:
         return self.weight_
 
-    def label(self, scene: Scene, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Joint labels (``joint``) and each object's distribution given the others' labels:
-        shapes (k,) and (k, C)."""
-        P = np.asarray(P, dtype=float)
-        unary = np.log(np.maximum(P / P.sum(axis=1, keepdims=True), 1e-300))
-        if self.joint == "none":
-            logits = unary + self._mean_field(scene, P, self.weight_)
-            logits -= logits.max(axis=1, keepdims=True)
-            after = np.exp(logits)
-            after /= after.sum(axis=1, keepdims=True)
-            return np.argmax(after, axis=1), after
-        pairwise = self._pairwise(scene, self.weight_)
+    def label_jointly(
+        self, scene: Scene, probabilities: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`pqsr.model_base.SceneModel.label_jointly`, searched on the pair table
+        (:func:`pqsr.joint.label_scene`) rather than through the context function."""
+        from .fields import check_probabilities
+
+        self._check_fitted()
+        P = check_probabilities(probabilities, len(scene), len(self.classes_))
+        tau, beta = self.rerank_weights()
+        unary = tau * normalised_log(P)
+        pairwise = self._pairwise(scene, beta)
         labels, _ = label_scene(unary, pairwise, self.joint, self.seed)
         return labels, conditionals(labels, unary, pairwise)
 
     def recognise(self, item: Observation, perceived: np.ndarray | None = None) -> Recognition:
+        """Labelled jointly (``joint``), or each object alone: :meth:`rerank`, its
+        neighbours weighed by their perceived distributions."""
         P = self.perceive(item) if perceived is None else np.asarray(perceived, dtype=float)
-        _, after = self.label(item.scene, P)
+        if self.joint == "none":
+            after = self.rerank(item.scene, P)
+        else:
+            after = self.label_jointly(item.scene, P)[1]
         return Recognition(P, after, after, self.unknown(item))
 
     def _fitted_to_dict(self) -> dict:

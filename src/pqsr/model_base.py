@@ -144,6 +144,7 @@ class SceneModel(BaseEstimator):
 
     name: ClassVar[str] = ""
     unknown_quantile: float
+    joint: str  # how a scene is labelled (:mod:`pqsr.joint`); every model takes it
 
     # -- fitting ---------------------------------------------------------------------------
 
@@ -160,9 +161,8 @@ class SceneModel(BaseEstimator):
             raise ValueError(f"unknown_quantile must be in [0, 1); got {self.unknown_quantile!r}")
         from .joint import JOINT_METHODS
 
-        joint = getattr(self, "joint", "none")
-        if joint not in JOINT_METHODS:
-            raise ValueError(f"joint must be one of {', '.join(JOINT_METHODS)}; got {joint!r}")
+        if self.joint not in JOINT_METHODS:
+            raise ValueError(f"joint must be one of {', '.join(JOINT_METHODS)}; got {self.joint!r}")
         relation_params = getattr(self, "relation_params", None)
         if relation_params is not None and not isinstance(relation_params, RelationParams):
             raise ValueError(
@@ -311,8 +311,7 @@ class SceneModel(BaseEstimator):
         def local(labels: np.ndarray) -> np.ndarray:
             return beta * self.context_log_ratio(scene, np.eye(n)[labels])
 
-        method = getattr(self, "joint", "none")
-        labels, _ = label_scene_local(unary, local, method, int(getattr(self, "seed", 0)))
+        labels, _ = label_scene_local(unary, local, self.joint, int(getattr(self, "seed", 0)))
         return labels, softmax(unary + local(labels))
 
     def rerank_weights(self) -> tuple[float, float]:

@@ -379,7 +379,7 @@ def over_table(
         Each point's distance from the sensor. With ``min_height`` None the least height
         is three standard deviations of a depth camera's noise at that distance
         (:func:`pqsr.surfaces.depth_noise`), at least ``MIN_HEIGHT``; without distances,
-        ``MIN_HEIGHT`` plus 5 mm.
+        ``UNSEEN_MIN_HEIGHT``.
 
     Returns
     -------
@@ -390,7 +390,7 @@ def over_table(
     if params.min_height is not None:
         least: np.ndarray | float = params.min_height
     elif distance is None:
-        least = MIN_HEIGHT + 0.005
+        least = UNSEEN_MIN_HEIGHT
     else:
         least = np.maximum(MIN_HEIGHT, 3.0 * depth_noise(distance))
     z = points_table[:, 2]
@@ -521,6 +521,9 @@ the chosen plane is then refitted to the inliers among every point."""
 MIN_HEIGHT = 0.005
 """Least height of an object's point over the table, metres, however close the sensor."""
 
+UNSEEN_MIN_HEIGHT = 0.01
+"""Least height over the table, metres, when the sensor (so the noise) is not known."""
+
 SENSOR_OFF_PLANE = 0.05
 """Metres: a sensor closer than this to the planes it sees is taken for no sensor at all."""
 
@@ -619,7 +622,7 @@ def _side_with_objects(
         if len(p.inliers) >= params.min_plane_fraction * largest
     ]
     heights = points @ axis
-    least = MIN_HEIGHT + 0.005
+    least = UNSEEN_MIN_HEIGHT
     above = heights - max(levels)
     below = min(levels) - heights
     standing_up = np.count_nonzero((above > least) & (above < params.max_height))

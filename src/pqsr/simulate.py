@@ -276,7 +276,13 @@ def place_camera(desk: Desk, rng: np.random.Generator) -> Camera:
     eye = rng.uniform(1.0, 1.6) - desk.table_height
     position = np.array([desk.length / 2 + rng.normal(0, 0.15), -rng.uniform(0.45, 0.8), eye])
     target = np.array([desk.length / 2 + rng.normal(0, 0.1), desk.width * 0.45, 0.0])
-    forward = target - position
+    return look_at(position, target)
+
+
+def look_at(position, target) -> Camera:
+    """An upright camera (not rolled) at ``position`` looking at ``target``, table frame."""
+    position = np.asarray(position, dtype=float)
+    forward = np.asarray(target, dtype=float) - position
     forward /= np.linalg.norm(forward)
     right = np.cross(forward, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)

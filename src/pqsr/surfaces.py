@@ -65,18 +65,6 @@ def step_limit(distance: np.ndarray, angle: float) -> np.ndarray:
     return 4.0 * angle * distance + 3.0 * np.sqrt(2.0) * depth_noise(distance)
 
 
-def _shifted(array: np.ndarray, rows: int, cols: int, fill: float = np.nan) -> np.ndarray:
-    """``out[r, c] = array[r + rows, c + cols]``, ``fill`` beyond the image's edge."""
-    out = np.full_like(array, fill)
-    h, w = array.shape[:2]
-    src_r = slice(max(0, rows), h + min(0, rows))
-    dst_r = slice(max(0, -rows), h + min(0, -rows))
-    src_c = slice(max(0, cols), w + min(0, cols))
-    dst_c = slice(max(0, -cols), w + min(0, -cols))
-    out[dst_r, dst_c] = array[src_r, src_c]
-    return out
-
-
 def pixel_angle(points: np.ndarray, sensor: np.ndarray) -> float:
     """The angle one pixel spans, radians, measured from the image: the median angle between
     the sensor's rays to horizontally neighbouring points (a Kinect at 640 x 480: 1/525).
@@ -319,10 +307,11 @@ def grid_segments(
         the mask and for pixels no part reached; every part lies in one object.
     """
     h, w = mask.shape
-    labels = np.full((h, w), -1, dtype=np.int64)
+    parts = np.full((h, w), -1, dtype=np.int64)
+    objects = parts.copy()
     rows, cols = np.nonzero(mask)
     if len(rows) == 0:
-        return labels, labels.copy()
+        return parts, objects
     pad = radius + step + 1  # work on the crop around the masked pixels
     r0, r1 = max(rows.min() - pad, 0), min(rows.max() + pad + 1, h)
     c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, w)
@@ -370,10 +359,9 @@ def grid_segments(
     whole = _objects_of_parts(
         patch, i, j, concave[crop_mask], attach_fraction, mean_colour, colour_tolerance
     )
-    parts = np.full((h, w), -1, dtype=np.int64)
     parts[r0:r1, c0:c1][crop_mask] = patch
-    labels[r0:r1, c0:c1][crop_mask] = whole
-    return parts, labels
+    objects[r0:r1, c0:c1][crop_mask] = whole
+    return parts, objects
 
 
 def _objects_of_parts(
