@@ -13,6 +13,7 @@ from pqsr.perception import FeatureClassifier
         FeatureClassifier(),
         FeatureClassifier(combination="product"),
         FeatureClassifier(combination="multivariate"),
+        FeatureClassifier(combination="mixture"),
         ContextClassifier(),
     ]
 )

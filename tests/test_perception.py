@@ -72,6 +72,7 @@ def test_estimator_contract():
         ({"weights": [1.0]}, "weights must be 2 non-negative numbers"),
         ({"weights": "best"}, "weights must be"),
         ({"var_floor": 0}, "var_floor"),
+        ({"combination": "mixture", "max_components": 0}, "max_components"),
     ],
 )
 def test_bad_parameters_raise(kwargs, message):
@@ -90,7 +91,7 @@ def test_bad_input_raises():
         model().predict_proba(np.ones((1, 3)))
 
 
-@pytest.mark.parametrize("combination", ["mean", "product", "multivariate"])
+@pytest.mark.parametrize("combination", ["mean", "product", "multivariate", "mixture"])
 def test_save_load_round_trip_and_damaged_files(tmp_path, combination):
     clf = FeatureClassifier(combination=combination).fit(X, Y)
     path = tmp_path / "p.json"
@@ -115,6 +116,50 @@ def test_save_load_round_trip_and_damaged_files(tmp_path, combination):
         assert str(path) in str(caught.value)
     with pytest.raises(ValueError, match="3 feature names for 2 features"):
         clf.to_dict(["a", "b", "c"])
+    if combination == "mixture":
+        one = document["mixtures"][0]
+        for edit, message in (
+            ({"mixtures": document["mixtures"][:1]}, "one mixture for each of 2 classes"),
+            ({"mixtures": [{**one, "weights": [0.5]}, one]}, "sum to 1"),
+            ({"mixtures": [{**one, "covariances": [[[1.0, 2.0], [0.0, 1.0]]]}, one]},
+             "symmetric"),
+            ({"mixtures": [{**one, "covariances": [[[1.0, 2.0], [2.0, 1.0]]]}, one]},
+             "inconsistent perception file"),  # not positive definite
+            ({"mixtures": [{**one, "means": [[1e300, 0.0]]}, one]}, "within"),
+            ({"mixtures": [{**one, "means": [[0.0, 0.0]] * 4,
+                            "weights": [0.25] * 4}, one]}, "1 to 3 components"),
+        ):  # fmt: skip
+            path.write_text(json.dumps({**document, **edit}))
+            with pytest.raises(KnowledgeFileError, match=message):
+                FeatureClassifier.load(path)
+
+
+def test_mixture_perception_by_hand_and_by_bic():
+    rng = np.random.default_rng(0)
+    # class A has two shapes far apart, class B one between them
+    a = np.vstack([rng.normal(0.0, 0.05, (40, 2)), rng.normal(2.0, 0.05, (40, 2))])
+    b = rng.normal(1.0, 0.05, (40, 2))
+    X = np.exp(np.vstack([a, b]))  # the features are modelled on their logarithms
+    y = ["A"] * 80 + ["B"] * 40
+    mixture = FeatureClassifier(combination="mixture").fit(X, y)
+    assert [len(w) for w, *_ in mixture.mixtures_] == [2, 1]  # BIC: two shapes, one
+    single = FeatureClassifier(combination="multivariate").fit(X, y)
+    test = np.exp(np.array([[0.0, 0.0], [2.0, 2.0], [1.0, 1.0]]))
+    assert mixture.predict(test).tolist() == ["A", "A", "B"]
+    # one wide Gaussian for A is surer of nothing: less sure of A at both of A's shapes
+    assert np.all(single.predict_proba(test[:2])[:, 0] < mixture.predict_proba(test[:2])[:, 0])
+    # by hand: log p(z | A) = log sum_m w_m N(z; mu_m, Sigma_m)
+    from scipy.stats import multivariate_normal
+
+    weights, means, covariances, _ = mixture.mixtures_[0]
+    z = np.log(test[2])
+    expected = np.log(sum(
+        w * multivariate_normal(mu, cov).pdf(z)
+        for w, mu, cov in zip(weights, means, covariances, strict=True)
+    ))  # fmt: skip
+    assert mixture.log_likelihood(test[2:])[0, 0] == pytest.approx(expected)
+    again = FeatureClassifier(combination="mixture").fit(X, y)
+    np.testing.assert_array_equal(again.predict_proba(test), mixture.predict_proba(test))
 
 
 def test_probabilities_for_reorders_and_pads_columns():

@@ -18,6 +18,15 @@ posterior ``P(K | x_i)``, and the object's distribution combines them:
     ``Sigma_K = (n_K S_K + tau S_pooled) / (n_K + tau)`` with ``tau = shrinkage`` (default 10
     objects' worth), so a rare class still gets a well-conditioned ellipsoid. Feature weights
     do not apply.
+``combination="mixture"``
+    ``P(K | Phi) ∝ P(K) sum_m w_Km N(z; mu_Km, Sigma_Km)``: a Gaussian mixture per class over
+    all (log-)features, 1 to ``max_components`` full-covariance components chosen by BIC
+    (scikit-learn's EM, seeded, two starts), each at least :data:`MIN_PER_COMPONENT` objects,
+    fitted on features standardised over all classes with :data:`MIXTURE_REG` added to each
+    covariance's diagonal (so a component is never thinner than a tenth of a feature's overall
+    spread). One class can then have two shapes (the KTH "phones" are mobiles and desk
+    phones; lamps stand or hang over the desk) that one ellipsoid would blur into the others.
+    Feature weights and ``shrinkage`` do not apply.
 
 Feature weights ``f_i``: given as an array, ``"uniform"``, or ``"fit"`` (default): each
 feature's training accuracy when used alone, minus the majority-class rate, floored at 0.01,
@@ -35,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.mixture import GaussianMixture
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
@@ -52,9 +62,62 @@ MAX_MAGNITUDE = 1e6
 and logs lie far inside it); beyond it the Gaussians overflow."""
 """Features are clipped at this value before their logarithm is taken."""
 
+MIXTURE_REG = 1e-2
+"""Added to the diagonal of each mixture component's covariance, in units of each feature's
+overall variance."""
+
+MIN_PER_COMPONENT = 15
+"""Fewest training objects per mixture component (a class with fewer than 30 has one)."""
+
 FORMAT_NAME = "pqsr-perception"
 FORMAT_VERSION = 1
 _FITTED_ARRAYS = ("class_prior_", "theta_", "var_", "weights_")
+COMBINATIONS = ("mean", "product", "multivariate", "mixture")
+PERCEPTIONS = {
+    "mixture": "a Gaussian mixture per class on log-features (components by BIC)",
+    "multivariate": "one full-covariance Gaussian per class on log-features",
+}
+"""The combinations a model's perception may take (``perception=``), and what they are."""
+
+
+def _mixture(
+    weights: np.ndarray, means: np.ndarray, covariances: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One class's mixture as kept: weights (m,), means (m, d), covariances made exactly
+    symmetric (m, d, d) and their Cholesky factors (m, d, d)."""
+    covariances = (covariances + covariances.transpose(0, 2, 1)) / 2
+    return (np.asarray(weights, float), np.asarray(means, float), covariances,
+            np.linalg.cholesky(covariances))  # fmt: skip
+
+
+def _mixture_from(
+    data: object, n_features: int, most: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One class's mixture from a file, every field checked (a ValueError says which)."""
+    if not isinstance(data, dict):
+        raise ValueError("each of 'mixtures' must be a mapping")
+    weights = np.array(data["weights"], dtype=float)
+    means = np.array(data["means"], dtype=float)
+    covariances = np.array(data["covariances"], dtype=float)
+    m = len(weights) if weights.ndim == 1 else -1
+    if not 1 <= m <= most or means.shape != (m, n_features) or covariances.shape != (
+        m, n_features, n_features
+    ):  # fmt: skip
+        raise ValueError(
+            f"a mixture must have 1 to {most} components, means (m, {n_features}) and "
+            f"covariances (m, {n_features}, {n_features})"
+        )
+    arrays = (weights, means, covariances)
+    if not all(np.all(np.isfinite(a)) and np.all(np.abs(a) <= MAX_MAGNITUDE) for a in arrays):
+        raise ValueError(f"a mixture's numbers must be finite and within +-{MAX_MAGNITUDE:g}")
+    if np.any(weights <= 1e-12) or abs(weights.sum() - 1) > 1e-6:
+        raise ValueError("a mixture's weights must be positive and sum to 1")
+    if not (
+        np.allclose(covariances, covariances.transpose(0, 2, 1))
+        and np.all(np.diagonal(covariances, axis1=1, axis2=2) >= MIN_VARIANCE)
+    ):
+        raise ValueError(f"a mixture's covariances must be symmetric, diagonal >= {MIN_VARIANCE:g}")
+    return _mixture(weights, means, covariances)
 
 
 class FeatureClassifier(ClassifierMixin, BaseEstimator):
@@ -62,9 +125,9 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
 
     Parameters
     ----------
-    combination : {"mean", "product", "multivariate"}, default "mean"
-        Eq. 1's weighted mean of per-feature posteriors, a weighted product of likelihoods, or
-        a full-covariance Gaussian per class.
+    combination : {"mean", "product", "multivariate", "mixture"}, default "mean"
+        Eq. 1's weighted mean of per-feature posteriors, a weighted product of likelihoods, a
+        full-covariance Gaussian per class, or a Gaussian mixture per class.
     weights : {"fit", "uniform"} or array_like of shape (n_features,), default "fit"
         Feature weights ``f_i``.
     priors : {"empirical", "uniform"}, default "empirical"
@@ -76,6 +139,8 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         variance, so that a class seen with one value does not get a zero-width likelihood.
     shrinkage : float, default 10.0
         ``tau`` of the multivariate combination.
+    max_components : int, default 3
+        Most components per class of the mixture combination.
 
     Attributes
     ----------
@@ -103,6 +168,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         log_features: bool = True,
         var_floor: float = 1e-3,
         shrinkage: float = 10.0,
+        max_components: int = 3,
     ) -> None:
         self.combination = combination
         self.weights = weights
@@ -110,12 +176,17 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         self.log_features = log_features
         self.var_floor = var_floor
         self.shrinkage = shrinkage
+        self.max_components = max_components
 
     def _check_params(self) -> None:
         """Refuse hyper-parameters no fit or file may have (a ValueError naming the one)."""
-        if self.combination not in ("mean", "product", "multivariate"):
+        if self.combination not in COMBINATIONS:
             raise ValueError(
-                f"combination must be 'mean', 'product' or 'multivariate'; got {self.combination!r}"
+                f"combination must be one of {', '.join(COMBINATIONS)}; got {self.combination!r}"
+            )
+        if type(self.max_components) is not int or not 1 <= self.max_components <= 10:
+            raise ValueError(
+                f"max_components must be a whole number in [1, 10]; got {self.max_components!r}"
             )
         if not (_number(self.shrinkage) and 0 <= self.shrinkage < math.inf):
             raise ValueError(f"shrinkage must be a finite number >= 0; got {self.shrinkage!r}")
@@ -177,7 +248,35 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         self.weights_ = self._fit_weights(Z, codes, counts)
         if self.combination == "multivariate":
             self._fit_covariances(Z, codes, counts)
+        if self.combination == "mixture":
+            self._fit_mixtures(Z, codes)
         return self
+
+    def _fit_mixtures(self, Z: np.ndarray, codes: np.ndarray) -> None:
+        """Each class's mixture (components by BIC), kept in the (log-)feature space."""
+        centre = Z.mean(axis=0)
+        spread = np.maximum(Z.std(axis=0), 1e-6)
+        standard = (Z - centre) / spread
+        self.mixtures_ = []
+        for c in range(len(self.classes_)):
+            own = standard[codes == c]
+            best: tuple[float, GaussianMixture] | None = None
+            for m in range(1, self.max_components + 1):
+                if m > 1 and len(own) < m * MIN_PER_COMPONENT:
+                    break
+                fitted = GaussianMixture(m, covariance_type="full", reg_covar=MIXTURE_REG,
+                                         n_init=2, random_state=0).fit(
+                    own if len(own) > 1 else np.vstack([own, own])
+                )  # fmt: skip
+                score = fitted.bic(own)
+                if best is None or score < best[0]:
+                    best = (score, fitted)
+            assert best is not None
+            fitted = best[1]
+            self.mixtures_.append(_mixture(
+                fitted.weights_, centre + fitted.means_ * spread,
+                fitted.covariances_ * np.outer(spread, spread)[None, :, :],
+            ))  # fmt: skip
 
     def _fit_covariances(self, Z: np.ndarray, codes: np.ndarray, counts: np.ndarray) -> None:
         d = Z.shape[1]
@@ -200,6 +299,21 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             out[:, c] = -0.5 * (
                 np.sum(solved**2, axis=0) + log_det + Z.shape[1] * np.log(2 * np.pi)
             )
+        return out
+
+    def _mixture_log_likelihood(self, Z: np.ndarray) -> np.ndarray:
+        """``log sum_m w_Km N(z; mu_Km, Sigma_Km)`` of shape (n, C)."""
+        out = np.empty((len(Z), len(self.classes_)))
+        d = Z.shape[1]
+        for c, (weights, means, _, cholesky) in enumerate(self.mixtures_):
+            parts = np.empty((len(Z), len(weights)))
+            for m in range(len(weights)):
+                solved = np.linalg.solve(cholesky[m], (Z - means[m]).T)
+                log_det = 2.0 * np.log(np.diag(cholesky[m])).sum()
+                parts[:, m] = np.log(weights[m]) - 0.5 * (
+                    np.sum(solved**2, axis=0) + log_det + d * np.log(2 * np.pi)
+                )
+            out[:, c] = logsumexp(parts, axis=1)
         return out
 
     def _fit_weights(self, Z: np.ndarray, codes: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -243,6 +357,8 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         Z = self._transform(X)
         if self.combination == "multivariate":
             return self._joint_log_likelihood(Z)
+        if self.combination == "mixture":
+            return self._mixture_log_likelihood(Z)
         return self._log_likelihoods(Z).sum(axis=1)
 
     def predict_log_proba(self, X: np.ndarray) -> np.ndarray:
@@ -262,8 +378,8 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             Rows sum to 1; columns in ``classes_`` order.
         """
         Z = self._transform(X)
-        if self.combination == "multivariate":
-            joint = self._joint_log_likelihood(Z) + np.log(self.class_prior_)[None, :]
+        if self.combination in ("multivariate", "mixture"):
+            joint = self.log_likelihood(X) + np.log(self.class_prior_)[None, :]
             return np.exp(joint - logsumexp(joint, axis=1, keepdims=True))
         if self.combination == "mean":
             posteriors = self._feature_posteriors(Z)
@@ -329,6 +445,11 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         }
         if self.combination == "multivariate":
             document["covariance"] = self.covariance_.tolist()
+        if self.combination == "mixture":
+            document["mixtures"] = [
+                {"weights": w.tolist(), "means": mu.tolist(), "covariances": cov.tolist()}
+                for w, mu, cov, _ in self.mixtures_
+            ]  # fmt: skip
         return document
 
     @classmethod
@@ -398,6 +519,11 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
                     )
                 model.covariance_ = covariance
                 model._cholesky = np.linalg.cholesky(covariance)
+            if model.combination == "mixture":
+                mixtures = data["mixtures"]
+                if not isinstance(mixtures, list) or len(mixtures) != n_c:
+                    raise ValueError(f"'mixtures' must hold one mixture for each of {n_c} classes")
+                model.mixtures_ = [_mixture_from(m, n_f, model.max_components) for m in mixtures]
         except (KeyError, TypeError, ValueError, np.linalg.LinAlgError) as error:
             raise KnowledgeFileError(path, f"inconsistent perception file ({error})") from None
         return model, list(features)
