@@ -93,8 +93,9 @@ def _seed_files() -> dict[str, list[bytes]]:
     perception.save(folder / "p.json", list(observer.features))
     seeds["perception"] = [(folder / "p.json").read_bytes()]
     models = []
-    for name in ("paper", "learned", "metric"):
-        save_model(make_model(name).fit(items), folder / "m.json")
+    for name, params in (("paper", {}), ("learned", {}), ("metric", {}),
+                         ("learned", {"trees": 3, "boosted_weight": 0.5})):  # fmt: skip
+        save_model(make_model(name, **params).fit(items), folder / "m.json")
         models.append((folder / "m.json").read_bytes())
     seeds["model"] = models
     scene = desks[0]

@@ -12,10 +12,10 @@ PACKAGE = Path(pqsr.__file__).parent
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("_version", "errors", "parallel", "joint"),
     ("geometry", "io.files", "io.atomic"),
-    ("scene",),
+    ("scene", "trees"),
     ("classes",),
     ("io.annotations", "io.clouds", "io.probabilities", "relations", "features"),
-    ("surfaces",),
+    ("surfaces", "placement"),
     ("fields", "segmentation", "io.bags"),
     ("search",),
     ("knowledge", "perception", "context"),

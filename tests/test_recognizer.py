@@ -53,7 +53,7 @@ def test_model_file_round_trip_is_exact(tmp_path, observations, name):
     ("edit", "message"),
     [
         (lambda d: d.update(format="pqsr-knowledge"), "not a pqsr model file"),
-        (lambda d: d.update(format_version=2), "model format version 2 is not supported"),
+        (lambda d: d.update(format_version=1), "model format version 1 is not supported"),
         (lambda d: d.update(format_version=True), "model format version True"),
         (lambda d: d.pop("perception"), "missing field"),
         (lambda d: d.update(model="best"), "unknown model 'best'"),
@@ -234,3 +234,35 @@ def test_real_desks_a_model_file_reproduces_the_held_out_desk(tmp_path):
     report = run_evaluation([fold], observer, ["learned"])["learned"][0]
     accuracy = float(np.mean(np.argmax(through_file.after, axis=1) == through_file.y))
     assert accuracy == report["accuracy_after"]
+
+
+def test_the_boosted_context_is_chosen_out_of_desk_saved_and_seeded(tmp_path, observations):
+    from pqsr.learned_model import BOOSTED_GRID
+
+    auto = make_model("learned", trees=10).fit(observations)
+    losses = auto.cv_boosted_log_loss_
+    assert set(losses) == set(BOOSTED_GRID)
+    assert auto.boosted_weight_ == min(losses, key=losses.__getitem__)
+    assert (auto.boosted_ is None) == (auto.boosted_weight_ == 0)
+    fixed = make_model("learned", trees=10, boosted_weight=0.5).fit(observations)
+    plain = make_model("learned", trees=0).fit(observations)
+    assert fixed.boosted_ is not None and plain.boosted_ is None and not plain.cv_boosted_log_loss_
+    item = observations[4]
+    with_trees, without = fixed.recognise(item).after, plain.recognise(item).after
+    np.testing.assert_allclose(with_trees.sum(axis=1), 1.0)
+    assert not np.allclose(with_trees, without)  # the trees move the distributions
+    # the stacked part is the same without the trees: trees=0 is the stacked model
+    np.testing.assert_array_equal(
+        plain.recognise(item).after,
+        make_model("learned", boosted_weight=0.0).fit(observations).recognise(item).after,
+    )
+    path = tmp_path / "m.json"
+    save_model(fixed, path)
+    np.testing.assert_array_equal(load_model(path).recognise(item).after, with_trees)
+    again = make_model("learned", trees=10, boosted_weight=0.5).fit(observations)
+    np.testing.assert_array_equal(again.recognise(item).after, with_trees)
+    document = json.loads(path.read_text())
+    document["boosted"]["n_features"] += 1
+    path.write_text(json.dumps(document))
+    with pytest.raises(KnowledgeFileError, match="boosted context must take"):
+        load_model(path)

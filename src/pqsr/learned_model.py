@@ -1,7 +1,8 @@
-"""The learned model (``--model learned``, the default): multivariate perception, learned context.
+"""The learned model (``--model learned``, the default): mixture perception, learned context.
 
-Perception is a multivariate Gaussian per class over the log-features (correlated features
-are not double-counted, so perception alone is already stronger), mixed with 1 % of a uniform
+Perception is a Gaussian mixture per class over the log-features (full covariances, so
+correlated features are not double-counted; 1 to 3 components by BIC, so a class with two
+shapes keeps both; :class:`pqsr.perception.FeatureClassifier`), mixed with 1 % of a uniform
 distribution so that a class missing from the training scenes is unlikely rather than
 impossible. Context is learned twice from the same inner cross-validation over the training
 desks (perception fitted without a desk perceives that desk, so context learns from the
@@ -10,6 +11,16 @@ mistakes perception really makes; :mod:`pqsr.context`):
 * the *stacked* context, a logistic regression on ``log P`` and the relation features,
   blended with perception: what re-ranks the model's own perception (``recognise``,
   ``predict_proba``, evaluation);
+* the *boosted* context, gradient-boosted trees (:mod:`pqsr.trees`) on the stacked
+  context's features, the measured features themselves, where the object stands on its table
+  and how much of each class stands around it within 10 and 30 cm and on which side
+  (:mod:`pqsr.placement`), blended geometrically with the stacked result, its weight chosen
+  on the same out-of-desk folds (0 included). A linear regression can only add up evidence;
+  trees can say "flat, at the back, with a keyboard in front: a laptop", and with the
+  measured features they can cut sizes where no Gaussian's boundary lies. Measured leave
+  one desk out on the KTH desks (mixture perception): six classes 0.951 -> 0.962 with both,
+  log-loss 0.101; 20 classes 0.738 -> 0.760, log-loss 0.769 (the regression alone, with the
+  single-Gaussian perception of before: 0.957 and 0.737).
 * the *detector-independent* context, the same regression without the object's own ``log P``
   and with each neighbour taken as its most likely class: its ``log Q(k | context) -
   log prior(k)`` multiplies any other detector's distribution (:meth:`LearnedModel.rerank`,
@@ -35,6 +46,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from sklearn.model_selection import GroupKFold
 
 from .context import (
     DEFAULT_ALPHA_GRID,
@@ -61,10 +73,12 @@ from .model_base import (
     training_set,
 )
 from .observers import Observation
-from .perception import FeatureClassifier
+from .perception import PERCEPTIONS, FeatureClassifier
+from .placement import PLACEMENT_NAMES, neighbour_masses, table_placement
 from .relations import RELATION_NAMES, Boxes, RelationParams, compute_relations, weighted_relations
 from .scene import Scene
 from .search import OffsetModel, TableGrid
+from .trees import BoostedTrees
 
 
 class LearnedModel(SceneModel):
@@ -76,6 +90,9 @@ class LearnedModel(SceneModel):
         Relations of the context features; the symmetric default by default.
     shrinkage : float, default 10.0
         ``tau`` of the multivariate perception.
+    perception : {"mixture", "multivariate"}, default "mixture"
+        Perception's combination (:class:`pqsr.perception.FeatureClassifier`): a Gaussian
+        mixture per class (components by BIC) or one Gaussian (the default before).
     C : float or "auto", default "auto"
         Inverse regularisation of the context regressions ("auto": chosen from ``C_grid`` by
         cross-validation over the training desks).
@@ -94,6 +111,13 @@ class LearnedModel(SceneModel):
         "none": the stacked context re-ranks each object; otherwise the scene is labelled at
         once with the detector-independent context, each object's context that of the
         others' labels (:meth:`pqsr.model_base.SceneModel.label_jointly`).
+    trees : int, default 100
+        Boosting rounds of the boosted context (0: none).
+    boosted_weight : float or "auto", default "auto"
+        Weight of the boosted context against the stacked one; "auto" chooses it from
+        :data:`BOOSTED_GRID` on the out-of-desk folds.
+    seed : int, default 0
+        Seeds the boosted trees.
 
     Attributes
     ----------
@@ -118,6 +142,13 @@ class LearnedModel(SceneModel):
         ``beta`` of the detector-independent context, chosen out of fold (0 without context).
     context_floor_ : float
         Floor on its probabilities (:data:`FLOOR_GRID`), chosen with ``context_weight_``.
+    boosted_ : BoostedTrees or None
+        The boosted context (:meth:`_boosted_features`); None without context, with
+        ``trees=0`` or when its weight is 0.
+    boosted_weight_ : float
+        Its weight against the stacked context's blend (:data:`BOOSTED_GRID`), chosen on the
+        same out-of-desk folds.
+    cv_boosted_log_loss_ : dict of float to float
     knowledge_ : SpatialKnowledge
         Statistics of the training scenes (typical sizes, Eq. 15), for drawing its fields.
     search_ : OffsetModel
@@ -130,6 +161,7 @@ class LearnedModel(SceneModel):
         self,
         relation_params: RelationParams | None = None,
         shrinkage: float = 10.0,
+        perception: str = "mixture",
         C: float | str = "auto",
         alpha: float | str = "auto",
         uniform: float = 0.01,
@@ -138,10 +170,17 @@ class LearnedModel(SceneModel):
         alpha_grid: Sequence[float] = DEFAULT_ALPHA_GRID,
         unknown_quantile: float = 0.01,
         joint: str = "none",
+        trees: int = 100,
+        boosted_weight: float | str = "auto",
+        seed: int = 0,
     ) -> None:
         self.joint = joint
+        self.trees = trees
+        self.boosted_weight = boosted_weight
+        self.seed = seed
         self.relation_params = relation_params
         self.shrinkage = shrinkage
+        self.perception = perception
         self.C = C
         self.alpha = alpha
         self.uniform = uniform
@@ -162,21 +201,23 @@ class LearnedModel(SceneModel):
                 "alpha": self.alpha_,
                 "context_weight": self.context_weight_,
                 "context_floor": self.context_floor_,
+                "boosted_weight": self.boosted_weight_,
             }
             if context is not None
             else {}
         )
-        return {"name": self.name, "perception": "multivariate Gaussian on log-features",
+        return {"name": self.name, "perception": PERCEPTIONS[self.perception],
                 "context": "a logistic regression on the relations to the neighbours"
                 if context is not None
                 else "none: fewer than min_desks training desks to validate it on",
                 "relation_params": self._relation_params().to_dict(),
                 "shrinkage": self.shrinkage, "uniform": self.uniform,
-                "min_desks": self.min_desks, "joint": self.joint, **chosen}  # fmt: skip
+                "min_desks": self.min_desks, "joint": self.joint, "trees": self.trees,
+                **chosen}  # fmt: skip
 
     def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
         X, y = training_set(items)
-        return FeatureClassifier(combination="multivariate", shrinkage=self.shrinkage).fit(X, y)
+        return FeatureClassifier(combination=self.perception, shrinkage=self.shrinkage).fit(X, y)
 
     def _independent_features(self, scene: Scene, P: np.ndarray) -> np.ndarray:
         """Relation and co-occurrence features with every neighbour as its argmax class."""
@@ -191,16 +232,40 @@ class LearnedModel(SceneModel):
         )  # fmt: skip
         return context_features(None, P, weighted)
 
+    def _boosted_features(
+        self, scene: Scene, P: np.ndarray, measured: np.ndarray, linear: np.ndarray
+    ) -> np.ndarray:
+        """The boosted context's features: the stacked context's (``linear``, (k, F)), the
+        measured features themselves (k, n_features), the place on the table
+        (:func:`pqsr.placement.table_placement`) and the class masses around each object
+        (:func:`pqsr.placement.neighbour_masses`): shape (k, F + n_features + 6 + 4 C)."""
+        P = normalised_probabilities(P)
+        return np.hstack([linear, measured, table_placement(scene), neighbour_masses(scene, P)])
+
     def _check_params(self) -> None:
         super()._check_params()
         if self.alpha != "auto" and not (_number(self.alpha) and 0 <= self.alpha <= 1):
             raise ValueError(f"alpha must be in [0, 1] or 'auto'; got {self.alpha!r}")
         if self.C != "auto" and not (_number(self.C) and 0 < self.C <= 1e6):
             raise ValueError(f"C must be in (0, 1e6] or 'auto'; got {self.C!r}")
+        if self.perception not in PERCEPTIONS:
+            raise ValueError(
+                f"perception must be one of {', '.join(PERCEPTIONS)}; got {self.perception!r}"
+            )
         if not (_number(self.shrinkage) and 0 <= self.shrinkage <= 1e6):
             raise ValueError(f"shrinkage must be in [0, 1e6]; got {self.shrinkage!r}")
         if not (_number(self.uniform) and 0 <= self.uniform < 1):
             raise ValueError(f"uniform must be in [0, 1); got {self.uniform!r}")
+        if type(self.trees) is not int or not 0 <= self.trees <= 10**4:
+            raise ValueError(f"trees must be a whole number in [0, 10000]; got {self.trees!r}")
+        if self.boosted_weight != "auto" and not (
+            _number(self.boosted_weight) and 0 <= self.boosted_weight <= 1
+        ):
+            raise ValueError(
+                f"boosted_weight must be in [0, 1] or 'auto'; got {self.boosted_weight!r}"
+            )
+        if type(self.seed) is not int:
+            raise ValueError(f"seed must be a whole number; got {self.seed!r}")
         if type(self.min_desks) is not int or not 2 <= self.min_desks <= 10**6:
             raise ValueError(f"min_desks must be a whole number >= 2; got {self.min_desks!r}")
         for name, low, high in (("C_grid", 0, 1e6), ("alpha_grid", 0, 1)):
@@ -232,16 +297,23 @@ class LearnedModel(SceneModel):
         self.alpha_ = self.context_weight_ = 0.0
         self.context_floor_ = FLOOR_GRID[0]
         self.cv_blend_log_loss_: dict[float, float] = {}
+        self.boosted_: BoostedTrees | None = None
+        self.boosted_weight_ = 0.0
+        self.cv_boosted_log_loss_: dict[float, float] = {}
         if len({o.group for o in items}) < self.min_desks:
             self.perception_ = perception
             return self
-        X, H, y, g = [], [], [], []
+        X, B, H, y, g = [], [], [], [], []
         for held_out, inner_perception in inner.items():
             for item in items:
                 if item.group != held_out or not item.scored.any():
                     continue
                 P = perceive_with(inner_perception, item.features, n_classes, self.uniform)
-                X.append(self._features(item.scene, P)[item.scored])
+                linear = self._features(item.scene, P)
+                X.append(linear[item.scored])
+                if self.trees:
+                    boosted = self._boosted_features(item.scene, P, item.features, linear)
+                    B.append(boosted[item.scored])
                 H.append(self._independent_features(item.scene, P)[item.scored])
                 y.append(item.labels[item.scored])
                 g.extend([held_out] * int(item.scored.sum()))
@@ -255,6 +327,13 @@ class LearnedModel(SceneModel):
             self.alpha_, self.cv_blend_log_loss_ = choose_blend_weight(
                 features[:, :n_classes], log_q, labels, self.alpha_grid
             )
+        if self.trees and self.boosted_weight != "auto":
+            self.boosted_weight_ = float(self.boosted_weight)
+            if self.boosted_weight_ > 0:
+                self.boosted_ = self._trees().fit(np.concatenate(B), labels)
+        elif self.trees and context.cv_proba_ is not None:
+            self._fit_boosted(np.concatenate(B), labels, groups, features[:, :n_classes],
+                              spread_columns(context.cv_proba_, columns, n_classes))  # fmt: skip
         independent = ContextClassifier(C=self.C, C_grid=self.C_grid).fit(
             np.concatenate(H), labels, groups
         )
@@ -267,12 +346,49 @@ class LearnedModel(SceneModel):
         self.perception_ = perception
         return self
 
+    def _fit_boosted(
+        self, B: np.ndarray, y: np.ndarray, groups: np.ndarray, log_p: np.ndarray,
+        cv_q: np.ndarray,
+    ) -> None:  # fmt: skip
+        """The boosted context and its weight, on the stacked context's out-of-desk folds.
+
+        ``B`` (n, F_b) are the training objects' boosted features (their perception fitted
+        without their desk), ``log_p`` (n, C) that perception, ``cv_q`` (n, C) the stacked
+        regression's out-of-fold probabilities. The trees are fitted on the same grouped folds
+        as the regression's ``C`` was chosen on; the weight of their probabilities in a
+        geometric blend with the stacked result is the one of :data:`BOOSTED_GRID` with the
+        smallest out-of-fold log-loss (ties to the smaller weight); the trees are then fitted
+        on every training object, if their weight is not 0.
+        """
+        n_classes = log_p.shape[1]
+        stacked = np.log(np.maximum(blend(log_p, np.log(cv_q), self.alpha_), PROBABILITY_FLOOR))
+        splits = min(3, len(np.unique(groups)))
+        held_out = np.full_like(cv_q, 1.0 / n_classes)
+        for train, test in GroupKFold(splits).split(B, y, groups):
+            trees = self._trees().fit(B[train], y[train])
+            held_out[test] = spread_columns(trees.predict_proba(B[test]),
+                                            trees.classes_, n_classes)  # fmt: skip
+        rows = np.arange(len(y))
+        for weight in BOOSTED_GRID:
+            mixed = blend(stacked, np.log(held_out), weight)
+            self.cv_boosted_log_loss_[weight] = float(-np.mean(np.log(mixed[rows, y])))
+        best = min(self.cv_boosted_log_loss_.values())
+        self.boosted_weight_ = min(
+            w for w, loss in self.cv_boosted_log_loss_.items() if loss <= best + 1e-12
+        )
+        if self.boosted_weight_ > 0:
+            self.boosted_ = self._trees().fit(B, y)
+
+    def _trees(self) -> BoostedTrees:
+        return BoostedTrees(iterations=self.trees, seed=self.seed)
+
     def perceive(self, item: Observation) -> np.ndarray:
         self.check_features(item)
         return perceive_with(self.perception_, item.features, len(self.classes_), self.uniform)
 
-    def _stacked(self, scene: Scene, P: np.ndarray) -> np.ndarray:
-        """The stacked context's re-ranking of this model's own perception."""
+    def _stacked(self, scene: Scene, P: np.ndarray, measured: np.ndarray) -> np.ndarray:
+        """The stacked context's re-ranking of this model's own perception ``P`` (k, C) of
+        objects with these measured features (k, n_features), the boosted context blended in."""
         P = np.asarray(P, dtype=float)
         if self.context_ is None:
             return P / P.sum(axis=1, keepdims=True)
@@ -280,7 +396,12 @@ class LearnedModel(SceneModel):
         Q = np.zeros((len(P), len(self.classes_)))
         Q[:, self.context_columns_] = self.context_.predict_proba(features)
         log_q = np.log(np.maximum(Q, PROBABILITY_FLOOR))
-        return blend(features[:, : len(self.classes_)], log_q, self.alpha_)
+        stacked = blend(features[:, : len(self.classes_)], log_q, self.alpha_)
+        if self.boosted_ is None or self.boosted_weight_ == 0:
+            return stacked
+        boosted = self.boosted_.predict_proba(self._boosted_features(scene, P, measured, features))
+        log_b = np.log(spread_columns(boosted, self.boosted_.classes_, len(self.classes_)))
+        return blend(np.log(np.maximum(stacked, PROBABILITY_FLOOR)), log_b, self.boosted_weight_)
 
     def context_log_ratio(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
         """``log Q(k | context) - log prior(k)`` of the detector-independent context."""
@@ -311,7 +432,7 @@ class LearnedModel(SceneModel):
         if self.joint != "none":
             after = self.label_jointly(item.scene, P)[1]
             return Recognition(P, after, after, self.unknown(item))
-        after = self._stacked(item.scene, P)
+        after = self._stacked(item.scene, P, item.features)
         return Recognition(P, after, after, self.unknown(item))
 
     def field_grid(
@@ -371,6 +492,8 @@ class LearnedModel(SceneModel):
             "independent_context": context(self.independent_context_),
             "context_weight": self.context_weight_,
             "context_floor": self.context_floor_,
+            "boosted": None if self.boosted_ is None else self.boosted_.to_dict(),
+            "boosted_weight": self.boosted_weight_,
             "search": self.search_.to_dict(),
         }
 
@@ -397,6 +520,22 @@ class LearnedModel(SceneModel):
         self.independent_context_, self.independent_columns_ = self._context_from(
             data["independent_context"], width - n_classes
         )
+        self.boosted_weight_ = float(data["boosted_weight"])
+        if not 0 <= self.boosted_weight_ <= 1:
+            raise ValueError("'boosted_weight' must be in [0, 1]")
+        self.cv_boosted_log_loss_ = {}
+        self.boosted_ = None
+        if data["boosted"] is not None:
+            boosted = BoostedTrees.from_dict(data["boosted"])
+            n_features = width + len(self.features_) + len(PLACEMENT_NAMES) + 4 * n_classes
+            if boosted.n_features_in_ != n_features or np.any(boosted.classes_ >= n_classes):
+                raise ValueError(
+                    f"the boosted context must take {n_features} features and know the "
+                    "model's classes"
+                )
+            if self.context_ is None:
+                raise ValueError("a boosted context needs the stacked context it blends with")
+            self.boosted_ = boosted
 
     def _context_from(
         self, data: object, width: int
@@ -413,6 +552,9 @@ class LearnedModel(SceneModel):
             raise ValueError("a context model knows classes outside the model's")
         return model, columns
 
+
+BOOSTED_GRID = (0.0, 0.25, 0.5, 0.75, 1.0)
+"""Weights of the boosted context against the stacked one (0: the stacked one alone)."""
 
 FLOOR_GRID = (0.1, 0.03, 0.01, 0.001, 1e-6)
 """Floors on the detector-independent context's probabilities, most cautious first: a

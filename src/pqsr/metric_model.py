@@ -3,7 +3,7 @@ Gaussian mixtures, and the whole scene labelled at once, after Kunze et al., "Co
 top-down spatial reasoning and bottom-up object class recognition for scene understanding"
 (IROS 2014), from the KTH/STRANDS group that recorded the KTH desks.
 
-* Perception: the learned model's (a multivariate Gaussian per class over the log-features,
+* Perception: the learned model's (a Gaussian mixture per class over the log-features,
   1 % uniform mixed in), so that the two compare context alone.
 * Pairs: for every ordered pair of classes ``(a, b)``, a Gaussian mixture over the offset of a
   ``b`` from an ``a`` (centre to centre, in the table frame: x to the user's right, y away,
@@ -53,7 +53,7 @@ from .model_base import (
     training_set,
 )
 from .observers import Observation
-from .perception import FeatureClassifier
+from .perception import PERCEPTIONS, FeatureClassifier
 from .scene import Scene
 from .search import TableGrid
 
@@ -174,7 +174,7 @@ class MetricModel(SceneModel):
         Fewest training pairs of two classes for a mixture, and per component.
     background : float, default 0.05
         Share of the background density in each pair's.
-    shrinkage, uniform
+    shrinkage, perception, uniform
         Perception's, as :class:`pqsr.learned_model.LearnedModel`.
     weight_grid : sequence of float
     seed : int, default 0
@@ -207,6 +207,7 @@ class MetricModel(SceneModel):
         min_pairs: int = 8,
         background: float = 0.05,
         shrinkage: float = 10.0,
+        perception: str = "mixture",
         uniform: float = 0.01,
         weight_grid: Sequence[float] = WEIGHT_GRID,
         seed: int = 0,
@@ -218,6 +219,7 @@ class MetricModel(SceneModel):
         self.min_pairs = min_pairs
         self.background = background
         self.shrinkage = shrinkage
+        self.perception = perception
         self.uniform = uniform
         self.weight_grid = weight_grid
         self.seed = seed
@@ -234,6 +236,10 @@ class MetricModel(SceneModel):
                 raise ValueError(f"{name} must be a whole number in [{low}, {high}]; got {value!r}")
         if not (_number(self.background) and 1e-6 <= self.background < 1):
             raise ValueError(f"background must be in [1e-6, 1); got {self.background!r}")
+        if self.perception not in PERCEPTIONS:
+            raise ValueError(
+                f"perception must be one of {', '.join(PERCEPTIONS)}; got {self.perception!r}"
+            )
         if not (_number(self.shrinkage) and 0 <= self.shrinkage <= 1e6):
             raise ValueError(f"shrinkage must be in [0, 1e6]; got {self.shrinkage!r}")
         if not (_number(self.uniform) and 0 <= self.uniform < 1):
@@ -245,7 +251,7 @@ class MetricModel(SceneModel):
 
     def describe(self) -> dict:
         """What the model is and what it chose, for the results."""
-        return {"name": self.name, "perception": "multivariate Gaussian on log-features",
+        return {"name": self.name, "perception": PERCEPTIONS[self.perception],
                 "context": "Gaussian mixtures of relative positions (BIC) and co-occurrence, "
                 f"labelled {'jointly by ' + self.joint if self.joint != 'none' else 'alone'}",
                 "joint": self.joint, "weight": getattr(self, "weight_", self.weight),
@@ -255,7 +261,7 @@ class MetricModel(SceneModel):
 
     def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
         X, y = training_set(items)
-        return FeatureClassifier(combination="multivariate", shrinkage=self.shrinkage).fit(X, y)
+        return FeatureClassifier(combination=self.perception, shrinkage=self.shrinkage).fit(X, y)
 
     def fit(self, items: Sequence[Observation]) -> MetricModel:
         """Fit perception, the pair mixtures, co-occurrence and the weight."""

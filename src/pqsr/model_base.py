@@ -52,7 +52,7 @@ from .scene import Scene
 from .search import SearchMap, TableGrid, search_map, table_grid
 
 FORMAT_NAME = "pqsr-model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 TAU_GRID = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0)
 BETA_GRID = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
 LOG_FLOOR = 1e-12
