@@ -584,7 +584,7 @@ def train_perception(
     ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Perception file to write.")],
     combination: Annotated[
-        str, typer.Option(help="'mean' (Eq. 1), 'product' or 'multivariate'.")
+        str, typer.Option(help="'mean' (Eq. 1), 'product', 'multivariate' or 'mixture'.")
     ] = "mean",
     up: UpOption = "auto",
     seed: SeedOption = 0,

@@ -24,9 +24,12 @@ posterior ``P(K | x_i)``, and the object's distribution combines them:
     (scikit-learn's EM, seeded, two starts), each at least :data:`MIN_PER_COMPONENT` objects,
     fitted on features standardised over all classes with :data:`MIXTURE_REG` added to each
     covariance's diagonal (so a component is never thinner than a tenth of a feature's overall
-    spread). One class can then have two shapes (the KTH "phones" are mobiles and desk
-    phones; lamps stand or hang over the desk) that one ellipsoid would blur into the others.
-    Feature weights and ``shrinkage`` do not apply.
+    spread); a class with fewer than ``2 * MIN_PER_COMPONENT`` objects has one component, the
+    multivariate combination's Gaussian shrunk toward the pooled covariance (a handful of
+    objects cannot give a full covariance of their own). One class can then have two shapes
+    (the KTH "phones" are mobiles and desk phones; lamps stand or hang over the desk) that one
+    ellipsoid would blur into the others.
+    Feature weights do not apply; ``shrinkage`` applies to the small classes.
 
 Feature weights ``f_i``: given as an array, ``"uniform"``, or ``"fit"`` (default): each
 feature's training accuracy when used alone, minus the majority-class rate, floored at 0.01,
@@ -67,7 +70,8 @@ MIXTURE_REG = 1e-2
 overall variance."""
 
 MIN_PER_COMPONENT = 15
-"""Fewest training objects per mixture component (a class with fewer than 30 has one)."""
+"""Fewest training objects per mixture component (a class with fewer than 30 has one, the
+multivariate combination's)."""
 
 FORMAT_NAME = "pqsr-perception"
 FORMAT_VERSION = 1
@@ -249,6 +253,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         if self.combination == "multivariate":
             self._fit_covariances(Z, codes, counts)
         if self.combination == "mixture":
+            self._fit_covariances(Z, codes, counts)  # the fallback of small classes
             self._fit_mixtures(Z, codes)
         return self
 
@@ -260,6 +265,11 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         self.mixtures_ = []
         for c in range(len(self.classes_)):
             own = standard[codes == c]
+            if len(own) < 2 * MIN_PER_COMPONENT:  # one component: the shrunk Gaussian
+                self.mixtures_.append(
+                    _mixture(np.ones(1), self.theta_[c][None], self.covariance_[c][None])
+                )
+                continue
             best: tuple[float, GaussianMixture] | None = None
             for m in range(1, self.max_components + 1):
                 if m > 1 and len(own) < m * MIN_PER_COMPONENT:
