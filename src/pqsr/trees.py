@@ -82,8 +82,9 @@ class BoostedTrees:
             raise ValueError("BoostedTrees.fit takes finite features (n, F) and n labels")
         self.classes_ = np.unique(y).astype(np.int64)
         self.n_features_in_ = X.shape[1]
+        self.trees_: list[dict[str, Any]] = []
         if len(self.classes_) < 2:
-            self.baseline_, self.trees_ = np.zeros(1), []
+            self.baseline_ = np.zeros(1)
             return self
         model = HistGradientBoostingClassifier(
             max_iter=self.iterations, learning_rate=self.learning_rate,
@@ -93,7 +94,6 @@ class BoostedTrees:
         two = len(self.classes_) == 2  # one tree per round: the log-odds of the second class
         baseline = np.asarray(model._baseline_prediction, dtype=float).ravel()
         self.baseline_ = np.array([0.0, baseline[0]]) if two else baseline
-        self.trees_ = []
         # scikit-learn keeps the fitted trees as node records; only the numeric split, the
         # children and the leaf value are needed to predict (no missing values here).
         for round_ in model._predictors:
@@ -217,15 +217,15 @@ def _tree(data: Any, index: int, n_columns: int, n_features: int) -> dict:
         floats = {k: _real(data[k]) for k in ("threshold", "value")}
     except (KeyError, TypeError, ValueError, OverflowError) as error:
         raise ValueError(f"{where} is incomplete ({error})") from None
-    if any(a is None for a in ints.values()):
+    feature, left, right = ints["feature"], ints["left"], ints["right"]
+    if feature is None or left is None or right is None:
         raise ValueError(f"{where}: 'feature', 'left' and 'right' must be whole numbers")
-    arrays = {**ints, **floats}
+    arrays: dict[str, np.ndarray] = {"feature": feature, "left": left, "right": right, **floats}
     n = len(arrays["feature"])
     if not 0 < n <= MAX_NODES or any(a.shape != (n,) for a in arrays.values()):
         raise ValueError(f"{where}: its arrays must have one entry per node (1 to {MAX_NODES})")
     if not (_bounded(floats["threshold"]) and _bounded(floats["value"])):
         raise ValueError(f"{where}: thresholds and values must be within +-{MAX_VALUE:g}")
-    feature, left, right = ints["feature"], ints["left"], ints["right"]
     if np.any(feature < -1) or np.any(feature >= n_features):
         raise ValueError(f"{where}: a feature index outside 0..{n_features - 1}")
     inner = feature >= 0
