@@ -67,10 +67,11 @@ from .model_base import (
     BETA_GRID,
     Recognition,
     SceneModel,
+    check_perception_params,
+    fit_perception,
     perceive_with,
     scored_scene,
     softmax,
-    training_set,
 )
 from .observers import Observation
 from .perception import PERCEPTIONS, FeatureClassifier
@@ -216,8 +217,7 @@ class LearnedModel(SceneModel):
                 **chosen}  # fmt: skip
 
     def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
-        X, y = training_set(items)
-        return FeatureClassifier(combination=self.perception, shrinkage=self.shrinkage).fit(X, y)
+        return fit_perception(items, self.perception, self.shrinkage)
 
     def _independent_features(self, scene: Scene, P: np.ndarray) -> np.ndarray:
         """Relation and co-occurrence features with every neighbour as its argmax class."""
@@ -248,14 +248,7 @@ class LearnedModel(SceneModel):
             raise ValueError(f"alpha must be in [0, 1] or 'auto'; got {self.alpha!r}")
         if self.C != "auto" and not (_number(self.C) and 0 < self.C <= 1e6):
             raise ValueError(f"C must be in (0, 1e6] or 'auto'; got {self.C!r}")
-        if self.perception not in PERCEPTIONS:
-            raise ValueError(
-                f"perception must be one of {', '.join(PERCEPTIONS)}; got {self.perception!r}"
-            )
-        if not (_number(self.shrinkage) and 0 <= self.shrinkage <= 1e6):
-            raise ValueError(f"shrinkage must be in [0, 1e6]; got {self.shrinkage!r}")
-        if not (_number(self.uniform) and 0 <= self.uniform < 1):
-            raise ValueError(f"uniform must be in [0, 1); got {self.uniform!r}")
+        check_perception_params(self.perception, self.shrinkage, self.uniform)
         if type(self.trees) is not int or not 0 <= self.trees <= 10**4:
             raise ValueError(f"trees must be a whole number in [0, 10000]; got {self.trees!r}")
         if self.boosted_weight != "auto" and not (

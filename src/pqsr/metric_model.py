@@ -46,11 +46,12 @@ from .model_base import (
     SEARCH_BLOCK,
     Recognition,
     SceneModel,
+    check_perception_params,
+    fit_perception,
     normalised_log,
     perceive_with,
     scored_scene,
     softmax,
-    training_set,
 )
 from .observers import Observation
 from .perception import PERCEPTIONS, FeatureClassifier
@@ -236,14 +237,7 @@ class MetricModel(SceneModel):
                 raise ValueError(f"{name} must be a whole number in [{low}, {high}]; got {value!r}")
         if not (_number(self.background) and 1e-6 <= self.background < 1):
             raise ValueError(f"background must be in [1e-6, 1); got {self.background!r}")
-        if self.perception not in PERCEPTIONS:
-            raise ValueError(
-                f"perception must be one of {', '.join(PERCEPTIONS)}; got {self.perception!r}"
-            )
-        if not (_number(self.shrinkage) and 0 <= self.shrinkage <= 1e6):
-            raise ValueError(f"shrinkage must be in [0, 1e6]; got {self.shrinkage!r}")
-        if not (_number(self.uniform) and 0 <= self.uniform < 1):
-            raise ValueError(f"uniform must be in [0, 1); got {self.uniform!r}")
+        check_perception_params(self.perception, self.shrinkage, self.uniform)
         grid = self.weight_grid
         if not (isinstance(grid, Sequence) and grid
                 and all(_number(v) and 0 <= v <= 1e3 for v in grid)):  # fmt: skip
@@ -260,8 +254,7 @@ class MetricModel(SceneModel):
                 "pairs_modelled": len(getattr(self, "pairs_", {}))}  # fmt: skip
 
     def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
-        X, y = training_set(items)
-        return FeatureClassifier(combination=self.perception, shrinkage=self.shrinkage).fit(X, y)
+        return fit_perception(items, self.perception, self.shrinkage)
 
     def fit(self, items: Sequence[Observation]) -> MetricModel:
         """Fit perception, the pair mixtures, co-occurrence and the weight."""

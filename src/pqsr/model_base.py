@@ -46,7 +46,7 @@ from .errors import KnowledgeFileError, NotFittedError
 from .io.files import check_header
 from .io.files import is_number as _number
 from .observers import Observation
-from .perception import FeatureClassifier
+from .perception import PERCEPTIONS, FeatureClassifier
 from .relations import Boxes, RelationParams, weighted_relations
 from .scene import Scene
 from .search import SearchMap, TableGrid, search_map, table_grid
@@ -114,6 +114,25 @@ def perceive_with(
     # An object unlike every class gets a uniform distribution rather than none.
     P = np.where(P.sum(axis=1, keepdims=True) > 0, P, 1.0 / n_classes)
     return (1.0 - uniform) * P + uniform / n_classes
+
+
+def fit_perception(
+    items: Sequence[Observation], combination: str, shrinkage: float
+) -> FeatureClassifier:
+    """The learned and metric models' perception (``combination`` of
+    :data:`pqsr.perception.PERCEPTIONS`), fitted on the scored objects of ``items``."""
+    X, y = training_set(items)
+    return FeatureClassifier(combination=combination, shrinkage=shrinkage).fit(X, y)
+
+
+def check_perception_params(perception: object, shrinkage: object, uniform: object) -> None:
+    """Refuse a perception the learned and metric models cannot use (a ValueError)."""
+    if perception not in PERCEPTIONS:
+        raise ValueError(f"perception must be one of {', '.join(PERCEPTIONS)}; got {perception!r}")
+    if not (_number(shrinkage) and 0 <= shrinkage <= 1e6):
+        raise ValueError(f"shrinkage must be in [0, 1e6]; got {shrinkage!r}")
+    if not (_number(uniform) and 0 <= uniform < 1):
+        raise ValueError(f"uniform must be in [0, 1); got {uniform!r}")
 
 
 def scored_scene(item: Observation) -> Scene:
