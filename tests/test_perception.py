@@ -12,7 +12,7 @@ from sklearn.exceptions import NotFittedError
 
 from pqsr.errors import KnowledgeFileError
 from pqsr.features import BOX_FEATURES, box_features
-from pqsr.perception import FeatureClassifier
+from pqsr.perception import MIXTURE_REG, FeatureClassifier
 
 # Two classes, two features, modelled without logarithms and with equal priors:
 #   A: feature 1 in {0, 2} (mean 1, var 1), feature 2 in {0, 2} (mean 1, var 1)
@@ -160,6 +160,40 @@ def test_mixture_perception_by_hand_and_by_bic():
     assert mixture.log_likelihood(test[2:])[0, 0] == pytest.approx(expected)
     again = FeatureClassifier(combination="mixture").fit(X, y)
     np.testing.assert_array_equal(again.predict_proba(test), mixture.predict_proba(test))
+
+
+def test_mixture_components_shrink_toward_the_pooled_covariance_by_hand():
+    rng = np.random.default_rng(1)
+    Z = np.vstack([rng.normal(0.0, [0.3, 0.1], (20, 2)), rng.normal(1.0, 0.2, (5, 2))])
+    y = ["big"] * 20 + ["small"] * 5  # under 2 * 15 objects each: one component, shrunk
+    tau = 10.0
+    fitted = FeatureClassifier(combination="mixture", shrinkage=tau).fit(np.exp(Z), y)
+    centre, spread = Z.mean(axis=0), Z.std(axis=0)
+    S = (Z - centre) / spread
+    own = {c: S[np.array(y) == c] for c in ("big", "small")}
+    # one component: its own (biased) covariance plus MIXTURE_REG on the diagonal
+    cov = {c: np.cov(v.T, bias=True) + MIXTURE_REG * np.eye(2) for c, v in own.items()}
+    pooled = (20 * cov["big"] + 5 * cov["small"]) / 25
+    for index, (c, n) in enumerate((("big", 20), ("small", 5))):
+        expected = (n * cov[c] + tau * pooled) / (n + tau) * np.outer(spread, spread)
+        weights, means, covariances, _ = fitted.mixtures_[index]
+        np.testing.assert_allclose(weights, [1.0])
+        np.testing.assert_allclose(means[0], Z[np.array(y) == c].mean(axis=0), atol=1e-9)
+        np.testing.assert_allclose(covariances[0], expected, rtol=1e-6, atol=1e-9)
+    # no shrinkage: each class its own shape; a great deal: every class the pooled one
+    alone = FeatureClassifier(combination="mixture", shrinkage=0.0).fit(np.exp(Z), y)
+    np.testing.assert_allclose(
+        alone.mixtures_[1][2][0], cov["small"] * np.outer(spread, spread), rtol=1e-6
+    )
+    same = FeatureClassifier(combination="mixture", shrinkage=1e9).fit(np.exp(Z), y)
+    np.testing.assert_allclose(same.mixtures_[0][2], same.mixtures_[1][2], rtol=1e-6)
+    # a class of 2 * 15 objects or more keeps the covariances its mixture found
+    Z = np.vstack([Z, rng.normal(0.0, [0.3, 0.1], (10, 2))])
+    y = ["big"] * 20 + ["small"] * 5 + ["big"] * 10
+    big = FeatureClassifier(combination="mixture", shrinkage=tau).fit(np.exp(Z), y)
+    loose = FeatureClassifier(combination="mixture", shrinkage=0.0).fit(np.exp(Z), y)
+    np.testing.assert_array_equal(big.mixtures_[0][2], loose.mixtures_[0][2])
+    assert not np.allclose(big.mixtures_[1][2], loose.mixtures_[1][2])
 
 
 def test_probabilities_for_reorders_and_pads_columns():

@@ -24,11 +24,15 @@ posterior ``P(K | x_i)``, and the object's distribution combines them:
     (scikit-learn's EM, seeded, two starts), each at least :data:`MIN_PER_COMPONENT` objects,
     fitted on features standardised over all classes with :data:`MIXTURE_REG` added to each
     covariance's diagonal (so a component is never thinner than a tenth of a feature's overall
-    spread); a class with fewer than ``2 * MIN_PER_COMPONENT`` objects has one component, the
-    multivariate combination's Gaussian shrunk toward the pooled covariance (a handful of
-    objects cannot give a full covariance of their own). One class can then have two shapes
-    (the KTH "phones" are mobiles and desk phones; lamps stand or hang over the desk) that one
-    ellipsoid would blur into the others.
+    spread). A class with fewer than ``2 * MIN_PER_COMPONENT`` objects has one component, its
+    covariance shrunk toward the pooled covariance of all classes' components,
+    ``(n S + tau S_pooled) / (n + tau)`` with ``tau = shrinkage``: a handful of objects cannot
+    give a full covariance of their own, and a component's typical shape is tighter than a
+    whole class's (measured leave one desk out on the KTH desks, perception alone: 20 classes
+    0.716 with the small classes shrunk toward the classes' pooled covariance as the
+    multivariate combination does, 0.732 so; trained on 2 desks 0.576 and 0.660). One class
+    can then have two shapes (the KTH "phones" are mobiles and desk phones; lamps stand or hang
+    over the desk) that one ellipsoid would blur into the others.
     Feature weights do not apply; ``shrinkage`` applies to the small classes.
 
 Feature weights ``f_i``: given as an array, ``"uniform"``, or ``"fit"`` (default): each
@@ -70,8 +74,7 @@ MIXTURE_REG = 1e-2
 overall variance."""
 
 MIN_PER_COMPONENT = 15
-"""Fewest training objects per mixture component (a class with fewer than 30 has one, the
-multivariate combination's)."""
+"""Fewest training objects per mixture component (a class with fewer than 30 has one)."""
 
 FORMAT_NAME = "pqsr-perception"
 FORMAT_VERSION = 1
@@ -253,40 +256,54 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         if self.combination == "multivariate":
             self._fit_covariances(Z, codes, counts)
         if self.combination == "mixture":
-            self._fit_covariances(Z, codes, counts)  # the fallback of small classes
             self._fit_mixtures(Z, codes)
         return self
 
     def _fit_mixtures(self, Z: np.ndarray, codes: np.ndarray) -> None:
-        """Each class's mixture (components by BIC), kept in the (log-)feature space."""
+        """Each class's mixture (components by BIC), kept in the (log-)feature space.
+
+        The one component of a class with fewer than ``2 * MIN_PER_COMPONENT`` objects is shrunk
+        toward the components' pooled covariance, ``(n S + tau S_pooled) / (n + tau)``, ``tau =
+        shrinkage``, ``S_pooled`` every class's components' covariances weighted by the objects
+        they explain: a handful of objects takes its shape mostly from the others.
+        """
         centre = Z.mean(axis=0)
         spread = np.maximum(Z.std(axis=0), 1e-6)
         standard = (Z - centre) / spread
+        fits = [self._class_mixture(standard[codes == c]) for c in range(len(self.classes_))]
+        sizes = [fitted.weights_ * np.sum(codes == c) for c, fitted in enumerate(fits)]
+        pooled = sum(
+            np.einsum("m,mij->ij", n, fitted.covariances_)
+            for n, fitted in zip(sizes, fits, strict=True)
+        ) / len(Z)
         self.mixtures_ = []
-        for c in range(len(self.classes_)):
-            own = standard[codes == c]
-            if len(own) < 2 * MIN_PER_COMPONENT:  # one component: the shrunk Gaussian
-                self.mixtures_.append(
-                    _mixture(np.ones(1), self.theta_[c][None], self.covariance_[c][None])
-                )
-                continue
-            best: tuple[float, GaussianMixture] | None = None
-            for m in range(1, self.max_components + 1):
-                if m > 1 and len(own) < m * MIN_PER_COMPONENT:
-                    break
-                fitted = GaussianMixture(m, covariance_type="full", reg_covar=MIXTURE_REG,
-                                         n_init=2, random_state=0).fit(
-                    own if len(own) > 1 else np.vstack([own, own])
-                )  # fmt: skip
-                score = fitted.bic(own)
-                if best is None or score < best[0]:
-                    best = (score, fitted)
-            assert best is not None
-            fitted = best[1]
+        for n, fitted in zip(sizes, fits, strict=True):
+            tau = self.shrinkage if n.sum() < 2 * MIN_PER_COMPONENT else 0.0
+            shrunk = (n[:, None, None] * fitted.covariances_ + tau * pooled) / (
+                n + tau
+            )[:, None, None]
             self.mixtures_.append(_mixture(
                 fitted.weights_, centre + fitted.means_ * spread,
-                fitted.covariances_ * np.outer(spread, spread)[None, :, :],
+                shrunk * np.outer(spread, spread)[None, :, :],
             ))  # fmt: skip
+
+    def _class_mixture(self, own: np.ndarray) -> GaussianMixture:
+        """The mixture of 1 to ``max_components`` components with the lowest BIC on one
+        class's standardised features ``own`` (n, d), each of at least
+        :data:`MIN_PER_COMPONENT` objects."""
+        best: tuple[float, GaussianMixture] | None = None
+        for m in range(1, self.max_components + 1):
+            if m > 1 and len(own) < m * MIN_PER_COMPONENT:
+                break
+            fitted = GaussianMixture(m, covariance_type="full", reg_covar=MIXTURE_REG,
+                                     n_init=2, random_state=0).fit(
+                own if len(own) > 1 else np.vstack([own, own])
+            )  # fmt: skip
+            score = fitted.bic(own)
+            if best is None or score < best[0]:
+                best = (score, fitted)
+        assert best is not None
+        return best[1]
 
     def _fit_covariances(self, Z: np.ndarray, codes: np.ndarray, counts: np.ndarray) -> None:
         d = Z.shape[1]
