@@ -279,9 +279,8 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         self.mixtures_ = []
         for n, fitted in zip(sizes, fits, strict=True):
             tau = self.shrinkage if n.sum() < 2 * MIN_PER_COMPONENT else 0.0
-            shrunk = (n[:, None, None] * fitted.covariances_ + tau * pooled) / (
-                n + tau
-            )[:, None, None]
+            total = (n + tau)[:, None, None]
+            shrunk = (n[:, None, None] * fitted.covariances_ + tau * pooled) / total
             self.mixtures_.append(_mixture(
                 fitted.weights_, centre + fitted.means_ * spread,
                 shrunk * np.outer(spread, spread)[None, :, :],
