@@ -296,6 +296,7 @@ class LearnedModel(SceneModel):
         if len({o.group for o in items}) < self.min_desks:
             self.perception_ = perception
             return self
+        with_trees = self.trees > 0 and self.boosted_weight != 0
         X, B, H, y, g = [], [], [], [], []
         for held_out, inner_perception in inner.items():
             for item in items:
@@ -304,7 +305,7 @@ class LearnedModel(SceneModel):
                 P = perceive_with(inner_perception, item.features, n_classes, self.uniform)
                 linear = self._features(item.scene, P)
                 X.append(linear[item.scored])
-                if self.trees:
+                if with_trees:
                     boosted = self._boosted_features(item.scene, P, item.features, linear)
                     B.append(boosted[item.scored])
                 H.append(self._independent_features(item.scene, P)[item.scored])
@@ -320,11 +321,10 @@ class LearnedModel(SceneModel):
             self.alpha_, self.cv_blend_log_loss_ = choose_blend_weight(
                 features[:, :n_classes], log_q, labels, self.alpha_grid
             )
-        if self.trees and self.boosted_weight != "auto":
+        if with_trees and self.boosted_weight != "auto":
             self.boosted_weight_ = float(self.boosted_weight)
-            if self.boosted_weight_ > 0:
-                self.boosted_ = self._trees().fit(np.concatenate(B), labels)
-        elif self.trees and context.cv_proba_ is not None:
+            self.boosted_ = self._trees().fit(np.concatenate(B), labels)
+        elif with_trees and context.cv_proba_ is not None:
             self._fit_boosted(np.concatenate(B), labels, groups, features[:, :n_classes],
                               spread_columns(context.cv_proba_, columns, n_classes))  # fmt: skip
         independent = ContextClassifier(C=self.C, C_grid=self.C_grid).fit(
@@ -350,7 +350,8 @@ class LearnedModel(SceneModel):
         regression's out-of-fold probabilities. The trees are fitted on the same grouped folds
         as the regression's ``C`` was chosen on; the weight of their probabilities in a
         geometric blend with the stacked result is the one of :data:`BOOSTED_GRID` with the
-        smallest out-of-fold log-loss (ties to the smaller weight); the trees are then fitted
+        smallest out-of-fold log-loss (:func:`pqsr.context.choose_blend_weight`, ties to the
+        smaller weight); the trees are then fitted
         on every training object, if their weight is not 0.
         """
         n_classes = log_p.shape[1]
@@ -361,13 +362,8 @@ class LearnedModel(SceneModel):
             trees = self._trees().fit(B[train], y[train])
             held_out[test] = spread_columns(trees.predict_proba(B[test]),
                                             trees.classes_, n_classes)  # fmt: skip
-        rows = np.arange(len(y))
-        for weight in BOOSTED_GRID:
-            mixed = blend(stacked, np.log(held_out), weight)
-            self.cv_boosted_log_loss_[weight] = float(-np.mean(np.log(mixed[rows, y])))
-        best = min(self.cv_boosted_log_loss_.values())
-        self.boosted_weight_ = min(
-            w for w, loss in self.cv_boosted_log_loss_.items() if loss <= best + 1e-12
+        self.boosted_weight_, self.cv_boosted_log_loss_ = choose_blend_weight(
+            stacked, np.log(held_out), y, BOOSTED_GRID
         )
         if self.boosted_weight_ > 0:
             self.boosted_ = self._trees().fit(B, y)

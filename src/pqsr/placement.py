@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 
 from .relations import BLOCK_ELEMENTS
-from .scene import TABLE_CLASS, Scene
+from .scene import TABLE_CLASS, Scene, table_height
 
 PLACEMENT_NAMES: tuple[str, ...] = ("front", "back", "side", "edge", "alignment", "elevation")
 
@@ -71,7 +71,7 @@ def table_placement(scene: Scene) -> np.ndarray:
     if table is not None:
         corners = table.footprint[:, :2]
         centre = table.centre
-        top = float(table.centre[2] + table.extents[2] / 2)
+        top = table_height(scene)
         table_yaw = table.yaw
     else:
         low, high = centres[:, :2].min(axis=0), centres[:, :2].max(axis=0)
