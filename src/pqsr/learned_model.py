@@ -18,7 +18,7 @@ mistakes perception really makes; :mod:`pqsr.context`):
   on the same out-of-desk folds (0 included). A linear regression can only add up evidence;
   trees can say "flat, at the back, with a keyboard in front: a laptop", and with the
   measured features they can cut sizes where no Gaussian's boundary lies. Measured leave
-  one desk out on the KTH desks (mixture perception): six classes 0.951 -> 0.962 with both,
+  one desk out on the KTH desks (mixture perception): six classes 0.951 -> 0.963 with both,
   log-loss 0.101; 20 classes 0.732 -> 0.759, log-loss 0.772 (the regression alone, with the
   single-Gaussian perception of before: 0.957 and 0.737).
 * the *detector-independent* context, the same regression without the object's own ``log P``
