@@ -15,6 +15,7 @@ from pqsr.classes import choose_classes
 from pqsr.cli import app
 from pqsr.evaluation import (
     accuracy,
+    context_changes,
     desk_folds,
     explicit_fold,
     headline,
@@ -46,6 +47,24 @@ def test_metrics_by_hand():
     np.testing.assert_allclose(recall_per_class(Y, P, 3), [0.5, 1.0, 0.0])
     assert np.isnan(recall_per_class(Y, P, 4)[3])  # a class without objects
     assert log_loss(np.array([0]), np.array([[0.0, 1.0]])) == pytest.approx(-np.log(1e-15))
+
+
+def test_context_changes_count_what_context_put_right_and_overruled_by_hand():
+    # Before: argmax P = (0, 1, 1, 0), right for objects 0 and 2. After: (1, 0, 1, 2), right
+    # for objects 1, 2 and 3: object 0 overruled, objects 1 and 3 put right, object 2 kept.
+    after = np.array([[0.3, 0.6, 0.1], [0.6, 0.3, 0.1], [0.2, 0.7, 0.1], [0.1, 0.2, 0.7]])
+    changes = context_changes(Y, P, after, ("a", "b", "c"))
+    assert changes == {
+        "corrected": 2,
+        "overruled": 1,
+        "corrected_per_class": {"a": 1, "b": 0, "c": 1},
+        "overruled_per_class": {"a": 1, "b": 0, "c": 0},
+    }
+    # The counts are the balance the accuracies show.
+    assert accuracy(Y, after) - accuracy(Y, P) == pytest.approx((2 - 1) / 4)
+    assert context_changes(Y, P, P, ("a", "b", "c"))["corrected"] == 0
+    empty = context_changes(np.zeros(0, int), np.zeros((0, 3)), np.zeros((0, 3)), "abc")
+    assert empty["overruled"] == 0 and empty["overruled_per_class"] == {"a": 0, "b": 0, "c": 0}
 
 
 def test_mean_score_table_and_headline_by_hand():
@@ -176,6 +195,13 @@ def test_json_document_validates_against_its_schema(tmp_path):
     jsonschema.validate(json.loads(json.dumps(document)), evaluation_schema())
     assert document["model"]["name"] == "learned" and set(document["models"]) == {
         "learned", "paper"}  # fmt: skip
+    changes = document["context_changes"]
+    assert changes["corrected"] - changes["overruled"] == round(
+        (document["accuracy_after"] - document["accuracy_before"]) * document["n_objects"]
+    )
+    assert sum(changes["corrected_per_class"].values()) == changes["corrected"]
+    older = {k: v for k, v in document.items() if k != "context_changes"}
+    jsonschema.validate(json.loads(json.dumps(older)), evaluation_schema())  # still valid
     broken = dict(document, accuracy_after=1.5)
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(broken, evaluation_schema())

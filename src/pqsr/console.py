@@ -125,14 +125,20 @@ def evaluation(console: Console, result: dict, classes: Sequence[str], split: di
             f"{fmt(spread[f'{key}_after']['mean'])} ± {fmt(spread[f'{key}_after']['std'])}",
         )
     console.print(summary)
-    recall = Table(title="Per-class recall")
+    changes = result["context_changes"]
+    console.print(
+        f"Context put {_count(changes['corrected'], 'object')} right and overruled "
+        f"{_count(changes['overruled'], 'right answer')}."
+    )
+    recall = Table(title="Per-class recall, and the objects context put right and overruled")
     recall.add_column("class")
-    for column in ("objects", "before", "after"):
+    for column in ("objects", "before", "after", "put right", "overruled"):
         recall.add_column(column, justify="right")
     for c in classes:
         recall.add_row(
             Text(c), str(result["objects_per_class"][c]), fmt(result["recall_before"][c]),
-            fmt(result["recall_after"][c]),
+            fmt(result["recall_after"][c]), str(changes["corrected_per_class"][c]),
+            str(changes["overruled_per_class"][c]),
         )  # fmt: skip
     console.print(recall)
     for title, table, marks, digits in (

@@ -247,6 +247,54 @@ def summarise(y: np.ndarray, P: np.ndarray, classes: Sequence[str]) -> dict:
     }
 
 
+def context_changes(
+    y: np.ndarray, before: np.ndarray, after: np.ndarray, classes: Sequence[str]
+) -> dict:
+    """How many answers context put right and how many right ones it overruled.
+
+    Accuracy before and after says only the balance; a user who puts context behind a
+    detector also wants to know how often it overrules a right answer.
+
+    Parameters
+    ----------
+    y : ndarray of shape (n,)
+        True class indices.
+    before, after : ndarray of shape (n, C)
+        Distributions without and with context; an answer is the most probable class.
+    classes : sequence of C str
+
+    Returns
+    -------
+    dict
+        ``corrected`` (wrong before, right after) and ``overruled`` (right before, wrong
+        after), each a count of objects, and ``corrected_per_class`` and
+        ``overruled_per_class``, the same counted by true class.
+
+    Examples
+    --------
+    >>> y = np.array([0, 0, 1])
+    >>> before = np.array([[0.9, 0.1], [0.4, 0.6], [0.2, 0.8]])
+    >>> after = np.array([[0.8, 0.2], [0.7, 0.3], [0.6, 0.4]])
+    >>> context_changes(y, before, after, ("a", "b"))["corrected"]
+    1
+    """
+    right_before = np.argmax(before, axis=1) == y
+    right_after = np.argmax(after, axis=1) == y
+    corrected = ~right_before & right_after
+    overruled = right_before & ~right_after
+
+    def per_class(mask: np.ndarray) -> dict[str, int]:
+        counts = np.bincount(y[mask], minlength=len(classes))
+        return {c: int(counts[i]) for i, c in enumerate(classes)}
+
+    return {
+        "corrected": int(corrected.sum()),
+        "overruled": int(overruled.sum()),
+        "corrected_per_class": per_class(corrected),
+        "overruled_per_class": per_class(overruled),
+    }
+
+
 def _nan_to_none(values: np.ndarray) -> list:
     return [None if np.isnan(v) else float(v) for v in np.asarray(values, dtype=float).ravel()]
 
@@ -403,6 +451,7 @@ def report_predictions(predictions: Predictions, classes: Sequence[str]) -> dict
         "recall_before": before["recall"],
         "recall_after": after["recall"],
         "objects_per_class": {c: int(np.sum(y == i)) for i, c in enumerate(classes)},
+        "context_changes": context_changes(y, predictions.before, predictions.after, classes),
         "table2": {"mean_probability": table_to_json(table2)},
         "table3": {
             "mean_score": table_to_json(table3),

@@ -210,6 +210,8 @@ def write_html_report(
                 for k in ("accuracy", "macro_f1", "log_loss")
                 for w in ("before", "after")
             )
+            + f"<td>{report['context_changes']['corrected']}</td>"
+            + f"<td>{report['context_changes']['overruled']}</td>"
             + f"<td>{report['n_objects']}</td>"
             + f"<td>{html.escape(report['model']['context'])}</td></tr>"
         )
@@ -218,10 +220,13 @@ def write_html_report(
         '<section id="summary"><h2>Accuracy before and after</h2>'
         "<p><em>Before</em> is perception alone, <em>after</em> perception re-ranked with "
         "spatial context; log-loss is the mean of -log(probability of the true class), lower "
-        'is better.</p><table class="grid">'
+        "is better. <em>Put right</em> counts the objects perception had wrong and context "
+        "right, <em>overruled</em> the right answers context changed to wrong ones.</p>"
+        '<table class="grid">'
         "<tr><th>model</th><th>accuracy before</th><th>accuracy after</th>"
         "<th>macro-F1 before</th><th>macro-F1 after</th><th>log-loss before</th>"
-        "<th>log-loss after</th><th>objects</th><th>context</th></tr>"
+        "<th>log-loss after</th><th>put right</th><th>overruled</th><th>objects</th>"
+        "<th>context</th></tr>"
         + "".join(rows)
         + "</table></section>"
     )
