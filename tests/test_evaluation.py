@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 
 import jsonschema
@@ -29,7 +30,7 @@ from pqsr.evaluation import (
 from pqsr.figures import evaluated_scene_figure
 from pqsr.observers import BoxObserver, restrict
 from pqsr.plots import plot_field, plot_scene, plot_tables
-from pqsr.report import evaluation_document, evaluation_schema
+from pqsr.report import PREDICTION_COLUMNS, evaluation_document, evaluation_schema
 from pqsr.scene import SceneObject, scene_group
 
 runner = CliRunner()
@@ -317,6 +318,36 @@ def test_cli_evaluate_explicit_split_writes_json_and_report(tmp_path):
     jsonschema.validate(document, evaluation_schema())
     assert document["split"]["kind"] == "explicit" and document["n_scenes"] == 2
     assert {p.name for p in report.iterdir()} >= {"tables_learned.png", "scene.png"}
+
+
+def test_cli_evaluate_writes_every_objects_answers(tmp_path):
+    bundle = tmp_path / "desks.json"
+    write_bundle(bundle, synthetic_desks(3, 2))
+    out, table = tmp_path / "out.json", tmp_path / "answers.csv"
+    result = runner.invoke(app, ["evaluate", str(bundle), "--model", "learned,paper", "--json",
+                                 str(out), "--predictions", str(table)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "answers.csv" in result.output.replace("\n", "")  # the path may wrap
+    document = json.loads(out.read_text())
+    rows = list(csv.DictReader(table.open()))
+    assert tuple(rows[0]) == PREDICTION_COLUMNS
+    for name, report in document["models"].items():
+        mine = [r for r in rows if r["model"] == name]
+        assert len(mine) == report["n_objects"]
+        right_before = np.array([r["true"] == r["before"] for r in mine])
+        right_after = np.array([r["true"] == r["after"] for r in mine])
+        assert right_after.mean() == pytest.approx(report["accuracy_after"])
+        assert int(np.sum(right_before & ~right_after)) == report["context_changes"]["overruled"]
+        log_loss_after = -np.mean(np.log(np.maximum([float(r["true_after"]) for r in mine],
+                                                    1e-15)))  # fmt: skip
+        assert log_loss_after == pytest.approx(report["log_loss_after"], abs=1e-4)
+        for fold in report["folds"]:  # each row names the fold that tested its scene
+            assert {r["scene"] for r in mine if r["fold"] == fold["name"]} <= set(
+                fold["test_scenes"]
+            )
+    before = bundle.read_bytes()  # never written over an input
+    result = runner.invoke(app, ["evaluate", str(bundle), "--predictions", str(bundle)])
+    assert result.exit_code == 2 and bundle.read_bytes() == before
 
 
 def test_cli_evaluate_and_field_errors(tmp_path):

@@ -426,6 +426,10 @@ def evaluate(
         Path | None, typer.Option("--json", help="Write every figure here.")
     ] = None,
     report: Annotated[Path | None, typer.Option(help="Folder for the PNG report.")] = None,
+    predictions: Annotated[
+        Path | None,
+        typer.Option(help="CSV of every object's answers before and after, per model and fold."),
+    ] = None,
     class_map: ClassMapOption = None,
     joint: JointOption = None,
 ) -> None:
@@ -433,7 +437,7 @@ def evaluate(
     inputs = [*(scenes or []), *_paths(train), *_paths(test), class_map]
     # The report folder may not exist yet (it is made); then its parent must.
     page = None if report is None else report / "report.html" if report.is_dir() else report
-    _outputs([json_out, page], inputs)
+    _outputs([json_out, page, predictions], inputs)
     from rich.progress import Progress
 
     from . import console as show
@@ -483,11 +487,13 @@ def evaluate(
         show.evaluation(console, results[name][0], chosen, split_info)
     if len(models) > 1:
         show.comparison(console, results)
-    written = write_evaluation(results, split_info, folds, observer, json_out, report)
-    if json_out is not None:
-        _say(f"wrote {json_out}")
+    written = write_evaluation(results, split_info, folds, observer, json_out, report,
+                               predictions)  # fmt: skip
+    for path in (json_out, predictions):
+        if path is not None:
+            _say(f"wrote {path}")
     if report is not None:
-        pictures = len(written) - (json_out is not None) - 1
+        pictures = len(written) - (json_out is not None) - (predictions is not None) - 1
         _say(f"wrote {pictures} pictures and report.html into {report}")
 
 

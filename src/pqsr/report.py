@@ -16,7 +16,7 @@ from .errors import DataFileError
 from .io.atomic import all_or_none, read_back, write_text_atomic
 
 if TYPE_CHECKING:
-    from .evaluation import Fold
+    from .evaluation import Fold, Predictions
     from .figures import ReportFigures
     from .observers import Observer
 
@@ -62,9 +62,11 @@ def write_evaluation(
     observer: Observer,
     json_path: str | Path | None = None,
     report_dir: str | Path | None = None,
+    predictions_path: str | Path | None = None,
 ) -> list[Path]:
-    """Write an evaluation's ``--json`` document and its ``--report`` pictures, as asked:
-    all of them, or none when one fails.
+    """Write an evaluation's ``--json`` document, its ``--report`` pictures and its
+    ``--predictions`` table (:func:`predictions_csv`), as asked: all of them, or none when one
+    fails.
 
     Returns
     -------
@@ -72,7 +74,11 @@ def write_evaluation(
         The files written.
     """
     with all_or_none():
-        return _write_evaluation(results, split, folds, observer, json_path, report_dir)
+        written = []
+        if predictions_path is not None:
+            write_text_atomic(predictions_path, predictions_csv(results))
+            written.append(Path(predictions_path))
+        return written + _write_evaluation(results, split, folds, observer, json_path, report_dir)
 
 
 def _write_evaluation(results, split, folds, observer, json_path, report_dir) -> list[Path]:
@@ -90,6 +96,48 @@ def _write_evaluation(results, split, folds, observer, json_path, report_dir) ->
             write_html_report(Path(report_dir) / "report.html", results, split, figures, pictures)
         )
     return written
+
+
+PREDICTION_COLUMNS: tuple[str, ...] = (
+    "model", "fold", "scene", "object", "true", "before", "after", "true_before", "true_after",
+)  # fmt: skip
+"""Columns of :func:`predictions_csv`: the model and fold, the object, its true class, the
+answer of perception alone and with context, and the probability each gave the true class."""
+
+
+def predictions_csv(results: Mapping[str, tuple[dict, Predictions]]) -> str:
+    """Every evaluated object's answers, one CSV row per model, fold and object.
+
+    Parameters
+    ----------
+    results : dict of model name to (report, pooled predictions)
+        As :func:`pqsr.evaluation.run_evaluation` returns them.
+
+    Returns
+    -------
+    str
+        A header of :data:`PREDICTION_COLUMNS`, then the rows in the order of the folds.
+        Probabilities are written with 6 digits.
+    """
+    import csv
+    import io
+
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(PREDICTION_COLUMNS)
+    for name, (report, pooled) in results.items():
+        classes = list(report["objects_per_class"])
+        folds = [f["name"] for f in report["folds"] for _ in range(f["n_objects"])]
+        y = pooled.y
+        answers = zip(pooled.before.argmax(axis=1), pooled.after.argmax(axis=1), strict=True)
+        true_before = pooled.before[np.arange(len(y)), y]
+        true_after = pooled.after[np.arange(len(y)), y]
+        for row in zip(folds, pooled.scene_ids, pooled.object_ids, y, answers, true_before,
+                       true_after, strict=True):  # fmt: skip
+            fold, scene, obj, truth, (before, after), p_before, p_after = row
+            writer.writerow([name, fold, scene, obj, classes[truth], classes[before],
+                             classes[after], f"{p_before:.6f}", f"{p_after:.6f}"])  # fmt: skip
+    return buffer.getvalue()
 
 
 def write_json(path: str | Path, document: dict) -> None:
@@ -226,9 +274,7 @@ def write_html_report(
         "<tr><th>model</th><th>accuracy before</th><th>accuracy after</th>"
         "<th>macro-F1 before</th><th>macro-F1 after</th><th>log-loss before</th>"
         "<th>log-loss after</th><th>put right</th><th>overruled</th><th>objects</th>"
-        "<th>context</th></tr>"
-        + "".join(rows)
-        + "</table></section>"
+        "<th>context</th></tr>" + "".join(rows) + "</table></section>"
     )
     for name in names:
         report = results[name][0]
