@@ -493,7 +493,7 @@ def evaluate(
         if path is not None:
             _say(f"wrote {path}")
     if report is not None:
-        pictures = len(written) - (json_out is not None) - (predictions is not None) - 1
+        pictures = sum(path.suffix == ".png" for path in written)
         _say(f"wrote {pictures} pictures and report.html into {report}")
 
 

@@ -126,7 +126,7 @@ def predictions_csv(results: Mapping[str, tuple[dict, Predictions]]) -> str:
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(PREDICTION_COLUMNS)
     for name, (report, pooled) in results.items():
-        classes = list(report["objects_per_class"])
+        classes = report["settings"]["classes"]  # the class indices' names, in order
         folds = [f["name"] for f in report["folds"] for _ in range(f["n_objects"])]
         y = pooled.y
         answers = zip(pooled.before.argmax(axis=1), pooled.after.argmax(axis=1), strict=True)
