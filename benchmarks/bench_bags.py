@@ -39,7 +39,7 @@ def in_camera_frame(cloud):
     VIEWPOINT, with no VIEWPOINT of its own (as a PointCloud2 message gives it)."""
     import numpy as np
 
-    from pqsr.geometry import quaternion_matrix
+    from pqsr.core.geometry import quaternion_matrix
     from pqsr.io.clouds import PointCloud
 
     rotation = quaternion_matrix(cloud.sensor_orientation)
@@ -57,8 +57,8 @@ def main() -> None:
 
     from pqsr.io.bags import write_bag
     from pqsr.io.clouds import read_cloud
-    from pqsr.models import load_model
-    from pqsr.recognizer import Recognizer
+    from pqsr.models.registry import load_model
+    from pqsr.pipeline.recognizer import Recognizer
 
     with tempfile.TemporaryDirectory() as name:
         folder = Path(name)

@@ -27,8 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from conftest import random_scene, synthetic_desks
 
-from pqsr.models import LearnedModel, PaperModel, load_model, save_model
-from pqsr.observers import BoxObserver
+from pqsr.models.registry import LearnedModel, PaperModel, load_model, save_model
+from pqsr.perception.front_ends import BoxObserver
 
 TARGETS_MS = {100: 1.0, 1000: 30.0}
 

@@ -1,5 +1,5 @@
 """Time of labelling a 30-object scene jointly (issue 14's target: under 50 ms), by every
-method of ``pqsr.joint``, with the metric model's pair scores included.
+method of ``pqsr.context.joint``, with the metric model's pair scores included.
 
 Run: python benchmarks/bench_joint.py [--objects 30] [--repeats 20]
 
@@ -32,11 +32,11 @@ def main() -> None:
 
     from threadpoolctl import threadpool_limits
 
-    from pqsr.classes import choose_classes
+    from pqsr.context.joint import label_scene
+    from pqsr.core.classes import choose_classes
     from pqsr.io.annotations import load_scenes
-    from pqsr.joint import label_scene
-    from pqsr.metric_model import MetricModel
-    from pqsr.observers import BoxObserver
+    from pqsr.models.metric import MetricModel
+    from pqsr.perception.front_ends import BoxObserver
 
     threadpool_limits(limits=1)
     if KTH.exists():

@@ -6,7 +6,7 @@ real desk cloud of shared/data.
 Run: python benchmarks/bench_pipeline.py [--repeats N]
 
 Stages: read (binary PCD for the generated clouds, the ASCII file for the real one),
-segmentation as ``pqsr segment`` runs it (:func:`pqsr.segmentation.segment_cloud`: up found,
+segmentation as ``pqsr segment`` runs it (:func:`pqsr.segmentation.objects.segment_cloud`: up found,
 support plane, table frame, objects), features (boxes and cluster features), classification
 (Eq. 1), relations and re-ranking (field intensity). The aim (issue 4): all of detect after
 reading under 0.3 s on one core; the ratio to that is printed.
@@ -29,10 +29,10 @@ sys.path.insert(0, str(HERE / "tests"))
 from cloudgen import desk_cloud  # noqa: E402
 
 from pqsr.io.clouds import PointCloud, read_cloud, write_pcd, write_pcd_arrays  # noqa: E402
-from pqsr.knowledge import SpatialKnowledge  # noqa: E402
-from pqsr.perception import FeatureClassifier  # noqa: E402
-from pqsr.pipeline import scene_from_segmentation  # noqa: E402
-from pqsr.segmentation import segment_cloud  # noqa: E402
+from pqsr.perception.classifier import FeatureClassifier  # noqa: E402
+from pqsr.perception.segmented_cloud import scene_from_segmentation  # noqa: E402
+from pqsr.relations.knowledge import SpatialKnowledge  # noqa: E402
+from pqsr.segmentation.objects import segment_cloud  # noqa: E402
 
 KINECT_POINTS = 512 * 424
 TARGET_S = 0.3
@@ -51,9 +51,9 @@ def kinect_frame() -> PointCloud:
 
 
 def camera_frame() -> tuple[np.ndarray, np.ndarray]:
-    """A simulated Kinect V2 frame (``pqsr.simulate``) turned into its camera's optical frame,
+    """A simulated Kinect V2 frame (``pqsr.sim.desks``) turned into its camera's optical frame,
     as a robot records it: points (NaN kept) and colours, 424 rows of 512."""
-    from pqsr.simulate import dataset_scene
+    from pqsr.sim.desks import dataset_scene
 
     _, frame, _ = dataset_scene(0, 0)
     return (frame.points - frame.camera.position) @ frame.camera.rotation, frame.colours

@@ -15,7 +15,7 @@ runs each stage in a fresh process, so that its peak memory (``ru_maxrss``) is i
 
 Every relation between every pair is computed (no pair is skipped), so time grows with the
 square of the objects; memory stays bounded: relations are computed for blocks of targets
-against all references, each block at most :data:`pqsr.relations.BLOCK_ELEMENTS` pairs.
+against all references, each block at most :data:`pqsr.relations.qualitative.BLOCK_ELEMENTS` pairs.
 """
 
 from __future__ import annotations
@@ -37,8 +37,8 @@ CLASSES = ("Keyboard", "Monitor", "Mouse", "Mug", "Phone")
 
 def write_scene(folder: Path, n: int) -> tuple[Path, Path]:
     """One scene of ``n`` objects as a bundle and as XML; returns both paths."""
+    from pqsr.core.scene import Scene, SceneObject, default_viewpoint
     from pqsr.io.annotations import kth_xml
-    from pqsr.scene import Scene, SceneObject, default_viewpoint
 
     rng = np.random.default_rng(n)
     side = np.sqrt(n) * 0.4  # about 0.16 m^2 per object, on and around a table of 10 m at most
@@ -70,7 +70,7 @@ load_scenes(XML)
 """,
     "learn": """
 from pqsr.io.annotations import load_scenes
-from pqsr.knowledge import SpatialKnowledge
+from pqsr.relations.knowledge import SpatialKnowledge
 scene = load_scenes(BUNDLE)[0]
 start()
 SpatialKnowledge().fit([scene])
@@ -84,7 +84,7 @@ subprocess.run([sys.executable, "-m", "pqsr", "relations", str(BUNDLE)], check=T
     "rerank": """
 import numpy as np
 from pqsr.io.annotations import load_scenes
-from pqsr.knowledge import SpatialKnowledge
+from pqsr.relations.knowledge import SpatialKnowledge
 from conftest import synthetic_desks
 scene = load_scenes(BUNDLE)[0]
 kb = SpatialKnowledge(classes=("Table", *CLASSES)).fit(synthetic_desks(4, 3))
@@ -94,8 +94,8 @@ kb.rerank(scene, P)
 """,
     "learned context": """
 from pqsr.io.annotations import load_scenes
-from pqsr.models import LearnedModel
-from pqsr.observers import BoxObserver
+from pqsr.models.registry import LearnedModel
+from pqsr.perception.front_ends import BoxObserver
 from conftest import synthetic_desks
 scene = load_scenes(BUNDLE)[0]
 observer = BoxObserver()

@@ -22,10 +22,10 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 
 from conftest import KTH_JSON, synthetic_desks  # noqa: E402
 
+from pqsr.core.scene import Scene, SceneObject, default_viewpoint  # noqa: E402
 from pqsr.io.annotations import load_scenes  # noqa: E402
-from pqsr.models import make_model  # noqa: E402
-from pqsr.observers import BoxObserver  # noqa: E402
-from pqsr.scene import Scene, SceneObject, default_viewpoint  # noqa: E402
+from pqsr.models.registry import make_model  # noqa: E402
+from pqsr.perception.front_ends import BoxObserver  # noqa: E402
 
 TARGET_MS = 20.0
 

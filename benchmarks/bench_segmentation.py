@@ -5,7 +5,7 @@ Run: python benchmarks/bench_segmentation.py [--up exact|auto|X,Y,Z] [--clouds 0
 [--set NAME=VALUE ...]
 
 Each cloud (640 x 480, camera frame) is read, segmented with the defaults (timed after
-reading, on one core) and scored against its per-point labels (``pqsr.segment_score``): a
+reading, on one core) and scored against its per-point labels (``pqsr.segmentation.scoring``): a
 labelled part (each label of 20 or more) of at least 100 points is found when one of pqsr's
 parts has IoU >= 0.5 with it, a whole object (``label // 10``) when one of its segments has.
 ``--up auto`` (the default) finds up from the cloud; ``--up exact`` gives the segmentation the
@@ -44,7 +44,7 @@ def table_up(points: np.ndarray, labels: np.ndarray) -> tuple[float, float, floa
 def parse_value(name: str, value: str):
     """A ``--set`` value: ``none``, ``true``/``false``, or a number of the field's type
     (angles given in degrees)."""
-    from pqsr.segmentation import SegmentationParams
+    from pqsr.segmentation.objects import SegmentationParams
 
     words = {"none": None, "true": True, "false": False}
     if value.lower() in words:
@@ -80,8 +80,8 @@ def main() -> None:
 
     threadpool_limits(limits=1)  # one core, as the figures are quoted
     from pqsr.io.clouds import read_cloud
-    from pqsr.segment_score import read_point_labels, score_segmentation, whole_objects
-    from pqsr.segmentation import SegmentationError, SegmentationParams, segment_cloud
+    from pqsr.segmentation.objects import SegmentationError, SegmentationParams, segment_cloud
+    from pqsr.segmentation.scoring import read_point_labels, score_segmentation, whole_objects
 
     changes = {
         name: parse_value(name, value) for name, value in (s.split("=", 1) for s in args.set)
@@ -96,7 +96,7 @@ def main() -> None:
         if args.up == "exact":
             up = table_up(points, labels)
         elif args.up == "auto":
-            up = None  # found from the cloud (pqsr.segmentation.estimate_up)
+            up = None  # found from the cloud (pqsr.segmentation.objects.estimate_up)
         else:
             up = tuple(float(v) for v in args.up.split(","))
         colour = None if args.colour_tolerance == "none" else float(args.colour_tolerance)

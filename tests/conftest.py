@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
-from pqsr.scene import Scene, SceneObject, Viewpoint, default_viewpoint
+from pqsr.core.scene import Scene, SceneObject, Viewpoint, default_viewpoint
 
 # The same examples on every run: CI must not meet a case no developer has seen.
 settings.register_profile("pqsr", derandomize=True, deadline=None)

@@ -11,11 +11,11 @@ from cloudgen import desk_cloud
 from conftest import synthetic_desks
 from typer.testing import CliRunner
 
-from pqsr.cli import app
+from pqsr.cli.app import app
 from pqsr.errors import DataFileError
 from pqsr.io.bags import BagFrame, read_bag, write_bag
-from pqsr.models import make_model, save_model
-from pqsr.observers import BoxObserver
+from pqsr.models.registry import make_model, save_model
+from pqsr.perception.front_ends import BoxObserver
 
 runner = CliRunner()
 
@@ -101,7 +101,7 @@ def test_a_message_without_xyz_is_an_error_for_that_frame_only(tmp_path):
 def _camera_frame(seed: int):
     """A simulated Kinect V2 frame (512 x 424, NaN for missing depth) in the camera's optical
     frame, as a robot's recording holds it: points, colours, width, height."""
-    from pqsr.simulate import HEIGHT, WIDTH, dataset_scene
+    from pqsr.sim.desks import HEIGHT, WIDTH, dataset_scene
 
     _, frame, _ = dataset_scene(seed, 0)
     points = (frame.points - frame.camera.position) @ frame.camera.rotation
@@ -157,8 +157,8 @@ def test_detect_on_bags_is_the_same_serially_on_processes_and_on_dask(tmp_path, 
 
 
 def test_detect_inputs_folders_globs_and_their_errors(tmp_path, model_file):
-    from pqsr.batch import expand_inputs
     from pqsr.io.clouds import write_pcd_arrays
+    from pqsr.pipeline.batch import expand_inputs
 
     points, colours, width, height = _organised()
     for i in range(2):

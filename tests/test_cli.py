@@ -11,7 +11,7 @@ from test_io import write_xml
 from typer.testing import CliRunner
 
 from pqsr import KnowledgeFileError, SpatialKnowledge, load_scenes, relation_values
-from pqsr.cli import app
+from pqsr.cli.app import app
 
 runner = CliRunner()
 
@@ -154,7 +154,7 @@ def test_console_script_errors_are_one_line_without_traceback(tmp_path):
     bad = tmp_path / "bad.xml"
     bad.write_text("<scenario>")
     completed = subprocess.run(
-        [sys.executable, "-m", "pqsr.cli", "relations", str(bad)],
+        [sys.executable, "-m", "pqsr", "relations", str(bad)],
         capture_output=True,
         text=True,
         check=False,
@@ -189,7 +189,10 @@ def test_readme_relations_command_on_real_xml(kth_xml):
 
 def test_cli_defaults_are_the_librarys():
     """The CLI repeats three constants so that --help needs no numpy; they must agree."""
-    from pqsr import cli, features, models, scene
+    from pqsr.cli import app as cli
+    from pqsr.core import scene
+    from pqsr.models import registry as models
+    from pqsr.perception import features
 
     assert cli.DEFAULT_GROUP == scene.DEFAULT_GROUP
     assert cli.DEFAULT_NOISE == features.DEFAULT_NOISE
@@ -197,7 +200,9 @@ def test_cli_defaults_are_the_librarys():
 
 
 def test_help_imports_no_numerical_library():
-    code = "import sys, pqsr.cli; print(sorted({'numpy', 'sklearn', 'scipy'} & set(sys.modules)))"
+    code = (
+        "import sys, pqsr.cli.app; print(sorted({'numpy', 'sklearn', 'scipy'} & set(sys.modules)))"
+    )
     completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                                check=True)  # fmt: skip
     assert completed.stdout.strip() == "[]"
@@ -216,11 +221,11 @@ def test_outputs_are_checked_before_any_work_and_never_replace_an_input(tmp_path
 
 
 def test_console_script_exit_codes_and_internal_errors(tmp_path, desk):
-    bad = subprocess.run([sys.executable, "-m", "pqsr.cli", "nope"], capture_output=True,
+    bad = subprocess.run([sys.executable, "-m", "pqsr", "nope"], capture_output=True,
                          text=True, check=False)  # fmt: skip
     assert bad.returncode == 2 and "No such command" in bad.stderr and "Traceback" not in bad.stderr
     code = (
-        "import sys, pqsr.cli as c, pqsr.knowledge as k\n"
+        "import sys, pqsr.cli.app as c, pqsr.relations.knowledge as k\n"
         "def boom(*a, **kw): raise RuntimeError('a bug')\n"
         "k.SpatialKnowledge.fit = boom\n"
         f"sys.argv = ['pqsr', 'learn', {str(desk)!r}, '--out', 'y.json']\n"
@@ -270,7 +275,7 @@ def test_hostile_files_get_one_line_and_status_2(tmp_path, name, content, comman
     path = tmp_path / name
     path.write_text(content)
     args = [a.format(f=path, o=tmp_path / "out.json") for a in command]
-    completed = subprocess.run([sys.executable, "-m", "pqsr.cli", *args], capture_output=True,
+    completed = subprocess.run([sys.executable, "-m", "pqsr", *args], capture_output=True,
                                text=True, check=False)  # fmt: skip
     assert completed.returncode == 2, completed.stderr
     assert message in completed.stderr and "Traceback" not in completed.stderr

@@ -12,13 +12,13 @@ from conftest import TOOL_DIR, need
 from typer.testing import CliRunner
 
 import pqsr
-from pqsr.cli import app
+from pqsr.cli.app import app
+from pqsr.core.geometry import minimum_area_rectangle
 from pqsr.errors import DataFileError
-from pqsr.features import CLOUD_FEATURES
-from pqsr.geometry import minimum_area_rectangle
 from pqsr.io.clouds import PointCloud, read_cloud, write_pcd
-from pqsr.pipeline import match_segments, scene_from_segmentation
-from pqsr.segmentation import SegmentationError, SegmentationParams, segment_cloud
+from pqsr.perception.features import CLOUD_FEATURES
+from pqsr.perception.segmented_cloud import match_segments, scene_from_segmentation
+from pqsr.segmentation.objects import SegmentationError, SegmentationParams, segment_cloud
 
 runner = CliRunner()
 
@@ -255,7 +255,7 @@ def test_real_desk_cloud_segments_match_the_labelled_points():
 
 def test_segment_box_puts_the_longer_side_first_and_turns_with_it():
     """Percentile extents can order the sides otherwise than the hull; the box never does."""
-    from pqsr.features import segment_box
+    from pqsr.perception.features import segment_box
 
     rng = np.random.default_rng(4)
     # A 10 x 11 cm patch, and three stray points that make the hull (not the 0.5-99.5
@@ -312,7 +312,7 @@ def test_score_segments_on_a_hand_made_labelled_cloud(tmp_path, desk):
     each box whole, so every part is found with IoU near 1, one segment per object."""
     import pypcd4
 
-    from pqsr.segment_score import score_segmentation, whole_objects
+    from pqsr.segmentation.scoring import score_segmentation, whole_objects
 
     cloud, truth = desk
     own = truth[cloud.indices]
@@ -391,7 +391,7 @@ def test_up_is_found_on_a_turned_real_kinect_cloud():
     from conftest import DATA, rigid_motion
 
     from pqsr.io.clouds import read_cloud
-    from pqsr.segment_score import read_point_labels
+    from pqsr.segmentation.scoring import read_point_labels
 
     path = need(DATA / "mosd" / "learn" / "learn20.pcd")
     cloud, labels = read_cloud(path), read_point_labels(path)

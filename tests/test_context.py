@@ -1,4 +1,4 @@
-"""The learned context model (pqsr.context) and the complete models (pqsr.models)."""
+"""The learned context model (pqsr.context.classifier) and the complete models (pqsr.models.registry)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from conftest import synthetic_desks
 from sklearn.base import clone
 
-from pqsr.context import (
+from pqsr.context.classifier import (
     ContextClassifier,
     blend,
     blend_log_loss,
@@ -16,10 +16,10 @@ from pqsr.context import (
     feature_names,
     spread_columns,
 )
+from pqsr.core.scene import Scene, SceneObject, default_viewpoint
 from pqsr.errors import NotFittedError
-from pqsr.models import MODELS, LearnedModel, PaperModel, make_model
-from pqsr.observers import BoxObserver
-from pqsr.scene import Scene, SceneObject, default_viewpoint
+from pqsr.models.registry import MODELS, LearnedModel, PaperModel, make_model
+from pqsr.perception.front_ends import BoxObserver
 
 
 def test_context_features_by_hand():

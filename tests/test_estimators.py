@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from pqsr.context import ContextClassifier
-from pqsr.perception import FeatureClassifier
+from pqsr.context.classifier import ContextClassifier
+from pqsr.perception.classifier import FeatureClassifier
 
 
 @parametrize_with_checks(

@@ -12,9 +12,10 @@ from conftest import synthetic_desks
 from typer.testing import CliRunner
 
 import pqsr
-from pqsr.classes import choose_classes
-from pqsr.cli import app
-from pqsr.evaluation import (
+from pqsr.cli.app import app
+from pqsr.core.classes import choose_classes
+from pqsr.core.scene import SceneObject, scene_group
+from pqsr.evaluation.runs import (
     accuracy,
     context_changes,
     desk_folds,
@@ -27,11 +28,10 @@ from pqsr.evaluation import (
     recall_per_class,
     run_evaluation,
 )
-from pqsr.figures import evaluated_scene_figure
-from pqsr.observers import BoxObserver, restrict
-from pqsr.plots import plot_field, plot_scene, plot_tables
-from pqsr.report import PREDICTION_COLUMNS, evaluation_document, evaluation_schema
-from pqsr.scene import SceneObject, scene_group
+from pqsr.perception.front_ends import BoxObserver, restrict
+from pqsr.report.figures import evaluated_scene_figure
+from pqsr.report.plots import plot_field, plot_scene, plot_tables
+from pqsr.report.writers import PREDICTION_COLUMNS, evaluation_document, evaluation_schema
 
 runner = CliRunner()
 
@@ -218,7 +218,7 @@ def test_plots_are_written_and_non_empty(tmp_path):
     table = np.random.default_rng(0).random((6, 6))
     observed = BoxObserver()(scenes[0])
     k, C = len(observed.scene), len(observed.classes)
-    from pqsr.evaluation import Predictions
+    from pqsr.evaluation.runs import Predictions
 
     pooled = Predictions(
         observed.labels,
@@ -404,8 +404,8 @@ def test_folds_on_two_processes_and_on_dask_give_the_same_results():
 
 
 def test_the_model_study_trains_on_fewer_desks_and_noisier_boxes(tmp_path):
-    from pqsr.cli import app
-    from pqsr.model_study import fewer_desks, model_study
+    from pqsr.cli.app import app
+    from pqsr.evaluation.model_study import fewer_desks, model_study
 
     scenes = synthetic_desks(4, 2)
     folds = desk_folds(scenes)

@@ -32,10 +32,10 @@ from pqsr.errors import PqsrError, PqsrWarning
 from pqsr.io.annotations import kth_xml, load_kth_json, load_kth_xml, read_viewpoint
 from pqsr.io.clouds import PointCloud, read_pcd, read_ply, write_pcd_arrays
 from pqsr.io.probabilities import read_probabilities
-from pqsr.knowledge import SpatialKnowledge
-from pqsr.models import load_model, make_model, save_model
-from pqsr.observers import BoxObserver
-from pqsr.perception import FeatureClassifier
+from pqsr.models.registry import load_model, make_model, save_model
+from pqsr.perception.classifier import FeatureClassifier
+from pqsr.perception.front_ends import BoxObserver
+from pqsr.relations.knowledge import SpatialKnowledge
 
 EXAMPLES = int(os.environ.get("PQSR_FUZZ_EXAMPLES", 1500))
 FUZZ = settings(

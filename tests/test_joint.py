@@ -1,4 +1,4 @@
-"""Joint labelling (pqsr.joint) and the metric model (pqsr.metric_model): scores by hand, the
+"""Joint labelling (pqsr.context.joint) and the metric model (pqsr.models.metric): scores by hand, the
 search methods against every labelling, determinism, and the model's mixtures and file."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import synthetic_desks
 
-from pqsr.joint import (
+from pqsr.context.joint import (
     anneal,
     conditionals,
     exact,
@@ -18,8 +18,8 @@ from pqsr.joint import (
     scene_score,
     symmetric,
 )
-from pqsr.metric_model import MetricModel, Mixture, pair_offsets
-from pqsr.observers import BoxObserver
+from pqsr.models.metric import MetricModel, Mixture, pair_offsets
+from pqsr.perception.front_ends import BoxObserver
 
 
 def _problem(seed: int, k: int = 5, n_classes: int = 3):
@@ -124,7 +124,7 @@ def fitted():
 
 
 def test_the_metric_model_fits_labels_and_keeps_its_file(fitted, tmp_path):
-    from pqsr.models import load_model, save_model
+    from pqsr.models.registry import load_model, save_model
 
     _, train, model = fitted
     assert model.pairs_ and model.weight_ in model.weight_grid
@@ -184,7 +184,7 @@ def _local_of(W):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_the_searches_through_a_context_function_match_the_table_ones(seed):
-    from pqsr.joint import icm_local, label_scene_local
+    from pqsr.context.joint import icm_local, label_scene_local
 
     unary, W = _problem(seed, k=4)
     local = _local_of(W)
@@ -206,7 +206,7 @@ def test_the_searches_through_a_context_function_match_the_table_ones(seed):
 @pytest.mark.parametrize("name", ["paper", "learned"])
 @pytest.mark.parametrize("joint", ["icm", "anneal", "exact"])
 def test_every_model_labels_a_scene_jointly(name, joint):
-    from pqsr.models import make_model
+    from pqsr.models.registry import make_model
 
     observer = BoxObserver()
     train = [observer(s) for s in synthetic_desks(4, 2)]

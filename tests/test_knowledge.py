@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from pqsr import DataFileError, KnowledgeFileError, RelationParams, SpatialKnowledge
 from pqsr.errors import NotFittedError
-from pqsr.fields import field_intensity, rerank_scores
+from pqsr.relations.fields import field_intensity, rerank_scores
 
 # Three objects in a row along world x (the default viewer's right), all 0.2 x 0.2 x 0.1, so
 # near fades at 3 * sqrt(0.08 / 2) = 0.6 and projective relations at 2 * 0.2 = 0.4:

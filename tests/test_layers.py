@@ -1,4 +1,4 @@
-"""The package's layers: no module imports one above it (README, "Module map")."""
+"""The package's layers: no subpackage imports one above it (docs/architecture.md)."""
 
 from __future__ import annotations
 
@@ -10,36 +10,37 @@ import pqsr
 PACKAGE = Path(pqsr.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_version", "errors", "parallel", "joint"),
-    ("geometry", "io.files", "io.atomic"),
-    ("scene", "trees"),
-    ("classes",),
-    ("io.annotations", "io.clouds", "io.probabilities", "relations", "features"),
-    ("surfaces", "placement"),
-    ("fields", "segmentation", "io.bags"),
-    ("search",),
-    ("knowledge", "perception", "context"),
-    ("pipeline",),
-    ("observers", "plots"),
-    ("model_base",),
-    ("paper_model", "learned_model", "metric_model"),
-    ("detectors",),
+    ("_version", "errors"),
+    ("core",),
+    ("io",),
+    ("segmentation", "relations", "search"),
+    ("perception",),
+    ("context",),
     ("models",),
-    ("recognizer", "training", "segment_score"),
-    ("batch", "evaluation"),
-    ("figures", "simulate", "search_study", "model_study"),
+    ("pipeline", "evaluation"),
     ("report",),
-    ("demo",),
-    ("console",),
+    ("sim",),
     ("cli",),
     ("__main__",),
 )
-"""Bottom to top; a module may import modules of lower layers only."""
+"""Bottom to top: the flow cloud -> segments -> features -> distributions -> context -> labels.
+
+A module may import modules of its own package and of lower layers only; packages of one layer
+do not import each other.
+"""
+
+TOP_LEVEL_LIMIT = 8
+"""At most this many modules stand at the package's top, the rest in subpackages."""
 
 
 def _module(path: Path) -> str:
     parts = path.relative_to(PACKAGE).with_suffix("").parts
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _unit(module: str) -> str:
+    """The layered unit of a module: its subpackage, or the module itself at the top."""
+    return module.split(".")[0]
 
 
 def _imports(path: Path) -> set[str]:
@@ -55,7 +56,17 @@ def _imports(path: Path) -> set[str]:
     package = here[:-1] if path.name != "__init__.py" else here
     found = set()
     for node in ast.walk(tree):
-        if id(node) in checking or not isinstance(node, ast.ImportFrom) or not node.level:
+        if id(node) in checking:
+            continue
+        if isinstance(node, ast.Import):
+            found.update(
+                a.name.removeprefix("pqsr.") for a in node.names if a.name.startswith("pqsr.")
+            )
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        if not node.level:
+            if node.module and node.module.startswith("pqsr."):
+                found.add(node.module.removeprefix("pqsr."))
             continue
         base = package[: len(package) - (node.level - 1)] if node.level > 1 else package
         target = ".".join([*base, *(node.module.split(".") if node.module else [])])
@@ -64,20 +75,28 @@ def _imports(path: Path) -> set[str]:
     return found
 
 
-def test_every_module_has_a_layer():
-    modules = {_module(p) for p in PACKAGE.rglob("*.py")} - {"", "io"}
-    layered = {m for layer in LAYERS for m in layer}
-    assert modules == layered
+def _modules() -> list[tuple[Path, str]]:
+    return [(p, _module(p)) for p in PACKAGE.rglob("*.py") if _module(p)]
+
+
+def test_every_package_has_a_layer():
+    units = {_unit(m) for _, m in _modules()}
+    layered = {u for layer in LAYERS for u in layer}
+    assert units == layered
 
 
 def test_no_module_imports_upward():
-    rank = {m: i for i, layer in enumerate(LAYERS) for m in layer}
+    rank = {u: i for i, layer in enumerate(LAYERS) for u in layer}
     upward = []
-    for path in PACKAGE.rglob("*.py"):
-        module = _module(path)
-        if module in ("", "io"):
-            continue
+    for path, module in _modules():
         for imported in _imports(path):
-            if imported in rank and rank[imported] >= rank[module]:
+            if not imported or _unit(imported) == _unit(module):
+                continue
+            if rank[_unit(imported)] >= rank[_unit(module)]:
                 upward.append(f"{module} imports {imported}")
     assert upward == []
+
+
+def test_the_top_of_the_package_holds_few_modules():
+    top = sorted(p.name for p in PACKAGE.glob("*.py"))
+    assert len(top) <= TOP_LEVEL_LIMIT, top

@@ -11,8 +11,8 @@ from scipy.stats import norm
 from sklearn.exceptions import NotFittedError
 
 from pqsr.errors import KnowledgeFileError
-from pqsr.features import BOX_FEATURES, box_features
-from pqsr.perception import MIXTURE_REG, FeatureClassifier
+from pqsr.perception.classifier import MIXTURE_REG, FeatureClassifier
+from pqsr.perception.features import BOX_FEATURES, box_features
 
 # Two classes, two features, modelled without logarithms and with equal priors:
 #   A: feature 1 in {0, 2} (mean 1, var 1), feature 2 in {0, 2} (mean 1, var 1)

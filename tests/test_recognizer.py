@@ -11,16 +11,16 @@ from conftest import KTH_JSON, need, synthetic_desks
 from test_evaluation import write_bundle
 from typer.testing import CliRunner
 
-from pqsr.cli import app
-from pqsr.detectors import ConfusionDetector, TrueClassDetector, make_detector
+from pqsr.cli.app import app
+from pqsr.core.scene import SceneObject
 from pqsr.errors import KnowledgeFileError
-from pqsr.evaluation import desk_folds, run_evaluation
+from pqsr.evaluation.detectors import ConfusionDetector, TrueClassDetector, make_detector
+from pqsr.evaluation.runs import desk_folds, run_evaluation
 from pqsr.io.annotations import load_scenes
 from pqsr.io.clouds import write_pcd
-from pqsr.models import MODELS, load_model, make_model, save_model
-from pqsr.observers import BoxObserver
-from pqsr.scene import SceneObject
-from pqsr.training import train_model
+from pqsr.models.registry import MODELS, load_model, make_model, save_model
+from pqsr.perception.front_ends import BoxObserver
+from pqsr.pipeline.training import train_model
 
 runner = CliRunner()
 
@@ -219,7 +219,7 @@ def test_a_trained_file_scores_held_out_desks_as_evaluate_does(tmp_path):
 
 def test_real_desks_a_model_file_reproduces_the_held_out_desk(tmp_path):
     need(KTH_JSON)
-    from pqsr.evaluation import predict_fold
+    from pqsr.evaluation.runs import predict_fold
 
     scenes = load_scenes(KTH_JSON)
     fold = desk_folds(scenes)[0]
@@ -237,7 +237,7 @@ def test_real_desks_a_model_file_reproduces_the_held_out_desk(tmp_path):
 
 
 def test_the_boosted_context_is_chosen_out_of_desk_saved_and_seeded(tmp_path, observations):
-    from pqsr.learned_model import BOOSTED_GRID
+    from pqsr.models.learned import BOOSTED_GRID
 
     auto = make_model("learned", trees=10).fit(observations)
     losses = auto.cv_boosted_log_loss_

@@ -9,8 +9,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pqsr import RELATION_NAMES, RelationParams, Viewpoint, relation_values
-from pqsr.relations import RELATIONS, Boxes, compute_relations, normalise, weighted_relations
-from pqsr.scene import SceneObject
+from pqsr.core.scene import SceneObject
+from pqsr.relations.qualitative import (
+    RELATIONS,
+    Boxes,
+    compute_relations,
+    normalise,
+    weighted_relations,
+)
 
 PAPER = RelationParams.paper()
 

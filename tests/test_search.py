@@ -10,12 +10,13 @@ from conftest import box, scene_of, synthetic_desks
 from test_evaluation import write_bundle
 from typer.testing import CliRunner
 
-from pqsr.cli import app
-from pqsr.evaluation import desk_folds
-from pqsr.models import make_model, save_model
-from pqsr.observers import BoxObserver
-from pqsr.scene import SceneObject
-from pqsr.search import (
+from pqsr.cli.app import app
+from pqsr.core.scene import SceneObject
+from pqsr.evaluation.runs import desk_folds
+from pqsr.evaluation.search_study import search_study
+from pqsr.models.registry import make_model, save_model
+from pqsr.perception.front_ends import BoxObserver
+from pqsr.search.maps import (
     PositionPrior,
     log_density,
     search_area_fraction,
@@ -23,7 +24,6 @@ from pqsr.search import (
     table_grid,
     uniform_map,
 )
-from pqsr.search_study import search_study
 
 TABLE = SceneObject("table", "Table", [0.5, 0.25, 0.0], np.eye(3), [1.0, 0.5, 0.0])
 

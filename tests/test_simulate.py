@@ -1,4 +1,4 @@
-"""Simulated Kinect V2 desks (pqsr.simulate), pqsr generate and a short pqsr demo."""
+"""Simulated Kinect V2 desks (pqsr.sim.desks), pqsr generate and a short pqsr demo."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ import pytest
 from typer.testing import CliRunner
 
 import pqsr
-from pqsr.cli import app
+from pqsr.cli.app import app
 from pqsr.io.clouds import read_cloud
-from pqsr.report import evaluation_schema
-from pqsr.simulate import (
+from pqsr.report.writers import evaluation_schema
+from pqsr.sim.desks import (
     Camera,
     Desk,
     Owner,
@@ -148,7 +148,7 @@ def test_generate_and_a_short_demo_with_its_report(tmp_path):
 
 
 def test_demo_scenes_are_reused_only_when_every_file_is_the_one_recorded(tmp_path):
-    from pqsr.demo import MANIFEST, ensure_scenes
+    from pqsr.sim.demo import MANIFEST, ensure_scenes
 
     files = ensure_scenes(tmp_path, 2, seed=3)
     recorded = json.loads((tmp_path / MANIFEST).read_text())
@@ -169,7 +169,7 @@ def test_demo_scenes_are_reused_only_when_every_file_is_the_one_recorded(tmp_pat
 
 
 def test_a_demo_folder_is_held_by_one_run_at_a_time(tmp_path):
-    from pqsr.demo import folder_lock, run_demo
+    from pqsr.sim.demo import folder_lock, run_demo
 
     with folder_lock(tmp_path):
         with pytest.raises(pqsr.DataFileError, match="another pqsr demo is writing"):

@@ -1,4 +1,4 @@
-"""The image-grid segmentation (pqsr.surfaces) and the support plane found without an up:
+"""The image-grid segmentation (pqsr.segmentation.surfaces) and the support plane found without an up:
 formulas by hand, folds on hand-made surfaces, a rendered scene of stacked boxes and a mug,
 and the labelled Kinect clouds of the Object Segmentation Database when they are there."""
 
@@ -9,16 +9,16 @@ import pytest
 from conftest import DATA, need
 from scipy.spatial import ConvexHull
 
-from pqsr.geometry import minimum_area_rectangle, quaternion_matrix
+from pqsr.core.geometry import minimum_area_rectangle, quaternion_matrix
 from pqsr.io.clouds import PointCloud
-from pqsr.segmentation import (
+from pqsr.segmentation.objects import (
     OPTICAL_UP,
     SegmentationError,
     SegmentationParams,
     rough_up,
     segment_cloud,
 )
-from pqsr.surfaces import depth_noise, fold_pixels, least_eigenvectors, step_limit
+from pqsr.segmentation.surfaces import depth_noise, fold_pixels, least_eigenvectors, step_limit
 
 MOSD = DATA / "mosd" / "learn"
 
@@ -51,7 +51,7 @@ def test_depth_noise_and_step_limit_by_hand():
 
 
 def test_quaternion_matrix_undoes_the_simulators_quaternion():
-    from pqsr.simulate import _quaternion
+    from pqsr.sim.desks import _quaternion
 
     rng = np.random.default_rng(1)
     for _ in range(20):
@@ -102,7 +102,7 @@ def _rendered_desk():
     """A table with a box on a larger box, a mug with a handle and a box apart, ray-cast
     from a camera 0.9 m away through the simulator's Kinect V2 (1 mm noise), in the
     camera's optical frame. Returns the cloud and each point's object (-1: the table)."""
-    from pqsr.simulate import HEIGHT, WIDTH, Primitive, camera_rays, look_at, ray_cast
+    from pqsr.sim.desks import HEIGHT, WIDTH, Primitive, camera_rays, look_at, ray_cast
 
     solids = [
         Primitive("box", (0.6, 0.4, -0.015), 0.0, (1.2, 0.8, 0.03), (150, 120, 90)),
@@ -189,7 +189,7 @@ def test_real_kinect_clouds_keep_their_parts(number, least, objects):
     ``least`` labelled parts found among the parts and ``objects`` whole objects among the
     segments (IoU >= 0.5), as measured when the defaults were chosen."""
     from pqsr.io.clouds import read_cloud
-    from pqsr.segment_score import read_point_labels, score_segmentation, whole_objects
+    from pqsr.segmentation.scoring import read_point_labels, score_segmentation, whole_objects
 
     path = need(MOSD / f"learn{number}.pcd")
     cloud, labels = read_cloud(path), read_point_labels(path)
@@ -208,7 +208,7 @@ def test_real_kinect_clouds_keep_their_parts(number, least, objects):
 def test_objects_of_parts_by_hand():
     """Pixels 0-9 part 0, 10-11 part 1 (small), 12-21 part 2. Part 1 borders part 0 by two
     folded edges and part 2 by one: it joins part 0 only, never bridging 0 and 2."""
-    from pqsr.surfaces import _objects_of_parts
+    from pqsr.segmentation.surfaces import _objects_of_parts
 
     part = np.array([0] * 10 + [1] * 2 + [2] * 10)
     i = np.array([9, 9, 11, 0])

@@ -1,4 +1,4 @@
-"""The boosted trees as arrays (pqsr.trees) and the placement features (pqsr.placement)."""
+"""The boosted trees as arrays (pqsr.context.trees) and the placement features (pqsr.relations.placement)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from sklearn.ensemble import HistGradientBoostingClassifier
 
-from pqsr import placement
-from pqsr.placement import neighbour_masses, table_placement
-from pqsr.scene import Scene, SceneObject, Viewpoint, default_viewpoint, plane_patch
-from pqsr.trees import BoostedTrees
+from pqsr.relations import placement
+from pqsr.context.trees import BoostedTrees
+from pqsr.core.scene import Scene, SceneObject, Viewpoint, default_viewpoint, plane_patch
+from pqsr.relations.placement import neighbour_masses, table_placement
 
 
 def _data(n_classes: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -19,9 +19,9 @@ from typing import TYPE_CHECKING, Any
 from ._version import __version__
 
 _EXPORTS = {
-    "DEFAULT_CLASS_MAP": "classes",
-    "PAPER_CLASSES": "classes",
-    "class_of": "classes",
+    "DEFAULT_CLASS_MAP": "core.classes",
+    "PAPER_CLASSES": "core.classes",
+    "class_of": "core.classes",
     "DataFileError": "errors",
     "KnowledgeFileError": "errors",
     "NotFittedError": "errors",
@@ -30,37 +30,37 @@ _EXPORTS = {
     "load_scenes": "io.annotations",
     "read_cloud": "io.clouds",
     "PointCloud": "io.clouds",
-    "SpatialKnowledge": "knowledge",
-    "RELATIONS": "relations",
-    "RELATION_NAMES": "relations",
-    "Relation": "relations",
-    "RelationParams": "relations",
-    "RelationValues": "relations",
-    "relation_values": "relations",
-    "TABLE_CLASS": "scene",
-    "Scene": "scene",
-    "SceneObject": "scene",
-    "Viewpoint": "scene",
-    "default_viewpoint": "scene",
-    "scene_group": "scene",
-    "FeatureClassifier": "perception",
-    "ContextClassifier": "context",
-    "Observation": "observers",
-    "BoxObserver": "observers",
-    "CloudObserver": "observers",
-    "MODELS": "models",
-    "PaperModel": "models",
-    "LearnedModel": "models",
-    "make_model": "models",
-    "run_evaluation": "evaluation",
-    "desk_folds": "evaluation",
-    "paper_folds": "evaluation",
-    "explicit_fold": "evaluation",
-    "Recognizer": "recognizer",
-    "load_model": "models",
-    "save_model": "models",
-    "train_model": "training",
-    "segment_file": "pipeline",
+    "SpatialKnowledge": "relations.knowledge",
+    "RELATIONS": "relations.qualitative",
+    "RELATION_NAMES": "relations.qualitative",
+    "Relation": "relations.qualitative",
+    "RelationParams": "relations.qualitative",
+    "RelationValues": "relations.qualitative",
+    "relation_values": "relations.qualitative",
+    "TABLE_CLASS": "core.scene",
+    "Scene": "core.scene",
+    "SceneObject": "core.scene",
+    "Viewpoint": "core.scene",
+    "default_viewpoint": "core.scene",
+    "scene_group": "core.scene",
+    "FeatureClassifier": "perception.classifier",
+    "ContextClassifier": "context.classifier",
+    "Observation": "perception.front_ends",
+    "BoxObserver": "perception.front_ends",
+    "CloudObserver": "perception.front_ends",
+    "MODELS": "models.registry",
+    "PaperModel": "models.registry",
+    "LearnedModel": "models.registry",
+    "make_model": "models.registry",
+    "run_evaluation": "evaluation.runs",
+    "desk_folds": "evaluation.runs",
+    "paper_folds": "evaluation.runs",
+    "explicit_fold": "evaluation.runs",
+    "Recognizer": "pipeline.recognizer",
+    "load_model": "models.registry",
+    "save_model": "models.registry",
+    "train_model": "pipeline.training",
+    "segment_file": "perception.segmented_cloud",
 }
 
 __all__ = [
@@ -123,27 +123,9 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:
-    from .classes import DEFAULT_CLASS_MAP, PAPER_CLASSES, class_of
-    from .context import ContextClassifier
-    from .errors import DataFileError, KnowledgeFileError, NotFittedError, PqsrError
-    from .evaluation import desk_folds, explicit_fold, paper_folds, run_evaluation
-    from .io.annotations import AnnotationWarning, load_scenes
-    from .io.clouds import PointCloud, read_cloud
-    from .knowledge import SpatialKnowledge
-    from .models import MODELS, LearnedModel, PaperModel, load_model, make_model, save_model
-    from .observers import BoxObserver, CloudObserver, Observation
-    from .perception import FeatureClassifier
-    from .pipeline import segment_file
-    from .recognizer import Recognizer
-    from .relations import (
-        RELATION_NAMES,
-        RELATIONS,
-        Relation,
-        RelationParams,
-        RelationValues,
-        relation_values,
-    )
-    from .scene import (
+    from .context.classifier import ContextClassifier
+    from .core.classes import DEFAULT_CLASS_MAP, PAPER_CLASSES, class_of
+    from .core.scene import (
         TABLE_CLASS,
         Scene,
         SceneObject,
@@ -151,4 +133,29 @@ if TYPE_CHECKING:
         default_viewpoint,
         scene_group,
     )
-    from .training import train_model
+    from .errors import DataFileError, KnowledgeFileError, NotFittedError, PqsrError
+    from .evaluation.runs import desk_folds, explicit_fold, paper_folds, run_evaluation
+    from .io.annotations import AnnotationWarning, load_scenes
+    from .io.clouds import PointCloud, read_cloud
+    from .models.registry import (
+        MODELS,
+        LearnedModel,
+        PaperModel,
+        load_model,
+        make_model,
+        save_model,
+    )
+    from .perception.classifier import FeatureClassifier
+    from .perception.front_ends import BoxObserver, CloudObserver, Observation
+    from .perception.segmented_cloud import segment_file
+    from .pipeline.recognizer import Recognizer
+    from .pipeline.training import train_model
+    from .relations.knowledge import SpatialKnowledge
+    from .relations.qualitative import (
+        RELATION_NAMES,
+        RELATIONS,
+        Relation,
+        RelationParams,
+        RelationValues,
+        relation_values,
+    )

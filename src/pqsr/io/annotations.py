@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..classes import class_of
+from ..core.classes import class_of
+from ..core.scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, default_viewpoint, plane_patch
 from ..errors import DataFileError, PqsrWarning
-from ..scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, default_viewpoint, plane_patch
 from .files import is_number, read_bytes, read_json
 
 MAX_DIMENSION = 10.0
@@ -335,10 +335,10 @@ def load_scenes(
         A ``.json`` bundle, an ``.xml`` annotation, a folder (every ``.json`` and ``.xml``
         below it, in sorted order), or a list of any of these.
     class_map : mapping of str to str, optional
-        Class merges on top of :data:`pqsr.classes.DEFAULT_CLASS_MAP` (see
-        :func:`pqsr.classes.class_of`).
+        Class merges on top of :data:`pqsr.core.classes.DEFAULT_CLASS_MAP` (see
+        :func:`pqsr.core.classes.class_of`).
     viewpoint : Viewpoint, optional
-        Viewer for every scene; by default :func:`pqsr.scene.default_viewpoint` of each
+        Viewer for every scene; by default :func:`pqsr.core.scene.default_viewpoint` of each
         scene's table (the user's side of the desk, looking along +y).
 
     Returns
@@ -479,3 +479,23 @@ def choose_scene(scenes: Sequence[Scene], path: str | Path, scene_id: str | None
         if scene.id == scene_id:
             return scene
     raise DataFileError(path, f"no scene {scene_id!r}")
+
+
+def load_class_map(path: str | Path) -> dict[str, str]:
+    """Read a class map: a JSON object from annotated class name to merged class name.
+
+    Raises
+    ------
+    DataFileError
+        If the file is missing, not JSON, or not a mapping of strings to strings.
+    """
+    path = Path(path)
+    data = read_json(path)
+    if not isinstance(data, dict) or not all(
+        isinstance(k, str) and isinstance(v, str) and v for k, v in data.items()
+    ):
+        raise DataFileError(
+            path,
+            'class map must be a JSON object of names to class names, e.g. {"Mobile": "Phone"}',
+        )
+    return data

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.scene import TABLE_CLASS, Scene
 from ..errors import DataFileError, PqsrWarning
-from ..scene import TABLE_CLASS, Scene
 from .files import read_json
 
 

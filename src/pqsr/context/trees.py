@@ -1,0 +1,236 @@
+"""Gradient-boosted trees as plain arrays: fitted by scikit-learn, evaluated and saved here.
+
+:class:`BoostedTrees` fits scikit-learn's ``HistGradientBoostingClassifier`` (multinomial
+log-loss, seeded) and keeps each regression tree as five arrays (feature, threshold, left,
+right, value), so that a model file holds it as JSON, is validated field by field when read,
+and predicts without scikit-learn's private objects. Prediction walks every tree level by
+level for all rows at once; a row goes left where ``x[feature] <= threshold``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sklearn.ensemble import HistGradientBoostingClassifier
+
+from ..io.files import is_number as _number
+
+MAX_NODES = 1 << 12
+"""Most nodes a tree read from a file may have (a fit here makes at most 2 * 15 - 1), which
+also bounds how deep a walk down it goes."""
+
+MAX_VALUE = 1e6
+"""Bound on every threshold, leaf value and baseline read from a file."""
+
+
+class BoostedTrees:
+    """A multinomial gradient-boosted tree ensemble over integer class indices.
+
+    Parameters
+    ----------
+    iterations : int, default 100
+        Boosting rounds (one tree per class per round).
+    learning_rate : float, default 0.1
+    max_leaf_nodes : int, default 15
+    l2_regularization : float, default 1.0
+    seed : int, default 0
+
+    Attributes
+    ----------
+    classes_ : ndarray of int, shape (L,)
+        Class indices seen in training; the columns of :meth:`predict_proba`.
+    n_features_in_ : int
+    baseline_ : ndarray of shape (L,)
+        Raw score before any tree.
+    trees_ : list of dict
+        Each with ``column`` (the class it adds to) and arrays ``feature``, ``threshold``,
+        ``left``, ``right``, ``value`` (shape (nodes,); ``feature`` -1 at a leaf).
+
+    Examples
+    --------
+    >>> X = np.array([[0.0], [0.1], [1.0], [1.1]] * 10)
+    >>> model = BoostedTrees(iterations=5).fit(X, np.array([0, 0, 1, 1] * 10))
+    >>> model.predict_proba(np.array([[0.05], [1.05]])).argmax(axis=1).tolist()
+    [0, 1]
+    """
+
+    def __init__(
+        self,
+        iterations: int = 100,
+        learning_rate: float = 0.1,
+        max_leaf_nodes: int = 15,
+        l2_regularization: float = 1.0,
+        seed: int = 0,
+    ) -> None:
+        self.iterations = iterations
+        self.learning_rate = learning_rate
+        self.max_leaf_nodes = max_leaf_nodes
+        self.l2_regularization = l2_regularization
+        self.seed = seed
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> BoostedTrees:
+        """Fit on finite features ``X`` (n, F) and class indices ``y`` (n,).
+
+        Returns
+        -------
+        self
+        """
+        X = np.asarray(X, dtype=float)
+        y = np.asarray(y)
+        if X.ndim != 2 or len(X) != len(y) or not np.all(np.isfinite(X)):
+            raise ValueError("BoostedTrees.fit takes finite features (n, F) and n labels")
+        self.classes_ = np.unique(y).astype(np.int64)
+        self.n_features_in_ = X.shape[1]
+        self.trees_: list[dict[str, Any]] = []
+        if len(self.classes_) < 2:
+            self.baseline_ = np.zeros(1)
+            return self
+        model = HistGradientBoostingClassifier(
+            max_iter=self.iterations, learning_rate=self.learning_rate,
+            max_leaf_nodes=self.max_leaf_nodes, l2_regularization=self.l2_regularization,
+            early_stopping=False, random_state=self.seed,
+        ).fit(X, np.searchsorted(self.classes_, y))  # fmt: skip
+        two = len(self.classes_) == 2  # one tree per round: the log-odds of the second class
+        baseline = np.asarray(model._baseline_prediction, dtype=float).ravel()
+        self.baseline_ = np.array([0.0, baseline[0]]) if two else baseline
+        # scikit-learn keeps the fitted trees as node records; only the numeric split, the
+        # children and the leaf value are needed to predict (no missing values here).
+        for round_ in model._predictors:
+            for k, predictor in enumerate(round_):
+                nodes = predictor.nodes
+                leaf = nodes["is_leaf"].astype(bool)
+                self.trees_.append({
+                    "column": 1 if two else k,
+                    "feature": np.where(leaf, -1, nodes["feature_idx"]).astype(np.int64),
+                    "threshold": np.where(leaf, 0.0, nodes["num_threshold"]).astype(float),
+                    "left": np.where(leaf, 0, nodes["left"]).astype(np.int64),
+                    "right": np.where(leaf, 0, nodes["right"]).astype(np.int64),
+                    "value": np.where(leaf, nodes["value"], 0.0).astype(float),
+                })  # fmt: skip
+        return self
+
+    def decision_function(self, X: np.ndarray) -> np.ndarray:
+        """Raw scores (logits): ndarray of shape (n, L)."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != self.n_features_in_:
+            raise ValueError(f"expected features of shape (n, {self.n_features_in_})")
+        out = np.tile(self.baseline_, (len(X), 1))
+        rows = np.arange(len(X))
+        for tree in self.trees_:
+            node = np.zeros(len(X), dtype=np.int64)
+            feature = tree["feature"]
+            while True:
+                inner = feature[node] >= 0
+                if not inner.any():
+                    break
+                at = node[inner]
+                left = X[rows[inner], feature[at]] <= tree["threshold"][at]
+                node[inner] = np.where(left, tree["left"][at], tree["right"][at])
+            out[:, tree["column"]] += tree["value"][node]
+        return out
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        """Class probabilities: ndarray of shape (n, L), rows sum to 1."""
+        logits = self.decision_function(X)
+        logits -= logits.max(axis=1, keepdims=True)
+        odds = np.exp(logits)
+        return odds / odds.sum(axis=1, keepdims=True)
+
+    def to_dict(self) -> dict:
+        """The fitted ensemble as a JSON-ready mapping."""
+        return {
+            "classes": self.classes_.tolist(),
+            "n_features": int(self.n_features_in_),
+            "baseline": self.baseline_.tolist(),
+            "trees": [
+                {"column": int(t["column"]), **{k: t[k].tolist() for k in _TREE_ARRAYS}}
+                for t in self.trees_
+            ],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any) -> BoostedTrees:
+        """Rebuild from :meth:`to_dict` output, checking every field.
+
+        Raises
+        ------
+        ValueError
+            Naming the field that is missing, of the wrong shape or out of bounds, or a tree
+            whose children do not form a tree.
+        """
+        if not isinstance(data, dict) or not isinstance(data.get("trees"), list):
+            raise ValueError("the boosted context must be a mapping with a list of 'trees'")
+        try:
+            classes = _whole(data["classes"])
+            n_features = data["n_features"]
+            baseline = _real(data["baseline"])
+        except (KeyError, TypeError, ValueError, OverflowError) as error:
+            raise ValueError(f"incomplete boosted context ({error})") from None
+        if classes is None or classes.ndim != 1 or not len(classes) or np.any(classes < 0):
+            raise ValueError("boosted context 'classes' must be class indices")
+        if np.any(np.diff(classes) <= 0):
+            raise ValueError("boosted context 'classes' must be increasing")
+        if type(n_features) is not int or not 0 < n_features <= 10**6:
+            raise ValueError("boosted context 'n_features' must be a positive whole number")
+        if baseline.shape != (max(len(classes), 1),) or not _bounded(baseline):
+            raise ValueError(f"boosted context 'baseline' must be {len(classes)} numbers")
+        model = cls()
+        model.classes_, model.n_features_in_, model.baseline_ = classes, n_features, baseline
+        model.trees_ = [_tree(t, i, len(classes), n_features) for i, t in enumerate(data["trees"])]
+        return model
+
+
+_TREE_ARRAYS = ("feature", "threshold", "left", "right", "value")
+
+
+def _whole(value: Any) -> np.ndarray | None:
+    """``value`` as an int64 array if it is a list of whole JSON numbers (not booleans, not
+    ``1.5``, not beyond 2^62), else None."""
+    if not isinstance(value, list) or not all(type(v) is int and abs(v) < 2**62 for v in value):
+        return None
+    return np.array(value, dtype=np.int64)
+
+
+def _real(value: Any) -> np.ndarray:
+    """``value`` as a float array if it is a list of JSON numbers (not booleans)."""
+    if not isinstance(value, list) or not all(_number(v) for v in value):
+        raise ValueError("expected a list of numbers")
+    return np.array(value, dtype=float)
+
+
+def _bounded(values: np.ndarray) -> bool:
+    return bool(np.all(np.isfinite(values)) and np.all(np.abs(values) <= MAX_VALUE))
+
+
+def _tree(data: Any, index: int, n_columns: int, n_features: int) -> dict:
+    """One tree of a file, checked: every inner node's children come after it (so walking
+    ends), leaves have feature -1, features and columns are in range."""
+    where = f"boosted context tree {index}"
+    if not isinstance(data, dict):
+        raise ValueError(f"{where} must be a mapping")
+    column = data.get("column")
+    if type(column) is not int or not 0 <= column < n_columns:
+        raise ValueError(f"{where}: 'column' must be a class column below {n_columns}")
+    try:
+        ints = {k: _whole(data[k]) for k in ("feature", "left", "right")}
+        floats = {k: _real(data[k]) for k in ("threshold", "value")}
+    except (KeyError, TypeError, ValueError, OverflowError) as error:
+        raise ValueError(f"{where} is incomplete ({error})") from None
+    feature, left, right = ints["feature"], ints["left"], ints["right"]
+    if feature is None or left is None or right is None:
+        raise ValueError(f"{where}: 'feature', 'left' and 'right' must be whole numbers")
+    arrays: dict[str, np.ndarray] = {"feature": feature, "left": left, "right": right, **floats}
+    n = len(arrays["feature"])
+    if not 0 < n <= MAX_NODES or any(a.shape != (n,) for a in arrays.values()):
+        raise ValueError(f"{where}: its arrays must have one entry per node (1 to {MAX_NODES})")
+    if not (_bounded(floats["threshold"]) and _bounded(floats["value"])):
+        raise ValueError(f"{where}: thresholds and values must be within +-{MAX_VALUE:g}")
+    if np.any(feature < -1) or np.any(feature >= n_features):
+        raise ValueError(f"{where}: a feature index outside 0..{n_features - 1}")
+    inner = feature >= 0
+    nodes = np.arange(n)
+    for child in (left, right):
+        if np.any(inner & ((child <= nodes) | (child >= n))):
+            raise ValueError(f"{where}: a child must come after its node and inside the tree")
+    return {"column": column, **arrays}

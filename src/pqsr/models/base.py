@@ -1,0 +1,599 @@
+"""What every complete model shares: the estimator contract, Unknown, calibration, its file.
+
+A complete model (:mod:`pqsr.models.registry`) perceives each object of a scene and re-ranks with
+context. Besides its own perception and context, every model here offers:
+
+Re-ranking any detector's distributions (:meth:`SceneModel.rerank`)
+    The context enters as a term that *multiplies* the given distribution,
+    ``P_after ∝ P^tau * exp(beta * L)``, where ``L`` (:meth:`SceneModel.context_log_ratio`,
+    shape (k, C)) is what the scene's layout says for each class, whatever produced ``P``: for
+    the paper's model the log field intensity, for the learned model the log-likelihood ratio
+    ``log Q(k | context) - log prior(k)`` of a context model that never sees the object's own
+    distribution. For a calibrated detector this is Bayes' rule with context as independent
+    evidence. ``tau = 1`` and ``beta`` = the model's own weight unless the model was
+    calibrated.
+Calibration to a detector (:meth:`SceneModel.calibrate`)
+    On held-out scenes with a detector's outputs and the true classes, ``(tau, beta)`` are
+    chosen from a grid: the smallest log-loss among the pairs that get at least as many
+    objects right as the detector alone. ``(1, 0)``, the detector alone, is on the grid, so on
+    the calibration data re-ranking is never worse than the detector in either sense. A
+    detector whose confidences are not probabilities (always right at 0.6, say) gets a large
+    ``tau``.
+Unknown (:meth:`SceneModel.unknown`)
+    An object whose features are unlikely under every class (its largest class-conditional
+    log-density, :meth:`pqsr.perception.classifier.FeatureClassifier.log_likelihood`, below a threshold)
+    is Unknown. The threshold is the ``unknown_quantile`` (default 1 %) of the same score over
+    the training objects, each scored by a perception fitted without its desk, so that about
+    that share of known objects on a new desk is rejected.
+A file (:meth:`SceneModel.to_dict`, :func:`pqsr.models.registry.load_model`)
+    JSON: format name and version, pqsr version, the model's name and parameters, classes,
+    features, front end, a summary of the training data, and every fitted array; all checked
+    on load.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from sklearn.base import BaseEstimator
+
+from .._version import __version__
+from ..core.scene import Scene
+from ..errors import KnowledgeFileError, NotFittedError
+from ..io.files import check_header
+from ..io.files import is_number as _number
+from ..perception.classifier import PERCEPTIONS, FeatureClassifier
+from ..perception.front_ends import Observation
+from ..relations.qualitative import Boxes, RelationParams, weighted_relations
+from ..search.maps import SearchMap, TableGrid, search_map, table_grid
+
+FORMAT_NAME = "pqsr-model"
+FORMAT_VERSION = 2
+TAU_GRID = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0)
+BETA_GRID = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
+LOG_FLOOR = 1e-12
+SEARCH_BLOCK = 4096
+"""Cells scored at once by :meth:`SceneModel.where`."""
+UNKNOWN = "Unknown"
+"""The label of an object unlike every known class."""
+
+
+@dataclass(frozen=True)
+class Recognition:
+    """A model's output for one scene: arrays over all its objects.
+
+    Attributes
+    ----------
+    before : ndarray of shape (k, C)
+        Perception's distributions.
+    after : ndarray of shape (k, C)
+        Re-ranked distributions (rows sum to 1).
+    scores : ndarray of shape (k, C)
+        Unnormalised re-ranked scores, as Table 3 averages them (``P * FI`` for the paper's
+        model, the re-ranked probability for the learned one).
+    unknown : ndarray of bool, shape (k,)
+        Objects unlike every known class (all False when the model has no threshold).
+    """
+
+    before: np.ndarray
+    after: np.ndarray
+    scores: np.ndarray
+    unknown: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+
+def class_set(items: Sequence[Observation]) -> tuple[str, ...]:
+    """The class set of observations, which must all share it."""
+    if not items:
+        raise ValueError("no training scenes")
+    classes = items[0].classes
+    if any(o.classes != classes for o in items):
+        raise ValueError("the training observations have different class sets")
+    return classes
+
+
+def training_set(items: Sequence[Observation]) -> tuple[np.ndarray, np.ndarray]:
+    """Features (n, F) and class indices (n,) of every scored object."""
+    X = [o.features[o.scored] for o in items]
+    y = [o.labels[o.scored] for o in items]
+    if not X or sum(len(v) for v in y) == 0:
+        raise ValueError("no training objects of the class set")
+    return np.concatenate(X), np.concatenate(y)
+
+
+def perceive_with(
+    model: FeatureClassifier, features: np.ndarray, n_classes: int, uniform: float = 0.0
+) -> np.ndarray:
+    """A perception model's distributions over the whole class set: shape (k, C)."""
+    P = np.zeros((len(features), n_classes))
+    if len(features):
+        P[:, model.classes_] = model.predict_proba(features)
+    # An object unlike every class gets a uniform distribution rather than none.
+    P = np.where(P.sum(axis=1, keepdims=True) > 0, P, 1.0 / n_classes)
+    return (1.0 - uniform) * P + uniform / n_classes
+
+
+def fit_perception(
+    items: Sequence[Observation], combination: str, shrinkage: float
+) -> FeatureClassifier:
+    """The learned and metric models' perception (``combination`` of
+    :data:`pqsr.perception.classifier.PERCEPTIONS`), fitted on the scored objects of ``items``."""
+    X, y = training_set(items)
+    return FeatureClassifier(combination=combination, shrinkage=shrinkage).fit(X, y)
+
+
+def check_perception_params(perception: object, shrinkage: object, uniform: object) -> None:
+    """Refuse a perception the learned and metric models cannot use (a ValueError)."""
+    if perception not in PERCEPTIONS:
+        raise ValueError(f"perception must be one of {', '.join(PERCEPTIONS)}; got {perception!r}")
+    if not (_number(shrinkage) and 0 <= shrinkage <= 1e6):
+        raise ValueError(f"shrinkage must be in [0, 1e6]; got {shrinkage!r}")
+    if not (_number(uniform) and 0 <= uniform < 1):
+        raise ValueError(f"uniform must be in [0, 1); got {uniform!r}")
+
+
+def scored_scene(item: Observation) -> Scene:
+    """The observation's scene with only its scored objects (those of the class set)."""
+    return item.scene.replace(objects=[item.scene.objects[i] for i in np.flatnonzero(item.scored)])
+
+
+def normalised_log(P: np.ndarray) -> np.ndarray:
+    """``log`` of rows normalised to 1, floored at 1e-12."""
+    P = np.asarray(P, dtype=float)
+    return np.log(np.maximum(P / P.sum(axis=1, keepdims=True), LOG_FLOOR))
+
+
+def softmax(logits: np.ndarray) -> np.ndarray:
+    """Rows of ``exp(logits)`` normalised to 1."""
+    logits = logits - logits.max(axis=1, keepdims=True)
+    out = np.exp(logits)
+    return out / out.sum(axis=1, keepdims=True)
+
+
+class SceneModel(BaseEstimator):
+    """Base of the complete models: see the module docstring.
+
+    Subclasses set ``name``, implement ``fit`` (calling :meth:`_fit_common` and
+    :meth:`_fit_unknown`), ``perceive``, ``recognise``, ``context_log_ratio``,
+    ``_context_weight``, ``describe`` and ``_fitted_to_dict`` / ``_fitted_from_dict``.
+    """
+
+    name: ClassVar[str] = ""
+    unknown_quantile: float
+    joint: str  # how a scene is labelled (:mod:`pqsr.context.joint`); every model takes it
+
+    # -- fitting ---------------------------------------------------------------------------
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "perception_"):
+            raise NotFittedError(
+                f"this {type(self).__name__} is not fitted; call fit() with observations first"
+            )
+
+    def _check_params(self) -> None:
+        """Refuse hyper-parameters the model cannot use, naming the one (a ValueError); every
+        model adds its own. Run by ``fit`` and when a model file is read."""
+        if not (_number(self.unknown_quantile) and 0 <= self.unknown_quantile < 1):
+            raise ValueError(f"unknown_quantile must be in [0, 1); got {self.unknown_quantile!r}")
+        from ..context.joint import JOINT_METHODS
+
+        if self.joint not in JOINT_METHODS:
+            raise ValueError(f"joint must be one of {', '.join(JOINT_METHODS)}; got {self.joint!r}")
+        relation_params = getattr(self, "relation_params", None)
+        if relation_params is not None and not isinstance(relation_params, RelationParams):
+            raise ValueError(
+                f"relation_params must be relation parameters; got {relation_params!r}"
+            )
+
+    def _fit_common(self, items: Sequence[Observation]) -> tuple[str, ...]:
+        self._check_params()
+        classes = class_set(items)
+        names = items[0].feature_names
+        if any(o.feature_names != names for o in items):
+            raise ValueError("the training observations have different features")
+        _, y = training_set(items)
+        counts = np.bincount(y, minlength=len(classes))
+        self.classes_ = classes
+        self.features_ = tuple(names)
+        self.training_: dict[str, Any] = {
+            "n_scenes": len(items),
+            "n_objects": len(y),
+            "objects_per_class": {c: int(n) for c, n in zip(classes, counts, strict=True)},
+            "groups": sorted({o.group for o in items}),
+        }
+        self.calibration_: dict | None = None
+        return classes
+
+    def _inner_perceptions(
+        self, items: Sequence[Observation], make: Callable[[Sequence[Observation]], Any]
+    ) -> dict[str, Any]:
+        """For each group (desk), a perception fitted without it (none with one group)."""
+        groups = sorted({o.group for o in items})
+        if len(groups) < 2:
+            return {}
+        out = {}
+        for held_out in groups:
+            inner = [o for o in items if o.group != held_out]
+            if any(o.scored.any() for o in inner):
+                out[held_out] = make(inner)
+        return out
+
+    def _fit_unknown(
+        self, items: Sequence[Observation], perception: FeatureClassifier, inner: Mapping
+    ) -> None:
+        """The Unknown threshold: a quantile of out-of-desk scores of the training objects."""
+        scores = []
+        for item in items:
+            if not item.scored.any():
+                continue
+            judge = inner.get(item.group, perception)
+            scores.append(judge.log_likelihood(item.features[item.scored]).max(axis=1))
+        values = np.concatenate(scores)
+        self.unknown_threshold_ = (
+            float(np.quantile(values, self.unknown_quantile, method="lower"))
+            if self.unknown_quantile > 0
+            else -np.inf
+        )  # fmt: skip
+
+    # -- using -----------------------------------------------------------------------------
+
+    def perceive(self, item: Observation) -> np.ndarray:
+        """Perception's distribution of every object: ndarray of shape (k, C)."""
+        raise NotImplementedError
+
+    def recognise(self, item: Observation, perceived: np.ndarray | None = None) -> Recognition:
+        """Perception, re-ranked distribution and Table 3's score for every object.
+
+        ``perceived`` (k, C) replaces the model's own perception where the caller knows
+        better (a segmented table is a table); it is re-ranked as the model re-ranks its own.
+        """
+        raise NotImplementedError
+
+    def context_log_ratio(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
+        """What the scene's layout says for each class of each object: shape (k, C).
+
+        ``probabilities`` (k, C) weigh the neighbours (as references); an object's own row
+        does not enter its own term.
+        """
+        raise NotImplementedError
+
+    def _context_weight(self) -> float:
+        raise NotImplementedError
+
+    def unknown_score(self, features: np.ndarray) -> np.ndarray:
+        """The largest class-conditional log-density of each row of ``features``: (n,)."""
+        self._check_fitted()
+        if not len(features):
+            return np.zeros(0)
+        return self.perception_.log_likelihood(features).max(axis=1)
+
+    def unknown(self, item: Observation) -> np.ndarray:
+        """Which objects are unlike every known class: ndarray of bool, shape (k,)."""
+        return self.unknown_score(item.features) < self.unknown_threshold_
+
+    def check_features(self, item: Observation) -> None:
+        """The observation must measure the features the model was fitted on."""
+        self._check_fitted()
+        if tuple(item.feature_names) != self.features_:
+            raise ValueError(
+                f"the model takes the features {', '.join(self.features_)}; the observation "
+                f"has {', '.join(item.feature_names)}"
+            )
+
+    def rerank(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
+        """Re-rank any detector's distributions with the scene's context (see the module).
+
+        Parameters
+        ----------
+        scene : Scene
+        probabilities : array_like of shape (k, C)
+            Columns in ``classes_`` order; rows are normalised.
+
+        Returns
+        -------
+        ndarray of shape (k, C)
+            Rows sum to 1.
+        """
+        from ..relations.fields import check_probabilities
+
+        self._check_fitted()
+        P = check_probabilities(probabilities, len(scene), len(self.classes_))
+        tau, beta = self.rerank_weights()
+        return softmax(tau * normalised_log(P) + beta * self.context_log_ratio(scene, P))
+
+    def label_jointly(
+        self, scene: Scene, probabilities: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The scene labelled at once by ``joint`` (:func:`pqsr.context.joint.label_scene_local`):
+        each object's score is ``tau log P + beta * context``, its context that of the
+        others' *labels* (:meth:`context_log_ratio` of one-hot rows), so labels that agree
+        with each other are sought together rather than each object alone.
+
+        Returns
+        -------
+        labels : ndarray of int, shape (k,)
+        after : ndarray of shape (k, C)
+            Each object's distribution given the others' labels (rows sum to 1).
+        """
+        from ..context.joint import label_scene_local
+        from ..relations.fields import check_probabilities
+
+        self._check_fitted()
+        n = len(self.classes_)
+        P = check_probabilities(probabilities, len(scene), n)
+        tau, beta = self.rerank_weights()
+        unary = tau * normalised_log(P)
+
+        def local(labels: np.ndarray) -> np.ndarray:
+            return beta * self.context_log_ratio(scene, np.eye(n)[labels])
+
+        labels, _ = label_scene_local(unary, local, self.joint, int(getattr(self, "seed", 0)))
+        return labels, softmax(unary + local(labels))
+
+    def rerank_weights(self) -> tuple[float, float]:
+        """``(tau, beta)`` of :meth:`rerank`: the calibrated ones, or ``(1, own weight)``."""
+        self._check_fitted()
+        if self.calibration_ is not None:
+            return float(self.calibration_["tau"]), float(self.calibration_["beta"])
+        return 1.0, self._context_weight()
+
+    def calibrate(
+        self,
+        scenes: Sequence[Scene],
+        probabilities: Sequence[np.ndarray],
+        labels: Sequence[np.ndarray],
+        tau_grid: Sequence[float] = TAU_GRID,
+        beta_grid: Sequence[float] = BETA_GRID,
+    ) -> SceneModel:
+        """Fit ``(tau, beta)`` of :meth:`rerank` to a detector, on scenes held out from training.
+
+        Parameters
+        ----------
+        scenes : sequence of Scene
+        probabilities : sequence of ndarray of shape (k_i, C)
+            The detector's distributions for each scene's objects.
+        labels : sequence of ndarray of int, shape (k_i,)
+            True class index of each object, -1 for objects not to score.
+
+        Returns
+        -------
+        self
+            With ``calibration_`` = ``{"tau", "beta", "log_loss", "log_loss_detector",
+            "n_objects"}``.
+        """
+        self._check_fitted()
+        if not (len(scenes) == len(probabilities) == len(labels)) or not scenes:
+            raise ValueError("calibration needs as many scenes, probability sets and label sets")
+        if 1.0 not in tau_grid or 0.0 not in beta_grid:
+            raise ValueError("the grids must hold tau = 1 and beta = 0 (the detector alone)")
+        logs, ratios, truths = [], [], []
+        from ..relations.fields import check_probabilities
+
+        for scene, P, y in zip(scenes, probabilities, labels, strict=True):
+            P = check_probabilities(P, len(scene), len(self.classes_))
+            y = np.asarray(y, dtype=int)
+            keep = y >= 0
+            if not keep.any():
+                continue
+            logs.append(normalised_log(P)[keep])
+            ratios.append(self.context_log_ratio(scene, P)[keep])
+            truths.append(y[keep])
+        if not truths:
+            raise ValueError("no labelled objects to calibrate on")
+        log_p, ratio, y = np.concatenate(logs), np.concatenate(ratios), np.concatenate(truths)
+        rows = np.arange(len(y))
+        alone = int(np.sum(np.argmax(log_p, axis=1) == y))
+        best = None
+        for tau in tau_grid:
+            for beta in beta_grid:
+                logits = tau * log_p + beta * ratio
+                if int(np.sum(np.argmax(logits, axis=1) == y)) < alone:
+                    continue  # never fewer right than the detector alone, on these scenes
+                logits -= logits.max(axis=1, keepdims=True)
+                loss = float(np.mean(np.log(np.exp(logits).sum(axis=1)) - logits[rows, y]))
+                if best is None or loss < best[0] - 1e-12:
+                    best = (loss, float(tau), float(beta))
+        assert best is not None  # (1, 0) is the detector alone
+        detector = float(-np.mean(log_p[rows, y]))
+        self.calibration_ = {"tau": best[1], "beta": best[2], "log_loss": best[0],
+                             "log_loss_detector": detector, "n_objects": len(y)}  # fmt: skip
+        return self
+
+    # -- where to look ---------------------------------------------------------------------
+
+    def where(
+        self,
+        scene: Scene,
+        class_name: str,
+        resolution: float = 0.02,
+        probabilities: np.ndarray | None = None,
+    ) -> SearchMap:
+        """Where an object of ``class_name`` is likely to be on the scene's table.
+
+        A hypothetical object of the class, of its typical size and height, is placed at
+        every cell of a grid over the table top (:func:`pqsr.search.maps.table_grid`) and scored
+        against the objects present (:meth:`_cell_scores`); cells other objects stand on get
+        nothing.
+
+        Parameters
+        ----------
+        scene : Scene
+            The objects present, in the table frame.
+        class_name : str
+        resolution : float, default 0.02
+            Cell size, metres.
+        probabilities : ndarray of shape (k, C), optional
+            The objects' perceived distributions; by default their labels (objects without a
+            known label count as every class alike).
+
+        Returns
+        -------
+        SearchMap
+        """
+        self._check_fitted()
+        if class_name not in self.classes_:
+            raise ValueError(f"unknown class {class_name!r}; known: {', '.join(self.classes_)}")
+        grid = table_grid(scene, resolution)
+        P = self._references(scene, probabilities)
+        return search_map(class_name, grid, self._map_scores(scene, class_name, grid, P),
+                          resolution)  # fmt: skip
+
+    def _map_scores(self, scene: Scene, class_name: str, grid: TableGrid, P: np.ndarray
+                    ) -> np.ndarray:  # fmt: skip
+        """Scores of the free cells (n_free,): a hypothetical object of the class, of its
+        typical size and height, at each cell, scored by :meth:`_cell_scores`."""
+        extents, elevation = self.knowledge_.typical_box(class_name)
+        points = grid.points
+        n = len(points)
+        centres = np.column_stack([points, np.full(n, grid.top + elevation)])
+        boxes = Boxes(centres, np.broadcast_to(np.eye(3), (n, 3, 3)), np.tile(extents, (n, 1)))
+        scores = np.zeros(n)
+        k = self.classes_.index(class_name)
+        for start in range(0, n, SEARCH_BLOCK):  # bounded memory on large grids and scenes
+            part = Boxes(*(a[start : start + SEARCH_BLOCK] for a in boxes))
+            scores[start : start + SEARCH_BLOCK] = self._cell_scores(scene, k, part, P)
+        return scores
+
+    def _references(self, scene: Scene, probabilities: np.ndarray | None) -> np.ndarray:
+        """How each object of the scene counts as a reference: shape (k, C)."""
+        n = len(self.classes_)
+        if probabilities is not None:
+            from ..relations.fields import check_probabilities
+
+            return check_probabilities(probabilities, len(scene), n)
+        P = np.full((len(scene), n), 1.0 / n)
+        for i, obj in enumerate(scene.objects):
+            if obj.label in self.classes_:
+                P[i] = np.eye(n)[self.classes_.index(obj.label)]
+        return P
+
+    def _cell_scores(self, scene: Scene, k: int, cells: Boxes, P: np.ndarray) -> np.ndarray:
+        """Non-negative score of class ``k`` at each cell: the paper's field intensity of a
+        hypothetical object there (Def. 9), from :attr:`knowledge_`."""
+        knowledge = self.knowledge_
+        if not len(scene):
+            return np.ones(len(cells.centres))
+        weighted = weighted_relations(
+            cells, scene.viewpoint.rotation, P, knowledge.relation_params_,
+            knowledge.relation_names_, references=Boxes.of(scene),
+        )  # fmt: skip  # (R, n, C): each relation's class mass around each cell
+        return np.einsum("rnj,rj->n", weighted, knowledge.f_[:, k, :]) / len(weighted)
+
+    def predict_proba(self, item: Observation) -> np.ndarray:
+        """The re-ranked distribution of every object: ndarray of shape (k, C), rows sum to 1."""
+        return self.recognise(item).after
+
+    def predict(self, item: Observation) -> np.ndarray:
+        """The re-ranked label of every object: ndarray of str, shape (k,)."""
+        after = self.predict_proba(item)
+        return np.array(self.classes_, dtype=object)[np.argmax(after, axis=1)]
+
+    # -- files -----------------------------------------------------------------------------
+
+    def to_dict(self, **provenance: Any) -> dict:
+        """The fitted model as a JSON-ready mapping (the model file, version 1).
+
+        ``provenance`` (for example ``front_end`` and ``sources``) is stored as given.
+        """
+        self._check_fitted()
+        provenance = {**getattr(self, "provenance_", {}), **provenance}
+        params = {
+            k: (v.to_dict() if hasattr(v, "to_dict") else list(v) if isinstance(v, tuple) else v)
+            for k, v in self.get_params().items()
+        }
+        return {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "pqsr_version": __version__,
+            "model": self.name,
+            "params": params,
+            "classes": list(self.classes_),
+            "features": list(self.features_),
+            "training": self.training_,
+            **provenance,
+            "unknown_threshold": self.unknown_threshold_,
+            "calibration": self.calibration_,
+            "perception": self.perception_.to_dict(self.features_),
+            **self._fitted_to_dict(),
+        }
+
+    def _fitted_to_dict(self) -> dict:
+        raise NotImplementedError
+
+    def _fitted_from_dict(self, data: dict, path: Path) -> None:
+        raise NotImplementedError
+
+    @classmethod
+    def from_dict(cls, data: dict, path: str | Path = "<model>") -> SceneModel:
+        """Rebuild a model of this class from :meth:`to_dict` output (checked by
+        :func:`pqsr.models.registry.load_model`, which also checks the format)."""
+        path = Path(path)
+        params = dict(data["params"])
+        if isinstance(params.get("relation_params"), dict):
+            from ..relations.qualitative import RelationParams
+
+            params["relation_params"] = RelationParams.from_dict(params["relation_params"])
+        for key in ("C_grid", "alpha_grid", "weight_grid"):
+            if isinstance(params.get(key), list):
+                params[key] = tuple(params[key])
+        model = cls(**params)
+        model._check_params()
+        classes = data["classes"]
+        features = data["features"]
+        if not (isinstance(classes, list) and classes and all(isinstance(c, str) for c in classes)):
+            raise ValueError("'classes' must be a non-empty list of names")
+        if not (isinstance(features, list) and all(isinstance(f, str) for f in features)):
+            raise ValueError("'features' must be a list of names")
+        model.classes_ = tuple(classes)
+        model.features_ = tuple(features)
+        model.training_ = dict(data["training"])
+        perception, names = FeatureClassifier.from_dict(data["perception"], path)
+        if tuple(names) != model.features_:
+            raise ValueError("the perception's features are not the model's")
+        if any(not 0 <= int(c) < len(classes) for c in perception.classes_):
+            raise ValueError("the perception knows classes outside the model's")
+        model.perception_ = perception
+        threshold = data["unknown_threshold"]
+        if threshold is not None and not isinstance(threshold, int | float):
+            raise ValueError("'unknown_threshold' must be a number")
+        model.unknown_threshold_ = -np.inf if threshold is None else float(threshold)
+        calibration = data["calibration"]
+        if calibration is not None:
+            if not isinstance(calibration, dict) or not {"tau", "beta"} <= set(calibration):
+                raise ValueError("'calibration' must hold tau and beta")
+            tau, beta = float(calibration["tau"]), float(calibration["beta"])
+            if not (np.isfinite(tau) and tau > 0 and np.isfinite(beta) and beta >= 0):
+                raise ValueError("'calibration' needs tau > 0 and beta >= 0")
+        model.calibration_ = calibration
+        model.provenance_ = {k: data[k] for k in ("front_end", "sources") if k in data}
+        model._fitted_from_dict(data, path)
+        return model
+
+
+def check_format(data: object, path: str | Path) -> dict:
+    """The top level of a model file: format, version and the common fields.
+
+    Raises
+    ------
+    KnowledgeFileError
+        Naming ``path``.
+    """
+    data = check_header(
+        data,
+        path,
+        FORMAT_NAME,
+        FORMAT_VERSION,
+        "model",
+        "train it again with `pqsr train`",
+        " (another pqsr file: knowledge and perception files go with --knowledge and "
+        "--perception; pqsr train makes a model file)",
+    )
+    required = ("model", "params", "classes", "features", "training", "unknown_threshold",
+                "calibration", "perception")  # fmt: skip
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise KnowledgeFileError(path, f"missing field(s) {', '.join(missing)}")
+    return data

@@ -1,0 +1,302 @@
+"""Many clouds in one run: files, folders, globs and ROS bags to one JSON line per frame.
+
+``detect_many`` is the flow of ``pqsr detect INPUT... --out RESULTS.jsonl``::
+
+    inputs -> frames (read here, in order) -> detect on workers (pqsr.core.parallel) -> lines
+
+Each line is written and flushed as its frame finishes, in input order, so that an
+interrupted run keeps what it did and ``resume=True`` continues after the frames already
+written. A frame that cannot be labelled (no table, a damaged message) is a line with an
+``error`` and counted; the run goes on.
+
+A line: ``{"source", "frame" (index on the bag's topic, or null for a file), "stamp"
+(nanoseconds, or null), "frame_id", "topic", "table": {"plane", "T_table_cloud", "size"},
+"objects": [{"id", "box": {"centre", "extents", "yaw"}, "n_points", "distribution",
+"label"}], "classes"}`` or ``{"source", "frame", "stamp", "error"}``.
+"""
+
+from __future__ import annotations
+
+import functools
+import glob
+import json
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..core.parallel import map_ordered
+from ..errors import DataFileError, PqsrError
+from ..io.bags import BagFrame, FrameError, is_bag, read_bag
+from ..io.clouds import PointCloud, read_cloud
+from ..segmentation.objects import SegmentationParams
+
+CLOUD_SUFFIXES = (".pcd", ".ply")
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One cloud to label: a file (read by the worker) or a bag message (decoded here)."""
+
+    source: str
+    frame: int | None = None
+    stamp: int | None = None
+    frame_id: str | None = None
+    topic: str | None = None
+    cloud: PointCloud | None = None
+    error: str | None = None
+
+    @property
+    def key(self) -> tuple[str, int | None]:
+        return (self.source, self.frame)
+
+
+def expand_inputs(inputs: Sequence[str | Path]) -> list[Path]:
+    """Clouds and bags named by paths, folders (their clouds and bags, sorted) and globs.
+
+    Raises
+    ------
+    DataFileError
+        For a path that does not exist, a glob that matches nothing, or a file that is
+        neither a cloud nor a bag.
+    """
+    found: list[Path] = []
+    for given in inputs:
+        text = str(given)
+        if not Path(text).exists() and any(c in text for c in "*?["):
+            matches = sorted(glob.glob(text, recursive=True))
+            if not matches:
+                raise DataFileError(text, "matches no file")
+            paths = [Path(m) for m in matches]
+        else:
+            paths = [Path(text)]
+        for path in paths:
+            if is_bag(path):
+                found.append(path)
+            elif path.is_dir():
+                found += sorted(p for p in path.iterdir()
+                                if p.suffix.lower() in CLOUD_SUFFIXES or is_bag(p))  # fmt: skip
+            elif path.suffix.lower() in CLOUD_SUFFIXES:
+                if not path.exists():
+                    raise DataFileError(path, "no such file")
+                found.append(path)
+            elif not path.exists():
+                raise DataFileError(path, "no such file or folder")
+            else:
+                raise DataFileError(path, "neither a cloud (.pcd, .ply) nor a ROS bag")
+    return found
+
+
+def frames(
+    paths: Sequence[Path],
+    topic: str | None = None,
+    every: int = 1,
+    start: float | None = None,
+    end: float | None = None,
+) -> Iterator[Frame]:
+    """Every frame of the inputs, in order: a cloud file is one frame (``frame`` None); a
+    bag's messages are read lazily (:func:`pqsr.io.bags.read_bag`). A bag that cannot be
+    opened is one frame with an ``error``."""
+    for path in paths:
+        if not is_bag(path):
+            yield Frame(str(path))
+            continue
+        try:
+            for item in read_bag(path, topic, every, start, end):
+                if isinstance(item, BagFrame):
+                    yield Frame(item.source, item.index, item.stamp, item.frame_id, item.topic,
+                                item.cloud)  # fmt: skip
+                else:
+                    index = item.index if isinstance(item, FrameError) else None
+                    yield Frame(str(path), index, error=str(item))
+        except DataFileError as error:
+            yield Frame(str(path), error=str(error))
+
+
+def load_recognizer(
+    model_file: bytes, source: str, params: SegmentationParams, seed: int, unknown: bool
+):
+    """A :class:`~pqsr.pipeline.recognizer.Recognizer` from a model file's bytes (each worker's setup:
+    the bytes travel, not a path, so a cluster needs no shared file system for them)."""
+    from ..errors import KnowledgeFileError
+    from ..io.files import parse_json
+    from ..models.registry import model_from_data
+    from .recognizer import Recognizer
+
+    model = model_from_data(parse_json(model_file, source, KnowledgeFileError), source)
+    recognizer = Recognizer(model, params, seed)
+    recognizer.unknown = unknown
+    return recognizer
+
+
+def detect_frame(recognizer, frame: Frame) -> dict:
+    """One frame's JSON line (see the module docstring); never raises for bad input."""
+    head = {"source": frame.source, "frame": frame.frame, "stamp": frame.stamp}
+    if frame.error is not None:
+        return {**head, "error": frame.error}
+    try:
+        cloud = frame.cloud if frame.cloud is not None else read_cloud(frame.source)
+        detection = recognizer.detect_cloud(cloud, _scene_id(frame))
+    except PqsrError as error:
+        return {**head, "error": str(error)}
+    except ValueError as error:
+        return {**head, "error": f"{frame.source}: {error}"}
+    segmented = detection.segmented
+    segmentation = segmented.segmentation
+    objects = []
+    labels = detection.labels
+    for i, obj in enumerate(segmented.scene.objects[1:], start=1):
+        objects.append({
+            "id": obj.id,
+            "box": {"centre": obj.centre.tolist(), "extents": obj.extents.tolist(),
+                    "yaw": float(obj.yaw)},
+            "n_points": len(segmented.indices[i - 1]),
+            "distribution": dict(zip(detection.classes, detection.reranked[i].tolist(),
+                                     strict=True)),
+            "label": labels[i - 1],
+        })  # fmt: skip
+    return {
+        **head, "frame_id": frame.frame_id, "topic": frame.topic,
+        "table": {"plane": list(segmentation.plane.model),
+                  "T_table_cloud": segmentation.T_table_cloud.tolist(),
+                  "size": segmentation.table_size.tolist()},
+        "objects": objects, "classes": list(detection.classes),
+    }  # fmt: skip
+
+
+def _scene_id(frame: Frame) -> str:
+    stem = Path(frame.source).stem
+    return stem if frame.frame is None else f"{stem}_{frame.frame}"
+
+
+@dataclass
+class BatchSummary:
+    """What :func:`detect_many` did: frames labelled, failed (with their first errors), left
+    out because an earlier run wrote them, and the seconds it took."""
+
+    done: int = 0
+    failed: int = 0
+    skipped: int = 0
+    seconds: float = 0.0
+    errors: list[str] | None = None
+
+
+def written_keys(path: Path) -> set[tuple[str, int | None]]:
+    """The (source, frame) of every complete line of a results file (a last line cut short by
+    an interrupted run is not counted, and is removed by :func:`detect_many`)."""
+    keys = set()
+    with open(path, "rb") as stream:
+        for line in stream:
+            if not line.endswith(b"\n"):
+                break
+            try:
+                entry = json.loads(line)
+                keys.add((entry["source"], entry["frame"]))
+            except (ValueError, KeyError, TypeError):
+                raise DataFileError(path, "not a pqsr detect results file (JSON lines)") from None
+    return keys
+
+
+def detect_many(
+    inputs: Sequence[str | Path],
+    model: str | Path,
+    out: str | Path,
+    params: SegmentationParams | None = None,
+    seed: int = 0,
+    unknown: bool = True,
+    topic: str | None = None,
+    every: int = 1,
+    start: float | None = None,
+    end: float | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: Callable[[int, int, int], None] | None = None,
+) -> BatchSummary:
+    """Label every frame of the inputs with one model, one JSON line a frame into ``out``.
+
+    Parameters
+    ----------
+    inputs : sequence of str or Path
+        Clouds, folders, globs and bags (:func:`expand_inputs`).
+    model : str or Path
+        A model file from ``pqsr train``.
+    out : str or Path
+        The JSON lines file; it must not exist, unless ``resume``.
+    workers, scheduler
+        As :func:`pqsr.core.parallel.map_ordered`: the output is the same however it runs.
+    resume : bool
+        Continue ``out``: frames it already holds are left out.
+    progress : callable (done, failed, skipped), optional
+
+    Raises
+    ------
+    DataFileError
+        For an input that does not exist, a bad model file, or ``out`` existing without
+        ``resume``. Bad frames are not raised: they are lines with an ``error``.
+    """
+    from ..io.files import read_bytes
+
+    began = time.perf_counter()
+    out = Path(out)
+    paths = expand_inputs(inputs)
+    params = SegmentationParams() if params is None else params
+    model_file = read_bytes(model)
+    # A bad model file fails here, once, naming it; the serial loop uses this recognizer,
+    # each worker loads its own from the same bytes.
+    loaded = load_recognizer(model_file, str(model), params, seed, unknown)
+    done_before: set = set()
+    regular = out.is_file() or not out.exists()  # a FIFO or /dev/stdout is written as a stream
+    if regular and out.exists() and not resume:
+        raise DataFileError(out, "exists; give --resume to continue it, or another --out")
+    if resume and regular and out.exists():
+        done_before = written_keys(out)
+        _cut_partial_line(out)
+    summary = BatchSummary(errors=[])
+    skipped = 0
+
+    def todo() -> Iterator[Frame]:
+        nonlocal skipped
+        for frame in frames(paths, topic, every, start, end):
+            if frame.key in done_before:
+                skipped += 1
+                continue
+            yield frame
+
+    setup: Callable[[], Any] = functools.partial(
+        load_recognizer, model_file, str(model), params, seed, unknown
+    )
+    if workers == 1 and scheduler is None:
+        setup = functools.partial(_same, loaded)
+    with open(out, "a", encoding="utf-8") as stream:
+        for line in map_ordered(detect_frame, todo(), setup, workers, scheduler, batch=4):
+            stream.write(json.dumps(line, separators=(",", ":")) + "\n")
+            stream.flush()
+            if "error" in line:
+                summary.failed += 1
+                if len(summary.errors) < 20:  # type: ignore[arg-type]
+                    summary.errors.append(line["error"])  # type: ignore[union-attr]
+            else:
+                summary.done += 1
+            if progress is not None:
+                progress(summary.done, summary.failed, skipped)
+        if regular:
+            os.fsync(stream.fileno())
+    summary.skipped = skipped
+    summary.seconds = time.perf_counter() - began
+    return summary
+
+
+def _same(value: Any) -> Any:
+    return value
+
+
+def _cut_partial_line(path: Path) -> None:
+    """Drop a last line without its newline (a run killed while writing it)."""
+    with open(path, "rb+") as stream:
+        data = stream.read()
+        end = data.rfind(b"\n") + 1
+        if end != len(data):
+            stream.truncate(end)

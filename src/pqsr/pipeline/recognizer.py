@@ -1,0 +1,182 @@
+"""From a cloud file to labelled objects: the whole flow, top to bottom.
+
+:meth:`Recognizer.detect` is the program::
+
+    cloud file -> segments -> features -> distributions -> context -> labels
+    read_cloud, segment_cloud, scene_from_segmentation   model.perceive   model.recognise
+
+The model is any complete model (:mod:`pqsr.models.registry`): one trained by ``pqsr train`` on
+annotated boxes (whose features a segment's box gives too) or on labelled clouds, or the paper
+model made of the older ``train-perception`` and ``learn`` files (:func:`legacy_model`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..core.scene import TABLE_CLASS
+from ..errors import DataFileError
+from ..io.clouds import PointCloud, read_cloud
+from ..models.base import UNKNOWN, SceneModel
+from ..models.paper import PaperModel
+from ..perception.classifier import FeatureClassifier
+from ..perception.features import CLOUD_FEATURES
+from ..perception.front_ends import Observation
+from ..perception.segmented_cloud import SegmentedCloud, scene_from_segmentation
+from ..relations.knowledge import SpatialKnowledge
+from ..segmentation.objects import SegmentationParams, segment_cloud
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """The labelled objects of one cloud.
+
+    Attributes
+    ----------
+    segmented : SegmentedCloud
+    classes : tuple of str
+        Columns of the distributions.
+    perception : ndarray of shape (k, C)
+        Perception's distribution of every object of ``segmented.scene`` (the table first).
+    reranked : ndarray of shape (k, C)
+        After spatial context.
+    unknown : ndarray of bool, shape (k,)
+        Objects unlike every known class (never the table); all False with Unknown off.
+    """
+
+    segmented: SegmentedCloud
+    classes: tuple[str, ...]
+    perception: np.ndarray
+    reranked: np.ndarray
+    unknown: np.ndarray
+
+    @property
+    def labels_before(self) -> list[str]:
+        """Perception's label of every segment (not the table)."""
+        return [self.classes[int(i)] for i in np.argmax(self.perception[1:], axis=1)]
+
+    @property
+    def labels(self) -> list[str]:
+        """The re-ranked label of every segment (not the table), or ``Unknown``."""
+        best = np.argmax(self.reranked[1:], axis=1)
+        return [
+            UNKNOWN if unknown else self.classes[int(i)]
+            for i, unknown in zip(best, self.unknown[1:], strict=True)
+        ]
+
+    def to_document(self) -> dict:
+        """``pqsr detect``'s JSON: the segmentation, and per segment both distributions, the
+        labels and whether it is Unknown."""
+        document = self.segmented.to_document()
+        for i, entry in enumerate(document["segments"], start=1):
+            entry["perception"] = dict(zip(self.classes, self.perception[i].tolist(), strict=True))
+            entry["reranked"] = dict(zip(self.classes, self.reranked[i].tolist(), strict=True))
+            entry["label_before"] = self.labels_before[i - 1]
+            entry["label"] = self.labels[i - 1]
+            entry["unknown"] = bool(self.unknown[i])
+        document["classes"] = list(self.classes)
+        return document
+
+
+def legacy_model(perception: FeatureClassifier, knowledge: SpatialKnowledge) -> SceneModel:
+    """A paper model made of a ``train-perception`` file and a ``learn`` file.
+
+    Its perception is the given classifier (trained on cloud features), its context the given
+    knowledge; it has no Unknown threshold and no calibration.
+    """
+    unknown = [str(c) for c in perception.classes_ if c not in knowledge.classes_]
+    if unknown:
+        raise ValueError(f"the knowledge has no classes {', '.join(unknown)} that the "
+                         "perception knows")  # fmt: skip
+    model = PaperModel(relation_params=knowledge.relation_params_, fi_floor=knowledge.fi_floor)
+    indexed = FeatureClassifier(**perception.get_params())
+    for name, value in vars(perception).items():
+        if name.endswith("_") or name == "_cholesky":
+            setattr(indexed, name, value)
+    indexed.classes_ = np.array([knowledge.classes_.index(str(c)) for c in perception.classes_])
+    model.perception_, model.knowledge_ = indexed, knowledge
+    model.classes_, model.features_ = knowledge.classes_, CLOUD_FEATURES
+    model.training_, model.calibration_, model.unknown_threshold_ = {}, None, -np.inf
+    return model
+
+
+@dataclass
+class Recognizer:
+    """A fitted model for clouds: ``detect(path)`` labels the objects of a cloud file.
+
+    Parameters
+    ----------
+    model : SceneModel
+        From ``pqsr train`` (:func:`pqsr.models.registry.load_model`), with the box front end's
+        features (measured here from each segment's box) or the cloud front end's; or made of
+        the older perception and knowledge files (:meth:`from_files`).
+    params : SegmentationParams
+    seed : int
+        Seed of the plane RANSAC.
+    unknown : bool, default True
+        Label segments unlike every known class ``Unknown``.
+    """
+
+    model: SceneModel
+    params: SegmentationParams = field(default_factory=SegmentationParams)
+    seed: int = 0
+    unknown: bool = True
+
+    def __post_init__(self) -> None:
+        missing = [f for f in self.model.features_ if f not in CLOUD_FEATURES]
+        if missing:
+            raise ValueError(
+                f"the model takes features a cloud does not give: {', '.join(missing)}"
+            )
+
+    @classmethod
+    def from_files(
+        cls,
+        perception: str | Path,
+        knowledge: str | Path,
+        params: SegmentationParams | None = None,
+        seed: int = 0,
+    ) -> Recognizer:
+        """Load a perception file and a knowledge file; errors name the file at fault."""
+        model, features = FeatureClassifier.load(perception)
+        if list(features) != list(CLOUD_FEATURES):
+            raise DataFileError(perception, f"its features {features} are not the cloud features")
+        kb = SpatialKnowledge.load(knowledge)
+        try:
+            scene_model = legacy_model(model, kb)
+        except ValueError as error:
+            raise DataFileError(knowledge, str(error)) from None
+        return cls(scene_model, SegmentationParams() if params is None else params, seed)
+
+    def observe(self, segmented: SegmentedCloud) -> Observation:
+        """The segments as an observation with the model's features (the table first)."""
+        rows = np.vstack([segmented.table_features, segmented.features])
+        columns = [CLOUD_FEATURES.index(f) for f in self.model.features_]
+        scene = segmented.scene
+        k = len(scene)
+        return Observation(scene, np.ones(k, dtype=bool), rows[:, columns],
+                           np.full(k, -1, dtype=int), scene.id, self.model.classes_,
+                           self.model.features_)  # fmt: skip
+
+    def detect(self, path: str | Path) -> Detection:
+        """Label the objects of a cloud file."""
+        path = Path(path)
+        return self.detect_cloud(read_cloud(path), path.stem)
+
+    def detect_cloud(self, cloud: PointCloud, scene_id: str = "cloud") -> Detection:
+        """Label the objects of a cloud (from a file, a ROS message or an array)."""
+        segmentation = segment_cloud(cloud, self.params, self.seed)  # cloud -> segments
+        segmented = scene_from_segmentation(cloud, segmentation, scene_id)  # -> features
+        observed = self.observe(segmented)
+        perceived = self.model.perceive(observed)  # -> distributions
+        classes = self.model.classes_
+        perceived[0] = 1.0 / len(classes)
+        if TABLE_CLASS in classes:  # the segmentation found the table: it is one
+            perceived[0] = np.eye(len(classes))[classes.index(TABLE_CLASS)]
+        result = self.model.recognise(observed, perceived)  # -> context
+        unknown = result.unknown.copy() if self.unknown else np.zeros(len(observed.scene), bool)
+        unknown[0] = False
+        return Detection(segmented, classes, result.before, result.after, unknown)  # -> labels

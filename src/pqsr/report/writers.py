@@ -1,0 +1,394 @@
+"""Evaluation output: the JSON document (schema ``pqsr-evaluation``) and the PNG report folder."""
+
+from __future__ import annotations
+
+import json
+import platform
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .._version import __version__
+from ..errors import DataFileError
+from ..io.atomic import all_or_none, read_back, write_text_atomic
+
+if TYPE_CHECKING:
+    from ..evaluation.runs import Fold, Predictions
+    from ..perception.front_ends import Observer
+    from .figures import ReportFigures
+
+SCHEMA_NAME = "pqsr-evaluation"
+SCHEMA_VERSION = 2
+
+
+def versions() -> dict[str, str]:
+    """Versions of pqsr, Python and the numerical libraries, for the record."""
+    import scipy
+    import sklearn
+
+    return {
+        "pqsr": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "scikit-learn": sklearn.__version__,
+    }
+
+
+def evaluation_schema() -> dict:
+    """The JSON Schema of :func:`evaluation_document`'s output (shipped with the package)."""
+    text = resources.files("pqsr").joinpath("schemas/evaluation.schema.json").read_text("utf-8")
+    return json.loads(text)
+
+
+def evaluation_document(results: Mapping[str, tuple[dict, object]], split: dict) -> dict:
+    """The ``--json`` document: schema tag, the first model's pooled figures at the top level,
+    every model's under ``models`` when there are several, the split and the versions."""
+    names = list(results)
+    document = {"schema": SCHEMA_NAME, "schema_version": SCHEMA_VERSION, **results[names[0]][0],
+                "split": split, "versions": versions()}  # fmt: skip
+    if len(names) > 1:
+        document["models"] = {name: results[name][0] for name in names}
+    return document
+
+
+def write_evaluation(
+    results: dict,
+    split: dict,
+    folds: Sequence[Fold],
+    observer: Observer,
+    json_path: str | Path | None = None,
+    report_dir: str | Path | None = None,
+    predictions_path: str | Path | None = None,
+) -> list[Path]:
+    """Write an evaluation's ``--json`` document, its ``--report`` pictures and its
+    ``--predictions`` table (:func:`predictions_csv`), as asked: all of them, or none when one
+    fails.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    with all_or_none():
+        written = []
+        if predictions_path is not None:
+            write_text_atomic(predictions_path, predictions_csv(results))
+            written.append(Path(predictions_path))
+        return written + _write_evaluation(results, split, folds, observer, json_path, report_dir)
+
+
+def _write_evaluation(results, split, folds, observer, json_path, report_dir) -> list[Path]:
+    written: list[Path] = []
+    if json_path is not None:
+        write_json(json_path, evaluation_document(results, split))
+        written.append(Path(json_path))
+    if report_dir is not None:
+        from .figures import report_figures
+
+        figures = report_figures(results, folds, observer)
+        pictures = write_png_report(report_dir, figures)
+        written += [path for paths in pictures.values() for path in paths]
+        written.append(
+            write_html_report(Path(report_dir) / "report.html", results, split, figures, pictures)
+        )
+    return written
+
+
+PREDICTION_COLUMNS: tuple[str, ...] = (
+    "model", "fold", "scene", "object", "true", "before", "after", "true_before", "true_after",
+)  # fmt: skip
+"""Columns of :func:`predictions_csv`: the model and fold, the object, its true class, the
+answer of perception alone and with context, and the probability each gave the true class."""
+
+
+def predictions_csv(results: Mapping[str, tuple[dict, Predictions]]) -> str:
+    """Every evaluated object's answers, one CSV row per model, fold and object.
+
+    Parameters
+    ----------
+    results : dict of model name to (report, pooled predictions)
+        As :func:`pqsr.evaluation.runs.run_evaluation` returns them.
+
+    Returns
+    -------
+    str
+        A header of :data:`PREDICTION_COLUMNS`, then the rows in the order of the folds.
+        Probabilities are written with 6 digits.
+    """
+    import csv
+    import io
+
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(PREDICTION_COLUMNS)
+    for name, (report, pooled) in results.items():
+        classes = report["settings"]["classes"]  # the class indices' names, in order
+        folds = [f["name"] for f in report["folds"] for _ in range(f["n_objects"])]
+        y = pooled.y
+        answers = zip(pooled.before.argmax(axis=1), pooled.after.argmax(axis=1), strict=True)
+        true_before = pooled.before[np.arange(len(y)), y]
+        true_after = pooled.after[np.arange(len(y)), y]
+        for row in zip(folds, pooled.scene_ids, pooled.object_ids, y, answers, true_before,
+                       true_after, strict=True):  # fmt: skip
+            fold, scene, obj, truth, (before, after), p_before, p_after = row
+            writer.writerow([name, fold, scene, obj, classes[truth], classes[before],
+                             classes[after], f"{p_before:.6f}", f"{p_after:.6f}"])  # fmt: skip
+    return buffer.getvalue()
+
+
+def write_json(path: str | Path, document: dict) -> None:
+    """Write a document as indented JSON, atomically; NaN is written as null."""
+    write_text_atomic(path, json.dumps(_finite(document), indent=1) + "\n")
+
+
+def _finite(value):
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
+def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str, list[Path]]:
+    """Draw the report's pictures into ``directory`` (created if needed).
+
+    * ``tables_<model>.png``: Table 2 and Table 3 analogues side by side, for each model;
+    * ``field_<relation>_<reference>[_<target>].png``: the paper's fields
+      (:data:`pqsr.report.figures.PAPER_FIELDS`);
+    * ``learned_<reference>_<target>.png``, when the learned model uses context: its fields
+      (:data:`pqsr.report.figures.LEARNED_FIELDS`);
+    * ``scene.png``: the evaluated scene where context changed most labels, with the
+      perceived and re-ranked labels and the errors marked.
+
+    Returns
+    -------
+    dict of str to list of Path
+        The files written, under ``"tables:<model>"``, ``"fields"``, ``"learned"`` and
+        ``"scene"``.
+    """
+    from .plots import plot_field, plot_scene, plot_tables
+
+    directory = Path(directory)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise DataFileError(
+            directory, f"cannot create the report folder ({error.strerror})"
+        ) from None
+    written: dict[str, list[Path]] = {}
+    for name, (table2, table3, titles) in figures.tables.items():
+        written[f"tables:{name}"] = [
+            plot_tables([table2, table3], figures.classes, directory / f"tables_{name}.png", titles)
+        ]
+    written["fields"] = [plot_field(f, directory / f"{f.name}.png") for f in figures.fields]
+    written["learned"] = [
+        plot_field(f, directory / f"{f.name}.png") for f in figures.learned_fields
+    ]
+    written["scene"] = (
+        [plot_scene(figures.scene, directory / "scene.png")] if figures.scene is not None else []
+    )
+    return written
+
+
+def _image(path: Path) -> str:
+    import base64
+
+    data = base64.b64encode(read_back(path)).decode("ascii")
+    return f'<img alt="{path.stem}" src="data:image/png;base64,{data}">'
+
+
+def _html_table(table, classes: Sequence[str], digits: int) -> str:
+    import html
+
+    from ..evaluation.runs import column_best
+
+    values = np.array(table, dtype=float)
+    best = column_best(values)
+    names = [html.escape(c) for c in classes]
+    rows = ["<tr><th>predicted \\ true</th>" + "".join(f"<th>{c}</th>" for c in names) + "</tr>"]
+    for i, name in enumerate(names):
+        cells = []
+        for j, v in enumerate(values[i]):
+            text = "" if not np.isfinite(v) else f"{v:.{digits}f}"
+            cells.append(f'<td class="{"best" if best[i, j] else ""}">{text}</td>')
+        rows.append(f"<tr><th>{name}</th>{''.join(cells)}</tr>")
+    return '<table class="grid">' + "".join(rows) + "</table>"
+
+
+def write_html_report(
+    path: str | Path,
+    results: dict,
+    split: dict,
+    figures: ReportFigures,
+    pictures: dict[str, list[Path]],
+    missed: int | None = None,
+) -> Path:
+    """A self-contained HTML report (pictures embedded): the models' figures side by side,
+    Tables 2 and 3 of each, the potential fields, and a labelled scene, each with a sentence
+    on what it shows.
+
+    Parameters
+    ----------
+    results : dict of model name to (report, pooled)
+    split : dict
+    figures : ReportFigures
+    pictures : dict with keys "tables:<model>", "fields", "learned", "scene" (lists of PNGs)
+        As :func:`write_png_report` returns it.
+    missed : int, optional
+        Annotated objects of the class set that no segment matched (the demo's clouds).
+    """
+    import html
+
+    path = Path(path)
+    classes = figures.classes
+    names = list(results)
+    rows = []
+    for name in names:
+        report = results[name][0]
+        rows.append(
+            f"<tr><th>{html.escape(name)}</th>"
+            + "".join(
+                f"<td>{report[f'{k}_{w}']:.3f}</td>"
+                for k in ("accuracy", "macro_f1", "log_loss")
+                for w in ("before", "after")
+            )
+            + f"<td>{report['context_changes']['corrected']}</td>"
+            + f"<td>{report['context_changes']['overruled']}</td>"
+            + f"<td>{report['n_objects']}</td>"
+            + f"<td>{html.escape(report['model']['context'])}</td></tr>"
+        )
+    sections = [f"<h1>{html.escape(_title(split))}</h1>", f"<p>{_what_was_run(split, missed)}</p>"]
+    sections.append(
+        '<section id="summary"><h2>Accuracy before and after</h2>'
+        "<p><em>Before</em> is perception alone, <em>after</em> perception re-ranked with "
+        "spatial context; log-loss is the mean of -log(probability of the true class), lower "
+        "is better. <em>Put right</em> counts the objects perception had wrong and context "
+        "right, <em>overruled</em> the right answers context changed to wrong ones.</p>"
+        '<table class="grid">'
+        "<tr><th>model</th><th>accuracy before</th><th>accuracy after</th>"
+        "<th>macro-F1 before</th><th>macro-F1 after</th><th>log-loss before</th>"
+        "<th>log-loss after</th><th>put right</th><th>overruled</th><th>objects</th>"
+        "<th>context</th></tr>" + "".join(rows) + "</table></section>"
+    )
+    for name in names:
+        report = results[name][0]
+        third = (
+            "mean score P × FI, perception times field intensity, unnormalised as in the paper"
+            if report["model"]["name"] == "paper"
+            else "mean re-ranked probability"
+        )
+        sections.append(
+            f'<section id="tables-{html.escape(name)}"><h2>Tables 2 and 3, model '
+            f"{html.escape(name)}</h2>"
+            "<p>Each column is a true class, each row a class the model could say: a cell is "
+            "the mean score the model gave to its row's class over the objects of its column's "
+            "class. The shaded cell is the column's highest; the paper's test is that it lies on "
+            "the diagonal for every class.</p>"
+            "<h3>Table 2: perception alone, mean probability</h3>"
+            + _html_table(report["table2"]["mean_probability"], classes, 3)
+            + f"<h3>Table 3: with context, {third}</h3>"
+            + _html_table(report["table3"]["mean_score"], classes, 4)
+            + "</section>"
+        )
+    fields = []
+    for figure, picture in zip(figures.fields, pictures.get("fields", []), strict=False):
+        peak = float(figure.grid.values.max())
+        empty = (
+            '<p class="note">Nearly empty: no such pair was seen in the training scenes '
+            f"(the largest value, {peak:.4f}, is the smoothing).</p>"
+            if peak < 0.01
+            else ""
+        )
+        fields.append(f"<figure>{_image(picture)}{empty}</figure>")
+    sections.append(
+        '<section id="fields"><h2>Spatial potential fields, learned from the training scenes'
+        "</h2><p>Seen from above, a reference object of typical size sits at the origin "
+        "(cyan box) and the viewer stands below the picture. The colour at each point is how "
+        "strongly an object placed there stands in the relation to the reference, weighted by "
+        "how often the training scenes had such a pair: bright where that class is expected. "
+        "These are the paper's Fig. 2 fields and two that tell mice from mugs.</p>"
+        + "".join(fields)
+        + "</section>"
+    )
+    alpha = figures.learned_alpha
+    if pictures.get("learned") and alpha:
+        sections.append(
+            '<section id="learned-fields"><h2>What the learned context uses</h2>'
+            f"<p>Its weight against perception, chosen on the training desks: alpha = "
+            f"{alpha:.2f}. Red: a reference of the named class at that offset speaks for the "
+            "target class, blue: against it. The seams along x = 0 and y = 0 are where a target "
+            "passes from one side of the reference to the other (left of to right of, behind to "
+            "in front of): the relations are defined by sides. Inside the reference's footprint "
+            "on and above take over, and saturate.</p>"
+            + "".join(_image(p) for p in pictures["learned"])
+            + "</section>"
+        )
+    elif "learned" in results:
+        sections.append(
+            '<section id="learned-fields"><h2>What the learned context uses</h2><p>Nothing '
+            "here: on these training desks the learned context did not beat perception alone "
+            "on held-out desks (its weight is 0), so the learned model uses perception alone "
+            "and its fields are not shown.</p></section>"
+        )
+    sections.append(
+        '<section id="scene"><h2>One evaluation scene</h2>'
+        "<p>Seen from above: the table's outline and each object's box, numbered; the list "
+        "beside gives each object's perceived and re-ranked label (perceived -> re-ranked) and, "
+        "where the re-ranked one is wrong, the true class. Wrong objects are red.</p>"
+        + "".join(_image(p) for p in pictures.get("scene", []))
+        + "</section>"
+    )
+    versions_text = ", ".join(f"{k} {v}" for k, v in versions().items())
+    sections.append(f"<footer><p>{html.escape(versions_text)}</p></footer>")
+    style = (
+        "body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}"
+        "table.grid{border-collapse:collapse;margin:0.5em 0}"
+        "table.grid td,table.grid th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
+        "td.best{background:#d8e8ff;font-weight:bold}img{max-width:100%;margin:0.5em 0}"
+        "figure{display:inline-block;margin:0 1em 1em 0;vertical-align:top;max-width:48%}"
+        "p.note{font-size:90%;color:#555;max-width:30em}"
+    )
+    document = (
+        '<!DOCTYPE html><html><head><meta charset="utf-8"><title>pqsr report</title>'
+        f"<style>{style}</style></head><body>" + "".join(sections) + "</body></html>"
+    )
+    write_text_atomic(path, document)
+    return path
+
+
+def _title(split: dict) -> str:
+    return {
+        "demo": "pqsr demo: the paper's experiment on simulated Kinect V2 desks",
+        "desk": "pqsr evaluation: leave one desk out",
+        "paper": "pqsr evaluation: the paper's protocol, 6 training and 20 evaluation scenes",
+        "explicit": "pqsr evaluation: given training and test scenes",
+    }.get(split.get("kind", ""), "pqsr evaluation")
+
+
+def _what_was_run(split: dict, missed: int | None) -> str:
+    import html
+
+    kind = split.get("kind")
+    if kind == "demo":
+        text = (f"{split['n_train']} training and {split['n_test']} evaluation scenes (seed "
+                f"{split['seed']}); every cloud went through the point-cloud pipeline and its "
+                "segments were matched to the annotations by point indices.")  # fmt: skip
+    elif kind == "desk":
+        text = ("Each desk was evaluated once with models trained on all the other desks "
+                "(a desk's scenes share its owner's habits).")  # fmt: skip
+    elif kind == "paper":
+        text = (f"{split.get('repeats')} random draws (seed {split.get('seed')}) of 6 training "
+                "and 20 evaluation scenes" + (", from different desks" if
+                split.get("desk_disjoint") else "") + ".")  # fmt: skip
+    else:
+        text = "Models trained on the training scenes, evaluated on the test scenes."
+    if missed:
+        text += f" {missed} annotated objects were not segmented and are not scored."
+    sources = ", ".join(split.get("sources", []) or split.get("train_sources", []))
+    return html.escape(text + (f" Scenes: {sources}." if sources else ""))

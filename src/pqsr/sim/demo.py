@@ -1,0 +1,202 @@
+"""The paper's experiment end to end on simulated Kinect V2 desks (``pqsr demo``).
+
+26 scenes of 13 desk owners (two each) are generated (or reused), every cloud goes through the
+whole point-cloud pipeline (support plane, segmentation, boxes, features), segments are matched
+to the annotations by point indices, and, as in the paper, perception and knowledge are
+trained on 6 scenes (the first three owners) and evaluated on the other 20 (ten owners the
+models never saw). Objects the segmentation missed are counted, not scored.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..core.classes import PAPER_CLASSES
+from ..core.scene import DEFAULT_GROUP
+from ..errors import DataFileError
+from ..evaluation.runs import explicit_fold, run_evaluation
+from ..io.annotations import load_scenes
+from ..io.atomic import all_or_none, write_text_atomic
+from ..models.registry import make_model
+from ..perception.front_ends import CloudObserver
+from ..report.figures import report_figures
+from ..report.writers import evaluation_document, write_html_report, write_json, write_png_report
+from .desks import generate_dataset
+
+N_SCENES, N_TRAIN, PER_OWNER = 26, 6, 2
+MANIFEST = "manifest.json"
+LOCK = ".pqsr-demo.lock"
+
+
+def ensure_scenes(
+    folder: Path, n_scenes: int = N_SCENES, seed: int = 0, progress: Callable | None = None
+) -> list[Path]:
+    """The annotation files of the demo's scenes, generated unless the folder already holds
+    exactly the same set.
+
+    ``manifest.json`` records the count, the seed and the SHA-256 of every file of the set; it
+    is removed before a generation starts and written when it ends, so a generation that was
+    interrupted, a file changed since, or a set made with another seed is never reused: it is
+    generated again. Hold :func:`folder_lock` while calling this.
+    """
+    manifest = folder / MANIFEST
+    expected = {"format": "pqsr-demo-scenes", "n_scenes": n_scenes, "seed": seed,
+                "scenes_per_owner": PER_OWNER}  # fmt: skip
+    recorded = _read_manifest(manifest)
+    if recorded is not None and {k: recorded.get(k) for k in expected} == expected:
+        digests = recorded.get("sha256")
+        if (
+            isinstance(digests, dict)
+            and digests
+            and all(
+                isinstance(name, str) and "/" not in name and _sha256(folder / name) == digest
+                for name, digest in digests.items()
+            )
+        ):
+            files = [folder / name for name in recorded.get("files", [])]
+            if len(files) == n_scenes and all(f.name in digests for f in files):
+                return files
+    manifest.unlink(missing_ok=True)
+    files = generate_dataset(n_scenes, seed, folder, PER_OWNER, progress)
+    written = [p for f in files for p in (f, f.with_suffix(".pcd"),
+                                          f.with_suffix(".viewpoint.json"))]  # fmt: skip
+    write_text_atomic(manifest, json.dumps({
+        **expected, "files": [f.name for f in files],
+        "sha256": {p.name: _sha256(p) for p in written},
+    }, indent=1))  # fmt: skip
+    return files
+
+
+def _read_manifest(path: Path) -> dict | None:
+    try:
+        recorded = json.loads(path.read_bytes())
+    except (OSError, ValueError, RecursionError):
+        return None
+    return recorded if isinstance(recorded, dict) else None
+
+
+def _sha256(path: Path) -> str | None:
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as stream:
+            for block in iter(lambda: stream.read(1 << 20), b""):
+                digest.update(block)
+    except OSError:
+        return None
+    return digest.hexdigest()
+
+
+@contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """Hold the demo folder for one run: a second run on the same folder is refused while the
+    first writes it (an advisory lock on ``folder/.pqsr-demo.lock``, released when the
+    process ends, however it ends).
+
+    Raises
+    ------
+    DataFileError
+        When another run holds the folder, or the folder cannot be made.
+    """
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        handle = open(folder / LOCK, "a")  # held for the whole block
+    except OSError as error:
+        raise DataFileError(folder, f"cannot write the demo folder ({error.strerror})") from None
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise DataFileError(
+                folder, "another pqsr demo is writing this folder; wait for it to end or give "
+                "another --out"
+            ) from None  # fmt: skip
+        yield
+    finally:
+        handle.close()
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """What :func:`run_demo` measured and wrote.
+
+    Attributes
+    ----------
+    results : dict of model name to (report, pooled predictions)
+    split : dict
+    document : dict
+        ``results.json``'s content.
+    missed : int
+        Annotated objects of the class set no segment matched (counted, not scored).
+    written : list of Path
+        ``results.json`` and ``report.html``.
+    """
+
+    results: dict
+    split: dict
+    document: dict
+    missed: int
+    written: list[Path]
+
+
+def run_demo(
+    folder: Path,
+    models: Sequence[str] = ("paper", "learned"),
+    n_scenes: int = N_SCENES,
+    n_train: int = N_TRAIN,
+    seed: int = 0,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> DemoResult:
+    """Generate (or reuse), segment, train on ``n_train`` scenes, evaluate on the rest, and
+    write ``results.json`` and ``report.html`` (pictures in ``report_files/``) into ``folder``.
+    """
+    if not 1 <= n_train < n_scenes:
+        raise ValueError(f"need 1 <= train scenes < scenes; got {n_train} of {n_scenes}")
+    if not models:
+        raise ValueError("no models to run")
+    for name in models:
+        make_model(name)  # unknown names fail before any work
+    scene_folder = folder / "scenes"
+
+    def generated(number: int) -> None:
+        if progress is not None:
+            progress("generating scenes", number + 1, n_scenes)
+
+    def segmented(count: int) -> None:
+        if progress is not None:
+            progress("segmenting clouds", count, n_scenes)
+
+    with folder_lock(folder):
+        return _run(folder, scene_folder, models, n_scenes, n_train, seed, generated, segmented)
+
+
+def _run(folder, scene_folder, models, n_scenes, n_train, seed, generated, segmented):
+    files = ensure_scenes(scene_folder, n_scenes, seed, generated)
+    scenes = load_scenes(files)
+    clouds = {s.id: Path(f).with_suffix(".pcd") for s, f in zip(scenes, files, strict=True)}
+    observer = CloudObserver(clouds, PAPER_CLASSES, others="reference", progress=segmented)
+    folds = [explicit_fold(scenes[:n_train], scenes[n_train:])]
+    results = run_evaluation(folds, observer, models)
+    split = {
+        "kind": "demo",
+        "group_pattern": DEFAULT_GROUP,
+        "seed": seed,
+        "n_train": n_train,
+        "n_test": n_scenes - n_train,
+        "sources": [str(scene_folder)],
+    }
+    document = evaluation_document(results, split)
+    figures = report_figures(results, folds, observer)
+    missed = sum(len(v) for v in observer.missed.values())
+    with all_or_none():
+        write_json(folder / "results.json", document)
+        pictures = write_png_report(folder / "report_files", figures)
+        report = write_html_report(
+            folder / "report.html", results, split, figures, pictures, missed
+        )
+    return DemoResult(results, split, document, missed, [folder / "results.json", report])

@@ -1,0 +1,534 @@
+"""Simulated office desks seen through a Kinect V2, with annotations in the KTH format.
+
+Desks (:func:`generate_desk`) are drawn per *owner* (:class:`Owner`: handedness, where the mug
+and the phone go, one or two monitors or a laptop, how much clutter) under a seed. Sizes and
+relative placements are calibrated on the statistics of the 351 real KTH desks in
+``shared/data`` (medians and spreads below; no real data is copied): e.g. monitors stand 0.23 m
+behind the keyboard, the mouse 0.33 m to its right (98 % of desks), mugs on the owner's side.
+
+Every object is built from primitives (:class:`Primitive`: upright boxes, vertical cylinders,
+ellipsoids): a monitor is a panel on a neck on a base, a mug a cylinder with a handle, a mouse
+an ellipsoid, a keyboard a thin slab, a phone a handset on a base or a flat mobile, a lamp a
+foot, a pole and a head. The frame is the KTH table frame: origin at the table's near-left
+corner, z = 0 on the top, +x to the seated user's right, +y away from the user; the floor is at
+``-table_height`` and a wall stands behind the desk.
+
+The sensor (:func:`scan`): 512 x 424 pixels, 70.6 x 60 degrees field of view, depth range
+0.5-4.5 m, at a person's or robot's eye height 1.0-1.6 m above the floor in front of the desk,
+looking down at it. Every pixel's ray is cast against every primitive (occlusion is real);
+depth noise along the ray has standard deviation ``0.0015 + 0.0025 (z - 0.5)^2`` metres at
+depth z (2 mm at 1 m, 7 mm at 2 m); returns are missing (NaN) where the surface is seen at
+more than 80 degrees from its normal, at depth edges (a neighbour 3 cm nearer or farther, half
+of them), and at random (1 %); each point has its surface's colour, shaded by the angle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..core.geometry import footprint_corners, yaw_rotation
+from ..core.scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, plane_patch
+
+WIDTH, HEIGHT = 512, 424
+FOV_X, FOV_Y = np.deg2rad(70.6), np.deg2rad(60.0)
+MIN_RANGE, MAX_RANGE = 0.5, 4.5
+GRAZING = np.cos(np.deg2rad(80.0))
+EDGE_JUMP = 0.03
+
+# Calibration from the real KTH desks (median extents (long, short, height) in metres, their
+# spread, and the position relative to the keyboard's centre: x to the right, y away).
+SIZES = {
+    "Keyboard": ((0.445, 0.150, 0.030), (0.03, 0.01, 0.006)),
+    "Monitor": ((0.549, 0.203, 0.470), (0.06, 0.03, 0.05)),
+    "Mouse": ((0.115, 0.065, 0.038), (0.01, 0.006, 0.004)),
+    "Mug": ((0.090, 0.090, 0.105), (0.008, 0.008, 0.012)),
+    "Telephone": ((0.230, 0.190, 0.090), (0.02, 0.02, 0.01)),
+    "Mobile": ((0.140, 0.070, 0.010), (0.01, 0.005, 0.002)),
+    "Papers": ((0.297, 0.210, 0.015), (0.02, 0.01, 0.008)),
+    "Book": ((0.252, 0.189, 0.060), (0.04, 0.03, 0.02)),
+    "Laptop": ((0.340, 0.240, 0.220), (0.03, 0.02, 0.02)),
+    "Bottle": ((0.070, 0.070, 0.230), (0.008, 0.008, 0.03)),
+    "Lamp": ((0.180, 0.160, 0.450), (0.02, 0.02, 0.06)),
+}
+MONITOR_BEHIND = (0.23, 0.05)  # metres behind the keyboard, spread
+MOUSE_SIDE = (0.33, 0.05)
+COLOURS = {
+    "Table": (150, 120, 90), "Keyboard": (40, 40, 45), "Monitor": (25, 25, 30),
+    "Mouse": (60, 60, 70), "Mug": (200, 60, 50), "Telephone": (95, 90, 110),
+    "Mobile": (20, 20, 20), "Papers": (240, 240, 235), "Book": (60, 90, 160),
+    "Laptop": (150, 150, 155), "Bottle": (60, 160, 80), "Lamp": (220, 200, 60),
+    "floor": (110, 100, 90), "wall": (225, 225, 220),
+}  # fmt: skip
+CLASS_MAP = {"Telephone": "Phone", "Mobile": "Phone"}
+
+
+@dataclass(frozen=True)
+class Owner:
+    """The habits of a desk's owner, which all of their scenes share (``mobile``: how often
+    the phone on the desk is their mobile rather than the desk phone)."""
+
+    right_handed: bool
+    mug_right: bool
+    phone_right: bool
+    two_monitors: bool
+    laptop: bool
+    mobile: float
+    clutter: int
+    keyboard_shift: float
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator) -> Owner:
+        right = bool(rng.random() < 0.9)
+        return cls(
+            right_handed=right,
+            mug_right=bool(rng.random() < 0.7),
+            phone_right=bool(rng.random() < 0.35),
+            two_monitors=bool(rng.random() < 0.4),
+            laptop=bool(rng.random() < 0.3),
+            mobile=float(rng.uniform(0.1, 0.5)),
+            clutter=int(rng.integers(1, 4)),
+            keyboard_shift=float(rng.normal(0.0, 0.12)),
+        )
+
+
+@dataclass(frozen=True)
+class Primitive:
+    """A solid: ``kind`` "box" (extents), "cylinder" (radius, radius, height, vertical axis) or
+    "ellipsoid" (semi-axes); centre and yaw in the table frame; its object's index (-1: none)."""
+
+    kind: str
+    centre: tuple[float, float, float]
+    yaw: float
+    size: tuple[float, float, float]
+    colour: tuple[int, int, int]
+    owner: int = -1
+
+
+@dataclass
+class Desk:
+    """A generated desk: the annotated objects (in order) and the solids they are made of."""
+
+    length: float
+    width: float
+    table_height: float
+    objects: list[tuple[str, np.ndarray, float, np.ndarray]] = field(default_factory=list)
+    primitives: list[Primitive] = field(default_factory=list)
+
+    def add(self, name: str, centre, yaw: float, extents, parts: list[Primitive]) -> None:
+        """An annotated object (name, box centre, yaw, box extents) and its solids."""
+        index = len(self.objects)
+        self.objects.append((name, np.asarray(centre, float), float(yaw), np.asarray(extents)))
+        for part in parts:
+            self.primitives.append(
+                Primitive(part.kind, part.centre, part.yaw, part.size, part.colour, index)
+            )
+
+    def footprints_free(self, centre, extents, yaw: float, margin: float = 0.02) -> bool:
+        """No other object's footprint overlaps this one's (separating axes of rectangles)."""
+        mine = _corners(centre, yaw, np.asarray(extents[:2]) + margin)
+        return not any(
+            _overlap(mine, _corners(other, other_yaw, size[:2]))
+            for _, other, other_yaw, size in self.objects
+        )
+
+
+def _corners(centre, yaw: float, size) -> np.ndarray:
+    return footprint_corners(
+        np.asarray(centre, dtype=float)[None], yaw_rotation(yaw)[None], np.asarray(size)[None]
+    )[0]
+
+
+def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    for polygon in (a, b):
+        for edge in np.diff(np.vstack([polygon, polygon[:1]]), axis=0):
+            axis = np.array([-edge[1], edge[0]])
+            pa, pb = a @ axis, b @ axis
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
+
+
+def _size(name: str, rng: np.random.Generator) -> np.ndarray:
+    median, spread = SIZES[name]
+    return np.maximum(np.asarray(median) + rng.normal(0, spread), 0.005)
+
+
+def _local(centre, yaw: float, offset) -> tuple[float, float, float]:
+    c, s = np.cos(yaw), np.sin(yaw)
+    x, y, z = offset
+    return (centre[0] + c * x - s * y, centre[1] + s * x + c * y, z)
+
+
+def _shape(name: str, centre, yaw: float, e: np.ndarray) -> list[Primitive]:
+    """The solids of an object of class ``name`` with box centre, yaw and extents ``e``."""
+    colour = COLOURS[name]
+    x, y = centre[0], centre[1]
+    if name == "Monitor":
+        panel_height = e[2] * 0.7
+        base = (0.6 * e[1], 0.8 * e[1], 0.02)
+        return [
+            Primitive("box", (x, y, 0.01), yaw, (min(0.25, e[0]), base[1], 0.02), colour),
+            Primitive("box", _local(centre, yaw, (0, 0.02, e[2] * 0.2)), yaw,
+                      (0.05, 0.03, e[2] * 0.4), colour),
+            Primitive("box", _local(centre, yaw, (0, 0.05, e[2] - panel_height / 2)), yaw,
+                      (e[0], 0.03, panel_height), colour),
+        ]  # fmt: skip
+    if name == "Mug":
+        radius = e[1] / 2 * 0.85
+        return [
+            Primitive("cylinder", (x, y, e[2] / 2), 0.0, (radius, radius, e[2]), colour),
+            Primitive("box", _local(centre, yaw, (radius + 0.012, 0, e[2] / 2)), yaw,
+                      (0.024, 0.012, e[2] * 0.6), colour),
+        ]  # fmt: skip
+    if name == "Mouse":
+        return [Primitive("ellipsoid", (x, y, 0.0), yaw, (e[0] / 2, e[1] / 2, e[2]), colour)]
+    if name == "Bottle":
+        return [Primitive("cylinder", (x, y, e[2] / 2), 0.0, (e[0] / 2, e[0] / 2, e[2]), colour)]
+    if name == "Telephone":
+        return [
+            Primitive("box", (x, y, e[2] * 0.3), yaw, (e[0], e[1], e[2] * 0.6), colour),
+            Primitive("box", _local(centre, yaw, (0, e[1] * 0.25, e[2] * 0.8)), yaw,
+                      (e[0], e[1] * 0.3, e[2] * 0.4), colour),
+        ]  # fmt: skip
+    if name == "Laptop":
+        return [
+            Primitive("box", (x, y, 0.01), yaw, (e[0], e[1], 0.02), colour),
+            Primitive("box", _local(centre, yaw, (0, e[1] / 2 - 0.01, e[2] / 2)), yaw,
+                      (e[0], 0.012, e[2]), (30, 30, 35)),
+        ]  # fmt: skip
+    if name == "Lamp":
+        return [
+            Primitive("cylinder", (x, y, 0.015), 0.0, (0.08, 0.08, 0.03), colour),
+            Primitive("box", (x, y, e[2] / 2), yaw, (0.02, 0.02, e[2]), colour),
+            Primitive("box", _local(centre, yaw, (0.04, 0, e[2] - 0.03)), yaw,
+                      (e[0] * 0.8, 0.08, 0.05), colour),
+        ]  # fmt: skip
+    return [Primitive("box", (x, y, e[2] / 2), yaw, tuple(e), colour)]  # a slab or a block
+
+
+def generate_desk(owner: Owner, rng: np.random.Generator) -> Desk:
+    """One scene of an owner's desk: objects placed by the owner's habits, sizes drawn."""
+    desk = Desk(
+        length=float(np.clip(rng.normal(1.6, 0.15), 1.2, 2.0)),
+        width=float(np.clip(rng.normal(0.78, 0.05), 0.65, 0.9)),
+        table_height=float(rng.uniform(0.70, 0.76)),
+    )
+    L, W = desk.length, desk.width
+
+    def place(name: str, x: float, y: float, yaw: float) -> bool:
+        e = _size(name, rng)
+        x = float(np.clip(x, e[0] / 2 + 0.02, L - e[0] / 2 - 0.02))
+        y = float(np.clip(y, e[1] / 2 + 0.02, W - e[1] / 2 - 0.02))
+        centre = np.array([x, y, e[2] / 2])
+        if not desk.footprints_free(centre, e, yaw, margin=0.0):
+            return False
+        desk.add(name, centre, yaw, e, _shape(name, centre, yaw, e))
+        return True
+
+    kx = L / 2 + owner.keyboard_shift + rng.normal(0, 0.03)
+    ky = 0.20 + rng.normal(0, 0.03)
+    place("Keyboard", kx, ky, rng.normal(0, 0.05))
+    monitors = [0.0] if not owner.two_monitors else [-0.3, 0.3]
+    for dx in monitors:
+        behind = rng.normal(*MONITOR_BEHIND) + 0.05
+        place("Monitor", kx + dx + rng.normal(0, 0.03), ky + behind, rng.normal(0, 0.08))
+    side = 1.0 if owner.right_handed else -1.0
+    place("Mouse", kx + side * rng.normal(*MOUSE_SIDE), ky + rng.normal(-0.02, 0.03),
+          rng.normal(0, 0.2))  # fmt: skip
+    mug_side = 1.0 if owner.mug_right else -1.0
+    for _ in range(5):
+        if place("Mug", kx + mug_side * rng.uniform(0.42, 0.62), ky + rng.uniform(0.0, 0.2), 0.0):
+            break
+    phone_side = 1.0 if owner.phone_right else -1.0
+    phone = "Mobile" if rng.random() < owner.mobile else "Telephone"
+    for _ in range(5):
+        if place(phone, kx + phone_side * rng.uniform(0.55, 0.75), ky + rng.uniform(0.05, 0.3),
+                 rng.normal(0, 0.3)):  # fmt: skip
+            break
+    if owner.laptop:
+        place("Laptop", kx - side * 0.6, ky + 0.2, rng.normal(0, 0.1))
+    for _ in range(owner.clutter):
+        name = str(rng.choice(["Papers", "Book", "Bottle", "Lamp"]))
+        for _ in range(10):
+            if place(name, rng.uniform(0.1, L - 0.1), rng.uniform(0.1, W - 0.1),
+                     rng.uniform(-np.pi, np.pi)):  # fmt: skip
+                break
+    return desk
+
+
+@dataclass(frozen=True)
+class Camera:
+    """The sensor pose: ``position`` and ``R_world_camera`` (camera x right, y down, z ahead)."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+
+    @property
+    def viewpoint(self) -> Viewpoint:
+        return Viewpoint(self.position, self.rotation[:, 2])
+
+
+def place_camera(desk: Desk, rng: np.random.Generator) -> Camera:
+    """A person or robot 1.0-1.6 m tall in front of the desk, looking down at it."""
+    eye = rng.uniform(1.0, 1.6) - desk.table_height
+    position = np.array([desk.length / 2 + rng.normal(0, 0.15), -rng.uniform(0.45, 0.8), eye])
+    target = np.array([desk.length / 2 + rng.normal(0, 0.1), desk.width * 0.45, 0.0])
+    return look_at(position, target)
+
+
+def look_at(position, target) -> Camera:
+    """An upright camera (not rolled) at ``position`` looking at ``target``, table frame."""
+    position = np.asarray(position, dtype=float)
+    forward = np.asarray(target, dtype=float) - position
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    return Camera(position, np.column_stack([right, down, forward]))
+
+
+def _environment(desk: Desk) -> list[Primitive]:
+    L, W, H = desk.length, desk.width, desk.table_height
+    return [
+        Primitive("box", (L / 2, W / 2, -0.015), 0.0, (L, W, 0.03), COLOURS["Table"]),
+        Primitive("box", (L / 2, W / 2, -H - 0.01), 0.0, (8.0, 8.0, 0.02), COLOURS["floor"]),
+        Primitive("box", (L / 2, W + 0.35, 0.5), 0.0, (8.0, 0.02, 3.0), COLOURS["wall"]),
+    ]
+
+
+def ray_cast(
+    primitives: list[Primitive], origin: np.ndarray, directions: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest hit of each ray.
+
+    Parameters
+    ----------
+    primitives : list of Primitive
+    origin : ndarray of shape (3,)
+    directions : ndarray of shape (n, 3)
+        Unit ray directions.
+
+    Returns
+    -------
+    distance : ndarray of shape (n,)
+        Along the ray; inf where nothing is hit.
+    which : ndarray of int, shape (n,)
+        Index of the primitive hit, -1 for none.
+    normal : ndarray of shape (n, 3)
+        Unit surface normal at the hit, in the world frame.
+    """
+    n = len(directions)
+    best = np.full(n, np.inf)
+    which = np.full(n, -1)
+    normal = np.zeros((n, 3))
+    for index, part in enumerate(primitives):
+        rotation = yaw_rotation(part.yaw)
+        o = rotation.T @ (origin - np.asarray(part.centre))
+        d = directions @ rotation  # = (R^T d) for each row
+        t, local_normal = _intersect(part.kind, np.asarray(part.size, float), o, d)
+        closer = t < best
+        if closer.any():
+            best[closer] = t[closer]
+            which[closer] = index
+            normal[closer] = local_normal[closer] @ rotation.T
+    return best, which, normal
+
+
+def _intersect(kind: str, size: np.ndarray, o: np.ndarray, d: np.ndarray):
+    """Distance to a primitive in its own frame (inf for a miss) and the local normals."""
+    n = len(d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if kind == "box":
+            half = size / 2
+            t1, t2 = (-half - o) / d, (half - o) / d
+            near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+            t_near, t_far = near.max(axis=1), far.min(axis=1)
+            hit = (t_far >= t_near) & (t_near > 1e-6)
+            axis = near.argmax(axis=1)
+            normal = np.zeros((n, 3))
+            normal[np.arange(n), axis] = -np.sign(d[np.arange(n), axis])
+            return np.where(hit, t_near, np.inf), normal
+        if kind == "ellipsoid":  # the lower half is below the table: only the dome is seen
+            a = size
+            oo, dd = o / a, d / a
+            A = (dd * dd).sum(axis=1)
+            B = 2 * (dd @ oo)
+            C = oo @ oo - 1
+            disc = B * B - 4 * A * C
+            t = (-B - np.sqrt(np.maximum(disc, 0))) / (2 * A)
+            point = o + t[:, None] * d
+            hit = (disc >= 0) & (t > 1e-6) & (point[:, 2] >= 0)
+            normal = point / (a * a)
+            normal /= np.linalg.norm(normal, axis=1, keepdims=True) + 1e-12
+            return np.where(hit, t, np.inf), normal
+        radius, height = size[0], size[2]
+        A = d[:, 0] ** 2 + d[:, 1] ** 2
+        B = 2 * (o[0] * d[:, 0] + o[1] * d[:, 1])
+        C = o[0] ** 2 + o[1] ** 2 - radius**2
+        disc = B * B - 4 * A * C
+        t_side = (-B - np.sqrt(np.maximum(disc, 0))) / (2 * A)
+        z_side = o[2] + t_side * d[:, 2]
+        side = (disc >= 0) & (t_side > 1e-6) & (np.abs(z_side) <= height / 2)
+        t_cap = (np.sign(o[2]) * height / 2 - o[2]) / d[:, 2]
+        cap_point = o[None, :2] + t_cap[:, None] * d[:, :2]
+        cap = (t_cap > 1e-6) & ((cap_point**2).sum(axis=1) <= radius**2) & (abs(o[2]) > height / 2)
+        t = np.where(side, t_side, np.inf)
+        t = np.where(cap & (t_cap < t), t_cap, t)
+        normal = np.zeros((n, 3))
+        side_point = o[None, :2] + t_side[:, None] * d[:, :2]
+        normal[:, :2] = side_point / radius
+        use_cap = cap & (t == t_cap)
+        normal[use_cap] = [0.0, 0.0, np.sign(o[2])]
+        return t, normal
+
+
+def camera_rays(camera: Camera) -> np.ndarray:
+    """Unit ray directions of every pixel, row-major (424 rows of 512), in the world frame."""
+    fx = (WIDTH / 2) / np.tan(FOV_X / 2)
+    fy = (HEIGHT / 2) / np.tan(FOV_Y / 2)
+    u, v = np.meshgrid(np.arange(WIDTH) + 0.5, np.arange(HEIGHT) + 0.5)
+    local = np.column_stack([(u.ravel() - WIDTH / 2) / fx, (v.ravel() - HEIGHT / 2) / fy,
+                             np.ones(u.size)])  # fmt: skip
+    local /= np.linalg.norm(local, axis=1, keepdims=True)
+    return local @ camera.rotation.T
+
+
+def depth_noise(depth: np.ndarray) -> np.ndarray:
+    """Standard deviation (m) of the depth noise at a depth (m): ``0.0015 + 0.0025 (z - 0.5)^2``."""
+    return 0.0015 + 0.0025 * (np.asarray(depth) - 0.5) ** 2
+
+
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """An organised simulated frame: (424 * 512, 3) points with NaN, colours, hit objects."""
+
+    points: np.ndarray
+    colours: np.ndarray
+    object_of: np.ndarray
+    camera: Camera
+
+
+def scan(desk: Desk, camera: Camera, rng: np.random.Generator) -> Scan:
+    """Ray-cast the desk from the camera, with the sensor's noise and missing returns."""
+    objects = desk.primitives
+    everything = [*objects, *_environment(desk)]
+    directions = camera_rays(camera)
+    distance, which, normal = ray_cast(everything, camera.position, directions)
+    depth = distance * (directions @ camera.rotation[:, 2])  # z in the camera frame
+    valid = np.isfinite(distance) & (depth >= MIN_RANGE) & (depth <= MAX_RANGE)
+    cosine = np.abs(np.einsum("ij,ij->i", normal, directions))
+    valid &= cosine >= GRAZING
+    grid = np.where(valid, depth, np.nan).reshape(HEIGHT, WIDTH)
+    jump = np.zeros_like(grid, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        jump[:, 1:] |= np.abs(np.diff(grid, axis=1)) > EDGE_JUMP
+        jump[:, :-1] |= np.abs(np.diff(grid, axis=1)) > EDGE_JUMP
+        jump[1:] |= np.abs(np.diff(grid, axis=0)) > EDGE_JUMP
+        jump[:-1] |= np.abs(np.diff(grid, axis=0)) > EDGE_JUMP
+    valid &= ~(jump.ravel() & (rng.random(len(valid)) < 0.5))
+    valid &= rng.random(len(valid)) >= 0.01
+    noisy = distance + rng.normal(0.0, 1.0, len(distance)) * depth_noise(
+        np.where(valid, depth, 1.0)
+    )
+    points = camera.position + directions * np.where(valid, noisy, np.nan)[:, None]
+    palette = np.array([p.colour for p in everything], dtype=float)
+    shade = 0.55 + 0.45 * cosine[:, None]
+    colours = palette[np.maximum(which, 0)] * shade + rng.normal(0, 4, (len(which), 3))
+    colours = np.clip(np.where(valid[:, None], colours, 0), 0, 255).astype(np.uint8)
+    owners = np.array([p.owner for p in objects] + [-1] * (len(everything) - len(objects)))
+    object_of = np.where(valid & (which >= 0), owners[np.maximum(which, 0)], -1)
+    return Scan(points, colours, object_of, camera)
+
+
+def annotation_scene(desk: Desk, frame: Scan, scene_id: str) -> Scene:
+    """The desk's objects as an annotated scene (table first), with each object's pixels."""
+    table = plane_patch(TABLE_CLASS, [desk.length / 2, desk.width / 2], [desk.length, desk.width])
+    objects, counts = [table], dict[str, int]()
+    for index, (name, centre, yaw, extents) in enumerate(desk.objects):
+        counts[name] = counts.get(name, 0) + 1
+        object_id = name if counts[name] == 1 else f"{name}_{counts[name] - 1}"
+        label = CLASS_MAP.get(name, name)
+        objects.append(SceneObject.from_yaw(object_id, label, centre, yaw, extents,
+                                            np.flatnonzero(frame.object_of == index)))  # fmt: skip
+    return Scene(scene_id, tuple(objects), frame.camera.viewpoint)
+
+
+def simulate_scene(seed: int, owner: Owner, scene_id: str) -> tuple[Desk, Scan, Scene]:
+    """One scene of an owner's desk, scanned: the desk, the frame and its annotation."""
+    rng = np.random.default_rng(seed)
+    desk = generate_desk(owner, rng)
+    camera = place_camera(desk, rng)
+    frame = scan(desk, camera, rng)
+    return desk, frame, annotation_scene(desk, frame, scene_id)
+
+
+def _quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a rotation matrix."""
+    w = np.sqrt(max(1e-12, 1 + np.trace(rotation))) / 2
+    return (float(w), float((rotation[2, 1] - rotation[1, 2]) / (4 * w)),
+            float((rotation[0, 2] - rotation[2, 0]) / (4 * w)),
+            float((rotation[1, 0] - rotation[0, 1]) / (4 * w)))  # fmt: skip
+
+
+def dataset_scene(seed: int, number: int, scenes_per_owner: int = 2) -> tuple[Desk, Scan, Scene]:
+    """Scene ``number`` of the data set :func:`generate_dataset` writes for ``seed``.
+
+    Owner ``k = number // scenes_per_owner`` is the k-th owner drawn from
+    ``default_rng([seed, 0])``; the scene's own seed comes from ``default_rng([seed, 1,
+    number])``, so any scene can be made alone, and the same seed always makes the same set.
+
+    Returns
+    -------
+    desk : Desk
+    scan : Scan
+    scene : Scene
+        The annotation, id ``Owner<k>_Table_<j>``.
+    """
+    k, j = divmod(number, scenes_per_owner)
+    owners_rng = np.random.default_rng([seed, 0])
+    owner = [Owner.draw(owners_rng) for _ in range(k + 1)][k]
+    scene_seed = int(np.random.default_rng([seed, 1, number]).integers(2**31))
+    return simulate_scene(scene_seed, owner, f"Owner{k:02d}_Table_{j}")
+
+
+def generate_dataset(
+    n_scenes: int, seed: int, out: str | Path, scenes_per_owner: int = 2, progress=None
+) -> list[Path]:
+    """Write ``n_scenes`` simulated scenes into ``out``: for each, ``<id>.pcd`` (binary,
+    organised 512 x 424 with NaN), ``<id>.xml`` (KTH annotation with point indices and the
+    table's size) and ``<id>.viewpoint.json`` (the camera). Owner k's scenes are named
+    ``Owner<k>_Table_<j>``, so the desk is the first token as for the real data.
+
+    Returns
+    -------
+    list of Path
+        The annotation files, in order.
+    """
+    import json
+
+    from ..io.annotations import kth_xml
+    from ..io.atomic import write_text_atomic
+    from ..io.clouds import write_pcd_arrays
+
+    if n_scenes < 1 or scenes_per_owner < 1:
+        raise ValueError("n_scenes and scenes_per_owner must be at least 1")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for number in range(n_scenes):
+        _, frame, annotation = dataset_scene(seed, number, scenes_per_owner)
+        scene_id = annotation.id
+        camera = frame.camera
+        write_pcd_arrays(out / f"{scene_id}.pcd", frame.points, frame.colours, WIDTH, HEIGHT,
+                         (*camera.position, *_quaternion(camera.rotation)))  # fmt: skip
+        write_text_atomic(out / f"{scene_id}.xml", kth_xml(annotation, f"{scene_id}.pcd"))
+        write_text_atomic(out / f"{scene_id}.viewpoint.json", json.dumps({
+            "position": camera.position.tolist(), "direction": camera.rotation[:, 2].tolist(),
+            "R_world_camera": camera.rotation.tolist()}, indent=1) + "\n")  # fmt: skip
+        written.append(out / f"{scene_id}.xml")
+        if progress is not None:
+            progress(number)
+    return written
