@@ -29,8 +29,13 @@ KTH = ROOT.parent / "shared" / "data" / "kth3d_total" / "scenes.json"
 def pqsr(*args: str) -> float:
     """Run a pqsr command; return its wall time."""
     began = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "pqsr", *args], check=True, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL, env={**os.environ, "CI": "1"})  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "pqsr", *args],
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "CI": "1"},
+    )
     return time.perf_counter() - began
 
 
@@ -44,8 +49,9 @@ def in_camera_frame(cloud):
 
     rotation = quaternion_matrix(cloud.sensor_orientation)
     points = (cloud.points - np.asarray(cloud.sensor)) @ rotation
-    return PointCloud(points, cloud.colours, cloud.indices, cloud.n_input, cloud.width,
-                      cloud.height, cloud.source)  # fmt: skip
+    return PointCloud(
+        points, cloud.colours, cloud.indices, cloud.n_input, cloud.width, cloud.height, cloud.source
+    )
 
 
 def main() -> None:
@@ -82,8 +88,10 @@ def main() -> None:
         bag = folder / "desks.bag"
         write_bag(bag, frames(), ros=1)
         size = bag.stat().st_size / 2**20
-        print(f"{args.frames} frames of {loaded[0].width} x {loaded[0].height} in {bag.name} "
-              f"({size:.0f} MB); model trained on {Path(source).name}")  # fmt: skip
+        print(
+            f"{args.frames} frames of {loaded[0].width} x {loaded[0].height} in {bag.name} "
+            f"({size:.0f} MB); model trained on {Path(source).name}"
+        )
         recognizer = Recognizer(load_model(folder / "model.json"))
         recognizer.detect_cloud(loaded[0])
         began = time.perf_counter()
@@ -103,18 +111,23 @@ def main() -> None:
         rates = {}
         for label, extra in runs.items():
             out = folder / f"{label.split()[0]}{len(extra)}.jsonl"
-            seconds = pqsr("detect", str(bag), "--model", str(folder / "model.json"), "--out",
-                           str(out), *extra)  # fmt: skip
+            seconds = pqsr(
+                "detect", str(bag), "--model", str(folder / "model.json"), "--out", str(out), *extra
+            )
             rates[label] = args.frames / seconds
             lines = out.read_text().splitlines()
-            print(f"{label:>30}: {seconds:6.1f} s, {rates[label]:5.2f} frames/s, "
-                  f"{seconds / args.frames:.3f} s a frame ({len(lines)} lines)")  # fmt: skip
+            print(
+                f"{label:>30}: {seconds:6.1f} s, {rates[label]:5.2f} frames/s, "
+                f"{seconds / args.frames:.3f} s a frame ({len(lines)} lines)"
+            )
         outputs = {(folder / f"{k.split()[0]}{len(v)}.jsonl").read_text() for k, v in runs.items()}
         print(f"outputs identical: {len(outputs) == 1}")
         base = rates["1 worker"]
-        print(f"2 workers / 1 worker: {rates['2 workers'] / base:.2f}x (target 1.7x); "
-              f"Dask / 1 worker: {rates['Dask LocalCluster, 2 workers'] / base:.2f}x; "
-              f"serial per frame / in-process: {(1 / base) / in_process:.2f}")  # fmt: skip
+        print(
+            f"2 workers / 1 worker: {rates['2 workers'] / base:.2f}x (target 1.7x); "
+            f"Dask / 1 worker: {rates['Dask LocalCluster, 2 workers'] / base:.2f}x; "
+            f"serial per frame / in-process: {(1 / base) / in_process:.2f}"
+        )
 
 
 if __name__ == "__main__":

@@ -76,8 +76,13 @@ def main() -> None:
             load_ms = median_ms(lambda p=path: load_model(p), args.repeats)
             loaded = load_model(path)
             rerank_ms = median_ms(lambda m=loaded: m.rerank(scene, P), args.repeats)
-            row = (model.name, f"{path.stat().st_size / 1024:.0f}", f"{load_ms:.2f}",
-                   f"{rerank_ms:.3f}", f"{(load_ms + rerank_ms) / 5.0:.2f}")  # fmt: skip
+            row = (
+                model.name,
+                f"{path.stat().st_size / 1024:.0f}",
+                f"{load_ms:.2f}",
+                f"{rerank_ms:.3f}",
+                f"{(load_ms + rerank_ms) / 5.0:.2f}",
+            )
             print("".join(f"{v:>16}" for v in row))
 
 

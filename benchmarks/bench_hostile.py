@@ -35,8 +35,10 @@ def main() -> None:
         began = time.perf_counter()
         ET.parse(io.BytesIO(data))
         chunked = time.perf_counter() - began
-        print(f"XML, one token of {args.megabytes} MB: load_kth_xml {ours:.2f} s, "
-              f"ElementTree.parse {chunked:.2f} s ({chunked / ours:.0f}x)")  # fmt: skip
+        print(
+            f"XML, one token of {args.megabytes} MB: load_kth_xml {ours:.2f} s, "
+            f"ElementTree.parse {chunked:.2f} s ({chunked / ours:.0f}x)"
+        )
         header = (
             b"# .PCD v0.7\nVERSION 0.7\nFIELDS x\nSIZE 4\nTYPE F\nCOUNT 1000000000\n"
             b"WIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\nDATA ascii\n1\n"
@@ -46,8 +48,10 @@ def main() -> None:
         try:
             read_pcd(folder / "bomb.pcd")
         except PqsrError as error:
-            print(f"PCD of {len(header)} bytes claiming 10^9 values a point: refused in "
-                  f"{time.perf_counter() - began:.3f} s ({error.problem})")  # fmt: skip
+            print(
+                f"PCD of {len(header)} bytes claiming 10^9 values a point: refused in "
+                f"{time.perf_counter() - began:.3f} s ({error.problem})"
+            )
 
 
 if __name__ == "__main__":

@@ -67,8 +67,10 @@ def main() -> None:
     P = model.perception_.predict_proba(np.array(features[:k]))
     full = np.full((k, n_classes), 1e-3)
     full[:, model.perception_.classes_] = P
-    print(f"metric model fitted on {source} in {fitted:.1f} s: {n_classes} classes, "
-          f"{len(model.pairs_)} class pairs modelled; a scene of {k} objects")  # fmt: skip
+    print(
+        f"metric model fitted on {source} in {fitted:.1f} s: {n_classes} classes, "
+        f"{len(model.pairs_)} class pairs modelled; a scene of {k} objects"
+    )
 
     def median_ms(run) -> float:
         run()
@@ -89,8 +91,10 @@ def main() -> None:
         used = label_scene(unary, pairwise, method, 0)[1]
         total = median_ms(lambda m=method: model.set_params(joint=m).label_jointly(scene, full))
         note = "" if used == method else f" (ran {used}: {n_classes}^{k} labellings)"
-        print(f"  {method:>6}: search {search:6.1f} ms, whole labelling {total:6.1f} ms "
-              f"(ratio to 50 ms: {total / 50:.2f}){note}")  # fmt: skip
+        print(
+            f"  {method:>6}: search {search:6.1f} ms, whole labelling {total:6.1f} ms "
+            f"(ratio to 50 ms: {total / 50:.2f}){note}"
+        )
 
 
 if __name__ == "__main__":

@@ -99,8 +99,10 @@ def report(name: str, path: Path, repeats: int) -> None:
         if stage != "read":
             total += median
         print(f"  {stage:<18} {1000 * median:8.1f} ms")
-    print(f"  {'detect after read':<18} {1000 * total:8.1f} ms   ratio to {TARGET_S} s: "
-          f"{total / TARGET_S:.2f}")  # fmt: skip
+    print(
+        f"  {'detect after read':<18} {1000 * total:8.1f} ms   ratio to {TARGET_S} s: "
+        f"{total / TARGET_S:.2f}"
+    )
 
 
 def main() -> None:
@@ -114,8 +116,11 @@ def main() -> None:
         report(f"generated Kinect V2-sized cloud ({KINECT_POINTS} points)", frame, args.repeats)
         points, colours = camera_frame()
         write_pcd_arrays(Path(folder) / "camera.pcd", points, colours, 512, 424)
-        report("simulated Kinect V2 frame, camera frame, organised (512 x 424)",
-               Path(folder) / "camera.pcd", args.repeats)  # fmt: skip
+        report(
+            "simulated Kinect V2 frame, camera frame, organised (512 x 424)",
+            Path(folder) / "camera.pcd",
+            args.repeats,
+        )
     real = HERE.parent / "shared" / "data" / "kth_annotation_tool" / "example_segmentated.pcd"
     if real.exists():
         report("real desk cloud (example_segmentated.pcd)", real, args.repeats)

@@ -50,11 +50,23 @@ def write_scene(folder: Path, n: int) -> tuple[Path, Path]:
         extents = rng.uniform([0.05, 0.05, 0.02], [0.5, 0.3, 0.4])
         x, y = rng.uniform(0, side, 2)
         yaw = float(rng.uniform(-np.pi, np.pi))
-        rows.append({"name": label, "x": x, "y": y, "z": 0.0, "roll": 0.0, "pitch": 0.0,
-                     "yaw": yaw, "length": extents[0], "width": extents[1],
-                     "height": extents[2]})  # fmt: skip
-        objects.append(SceneObject.from_yaw(f"{label}#{i}", label, [x, y, extents[2] / 2],
-                                            yaw, extents))  # fmt: skip
+        rows.append(
+            {
+                "name": label,
+                "x": x,
+                "y": y,
+                "z": 0.0,
+                "roll": 0.0,
+                "pitch": 0.0,
+                "yaw": yaw,
+                "length": extents[0],
+                "width": extents[1],
+                "height": extents[2],
+            }
+        )
+        objects.append(
+            SceneObject.from_yaw(f"{label}#{i}", label, [x, y, extents[2] / 2], yaw, extents)
+        )
     bundle = folder / f"scene{n}.json"
     bundle.write_text(json.dumps([{"file": f"scene{n}.xml", "objects": rows}]))
     xml = folder / f"scene{n}.xml"
@@ -125,8 +137,11 @@ print(json.dumps({"seconds": time.perf_counter() - _t[0], "peak_mb": max(own, ch
 
 
 def run_stage(name: str, bundle: Path, xml: Path) -> dict:
-    code = PRELUDE.format(tests=str(ROOT / "tests"), bundle=str(bundle), xml=str(xml),
-                          classes=CLASSES) + STAGES[name] + EPILOGUE  # fmt: skip
+    code = (
+        PRELUDE.format(tests=str(ROOT / "tests"), bundle=str(bundle), xml=str(xml), classes=CLASSES)
+        + STAGES[name]
+        + EPILOGUE
+    )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     if done.returncode != 0:
         return {"error": done.stderr.strip().splitlines()[-1] if done.stderr else "failed"}
@@ -154,8 +169,10 @@ def main() -> None:
                 else:
                     line += f"{result['seconds']:>20.2f}{result['peak_mb']:>8.0f}"
             print(line, f"  (whole size: {time.perf_counter() - began:.0f} s)", flush=True)
-    print(f"peak memory of this process: "
-          f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")  # fmt: skip
+    print(
+        f"peak memory of this process: "
+        f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB"
+    )
 
 
 if __name__ == "__main__":

@@ -32,8 +32,9 @@ TARGET_MS = 20.0
 
 def desk(n: int, seed: int) -> Scene:
     rng = np.random.default_rng(seed)
-    table = SceneObject("table", "Table", np.array([0.8, 0.4, 0.0]), np.eye(3),
-                        np.array([1.6, 0.8, 0.0]))  # fmt: skip
+    table = SceneObject(
+        "table", "Table", np.array([0.8, 0.4, 0.0]), np.eye(3), np.array([1.6, 0.8, 0.0])
+    )
     labels = ("Keyboard", "Monitor", "Mouse", "Mug", "Phone")
     objects = [table]
     for i in range(n - 1):
@@ -71,8 +72,12 @@ def main() -> None:
                 model.where(scene, "Mug")
                 runs.append(time.perf_counter() - start)
             times[name] = 1000 * float(np.median(runs))
-        row = (n, f"{times['learned']:.2f}", f"{times['paper']:.2f}",
-               f"{times['learned'] / TARGET_MS:.2f}")  # fmt: skip
+        row = (
+            n,
+            f"{times['learned']:.2f}",
+            f"{times['paper']:.2f}",
+            f"{times['learned'] / TARGET_MS:.2f}",
+        )
         print("".join(f"{v:>16}" for v in row))
 
 

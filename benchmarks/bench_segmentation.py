@@ -26,8 +26,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 MOSD = ROOT.parent / "shared" / "data" / "mosd" / "learn"
-CATEGORIES = {"boxes": range(0, 17), "stacked": range(17, 25), "occluded": range(25, 33),
-              "cylinders": range(33, 45)}  # fmt: skip
+CATEGORIES = {
+    "boxes": range(0, 17),
+    "stacked": range(17, 25),
+    "occluded": range(25, 33),
+    "cylinders": range(33, 45),
+}
 
 
 def table_up(points: np.ndarray, labels: np.ndarray) -> tuple[float, float, float]:
@@ -44,7 +48,7 @@ def table_up(points: np.ndarray, labels: np.ndarray) -> tuple[float, float, floa
 def parse_value(name: str, value: str):
     """A ``--set`` value: ``none``, ``true``/``false``, or a number of the field's type
     (angles given in degrees)."""
-    from pqsr.segmentation.objects import SegmentationParams
+    from pqsr.segmentation.plane import SegmentationParams
 
     words = {"none": None, "true": True, "false": False}
     if value.lower() in words:
@@ -80,7 +84,8 @@ def main() -> None:
 
     threadpool_limits(limits=1)  # one core, as the figures are quoted
     from pqsr.io.clouds import read_cloud
-    from pqsr.segmentation.objects import SegmentationError, SegmentationParams, segment_cloud
+    from pqsr.segmentation.objects import segment_cloud
+    from pqsr.segmentation.plane import SegmentationError, SegmentationParams
     from pqsr.segmentation.scoring import read_point_labels, score_segmentation, whole_objects
 
     changes = {
@@ -96,7 +101,7 @@ def main() -> None:
         if args.up == "exact":
             up = table_up(points, labels)
         elif args.up == "auto":
-            up = None  # found from the cloud (pqsr.segmentation.objects.estimate_up)
+            up = None  # found from the cloud (pqsr.segmentation.plane.estimate_up)
         else:
             up = tuple(float(v) for v in args.up.split(","))
         colour = None if args.colour_tolerance == "none" else float(args.colour_tolerance)
@@ -113,15 +118,18 @@ def main() -> None:
         surfaces = [cloud.indices[parts == s] for s in range(int(parts.max()) + 1)]
         plane = np.append(segmentation.plane.normal, segmentation.plane.offset)
         whole = score_segmentation(whole_objects(labels), objects, points, plane)
-        rows.append((number, score_segmentation(labels, surfaces, points, plane), seconds, "",
-                     whole))  # fmt: skip
+        rows.append(
+            (number, score_segmentation(labels, surfaces, points, plane), seconds, "", whole)
+        )
     print(
         "labelled parts (each label of 20 or more) against pqsr's parts, and whole objects "
         "(label // 10) against its segments"
     )
-    print(f"{'category':>10} {'clouds':>6} {'tables':>6} {'parts':>6} {'found':>6} "
-          f"{'fraction':>8} {'objects':>7} {'found':>6} {'fraction':>8} {'seg/obj':>8} "
-          f"{'plane cm':>8} {'s/cloud':>8}")  # fmt: skip
+    print(
+        f"{'category':>10} {'clouds':>6} {'tables':>6} {'parts':>6} {'found':>6} "
+        f"{'fraction':>8} {'objects':>7} {'found':>6} {'fraction':>8} {'seg/obj':>8} "
+        f"{'plane cm':>8} {'s/cloud':>8}"
+    )
     for name, members in [*CATEGORIES.items(), ("all", range(0, 45))]:
         chosen = [r for r in rows if r[0] in members]
         if not chosen:
@@ -131,15 +139,18 @@ def main() -> None:
         found = sum(p.found for p in parts)
         whole = [p for r in chosen if r[4] is not None for p in r[4].parts]
         whole_found = sum(p.found for p in whole)
-        per_object = [n for r in chosen if r[4] is not None
-                      for n in r[4].segments_per_object.values()]  # fmt: skip
+        per_object = [
+            n for r in chosen if r[4] is not None for n in r[4].segments_per_object.values()
+        ]
         plane = [s.table_distance for s in scored]
         per = np.median(per_object) if per_object else 0.0
-        print(f"{name:>10} {len(chosen):>6} {len(scored):>6} {len(parts):>6} {found:>6} "
-              f"{found / max(len(parts), 1):>8.2f} {len(whole):>7} {whole_found:>6} "
-              f"{whole_found / max(len(whole), 1):>8.2f} {per:>8.1f} "
-              f"{100 * np.median(plane) if plane else float('nan'):>8.2f} "
-              f"{np.median([r[2] for r in chosen]):>8.3f}")  # fmt: skip
+        print(
+            f"{name:>10} {len(chosen):>6} {len(scored):>6} {len(parts):>6} {found:>6} "
+            f"{found / max(len(parts), 1):>8.2f} {len(whole):>7} {whole_found:>6} "
+            f"{whole_found / max(len(whole), 1):>8.2f} {per:>8.1f} "
+            f"{100 * np.median(plane) if plane else float('nan'):>8.2f} "
+            f"{np.median([r[2] for r in chosen]):>8.3f}"
+        )
     for number, score, _, error, _ in rows:
         if score is None:
             print(f"learn{number}: {error}")

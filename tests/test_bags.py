@@ -39,8 +39,12 @@ def test_bag_frames_decode_to_the_clouds_written(tmp_path, name, ros, big_endian
     points, colours, width, height = _organised()
     if not organised:
         width, height = len(points), 1
-    write_bag(tmp_path / name, [(points, colours, width, height), (points[:100], None, 100, 1)],
-              ros=ros, big_endian=big_endian)  # fmt: skip
+    write_bag(
+        tmp_path / name,
+        [(points, colours, width, height), (points[:100], None, 100, 1)],
+        ros=ros,
+        big_endian=big_endian,
+    )
     frames = list(read_bag(tmp_path / name))
     assert [type(f) for f in frames] == [BagFrame, BagFrame]
     first = frames[0]
@@ -62,8 +66,10 @@ def test_bad_bags_topics_and_messages_get_one_clear_line(tmp_path):
         list(read_bag(tmp_path / "junk.bag"))
     points, colours, width, height = _organised()
     write_bag(tmp_path / "one.bag", [(points, colours, width, height)] * 3, ros=1)
-    with pytest.raises(DataFileError, match="topic /other is not in the bag; PointCloud2 "
-                                            "topics: /camera/depth/points"):  # fmt: skip
+    with pytest.raises(
+        DataFileError,
+        match="topic /other is not in the bag; PointCloud2 topics: /camera/depth/points",
+    ):
         list(read_bag(tmp_path / "one.bag", topic="/other"))
     data = (tmp_path / "one.bag").read_bytes()
     (tmp_path / "cut.bag").write_bytes(data[: len(data) * 2 // 3])
@@ -82,14 +88,18 @@ def test_a_message_without_xyz_is_an_error_for_that_frame_only(tmp_path):
     store = get_typestore(Stores.ROS2_HUMBLE)
     cls = store.types
     message = cls["sensor_msgs/msg/PointCloud2"](
-        header=cls["std_msgs/msg/Header"](stamp=cls["builtin_interfaces/msg/Time"](sec=1,
-                                                                                nanosec=0),
-                                          frame_id="cam"),
-        height=1, width=2, fields=[cls["sensor_msgs/msg/PointField"](
-            name="intensity", offset=0, datatype=7, count=1)],
-        is_bigendian=False, point_step=4, row_step=8, data=np.zeros(8, dtype=np.uint8),
+        header=cls["std_msgs/msg/Header"](
+            stamp=cls["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="cam"
+        ),
+        height=1,
+        width=2,
+        fields=[cls["sensor_msgs/msg/PointField"](name="intensity", offset=0, datatype=7, count=1)],
+        is_bigendian=False,
+        point_step=4,
+        row_step=8,
+        data=np.zeros(8, dtype=np.uint8),
         is_dense=True,
-    )  # fmt: skip
+    )
     with Writer(tmp_path / "noxyz", version=9) as writer:
         connection = writer.add_connection("/points", message.__msgtype__, typestore=store)
         writer.write(connection, 1, store.serialize_cdr(message, message.__msgtype__))
@@ -125,27 +135,37 @@ def test_detect_on_bags_is_the_same_serially_on_processes_and_on_dask(tmp_path, 
     write_bag(tmp_path / "blank.bag", [(empty, None, 64, 10)], ros=1)  # a frame with no table
     inputs = [str(tmp_path / n) for n in ("desks.bag", "blank.bag", "desks2")]
     outputs = {}
-    for name, extra in (("serial", []), ("processes", ["--workers", "2"]),
-                        ("dask", ["--workers", "2", "--scheduler", "local"])):  # fmt: skip
+    for name, extra in (
+        ("serial", []),
+        ("processes", ["--workers", "2"]),
+        ("dask", ["--workers", "2", "--scheduler", "local"]),
+    ):
         out = tmp_path / f"{name}.jsonl"
-        result = runner.invoke(app, ["detect", *inputs, "--model", str(model_file), "--out",
-                                     str(out), *extra])  # fmt: skip
+        result = runner.invoke(
+            app, ["detect", *inputs, "--model", str(model_file), "--out", str(out), *extra]
+        )
         assert result.exit_code == 0, result.output
         assert "5 frames labelled, 1 failed" in result.output
         outputs[name] = out.read_text()
     assert outputs["serial"] == outputs["processes"] == outputs["dask"]
     lines = [json.loads(line) for line in outputs["serial"].splitlines()]
     assert [(line["source"].rsplit("/", 1)[1], line["frame"]) for line in lines] == [
-        ("desks.bag", 0), ("desks.bag", 1), ("desks.bag", 2), ("blank.bag", 0),
-        ("desks2", 0), ("desks2", 1)]  # fmt: skip
+        ("desks.bag", 0),
+        ("desks.bag", 1),
+        ("desks.bag", 2),
+        ("blank.bag", 0),
+        ("desks2", 0),
+        ("desks2", 1),
+    ]
     assert "no finite points" in lines[3]["error"]
     assert lines[0]["objects"] and {"box", "distribution", "label"} <= set(lines[0]["objects"][0])
     # An interrupted run: the last line cut short; --resume completes it to the same file.
     cut = tmp_path / "cut.jsonl"
     text = outputs["serial"]
     cut.write_text(text[: text.index("\n", len(text) // 2) + 40])
-    result = runner.invoke(app, ["detect", *inputs, "--model", str(model_file), "--out",
-                                 str(cut), "--resume"])  # fmt: skip
+    result = runner.invoke(
+        app, ["detect", *inputs, "--model", str(model_file), "--out", str(cut), "--resume"]
+    )
     assert result.exit_code == 0, result.output
     assert cut.read_text() == outputs["serial"]
     again = runner.invoke(app, ["detect", *inputs, "--model", str(model_file), "--out", str(cut)])
@@ -170,13 +190,31 @@ def test_detect_inputs_folders_globs_and_their_errors(tmp_path, model_file):
         expand_inputs([str(tmp_path / "*.ply")])
     with pytest.raises(DataFileError, match="neither a cloud"):
         expand_inputs([str(tmp_path / "notes.txt")])
-    result = runner.invoke(app, ["detect", str(tmp_path / "c*.pcd"), "--model", str(model_file),
-                                 "--out", str(tmp_path / "r.jsonl")])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "detect",
+            str(tmp_path / "c*.pcd"),
+            "--model",
+            str(model_file),
+            "--out",
+            str(tmp_path / "r.jsonl"),
+        ],
+    )
     assert result.exit_code == 0, result.output
     lines = [json.loads(x) for x in (tmp_path / "r.jsonl").read_text().splitlines()]
     assert [line["frame"] for line in lines] == [None, None]
-    result = runner.invoke(app, ["detect", str(tmp_path / "c0.pcd"), "--model", str(model_file),
-                                 "--out", str(tmp_path / "c0.pcd")])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "detect",
+            str(tmp_path / "c0.pcd"),
+            "--model",
+            str(model_file),
+            "--out",
+            str(tmp_path / "c0.pcd"),
+        ],
+    )
     assert result.exit_code == 2 and "is also an input" in result.output
 
 
@@ -189,8 +227,10 @@ def test_a_topic_of_another_type_is_named_with_its_type(tmp_path):
     with Writer(tmp_path / "chat", version=9) as writer:
         connection = writer.add_connection("/chatter", String.__msgtype__, typestore=store)
         writer.write(connection, 1, store.serialize_cdr(String(data="hi"), String.__msgtype__))
-    with pytest.raises(DataFileError, match="topic /chatter is a std_msgs/msg/String topic; "
-                                            "PointCloud2 topics: none"):  # fmt: skip
+    with pytest.raises(
+        DataFileError,
+        match="topic /chatter is a std_msgs/msg/String topic; PointCloud2 topics: none",
+    ):
         list(read_bag(tmp_path / "chat", topic="/chatter"))
     with pytest.raises(DataFileError, match="give --topic: PointCloud2 topics in the bag: none"):
         list(read_bag(tmp_path / "chat"))

@@ -36,16 +36,26 @@ def knowledge(tmp_path, desk):
 def test_learn_writes_knowledge_and_prints_a_summary(knowledge, tmp_path):
     model = SpatialKnowledge.load(knowledge)
     assert model.classes_ == ("Monitor", "Mouse", "Table")
-    result = run("learn", tmp_path / "desk.xml", "--out", knowledge, "--min-count", "1",
-                 "--with-table")  # fmt: skip
+    result = run(
+        "learn", tmp_path / "desk.xml", "--out", knowledge, "--min-count", "1", "--with-table"
+    )
     assert "What the data says" in result.output and "behind" in result.output
     assert "learned from 1 scenes" in result.output
 
 
 def test_learn_options(tmp_path, desk):
     out = tmp_path / "paper.json"
-    result = run("learn", desk, "--out", out, "--paper", "--denominator", "pairs",
-                 "--classes", "Mouse,Monitor")  # fmt: skip
+    result = run(
+        "learn",
+        desk,
+        "--out",
+        out,
+        "--paper",
+        "--denominator",
+        "pairs",
+        "--classes",
+        "Mouse,Monitor",
+    )
     assert result.exit_code == 0, result.output
     model = SpatialKnowledge.load(out)
     assert model.classes_ == ("Mouse", "Monitor") and model.denominator == "pairs"
@@ -70,14 +80,19 @@ def test_relations_prints_the_values_of_each_pair(desk):
 
 def test_rerank_round_trip(tmp_path, desk, knowledge):
     probs = tmp_path / "p.json"
-    probs.write_text(json.dumps({
-        "Table": {"Table": 1.0},
-        "Mouse": {"Mouse": 0.5, "Monitor": 0.5},
-        "Monitor_1": {"Monitor": 0.6, "Mouse": 0.4},
-    }))  # fmt: skip
+    probs.write_text(
+        json.dumps(
+            {
+                "Table": {"Table": 1.0},
+                "Mouse": {"Mouse": 0.5, "Monitor": 0.5},
+                "Monitor_1": {"Monitor": 0.6, "Mouse": 0.4},
+            }
+        )
+    )
     out = tmp_path / "o.json"
-    result = run("rerank", "--knowledge", knowledge, "--scene", desk, "--probs", probs,
-                 "--out", out)  # fmt: skip
+    result = run(
+        "rerank", "--knowledge", knowledge, "--scene", desk, "--probs", probs, "--out", out
+    )
     assert result.exit_code == 0, result.output
     data = json.loads(out.read_text())
     mouse = data["objects"]["Mouse"]
@@ -90,20 +105,23 @@ def test_rerank_round_trip(tmp_path, desk, knowledge):
 @pytest.mark.parametrize(
     ("probs", "message"),
     [
-        ({"Table": {"Table": 1}, "Mouse": {"Teapot": 1}, "Monitor_1": {"Monitor": 1}},
-         "object 'Mouse': no probability for any known class"),
+        (
+            {"Table": {"Table": 1}, "Mouse": {"Teapot": 1}, "Monitor_1": {"Monitor": 1}},
+            "object 'Mouse': no probability for any known class",
+        ),
         ({"Table": {"Table": 1}, "Mouse": {"Mouse": 1}}, r"no probabilities for object\(s\)"),
-        ({"Table": {"Table": 1}, "Mouse": {"Mouse": -1}, "Monitor_1": {"Monitor": 1}},
-         "must be a number >= 0"),
+        (
+            {"Table": {"Table": 1}, "Mouse": {"Mouse": -1}, "Monitor_1": {"Monitor": 1}},
+            "must be a number >= 0",
+        ),
     ],
-)  # fmt: skip
+)
 def test_rerank_bad_probabilities_leave_the_output_alone(tmp_path, desk, knowledge, probs, message):
     path = tmp_path / "p.json"
     path.write_text(json.dumps(probs))
     out = tmp_path / "o.json"
     out.write_text("precious")
-    result = run("rerank", "--knowledge", knowledge, "--scene", desk, "--probs", path,
-                 "--out", out)  # fmt: skip
+    result = run("rerank", "--knowledge", knowledge, "--scene", desk, "--probs", path, "--out", out)
     assert result.exit_code == 2
     assert message.replace("\\", "").split("(")[0] in result.stderr
     assert str(path) in result.stderr
@@ -114,11 +132,13 @@ def test_rerank_leaves_out_unknown_classes_with_a_warning_and_the_table_may_be_o
     tmp_path, desk, knowledge
 ):
     probs = tmp_path / "p.json"
-    probs.write_text(json.dumps({"Mouse": {"Mouse": 0.5, "Teapot": 0.5},
-                                 "Monitor_1": {"Monitor": 1}}))  # fmt: skip
+    probs.write_text(
+        json.dumps({"Mouse": {"Mouse": 0.5, "Teapot": 0.5}, "Monitor_1": {"Monitor": 1}})
+    )
     out = tmp_path / "o.json"
-    result = run("rerank", "--knowledge", knowledge, "--scene", desk, "--probs", probs,
-                 "--out", out)  # fmt: skip
+    result = run(
+        "rerank", "--knowledge", knowledge, "--scene", desk, "--probs", probs, "--out", out
+    )
     assert result.exit_code == 0, result.output
     assert "warning:" in result.stderr and "Teapot" in result.stderr
     assert "np.str_" not in result.stderr
@@ -131,8 +151,17 @@ def test_knowledge_of_another_version_is_refused(tmp_path, desk, knowledge):
     data = json.loads(knowledge.read_text())
     data["format_version"] = 99
     knowledge.write_text(json.dumps(data))
-    result = run("rerank", "--knowledge", knowledge, "--scene", desk, "--probs", knowledge,
-                 "--out", tmp_path / "o.json")  # fmt: skip
+    result = run(
+        "rerank",
+        "--knowledge",
+        knowledge,
+        "--scene",
+        desk,
+        "--probs",
+        knowledge,
+        "--out",
+        tmp_path / "o.json",
+    )
     assert result.exit_code == 2
     assert "format version 99 is not supported" in result.stderr
     assert not (tmp_path / "o.json").exists()
@@ -140,10 +169,21 @@ def test_knowledge_of_another_version_is_refused(tmp_path, desk, knowledge):
 
 def test_bundle_needs_a_scene_id(tmp_path):
     bundle = tmp_path / "b.json"
-    row = {"name": "Mug", "x": 0.1, "y": 0.2, "z": 0, "roll": 0, "pitch": 0, "yaw": 0,
-           "length": 0.1, "width": 0.1, "height": 0.1}  # fmt: skip
-    bundle.write_text(json.dumps([{"file": "a.xml", "objects": [row]},
-                                  {"file": "b.xml", "objects": [row]}]))  # fmt: skip
+    row = {
+        "name": "Mug",
+        "x": 0.1,
+        "y": 0.2,
+        "z": 0,
+        "roll": 0,
+        "pitch": 0,
+        "yaw": 0,
+        "length": 0.1,
+        "width": 0.1,
+        "height": 0.1,
+    }
+    bundle.write_text(
+        json.dumps([{"file": "a.xml", "objects": [row]}, {"file": "b.xml", "objects": [row]}])
+    )
     result = run("relations", bundle)
     assert result.exit_code == 2 and "choose one with --scene-id" in result.stderr
     assert run("relations", bundle, "--scene-id", "b").exit_code == 0
@@ -203,8 +243,9 @@ def test_help_imports_no_numerical_library():
     code = (
         "import sys, pqsr.cli.app; print(sorted({'numpy', 'sklearn', 'scipy'} & set(sys.modules)))"
     )
-    completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                               check=True)  # fmt: skip
+    completed = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    )
     assert completed.stdout.strip() == "[]"
 
 
@@ -221,8 +262,9 @@ def test_outputs_are_checked_before_any_work_and_never_replace_an_input(tmp_path
 
 
 def test_console_script_exit_codes_and_internal_errors(tmp_path, desk):
-    bad = subprocess.run([sys.executable, "-m", "pqsr", "nope"], capture_output=True,
-                         text=True, check=False)  # fmt: skip
+    bad = subprocess.run(
+        [sys.executable, "-m", "pqsr", "nope"], capture_output=True, text=True, check=False
+    )
     assert bad.returncode == 2 and "No such command" in bad.stderr and "Traceback" not in bad.stderr
     code = (
         "import sys, pqsr.cli.app as c, pqsr.relations.knowledge as k\n"
@@ -230,53 +272,111 @@ def test_console_script_exit_codes_and_internal_errors(tmp_path, desk):
         "k.SpatialKnowledge.fit = boom\n"
         f"sys.argv = ['pqsr', 'learn', {str(desk)!r}, '--out', 'y.json']\n"
         "c.main()\n"
-    )  # fmt: skip
-    crashed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             check=False, cwd=tmp_path)  # fmt: skip
+    )
+    crashed = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=False, cwd=tmp_path
+    )
     assert crashed.returncode == 70 and "internal error: RuntimeError: a bug" in crashed.stderr
     assert "Traceback" not in crashed.stderr
-    debug = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                           check=False, cwd=tmp_path, env={**__import__("os").environ,
-                                                            "PQSR_DEBUG": "1"})  # fmt: skip
+    debug = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=tmp_path,
+        env={**__import__("os").environ, "PQSR_DEBUG": "1"},
+    )
     assert "Traceback" in debug.stderr
 
 
 @pytest.mark.parametrize(
     ("name", "content", "command", "message"),
     [
-        ("deep.json", "[" * 100000 + "]" * 100000, ["learn", "{f}", "--out", "{o}"],
-         "nested too deep"),
-        ("enc.xml", '<?xml version="1.0" encoding="x-nonsense"?><scenario/>',
-         ["relations", "{f}"], "cannot decode the XML"),
-        ("big.xml", "<scenario><allObjects><object><name>Mug</name><pose><x>0</x><y>0</y><z>0"
-         "</z><roll>0</roll><pitch>0</pitch><yaw>0</yaw></pose><dimensions><length>0.1"
-         "</length><width>0.1</width><height>0.1</height></dimensions><indices>1 "
-         "99999999999999999999999</indices></object></allObjects></scenario>",
-         ["relations", "{f}"], "below 2^63"),
+        (
+            "deep.json",
+            "[" * 100000 + "]" * 100000,
+            ["learn", "{f}", "--out", "{o}"],
+            "nested too deep",
+        ),
+        (
+            "enc.xml",
+            '<?xml version="1.0" encoding="x-nonsense"?><scenario/>',
+            ["relations", "{f}"],
+            "cannot decode the XML",
+        ),
+        (
+            "big.xml",
+            "<scenario><allObjects><object><name>Mug</name><pose><x>0</x><y>0</y><z>0"
+            "</z><roll>0</roll><pitch>0</pitch><yaw>0</yaw></pose><dimensions><length>0.1"
+            "</length><width>0.1</width><height>0.1</height></dimensions><indices>1 "
+            "99999999999999999999999</indices></object></allObjects></scenario>",
+            ["relations", "{f}"],
+            "below 2^63",
+        ),
         ("afile", "", ["generate", "--scenes", "1", "--out", "{f}"], "is a file, not a folder"),
-        ("bool.json", '[{"file": "a.xml", "objects": [{"name": "Mug", "x": true, "y": 0, "z": 0,'
-         ' "roll": 0, "pitch": 0, "yaw": 0, "length": 0.1, "width": 0.1, "height": 0.1}]}]',
-         ["relations", "{f}"], "'x' is not a number (True)"),
-        ("underscore.xml", "<scenario><allObjects><object><name>Mug</name><pose><x>1_000</x>"
-         "<y>0</y><z>0</z><roll>0</roll><pitch>0</pitch><yaw>0</yaw></pose><dimensions><length>"
-         "0.1</length><width>0.1</width><height>0.1</height></dimensions></object></allObjects>"
-         "</scenario>", ["relations", "{f}"], "'x' is not a number ('1_000')"),
-        ("two.json", json.dumps([{"file": f"D{i}_Table_{j}.xml", "objects": [
-            {"name": n, "x": x, "y": 0.3, "z": 0, "roll": 0, "pitch": 0, "yaw": 0,
-             "length": 0.1, "width": 0.1, "height": 0.1}
-            for n, x in (("Mug", 0.2), ("Mouse", 0.6))]} for i in range(3) for j in range(2)]),
-         ["evaluate", "{f}", "--classes", "Mug,Unicorn", "--model", "paper"],
-         "no object of class Unicorn in these scenes (classes: Mouse, Mug, Table)"),
+        (
+            "bool.json",
+            '[{"file": "a.xml", "objects": [{"name": "Mug", "x": true, "y": 0, "z": 0,'
+            ' "roll": 0, "pitch": 0, "yaw": 0, "length": 0.1, "width": 0.1, "height": 0.1}]}]',
+            ["relations", "{f}"],
+            "'x' is not a number (True)",
+        ),
+        (
+            "underscore.xml",
+            "<scenario><allObjects><object><name>Mug</name><pose><x>1_000</x>"
+            "<y>0</y><z>0</z><roll>0</roll><pitch>0</pitch><yaw>0</yaw></pose><dimensions><length>"
+            "0.1</length><width>0.1</width><height>0.1</height></dimensions></object></allObjects>"
+            "</scenario>",
+            ["relations", "{f}"],
+            "'x' is not a number ('1_000')",
+        ),
+        (
+            "two.json",
+            json.dumps(
+                [
+                    {
+                        "file": f"D{i}_Table_{j}.xml",
+                        "objects": [
+                            {
+                                "name": n,
+                                "x": x,
+                                "y": 0.3,
+                                "z": 0,
+                                "roll": 0,
+                                "pitch": 0,
+                                "yaw": 0,
+                                "length": 0.1,
+                                "width": 0.1,
+                                "height": 0.1,
+                            }
+                            for n, x in (("Mug", 0.2), ("Mouse", 0.6))
+                        ],
+                    }
+                    for i in range(3)
+                    for j in range(2)
+                ]
+            ),
+            ["evaluate", "{f}", "--classes", "Mug,Unicorn", "--model", "paper"],
+            "no object of class Unicorn in these scenes (classes: Mouse, Mug, Table)",
+        ),
     ],
-    ids=["deep-json", "unknown-encoding", "huge-index", "out-is-a-file", "boolean-number",
-         "underscore-number", "unseen-class"],
-)  # fmt: skip
+    ids=[
+        "deep-json",
+        "unknown-encoding",
+        "huge-index",
+        "out-is-a-file",
+        "boolean-number",
+        "underscore-number",
+        "unseen-class",
+    ],
+)
 def test_hostile_files_get_one_line_and_status_2(tmp_path, name, content, command, message):
     path = tmp_path / name
     path.write_text(content)
     args = [a.format(f=path, o=tmp_path / "out.json") for a in command]
-    completed = subprocess.run([sys.executable, "-m", "pqsr", *args], capture_output=True,
-                               text=True, check=False)  # fmt: skip
+    completed = subprocess.run(
+        [sys.executable, "-m", "pqsr", *args], capture_output=True, text=True, check=False
+    )
     assert completed.returncode == 2, completed.stderr
     assert message in completed.stderr and "Traceback" not in completed.stderr
     assert completed.stderr.count("\n") == 1
@@ -284,8 +384,10 @@ def test_hostile_files_get_one_line_and_status_2(tmp_path, name, content, comman
 
 def test_numbers_too_large_and_booleans_as_versions_are_refused(tmp_path, knowledge):
     data = json.loads(knowledge.read_text())
-    for edit, message in (({"format_version": True}, "format version True"),
-                          ({"n_scenes": 10**400}, "'n_scenes' must be")):  # fmt: skip
+    for edit, message in (
+        ({"format_version": True}, "format version True"),
+        ({"n_scenes": 10**400}, "'n_scenes' must be"),
+    ):
         changed = tmp_path / "changed.json"
         changed.write_text(json.dumps({**data, **edit}))
         with pytest.raises(KnowledgeFileError, match=message):

@@ -18,7 +18,8 @@ from pqsr.errors import DataFileError
 from pqsr.io.clouds import PointCloud, read_cloud, write_pcd
 from pqsr.perception.features import CLOUD_FEATURES
 from pqsr.perception.segmented_cloud import match_segments, scene_from_segmentation
-from pqsr.segmentation.objects import SegmentationError, SegmentationParams, segment_cloud
+from pqsr.segmentation.objects import segment_cloud
+from pqsr.segmentation.plane import SegmentationError, SegmentationParams
 
 runner = CliRunner()
 
@@ -42,8 +43,7 @@ def test_pcd_round_trip_keeps_points_colours_and_file_indices(tmp_path, encoding
     cloud = PointCloud.from_points(points, colours)
     assert cloud.indices.tolist() == [0, 2, 3] and cloud.n_input == 4
     path = tmp_path / "c.pcd"
-    write_pcd(path, PointCloud(points[[0, 2, 3]], colours[[0, 2, 3]], np.arange(3), 3, 3),
-              encoding)  # fmt: skip
+    write_pcd(path, PointCloud(points[[0, 2, 3]], colours[[0, 2, 3]], np.arange(3), 3, 3), encoding)
     back = read_cloud(path)
     np.testing.assert_allclose(back.points, points[[0, 2, 3]], atol=1e-6)
     np.testing.assert_array_equal(back.colours, colours[[0, 2, 3]])
@@ -70,9 +70,15 @@ def test_separate_rgb_fields_and_ply_files(tmp_path):
     assert read_cloud(path).colours.tolist() == [[10, 20, 30]]
     vertices = np.array(
         [(0.0, 0.0, 0.0, 1, 2, 3), (np.nan, 0, 0, 0, 0, 0), (1.0, 1.0, 1.0, 4, 5, 6)],
-        dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("red", "u1"), ("green", "u1"),
-               ("blue", "u1")],
-    )  # fmt: skip
+        dtype=[
+            ("x", "f4"),
+            ("y", "f4"),
+            ("z", "f4"),
+            ("red", "u1"),
+            ("green", "u1"),
+            ("blue", "u1"),
+        ],
+    )
     for text in (True, False):
         ply = tmp_path / f"c{text}.ply"
         plyfile.PlyData([plyfile.PlyElement.describe(vertices, "vertex")], text=text).write(ply)
@@ -113,7 +119,8 @@ def test_minimum_area_rectangle_of_a_rotated_box():
     np.testing.assert_allclose(centre, [1.0, 2.0], atol=1e-9)
     np.testing.assert_allclose(size, [0.6, 0.2], atol=1e-9)
     assert np.isclose(np.mod(angle - 0.4, np.pi), 0, atol=1e-9) or np.isclose(
-        np.mod(angle - 0.4, np.pi), np.pi, atol=1e-9)  # fmt: skip
+        np.mod(angle - 0.4, np.pi), np.pi, atol=1e-9
+    )
 
 
 def test_generated_desk_is_segmented_and_measured(desk, segmented):
@@ -132,8 +139,9 @@ def test_generated_desk_is_segmented_and_measured(desk, segmented):
         x, y, yaw, size, _ = BOXES[box]
         assert np.mean(members == box) > 0.98
         np.testing.assert_allclose(obj.centre[:2], [x, y], atol=0.01)
-        np.testing.assert_allclose(obj.extents, [*sorted(size[:2], reverse=True), size[2]],
-                                   atol=0.012)  # fmt: skip
+        np.testing.assert_allclose(
+            obj.extents, [*sorted(size[:2], reverse=True), size[2]], atol=0.012
+        )
         long_axis = yaw if size[0] >= size[1] else yaw + np.pi / 2
         assert abs(np.sin(obj.yaw - long_axis)) < np.sin(np.deg2rad(4))
 
@@ -149,8 +157,13 @@ def test_features_are_invariant_under_a_rigid_motion_of_the_cloud(desk, segmente
     angle = 0.7
     c, s = np.cos(angle), np.sin(angle)
     rotation = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-    moved = PointCloud(cloud.points @ rotation.T + [3.0, -2.0, 0.5], cloud.colours,
-                       cloud.indices, cloud.n_input, cloud.width)  # fmt: skip
+    moved = PointCloud(
+        cloud.points @ rotation.T + [3.0, -2.0, 0.5],
+        cloud.colours,
+        cloud.indices,
+        cloud.n_input,
+        cloud.width,
+    )
     segmentation = segment_cloud(moved, seed=0)
     result = scene_from_segmentation(moved, segmentation)
     before = segmented[1].features[np.argsort(segmented[1].features[:, 6])]
@@ -165,8 +178,9 @@ def test_clouds_without_a_table_empty_or_all_nan_get_clear_errors():
     with pytest.raises(SegmentationError, match=r"no plane with at least 500 points to find up"):
         segment_cloud(PointCloud.from_points(rng.uniform(-1, 1, (20000, 3))))
     with pytest.raises(SegmentationError, match=r"no horizontal support plane"):
-        segment_cloud(PointCloud.from_points(rng.uniform(-1, 1, (20000, 3))),
-                      SegmentationParams(up=(0, 0, 1)))  # fmt: skip
+        segment_cloud(
+            PointCloud.from_points(rng.uniform(-1, 1, (20000, 3))), SegmentationParams(up=(0, 0, 1))
+        )
     with pytest.raises(SegmentationError, match="no finite points"):
         segment_cloud(PointCloud.from_points(np.zeros((0, 3))))
     with pytest.raises(SegmentationError, match=r"no finite points \(50 in the file\)"):
@@ -205,11 +219,13 @@ def test_cli_segment_train_detect_on_a_labelled_cloud(tmp_path, desk):
     assert result.exit_code == 0, result.output
     document = json.loads((tmp_path / "s.json").read_text())
     assert len(document["segments"]) == 3 and set(document["segments"][0]["features"]) == set(
-        CLOUD_FEATURES)  # fmt: skip
+        CLOUD_FEATURES
+    )
     indices = document["segments"][0]["indices"]
     assert indices == sorted(indices) and max(indices) < cloud.n_input
-    result = runner.invoke(app, ["train-perception", str(tmp_path / "desk.xml"), "--out",
-                                 str(tmp_path / "p.json")])  # fmt: skip
+    result = runner.invoke(
+        app, ["train-perception", str(tmp_path / "desk.xml"), "--out", str(tmp_path / "p.json")]
+    )
     assert result.exit_code == 0, result.output
     assert "trained on 3 segments of 3 classes" in result.output
     kb = pqsr.SpatialKnowledge(classes=["Table", *names]).fit(
@@ -219,13 +235,29 @@ def test_cli_segment_train_detect_on_a_labelled_cloud(tmp_path, desk):
     # Detect on another capture of the desk (other noise and missing points), moved and turned.
     other, _ = desk_cloud(seed=1)
     turn = np.array([[np.cos(0.5), -np.sin(0.5), 0], [np.sin(0.5), np.cos(0.5), 0], [0, 0, 1]])
-    moved = PointCloud(other.points @ turn.T + [2.0, -1.0, 0.3], other.colours, other.indices,
-                       other.n_input, other.width)  # fmt: skip
+    moved = PointCloud(
+        other.points @ turn.T + [2.0, -1.0, 0.3],
+        other.colours,
+        other.indices,
+        other.n_input,
+        other.width,
+    )
     write_pcd(tmp_path / "other.pcd", moved)
-    result = runner.invoke(app, ["detect", str(tmp_path / "other.pcd"), "--perception",
-                                 str(tmp_path / "p.json"), "--knowledge", str(tmp_path / "k.json"),
-                                 "--json", str(tmp_path / "d.json"), "--png",
-                                 str(tmp_path / "d.png")])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "detect",
+            str(tmp_path / "other.pcd"),
+            "--perception",
+            str(tmp_path / "p.json"),
+            "--knowledge",
+            str(tmp_path / "k.json"),
+            "--json",
+            str(tmp_path / "d.json"),
+            "--png",
+            str(tmp_path / "d.png"),
+        ],
+    )
     assert result.exit_code == 0, result.output
     detected = json.loads((tmp_path / "d.json").read_text())["segments"]
     assert all(abs(sum(d["reranked"].values()) - 1) < 1e-9 for d in detected)
@@ -260,8 +292,9 @@ def test_segment_box_puts_the_longer_side_first_and_turns_with_it():
     rng = np.random.default_rng(4)
     # A 10 x 11 cm patch, and three stray points that make the hull (not the 0.5-99.5
     # percentiles) longest along x.
-    points = np.column_stack([rng.uniform(0, 0.10, 1000), rng.uniform(0, 0.11, 1000),
-                              rng.uniform(0, 0.05, 1000)])  # fmt: skip
+    points = np.column_stack(
+        [rng.uniform(0, 0.10, 1000), rng.uniform(0, 0.11, 1000), rng.uniform(0, 0.05, 1000)]
+    )
     points = np.vstack([points, [[0.3, 0.05, 0.02], [0.31, 0.06, 0.02], [0.29, 0.04, 0.02]]])
     _, yaw, extents = segment_box(points)
     assert extents[0] >= extents[1]
@@ -273,15 +306,21 @@ def test_segment_box_puts_the_longer_side_first_and_turns_with_it():
 def test_headers_that_promise_too_much_are_refused_before_allocating(tmp_path):
     import struct
 
-    header = ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT {count}\nWIDTH {w}\n"
-              "HEIGHT 1\nPOINTS {n}\nDATA {data}\n")  # fmt: skip
+    header = (
+        "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT {count}\nWIDTH {w}\n"
+        "HEIGHT 1\nPOINTS {n}\nDATA {data}\n"
+    )
     bomb = tmp_path / "bomb.pcd"
-    bomb.write_bytes(header.format(count="1 1 1000000000", w=1, n=1, data="binary").encode()
-                     + bytes(16))  # fmt: skip
+    bomb.write_bytes(
+        header.format(count="1 1 1000000000", w=1, n=1, data="binary").encode() + bytes(16)
+    )
     with pytest.raises(DataFileError, match="the header promises 4,000,000,008 bytes"):
         read_cloud(bomb)
-    bomb.write_bytes(header.format(count="1 1 1", w=10**8, n=10**8, data="binary_compressed")
-                     .encode() + struct.pack("<II", 10, 12 * 10**8) + bytes(10))  # fmt: skip
+    bomb.write_bytes(
+        header.format(count="1 1 1", w=10**8, n=10**8, data="binary_compressed").encode()
+        + struct.pack("<II", 10, 12 * 10**8)
+        + bytes(10)
+    )
     with pytest.raises(DataFileError, match="compressed block sizes"):
         read_cloud(bomb)
     bomb.write_bytes(header.format(count="1 1 1", w=3, n=2, data="ascii").encode() + b"1 2 3\n")
@@ -299,11 +338,13 @@ def test_an_annotation_of_another_cloud_is_refused(tmp_path, desk):
         "<dimensions><length>0.1</length><width>0.1</width><height>0.1</height></dimensions>"
         f"<indices>1 2 {beyond}</indices></object></allObjects></scenario>"
     )
-    result = runner.invoke(app, ["train-perception", str(tmp_path / "desk.xml"), "--out",
-                                 str(tmp_path / "p.json")])  # fmt: skip
+    result = runner.invoke(
+        app, ["train-perception", str(tmp_path / "desk.xml"), "--out", str(tmp_path / "p.json")]
+    )
     assert result.exit_code == 2
     assert f"object 'Mug': point index {beyond} is beyond the {len(cloud)} points" in (
-        result.output)  # fmt: skip
+        result.output
+    )
     assert not (tmp_path / "p.json").exists()
 
 
@@ -323,12 +364,14 @@ def test_score_segments_on_a_hand_made_labelled_cloud(tmp_path, desk):
     out = pypcd4.PointCloud.from_points(columns, ("x", "y", "z", "label"), types)
     out.save(tmp_path / "labelled.pcd")
     segments = tmp_path / "seg.json"
-    result = runner.invoke(app, ["segment", str(tmp_path / "labelled.pcd"), "--json",
-                                 str(segments)])  # fmt: skip
+    result = runner.invoke(
+        app, ["segment", str(tmp_path / "labelled.pcd"), "--json", str(segments)]
+    )
     assert result.exit_code == 0, result.output
     labelled, scores = str(tmp_path / "labelled.pcd"), str(tmp_path / "score.json")
-    result = runner.invoke(app, ["score-segments", labelled, "--segments", str(segments),
-                                 "--json", scores])  # fmt: skip
+    result = runner.invoke(
+        app, ["score-segments", labelled, "--segments", str(segments), "--json", scores]
+    )
     assert result.exit_code == 0, result.output
     assert "3 of 3 parts found" in result.output and "3 of 3 whole objects" in result.output
     score = json.loads((tmp_path / "score.json").read_text())
@@ -341,28 +384,45 @@ def test_score_segments_on_a_hand_made_labelled_cloud(tmp_path, desk):
     box = document["segments"][0]["indices"]
     relabelled = labels.copy()
     relabelled[box[: len(box) // 3]] = labels[box[0]] + 1  # a second part of that object
-    out = pypcd4.PointCloud.from_points([*columns[:3], relabelled], ("x", "y", "z", "label"),
-                                        types)  # fmt: skip
+    out = pypcd4.PointCloud.from_points([*columns[:3], relabelled], ("x", "y", "z", "label"), types)
     out.save(tmp_path / "parts.pcd")
     document["segments"][0]["parts"] = [box[len(box) // 3 :], box[: len(box) // 3]]
     (tmp_path / "parts.json").write_text(json.dumps(document))
-    result = runner.invoke(app, ["score-segments", str(tmp_path / "parts.pcd"), "--segments",
-                                 str(tmp_path / "parts.json"), "--json", scores])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "score-segments",
+            str(tmp_path / "parts.pcd"),
+            "--segments",
+            str(tmp_path / "parts.json"),
+            "--json",
+            scores,
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "4 of 4 parts found" in result.output and "3 of 3 whole objects" in result.output
     score = json.loads((tmp_path / "score.json").read_text())
     first, second = score["parts"]["parts"][:2]  # the box's label, and its new part's
     assert second["best_iou"] == 1.0 and first["best_iou"] > 0.8 and first["object"] == 2
     # By hand: part 20 of 4 points, segment 0 holds 3 of them and 1 other: IoU 3 / (4 + 4 - 3).
-    by_hand = score_segmentation(np.array([20, 20, 20, 20, 30, 1]), [np.array([0, 1, 2, 4])],
-                                 min_points=1)  # fmt: skip
+    by_hand = score_segmentation(
+        np.array([20, 20, 20, 20, 30, 1]), [np.array([0, 1, 2, 4])], min_points=1
+    )
     found = [(p.label, p.best_iou, p.found) for p in by_hand.parts]
     assert found == [(20, 0.6, True), (30, 0.25, False)]  # 30: 1 in common of 1 + 4 - 1
     assert by_hand.segments_per_object == {2: 1, 3: 0}
-    np.testing.assert_array_equal(whole_objects(np.array([0, 1, 5, 20, 21, 29, 30, 47])),
-                                  [0, 1, 5, 20, 20, 20, 30, 40])  # fmt: skip
-    result = runner.invoke(app, ["score-segments", str(tmp_path / "labelled.pcd"), "--segments",
-                                 str(tmp_path / "labelled.pcd")])  # fmt: skip
+    np.testing.assert_array_equal(
+        whole_objects(np.array([0, 1, 5, 20, 21, 29, 30, 47])), [0, 1, 5, 20, 20, 20, 30, 40]
+    )
+    result = runner.invoke(
+        app,
+        [
+            "score-segments",
+            str(tmp_path / "labelled.pcd"),
+            "--segments",
+            str(tmp_path / "labelled.pcd"),
+        ],
+    )
     assert result.exit_code == 2 and "not valid JSON" in result.output
 
 
@@ -376,8 +436,16 @@ def test_up_is_found_at_any_rotation_of_the_world_and_sensor(desk, seed):
     given = segment_cloud(cloud, seed=0)
     rotation, translation = rigid_motion(seed, full_3d=True)
     sensor = rotation @ np.array([0.6, -1.0, 1.6]) + translation
-    moved = PointCloud(cloud.points @ rotation.T + translation, cloud.colours, cloud.indices,
-                       cloud.n_input, cloud.width, 1, None, tuple(sensor))  # fmt: skip
+    moved = PointCloud(
+        cloud.points @ rotation.T + translation,
+        cloud.colours,
+        cloud.indices,
+        cloud.n_input,
+        cloud.width,
+        1,
+        None,
+        tuple(sensor),
+    )
     found = segment_cloud(moved, SegmentationParams(up=None), seed=0)
     up = rotation.T @ np.asarray(found.params.up)
     assert np.degrees(np.arccos(min(1.0, up @ [0, 0, 1]))) < 2.0
@@ -398,8 +466,16 @@ def test_up_is_found_on_a_turned_real_kinect_cloud():
     table = np.isin(np.arange(cloud.n_input), cloud.indices) & (labels >= 1) & (labels <= 9)
     rotation, translation = rigid_motion(3, full_3d=True)
     turned = cloud.points @ rotation.T + translation
-    moved = PointCloud(turned, cloud.colours, cloud.indices, cloud.n_input, cloud.width,
-                       cloud.height, None, tuple(translation))  # fmt: skip
+    moved = PointCloud(
+        turned,
+        cloud.colours,
+        cloud.indices,
+        cloud.n_input,
+        cloud.width,
+        cloud.height,
+        None,
+        tuple(translation),
+    )
     found = segment_cloud(moved, SegmentationParams(up=None), seed=0)
     position = {int(i): row for row, i in enumerate(cloud.indices)}
     on_table = moved.points[[position[i] for i in np.flatnonzero(table)]]
@@ -412,28 +488,49 @@ def test_segment_by_geometry_alone_and_a_smaller_table(tmp_path, desk):
     from pqsr.io.clouds import write_pcd_arrays
 
     cloud, _ = desk  # a world-frame cloud: --up auto needs its sensor, the PCD's VIEWPOINT
-    write_pcd_arrays(tmp_path / "desk.pcd", cloud.points, cloud.colours,
-                     viewpoint=(0.6, -1.0, 1.6, 1.0, 0.0, 0.0, 0.0))  # fmt: skip
+    write_pcd_arrays(
+        tmp_path / "desk.pcd",
+        cloud.points,
+        cloud.colours,
+        viewpoint=(0.6, -1.0, 1.6, 1.0, 0.0, 0.0, 0.0),
+    )
     out = tmp_path / "s.json"
-    result = runner.invoke(app, ["segment", str(tmp_path / "desk.pcd"), "--json", str(out),
-                                 "--colour-tolerance", "none", "--min-table-area", "0.1",
-                                 "--up", "auto"])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "segment",
+            str(tmp_path / "desk.pcd"),
+            "--json",
+            str(out),
+            "--colour-tolerance",
+            "none",
+            "--min-table-area",
+            "0.1",
+            "--up",
+            "auto",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert len(json.loads(out.read_text())["segments"]) == 3  # three separate boxes
-    bad = runner.invoke(app, ["segment", str(tmp_path / "desk.pcd"), "--json", str(out),
-                              "--colour-tolerance", "-1"])  # fmt: skip
+    bad = runner.invoke(
+        app, ["segment", str(tmp_path / "desk.pcd"), "--json", str(out), "--colour-tolerance", "-1"]
+    )
     assert bad.exit_code == 2 and "--colour-tolerance must be positive" in bad.output
 
 
 def test_an_ascii_pcd_promising_more_values_than_its_text_holds_is_refused(tmp_path):
     path = tmp_path / "bomb.pcd"
-    path.write_bytes(b"# .PCD v0.7\nVERSION 0.7\nFIELDS x\nSIZE 4\nTYPE F\nCOUNT 1000000000\n"
-                     b"WIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\n"
-                     b"DATA ascii\n1\n")  # fmt: skip
+    path.write_bytes(
+        b"# .PCD v0.7\nVERSION 0.7\nFIELDS x\nSIZE 4\nTYPE F\nCOUNT 1000000000\n"
+        b"WIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\n"
+        b"DATA ascii\n1\n"
+    )
     with pytest.raises(pqsr.DataFileError, match="promises 1,000,000,000 values"):
         pqsr.read_cloud(path)
-    path.write_bytes(b"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
-                     b"COUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\n"
-                     b"DATA ascii\n1 2 3")  # fmt: skip
+    path.write_bytes(
+        b"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
+        b"COUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\n"
+        b"DATA ascii\n1 2 3"
+    )
     # (above: the shortest text that holds three values)
     assert pqsr.read_cloud(path).points.tolist() == [[1.0, 2.0, 3.0]]

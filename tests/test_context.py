@@ -1,4 +1,4 @@
-"""The learned context model (pqsr.context.classifier) and the complete models (pqsr.models.registry)."""
+"""The learned context model (pqsr.context.classifier) and the complete models (pqsr.models)."""
 
 from __future__ import annotations
 

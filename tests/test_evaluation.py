@@ -112,8 +112,14 @@ def test_class_sets():
     scenes = synthetic_desks(2, 2)
     assert choose_classes(scenes) == pqsr.PAPER_CLASSES
     assert choose_classes(scenes, ["Mug", "Mouse"]) == ("Mug", "Mouse")
-    assert choose_classes(scenes, min_count=4) == ("Keyboard", "Monitor", "Mouse", "Mug", "Phone",
-                                                   "Table")  # fmt: skip
+    assert choose_classes(scenes, min_count=4) == (
+        "Keyboard",
+        "Monitor",
+        "Mouse",
+        "Mug",
+        "Phone",
+        "Table",
+    )
     with pytest.raises(ValueError, match="at least two"):
         choose_classes(scenes, min_count=100)
     assert choose_classes(scenes, "all") == choose_classes(scenes, min_count=1)
@@ -195,7 +201,9 @@ def test_json_document_validates_against_its_schema(tmp_path):
     document = evaluation_document(results, {"kind": "desk", "group_pattern": "x"})
     jsonschema.validate(json.loads(json.dumps(document)), evaluation_schema())
     assert document["model"]["name"] == "learned" and set(document["models"]) == {
-        "learned", "paper"}  # fmt: skip
+        "learned",
+        "paper",
+    }
     changes = document["context_changes"]
     assert changes["corrected"] - changes["overruled"] == round(
         (document["accuracy_after"] - document["accuracy_before"]) * document["n_objects"]
@@ -206,8 +214,9 @@ def test_json_document_validates_against_its_schema(tmp_path):
     broken = dict(document, accuracy_after=1.5)
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(broken, evaluation_schema())
-    no_noise = dict(document, settings={k: v for k, v in document["settings"].items()
-                                        if k != "noise"})  # fmt: skip
+    no_noise = dict(
+        document, settings={k: v for k, v in document["settings"].items() if k != "noise"}
+    )
     with pytest.raises(jsonschema.ValidationError):  # the box front end records its noise
         jsonschema.validate(no_noise, evaluation_schema())
 
@@ -253,13 +262,27 @@ def test_field_grid_follows_the_learned_relation():
 def write_bundle(path, scenes):
     """Scenes as a KTH JSON bundle (minimum corners, no table row)."""
     bundle = [
-        {"file": f"{s.id}.xml", "objects": [
-            {"name": o.id, "x": float(o.centre[0] - o.extents[0] / 2),
-             "y": float(o.centre[1] - o.extents[1] / 2), "z": 0.0, "roll": 0, "pitch": 0,
-             "yaw": 0.0, "length": float(o.extents[0]), "width": float(o.extents[1]),
-             "height": float(o.extents[2])} for o in s.objects if o.label != "Table"]}
+        {
+            "file": f"{s.id}.xml",
+            "objects": [
+                {
+                    "name": o.id,
+                    "x": float(o.centre[0] - o.extents[0] / 2),
+                    "y": float(o.centre[1] - o.extents[1] / 2),
+                    "z": 0.0,
+                    "roll": 0,
+                    "pitch": 0,
+                    "yaw": 0.0,
+                    "length": float(o.extents[0]),
+                    "width": float(o.extents[1]),
+                    "height": float(o.extents[2]),
+                }
+                for o in s.objects
+                if o.label != "Table"
+            ],
+        }
         for s in scenes
-    ]  # fmt: skip
+    ]
     path.write_text(json.dumps(bundle))
     return path
 
@@ -268,14 +291,34 @@ def test_cli_paper_split_as_the_readme_runs_it(tmp_path):
     """`pqsr evaluate SCENES --model learned,paper --split paper`, on 32 small desks."""
     bundle = write_bundle(tmp_path / "b.json", synthetic_desks(8, 4))
     out = tmp_path / "out.json"
-    result = runner.invoke(app, ["evaluate", str(bundle), "--model", "learned,paper", "--split",
-                                 "paper", "--repeats", "3", "--json", str(out)])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "evaluate",
+            str(bundle),
+            "--model",
+            "learned,paper",
+            "--split",
+            "paper",
+            "--repeats",
+            "3",
+            "--json",
+            str(out),
+        ],
+    )
     assert result.exit_code == 0, result.output
     document = json.loads(out.read_text())
     jsonschema.validate(document, evaluation_schema())
-    assert document["split"] == {"kind": "paper", "group_pattern": "^([^_]+)", "repeats": 3,
-                                 "seed": 0, "n_train": 6, "n_test": 20, "desk_disjoint": True,
-                                 "sources": [str(bundle)]}  # fmt: skip
+    assert document["split"] == {
+        "kind": "paper",
+        "group_pattern": "^([^_]+)",
+        "repeats": 3,
+        "seed": 0,
+        "n_train": 6,
+        "n_test": 20,
+        "desk_disjoint": True,
+        "sources": [str(bundle)],
+    }
     assert len(document["folds"]) == 3 and document["n_objects"] == 3 * 20 * 6
     for fold in document["folds"]:
         assert len(fold["train_scenes"]) == 6 and len(fold["test_scenes"]) == 20
@@ -291,8 +334,10 @@ def test_cli_min_count_chooses_the_classes_as_the_readme_runs_it(tmp_path):
     scenes = [s.replace(objects=[*s.objects, lamp]) if i < 3 else s for i, s in enumerate(scenes)]
     bundle = write_bundle(tmp_path / "b.json", scenes)
     out = tmp_path / "out.json"
-    result = runner.invoke(app, ["evaluate", str(bundle), "--min-count", "3", "--others",
-                                 "reference", "--json", str(out)])  # fmt: skip
+    result = runner.invoke(
+        app,
+        ["evaluate", str(bundle), "--min-count", "3", "--others", "reference", "--json", str(out)],
+    )
     assert result.exit_code == 0, result.output
     classes = json.loads(out.read_text())["settings"]["classes"]
     assert classes == ["Keyboard", "Lamp", "Monitor", "Mouse", "Mug", "Phone", "Table"]
@@ -309,9 +354,20 @@ def test_cli_evaluate_explicit_split_writes_json_and_report(tmp_path):
     write_bundle(folder / "train.json", scenes[:4])
     write_bundle(folder / "test.json", scenes[4:])
     out, report = tmp_path / "out.json", tmp_path / "rep"
-    result = runner.invoke(app, ["evaluate", "--train", str(folder / "train.json"), "--test",
-                                 str(folder / "test.json"), "--json", str(out), "--report",
-                                 str(report)])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "evaluate",
+            "--train",
+            str(folder / "train.json"),
+            "--test",
+            str(folder / "test.json"),
+            "--json",
+            str(out),
+            "--report",
+            str(report),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "Table 2 analogue" in result.output and "Table 3 analogue" in result.output
     document = json.loads(out.read_text())
@@ -324,8 +380,19 @@ def test_cli_evaluate_writes_every_objects_answers(tmp_path):
     bundle = tmp_path / "desks.json"
     write_bundle(bundle, synthetic_desks(3, 2))
     out, table = tmp_path / "out.json", tmp_path / "answers.csv"
-    result = runner.invoke(app, ["evaluate", str(bundle), "--model", "learned,paper", "--json",
-                                 str(out), "--predictions", str(table)])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "evaluate",
+            str(bundle),
+            "--model",
+            "learned,paper",
+            "--json",
+            str(out),
+            "--predictions",
+            str(table),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "answers.csv" in result.output.replace("\n", "")  # the path may wrap
     document = json.loads(out.read_text())
@@ -338,8 +405,7 @@ def test_cli_evaluate_writes_every_objects_answers(tmp_path):
         right_after = np.array([r["true"] == r["after"] for r in mine])
         assert right_after.mean() == pytest.approx(report["accuracy_after"])
         assert int(np.sum(right_before & ~right_after)) == report["context_changes"]["overruled"]
-        log_loss_after = -np.mean(np.log(np.maximum([float(r["true_after"]) for r in mine],
-                                                    1e-15)))  # fmt: skip
+        log_loss_after = -np.mean(np.log(np.maximum([float(r["true_after"]) for r in mine], 1e-15)))
         assert log_loss_after == pytest.approx(report["log_loss_after"], abs=1e-4)
         for fold in report["folds"]:  # each row names the fold that tested its scene
             assert {r["scene"] for r in mine if r["fold"] == fold["name"]} <= set(
@@ -366,8 +432,21 @@ def test_cli_evaluate_and_field_errors(tmp_path):
 
 def test_real_desks_leave_one_desk_out(kth_json, tmp_path):
     out, report = tmp_path / "out.json", tmp_path / "rep"
-    result = runner.invoke(app, ["evaluate", str(kth_json), "--split", "desk", "--json", str(out),
-                                 "--report", str(report), "--model", "learned,paper"])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "evaluate",
+            str(kth_json),
+            "--split",
+            "desk",
+            "--json",
+            str(out),
+            "--report",
+            str(report),
+            "--model",
+            "learned,paper",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "Models side by side" in result.output
     document = json.loads(out.read_text())
@@ -399,7 +478,8 @@ def test_folds_on_two_processes_and_on_dask_give_the_same_results():
         other = run_evaluation(folds, observer, ["learned", "paper"], **where)
         for name in ("learned", "paper"):
             assert json.dumps(other[name][0], default=str) == json.dumps(
-                serial[name][0], default=str)  # fmt: skip
+                serial[name][0], default=str
+            )
             np.testing.assert_array_equal(other[name][1].after, serial[name][1].after)
 
 
@@ -427,12 +507,23 @@ def test_the_model_study_trains_on_fewer_desks_and_noisier_boxes(tmp_path):
     bundle.mkdir()
     for scene in scenes:
         (bundle / f"{scene.id}.xml").write_text(kth_xml(scene, f"{scene.id}.pcd"))
-    command = ["study", str(bundle), "--out", str(tmp_path / "s"), "--model", "paper",
-               "--desks", "1", "--noise", "0.01"]  # fmt: skip
+    command = [
+        "study",
+        str(bundle),
+        "--out",
+        str(tmp_path / "s"),
+        "--model",
+        "paper",
+        "--desks",
+        "1",
+        "--noise",
+        "0.01",
+    ]
     outcome = CliRunner().invoke(app, command)
     assert outcome.exit_code == 0, outcome.output
     assert (tmp_path / "s" / "study.png").stat().st_size > 10000
     assert json.loads((tmp_path / "s" / "study.json").read_text())["desks"]["1"]["paper"]
-    bad = CliRunner().invoke(app, ["study", str(bundle), "--out", str(tmp_path / "t"),
-                                   "--desks", "one"])  # fmt: skip
+    bad = CliRunner().invoke(
+        app, ["study", str(bundle), "--out", str(tmp_path / "t"), "--desks", "one"]
+    )
     assert bad.exit_code == 2 and "--desks takes whole numbers" in bad.output

@@ -43,9 +43,27 @@ FUZZ = settings(
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
-EXTREME = [b"1e309", b"-1e309", b"nan", b"NaN", b"-0", b"0", b"18446744073709551617",
-           b"9" * 400, b"true", b"null", b"-1", b"1_000", b"0x10", b"1e-320", b'"7"',
-           b"2147483648", b"-9223372036854775809", b"[]", b"{}"]  # fmt: skip
+EXTREME = [
+    b"1e309",
+    b"-1e309",
+    b"nan",
+    b"NaN",
+    b"-0",
+    b"0",
+    b"18446744073709551617",
+    b"9" * 400,
+    b"true",
+    b"null",
+    b"-1",
+    b"1_000",
+    b"0x10",
+    b"1e-320",
+    b'"7"',
+    b"2147483648",
+    b"-9223372036854775809",
+    b"[]",
+    b"{}",
+]
 NUMBER = re.compile(rb"-?\d+(\.\d+)?([eE][-+]?\d+)?")
 
 
@@ -77,12 +95,28 @@ def _seed_files() -> dict[str, list[bytes]]:
     seeds["pcd"] = clouds
     seeds["ply"] = [_ply(points, binary) for binary in (False, True)]
     seeds["xml"] = [kth_xml(desks[0], "c.pcd").encode()]
-    bundle = [{"file": f"{s.id}.xml", "objects": [
-        {"name": o.label, "x": float(o.centre[0]), "y": float(o.centre[1]),
-         "z": float(o.centre[2]), "roll": 0.0, "pitch": 0.0, "yaw": float(o.yaw),
-         "length": float(o.extents[0]), "width": float(o.extents[1]),
-         "height": float(o.extents[2])} for o in s.objects if o.label != "Table"]}
-        for s in desks[:2]]  # fmt: skip
+    bundle = [
+        {
+            "file": f"{s.id}.xml",
+            "objects": [
+                {
+                    "name": o.label,
+                    "x": float(o.centre[0]),
+                    "y": float(o.centre[1]),
+                    "z": float(o.centre[2]),
+                    "roll": 0.0,
+                    "pitch": 0.0,
+                    "yaw": float(o.yaw),
+                    "length": float(o.extents[0]),
+                    "width": float(o.extents[1]),
+                    "height": float(o.extents[2]),
+                }
+                for o in s.objects
+                if o.label != "Table"
+            ],
+        }
+        for s in desks[:2]
+    ]
     seeds["bundle"] = [json.dumps(bundle).encode()]
     knowledge = SpatialKnowledge(classes=items[0].classes).fit(desks)
     knowledge.save(folder / "k.json")
@@ -93,16 +127,23 @@ def _seed_files() -> dict[str, list[bytes]]:
     perception.save(folder / "p.json", list(observer.features))
     seeds["perception"] = [(folder / "p.json").read_bytes()]
     models = []
-    for name, params in (("paper", {}), ("learned", {}), ("metric", {}),
-                         ("learned", {"trees": 3, "boosted_weight": 0.5})):  # fmt: skip
+    for name, params in (
+        ("paper", {}),
+        ("learned", {}),
+        ("metric", {}),
+        ("learned", {"trees": 3, "boosted_weight": 0.5}),
+    ):
         save_model(make_model(name, **params).fit(items), folder / "m.json")
         models.append((folder / "m.json").read_bytes())
     seeds["model"] = models
     scene = desks[0]
     probabilities = {o.id: {"Keyboard": 0.5, "Mouse": 0.3, "Mug": 0.2} for o in scene.objects}
     seeds["probabilities"] = [json.dumps(probabilities).encode()]
-    seeds["viewpoint"] = [json.dumps({"position": [0.2, -1.0, 1.5], "direction": [0, 1, -0.5],
-                                      "R_world_camera": []}).encode()]  # fmt: skip
+    seeds["viewpoint"] = [
+        json.dumps(
+            {"position": [0.2, -1.0, 1.5], "direction": [0, 1, -0.5], "R_world_camera": []}
+        ).encode()
+    ]
     return seeds
 
 
@@ -151,13 +192,18 @@ def mutated_bytes(draw, seeds: list[bytes]) -> bytes:
 
 
 json_values = st.recursive(
-    st.none() | st.booleans() | st.integers(-(2**70), 2**70) | st.sampled_from(
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**70), 2**70)
+    | st.sampled_from(
         [0.0, -0.0, 1e308, -1e308, 1e-320, float("nan"), float("inf"), 0.5, -1.0, 3.0]
-    ) | st.text(max_size=8),
-    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=6),
-                                                                     children, max_size=3),
+    )
+    | st.text(max_size=8),
+    lambda children: (
+        st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=6), children, max_size=3)
+    ),
     max_leaves=8,
-)  # fmt: skip
+)
 
 
 def _paths(value, prefix=()):

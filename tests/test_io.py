@@ -100,12 +100,21 @@ def test_corrupt_rows_are_dropped_with_a_warning_naming_scene_and_object(tmp_pat
             XML_TEMPLATE.format(dimensions=TABLE_DIMENSIONS, monitor_width="wide"),
             "'width' is not a number",
         ),
-        (XML_TEMPLATE.format(dimensions=TABLE_DIMENSIONS, monitor_width="0.2").replace(
-            "3 4 5", "3 four 5"), "<indices> must be whole numbers"),
-        (XML_TEMPLATE.format(dimensions="<dimensions><length>0</length><width>1</width>"
-                             "</dimensions>", monitor_width="0.2"), "table <dimensions>"),
+        (
+            XML_TEMPLATE.format(dimensions=TABLE_DIMENSIONS, monitor_width="0.2").replace(
+                "3 4 5", "3 four 5"
+            ),
+            "<indices> must be whole numbers",
+        ),
+        (
+            XML_TEMPLATE.format(
+                dimensions="<dimensions><length>0</length><width>1</width></dimensions>",
+                monitor_width="0.2",
+            ),
+            "table <dimensions>",
+        ),
     ],
-)  # fmt: skip
+)
 def test_malformed_xml_names_the_file_and_problem(tmp_path, text, message):
     path = tmp_path / "bad.xml"
     path.write_text(text)
@@ -146,9 +155,25 @@ def test_missing_paths_and_unknown_formats(tmp_path):
 
 def test_folders_and_lists_mix_formats(tmp_path):
     write_xml(tmp_path, "b.xml")
-    bundle = [{"file": "a_Table_1.xml", "objects": [
-        {"name": "Mug", "x": 0.1, "y": 0.2, "z": 0, "roll": 0, "pitch": 0, "yaw": 0,
-         "length": 0.1, "width": 0.1, "height": 0.1}]}]  # fmt: skip
+    bundle = [
+        {
+            "file": "a_Table_1.xml",
+            "objects": [
+                {
+                    "name": "Mug",
+                    "x": 0.1,
+                    "y": 0.2,
+                    "z": 0,
+                    "roll": 0,
+                    "pitch": 0,
+                    "yaw": 0,
+                    "length": 0.1,
+                    "width": 0.1,
+                    "height": 0.1,
+                }
+            ],
+        }
+    ]
     (tmp_path / "a.json").write_text(json.dumps(bundle))
     scenes = pqsr.load_scenes(tmp_path)
     assert [s.id for s in scenes] == ["a_Table_1", "b"]

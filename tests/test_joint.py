@@ -1,5 +1,5 @@
-"""Joint labelling (pqsr.context.joint) and the metric model (pqsr.models.metric): scores by hand, the
-search methods against every labelling, determinism, and the model's mixtures and file."""
+"""Joint labelling (pqsr.context.joint) and the metric model (pqsr.models.metric): scores by hand,
+the search methods against every labelling, determinism, and the model's mixtures and file."""
 
 from __future__ import annotations
 
@@ -91,12 +91,15 @@ def test_a_mixtures_density_by_hand():
     assert one.log_density(np.zeros(3)) == pytest.approx(-1.5 * np.log(2 * np.pi) - 3 * np.log(0.2))
     x = np.array([0.2, 0.0, 0.0])  # one sd away: half a nat less
     assert one.log_density(x) == pytest.approx(one.log_density(np.zeros(3)) - 0.5)
-    two = Mixture(np.array([1.0, 1.0]), np.array([[0.0, 0, 0], [1.0, 0, 0]]),
-                  np.stack([np.eye(3) * 0.04] * 2))  # fmt: skip
+    two = Mixture(
+        np.array([1.0, 1.0]), np.array([[0.0, 0, 0], [1.0, 0, 0]]), np.stack([np.eye(3) * 0.04] * 2)
+    )
     assert two.log_density(np.zeros(3)) == pytest.approx(
-        np.log(0.5 * np.exp(one.log_density(np.zeros(3)))
-               + 0.5 * np.exp(one.log_density(np.array([-1.0, 0, 0]))))
-    )  # fmt: skip
+        np.log(
+            0.5 * np.exp(one.log_density(np.zeros(3)))
+            + 0.5 * np.exp(one.log_density(np.array([-1.0, 0, 0])))
+        )
+    )
     with pytest.raises(ValueError, match="positive definite"):
         Mixture(np.array([1.0]), np.zeros((1, 3)), -np.eye(3)[None])
 

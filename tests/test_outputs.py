@@ -152,8 +152,12 @@ def test_a_temporary_file_of_a_killed_writer_is_removed_by_the_next_write(tmp_pa
     import subprocess
     import sys
 
-    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, check=True)  # fmt: skip
+    gone = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     orphan = tmp_path / f".out.json.{gone.stdout.strip()}.abcd1234.tmp"
     orphan.write_bytes(b"half of a file")
     live = tmp_path / f".out.json.{os.getppid()}.efgh5678.tmp"  # a writer still running

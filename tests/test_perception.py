@@ -121,14 +121,17 @@ def test_save_load_round_trip_and_damaged_files(tmp_path, combination):
         for edit, message in (
             ({"mixtures": document["mixtures"][:1]}, "one mixture for each of 2 classes"),
             ({"mixtures": [{**one, "weights": [0.5]}, one]}, "sum to 1"),
-            ({"mixtures": [{**one, "covariances": [[[1.0, 2.0], [0.0, 1.0]]]}, one]},
-             "symmetric"),
-            ({"mixtures": [{**one, "covariances": [[[1.0, 2.0], [2.0, 1.0]]]}, one]},
-             "inconsistent perception file"),  # not positive definite
+            ({"mixtures": [{**one, "covariances": [[[1.0, 2.0], [0.0, 1.0]]]}, one]}, "symmetric"),
+            (
+                {"mixtures": [{**one, "covariances": [[[1.0, 2.0], [2.0, 1.0]]]}, one]},
+                "inconsistent perception file",
+            ),  # not positive definite
             ({"mixtures": [{**one, "means": [[1e300, 0.0]]}, one]}, "within"),
-            ({"mixtures": [{**one, "means": [[0.0, 0.0]] * 4,
-                            "weights": [0.25] * 4}, one]}, "1 to 3 components"),
-        ):  # fmt: skip
+            (
+                {"mixtures": [{**one, "means": [[0.0, 0.0]] * 4, "weights": [0.25] * 4}, one]},
+                "1 to 3 components",
+            ),
+        ):
             path.write_text(json.dumps({**document, **edit}))
             with pytest.raises(KnowledgeFileError, match=message):
                 FeatureClassifier.load(path)
@@ -153,10 +156,12 @@ def test_mixture_perception_by_hand_and_by_bic():
 
     weights, means, covariances, _ = mixture.mixtures_[0]
     z = np.log(test[2])
-    expected = np.log(sum(
-        w * multivariate_normal(mu, cov).pdf(z)
-        for w, mu, cov in zip(weights, means, covariances, strict=True)
-    ))  # fmt: skip
+    expected = np.log(
+        sum(
+            w * multivariate_normal(mu, cov).pdf(z)
+            for w, mu, cov in zip(weights, means, covariances, strict=True)
+        )
+    )
     assert mixture.log_likelihood(test[2:])[0, 0] == pytest.approx(expected)
     again = FeatureClassifier(combination="mixture").fit(X, y)
     np.testing.assert_array_equal(again.predict_proba(test), mixture.predict_proba(test))

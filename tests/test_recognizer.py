@@ -114,12 +114,15 @@ def test_the_learned_context_term_ignores_how_sharp_the_detector_is(observations
     item = observations[10]
     soft = TrueClassDetector(0.5)(item)
     sharp = TrueClassDetector(0.99)(item)
-    np.testing.assert_allclose(model.context_log_ratio(item.scene, soft),
-                               model.context_log_ratio(item.scene, sharp))  # fmt: skip
+    np.testing.assert_allclose(
+        model.context_log_ratio(item.scene, soft), model.context_log_ratio(item.scene, sharp)
+    )
     changed = soft.copy()
     changed[2] = np.roll(changed[2], 1)  # another class for one object: its own row is not used
-    np.testing.assert_allclose(model.context_log_ratio(item.scene, changed)[2],
-                               model.context_log_ratio(item.scene, soft)[2])  # fmt: skip
+    np.testing.assert_allclose(
+        model.context_log_ratio(item.scene, changed)[2],
+        model.context_log_ratio(item.scene, soft)[2],
+    )
 
 
 def test_unknown_flags_what_is_unlike_every_class(observations):
@@ -139,8 +142,9 @@ def test_unknown_flags_what_is_unlike_every_class(observations):
 def test_detector_evaluation_reports_before_after_and_calibration():
     scenes = synthetic_desks(4, 3)
     folds = desk_folds(scenes)
-    results = run_evaluation(folds, BoxObserver(), ["learned", "paper"], detector="true:0.75",
-                             calibrate=True)  # fmt: skip
+    results = run_evaluation(
+        folds, BoxObserver(), ["learned", "paper"], detector="true:0.75", calibrate=True
+    )
     for report, _ in results.values():
         assert report["accuracy_before"] == 1.0  # the simulated detector is always right
         assert report["detector"] == {"spec": "true:0.75", "calibrated": True, "seed": 0}
@@ -160,38 +164,84 @@ def test_cli_train_rerank_calibrate_and_detect_with_either_model(tmp_path):
         assert result.exit_code == 0, result.output
         assert f"trained {name} on" in result.output and load_model(model).name == name
         (scene,) = [s for s in load_scenes(held) if s.id == scenes[9].id]
-        probs = {o.id: {o.label: 0.6, "Mug": 0.4} if o.label != "Mug" else {"Mug": 1.0}
-                 for o in scene.objects if o.label != "Table"}  # fmt: skip
+        probs = {
+            o.id: {o.label: 0.6, "Mug": 0.4} if o.label != "Mug" else {"Mug": 1.0}
+            for o in scene.objects
+            if o.label != "Table"
+        }
         (tmp_path / "p.json").write_text(json.dumps(probs))
         out = tmp_path / "o.json"
-        result = runner.invoke(app, ["rerank", "--model", str(model), "--scene", str(held),
-                                     "--scene-id", scene.id, "--probs", str(tmp_path / "p.json"),
-                                     "--out", str(out)])  # fmt: skip
+        result = runner.invoke(
+            app,
+            [
+                "rerank",
+                "--model",
+                str(model),
+                "--scene",
+                str(held),
+                "--scene-id",
+                scene.id,
+                "--probs",
+                str(tmp_path / "p.json"),
+                "--out",
+                str(out),
+            ],
+        )
         assert result.exit_code == 0, result.output
         document = json.loads(out.read_text())
         assert document["model"] == str(model) and "context_log_ratio" in document["objects"]["Mug"]
-        outputs = {s.id: {o.id: {o.label: 0.6, "Phone": 0.4} for o in s.objects}
-                   for s in load_scenes(held)}  # fmt: skip
+        outputs = {
+            s.id: {o.id: {o.label: 0.6, "Phone": 0.4} for o in s.objects} for s in load_scenes(held)
+        }
         (tmp_path / "outputs.json").write_text(json.dumps(outputs))
         calibrated = tmp_path / f"{name}_cal.json"
-        result = runner.invoke(app, ["calibrate", str(held), "--model", str(model), "--probs",
-                                     str(tmp_path / "outputs.json"), "--out",
-                                     str(calibrated)])  # fmt: skip
+        result = runner.invoke(
+            app,
+            [
+                "calibrate",
+                str(held),
+                "--model",
+                str(model),
+                "--probs",
+                str(tmp_path / "outputs.json"),
+                "--out",
+                str(calibrated),
+            ],
+        )
         assert result.exit_code == 0, result.output
         assert load_model(calibrated).calibration_["tau"] > 1
         assert json.loads(calibrated.read_text())["sources"] == [str(bundle)]  # kept
     cloud, _ = desk_cloud()
     write_pcd(tmp_path / "desk.pcd", cloud)
-    result = runner.invoke(app, ["detect", str(tmp_path / "desk.pcd"), "--model",
-                                 str(tmp_path / "learned.json"), "--json", str(tmp_path / "d.json"),
-                                 "--unknown", "off"])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "detect",
+            str(tmp_path / "desk.pcd"),
+            "--model",
+            str(tmp_path / "learned.json"),
+            "--json",
+            str(tmp_path / "d.json"),
+            "--unknown",
+            "off",
+        ],
+    )
     assert result.exit_code == 0, result.output
     segments = json.loads((tmp_path / "d.json").read_text())["segments"]
     assert len(segments) == 3 and not any(s["unknown"] for s in segments)
     result = runner.invoke(app, ["detect", str(tmp_path / "desk.pcd"), "--json", "x.json"])
     assert result.exit_code == 2 and "give a model file" in result.stderr
-    result = runner.invoke(app, ["detect", str(tmp_path / "desk.pcd"), "--model",
-                                 str(tmp_path / "o.json"), "--json", "x.json"])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "detect",
+            str(tmp_path / "desk.pcd"),
+            "--model",
+            str(tmp_path / "o.json"),
+            "--json",
+            "x.json",
+        ],
+    )
     assert result.exit_code == 2 and "not a pqsr model file" in result.stderr
 
 
@@ -207,12 +257,17 @@ def test_a_trained_file_scores_held_out_desks_as_evaluate_does(tmp_path):
     right = total = 0
     for scene in load_scenes(test_file):
         item = observer(scene)
-        right += int(np.sum(np.argmax(loaded.predict_proba(item), axis=1)[item.scored]
-                            == item.labels[item.scored]))  # fmt: skip
+        right += int(
+            np.sum(
+                np.argmax(loaded.predict_proba(item), axis=1)[item.scored]
+                == item.labels[item.scored]
+            )
+        )
         total += int(item.scored.sum())
     out = tmp_path / "e.json"
-    result = runner.invoke(app, ["evaluate", "--train", str(train_file), "--test",
-                                 str(test_file), "--json", str(out)])  # fmt: skip
+    result = runner.invoke(
+        app, ["evaluate", "--train", str(train_file), "--test", str(test_file), "--json", str(out)]
+    )
     assert result.exit_code == 0, result.output
     assert json.loads(out.read_text())["accuracy_after"] == right / total
 

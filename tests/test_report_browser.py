@@ -23,9 +23,15 @@ def open_in_chromium(page_path: Path, screenshot: Path | None = None) -> dict:
     with sync_api.sync_playwright() as playwright:
         browser = playwright.chromium.launch(
             executable_path=CHROMIUM,
-            args=["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--no-first-run"],
-        )  # fmt: skip
+            args=[
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+            ],
+        )
         page = browser.new_page(viewport={"width": 1280, "height": 900})
         problems: list[str] = []
         page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
@@ -45,8 +51,9 @@ def open_in_chromium(page_path: Path, screenshot: Path | None = None) -> dict:
 def test_evaluation_report_opens_in_a_browser(tmp_path):
     bundle = write_bundle(tmp_path / "b.json", synthetic_desks(4, 3))
     report = tmp_path / "report"
-    result = CliRunner().invoke(app, ["evaluate", str(bundle), "--model", "learned,paper",
-                                      "--report", str(report)])  # fmt: skip
+    result = CliRunner().invoke(
+        app, ["evaluate", str(bundle), "--model", "learned,paper", "--report", str(report)]
+    )
     assert result.exit_code == 0, result.output
     seen = open_in_chromium(report / "report.html", tmp_path / "page.png")
     assert seen["problems"] == []

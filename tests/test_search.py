@@ -84,9 +84,23 @@ def test_search_study_and_cli_where(tmp_path, fitted):
     model = tmp_path / "m.json"
     save_model(fitted["learned"], model)
     out = tmp_path / "w.json"
-    result = CliRunner().invoke(app, ["where", str(bundle), "--scene-id", scenes[0].id,
-                                      "--model", str(model), "--class", "Mug", "--json",
-                                      str(out), "--png", str(tmp_path / "w.png")])  # fmt: skip
+    result = CliRunner().invoke(
+        app,
+        [
+            "where",
+            str(bundle),
+            "--scene-id",
+            scenes[0].id,
+            "--model",
+            str(model),
+            "--class",
+            "Mug",
+            "--json",
+            str(out),
+            "--png",
+            str(tmp_path / "w.png"),
+        ],
+    )
     assert result.exit_code == 0, result.output
     document = json.loads(out.read_text())
     assert len(document["peaks"]) == 3 and len(document["true_positions"]) == 1
@@ -102,7 +116,8 @@ def test_a_30_object_scene_gives_a_sound_map(fitted):
     objects = [TABLE]
     labels = ["Keyboard", "Monitor", "Mouse", "Mug", "Phone"]
     for i in range(29):
-        objects.append(box(f"o{i}", labels[i % 5], [*rng.uniform([0, 0], [1, 0.5]), 0.03],
-                           [0.05, 0.05, 0.06]))  # fmt: skip
+        objects.append(
+            box(f"o{i}", labels[i % 5], [*rng.uniform([0, 0], [1, 0.5]), 0.03], [0.05, 0.05, 0.06])
+        )
     found = fitted["learned"].where(scene_of(*objects), "Mug")
     assert found.density.sum() == pytest.approx(1.0) and np.all(found.density >= 0)

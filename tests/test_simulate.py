@@ -65,8 +65,9 @@ def _bare_desk() -> Desk:
 def test_depth_noise_has_the_documented_spread():
     assert depth_noise(1.0) == pytest.approx(0.0015 + 0.0025 * 0.25)
     desk = _bare_desk()
-    camera = Camera(np.array([0.8, -0.6, 0.7]), np.column_stack(
-        [[1.0, 0, 0], [0, -0.6, -0.8], [0, 0.8, -0.6]]))  # fmt: skip
+    camera = Camera(
+        np.array([0.8, -0.6, 0.7]), np.column_stack([[1.0, 0, 0], [0, -0.6, -0.8], [0, 0.8, -0.6]])
+    )
     frame = scan(desk, camera, np.random.default_rng(0))
     rays = camera_rays(camera)
     on_table = np.isfinite(frame.points[:, 2]) & (np.abs(frame.points[:, 2]) < 0.05)

@@ -1,5 +1,5 @@
-"""The image-grid segmentation (pqsr.segmentation.surfaces) and the support plane found without an up:
-formulas by hand, folds on hand-made surfaces, a rendered scene of stacked boxes and a mug,
+"""The image-grid segmentation (pqsr.segmentation.surfaces) and the support plane found without an
+up: formulas by hand, folds on hand-made surfaces, a rendered scene of stacked boxes and a mug,
 and the labelled Kinect clouds of the Object Segmentation Database when they are there."""
 
 from __future__ import annotations
@@ -11,13 +11,8 @@ from scipy.spatial import ConvexHull
 
 from pqsr.core.geometry import minimum_area_rectangle, quaternion_matrix
 from pqsr.io.clouds import PointCloud
-from pqsr.segmentation.objects import (
-    OPTICAL_UP,
-    SegmentationError,
-    SegmentationParams,
-    rough_up,
-    segment_cloud,
-)
+from pqsr.segmentation.objects import segment_cloud
+from pqsr.segmentation.plane import OPTICAL_UP, SegmentationError, SegmentationParams, rough_up
 from pqsr.segmentation.surfaces import depth_noise, fold_pixels, least_eigenvectors, step_limit
 
 MOSD = DATA / "mosd" / "learn"
@@ -88,8 +83,9 @@ def test_a_valley_folds_and_a_ridge_does_not():
     columns = np.flatnonzero(concave.any(axis=0)) - 40
     assert columns.min() >= -5 and columns.max() <= 5 and concave[:, 40].all()
     assert not sharp.any()
-    concave, sharp = fold_pixels(*_surface(lambda x: -np.abs(x)), limit, 5, np.deg2rad(40),
-                                 np.deg2rad(120))  # fmt: skip
+    concave, sharp = fold_pixels(
+        *_surface(lambda x: -np.abs(x)), limit, 5, np.deg2rad(40), np.deg2rad(120)
+    )
     assert not concave.any() and not sharp.any()
     # A thin wall's rim (the normal turns by 180 degrees) is a sharp turn, not a fold.
     points, normals = _surface(lambda x: np.zeros_like(x))
@@ -157,8 +153,9 @@ def test_the_rough_up_comes_from_how_the_sensor_was_held():
     turn = (np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0)  # 90 degrees about x
     held = PointCloud(points, None, np.arange(4), 4, 4, 1, None, (1.0, 2.0, 3.0), turn)
     np.testing.assert_allclose(rough_up(held, grid=False), [0, 0, -1], atol=1e-12)
-    default = PointCloud(points, None, np.arange(4), 4, 4, 1, None, (1.0, 2.0, 3.0),
-                         (1.0, 0.0, 0.0, 0.0))  # fmt: skip
+    default = PointCloud(
+        points, None, np.arange(4), 4, 4, 1, None, (1.0, 2.0, 3.0), (1.0, 0.0, 0.0, 0.0)
+    )
     assert rough_up(default, grid=False) is None  # every file's default says nothing
 
 
@@ -173,8 +170,9 @@ def test_an_upside_down_world_without_a_sensor_is_read_by_where_the_objects_stan
     cloud, _ = desk
     upright = segment_cloud(cloud)
     flip = np.diag([1.0, -1.0, -1.0])
-    turned = segment_cloud(PointCloud(cloud.points @ flip.T, cloud.colours, cloud.indices,
-                                      cloud.n_input, cloud.width))  # fmt: skip
+    turned = segment_cloud(
+        PointCloud(cloud.points @ flip.T, cloud.colours, cloud.indices, cloud.n_input, cloud.width)
+    )
     np.testing.assert_allclose(flip @ np.asarray(turned.params.up), upright.params.up, atol=1e-3)
     assert turned.n_segments == upright.n_segments == 3
 
@@ -183,7 +181,7 @@ def test_an_upside_down_world_without_a_sensor_is_read_by_where_the_objects_stan
     ("number", "least", "objects"),
     [(3, 2, 2), (18, 3, 2), (22, 3, 3), (29, 3, 2), (36, 6, 2), (40, 5, 3)],
     ids=["boxes", "stacked", "three-stacked", "occluded", "cylinders", "pot-handles"],
-)  # fmt: skip
+)
 def test_real_kinect_clouds_keep_their_parts(number, least, objects):
     """Regression on labelled learn clouds (no up given): the table within 1.5 cm, at least
     ``least`` labelled parts found among the parts and ``objects`` whole objects among the

@@ -1,4 +1,5 @@
-"""The boosted trees as arrays (pqsr.context.trees) and the placement features (pqsr.relations.placement)."""
+"""The boosted trees as arrays (pqsr.context.trees) and the placement features
+(pqsr.relations.placement)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ import numpy as np
 import pytest
 from sklearn.ensemble import HistGradientBoostingClassifier
 
-from pqsr.relations import placement
 from pqsr.context.trees import BoostedTrees
 from pqsr.core.scene import Scene, SceneObject, Viewpoint, default_viewpoint, plane_patch
+from pqsr.relations import placement
 from pqsr.relations.placement import neighbour_masses, table_placement
 
 
@@ -26,9 +27,12 @@ def test_boosted_trees_predict_as_scikit_learn_and_survive_a_file(n_classes):
     X, y = _data(n_classes)
     ours = BoostedTrees(iterations=20, seed=3).fit(X, y)
     theirs = HistGradientBoostingClassifier(
-        max_iter=20, max_leaf_nodes=15, l2_regularization=1.0, early_stopping=False,
+        max_iter=20,
+        max_leaf_nodes=15,
+        l2_regularization=1.0,
+        early_stopping=False,
         random_state=3,
-    ).fit(X, y)  # fmt: skip
+    ).fit(X, y)
     test = np.random.default_rng(1).normal(size=(50, 4))
     np.testing.assert_allclose(ours.predict_proba(test), theirs.predict_proba(test), atol=1e-12)
     assert ours.classes_.tolist() == theirs.classes_.tolist()
@@ -39,8 +43,14 @@ def test_boosted_trees_predict_as_scikit_learn_and_survive_a_file(n_classes):
 
 def _stump() -> dict:
     """One tree by hand: feature 1 <= 0.5 adds -1 to class column 1, else +2."""
-    tree = {"column": 1, "feature": [1, -1, -1], "threshold": [0.5, 0.0, 0.0],
-            "left": [1, 0, 0], "right": [2, 0, 0], "value": [0.0, -1.0, 2.0]}  # fmt: skip
+    tree = {
+        "column": 1,
+        "feature": [1, -1, -1],
+        "threshold": [0.5, 0.0, 0.0],
+        "left": [1, 0, 0],
+        "right": [2, 0, 0],
+        "value": [0.0, -1.0, 2.0],
+    }
     return {"classes": [0, 4], "n_features": 2, "baseline": [0.0, 0.5], "trees": [tree]}
 
 
@@ -120,8 +130,9 @@ def test_placement_moves_with_the_world_and_its_viewer_and_follows_the_objects()
     order = np.array([2, 0, 3, 1])
     shuffled = scene.replace(objects=[scene.objects[i] for i in order])
     np.testing.assert_allclose(table_placement(shuffled), table_placement(scene)[order])
-    np.testing.assert_allclose(neighbour_masses(shuffled, P[order]),
-                               neighbour_masses(scene, P)[order])  # fmt: skip
+    np.testing.assert_allclose(
+        neighbour_masses(shuffled, P[order]), neighbour_masses(scene, P)[order]
+    )
 
 
 def test_neighbour_masses_by_hand_in_blocks(monkeypatch):

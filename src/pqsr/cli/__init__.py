@@ -1,1 +1,3 @@
-"""cli."""
+"""The ``pqsr`` command line: each command parses its options, calls one library function and
+prints.
+"""

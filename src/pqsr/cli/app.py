@@ -25,7 +25,7 @@ from rich.console import Console
 
 if TYPE_CHECKING:
     from ..core.scene import Scene
-    from ..segmentation.objects import SegmentationParams
+    from ..segmentation.plane import SegmentationParams
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -88,24 +88,30 @@ WorkersOption = Annotated[
 ]
 SchedulerOption = Annotated[
     str | None,
-    typer.Option(help="A Dask scheduler address (tcp://host:8786), or 'local' for a "
-                 "LocalCluster of --workers processes (needs pqsr[dask])."),
-]  # fmt: skip
+    typer.Option(
+        help="A Dask scheduler address (tcp://host:8786), or 'local' for a "
+        "LocalCluster of --workers processes (needs pqsr[dask])."
+    ),
+]
 ClassMapOption = Annotated[
     Path | None,
     typer.Option("--class-map", help="JSON file mapping annotated class names to merged ones."),
 ]
 UpOption = Annotated[
     str,
-    typer.Option(help="The cloud's up direction, x,y,z, or 'auto': found from the cloud (the "
-                 "dominant plane orientation facing the sensor), at any camera tilt."),
-]  # fmt: skip
+    typer.Option(
+        help="The cloud's up direction, x,y,z, or 'auto': found from the cloud (the "
+        "dominant plane orientation facing the sensor), at any camera tilt."
+    ),
+]
 SeedOption = Annotated[int, typer.Option(help="Seed of the plane RANSAC.")]
 ColourOption = Annotated[
     str,
-    typer.Option(help="RGB distance within which a voxel joins a region, or 'none': parts by "
-                 "geometry alone (textured objects, shaded faces)."),
-]  # fmt: skip
+    typer.Option(
+        help="RGB distance within which a voxel joins a region, or 'none': parts by "
+        "geometry alone (textured objects, shaded faces)."
+    ),
+]
 TableAreaOption = Annotated[
     float, typer.Option(help="Smallest table top (m²), as its rectangle; less for close-ups.")
 ]
@@ -152,9 +158,13 @@ def _warnings_printed() -> Iterator[None]:
                 warning.message, warning.category, warning.filename, warning.lineno
             )
     if dropped and not VERBOSE["on"]:
-        errors.print(f"warning: left out {len(dropped)} annotation row(s) with impossible values "
-                     "(pqsr --verbose ... lists them)", highlight=False, markup=False,
-                     soft_wrap=True)  # fmt: skip
+        errors.print(
+            f"warning: left out {len(dropped)} annotation row(s) with impossible values "
+            "(pqsr --verbose ... lists them)",
+            highlight=False,
+            markup=False,
+            soft_wrap=True,
+        )
 
 
 def _scenes(paths: list[Path], class_map: Path | None) -> list[Scene]:
@@ -194,7 +204,7 @@ def _paths(values: list[str] | None) -> list[Path]:
 def _segmentation_params(
     up: str, colour_tolerance: str = "60", min_table_area: float = 0.1
 ) -> SegmentationParams:
-    from ..segmentation.objects import SegmentationParams
+    from ..segmentation.plane import SegmentationParams
 
     if colour_tolerance.strip().lower() == "none":
         colour: float | None = None
@@ -295,10 +305,12 @@ def relations(
 
 JointOption = Annotated[
     str | None,
-    typer.Option(help="Label each scene at once: 'anneal' (simulated annealing; the metric "
-                 "model's default), 'icm', 'exact' (small scenes; larger are annealed), or "
-                 "'none' (each object alone; the paper's and the learned model's default)."),
-]  # fmt: skip
+    typer.Option(
+        help="Label each scene at once: 'anneal' (simulated annealing; the metric "
+        "model's default), 'icm', 'exact' (small scenes; larger are annealed), or "
+        "'none' (each object alone; the paper's and the learned model's default)."
+    ),
+]
 
 
 def _joint_params(joint: str | None) -> dict:
@@ -349,17 +361,29 @@ def rerank(
         with _warnings_printed():
             P = read_probabilities(probs, chosen, recognizer.classes_)
         document = reranked_document(
-            chosen, recognizer.classes_, P, recognizer.context_log_ratio(chosen, P),
-            recognizer.rerank(chosen, P), str(model), "context_log_ratio", "model",
-        )  # fmt: skip
+            chosen,
+            recognizer.classes_,
+            P,
+            recognizer.context_log_ratio(chosen, P),
+            recognizer.rerank(chosen, P),
+            str(model),
+            "context_log_ratio",
+            "model",
+        )
     else:
         from ..relations.knowledge import SpatialKnowledge
 
         kb = SpatialKnowledge.load(knowledge)  # type: ignore[arg-type]
         with _warnings_printed():
             P = read_probabilities(probs, chosen, kb.classes_)
-        document = reranked_document(chosen, kb.classes_, P, kb.field_intensity(chosen, P),
-                                     kb.rerank(chosen, P), str(knowledge))  # fmt: skip
+        document = reranked_document(
+            chosen,
+            kb.classes_,
+            P,
+            kb.field_intensity(chosen, P),
+            kb.rerank(chosen, P),
+            str(knowledge),
+        )
     write_json(out, document)
     reranked_table(console, document)
     _say(f"wrote {out}")
@@ -465,9 +489,12 @@ def evaluate(
             )
         pool = _scenes(_paths(train), class_map)
         folds = [explicit_fold(pool, _scenes(_paths(test), class_map), group)]
-        split_info = {"kind": "explicit", "group_pattern": group,
-                      "train_sources": [str(p) for p in _paths(train)],
-                      "test_sources": [str(p) for p in _paths(test)]}  # fmt: skip
+        split_info = {
+            "kind": "explicit",
+            "group_pattern": group,
+            "train_sources": [str(p) for p in _paths(train)],
+            "test_sources": [str(p) for p in _paths(test)],
+        }
     else:
         if not scenes:
             raise ValueError("no scenes given (arguments, or --train and --test)")
@@ -480,15 +507,23 @@ def evaluate(
     observer = BoxObserver(chosen, others, noise, seed, group)  # type: ignore[arg-type]
     with Progress(console=errors, transient=True) as bar:
         task = bar.add_task(f"{split_info['kind']} folds", total=len(folds))
-        results = run_evaluation(folds, observer, models, lambda _: bar.advance(task),
-                                 detector, calibrate, seed, model_params, workers,
-                                 scheduler)  # fmt: skip
+        results = run_evaluation(
+            folds,
+            observer,
+            models,
+            lambda _: bar.advance(task),
+            detector,
+            calibrate,
+            seed,
+            model_params,
+            workers,
+            scheduler,
+        )
     for name in models:
         show.evaluation(console, results[name][0], chosen, split_info)
     if len(models) > 1:
         show.comparison(console, results)
-    written = write_evaluation(results, split_info, folds, observer, json_out, report,
-                               predictions)  # fmt: skip
+    written = write_evaluation(results, split_info, folds, observer, json_out, report, predictions)
     for path in (json_out, predictions):
         if path is not None:
             _say(f"wrote {path}")
@@ -552,9 +587,11 @@ def segment(
     parts = sum(len(p) for p in segmented.part_indices)
     written = " and ".join(str(p) for p in (json_out, png) if p is not None)
     up = ", ".join(f"{v:.2f}" for v in segmentation.params.up or ())
-    _say(f"{segmentation.n_segments} segments ({parts} parts) on a {size[0]:.2f} x "
-         f"{size[1]:.2f} m table ({len(segmented.cloud)} points), up {up}; "
-         f"wrote {written}")  # fmt: skip
+    _say(
+        f"{segmentation.n_segments} segments ({parts} parts) on a {size[0]:.2f} x "
+        f"{size[1]:.2f} m table ({len(segmented.cloud)} points), up {up}; "
+        f"wrote {written}"
+    )
 
 
 @app.command("score-segments")
@@ -612,8 +649,12 @@ def train_perception(
     for column in ("cloud", "segments", "matched", "classes"):
         table.add_column(column)
     for entry in clouds:
-        table.add_row(Text(entry.cloud.name), str(entry.n_segments), str(len(entry.matched)),
-                      Text(", ".join(entry.matched)))  # fmt: skip
+        table.add_row(
+            Text(entry.cloud.name),
+            str(entry.n_segments),
+            str(len(entry.matched)),
+            Text(", ".join(entry.matched)),
+        )
     console.print(table)
     n = sum(len(c.matched) for c in clouds)
     _say(f"trained on {n} segments of {len(model.classes_)} classes; wrote {out}")
@@ -676,8 +717,21 @@ def detect(
         if model is None:
             raise ValueError("--out needs a model file (--model, from `pqsr train`)")
         params = _segmentation_params(up, colour_tolerance, min_table_area)
-        _detect_many(inputs, out, model, unknown, topic, every, start, end, workers, scheduler,
-                     resume, params, seed)  # fmt: skip
+        _detect_many(
+            inputs,
+            out,
+            model,
+            unknown,
+            topic,
+            every,
+            start,
+            end,
+            workers,
+            scheduler,
+            resume,
+            params,
+            seed,
+        )
         return
     if json_out is None:
         raise ValueError("give --json OUT for one cloud, or --out RESULTS.jsonl for many")
@@ -703,8 +757,9 @@ def detect(
     elif perception is not None and knowledge is not None:
         recognizer = Recognizer.from_files(perception, knowledge, params, seed)
     else:
-        raise ValueError("give a model file (--model, from `pqsr train`), or --perception "
-                         "with --knowledge")  # fmt: skip
+        raise ValueError(
+            "give a model file (--model, from `pqsr train`), or --perception with --knowledge"
+        )
     recognizer.unknown = unknown == "on"
     detection = recognizer.detect(cloud)
     document = detection.to_document()
@@ -716,14 +771,16 @@ def detect(
         write_json(json_out, document)
         if png is not None:
             segmented = detection.segmented
-            plot_scene(segmentation_figure(
-                segmented.scene, segmented.top_view(), detection.labels), png)  # fmt: skip
+            plot_scene(
+                segmentation_figure(segmented.scene, segmented.top_view(), detection.labels), png
+            )
     detection_table(console, cloud.name, detection)
     _say(f"wrote {json_out}")
 
 
-def _detect_many(inputs, out, model, unknown, topic, every, start, end, workers, scheduler,
-                 resume, params, seed) -> None:  # fmt: skip
+def _detect_many(
+    inputs, out, model, unknown, topic, every, start, end, workers, scheduler, resume, params, seed
+) -> None:
     import sys
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -737,16 +794,23 @@ def _detect_many(inputs, out, model, unknown, topic, every, start, end, workers,
     paths = expand_inputs(inputs)
     _outputs([out], [*paths, model])  # never an input, resumed or not
     show = errors.is_terminal and not os.environ.get("CI")
-    columns = [TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[rate]}"),
-               TimeElapsedColumn()]  # fmt: skip
+    columns = [
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.fields[rate]}"),
+        TimeElapsedColumn(),
+    ]
     began = time.perf_counter()
     with Progress(*columns, console=errors, transient=True, disable=not show) as bar:
         task = bar.add_task("frames", total=None, rate="")
 
         def progress(done: int, failed: int, skipped: int) -> None:
             rate = (done + failed) / max(time.perf_counter() - began, 1e-9)
-            bar.update(task, completed=done + failed, rate=f"{rate:.1f} frames/s, "
-                       f"{failed} failed, {skipped} already done")  # fmt: skip
+            bar.update(
+                task,
+                completed=done + failed,
+                rate=f"{rate:.1f} frames/s, {failed} failed, {skipped} already done",
+            )
 
         summary = detect_many(
             paths,
@@ -767,8 +831,10 @@ def _detect_many(inputs, out, model, unknown, topic, every, start, end, workers,
     for problem in summary.errors or []:
         errors.print(f"warning: {problem}", highlight=False, markup=False, soft_wrap=True)
     rate = (summary.done + summary.failed) / max(summary.seconds, 1e-9)
-    line = (f"{summary.done} frames labelled, {summary.failed} failed, {summary.skipped} "
-            f"already in {out}; {rate:.2f} frames/s; wrote {out}")  # fmt: skip
+    line = (
+        f"{summary.done} frames labelled, {summary.failed} failed, {summary.skipped} "
+        f"already in {out}; {rate:.2f} frames/s; wrote {out}"
+    )
     if out.is_file():
         _say(line)
     else:  # the results stream to stdout or a pipe: the summary must not join them
@@ -807,8 +873,12 @@ def where(
     hidden = [o for o in chosen.objects if o.label == class_name]
     rest = chosen.replace(objects=[o for o in chosen.objects if o.label != class_name])
     found = fitted.where(rest, class_name, resolution)
-    document = {"scene": chosen.id, "model": str(model), **found.to_dict(),
-                "true_positions": [o.centre[:2].tolist() for o in hidden]}  # fmt: skip
+    document = {
+        "scene": chosen.id,
+        "model": str(model),
+        **found.to_dict(),
+        "true_positions": [o.centre[:2].tolist() for o in hidden],
+    }
     write_json(json_out, document)
     if png is not None:
         truth = hidden[0].centre[:2] if hidden else None
@@ -869,10 +939,20 @@ def study(
             "--desks takes whole numbers and --noise numbers, comma-separated"
         ) from None
     pool = _scenes(scenes, class_map)
-    chosen = choose_classes(pool, "paper" if classes == "paper" else _names(classes) or [],
-                            min_count)  # fmt: skip
-    result = model_study(pool, models, chosen, counts, noises, seed, group, workers,
-                         lambda step: errors.print(f"done: {step}", highlight=False))  # fmt: skip
+    chosen = choose_classes(
+        pool, "paper" if classes == "paper" else _names(classes) or [], min_count
+    )
+    result = model_study(
+        pool,
+        models,
+        chosen,
+        counts,
+        noises,
+        seed,
+        group,
+        workers,
+        lambda step: errors.print(f"done: {step}", highlight=False),
+    )
     study_table(console, result)
     out.mkdir(parents=True, exist_ok=True)
     with all_or_none():
@@ -911,8 +991,9 @@ def evaluate_where(
     folds = desk_folds(_scenes(scenes, class_map), group)
     with Progress(console=errors, transient=True) as bar:
         task = bar.add_task("desks", total=len(folds))
-        result = search_study(folds, models, resolution=resolution,
-                              progress=lambda _: bar.advance(task))  # fmt: skip
+        result = search_study(
+            folds, models, resolution=resolution, progress=lambda _: bar.advance(task)
+        )
     search_table(console, result)
     if json_out is not None:
         write_json(json_out, result)
@@ -966,16 +1047,28 @@ def train(
     start = time.perf_counter()
     with _warnings_printed():
         fitted, provenance = train_model(
-            [str(s) for s in sources], model, front_end, chosen or [], min_count,  # type: ignore[arg-type]
-            others, noise, seed, group, _segmentation_params(up), _class_map(class_map),  # type: ignore[arg-type]
-            unknown_quantile=unknown_quantile, **_joint_params(joint),
-        )  # fmt: skip
+            [str(s) for s in sources],
+            model,
+            front_end,
+            chosen or [],
+            min_count,  # type: ignore[arg-type]
+            others,
+            noise,
+            seed,
+            group,
+            _segmentation_params(up),
+            _class_map(class_map),  # type: ignore[arg-type]
+            unknown_quantile=unknown_quantile,
+            **_joint_params(joint),
+        )
     save_model(fitted, out, **provenance)
     summary: dict = fitted.training_
-    _say(f"trained {fitted.name} on {summary['n_objects']} objects of "
-         f"{len(fitted.classes_)} classes in {summary['n_scenes']} scenes "
-         f"({len(summary['groups'])} desks) in {time.perf_counter() - start:.1f} s; "
-         f"context: {fitted.describe()['context']}; wrote {out}")  # fmt: skip
+    _say(
+        f"trained {fitted.name} on {summary['n_objects']} objects of "
+        f"{len(fitted.classes_)} classes in {summary['n_scenes']} scenes "
+        f"({len(summary['groups'])} desks) in {time.perf_counter() - start:.1f} s; "
+        f"context: {fitted.describe()['context']}; wrote {out}"
+    )
 
 
 @app.command()
@@ -1001,9 +1094,11 @@ def calibrate(
     with _warnings_printed():
         calibration = calibrate_from_files(fitted, _scenes(scenes, class_map), probs)
     save_model(fitted, out)
-    _say(f"calibrated on {calibration['n_objects']} objects: tau {calibration['tau']:g}, "
-         f"beta {calibration['beta']:g}; log-loss {calibration['log_loss_detector']:.3f} "
-         f"(detector alone) -> {calibration['log_loss']:.3f}; wrote {out}")  # fmt: skip
+    _say(
+        f"calibrated on {calibration['n_objects']} objects: tau {calibration['tau']:g}, "
+        f"beta {calibration['beta']:g}; log-loss {calibration['log_loss_detector']:.3f} "
+        f"(detector alone) -> {calibration['log_loss']:.3f}; wrote {out}"
+    )
 
 
 @app.command()

@@ -90,16 +90,27 @@ def knowledge_summary(
 def comparison(console: Console, results: dict) -> None:
     table = Table(title="Models side by side on the same folds (pooled)")
     table.add_column("model")
-    for column in ("accuracy before", "accuracy after", "macro-F1 before", "macro-F1 after",
-                   "log-loss before", "log-loss after", "fold accuracy after"):  # fmt: skip
+    for column in (
+        "accuracy before",
+        "accuracy after",
+        "macro-F1 before",
+        "macro-F1 after",
+        "log-loss before",
+        "log-loss after",
+        "fold accuracy after",
+    ):
         table.add_column(column, justify="right")
     for name, (report, _) in results.items():
         spread = report["spread"]["accuracy_after"]
         table.add_row(
-            name, *[fmt(report[f"{k}_{w}"]) for k in ("accuracy", "macro_f1", "log_loss")
-                    for w in ("before", "after")],
+            name,
+            *[
+                fmt(report[f"{k}_{w}"])
+                for k in ("accuracy", "macro_f1", "log_loss")
+                for w in ("before", "after")
+            ],
             f"{fmt(spread['mean'])} ± {fmt(spread['std'])}",
-        )  # fmt: skip
+        )
     console.print(table)
 
 
@@ -114,8 +125,11 @@ def evaluation(console: Console, result: dict, classes: Sequence[str], split: di
     )
     for column in ("", "before", "after", "fold mean ± std (before)", "fold mean ± std (after)"):
         summary.add_column(column, justify="left" if not column else "right")
-    for key, label in (("accuracy", "top-1 accuracy"), ("macro_f1", "macro-F1"),
-                       ("log_loss", "log-loss")):  # fmt: skip
+    for key, label in (
+        ("accuracy", "top-1 accuracy"),
+        ("macro_f1", "macro-F1"),
+        ("log_loss", "log-loss"),
+    ):
         spread = result["spread"]
         summary.add_row(
             label,
@@ -136,17 +150,28 @@ def evaluation(console: Console, result: dict, classes: Sequence[str], split: di
         recall.add_column(column, justify="right")
     for c in classes:
         recall.add_row(
-            Text(c), str(result["objects_per_class"][c]), fmt(result["recall_before"][c]),
-            fmt(result["recall_after"][c]), str(changes["corrected_per_class"][c]),
+            Text(c),
+            str(result["objects_per_class"][c]),
+            fmt(result["recall_before"][c]),
+            fmt(result["recall_after"][c]),
+            str(changes["corrected_per_class"][c]),
             str(changes["overruled_per_class"][c]),
-        )  # fmt: skip
+        )
     console.print(recall)
     for title, table, marks, digits in (
-        ("Table 2 analogue: mean perception probability", result["table2"]["mean_probability"],
-         result["headline_before"], 3),
-        ("Table 3 analogue: mean re-ranked score (P * FI unnormalised for the paper model)",
-         result["table3"]["mean_score"], result["headline_after"], 5),
-    ):  # fmt: skip
+        (
+            "Table 2 analogue: mean perception probability",
+            result["table2"]["mean_probability"],
+            result["headline_before"],
+            3,
+        ),
+        (
+            "Table 3 analogue: mean re-ranked score (P * FI unnormalised for the paper model)",
+            result["table3"]["mean_score"],
+            result["headline_after"],
+            5,
+        ),
+    ):
         grid = Table(
             title=f"{title}; rows predicted, columns true; * = the column's highest",
             caption="a true class is marked ✓ when its column's highest value is on its own "
@@ -170,9 +195,12 @@ def evaluation(console: Console, result: dict, classes: Sequence[str], split: di
             )
         for fold in result["folds"]:
             per_fold.add_row(
-                Text(fold["name"]), Text(groups(fold["test_groups"])), str(fold["n_objects"]),
-                fmt(fold["accuracy_before"]), fmt(fold["accuracy_after"]),
-            )  # fmt: skip
+                Text(fold["name"]),
+                Text(groups(fold["test_groups"])),
+                str(fold["n_objects"]),
+                fmt(fold["accuracy_before"]),
+                fmt(fold["accuracy_after"]),
+            )
         console.print(per_fold)
 
 
@@ -211,8 +239,12 @@ def relations_table(
         shown += 1
     console.print(table)
     if more:
-        console.print(Text(f"... more pairs not shown: the first {max_rows} are above "
-                           "(raise --max-rows to see more)"))  # fmt: skip
+        console.print(
+            Text(
+                f"... more pairs not shown: the first {max_rows} are above "
+                "(raise --max-rows to see more)"
+            )
+        )
     return shown
 
 
@@ -224,9 +256,13 @@ def reranked_table(console: Console, document: dict) -> None:
     for object_id, entry in document["objects"].items():
         before, after = entry["label_before"], entry["label"]
         table.add_row(
-            Text(object_id), Text(before), f"{entry['perception'][before]:.2f}", Text(after),
-            f"{entry['reranked'][after]:.2f}", style="bold" if before != after else "",
-        )  # fmt: skip
+            Text(object_id),
+            Text(before),
+            f"{entry['perception'][before]:.2f}",
+            Text(after),
+            f"{entry['reranked'][after]:.2f}",
+            style="bold" if before != after else "",
+        )
     console.print(table)
 
 
@@ -237,30 +273,44 @@ def detection_table(console: Console, name: str, detection: Detection) -> None:
         out.add_column(column, justify="right" if column in ("points", "p", "p'") else "left")
     for i, obj in enumerate(detection.segmented.scene.objects[1:], start=1):
         before, after = detection.labels_before[i - 1], detection.labels[i - 1]
-        out.add_row(obj.id, str(len(detection.segmented.indices[i - 1])), Text(before),
-                    fmt(detection.perception[i].max(), 2), Text(after),
-                    fmt(detection.reranked[i].max(), 2))  # fmt: skip
+        out.add_row(
+            obj.id,
+            str(len(detection.segmented.indices[i - 1])),
+            Text(before),
+            fmt(detection.perception[i].max(), 2),
+            Text(after),
+            fmt(detection.reranked[i].max(), 2),
+        )
     console.print(out)
     n_unknown = int(detection.unknown.sum())
     if n_unknown:
-        console.print(f"{n_unknown} segment(s) unlike every known class are Unknown (their best "
-                      "known class and its p' are kept in the JSON)", highlight=False)  # fmt: skip
+        console.print(
+            f"{n_unknown} segment(s) unlike every known class are Unknown (their best "
+            "known class and its p' are kept in the JSON)",
+            highlight=False,
+        )
 
 
 def search_table(console: Console, result: dict) -> None:
     """Search-area fractions of each model and baseline, overall and per class."""
     methods = result["methods"]
     classes = sorted({c for m in methods.values() for c in m["per_class"]})
-    table = Table(title=Text(
-        f"Where to look, leave one desk out: share of the table searched before finding the "
-        f"object (median; {result['n_objects']} objects, {result['resolution']} m cells)"
-    ))  # fmt: skip
+    table = Table(
+        title=Text(
+            f"Where to look, leave one desk out: share of the table searched before finding the "
+            f"object (median; {result['n_objects']} objects, {result['resolution']} m cells)"
+        )
+    )
     for column in ("method", "median", "mean", "log-density", *classes):
         table.add_column(Text(column), justify="left" if column == "method" else "right")
     for name, figures in methods.items():
-        table.add_row(Text(name), fmt(figures["median"]), fmt(figures["mean"]),
-                      fmt(figures["mean_log_density"], 2),
-                      *[fmt(figures["per_class"][c]["median"]) for c in classes])  # fmt: skip
+        table.add_row(
+            Text(name),
+            fmt(figures["median"]),
+            fmt(figures["mean"]),
+            fmt(figures["mean_log_density"], 2),
+            *[fmt(figures["per_class"][c]["median"]) for c in classes],
+        )
     console.print(table)
 
 
@@ -273,30 +323,47 @@ def segment_score_table(
     for column in ("part", "object", "points", "best IoU", "found", "segments in object"):
         table.add_column(column, justify="left" if column == "part" else "right")
     for part in parts.parts:
-        table.add_row(str(part.label), str(part.object), str(part.n_points),
-                      f"{part.best_iou:.2f}", "yes" if part.found else "no",
-                      str(objects.segments_per_object.get(part.object, 0)))  # fmt: skip
+        table.add_row(
+            str(part.label),
+            str(part.object),
+            str(part.n_points),
+            f"{part.best_iou:.2f}",
+            "yes" if part.found else "no",
+            str(objects.segments_per_object.get(part.object, 0)),
+        )
     console.print(table)
     found = sum(p.found for p in parts.parts)
     whole = sum(p.found for p in objects.parts)
-    console.print(Text(f"{found} of {len(parts.parts)} parts found (IoU >= 0.5) among "
-                       f"{parts.n_segments} parts; {whole} of {len(objects.parts)} whole objects "
-                       f"among {objects.n_segments} segments; table plane "
-                       f"{100 * parts.table_distance:.2f} cm from the labelled table "
-                       "(median)"))  # fmt: skip
+    console.print(
+        Text(
+            f"{found} of {len(parts.parts)} parts found (IoU >= 0.5) among "
+            f"{parts.n_segments} parts; {whole} of {len(objects.parts)} whole objects "
+            f"among {objects.n_segments} segments; table plane "
+            f"{100 * parts.table_distance:.2f} cm from the labelled table "
+            "(median)"
+        )
+    )
 
 
 def study_table(console: Console, study: dict) -> None:
     """Accuracy and log-loss after context of each model, per training desks and noise."""
     for key, title in (("desks", "training desks"), ("noise", "box noise (m)")):
-        table = Table(title=Text(f"Leave one desk out: accuracy / log-loss with context, "
-                                 f"by {title} (perception alone in brackets)"))  # fmt: skip
+        table = Table(
+            title=Text(
+                f"Leave one desk out: accuracy / log-loss with context, "
+                f"by {title} (perception alone in brackets)"
+            )
+        )
         table.add_column(title)
         for model in study["models"]:
             table.add_column(model, justify="right")
         for point, figures in study[key].items():
-            table.add_row(point, *[
-                f"{figures[m]['accuracy_after']:.3f} / {figures[m]['log_loss_after']:.3f} "
-                f"({figures[m]['accuracy_before']:.3f})" for m in study["models"]
-            ])  # fmt: skip
+            table.add_row(
+                point,
+                *[
+                    f"{figures[m]['accuracy_after']:.3f} / {figures[m]['log_loss_after']:.3f} "
+                    f"({figures[m]['accuracy_before']:.3f})"
+                    for m in study["models"]
+                ],
+            )
         console.print(table)

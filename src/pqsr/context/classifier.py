@@ -1,7 +1,7 @@
 """A learned context model: the qualitative relations as features of a classifier.
 
-The paper's field intensity (:mod:`pqsr.relations.fields`) averages seven relations over every neighbour
-and multiplies the result into perception, so the ratio between the best and worst class
+The paper's field intensity (:mod:`pqsr.relations.fields`) averages seven relations over every
+neighbour and multiplies the result into perception, so the ratio between the best and worst class
 rarely exceeds two and seldom flips a decision. This model learns instead how much each piece of
 context is worth. For each object ``t`` of a scene, given every object's perceived distribution
 ``P`` (k, C), its features are:
@@ -15,8 +15,8 @@ context is worth. For each object ``t`` of a scene, given every object's perceiv
 A multinomial logistic regression on the standardised features (:class:`ContextClassifier`)
 gives a context distribution ``Q``. It is trained on *perceived* distributions from perception
 models that did not see the training object (inner cross-validation,
-:class:`pqsr.models.registry.LearnedModel`), so that its inputs at training time look like those at test
-time. The result is a geometric blend with perception (:func:`blend`),
+:class:`pqsr.models.learned.LearnedModel`), so that its inputs at training time look like those at
+test time. The result is a geometric blend with perception (:func:`blend`),
 ``P_after ∝ P^(1 - alpha) Q^alpha``: with few training scenes the regression can overfit, and
 alpha then moves toward perception alone.
 
@@ -58,8 +58,9 @@ def context_features(
     probabilities : ndarray of shape (k, C)
         Perceived distributions.
     weighted : ndarray of shape (R, k, C), optional
-        ``relation_values @ P`` already computed (:func:`pqsr.relations.qualitative.weighted_relations`
-        does so without the ``(R, k, k)`` tensor, for large scenes); ``P`` as normalised here.
+        ``relation_values @ P`` already computed
+        (:func:`pqsr.relations.qualitative.weighted_relations` does so without the ``(R, k, k)``
+        tensor, for large scenes); ``P`` as normalised here.
 
     Returns
     -------
@@ -258,9 +259,14 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):
         check_is_fitted(self, "coef_")
         if not np.issubdtype(self.classes_.dtype, np.integer):
             raise ValueError("only a classifier of integer class indices can be saved")
-        return {"C": self.C_, "classes": self.classes_.tolist(), "mean": self.mean_.tolist(),
-                "scale": self.scale_.tolist(), "coef": self.coef_.tolist(),
-                "intercept": self.intercept_.tolist()}  # fmt: skip
+        return {
+            "C": self.C_,
+            "classes": self.classes_.tolist(),
+            "mean": self.mean_.tolist(),
+            "scale": self.scale_.tolist(),
+            "coef": self.coef_.tolist(),
+            "intercept": self.intercept_.tolist(),
+        }
 
     @classmethod
     def from_dict(cls, data: object) -> ContextClassifier:
@@ -275,15 +281,20 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):
             raise ValueError("the context model must be a mapping")
         try:
             classes = np.array(data["classes"], dtype=np.int64)
-            arrays = {k: np.array(data[k], dtype=float) for k in ("mean", "scale", "coef",
-                                                                   "intercept")}  # fmt: skip
+            arrays = {
+                k: np.array(data[k], dtype=float) for k in ("mean", "scale", "coef", "intercept")
+            }
             C = float(data["C"])
         except (KeyError, TypeError, ValueError, OverflowError) as error:
             raise ValueError(f"incomplete context model ({error})") from None
         n_features = arrays["mean"].shape[0] if arrays["mean"].ndim == 1 else -1
         n_rows = len(classes) if len(classes) > 1 else 1
-        shapes = {"mean": (n_features,), "scale": (n_features,), "coef": (n_rows, n_features),
-                  "intercept": (n_rows,)}  # fmt: skip
+        shapes = {
+            "mean": (n_features,),
+            "scale": (n_features,),
+            "coef": (n_rows, n_features),
+            "intercept": (n_rows,),
+        }
         for name, shape in shapes.items():
             if arrays[name].shape != shape or not np.all(np.isfinite(arrays[name])):
                 raise ValueError(f"context '{name}' must be finite with shape {shape}")

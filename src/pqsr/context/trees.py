@@ -87,10 +87,13 @@ class BoostedTrees:
             self.baseline_ = np.zeros(1)
             return self
         model = HistGradientBoostingClassifier(
-            max_iter=self.iterations, learning_rate=self.learning_rate,
-            max_leaf_nodes=self.max_leaf_nodes, l2_regularization=self.l2_regularization,
-            early_stopping=False, random_state=self.seed,
-        ).fit(X, np.searchsorted(self.classes_, y))  # fmt: skip
+            max_iter=self.iterations,
+            learning_rate=self.learning_rate,
+            max_leaf_nodes=self.max_leaf_nodes,
+            l2_regularization=self.l2_regularization,
+            early_stopping=False,
+            random_state=self.seed,
+        ).fit(X, np.searchsorted(self.classes_, y))
         two = len(self.classes_) == 2  # one tree per round: the log-odds of the second class
         baseline = np.asarray(model._baseline_prediction, dtype=float).ravel()
         self.baseline_ = np.array([0.0, baseline[0]]) if two else baseline
@@ -100,14 +103,16 @@ class BoostedTrees:
             for k, predictor in enumerate(round_):
                 nodes = predictor.nodes
                 leaf = nodes["is_leaf"].astype(bool)
-                self.trees_.append({
-                    "column": 1 if two else k,
-                    "feature": np.where(leaf, -1, nodes["feature_idx"]).astype(np.int64),
-                    "threshold": np.where(leaf, 0.0, nodes["num_threshold"]).astype(float),
-                    "left": np.where(leaf, 0, nodes["left"]).astype(np.int64),
-                    "right": np.where(leaf, 0, nodes["right"]).astype(np.int64),
-                    "value": np.where(leaf, nodes["value"], 0.0).astype(float),
-                })  # fmt: skip
+                self.trees_.append(
+                    {
+                        "column": 1 if two else k,
+                        "feature": np.where(leaf, -1, nodes["feature_idx"]).astype(np.int64),
+                        "threshold": np.where(leaf, 0.0, nodes["num_threshold"]).astype(float),
+                        "left": np.where(leaf, 0, nodes["left"]).astype(np.int64),
+                        "right": np.where(leaf, 0, nodes["right"]).astype(np.int64),
+                        "value": np.where(leaf, nodes["value"], 0.0).astype(float),
+                    }
+                )
         return self
 
     def decision_function(self, X: np.ndarray) -> np.ndarray:

@@ -70,8 +70,16 @@ def _outside_octagon(points_2d: np.ndarray) -> np.ndarray:
     if len(points_2d) < 64:
         return points_2d
     x, y = points_2d[:, 0], points_2d[:, 1]
-    extremes = [np.argmin(x), np.argmin(x + y), np.argmin(y), np.argmax(x - y),
-                np.argmax(x), np.argmax(x + y), np.argmax(y), np.argmin(x - y)]  # fmt: skip
+    extremes = [
+        np.argmin(x),
+        np.argmin(x + y),
+        np.argmin(y),
+        np.argmax(x - y),
+        np.argmax(x),
+        np.argmax(x + y),
+        np.argmax(y),
+        np.argmin(x - y),
+    ]
     polygon = points_2d[extremes]  # counter-clockwise, possibly with repeats
     edges = np.roll(polygon, -1, axis=0) - polygon
     keep = np.linalg.norm(edges, axis=1) > 0
@@ -139,8 +147,10 @@ def quaternion_matrix(quaternion: tuple[float, float, float, float] | np.ndarray
            [ 0.,  0.,  1.]])
     """
     w, x, y, z = np.asarray(quaternion, dtype=float) / np.linalg.norm(quaternion)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])  # fmt: skip
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )

@@ -99,8 +99,9 @@ def map_ordered(
     batches = _batches(items, batch)
     if scheduler is None:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            yield from _ordered(lambda b: pool.submit(_run_batch, setup, key, task, b),
-                                batches, 2 * workers)  # fmt: skip
+            yield from _ordered(
+                lambda b: pool.submit(_run_batch, setup, key, task, b), batches, 2 * workers
+            )
         return
     yield from _on_dask(task, batches, setup, key, workers, scheduler)
 
@@ -128,9 +129,13 @@ def _ordered(submit: Callable[[list], Any], batches: Iterator[list], window: int
 
 
 def _on_dask(
-    task: Callable, batches: Iterator[list], setup: Callable, key: str, workers: int,
+    task: Callable,
+    batches: Iterator[list],
+    setup: Callable,
+    key: str,
+    workers: int,
     scheduler: str,
-) -> Iterator:  # fmt: skip
+) -> Iterator:
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -138,8 +143,9 @@ def _on_dask(
             "--scheduler needs Dask: pip install 'pqsr[dask]' (dask[distributed])"
         ) from None
     if scheduler == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)  # fmt: skip
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+        )
         client = Client(cluster)
     else:
         cluster = None

@@ -116,9 +116,14 @@ class SceneObject:
         indices: ArrayLike | None = None,
     ) -> SceneObject:
         """Build an upright object turned by ``yaw`` about the world z axis."""
-        return cls(id, label, np.asarray(centre, dtype=float), yaw_rotation(yaw),
-                   np.asarray(extents, dtype=float),
-                   None if indices is None else np.asarray(indices))  # fmt: skip
+        return cls(
+            id,
+            label,
+            np.asarray(centre, dtype=float),
+            yaw_rotation(yaw),
+            np.asarray(extents, dtype=float),
+            None if indices is None else np.asarray(indices),
+        )
 
     @property
     def yaw(self) -> float:

@@ -9,8 +9,8 @@ relation models for scene understanding" (AAAI 2015), on the same leave-one-desk
   are perturbed by each standard deviation of ``noises`` (metres, as ``--noise``).
 
 Every point is the pooled accuracy and log-loss over the held-out desks, perception alone
-("before") and with context ("after"); the models are those of :mod:`pqsr.models.registry` (``paper``
-and the learned model are qualitative relations, ``metric`` the mixtures of positions).
+("before") and with context ("after"); the models are those of :mod:`pqsr.models.registry`
+(``paper`` and the learned model are qualitative relations, ``metric`` the mixtures of positions).
 """
 
 from __future__ import annotations
@@ -27,8 +27,14 @@ from .runs import Fold, desk_folds, run_evaluation
 
 DESKS = (1, 2, 4, 8, 14)
 NOISES = (0.005, 0.01, 0.02, 0.04)
-FIGURES = ("accuracy_before", "accuracy_after", "log_loss_before", "log_loss_after",
-           "macro_f1_after", "n_objects")  # fmt: skip
+FIGURES = (
+    "accuracy_before",
+    "accuracy_after",
+    "log_loss_before",
+    "log_loss_after",
+    "macro_f1_after",
+    "n_objects",
+)
 
 
 def fewer_desks(fold: Fold, n: int, seed: int, pattern: str = DEFAULT_GROUP) -> Fold:
@@ -78,8 +84,7 @@ def model_study(
     for n in desks:
         if n > n_desks - 1:
             continue
-        by_desks[str(n)] = figures([fewer_desks(f, n, seed, pattern) for f in folds],
-                                   DEFAULT_NOISE)  # fmt: skip
+        by_desks[str(n)] = figures([fewer_desks(f, n, seed, pattern) for f in folds], DEFAULT_NOISE)
         if progress is not None:
             progress(f"{n} training desks")
     by_noise = {}
@@ -87,5 +92,11 @@ def model_study(
         by_noise[f"{noise:g}"] = figures(folds, noise)
         if progress is not None:
             progress(f"noise {noise:g} m")
-    return {"models": list(models), "classes": list(classes), "n_desks": n_desks,
-            "seed": seed, "desks": by_desks, "noise": by_noise}  # fmt: skip
+    return {
+        "models": list(models),
+        "classes": list(classes),
+        "n_desks": n_desks,
+        "seed": seed,
+        "desks": by_desks,
+        "noise": by_noise,
+    }

@@ -9,8 +9,8 @@ Protocols (:func:`desk_folds`, :func:`paper_folds`, :func:`explicit_fold`):
 * explicit training and test scenes.
 
 In every fold each model is fitted on the training scenes only; nothing is tuned on the test
-scenes. How a scene is perceived is the front end's business (:mod:`pqsr.perception.front_ends`): each
-scene is observed once and every model and fold sees the same observation.
+scenes. How a scene is perceived is the front end's business (:mod:`pqsr.perception.front_ends`):
+each scene is observed once and every model and fold sees the same observation.
 """
 
 from __future__ import annotations
@@ -144,8 +144,15 @@ def make_folds(
         return desk_folds(scenes, group), {"kind": "desk", "group_pattern": group}
     if split == "paper":
         folds = paper_folds(scenes, repeats, seed, desk_disjoint=desk_disjoint, pattern=group)
-        return folds, {"kind": "paper", "group_pattern": group, "repeats": repeats, "seed": seed,
-                       "n_train": 6, "n_test": 20, "desk_disjoint": desk_disjoint}  # fmt: skip
+        return folds, {
+            "kind": "paper",
+            "group_pattern": group,
+            "repeats": repeats,
+            "seed": seed,
+            "n_train": 6,
+            "n_test": 20,
+            "desk_disjoint": desk_disjoint,
+        }
     raise ValueError(f"--split must be 'desk' or 'paper'; got {split!r}")
 
 
@@ -383,9 +390,12 @@ def predict_fold(
         known = item.scene.labels
         outside = ~keep & np.array([label is not None for label in known], dtype=bool)
         unknown = np.array(
-            [[np.sum(keep & ~result.unknown), np.sum(keep & result.unknown)],
-             [np.sum(outside & ~result.unknown), np.sum(outside & result.unknown)]], dtype=int
-        )  # fmt: skip
+            [
+                [np.sum(keep & ~result.unknown), np.sum(keep & result.unknown)],
+                [np.sum(outside & ~result.unknown), np.sum(outside & result.unknown)],
+            ],
+            dtype=int,
+        )
         parts.append(
             Predictions(
                 item.labels[keep],
@@ -541,10 +551,11 @@ def run_evaluation(
     ----------
     folds : sequence of Fold
     observer : Observer
-        The front end (:mod:`pqsr.perception.front_ends`): how a scene is perceived, and the class set.
-        Each scene is observed once.
+        The front end (:mod:`pqsr.perception.front_ends`): how a scene is perceived, and the class
+        set. Each scene is observed once.
     models : sequence of str
-        Names from :data:`pqsr.models.registry.MODELS`, evaluated on the same folds and observations.
+        Names from :data:`pqsr.models.registry.MODELS`, evaluated on the same folds and
+        observations.
     progress : callable, optional
         Called with each fold once every model is done with it.
     detector : str, optional
@@ -590,12 +601,22 @@ def run_evaluation(
         raise ValueError("calibration needs a --detector to calibrate to")
     # Observed here, once a scene; the folds then run anywhere (pqsr.core.parallel), in order.
     jobs = (
-        FoldJob(fold, items(fold.train), items(fold.test), tuple(models), params, detector,
-                calibrate, seed, len(classes))
+        FoldJob(
+            fold,
+            items(fold.train),
+            items(fold.test),
+            tuple(models),
+            params,
+            detector,
+            calibrate,
+            seed,
+            len(classes),
+        )
         for fold in folds
-    )  # fmt: skip
-    for fold, outcome in zip(folds, map_ordered(evaluate_fold, jobs, _no_state, workers,
-                                                scheduler), strict=True):  # fmt: skip
+    )
+    for fold, outcome in zip(
+        folds, map_ordered(evaluate_fold, jobs, _no_state, workers, scheduler), strict=True
+    ):
         for name, (predictions, figures, described) in outcome.items():
             description[name] = described
             parts[name].append(predictions)

@@ -59,8 +59,13 @@ def search_study(
                 maps["uniform"] = uniform_map(rest, obj.label, resolution)
                 maps["position prior"] = prior.where(rest, obj.label, resolution)
                 for name, found in maps.items():
-                    rows[name].append((obj.label, search_area_fraction(found, obj.centre),
-                                       log_density(found, obj.centre)))  # fmt: skip
+                    rows[name].append(
+                        (
+                            obj.label,
+                            search_area_fraction(found, obj.centre),
+                            log_density(found, obj.centre),
+                        )
+                    )
         if progress is not None:
             progress(fold)
     return {
@@ -75,10 +80,13 @@ def _summary(rows: Sequence[tuple[str, float, float]]) -> dict:
         fractions = np.array([r[1] for r in chosen])
         logs = np.array([r[2] for r in chosen])
         finite = logs[np.isfinite(logs)]
-        return {"n": len(chosen), "median": float(np.median(fractions)),
-                "mean": float(np.mean(fractions)),
-                "mean_log_density": float(np.mean(finite)) if len(finite) else None,
-                "missed": int(np.sum(~np.isfinite(logs)))}  # fmt: skip
+        return {
+            "n": len(chosen),
+            "median": float(np.median(fractions)),
+            "mean": float(np.mean(fractions)),
+            "mean_log_density": float(np.mean(finite)) if len(finite) else None,
+            "missed": int(np.sum(~np.isfinite(logs))),
+        }
 
     classes = sorted({r[0] for r in rows})
     return {**stats(rows), "per_class": {c: stats([r for r in rows if r[0] == c]) for c in classes}}

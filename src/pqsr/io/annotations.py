@@ -39,9 +39,13 @@ class AnnotationWarning(PqsrWarning):
 def rpy_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """``Rz(yaw) @ Ry(pitch) @ Rx(roll)``: ndarray of shape (3, 3), ``R_world_object``."""
     cr, sr, cp, sp, cy, sy = (
-        math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-        math.cos(yaw), math.sin(yaw),
-    )  # fmt: skip
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
     return np.array(
         [
             [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
@@ -362,16 +366,22 @@ def load_scenes(
             files = sorted(
                 p for p in item.rglob("*") if p.suffix.lower() in (".json", ".xml") and p.is_file()
             )
-            views = {p.name[: -len(VIEWPOINT_SUFFIX)]: p for p in files
-                     if p.name.endswith(VIEWPOINT_SUFFIX)}  # fmt: skip
-            files = [p for p in files
-                     if not p.name.endswith(VIEWPOINT_SUFFIX) and not _pqsr_file(p)]  # fmt: skip
+            views = {
+                p.name[: -len(VIEWPOINT_SUFFIX)]: p
+                for p in files
+                if p.name.endswith(VIEWPOINT_SUFFIX)
+            }
+            files = [
+                p for p in files if not p.name.endswith(VIEWPOINT_SUFFIX) and not _pqsr_file(p)
+            ]
             if not files:
                 raise DataFileError(item, "folder holds no .json or .xml annotation files")
             found = load_scenes(files, class_map, viewpoint)
             if viewpoint is None:  # a scene's own viewpoint file (pqsr generate writes them)
-                found = [s.replace(viewpoint=read_viewpoint(views[s.id])) if s.id in views else s
-                         for s in found]  # fmt: skip
+                found = [
+                    s.replace(viewpoint=read_viewpoint(views[s.id])) if s.id in views else s
+                    for s in found
+                ]
             scenes.extend(found)
         elif item.name.endswith(VIEWPOINT_SUFFIX):
             raise DataFileError(
@@ -406,8 +416,9 @@ def read_viewpoint(path: str | Path) -> Viewpoint:
     if not isinstance(data, dict) or not {"position", "direction"} <= set(data):
         raise DataFileError(path, 'expected {"position": [x, y, z], "direction": [x, y, z]}')
     try:
-        return Viewpoint(np.array(data["position"], dtype=float),
-                         np.array(data["direction"], dtype=float))  # fmt: skip
+        return Viewpoint(
+            np.array(data["position"], dtype=float), np.array(data["direction"], dtype=float)
+        )
     except (TypeError, ValueError) as error:
         raise DataFileError(path, str(error)) from None
 
@@ -420,12 +431,20 @@ def kth_xml(scene: Scene, annotated_from: str, colours: Sequence[str] | None = N
     minimum corner as ``<pose>``, its extents as ``<dimensions>`` and its point indices.
     """
     tables = [o for o in scene.objects if o.label == TABLE_CLASS and o.extents[2] == 0]
-    lines = ['<?xml version="1.0" encoding="utf-8"?>', "<scenario>", "   <type>Table</type>",
-             f"   <annotatedFrom>{_escape(annotated_from)}</annotatedFrom>"]  # fmt: skip
+    lines = [
+        '<?xml version="1.0" encoding="utf-8"?>',
+        "<scenario>",
+        "   <type>Table</type>",
+        f"   <annotatedFrom>{_escape(annotated_from)}</annotatedFrom>",
+    ]
     if tables:
         length, width = tables[0].extents[:2]
-        lines += ["   <dimensions>", f"      <length>{length:.7g}</length>",
-                  f"      <width>{width:.7g}</width>", "   </dimensions>"]  # fmt: skip
+        lines += [
+            "   <dimensions>",
+            f"      <length>{length:.7g}</length>",
+            f"      <width>{width:.7g}</width>",
+            "   </dimensions>",
+        ]
     objects = [o for o in scene.objects if not (tables and o is tables[0])]
     lines += ["   <allObjects>", f"      <numberOfObjects>{len(objects)}</numberOfObjects>"]
     for number, obj in enumerate(objects):
@@ -438,18 +457,22 @@ def kth_xml(scene: Scene, annotated_from: str, colours: Sequence[str] | None = N
             f"         <name>{_escape(obj.id)}</name>",
             f"         <color>{colour}</color>",
             "         <pose>",
-            *[f"            <{k}>{v:.9g}</{k}>" for k, v in zip(
-                _POSE_KEYS, (*corner, roll, pitch, obj.yaw), strict=True)],
+            *[
+                f"            <{k}>{v:.9g}</{k}>"
+                for k, v in zip(_POSE_KEYS, (*corner, roll, pitch, obj.yaw), strict=True)
+            ],
             "         </pose>",
             "         <dimensions>",
-            *[f"            <{k}>{v:.9g}</{k}>" for k, v in zip(
-                _DIMENSION_KEYS, obj.extents, strict=True)],
+            *[
+                f"            <{k}>{v:.9g}</{k}>"
+                for k, v in zip(_DIMENSION_KEYS, obj.extents, strict=True)
+            ],
             "         </dimensions>",
             "         <indices>"
             + ("" if obj.indices is None else " ".join(map(str, obj.indices.tolist())))
             + "</indices>",
             "      </object>",
-        ]  # fmt: skip
+        ]
     lines += ["   </allObjects>", "</scenario>", ""]
     return "\n".join(lines)
 

@@ -88,8 +88,9 @@ def decode_pointcloud2(message: object, source: str = "<message>") -> PointCloud
     fields = {f.name: f for f in message.fields}  # type: ignore[attr-defined]
     missing = [n for n in ("x", "y", "z") if n not in fields]
     if missing:
-        raise DataFileError(source, f"PointCloud2 has no {', '.join(missing)} field "
-                                    f"(has {sorted(fields)})")  # fmt: skip
+        raise DataFileError(
+            source, f"PointCloud2 has no {', '.join(missing)} field (has {sorted(fields)})"
+        )
     if width < 0 or height < 0 or point_step <= 0 or row_step < width * point_step:
         raise DataFileError(
             source,
@@ -103,25 +104,32 @@ def decode_pointcloud2(message: object, source: str = "<message>") -> PointCloud
             f"the {MAX_CLOUD_BYTES:,} allowed (PQSR_MAX_CLOUD_BYTES)",
         )
     if data.size < row_step * height:
-        raise DataFileError(source, f"PointCloud2 data holds {data.size:,} bytes; its sizes "
-                                    f"need {row_step * height:,}")  # fmt: skip
+        raise DataFileError(
+            source,
+            f"PointCloud2 data holds {data.size:,} bytes; its sizes need {row_step * height:,}",
+        )
     names = [n for n in ("x", "y", "z", "rgb", "rgba") if n in fields]
     formats, offsets = [], []
     for name in names:
         field = fields[name]
         kind = _DATATYPES.get(int(field.datatype))
         if kind is None or int(field.offset) + int(kind[1]) > point_step:
-            raise DataFileError(source, f"PointCloud2 field {name!r} has datatype "
-                                        f"{field.datatype} at offset {field.offset}, outside "
-                                        f"a point of {point_step} bytes")  # fmt: skip
+            raise DataFileError(
+                source,
+                f"PointCloud2 field {name!r} has datatype "
+                f"{field.datatype} at offset {field.offset}, outside "
+                f"a point of {point_step} bytes",
+            )
         formats.append((">" if big else "<") + kind)
         offsets.append(int(field.offset))
-    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                      "itemsize": point_step})  # fmt: skip
+    dtype = np.dtype(
+        {"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step}
+    )
     rows = np.lib.stride_tricks.as_strided(
-        data[: row_step * height].view(np.uint8), shape=(height, width * point_step),
+        data[: row_step * height].view(np.uint8),
+        shape=(height, width * point_step),
         strides=(row_step, 1),
-    )  # fmt: skip
+    )
     points = np.ascontiguousarray(rows).view(dtype).reshape(-1)
     with np.errstate(invalid="ignore"):
         xyz = np.column_stack([points[n].astype(float) for n in ("x", "y", "z")])
@@ -138,9 +146,14 @@ def decode_pointcloud2(message: object, source: str = "<message>") -> PointCloud
     else:
         keep = np.flatnonzero(finite)
     return PointCloud(
-        xyz[keep], None if colours is None else colours[keep].astype(np.uint8), keep,
-        len(xyz), width, height, source,
-    )  # fmt: skip
+        xyz[keep],
+        None if colours is None else colours[keep].astype(np.uint8),
+        keep,
+        len(xyz),
+        width,
+        height,
+        source,
+    )
 
 
 def read_bag(
@@ -222,8 +235,9 @@ def read_bag(
             except StopIteration:
                 break
             except Exception as error:  # a damaged chunk ends what can be read of the bag
-                yield DataFileError(path, f"{topic}: cannot read on after message {index} "
-                                          f"({_one_line(error)})")  # fmt: skip
+                yield DataFileError(
+                    path, f"{topic}: cannot read on after message {index} ({_one_line(error)})"
+                )
                 break
             index += 1
             if index % every or (low is not None and time_ns < low):
@@ -297,8 +311,9 @@ def write_bag(
         connection = writer.add_connection(topic, PointCloud2.__msgtype__, typestore=store)
         for number, (points, colours, width, height) in enumerate(frames):
             points = np.asarray(points, dtype=np.float32)
-            fields = [PointField(name=n, offset=4 * i, datatype=7, count=1)
-                      for i, n in enumerate("xyz")]  # fmt: skip
+            fields = [
+                PointField(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate("xyz")
+            ]
             columns = [(n, order + "f4") for n in "xyz"]
             if colours is not None:
                 fields.append(PointField(name="rgb", offset=12, datatype=7, count=1))
@@ -310,15 +325,25 @@ def write_bag(
                 c = np.asarray(colours).astype(np.uint32)
                 record["rgb"] = (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]
             stamp: Any = Time(sec=1_700_000_000 + number // 10, nanosec=(number % 10) * 100_000_000)
-            header = (Header(seq=number, stamp=stamp, frame_id=frame_id) if ros == 1
-                      else Header(stamp=stamp, frame_id=frame_id))  # fmt: skip
+            header = (
+                Header(seq=number, stamp=stamp, frame_id=frame_id)
+                if ros == 1
+                else Header(stamp=stamp, frame_id=frame_id)
+            )
             message = PointCloud2(
-                header=header, height=height, width=width, fields=fields,
-                is_bigendian=big_endian, point_step=record.dtype.itemsize,
+                header=header,
+                height=height,
+                width=width,
+                fields=fields,
+                is_bigendian=big_endian,
+                point_step=record.dtype.itemsize,
                 row_step=record.dtype.itemsize * width,
                 data=np.frombuffer(record.tobytes(), dtype=np.uint8),
                 is_dense=bool(np.all(np.isfinite(points))),
-            )  # fmt: skip
-            raw = (store.serialize_ros1(message, PointCloud2.__msgtype__) if ros == 1
-                   else store.serialize_cdr(message, PointCloud2.__msgtype__))  # fmt: skip
+            )
+            raw = (
+                store.serialize_ros1(message, PointCloud2.__msgtype__)
+                if ros == 1
+                else store.serialize_cdr(message, PointCloud2.__msgtype__)
+            )
             writer.write(connection, stamp.sec * 10**9 + stamp.nanosec, raw)

@@ -226,22 +226,24 @@ def check_pcd_header(raw: bytes, path: Path) -> None:
     promised = row * points
     if promised > MAX_CLOUD_BYTES:
         raise DataFileError(
-            path, f"header promises {promised:,} bytes of points, more than the "
-            f"{MAX_CLOUD_BYTES:,} allowed (set PQSR_MAX_CLOUD_BYTES to raise it)"
-        )  # fmt: skip
+            path,
+            f"header promises {promised:,} bytes of points, more than the "
+            f"{MAX_CLOUD_BYTES:,} allowed (set PQSR_MAX_CLOUD_BYTES to raise it)",
+        )
     data = fields.get("DATA", [""])[0].lower()
     body = len(raw) - (line_end + 1 if line_end >= 0 else len(raw))
     values = points * sum(counts)
     if data == "ascii" and values > (body + 1) // 2:  # each value takes a digit and a space
         raise DataFileError(
-            path, f"truncated: the header promises {values:,} values, the file's "
-            f"{body:,} bytes of text hold at most {(body + 1) // 2:,}"
-        )  # fmt: skip
+            path,
+            f"truncated: the header promises {values:,} values, the file's "
+            f"{body:,} bytes of text hold at most {(body + 1) // 2:,}",
+        )
     if data == "binary" and promised > body:
         raise DataFileError(
-            path, f"truncated: the header promises {promised:,} bytes of points, the file "
-            f"holds {body:,}"
-        )  # fmt: skip
+            path,
+            f"truncated: the header promises {promised:,} bytes of points, the file holds {body:,}",
+        )
     if data == "binary_compressed" and body >= 8:
         start = line_end + 1
         compressed, uncompressed = np.frombuffer(raw[start : start + 8], dtype="<u4")
@@ -251,9 +253,10 @@ def check_pcd_header(raw: bytes, path: Path) -> None:
             or int(uncompressed) > 100 * max(int(compressed), 1)  # LZF inflates less than 100x
         ):
             raise DataFileError(
-                path, f"compressed block sizes ({int(compressed):,} -> {int(uncompressed):,} "
-                f"bytes) do not fit the header ({promised:,} bytes) or the file"
-            )  # fmt: skip
+                path,
+                f"compressed block sizes ({int(compressed):,} -> {int(uncompressed):,} "
+                f"bytes) do not fit the header ({promised:,} bytes) or the file",
+            )
 
 
 def read_pcd(path: str | Path) -> PointCloud:
@@ -361,8 +364,11 @@ def write_pcd_arrays(
     """
     import pypcd4
 
-    choices = {"binary": pypcd4.Encoding.BINARY, "ascii": pypcd4.Encoding.ASCII,
-               "binary_compressed": pypcd4.Encoding.BINARY_COMPRESSED}  # fmt: skip
+    choices = {
+        "binary": pypcd4.Encoding.BINARY,
+        "ascii": pypcd4.Encoding.ASCII,
+        "binary_compressed": pypcd4.Encoding.BINARY_COMPRESSED,
+    }
     if encoding not in choices:
         raise ValueError(f"encoding must be one of {list(choices)}; got {encoding!r}")
     points = np.asarray(points, dtype=np.float32)

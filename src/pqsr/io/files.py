@@ -100,7 +100,8 @@ def check_header(
     found = data.get("format_version")
     if type(found) is not int or found != version:
         raise KnowledgeFileError(
-            path, f"{what} format version {found!r} is not supported; this pqsr reads version "
-            f"{version} ({again})"
-        )  # fmt: skip
+            path,
+            f"{what} format version {found!r} is not supported; this pqsr reads version "
+            f"{version} ({again})",
+        )
     return data

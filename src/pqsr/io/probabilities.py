@@ -91,14 +91,16 @@ def probability_rows(
             P[i, index[name]] = value
         if P[i].sum() <= 0:
             raise DataFileError(
-                path, f"object {object_id!r}: no probability for any known class "
-                f"({', '.join(classes)})"
-            )  # fmt: skip
+                path,
+                f"object {object_id!r}: no probability for any known class ({', '.join(classes)})",
+            )
     if ignored:
         warnings.warn(
             f"{path}: left out the class(es) {', '.join(sorted(ignored))}, which the model does "
-            f"not know (it knows {', '.join(classes)})", PqsrWarning, stacklevel=2,
-        )  # fmt: skip
+            f"not know (it knows {', '.join(classes)})",
+            PqsrWarning,
+            stacklevel=2,
+        )
     P /= P.max(axis=1, keepdims=True)  # scores as large as 1e308 sum without overflow
     return P / P.sum(axis=1, keepdims=True)
 

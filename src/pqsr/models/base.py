@@ -21,9 +21,9 @@ Calibration to a detector (:meth:`SceneModel.calibrate`)
     ``tau``.
 Unknown (:meth:`SceneModel.unknown`)
     An object whose features are unlikely under every class (its largest class-conditional
-    log-density, :meth:`pqsr.perception.classifier.FeatureClassifier.log_likelihood`, below a threshold)
-    is Unknown. The threshold is the ``unknown_quantile`` (default 1 %) of the same score over
-    the training objects, each scored by a perception fitted without its desk, so that about
+    log-density, :meth:`pqsr.perception.classifier.FeatureClassifier.log_likelihood`, below a
+    threshold) is Unknown. The threshold is the ``unknown_quantile`` (default 1 %) of the same score
+    over the training objects, each scored by a perception fitted without its desk, so that about
     that share of known objects on a new desk is rejected.
 A file (:meth:`SceneModel.to_dict`, :func:`pqsr.models.registry.load_model`)
     JSON: format name and version, pqsr version, the model's name and parameters, classes,
@@ -236,7 +236,7 @@ class SceneModel(BaseEstimator):
             float(np.quantile(values, self.unknown_quantile, method="lower"))
             if self.unknown_quantile > 0
             else -np.inf
-        )  # fmt: skip
+        )
 
     # -- using -----------------------------------------------------------------------------
 
@@ -398,8 +398,13 @@ class SceneModel(BaseEstimator):
                     best = (loss, float(tau), float(beta))
         assert best is not None  # (1, 0) is the detector alone
         detector = float(-np.mean(log_p[rows, y]))
-        self.calibration_ = {"tau": best[1], "beta": best[2], "log_loss": best[0],
-                             "log_loss_detector": detector, "n_objects": len(y)}  # fmt: skip
+        self.calibration_ = {
+            "tau": best[1],
+            "beta": best[2],
+            "log_loss": best[0],
+            "log_loss_detector": detector,
+            "n_objects": len(y),
+        }
         return self
 
     # -- where to look ---------------------------------------------------------------------
@@ -438,11 +443,13 @@ class SceneModel(BaseEstimator):
             raise ValueError(f"unknown class {class_name!r}; known: {', '.join(self.classes_)}")
         grid = table_grid(scene, resolution)
         P = self._references(scene, probabilities)
-        return search_map(class_name, grid, self._map_scores(scene, class_name, grid, P),
-                          resolution)  # fmt: skip
+        return search_map(
+            class_name, grid, self._map_scores(scene, class_name, grid, P), resolution
+        )
 
-    def _map_scores(self, scene: Scene, class_name: str, grid: TableGrid, P: np.ndarray
-                    ) -> np.ndarray:  # fmt: skip
+    def _map_scores(
+        self, scene: Scene, class_name: str, grid: TableGrid, P: np.ndarray
+    ) -> np.ndarray:
         """Scores of the free cells (n_free,): a hypothetical object of the class, of its
         typical size and height, at each cell, scored by :meth:`_cell_scores`."""
         extents, elevation = self.knowledge_.typical_box(class_name)
@@ -477,9 +484,13 @@ class SceneModel(BaseEstimator):
         if not len(scene):
             return np.ones(len(cells.centres))
         weighted = weighted_relations(
-            cells, scene.viewpoint.rotation, P, knowledge.relation_params_,
-            knowledge.relation_names_, references=Boxes.of(scene),
-        )  # fmt: skip  # (R, n, C): each relation's class mass around each cell
+            cells,
+            scene.viewpoint.rotation,
+            P,
+            knowledge.relation_params_,
+            knowledge.relation_names_,
+            references=Boxes.of(scene),
+        )  # (R, n, C): each relation's class mass around each cell
         return np.einsum("rnj,rj->n", weighted, knowledge.f_[:, k, :]) / len(weighted)
 
     def predict_proba(self, item: Observation) -> np.ndarray:
@@ -591,8 +602,16 @@ def check_format(data: object, path: str | Path) -> dict:
         " (another pqsr file: knowledge and perception files go with --knowledge and "
         "--perception; pqsr train makes a model file)",
     )
-    required = ("model", "params", "classes", "features", "training", "unknown_threshold",
-                "calibration", "perception")  # fmt: skip
+    required = (
+        "model",
+        "params",
+        "classes",
+        "features",
+        "training",
+        "unknown_threshold",
+        "calibration",
+        "perception",
+    )
     missing = [k for k in required if k not in data]
     if missing:
         raise KnowledgeFileError(path, f"missing field(s) {', '.join(missing)}")

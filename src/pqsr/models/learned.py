@@ -2,7 +2,8 @@
 
 Perception is a Gaussian mixture per class over the log-features (full covariances, so
 correlated features are not double-counted; 1 to 3 components by BIC, so a class with two
-shapes keeps both; :class:`pqsr.perception.classifier.FeatureClassifier`), mixed with 1 % of a uniform
+shapes keeps both; :class:`pqsr.perception.classifier.FeatureClassifier`), mixed with 1 % of a
+uniform
 distribution so that a class missing from the training scenes is unlikely rather than
 impossible. Context is learned twice from the same inner cross-validation over the training
 desks (perception fitted without a desk perceives that desk, so context learns from the
@@ -14,8 +15,8 @@ mistakes perception really makes; :mod:`pqsr.context.classifier`):
 * the *boosted* context, gradient-boosted trees (:mod:`pqsr.context.trees`) on the stacked
   context's features, the measured features themselves, where the object stands on its table
   and how much of each class stands around it within 10 and 30 cm and on which side
-  (:mod:`pqsr.relations.placement`), blended geometrically with the stacked result, its weight chosen
-  on the same out-of-desk folds (0 included). A linear regression can only add up evidence;
+  (:mod:`pqsr.relations.placement`), blended geometrically with the stacked result, its weight
+  chosen on the same out-of-desk folds (0 included). A linear regression can only add up evidence;
   trees can say "flat, at the back, with a keyboard in front: a laptop", and with the
   measured features they can cut sizes where no Gaussian's boundary lies. Measured leave
   one desk out on the KTH desks (mixture perception): six classes 0.951 -> 0.963 with both,
@@ -110,8 +111,8 @@ class LearnedModel(SceneModel):
         Inverse regularisation of the context regressions ("auto": chosen from ``C_grid`` by
         cross-validation over the training desks).
     alpha : float or "auto", default "auto"
-        Weight of context against perception (:func:`pqsr.context.classifier.blend`); "auto" chooses it
-        from ``alpha_grid`` on the out-of-fold context of the training desks.
+        Weight of context against perception (:func:`pqsr.context.classifier.blend`); "auto" chooses
+        it from ``alpha_grid`` on the out-of-fold context of the training desks.
     uniform : float, default 0.01
         Share of a uniform distribution mixed into perception.
     min_desks : int, default 3
@@ -219,14 +220,20 @@ class LearnedModel(SceneModel):
             if context is not None
             else {}
         )
-        return {"name": self.name, "perception": PERCEPTIONS[self.perception],
-                "context": "a logistic regression on the relations to the neighbours"
-                if context is not None
-                else "none: fewer than min_desks training desks to validate it on",
-                "relation_params": self._relation_params().to_dict(),
-                "shrinkage": self.shrinkage, "uniform": self.uniform,
-                "min_desks": self.min_desks, "joint": self.joint, "trees": self.trees,
-                **chosen}  # fmt: skip
+        return {
+            "name": self.name,
+            "perception": PERCEPTIONS[self.perception],
+            "context": "a logistic regression on the relations to the neighbours"
+            if context is not None
+            else "none: fewer than min_desks training desks to validate it on",
+            "relation_params": self._relation_params().to_dict(),
+            "shrinkage": self.shrinkage,
+            "uniform": self.uniform,
+            "min_desks": self.min_desks,
+            "joint": self.joint,
+            "trees": self.trees,
+            **chosen,
+        }
 
     def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
         return fit_perception(items, self.perception, self.shrinkage)
@@ -239,9 +246,12 @@ class LearnedModel(SceneModel):
 
     def _features(self, scene: Scene, P: np.ndarray) -> np.ndarray:
         weighted = weighted_relations(
-            Boxes.of(scene), scene.viewpoint.rotation, normalised_probabilities(P),
-            self._relation_params(), dtype=np.float32,
-        )  # fmt: skip
+            Boxes.of(scene),
+            scene.viewpoint.rotation,
+            normalised_probabilities(P),
+            self._relation_params(),
+            dtype=np.float32,
+        )
         return context_features(None, P, weighted)
 
     def _boosted_features(
@@ -276,9 +286,10 @@ class LearnedModel(SceneModel):
         for name, low, high in (("C_grid", 0, 1e6), ("alpha_grid", 0, 1)):
             grid = getattr(self, name)
             if not (
-                isinstance(grid, Sequence) and grid
+                isinstance(grid, Sequence)
+                and grid
                 and all(_number(v) and low <= v <= high for v in grid)
-            ):  # fmt: skip
+            ):
                 raise ValueError(f"{name} must be numbers in [{low}, {high:g}]; got {grid!r}")
 
     def fit(self, items: Sequence[Observation]) -> LearnedModel:
@@ -337,8 +348,13 @@ class LearnedModel(SceneModel):
             self.boosted_weight_ = float(self.boosted_weight)
             self.boosted_ = self._trees().fit(np.concatenate(B), labels)
         elif with_trees and context.cv_proba_ is not None:
-            self._fit_boosted(np.concatenate(B), labels, groups, features[:, :n_classes],
-                              spread_columns(context.cv_proba_, columns, n_classes))  # fmt: skip
+            self._fit_boosted(
+                np.concatenate(B),
+                labels,
+                groups,
+                features[:, :n_classes],
+                spread_columns(context.cv_proba_, columns, n_classes),
+            )
         independent = ContextClassifier(C=self.C, C_grid=self.C_grid).fit(
             np.concatenate(H), labels, groups
         )
@@ -352,9 +368,13 @@ class LearnedModel(SceneModel):
         return self
 
     def _fit_boosted(
-        self, B: np.ndarray, y: np.ndarray, groups: np.ndarray, log_p: np.ndarray,
+        self,
+        B: np.ndarray,
+        y: np.ndarray,
+        groups: np.ndarray,
+        log_p: np.ndarray,
         cv_q: np.ndarray,
-    ) -> None:  # fmt: skip
+    ) -> None:
         """The boosted context and its weight, on the stacked context's out-of-desk folds.
 
         ``B`` (n, F_b) are the training objects' boosted features (their perception fitted
@@ -362,8 +382,8 @@ class LearnedModel(SceneModel):
         regression's out-of-fold probabilities. The trees are fitted on the same grouped folds
         as the regression's ``C`` was chosen on; the weight of their probabilities in a
         geometric blend with the stacked result is the one of :data:`BOOSTED_GRID` with the
-        smallest out-of-fold log-loss (:func:`pqsr.context.classifier.choose_blend_weight`, ties to the
-        smaller weight); the trees are then fitted
+        smallest out-of-fold log-loss (:func:`pqsr.context.classifier.choose_blend_weight`, ties to
+        the smaller weight); the trees are then fitted
         on every training object, if their weight is not 0.
         """
         n_classes = log_p.shape[1]
@@ -372,8 +392,7 @@ class LearnedModel(SceneModel):
         held_out = np.full_like(cv_q, 1.0 / n_classes)
         for train, test in GroupKFold(splits).split(B, y, groups):
             trees = self._trees().fit(B[train], y[train])
-            held_out[test] = spread_columns(trees.predict_proba(B[test]),
-                                            trees.classes_, n_classes)  # fmt: skip
+            held_out[test] = spread_columns(trees.predict_proba(B[test]), trees.classes_, n_classes)
         self.boosted_weight_, self.cv_boosted_log_loss_ = choose_blend_weight(
             stacked, np.log(held_out), y, BOOSTED_GRID
         )
@@ -418,14 +437,17 @@ class LearnedModel(SceneModel):
     def _context_weight(self) -> float:
         return self.context_weight_
 
-    def _map_scores(self, scene: Scene, class_name: str, grid: TableGrid, P: np.ndarray
-                    ) -> np.ndarray:  # fmt: skip
+    def _map_scores(
+        self, scene: Scene, class_name: str, grid: TableGrid, P: np.ndarray
+    ) -> np.ndarray:
         """Where the class stands relative to the objects present (each by its most likely
         class), times its position prior on the table (:class:`pqsr.search.maps.OffsetModel`)."""
-        labelled = scene.replace(objects=[  # an object like every class alike is no reference
-            obj.with_label(None if np.ptp(row) < 1e-12 else self.classes_[int(np.argmax(row))])
-            for obj, row in zip(scene.objects, P, strict=True)
-        ])  # fmt: skip
+        labelled = scene.replace(
+            objects=[  # an object like every class alike is no reference
+                obj.with_label(None if np.ptp(row) < 1e-12 else self.classes_[int(np.argmax(row))])
+                for obj, row in zip(scene.objects, P, strict=True)
+            ]
+        )
         return self.search_.scores(labelled, class_name, grid.points, grid.resolution)
 
     def recognise(self, item: Observation, perceived: np.ndarray | None = None) -> Recognition:

@@ -125,8 +125,9 @@ class Mixture:
         for n in range(1, max_components + 1):
             if n > 1 and len(x) < n * min_per_component:
                 break
-            gmm = GaussianMixture(n, covariance_type="full", reg_covar=REG_COVAR,
-                                  random_state=seed, max_iter=200).fit(x)  # fmt: skip
+            gmm = GaussianMixture(
+                n, covariance_type="full", reg_covar=REG_COVAR, random_state=seed, max_iter=200
+            ).fit(x)
             bic = gmm.bic(x)
             if bic < best_bic:
                 best, best_bic = gmm, bic
@@ -142,15 +143,21 @@ class Mixture:
         return (top + np.log(np.exp(terms - top).sum(axis=-1, keepdims=True)))[..., 0]
 
     def to_dict(self) -> dict:
-        return {"weights": self.weights.tolist(), "means": self.means.tolist(),
-                "covariances": self.covariances.tolist()}  # fmt: skip
+        return {
+            "weights": self.weights.tolist(),
+            "means": self.means.tolist(),
+            "covariances": self.covariances.tolist(),
+        }
 
     @classmethod
     def from_dict(cls, data: Any) -> Mixture:
         if not isinstance(data, dict) or set(data) != {"weights", "means", "covariances"}:
             raise ValueError("a mixture must hold weights, means and covariances")
-        return cls(np.asarray(data["weights"], float), np.asarray(data["means"], float),
-                   np.asarray(data["covariances"], float))  # fmt: skip
+        return cls(
+            np.asarray(data["weights"], float),
+            np.asarray(data["means"], float),
+            np.asarray(data["covariances"], float),
+        )
 
 
 def pair_offsets(scene: Scene) -> np.ndarray:
@@ -230,8 +237,11 @@ class MetricModel(SceneModel):
         super()._check_params()  # ``joint`` among them
         if self.weight != "auto" and not (_number(self.weight) and 0 <= self.weight <= 1e3):
             raise ValueError(f"weight must be in [0, 1000] or 'auto'; got {self.weight!r}")
-        for name, low, high in (("max_components", 1, 20), ("min_pairs", 2, 10**6),
-                                ("seed", 0, 2**32 - 1)):  # fmt: skip
+        for name, low, high in (
+            ("max_components", 1, 20),
+            ("min_pairs", 2, 10**6),
+            ("seed", 0, 2**32 - 1),
+        ):
             value = getattr(self, name)
             if type(value) is not int or not low <= value <= high:
                 raise ValueError(f"{name} must be a whole number in [{low}, {high}]; got {value!r}")
@@ -239,19 +249,25 @@ class MetricModel(SceneModel):
             raise ValueError(f"background must be in [1e-6, 1); got {self.background!r}")
         check_perception_params(self.perception, self.shrinkage, self.uniform)
         grid = self.weight_grid
-        if not (isinstance(grid, Sequence) and grid
-                and all(_number(v) and 0 <= v <= 1e3 for v in grid)):  # fmt: skip
+        if not (
+            isinstance(grid, Sequence) and grid and all(_number(v) and 0 <= v <= 1e3 for v in grid)
+        ):
             raise ValueError(f"weight_grid must be numbers in [0, 1000]; got {grid!r}")
 
     def describe(self) -> dict:
         """What the model is and what it chose, for the results."""
-        return {"name": self.name, "perception": PERCEPTIONS[self.perception],
-                "context": "Gaussian mixtures of relative positions (BIC) and co-occurrence, "
-                f"labelled {'jointly by ' + self.joint if self.joint != 'none' else 'alone'}",
-                "joint": self.joint, "weight": getattr(self, "weight_", self.weight),
-                "max_components": self.max_components, "min_pairs": self.min_pairs,
-                "background": self.background,
-                "pairs_modelled": len(getattr(self, "pairs_", {}))}  # fmt: skip
+        return {
+            "name": self.name,
+            "perception": PERCEPTIONS[self.perception],
+            "context": "Gaussian mixtures of relative positions (BIC) and co-occurrence, "
+            f"labelled {'jointly by ' + self.joint if self.joint != 'none' else 'alone'}",
+            "joint": self.joint,
+            "weight": getattr(self, "weight_", self.weight),
+            "max_components": self.max_components,
+            "min_pairs": self.min_pairs,
+            "background": self.background,
+            "pairs_modelled": len(getattr(self, "pairs_", {})),
+        }
 
     def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
         return fit_perception(items, self.perception, self.shrinkage)

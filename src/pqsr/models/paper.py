@@ -2,9 +2,9 @@
 
 The paper exactly as ``docs/method.md`` reads it: the Eq. 1 classifier (weighted mean of
 per-feature posteriors) and the field intensity re-ranking ``P * FI`` (Definition 9) with
-Eq. 15 knowledge and the relations of :meth:`pqsr.relations.qualitative.RelationParams.paper`. For another
-detector's distributions the context term is ``log FI`` (floored as the re-ranking floors it),
-so uncalibrated re-ranking is the paper's ``P * FI``; a calibration (:mod:`pqsr.models.base`)
+Eq. 15 knowledge and the relations of :meth:`pqsr.relations.qualitative.RelationParams.paper`. For
+another detector's distributions the context term is ``log FI`` (floored as the re-ranking floors
+it), so uncalibrated re-ranking is the paper's ``P * FI``; a calibration (:mod:`pqsr.models.base`)
 weighs the two.
 """
 
@@ -81,8 +81,12 @@ class PaperModel(SceneModel):
 
     def _check_params(self) -> None:
         super()._check_params()
-        same: dict[str, Any] = {"denominator": self.denominator, "smoothing": self.smoothing,
-                                "reference": self.reference, "fi_floor": self.fi_floor}  # fmt: skip
+        same: dict[str, Any] = {
+            "denominator": self.denominator,
+            "smoothing": self.smoothing,
+            "reference": self.reference,
+            "fi_floor": self.fi_floor,
+        }
         SpatialKnowledge(**same)._check_parameters()  # the knowledge's own checks of them
 
     def _relation_params(self) -> RelationParams:
@@ -90,23 +94,31 @@ class PaperModel(SceneModel):
 
     def describe(self) -> dict:
         """What the model is, for the results."""
-        return {"name": self.name, "perception": "Eq. 1 (mean of per-feature posteriors)",
-                "context": "the paper's field intensity: perception times how well the "
-                "layout fits each class",
-                "relation_params": self._relation_params().to_dict(),
-                "denominator": self.denominator, "smoothing": self.smoothing,
-                "reference": self.reference, "fi_floor": self.fi_floor,
-                "joint": self.joint}  # fmt: skip
+        return {
+            "name": self.name,
+            "perception": "Eq. 1 (mean of per-feature posteriors)",
+            "context": "the paper's field intensity: perception times how well the "
+            "layout fits each class",
+            "relation_params": self._relation_params().to_dict(),
+            "denominator": self.denominator,
+            "smoothing": self.smoothing,
+            "reference": self.reference,
+            "fi_floor": self.fi_floor,
+            "joint": self.joint,
+        }
 
     def fit(self, items: Sequence[Observation]) -> PaperModel:
         """Fit Eq. 1 perception, Eq. 15 knowledge and the Unknown threshold."""
         classes = self._fit_common(items)
         perception = _eq1(items)
         self.knowledge_ = SpatialKnowledge(
-            classes=classes, relation_params=self._relation_params(),
-            denominator=self.denominator, smoothing=self.smoothing,  # type: ignore[arg-type]
-            reference=self.reference, fi_floor=self.fi_floor,  # type: ignore[arg-type]
-        ).fit(scored_scene(o) for o in items)  # fmt: skip
+            classes=classes,
+            relation_params=self._relation_params(),
+            denominator=self.denominator,
+            smoothing=self.smoothing,  # type: ignore[arg-type]
+            reference=self.reference,
+            fi_floor=self.fi_floor,  # type: ignore[arg-type]
+        ).fit(scored_scene(o) for o in items)
         self._fit_unknown(items, perception, self._inner_perceptions(items, _eq1))
         self.perception_ = perception
         return self
@@ -139,8 +151,12 @@ class PaperModel(SceneModel):
         if self.joint != "none":
             after = self.label_jointly(item.scene, P)[1]
             return Recognition(P, after, self.knowledge_.scores(item.scene, P), self.unknown(item))
-        return Recognition(P, self.knowledge_.rerank(item.scene, P),
-                           self.knowledge_.scores(item.scene, P), self.unknown(item))  # fmt: skip
+        return Recognition(
+            P,
+            self.knowledge_.rerank(item.scene, P),
+            self.knowledge_.scores(item.scene, P),
+            self.unknown(item),
+        )
 
     def field_grid(
         self,

@@ -11,8 +11,8 @@
 All follow scikit-learn's estimator contract where it fits data that are scenes rather than
 one feature matrix: hyper-parameters are set in ``__init__`` and nothing else happens there
 (``get_params``, ``set_params`` and ``sklearn.base.clone`` work), ``fit`` takes a sequence of
-:class:`pqsr.perception.front_ends.Observation` and returns the model, fitted attributes end in ``_``, a
-model used before ``fit`` raises :class:`pqsr.errors.NotFittedError`, and per scene
+:class:`pqsr.perception.front_ends.Observation` and returns the model, fitted attributes end in
+``_``, a model used before ``fit`` raises :class:`pqsr.errors.NotFittedError`, and per scene
 ``predict_proba(observation)`` gives a ``(k, C)`` distribution whose columns are ``classes_``
 and ``predict(observation)`` the ``k`` labels. ``recognise`` gives what an evaluation needs;
 ``rerank(scene, P)`` re-ranks any detector's distributions; ``unknown`` flags objects unlike

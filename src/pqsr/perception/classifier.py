@@ -94,8 +94,12 @@ def _mixture(
     """One class's mixture as kept: weights (m,), means (m, d), covariances made exactly
     symmetric (m, d, d) and their Cholesky factors (m, d, d)."""
     covariances = (covariances + covariances.transpose(0, 2, 1)) / 2
-    return (np.asarray(weights, float), np.asarray(means, float), covariances,
-            np.linalg.cholesky(covariances))  # fmt: skip
+    return (
+        np.asarray(weights, float),
+        np.asarray(means, float),
+        covariances,
+        np.linalg.cholesky(covariances),
+    )
 
 
 def _mixture_from(
@@ -108,9 +112,11 @@ def _mixture_from(
     means = np.array(data["means"], dtype=float)
     covariances = np.array(data["covariances"], dtype=float)
     m = len(weights) if weights.ndim == 1 else -1
-    if not 1 <= m <= most or means.shape != (m, n_features) or covariances.shape != (
-        m, n_features, n_features
-    ):  # fmt: skip
+    if (
+        not 1 <= m <= most
+        or means.shape != (m, n_features)
+        or covariances.shape != (m, n_features, n_features)
+    ):
         raise ValueError(
             f"a mixture must have 1 to {most} components, means (m, {n_features}) and "
             f"covariances (m, {n_features}, {n_features})"
@@ -282,10 +288,13 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             tau = self.shrinkage if n.sum() < 2 * MIN_PER_COMPONENT else 0.0
             total = (n + tau)[:, None, None]
             shrunk = (n[:, None, None] * fitted.covariances_ + tau * pooled) / total
-            self.mixtures_.append(_mixture(
-                fitted.weights_, centre + fitted.means_ * spread,
-                shrunk * np.outer(spread, spread)[None, :, :],
-            ))  # fmt: skip
+            self.mixtures_.append(
+                _mixture(
+                    fitted.weights_,
+                    centre + fitted.means_ * spread,
+                    shrunk * np.outer(spread, spread)[None, :, :],
+                )
+            )
 
     def _class_mixture(self, own: np.ndarray) -> GaussianMixture:
         """The mixture of 1 to ``max_components`` components with the lowest BIC on one
@@ -295,10 +304,9 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         for m in range(1, self.max_components + 1):
             if m > 1 and len(own) < m * MIN_PER_COMPONENT:
                 break
-            fitted = GaussianMixture(m, covariance_type="full", reg_covar=MIXTURE_REG,
-                                     n_init=2, random_state=0).fit(
-                own if len(own) > 1 else np.vstack([own, own])
-            )  # fmt: skip
+            fitted = GaussianMixture(
+                m, covariance_type="full", reg_covar=MIXTURE_REG, n_init=2, random_state=0
+            ).fit(own if len(own) > 1 else np.vstack([own, own]))
             score = fitted.bic(own)
             if best is None or score < best[0]:
                 best = (score, fitted)
@@ -379,7 +387,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         The joint Gaussian for ``combination="multivariate"``; otherwise the features taken
         as independent (the sum of the per-feature log-likelihoods), whatever the weights. An
         object unlike every class has a low value in every column, which is what
-        :meth:`pqsr.models.registry.PaperModel.unknown` thresholds.
+        :meth:`pqsr.models.paper.PaperModel.unknown` thresholds.
         """
         Z = self._transform(X)
         if self.combination == "multivariate":
@@ -453,7 +461,8 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         Parameters
         ----------
         features : sequence of str
-            One name per column of ``X`` (for example :data:`pqsr.perception.features.CLOUD_FEATURES`).
+            One name per column of ``X`` (for example
+            :data:`pqsr.perception.features.CLOUD_FEATURES`).
         """
         check_is_fitted(self, "theta_")
         if len(features) != self.n_features_in_:
@@ -476,7 +485,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             document["mixtures"] = [
                 {"weights": w.tolist(), "means": mu.tolist(), "covariances": cov.tolist()}
                 for w, mu, cov, _ in self.mixtures_
-            ]  # fmt: skip
+            ]
         return document
 
     @classmethod
@@ -495,8 +504,14 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         KnowledgeFileError
             Naming ``path``, if the mapping is of another format or version, or inconsistent.
         """
-        data = check_header(data, path, FORMAT_NAME, FORMAT_VERSION, "perception",
-                            "train it again with `pqsr train-perception`")  # fmt: skip
+        data = check_header(
+            data,
+            path,
+            FORMAT_NAME,
+            FORMAT_VERSION,
+            "perception",
+            "train it again with `pqsr train-perception`",
+        )
         try:
             model = cls(**data["params"])
             features = data["features"]
@@ -508,8 +523,12 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             if not isinstance(classes, list) or not (names or indices) or not classes:
                 raise ValueError("'classes' must be a list of names or of class indices")
             n_c, n_f = len(classes), len(features)
-            shapes = {"class_prior_": (n_c,), "theta_": (n_c, n_f), "var_": (n_c, n_f),
-                      "weights_": (n_f,)}  # fmt: skip
+            shapes = {
+                "class_prior_": (n_c,),
+                "theta_": (n_c, n_f),
+                "var_": (n_c, n_f),
+                "weights_": (n_f,),
+            }
             for name, shape in shapes.items():
                 value = np.array(data[name.rstrip("_")], dtype=float)
                 if value.shape != shape or not np.all(np.isfinite(value)):

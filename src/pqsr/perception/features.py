@@ -209,6 +209,11 @@ def cloud_features(
     )
     box = box_feature_rows(np.asarray(extents, dtype=float)[None], np.array([top]))[0]
     return np.array(
-        [*box, float(len(points_table)), (eigen[0] - eigen[1]) / first,
-         (eigen[1] - eigen[2]) / first, *colour]
-    )  # fmt: skip
+        [
+            *box,
+            float(len(points_table)),
+            (eigen[0] - eigen[1]) / first,
+            (eigen[1] - eigen[2]) / first,
+            *colour,
+        ]
+    )

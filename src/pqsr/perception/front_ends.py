@@ -6,13 +6,14 @@ for learning and scoring, their true classes. Every model takes observations, so
 trained and evaluated the same way whatever produced them. Two front ends exist:
 
 :class:`BoxObserver` (``front_end = "box"``)
-    The annotated boxes measured with Gaussian sensor noise (:func:`pqsr.perception.features.box_features`,
-    seeded per scene), for data sets that hold annotations only (the KTH desks).
+    The annotated boxes measured with Gaussian sensor noise
+    (:func:`pqsr.perception.features.box_features`, seeded per scene), for data sets that hold
+    annotations only (the KTH desks).
 :class:`CloudObserver` (``front_end = "cloud"``)
     Each scene's point cloud through the whole point-cloud pipeline (support plane,
-    segmentation, boxes, :data:`pqsr.perception.features.CLOUD_FEATURES`); segments take the class of the
-    annotated object they match by point indices, and annotated objects no segment matched are
-    counted in :attr:`CloudObserver.missed`.
+    segmentation, boxes, :data:`pqsr.perception.features.CLOUD_FEATURES`); segments take the class
+    of the annotated object they match by point indices, and annotated objects no segment matched
+    are counted in :attr:`CloudObserver.missed`.
 
 Both record their features and parameters (:meth:`describe`), which go into every result.
 A new front end is a class with ``__call__(scene) -> Observation``, ``features`` and
@@ -30,7 +31,7 @@ import numpy as np
 
 from ..core.classes import PAPER_CLASSES
 from ..core.scene import DEFAULT_GROUP, Scene, scene_group
-from ..segmentation.objects import SegmentationParams
+from ..segmentation.plane import SegmentationParams
 from .features import BOX_FEATURES, CLOUD_FEATURES, DEFAULT_NOISE, box_features, scene_seed
 from .segmented_cloud import TopView, check_indices, match_segments, segment_file
 
@@ -133,8 +134,15 @@ def observation(
         [index.get(o.label, -1) if o.label else -1 for o in evaluated.objects], dtype=int
     )
     group = scene_group(scene.id if group_of is None else group_of, group_pattern)
-    return Observation(evaluated, scored, np.asarray(features)[keep], labels, group,
-                       tuple(classes), tuple(feature_names))  # fmt: skip
+    return Observation(
+        evaluated,
+        scored,
+        np.asarray(features)[keep],
+        labels,
+        group,
+        tuple(classes),
+        tuple(feature_names),
+    )
 
 
 class BoxObserver:
@@ -149,8 +157,8 @@ class BoxObserver:
     noise : float, default 0.01
         Standard deviation of the noise on box extents and heights (metres).
     seed : int, default 0
-        Seeds the noise, per scene (:func:`pqsr.perception.features.scene_seed`): every model and fold
-        sees the same measurements of a scene.
+        Seeds the noise, per scene (:func:`pqsr.perception.features.scene_seed`): every model and
+        fold sees the same measurements of a scene.
     group_pattern : str
         Regex naming a scene's desk.
 
@@ -185,14 +193,20 @@ class BoxObserver:
 
     def __call__(self, scene: Scene) -> Observation:
         features = box_features(scene, self.noise, scene_seed(self.seed, scene))
-        return observation(scene, features, self.classes, self.others, self.group_pattern,
-                           self.features)  # fmt: skip
+        return observation(
+            scene, features, self.classes, self.others, self.group_pattern, self.features
+        )
 
     def describe(self) -> dict:
         """The front end's settings, as written into results."""
-        return {"front_end": self.front_end, "classes": list(self.classes),
-                "others": self.others, "features": list(self.features), "noise": self.noise,
-                "seed": self.seed}  # fmt: skip
+        return {
+            "front_end": self.front_end,
+            "classes": list(self.classes),
+            "others": self.others,
+            "features": list(self.features),
+            "noise": self.noise,
+            "seed": self.seed,
+        }
 
 
 class CloudObserver:
@@ -211,7 +225,7 @@ class CloudObserver:
         As :class:`BoxObserver`.
     seed : int, default 0
         Seed of the plane RANSAC.
-    params : pqsr.segmentation.objects.SegmentationParams, optional
+    params : pqsr.segmentation.plane.SegmentationParams, optional
     progress : callable, optional
         Called with the number of scenes perceived so far.
 
@@ -275,12 +289,24 @@ class CloudObserver:
             if o.label in self.classes and o.label not in found
         ]
         self.views[annotated.id] = segmented.top_view()
-        return observation(scene, features, self.classes, self.others, self.group_pattern,
-                           self.features, annotated.id)  # fmt: skip
+        return observation(
+            scene,
+            features,
+            self.classes,
+            self.others,
+            self.group_pattern,
+            self.features,
+            annotated.id,
+        )
 
     def describe(self) -> dict:
         """The front end's settings, as written into results."""
         params = {k: list(v) if isinstance(v, tuple) else v for k, v in vars(self.params).items()}
-        return {"front_end": self.front_end, "classes": list(self.classes),
-                "others": self.others, "features": list(self.features), "seed": self.seed,
-                "segmentation": params}  # fmt: skip
+        return {
+            "front_end": self.front_end,
+            "classes": list(self.classes),
+            "others": self.others,
+            "features": list(self.features),
+            "seed": self.seed,
+            "segmentation": params,
+        }

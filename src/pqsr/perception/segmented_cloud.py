@@ -8,8 +8,8 @@ The first half of the flow that :meth:`pqsr.pipeline.recognizer.Recognizer.detec
 * :func:`segment_file` reads a PCD or PLY cloud, finds the table and the objects on it
   (:func:`pqsr.segmentation.objects.segment_cloud`) and turns the segments into a
   :class:`SegmentedCloud`: a :class:`pqsr.core.scene.Scene` in the table frame (the table first,
-  then one unlabelled object per segment) with the :data:`pqsr.perception.features.CLOUD_FEATURES` of each
-  segment. The viewer is the default one for table-frame data (the user's side of the table,
+  then one unlabelled object per segment) with the :data:`pqsr.perception.features.CLOUD_FEATURES`
+  of each segment. The viewer is the default one for table-frame data (the user's side of the table,
   looking along table +y): a cloud file's own VIEWPOINT field is mostly left at the identity
   and cannot be trusted.
 * :func:`train_perception` fits the perception classifier on labelled clouds: each annotation
@@ -32,7 +32,8 @@ from ..core.geometry import yaw_rotation
 from ..core.scene import TABLE_CLASS, Scene, SceneObject, default_viewpoint, plane_patch
 from ..errors import DataFileError
 from ..io.clouds import PointCloud, read_cloud
-from ..segmentation.objects import Segmentation, SegmentationParams, segment_cloud
+from ..segmentation.objects import Segmentation, segment_cloud
+from ..segmentation.plane import SegmentationParams
 from .features import CLOUD_FEATURES, cloud_features, segment_box
 
 if TYPE_CHECKING:  # scikit-learn is imported only when perception is used
@@ -169,9 +170,10 @@ def scene_from_segmentation(
         points = points_table[mask]
         centre, yaw, extents = segment_box(points)
         objects.append(
-            SceneObject(f"segment_{s}", None, centre, yaw_rotation(yaw), extents,
-                        cloud.indices[mask])
-        )  # fmt: skip
+            SceneObject(
+                f"segment_{s}", None, centre, yaw_rotation(yaw), extents, cloud.indices[mask]
+            )
+        )
         colours = None if cloud.colours is None else cloud.colours[mask]
         rows.append(cloud_features(points, colours, extents, float(centre[2] + extents[2] / 2)))
         indices.append(cloud.indices[mask])

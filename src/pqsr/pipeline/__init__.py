@@ -1,1 +1,5 @@
-"""pipeline."""
+"""Context -> labels, end to end: a cloud file to labelled objects
+(:mod:`~pqsr.pipeline.recognizer`), a whole model trained from files
+(:mod:`~pqsr.pipeline.training`), and many clouds or recordings in one run
+(:mod:`~pqsr.pipeline.batch`).
+"""

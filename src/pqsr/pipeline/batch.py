@@ -31,7 +31,7 @@ from ..core.parallel import map_ordered
 from ..errors import DataFileError, PqsrError
 from ..io.bags import BagFrame, FrameError, is_bag, read_bag
 from ..io.clouds import PointCloud, read_cloud
-from ..segmentation.objects import SegmentationParams
+from ..segmentation.plane import SegmentationParams
 
 CLOUD_SUFFIXES = (".pcd", ".ply")
 
@@ -76,8 +76,9 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[Path]:
             if is_bag(path):
                 found.append(path)
             elif path.is_dir():
-                found += sorted(p for p in path.iterdir()
-                                if p.suffix.lower() in CLOUD_SUFFIXES or is_bag(p))  # fmt: skip
+                found += sorted(
+                    p for p in path.iterdir() if p.suffix.lower() in CLOUD_SUFFIXES or is_bag(p)
+                )
             elif path.suffix.lower() in CLOUD_SUFFIXES:
                 if not path.exists():
                     raise DataFileError(path, "no such file")
@@ -106,8 +107,9 @@ def frames(
         try:
             for item in read_bag(path, topic, every, start, end):
                 if isinstance(item, BagFrame):
-                    yield Frame(item.source, item.index, item.stamp, item.frame_id, item.topic,
-                                item.cloud)  # fmt: skip
+                    yield Frame(
+                        item.source, item.index, item.stamp, item.frame_id, item.topic, item.cloud
+                    )
                 else:
                     index = item.index if isinstance(item, FrameError) else None
                     yield Frame(str(path), index, error=str(item))
@@ -118,8 +120,8 @@ def frames(
 def load_recognizer(
     model_file: bytes, source: str, params: SegmentationParams, seed: int, unknown: bool
 ):
-    """A :class:`~pqsr.pipeline.recognizer.Recognizer` from a model file's bytes (each worker's setup:
-    the bytes travel, not a path, so a cluster needs no shared file system for them)."""
+    """A :class:`~pqsr.pipeline.recognizer.Recognizer` from a model file's bytes (each worker's
+    setup: the bytes travel, not a path, so a cluster needs no shared file system for them)."""
     from ..errors import KnowledgeFileError
     from ..io.files import parse_json
     from ..models.registry import model_from_data
@@ -148,22 +150,33 @@ def detect_frame(recognizer, frame: Frame) -> dict:
     objects = []
     labels = detection.labels
     for i, obj in enumerate(segmented.scene.objects[1:], start=1):
-        objects.append({
-            "id": obj.id,
-            "box": {"centre": obj.centre.tolist(), "extents": obj.extents.tolist(),
-                    "yaw": float(obj.yaw)},
-            "n_points": len(segmented.indices[i - 1]),
-            "distribution": dict(zip(detection.classes, detection.reranked[i].tolist(),
-                                     strict=True)),
-            "label": labels[i - 1],
-        })  # fmt: skip
+        objects.append(
+            {
+                "id": obj.id,
+                "box": {
+                    "centre": obj.centre.tolist(),
+                    "extents": obj.extents.tolist(),
+                    "yaw": float(obj.yaw),
+                },
+                "n_points": len(segmented.indices[i - 1]),
+                "distribution": dict(
+                    zip(detection.classes, detection.reranked[i].tolist(), strict=True)
+                ),
+                "label": labels[i - 1],
+            }
+        )
     return {
-        **head, "frame_id": frame.frame_id, "topic": frame.topic,
-        "table": {"plane": list(segmentation.plane.model),
-                  "T_table_cloud": segmentation.T_table_cloud.tolist(),
-                  "size": segmentation.table_size.tolist()},
-        "objects": objects, "classes": list(detection.classes),
-    }  # fmt: skip
+        **head,
+        "frame_id": frame.frame_id,
+        "topic": frame.topic,
+        "table": {
+            "plane": list(segmentation.plane.model),
+            "T_table_cloud": segmentation.T_table_cloud.tolist(),
+            "size": segmentation.table_size.tolist(),
+        },
+        "objects": objects,
+        "classes": list(detection.classes),
+    }
 
 
 def _scene_id(frame: Frame) -> str:

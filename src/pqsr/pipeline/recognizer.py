@@ -27,7 +27,8 @@ from ..perception.features import CLOUD_FEATURES
 from ..perception.front_ends import Observation
 from ..perception.segmented_cloud import SegmentedCloud, scene_from_segmentation
 from ..relations.knowledge import SpatialKnowledge
-from ..segmentation.objects import SegmentationParams, segment_cloud
+from ..segmentation.objects import segment_cloud
+from ..segmentation.plane import SegmentationParams
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,8 +90,9 @@ def legacy_model(perception: FeatureClassifier, knowledge: SpatialKnowledge) -> 
     """
     unknown = [str(c) for c in perception.classes_ if c not in knowledge.classes_]
     if unknown:
-        raise ValueError(f"the knowledge has no classes {', '.join(unknown)} that the "
-                         "perception knows")  # fmt: skip
+        raise ValueError(
+            f"the knowledge has no classes {', '.join(unknown)} that the perception knows"
+        )
     model = PaperModel(relation_params=knowledge.relation_params_, fi_floor=knowledge.fi_floor)
     indexed = FeatureClassifier(**perception.get_params())
     for name, value in vars(perception).items():
@@ -157,9 +159,15 @@ class Recognizer:
         columns = [CLOUD_FEATURES.index(f) for f in self.model.features_]
         scene = segmented.scene
         k = len(scene)
-        return Observation(scene, np.ones(k, dtype=bool), rows[:, columns],
-                           np.full(k, -1, dtype=int), scene.id, self.model.classes_,
-                           self.model.features_)  # fmt: skip
+        return Observation(
+            scene,
+            np.ones(k, dtype=bool),
+            rows[:, columns],
+            np.full(k, -1, dtype=int),
+            scene.id,
+            self.model.classes_,
+            self.model.features_,
+        )
 
     def detect(self, path: str | Path) -> Detection:
         """Label the objects of a cloud file."""

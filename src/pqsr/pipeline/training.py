@@ -3,8 +3,8 @@
 * Box front end (default): KTH JSON bundles, XML files or folders of them; each annotated box
   is measured with sensor noise (:class:`pqsr.perception.front_ends.BoxObserver`).
 * Cloud front end: KTH annotation XML files with point indices, each cloud found beside its
-  XML (:func:`pqsr.perception.segmented_cloud.cloud_of`); every cloud is segmented and the segments matched to
-  the annotations (:class:`pqsr.perception.front_ends.CloudObserver`).
+  XML (:func:`pqsr.perception.segmented_cloud.cloud_of`); every cloud is segmented and the segments
+  matched to the annotations (:class:`pqsr.perception.front_ends.CloudObserver`).
 
 The model (``learned`` or ``paper``) is fitted on every scene given and returned with what
 its file should record of where it came from.
@@ -29,7 +29,7 @@ from ..models.registry import make_model
 from ..perception.features import DEFAULT_NOISE
 from ..perception.front_ends import BoxObserver, CloudObserver, Observer, Others
 from ..perception.segmented_cloud import cloud_of
-from ..segmentation.objects import SegmentationParams
+from ..segmentation.plane import SegmentationParams
 
 FrontEnd = Literal["box", "cloud"]
 
@@ -138,9 +138,12 @@ def calibrate_from_files(model: SceneModel, scenes: Sequence[Scene], probs: str 
             continue
         rows = data[scene.id]
         kept = scene.replace(
-            objects=[o for o in scene.objects
-                     if o.id in rows or (o.label == TABLE_CLASS and o.label in index)]
-        )  # fmt: skip
+            objects=[
+                o
+                for o in scene.objects
+                if o.id in rows or (o.label == TABLE_CLASS and o.label in index)
+            ]
+        )
         matrices.append(probability_rows(rows, kept, model.classes_, probs))
         labels.append(np.array([index.get(str(o.label), -1) for o in kept.objects]))
         chosen.append(kept)

@@ -21,8 +21,8 @@ object. Two guards, both ours:
 A field can also be looked at (:class:`FieldGrid`): a reference of its class's typical size at
 the origin, a target of its class's typical size placed at every point of a top-down grid
 (:func:`grid_targets`), and the field's value there. The models compute their grids
-(:meth:`pqsr.relations.knowledge.SpatialKnowledge.field_grid`, :meth:`pqsr.models.registry.LearnedModel.field_grid`);
-:mod:`pqsr.report.plots` draws them.
+(:meth:`pqsr.relations.knowledge.SpatialKnowledge.field_grid`,
+:meth:`pqsr.models.learned.LearnedModel.field_grid`); :mod:`pqsr.report.plots` draws them.
 """
 
 from __future__ import annotations

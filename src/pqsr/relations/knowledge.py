@@ -188,9 +188,12 @@ class SpatialKnowledge:
             # sum over pairs of r(t, s) by the classes of t and s: onehot^T R onehot, with
             # R @ onehot taken a block of targets at a time (memory bounded in the objects).
             by_reference_class = weighted_relations(
-                Boxes.of(scene).take(keep), scene.viewpoint.rotation, onehot,
-                self.relation_params_, self.relation_names_,
-            )  # fmt: skip
+                Boxes.of(scene).take(keep),
+                scene.viewpoint.rotation,
+                onehot,
+                self.relation_params_,
+                self.relation_names_,
+            )
             self.sums_ += np.einsum("tc,rtd->rcd", onehot, by_reference_class)
             counts = onehot.sum(axis=0)
             self.target_counts_ += counts
@@ -240,8 +243,8 @@ class SpatialKnowledge:
         """The spatial potential field ``f(r, target, reference) * r(t, s)`` on a top-down grid.
 
         The reference is a box of its class's typical size (:meth:`typical_box`) at the origin,
-        axis-aligned, on a table at z = 0; the viewer (:data:`pqsr.relations.fields.VIEWER`) stands at
-        the user's side looking along +y. A target of its class's typical size and elevation is
+        axis-aligned, on a table at z = 0; the viewer (:data:`pqsr.relations.fields.VIEWER`) stands
+        at the user's side looking along +y. A target of its class's typical size and elevation is
         placed at every grid point; with ``target=None`` the fields of every class seen in
         training are summed (the paper's Fig. 2).
 
@@ -254,9 +257,11 @@ class SpatialKnowledge:
         s = self.class_index(reference)
         extents, elevation = self.typical_box(reference)
         references = reference_at_origin(extents, elevation)
-        targets = [target] if target is not None else [
-            c for c, n in zip(self.classes_, self.target_counts_, strict=True) if n > 0
-        ]  # fmt: skip
+        targets = (
+            [target]
+            if target is not None
+            else [c for c, n in zip(self.classes_, self.target_counts_, strict=True) if n > 0]
+        )
         values = np.zeros((resolution, resolution))
         xs = np.zeros(resolution)
         for name in targets:
@@ -335,9 +340,12 @@ class SpatialKnowledge:
         P = check_probabilities(probabilities, len(scene), len(self.classes_))
         view = scene.viewpoint if viewpoint is None else viewpoint
         expected = weighted_relations(
-            Boxes.of(scene), view.rotation, reference_distribution(P, self.reference),
-            self.relation_params_, self.relation_names_,
-        )  # fmt: skip
+            Boxes.of(scene),
+            view.rotation,
+            reference_distribution(P, self.reference),
+            self.relation_params_,
+            self.relation_names_,
+        )
         return field_intensity_from_expected(expected, self.f_)
 
     def scores(
@@ -419,13 +427,25 @@ class SpatialKnowledge:
         def fail(problem: str) -> KnowledgeFileError:
             return KnowledgeFileError(path, problem)
 
-        data = check_header(data, path, FORMAT_NAME, FORMAT_VERSION, "knowledge",
-                            "relearn it with `pqsr learn`")  # fmt: skip
+        data = check_header(
+            data, path, FORMAT_NAME, FORMAT_VERSION, "knowledge", "relearn it with `pqsr learn`"
+        )
         required = (
-            "classes", "relations", "relation_params", "denominator", "smoothing", "reference",
-            "fi_floor", "n_scenes", "target_counts", "pair_counts", "size_sums", "elevation_sums",
-            "sums", "f",
-        )  # fmt: skip
+            "classes",
+            "relations",
+            "relation_params",
+            "denominator",
+            "smoothing",
+            "reference",
+            "fi_floor",
+            "n_scenes",
+            "target_counts",
+            "pair_counts",
+            "size_sums",
+            "elevation_sums",
+            "sums",
+            "f",
+        )
         missing = [k for k in required if k not in data]
         if missing:
             raise fail(f"missing field(s) {missing}")

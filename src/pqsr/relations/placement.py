@@ -1,7 +1,7 @@
 """Where an object stands: on its table, and among the objects around it (metric features).
 
-The qualitative relations (:mod:`pqsr.relations.qualitative`) say *whether* a thing is left of or near
-another; these features say *where*, in metres, for a learner that can cut them anywhere
+The qualitative relations (:mod:`pqsr.relations.qualitative`) say *whether* a thing is left of or
+near another; these features say *where*, in metres, for a learner that can cut them anywhere
 (:mod:`pqsr.context.trees`). All are judged in the viewer's horizontal frame (x forward, y left;
 :class:`pqsr.core.scene.Viewpoint`), so they do not depend on how a desk's world frame was chosen:
 a user's desk is seen from the user's side, and "at the back" means far from the viewer.
@@ -75,8 +75,9 @@ def table_placement(scene: Scene) -> np.ndarray:
         table_yaw = table.yaw
     else:
         low, high = centres[:, :2].min(axis=0), centres[:, :2].max(axis=0)
-        corners = np.array([[low[0], low[1]], [high[0], low[1]], [high[0], high[1]],
-                            [low[0], high[1]]])  # fmt: skip
+        corners = np.array(
+            [[low[0], low[1]], [high[0], low[1]], [high[0], high[1]], [low[0], high[1]]]
+        )
         centre = np.array([*(low + high) / 2, 0.0])
         top, table_yaw = float((centres[:, 2] - scene.extents[:, 2] / 2).min()), 0.0
     plane = rotation[:2, :2]  # world xy -> viewer (forward, left)
@@ -102,8 +103,9 @@ def _distance_inside(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
         return -np.linalg.norm(points - polygon[0], axis=1)
     edges, starts, lengths = edges[keep], polygon[keep], lengths[keep]
     normals = np.column_stack([-edges[:, 1], edges[:, 0]]) / lengths[:, None]
-    area = np.sum(polygon[:, 0] * np.roll(polygon[:, 1], -1) - np.roll(polygon[:, 0], -1) *
-                  polygon[:, 1])  # fmt: skip
+    area = np.sum(
+        polygon[:, 0] * np.roll(polygon[:, 1], -1) - np.roll(polygon[:, 0], -1) * polygon[:, 1]
+    )
     if area < 0:  # clockwise: the left normals point out
         normals = -normals
     distances = np.einsum("nmd,md->nm", points[:, None, :] - starts[None, :, :], normals)

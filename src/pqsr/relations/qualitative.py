@@ -534,7 +534,7 @@ def weighted_relations(
             raise ValueError(
                 f"weights must have one row per reference ({len(references.centres)}); got "
                 f"{weights.shape}"
-            )  # fmt: skip
+            )
         out = np.zeros((len(names), len(targets.centres), weights.shape[1]))
         cast = Boxes(*(np.asarray(a, dtype=dtype) for a in targets))
         others = Boxes(*(np.asarray(a, dtype=dtype) for a in references))

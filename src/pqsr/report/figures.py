@@ -1,8 +1,8 @@
 """What the report shows, computed: the tables, the models' fields, and one labelled scene.
 
 :func:`report_figures` turns an evaluation's results into plain data that
-:mod:`pqsr.report.plots` draws and :mod:`pqsr.report.writers` lays out; drawing fits nothing. The fields are
-those of the models themselves, each fitted once more on every training scene of the
+:mod:`pqsr.report.plots` draws and :mod:`pqsr.report.writers` lays out; drawing fits nothing. The
+fields are those of the models themselves, each fitted once more on every training scene of the
 evaluation (the union of the folds' training sets): the paper's Fig. 2 fields from the paper
 model's Eq. 15 knowledge, and, when the learned model uses context, the fields it learned.
 """
@@ -85,8 +85,11 @@ def report_figures(
     classes = tuple(observer.classes)
     tables = {}
     for name, (report, _) in results.items():
-        third = "Re-ranked: mean P * FI (Table 3)" if report["model"]["name"] == "paper" else (
-            "With learned context: mean probability (Table 3)")  # fmt: skip
+        third = (
+            "Re-ranked: mean P * FI (Table 3)"
+            if report["model"]["name"] == "paper"
+            else ("With learned context: mean probability (Table 3)")
+        )
         tables[name] = (
             np.array(report["table2"]["mean_probability"], dtype=float),
             np.array(report["table3"]["mean_score"], dtype=float),
@@ -150,9 +153,11 @@ def _scene_figure(
     views = getattr(observer, "views", {})
     note = (
         f"Model {model}: context changed {counts[best]} label(s) here, more than in any other "
-        "evaluated scene." if counts[best] else f"Model {model}: context changed no label in "
+        "evaluated scene."
+        if counts[best]
+        else f"Model {model}: context changed no label in "
         "any evaluated scene; this is the first one."
-    )  # fmt: skip
+    )
     return replace(figure, view=views.get(best), note=note)
 
 

@@ -128,17 +128,26 @@ def plot_tables(
         ax.set_xlabel("true class")
         ax.set_ylabel("predicted class")
         ax.set_title(title)
-        figure.colorbar(image, ax=ax, fraction=0.046, pad=0.04,
-                        label="share of the column's highest value")  # fmt: skip
-    figure.suptitle("Rows: predicted class; columns: true class. Each column is coloured to its "
-                    "own highest value: a dark diagonal means every class scores highest as "
-                    "itself.", fontsize=9)  # fmt: skip
+        figure.colorbar(
+            image, ax=ax, fraction=0.046, pad=0.04, label="share of the column's highest value"
+        )
+    figure.suptitle(
+        "Rows: predicted class; columns: true class. Each column is coloured to its "
+        "own highest value: a dark diagonal means every class scores highest as "
+        "itself.",
+        fontsize=9,
+    )
     figure.tight_layout()
     return _save(figure, path)
 
 
-def plot_field(figure_or_grid: FieldFigure | FieldGrid, path: str | Path, title: str = "",
-               colour_label: str = "", diverging: bool = False) -> Path:  # fmt: skip
+def plot_field(
+    figure_or_grid: FieldFigure | FieldGrid,
+    path: str | Path,
+    title: str = "",
+    colour_label: str = "",
+    diverging: bool = False,
+) -> Path:
     """Draw a field top-down around its reference, as the paper's Fig. 2.
 
     Parameters
@@ -178,14 +187,22 @@ def plot_field(figure_or_grid: FieldFigure | FieldGrid, path: str | Path, title:
     image = ax.imshow(field, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), **limits)
     ax.add_patch(
         Rectangle(
-            (-extents[0] / 2, -extents[1] / 2), extents[0], extents[1],
-            fill=False, edgecolor="cyan", linewidth=1.5,
+            (-extents[0] / 2, -extents[1] / 2),
+            extents[0],
+            extents[1],
+            fill=False,
+            edgecolor="cyan",
+            linewidth=1.5,
         )
-    )  # fmt: skip
+    )
     ax.annotate(
-        "viewer", xy=(0, -half_width * 0.78), xytext=(0, -half_width * 0.97), color="white",
-        ha="center", arrowprops={"arrowstyle": "->", "color": "white"},
-    )  # fmt: skip
+        "viewer",
+        xy=(0, -half_width * 0.78),
+        xytext=(0, -half_width * 0.97),
+        color="white",
+        ha="center",
+        arrowprops={"arrowstyle": "->", "color": "white"},
+    )
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("x: viewer's right (m)")
     ax.set_ylabel("y: away from the viewer (m)")
@@ -193,8 +210,18 @@ def plot_field(figure_or_grid: FieldFigure | FieldGrid, path: str | Path, title:
     return _save(figure, path)
 
 
-SEGMENT_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2",
-                   "#17becf", "#bcbd22", "#7f7f7f", "#aec7e8")  # fmt: skip
+SEGMENT_COLOURS = (
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#17becf",
+    "#bcbd22",
+    "#7f7f7f",
+    "#aec7e8",
+)
 """Segment colours: matplotlib's tab10 without its red, which marks wrong labels."""
 
 
@@ -224,24 +251,45 @@ def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
         points, segments = view.points[inside], view.segments[inside]
         background = segments < 0
         ax.scatter(*points[background].T, s=0.3, c="0.82", linewidths=0)
-        ax.scatter(*points[~background].T, s=0.5, c=segments[~background] % len(SEGMENT_COLOURS),
-                   cmap=ListedColormap(SEGMENT_COLOURS), vmin=0,
-                   vmax=len(SEGMENT_COLOURS) - 1, linewidths=0)  # fmt: skip
+        ax.scatter(
+            *points[~background].T,
+            s=0.5,
+            c=segments[~background] % len(SEGMENT_COLOURS),
+            cmap=ListedColormap(SEGMENT_COLOURS),
+            vmin=0,
+            vmax=len(SEGMENT_COLOURS) - 1,
+            linewidths=0,
+        )
     lines: list[tuple[str, str]] = []
     for number, i in enumerate(listed, start=1):
         obj, bad = scene.objects[i], scene_figure.wrong[i]
         colour = "red" if bad else "black"
-        ax.text(*obj.centre[:2], str(number), fontsize=8, ha="center", va="center",
-                color=colour, fontweight="bold",
-                bbox={"boxstyle": "circle,pad=0.15", "fc": "white", "ec": colour, "lw": 0.8,
-                      "alpha": 0.85})  # fmt: skip
+        ax.text(
+            *obj.centre[:2],
+            str(number),
+            fontsize=8,
+            ha="center",
+            va="center",
+            color=colour,
+            fontweight="bold",
+            bbox={
+                "boxstyle": "circle,pad=0.15",
+                "fc": "white",
+                "ec": colour,
+                "lw": 0.8,
+                "alpha": 0.85,
+            },
+        )
         parts = scene_figure.captions[i].split("\n")
         lines.append((f"{number}. {parts[0]}: " + "; ".join(parts[1:]), colour))
     for i, (obj, outline) in enumerate(zip(scene.objects, corners, strict=True)):
         table = obj.label == TABLE_CLASS
         colour = "red" if scene_figure.wrong[i] else ("0.35" if table else "black")
-        ax.add_patch(Polygon(outline, closed=True, fill=False, edgecolor=colour,
-                             linewidth=1.0 if table else 1.3))  # fmt: skip
+        ax.add_patch(
+            Polygon(
+                outline, closed=True, fill=False, edgecolor=colour, linewidth=1.0 if table else 1.3
+            )
+        )
     ax.set_xlim(low[0], high[0])
     ax.set_ylim(low[1], high[1])
     ax.set_aspect("equal")
@@ -253,8 +301,15 @@ def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
         lines.insert(0, ("object: perceived -> re-ranked (true: the class, where wrong)", "0.3"))
     step = min(0.06, 0.95 / max(len(lines), 1))
     for row, (text, colour) in enumerate(lines):
-        legend.text(0.0, 0.98 - row * step, text, fontsize=7.5, color=colour, va="top",
-                    transform=legend.transAxes)  # fmt: skip
+        legend.text(
+            0.0,
+            0.98 - row * step,
+            text,
+            fontsize=7.5,
+            color=colour,
+            va="top",
+            transform=legend.transAxes,
+        )
     if scene_figure.note:
         figure.suptitle(scene_figure.note, fontsize=9)
     figure.tight_layout()
@@ -275,31 +330,45 @@ def plot_search_map(
 
     figure, ax = plt.subplots(figsize=(8, 5))
     step = found.resolution
-    extent = (found.x[0] - step / 2, found.x[-1] + step / 2, found.y[0] - step / 2,
-              found.y[-1] + step / 2)  # fmt: skip
+    extent = (
+        found.x[0] - step / 2,
+        found.x[-1] + step / 2,
+        found.y[0] - step / 2,
+        found.y[-1] + step / 2,
+    )
     shown = np.where(found.free, found.density / max(found.density.max(), 1e-300), np.nan)
     colours = plt.get_cmap("viridis").with_extremes(bad="0.85")  # occupied, off the table
     image = ax.imshow(shown, origin="lower", extent=extent, cmap=colours, vmin=0, vmax=1)
     corners = footprint_corners(scene.centres, scene.rotations, scene.extents)
     for obj, outline in zip(scene.objects, corners, strict=True):
         table = obj.label == TABLE_CLASS
-        ax.add_patch(Polygon(outline, closed=True, fill=False, linewidth=1.0 if table else 1.2,
-                             edgecolor="0.35" if table else "black"))  # fmt: skip
+        ax.add_patch(
+            Polygon(
+                outline,
+                closed=True,
+                fill=False,
+                linewidth=1.0 if table else 1.2,
+                edgecolor="0.35" if table else "black",
+            )
+        )
         if not table and obj.label:
-            ax.text(*obj.centre[:2], obj.label, fontsize=7, ha="center", va="center",
-                    color="black")  # fmt: skip
+            ax.text(*obj.centre[:2], obj.label, fontsize=7, ha="center", va="center", color="black")
     for number, peak in enumerate(found.peaks(3), start=1):
         ax.plot(peak["x"], peak["y"], "o", mfc="none", mec="orange", ms=12, mew=1.5)
-        ax.text(peak["x"], peak["y"], str(number), color="orange", fontsize=8, ha="center",
-                va="center")  # fmt: skip
+        ax.text(
+            peak["x"], peak["y"], str(number), color="orange", fontsize=8, ha="center", va="center"
+        )
     if truth is not None:
         ax.plot(truth[0], truth[1], "x", color="red", ms=12, mew=2.5, label="true position")
         ax.legend(loc="upper right", fontsize=8)
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
     ax.set_aspect("equal")
-    ax.set_title(title or f"Where to look for a {found.class_name} (orange: the top three "
-                 "places; grey: occupied)", fontsize=10)  # fmt: skip
+    ax.set_title(
+        title
+        or f"Where to look for a {found.class_name} (orange: the top three places; grey: occupied)",
+        fontsize=10,
+    )
     ax.set_xlabel("table x (m)")
     ax.set_ylabel("table y (m)")
     figure.colorbar(image, ax=ax, label="density, share of the highest")
@@ -324,8 +393,14 @@ def plot_study(study: dict, path: str | Path) -> Path:
                 after = [points[x][model][f"{figure_name}_after"] for x in points]
                 before = [points[x][model][f"{figure_name}_before"] for x in points]
                 ax.plot(xs, after, "o-", color=colours(m), label=f"{model} (with context)")
-                ax.plot(xs, before, "x--", color=colours(m), alpha=0.5,
-                        label=f"{model} (perception alone)")  # fmt: skip
+                ax.plot(
+                    xs,
+                    before,
+                    "x--",
+                    color=colours(m),
+                    alpha=0.5,
+                    label=f"{model} (perception alone)",
+                )
             ax.set_xscale(scale)
             ax.set_xticks(xs, [f"{x:g}" for x in xs])
             ax.minorticks_off()
@@ -334,6 +409,8 @@ def plot_study(study: dict, path: str | Path) -> Path:
             if row == 1:
                 ax.set_xlabel(label)
     axes[0, 0].legend(fontsize=7, loc="lower right")
-    figure.suptitle(f"Leave one desk out on {study['n_desks']} desks, "
-                    f"{len(study['classes'])} classes: fewer desks, noisier boxes")  # fmt: skip
+    figure.suptitle(
+        f"Leave one desk out on {study['n_desks']} desks, "
+        f"{len(study['classes'])} classes: fewer desks, noisier boxes"
+    )
     return _save(figure, path)

@@ -48,8 +48,13 @@ def evaluation_document(results: Mapping[str, tuple[dict, object]], split: dict)
     """The ``--json`` document: schema tag, the first model's pooled figures at the top level,
     every model's under ``models`` when there are several, the split and the versions."""
     names = list(results)
-    document = {"schema": SCHEMA_NAME, "schema_version": SCHEMA_VERSION, **results[names[0]][0],
-                "split": split, "versions": versions()}  # fmt: skip
+    document = {
+        "schema": SCHEMA_NAME,
+        "schema_version": SCHEMA_VERSION,
+        **results[names[0]][0],
+        "split": split,
+        "versions": versions(),
+    }
     if len(names) > 1:
         document["models"] = {name: results[name][0] for name in names}
     return document
@@ -99,8 +104,16 @@ def _write_evaluation(results, split, folds, observer, json_path, report_dir) ->
 
 
 PREDICTION_COLUMNS: tuple[str, ...] = (
-    "model", "fold", "scene", "object", "true", "before", "after", "true_before", "true_after",
-)  # fmt: skip
+    "model",
+    "fold",
+    "scene",
+    "object",
+    "true",
+    "before",
+    "after",
+    "true_before",
+    "true_after",
+)
 """Columns of :func:`predictions_csv`: the model and fold, the object, its true class, the
 answer of perception alone and with context, and the probability each gave the true class."""
 
@@ -132,11 +145,30 @@ def predictions_csv(results: Mapping[str, tuple[dict, Predictions]]) -> str:
         answers = zip(pooled.before.argmax(axis=1), pooled.after.argmax(axis=1), strict=True)
         true_before = pooled.before[np.arange(len(y)), y]
         true_after = pooled.after[np.arange(len(y)), y]
-        for row in zip(folds, pooled.scene_ids, pooled.object_ids, y, answers, true_before,
-                       true_after, strict=True):  # fmt: skip
+        for row in zip(
+            folds,
+            pooled.scene_ids,
+            pooled.object_ids,
+            y,
+            answers,
+            true_before,
+            true_after,
+            strict=True,
+        ):
             fold, scene, obj, truth, (before, after), p_before, p_after = row
-            writer.writerow([name, fold, scene, obj, classes[truth], classes[before],
-                             classes[after], f"{p_before:.6f}", f"{p_after:.6f}"])  # fmt: skip
+            writer.writerow(
+                [
+                    name,
+                    fold,
+                    scene,
+                    obj,
+                    classes[truth],
+                    classes[before],
+                    classes[after],
+                    f"{p_before:.6f}",
+                    f"{p_after:.6f}",
+                ]
+            )
     return buffer.getvalue()
 
 
@@ -376,16 +408,23 @@ def _what_was_run(split: dict, missed: int | None) -> str:
 
     kind = split.get("kind")
     if kind == "demo":
-        text = (f"{split['n_train']} training and {split['n_test']} evaluation scenes (seed "
-                f"{split['seed']}); every cloud went through the point-cloud pipeline and its "
-                "segments were matched to the annotations by point indices.")  # fmt: skip
+        text = (
+            f"{split['n_train']} training and {split['n_test']} evaluation scenes (seed "
+            f"{split['seed']}); every cloud went through the point-cloud pipeline and its "
+            "segments were matched to the annotations by point indices."
+        )
     elif kind == "desk":
-        text = ("Each desk was evaluated once with models trained on all the other desks "
-                "(a desk's scenes share its owner's habits).")  # fmt: skip
+        text = (
+            "Each desk was evaluated once with models trained on all the other desks "
+            "(a desk's scenes share its owner's habits)."
+        )
     elif kind == "paper":
-        text = (f"{split.get('repeats')} random draws (seed {split.get('seed')}) of 6 training "
-                "and 20 evaluation scenes" + (", from different desks" if
-                split.get("desk_disjoint") else "") + ".")  # fmt: skip
+        text = (
+            f"{split.get('repeats')} random draws (seed {split.get('seed')}) of 6 training "
+            "and 20 evaluation scenes"
+            + (", from different desks" if split.get("desk_disjoint") else "")
+            + "."
+        )
     else:
         text = "Models trained on the training scenes, evaluated on the test scenes."
     if missed:

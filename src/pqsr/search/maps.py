@@ -77,9 +77,14 @@ class SearchMap:
 
     def to_dict(self, peaks: int = 3) -> dict:
         """JSON-ready: the grid, the density and the top peaks."""
-        return {"class": self.class_name, "resolution": self.resolution,
-                "x": self.x.tolist(), "y": self.y.tolist(),
-                "density": self.density.tolist(), "peaks": self.peaks(peaks)}  # fmt: skip
+        return {
+            "class": self.class_name,
+            "resolution": self.resolution,
+            "x": self.x.tolist(),
+            "y": self.y.tolist(),
+            "density": self.density.tolist(),
+            "peaks": self.peaks(peaks),
+        }
 
 
 @dataclass(frozen=True)
@@ -291,8 +296,9 @@ class OffsetModel:
                 self.bandwidths_ = dict.fromkeys(self.bandwidths_, width)
         return self
 
-    def scores(self, scene: Scene, class_name: str, points: np.ndarray,
-               resolution: float = 0.02) -> np.ndarray:  # fmt: skip
+    def scores(
+        self, scene: Scene, class_name: str, points: np.ndarray, resolution: float = 0.02
+    ) -> np.ndarray:
         """Unnormalised density of ``class_name`` at each point (n, 2) given ``scene``.
 
         The kernel densities are read from images at ``resolution`` (histograms of the
@@ -317,9 +323,9 @@ class OffsetModel:
         key = (pair, round(resolution, 6))
         if key not in cache:
             data = self.offsets_.get(pair)
-            cache[key] = None if data is None else _DensityImage.of(
-                data, self.bandwidths_[pair], resolution
-            )  # fmt: skip
+            cache[key] = (
+                None if data is None else _DensityImage.of(data, self.bandwidths_[pair], resolution)
+            )
         return cache[key]
 
     def to_dict(self) -> dict:
@@ -446,8 +452,12 @@ def _choose(
             model.prior_, model.offsets_ = prior, offsets
             model.bandwidths_ = scott if width is None else dict.fromkeys(scott, width)
             inner[width] = model
-        cases = [(s, i) for s in test for i, o in enumerate(s.objects)
-                 if o.label is not None and o.label != TABLE_CLASS]  # fmt: skip
+        cases = [
+            (s, i)
+            for s in test
+            for i, o in enumerate(s.objects)
+            if o.label is not None and o.label != TABLE_CLASS
+        ]
         if len(cases) > per_fold:
             cases = [cases[j] for j in np.sort(rng.choice(len(cases), per_fold, replace=False))]
         for scene, i in cases:
@@ -458,8 +468,9 @@ def _choose(
                 model = inner[width]
                 model.exponent_ = exponent
                 scores = model.scores(rest, str(target.label), grid.points, 0.05)
-                value = log_density(search_map(str(target.label), grid, scores, 0.05),
-                                    target.centre)  # fmt: skip
+                value = log_density(
+                    search_map(str(target.label), grid, scores, 0.05), target.centre
+                )
                 totals[(exponent, width)] += max(value, np.log(1e-4))
     best = max(candidates, key=lambda c: (totals[c], -c[0]))
     return best[0], best[1]

@@ -58,73 +58,18 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from ..core.geometry import minimum_area_rectangle, quaternion_matrix
-from ..errors import PqsrError
 from ..io.clouds import PointCloud
-
-
-class SegmentationError(PqsrError, ValueError):
-    """The cloud cannot be segmented: empty, no support plane, nothing on it."""
-
-
-@dataclass(frozen=True)
-class SegmentationParams:
-    """Starting parameters of the segmentation (see the module docstring)."""
-
-    up: tuple[float, float, float] | None = None
-    plane_threshold: float = 0.01
-    max_tilt: float = np.deg2rad(15.0)
-    ransac_iterations: int = 300
-    ransac_sample: int = 4000
-    min_plane_fraction: float = 0.2
-    min_plane_points: int = 500
-    min_table_area: float = 0.1
-    min_plane_gap: float = 0.15
-    min_height: float | None = None
-    max_height: float = 1.2
-    margin: float = 0.05
-    voxel: float = 0.01
-    tolerance: float = 0.02
-    colour_tolerance: float | None = 60.0
-    min_points: int = 100
-    grid: bool | None = None
-    normal_radius: int = 3
-    fold_step: int = 5
-    concave_angle: float = np.deg2rad(40.0)
-    sharp_angle: float = np.deg2rad(120.0)
-    min_patch: int = 100
-    attach_fraction: float = 0.25
-    attach_colour: float | None = 40.0
-
-    def __post_init__(self) -> None:
-        if self.up is not None:  # None: found from the cloud (:func:`estimate_up`)
-            up = np.asarray(self.up, dtype=float)
-            if up.shape != (3,) or not np.isfinite(up).all() or np.linalg.norm(up) == 0:
-                raise ValueError(f"up must be a non-zero 3-vector; got {self.up!r}")
-        for name in ("plane_threshold", "voxel", "tolerance", "max_height"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive; got {getattr(self, name)!r}")
-        if self.ransac_iterations < 1 or self.min_points < 1:
-            raise ValueError("ransac_iterations and min_points must be at least 1")
-
-
-@dataclass(frozen=True, eq=False)
-class Plane:
-    """A plane ``normal . p + offset = 0`` with unit ``normal`` and its inliers (point rows)."""
-
-    normal: np.ndarray
-    offset: float
-    inliers: np.ndarray
-
-    def height(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance of points above the plane: ndarray of shape (n,)."""
-        return points @ self.normal + self.offset
-
-    @property
-    def model(self) -> tuple[float, float, float, float]:
-        """``(a, b, c, d)`` with ``a x + b y + c z + d = 0``."""
-        a, b, c = (float(v) for v in self.normal)
-        return a, b, c, float(self.offset)
+from .plane import (
+    MIN_HEIGHT,
+    UNSEEN_MIN_HEIGHT,
+    Plane,
+    SegmentationError,
+    SegmentationParams,
+    estimate_up,
+    find_support_plane,
+    rough_up,
+    table_frame,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,8 +90,8 @@ class Segmentation:
         The parameters, with the ``up`` found when it was not given.
     parts : ndarray of int, shape (n,), or None
         Part of each cloud point, -1 for none: the surfaces each segment is made of (the
-        image-grid segmentation, :mod:`pqsr.segmentation.surfaces`; a handle, a bowl's inside), each in
-        one segment; the segments themselves when the cloud was clustered.
+        image-grid segmentation, :mod:`pqsr.segmentation.surfaces`; a handle, a bowl's inside), each
+        in one segment; the segments themselves when the cloud was clustered.
     """
 
     labels: np.ndarray
@@ -160,204 +105,6 @@ class Segmentation:
     def to_table(self, points: np.ndarray) -> np.ndarray:
         """Cloud points (n, 3) in the table frame."""
         return points @ self.T_table_cloud[:3, :3].T + self.T_table_cloud[:3, 3]
-
-
-def _fit_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least-squares plane: the scatter matrix's least eigenvector (as an SVD of the points
-    would give, in a fraction of its time)."""
-    centroid = points.mean(axis=0)
-    centred = points - centroid
-    normal = np.linalg.eigh(centred.T @ centred)[1][:, 0]
-    return normal, float(-normal @ centroid)
-
-
-def _ransac_plane(
-    points: np.ndarray,
-    up: np.ndarray | None,
-    params: SegmentationParams,
-    rng: np.random.Generator,
-    sensor: np.ndarray | None = None,
-    patch: bool = True,
-) -> Plane | None:
-    """The plane with most inliers among normals within ``max_tilt`` of ``up``; with ``up``
-    None, of any orientation, each normal turned towards ``sensor`` (along ``WORLD_UP`` when
-    it is None). ``patch``: keep only the
-    inliers of its largest connected patch (not for a sparse sample of a cloud)."""
-    n = len(points)
-    if n < 3:
-        return None
-    sample = points[rng.choice(n, min(n, params.ransac_sample), replace=False)]
-    triples = sample[rng.integers(0, len(sample), size=(params.ransac_iterations, 3))]
-    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
-    lengths = np.linalg.norm(normals, axis=1)
-    usable = lengths > 1e-12
-    normals = normals[usable] / lengths[usable, None]
-    if up is None:
-        anchors = triples[usable][:, 0]
-        towards = np.broadcast_to(WORLD_UP, anchors.shape) if sensor is None else sensor - anchors
-        normals *= np.where(np.einsum("ij,ij->i", normals, towards) < 0, -1.0, 1.0)[:, None]
-        level = np.ones(len(normals), dtype=bool)
-    else:
-        normals *= np.sign(normals @ up)[:, None]
-        level = normals @ up >= np.cos(params.max_tilt)
-    if not level.any():
-        return None
-    normals, anchors = normals[level], triples[usable][level][:, 0]
-    offsets = -np.einsum("ij,ij->i", normals, anchors)
-    counts = (np.abs(sample @ normals.T + offsets) < params.plane_threshold).sum(axis=0)
-    best = int(np.argmax(counts))
-    normal, offset = normals[best], offsets[best]
-    for _ in range(2):  # refine by least squares on the inliers of the whole cloud
-        inliers = np.flatnonzero(np.abs(points @ normal + offset) < params.plane_threshold)
-        if len(inliers) < 3:
-            return None
-        normal, offset = _fit_plane(points[inliers])
-        facing = (
-            normal @ up if up is not None
-            else normal @ (WORLD_UP if sensor is None else sensor - points[inliers[0]])
-        )  # fmt: skip
-        if facing < 0:
-            normal, offset = -normal, -offset
-    inliers = np.flatnonzero(np.abs(points @ normal + offset) < params.plane_threshold)
-    if not patch:
-        return Plane(normal, offset, inliers)
-    return Plane(normal, offset, _largest_patch(points, normal, inliers, params.tolerance))
-
-
-def _largest_patch(
-    points: np.ndarray, normal: np.ndarray, inliers: np.ndarray, cell: float
-) -> np.ndarray:
-    """The inliers of the largest connected patch of a plane (other things at the same height,
-    such as a strip of wall or another desk, are not the table)."""
-    from scipy import ndimage
-
-    if len(inliers) == 0:
-        return inliers
-    e1, e2 = _plane_axes(normal)
-    flat = np.column_stack([points[inliers] @ e1, points[inliers] @ e2])
-    cells = np.floor((flat - flat.min(axis=0)) / cell).astype(np.int64)
-    shape = cells.max(axis=0) + 1
-    if np.prod(shape) > 50_000_000:  # absurdly spread: skip the patch test
-        return inliers
-    grid = np.zeros(shape, dtype=bool)
-    grid[cells[:, 0], cells[:, 1]] = True
-    patches, count = ndimage.label(grid, structure=np.ones((3, 3)))
-    if count <= 1:
-        return inliers
-    patch_of = patches[cells[:, 0], cells[:, 1]]
-    largest = np.bincount(patch_of)[1:].argmax() + 1
-    return inliers[patch_of == largest]
-
-
-def find_support_plane(
-    points: np.ndarray, params: SegmentationParams | None = None, seed: int = 0
-) -> Plane:
-    """The table's plane: the highest sizeable horizontal plane (see the module docstring).
-
-    Parameters
-    ----------
-    points : ndarray of shape (n, 3)
-    params : SegmentationParams, optional
-    seed : int
-        Seeds RANSAC; the same seed gives the same plane.
-
-    Raises
-    ------
-    SegmentationError
-        When no horizontal plane with ``min_plane_points`` inliers exists.
-    """
-    params = SegmentationParams() if params is None else params
-    if params.up is None:  # bare points: where they were seen from is not known
-        params = replace(params, up=estimate_up(points, None, params, seed))
-    up = np.asarray(params.up, dtype=float)
-    up = up / np.linalg.norm(up)
-    rng = np.random.default_rng(seed)
-    every = points
-    if len(points) > PLANE_SAMPLE:  # candidates on a sample; the chosen plane on every point
-        points = points[np.sort(rng.choice(len(points), PLANE_SAMPLE, replace=False))]
-    least = params.min_plane_points * len(points) / len(every)
-    remaining = np.arange(len(points))
-    planes: list[Plane] = []
-    for _ in range(3):
-        plane = _ransac_plane(points[remaining], up, params, rng)
-        if plane is None or len(plane.inliers) < least:
-            break
-        planes.append(Plane(plane.normal, plane.offset, remaining[plane.inliers]))
-        remaining = np.delete(remaining, plane.inliers)
-    if not planes:
-        raise SegmentationError(
-            f"no horizontal support plane with at least {params.min_plane_points} points "
-            f"(normal within {np.rad2deg(params.max_tilt):.0f} degrees of up = {params.up})"
-        )
-    largest = max(len(p.inliers) for p in planes)
-    heights = {id(p): float(np.median(points[p.inliers] @ up)) for p in planes}
-
-    def on_a_larger_plane(plane: Plane) -> bool:
-        return any(
-            len(other.inliers) > len(plane.inliers)
-            and 0.0 < heights[id(plane)] - heights[id(other)] < params.min_plane_gap
-            for other in planes
-        )
-
-    sizeable = [
-        p
-        for p in planes
-        if len(p.inliers) >= params.min_plane_fraction * largest
-        and not on_a_larger_plane(p)
-        and np.prod(_plane_rectangle(points, p)[1]) >= params.min_table_area
-    ]
-    if not sizeable:
-        raise SegmentationError(
-            f"no horizontal plane spans a table (at least {params.min_table_area} m²)"
-        )
-    chosen = max(sizeable, key=lambda p: heights[id(p)])
-    if every is points:
-        return chosen
-    inliers = np.flatnonzero(np.abs(every @ chosen.normal + chosen.offset) < params.plane_threshold)
-    normal, offset = _fit_plane(every[inliers])
-    if normal @ up < 0:
-        normal, offset = -normal, -offset
-    inliers = np.flatnonzero(np.abs(every @ normal + offset) < params.plane_threshold)
-    return Plane(normal, offset, _largest_patch(every, normal, inliers, params.tolerance))
-
-
-def _plane_axes(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = helper - (helper @ normal) * normal
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(normal, e1)
-
-
-def _plane_rectangle(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray, float]:
-    e1, e2 = _plane_axes(plane.normal)
-    on_plane = points[plane.inliers]
-    return minimum_area_rectangle(np.column_stack([on_plane @ e1, on_plane @ e2]))
-
-
-def table_frame(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray]:
-    """``T_table_cloud`` and the table's size from the plane and its inliers.
-
-    Returns
-    -------
-    T_table_cloud : ndarray of shape (4, 4)
-    size : ndarray of shape (2,)
-    """
-    z = plane.normal
-    e1, e2 = _plane_axes(z)
-    centre, size, angle = _plane_rectangle(points, plane)
-    x = np.cos(angle) * e1 + np.sin(angle) * e2
-    if x @ np.array([1.0, 0.0, 0.0]) < 0:  # point the way the cloud's own x points
-        x = -x
-    y = np.cross(z, x)
-    rotation = np.stack([x, y, z])  # rows: table axes in cloud coordinates
-    # The rectangle's centre on the plane, in table axes; the corner is half its size back
-    # (the rectangle's sides are the extents of the inliers along x and y).
-    middle = rotation @ (centre[0] * e1 + centre[1] * e2 - plane.offset * z)
-    corner = np.array([middle[0] - size[0] / 2, middle[1] - size[1] / 2, -plane.offset])
-    transform = np.eye(4)
-    transform[:3, :3] = rotation
-    transform[:3, 3] = -corner
-    return transform, np.array(size, dtype=float)
 
 
 def over_table(
@@ -378,8 +125,8 @@ def over_table(
     distance : ndarray of shape (n,), optional
         Each point's distance from the sensor. With ``min_height`` None the least height
         is three standard deviations of a depth camera's noise at that distance
-        (:func:`pqsr.segmentation.surfaces.depth_noise`), at least ``MIN_HEIGHT``; without distances,
-        ``UNSEEN_MIN_HEIGHT``.
+        (:func:`pqsr.segmentation.surfaces.depth_noise`), at least ``MIN_HEIGHT``; without
+        distances, ``UNSEEN_MIN_HEIGHT``.
 
     Returns
     -------
@@ -514,123 +261,6 @@ def _grow_regions(
     return np.unique(target[region], return_inverse=True)[1].ravel()
 
 
-PLANE_SAMPLE = 20_000
-"""Points of a larger cloud on which :func:`find_support_plane` looks for candidate planes;
-the chosen plane is then refitted to the inliers among every point."""
-
-MIN_HEIGHT = 0.005
-"""Least height of an object's point over the table, metres, however close the sensor."""
-
-UNSEEN_MIN_HEIGHT = 0.01
-"""Least height over the table, metres, when the sensor (so the noise) is not known."""
-
-SENSOR_OFF_PLANE = 0.05
-"""Metres: a sensor closer than this to the planes it sees is taken for no sensor at all."""
-
-WORLD_UP = np.array([0.0, 0.0, 1.0])
-"""Up of a world frame (z up, as ROS's REP 103 has it), for a cloud whose sensor is unknown."""
-
-OPTICAL_UP = np.array([0.0, -1.0, 0.0])
-"""Rough up of a camera's optical frame (x right, y down, z forward, REP 103): up to about
-60 degrees off the table's up for a camera tilted down at a desk."""
-
-UP_SUPPORT = 0.3
-"""Share of the best-supported plane orientation's inliers another must hold to be up."""
-
-UP_SAMPLE = 5000
-"""Points of the cloud :func:`estimate_up` looks at: a plane's direction needs few."""
-
-
-def estimate_up(
-    points: np.ndarray,
-    sensor: np.ndarray | None,
-    params: SegmentationParams,
-    seed: int = 0,
-    prior: np.ndarray | None = None,
-) -> tuple[float, float, float]:
-    """The table's up direction, not given: the normal of the dominant plane orientation,
-    facing the sensor.
-
-    Up to four planes of any orientation are found by seeded RANSAC, one after another on the
-    points the others leave; each is oriented towards ``sensor`` (the PCD's VIEWPOINT, the
-    origin of a camera-frame cloud). A normal's support is the inliers of every plane parallel
-    to it (within ``max_tilt``): a floor adds to the table's, while a wall stands alone. Of the
-    orientations with at least ``UP_SUPPORT`` of the best one's support, up is the one nearest
-    ``prior``, the frame's rough up when it is known (:func:`rough_up`), so a wall larger
-    than the desk in view is not taken for its floor; without a prior, the best-supported.
-    :func:`find_support_plane` then finds the
-    table with it as it would with a given ``up``, at any camera tilt. When ``sensor`` is None
-    (not known) or lies within ``SENSOR_OFF_PLANE`` of one of those planes, so cannot be where
-    the cloud was seen from (a world frame's origin on the floor or at the table's corner), the
-    sign is the side the objects stand on (:func:`_side_with_objects`).
-
-    Raises
-    ------
-    SegmentationError
-        When the cloud holds no plane of ``min_plane_points`` points.
-    """
-    rng = np.random.default_rng([seed, 7])
-    every = points
-    n, size = len(points), min(params.ransac_sample, UP_SAMPLE)
-    least = params.min_plane_points * min(1.0, size / max(n, 1))
-    if n > size:  # a direction needs no more than a sample of the cloud
-        points = points[rng.choice(n, size, replace=False)]
-    remaining = np.arange(len(points))
-    found: list[Plane] = []
-    for _ in range(4):
-        plane = _ransac_plane(points[remaining], None, params, rng, sensor, patch=False)
-        if plane is None or len(plane.inliers) < least:
-            break
-        found.append(plane)
-        remaining = np.delete(remaining, plane.inliers)
-    if not found:
-        raise SegmentationError(
-            f"no plane with at least {params.min_plane_points} points to find up from"
-        )
-    cos = np.cos(params.max_tilt)
-    group = [[m for m in found if abs(float(p.normal @ m.normal)) >= cos] for p in found]
-    support = np.array([sum(len(m.inliers) for m in g) for g in group], dtype=float)
-    if prior is None:
-        best = int(np.argmax(support))
-    else:
-        sizeable = support >= UP_SUPPORT * support.max()
-        alignment = np.array([abs(float(p.normal @ prior)) for p in found])
-        best = int(np.argmax(np.where(sizeable, alignment, -1.0)))
-    up = found[best].normal
-    if sensor is not None and all(
-        abs(float(m.normal @ sensor) + m.offset) >= SENSOR_OFF_PLANE for m in group[best]
-    ):
-        return tuple(float(v) for v in up)  # type: ignore[return-value]
-    # No sensor, or one lying in a plane it sees (no camera does: a world frame's origin on
-    # the floor or at a table's corner): up is the side the objects stand on.
-    return _side_with_objects(every, up, group[best], params)
-
-
-def _side_with_objects(
-    points: np.ndarray, axis: np.ndarray, planes: list[Plane], params: SegmentationParams
-) -> tuple[float, float, float]:
-    """Of ``axis`` and ``-axis``, the up under which more points stand on the support: the
-    points within ``min_height`` to ``max_height`` above the highest of ``planes`` (those
-    parallel to ``axis`` holding at least ``min_plane_fraction`` of the largest's inliers),
-    against those as far below the lowest: turned upside down, the "table" is the lowest
-    plane, with nothing on it. A tie goes to the side along ``WORLD_UP``."""
-    axis = axis * (1.0 if axis @ WORLD_UP >= 0 else -1.0)
-    largest = max(len(p.inliers) for p in planes)
-    levels = [
-        -p.offset * float(np.sign(p.normal @ axis))
-        for p in planes
-        if len(p.inliers) >= params.min_plane_fraction * largest
-    ]
-    heights = points @ axis
-    least = UNSEEN_MIN_HEIGHT
-    above = heights - max(levels)
-    below = min(levels) - heights
-    standing_up = np.count_nonzero((above > least) & (above < params.max_height))
-    standing_down = np.count_nonzero((below > least) & (below < params.max_height))
-    chosen = axis if standing_up >= standing_down else -axis
-    return tuple(float(v) for v in chosen)  # type: ignore[return-value]
-
-
 def segment_cloud(
     cloud: PointCloud, params: SegmentationParams | None = None, seed: int = 0
 ) -> Segmentation:
@@ -671,21 +301,6 @@ def segment_cloud(
         labels = cluster_objects(points_table, size, params, cloud.colours, distance)
         parts = labels
     return Segmentation(labels, plane, transform, size, int(labels.max() + 1), params, parts)
-
-
-def rough_up(cloud: PointCloud, grid: bool) -> np.ndarray | None:
-    """The frame's rough up, from how the sensor was held: its camera's up (``OPTICAL_UP``,
-    a camera being tilted but seldom rolled) turned by the VIEWPOINT's orientation, or as it
-    is for an image in its own optical frame; None when the cloud does not tell (points with
-    the default orientation, or none, that are not an image seen from the origin)."""
-    position = cloud.sensor is not None and any(v != 0 for v in cloud.sensor)
-    turn = cloud.sensor_orientation
-    # The identity is every file's default orientation, so it says nothing.
-    if turn is not None and not np.allclose(np.abs(turn), (1.0, 0.0, 0.0, 0.0)):
-        return quaternion_matrix(turn) @ OPTICAL_UP
-    if grid and not position:
-        return OPTICAL_UP
-    return None
 
 
 def use_grid(cloud: PointCloud, params: SegmentationParams) -> bool:

@@ -188,8 +188,9 @@ def score_segmentation(
         on = on[np.all(np.isfinite(on), axis=1)]
         if len(on):
             distance = float(np.median(np.abs(on @ np.asarray(plane[:3]) + plane[3])))
-    return SegmentationScore(parts, dict(sorted(per_object.items())), distance,
-                             len(segment_indices))  # fmt: skip
+    return SegmentationScore(
+        parts, dict(sorted(per_object.items())), distance, len(segment_indices)
+    )
 
 
 def whole_objects(labels: np.ndarray) -> np.ndarray:

@@ -46,8 +46,12 @@ def ensure_scenes(
     generated again. Hold :func:`folder_lock` while calling this.
     """
     manifest = folder / MANIFEST
-    expected = {"format": "pqsr-demo-scenes", "n_scenes": n_scenes, "seed": seed,
-                "scenes_per_owner": PER_OWNER}  # fmt: skip
+    expected = {
+        "format": "pqsr-demo-scenes",
+        "n_scenes": n_scenes,
+        "seed": seed,
+        "scenes_per_owner": PER_OWNER,
+    }
     recorded = _read_manifest(manifest)
     if recorded is not None and {k: recorded.get(k) for k in expected} == expected:
         digests = recorded.get("sha256")
@@ -64,12 +68,20 @@ def ensure_scenes(
                 return files
     manifest.unlink(missing_ok=True)
     files = generate_dataset(n_scenes, seed, folder, PER_OWNER, progress)
-    written = [p for f in files for p in (f, f.with_suffix(".pcd"),
-                                          f.with_suffix(".viewpoint.json"))]  # fmt: skip
-    write_text_atomic(manifest, json.dumps({
-        **expected, "files": [f.name for f in files],
-        "sha256": {p.name: _sha256(p) for p in written},
-    }, indent=1))  # fmt: skip
+    written = [
+        p for f in files for p in (f, f.with_suffix(".pcd"), f.with_suffix(".viewpoint.json"))
+    ]
+    write_text_atomic(
+        manifest,
+        json.dumps(
+            {
+                **expected,
+                "files": [f.name for f in files],
+                "sha256": {p.name: _sha256(p) for p in written},
+            },
+            indent=1,
+        ),
+    )
     return files
 
 
@@ -113,9 +125,10 @@ def folder_lock(folder: Path) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             raise DataFileError(
-                folder, "another pqsr demo is writing this folder; wait for it to end or give "
-                "another --out"
-            ) from None  # fmt: skip
+                folder,
+                "another pqsr demo is writing this folder; wait for it to end or give "
+                "another --out",
+            ) from None
         yield
     finally:
         handle.close()

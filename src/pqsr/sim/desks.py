@@ -56,12 +56,21 @@ SIZES = {
 MONITOR_BEHIND = (0.23, 0.05)  # metres behind the keyboard, spread
 MOUSE_SIDE = (0.33, 0.05)
 COLOURS = {
-    "Table": (150, 120, 90), "Keyboard": (40, 40, 45), "Monitor": (25, 25, 30),
-    "Mouse": (60, 60, 70), "Mug": (200, 60, 50), "Telephone": (95, 90, 110),
-    "Mobile": (20, 20, 20), "Papers": (240, 240, 235), "Book": (60, 90, 160),
-    "Laptop": (150, 150, 155), "Bottle": (60, 160, 80), "Lamp": (220, 200, 60),
-    "floor": (110, 100, 90), "wall": (225, 225, 220),
-}  # fmt: skip
+    "Table": (150, 120, 90),
+    "Keyboard": (40, 40, 45),
+    "Monitor": (25, 25, 30),
+    "Mouse": (60, 60, 70),
+    "Mug": (200, 60, 50),
+    "Telephone": (95, 90, 110),
+    "Mobile": (20, 20, 20),
+    "Papers": (240, 240, 235),
+    "Book": (60, 90, 160),
+    "Laptop": (150, 150, 155),
+    "Bottle": (60, 160, 80),
+    "Lamp": (220, 200, 60),
+    "floor": (110, 100, 90),
+    "wall": (225, 225, 220),
+}
 CLASS_MAP = {"Telephone": "Phone", "Mobile": "Phone"}
 
 
@@ -171,18 +180,33 @@ def _shape(name: str, centre, yaw: float, e: np.ndarray) -> list[Primitive]:
         base = (0.6 * e[1], 0.8 * e[1], 0.02)
         return [
             Primitive("box", (x, y, 0.01), yaw, (min(0.25, e[0]), base[1], 0.02), colour),
-            Primitive("box", _local(centre, yaw, (0, 0.02, e[2] * 0.2)), yaw,
-                      (0.05, 0.03, e[2] * 0.4), colour),
-            Primitive("box", _local(centre, yaw, (0, 0.05, e[2] - panel_height / 2)), yaw,
-                      (e[0], 0.03, panel_height), colour),
-        ]  # fmt: skip
+            Primitive(
+                "box",
+                _local(centre, yaw, (0, 0.02, e[2] * 0.2)),
+                yaw,
+                (0.05, 0.03, e[2] * 0.4),
+                colour,
+            ),
+            Primitive(
+                "box",
+                _local(centre, yaw, (0, 0.05, e[2] - panel_height / 2)),
+                yaw,
+                (e[0], 0.03, panel_height),
+                colour,
+            ),
+        ]
     if name == "Mug":
         radius = e[1] / 2 * 0.85
         return [
             Primitive("cylinder", (x, y, e[2] / 2), 0.0, (radius, radius, e[2]), colour),
-            Primitive("box", _local(centre, yaw, (radius + 0.012, 0, e[2] / 2)), yaw,
-                      (0.024, 0.012, e[2] * 0.6), colour),
-        ]  # fmt: skip
+            Primitive(
+                "box",
+                _local(centre, yaw, (radius + 0.012, 0, e[2] / 2)),
+                yaw,
+                (0.024, 0.012, e[2] * 0.6),
+                colour,
+            ),
+        ]
     if name == "Mouse":
         return [Primitive("ellipsoid", (x, y, 0.0), yaw, (e[0] / 2, e[1] / 2, e[2]), colour)]
     if name == "Bottle":
@@ -190,22 +214,37 @@ def _shape(name: str, centre, yaw: float, e: np.ndarray) -> list[Primitive]:
     if name == "Telephone":
         return [
             Primitive("box", (x, y, e[2] * 0.3), yaw, (e[0], e[1], e[2] * 0.6), colour),
-            Primitive("box", _local(centre, yaw, (0, e[1] * 0.25, e[2] * 0.8)), yaw,
-                      (e[0], e[1] * 0.3, e[2] * 0.4), colour),
-        ]  # fmt: skip
+            Primitive(
+                "box",
+                _local(centre, yaw, (0, e[1] * 0.25, e[2] * 0.8)),
+                yaw,
+                (e[0], e[1] * 0.3, e[2] * 0.4),
+                colour,
+            ),
+        ]
     if name == "Laptop":
         return [
             Primitive("box", (x, y, 0.01), yaw, (e[0], e[1], 0.02), colour),
-            Primitive("box", _local(centre, yaw, (0, e[1] / 2 - 0.01, e[2] / 2)), yaw,
-                      (e[0], 0.012, e[2]), (30, 30, 35)),
-        ]  # fmt: skip
+            Primitive(
+                "box",
+                _local(centre, yaw, (0, e[1] / 2 - 0.01, e[2] / 2)),
+                yaw,
+                (e[0], 0.012, e[2]),
+                (30, 30, 35),
+            ),
+        ]
     if name == "Lamp":
         return [
             Primitive("cylinder", (x, y, 0.015), 0.0, (0.08, 0.08, 0.03), colour),
             Primitive("box", (x, y, e[2] / 2), yaw, (0.02, 0.02, e[2]), colour),
-            Primitive("box", _local(centre, yaw, (0.04, 0, e[2] - 0.03)), yaw,
-                      (e[0] * 0.8, 0.08, 0.05), colour),
-        ]  # fmt: skip
+            Primitive(
+                "box",
+                _local(centre, yaw, (0.04, 0, e[2] - 0.03)),
+                yaw,
+                (e[0] * 0.8, 0.08, 0.05),
+                colour,
+            ),
+        ]
     return [Primitive("box", (x, y, e[2] / 2), yaw, tuple(e), colour)]  # a slab or a block
 
 
@@ -236,8 +275,12 @@ def generate_desk(owner: Owner, rng: np.random.Generator) -> Desk:
         behind = rng.normal(*MONITOR_BEHIND) + 0.05
         place("Monitor", kx + dx + rng.normal(0, 0.03), ky + behind, rng.normal(0, 0.08))
     side = 1.0 if owner.right_handed else -1.0
-    place("Mouse", kx + side * rng.normal(*MOUSE_SIDE), ky + rng.normal(-0.02, 0.03),
-          rng.normal(0, 0.2))  # fmt: skip
+    place(
+        "Mouse",
+        kx + side * rng.normal(*MOUSE_SIDE),
+        ky + rng.normal(-0.02, 0.03),
+        rng.normal(0, 0.2),
+    )
     mug_side = 1.0 if owner.mug_right else -1.0
     for _ in range(5):
         if place("Mug", kx + mug_side * rng.uniform(0.42, 0.62), ky + rng.uniform(0.0, 0.2), 0.0):
@@ -245,16 +288,24 @@ def generate_desk(owner: Owner, rng: np.random.Generator) -> Desk:
     phone_side = 1.0 if owner.phone_right else -1.0
     phone = "Mobile" if rng.random() < owner.mobile else "Telephone"
     for _ in range(5):
-        if place(phone, kx + phone_side * rng.uniform(0.55, 0.75), ky + rng.uniform(0.05, 0.3),
-                 rng.normal(0, 0.3)):  # fmt: skip
+        if place(
+            phone,
+            kx + phone_side * rng.uniform(0.55, 0.75),
+            ky + rng.uniform(0.05, 0.3),
+            rng.normal(0, 0.3),
+        ):
             break
     if owner.laptop:
         place("Laptop", kx - side * 0.6, ky + 0.2, rng.normal(0, 0.1))
     for _ in range(owner.clutter):
         name = str(rng.choice(["Papers", "Book", "Bottle", "Lamp"]))
         for _ in range(10):
-            if place(name, rng.uniform(0.1, L - 0.1), rng.uniform(0.1, W - 0.1),
-                     rng.uniform(-np.pi, np.pi)):  # fmt: skip
+            if place(
+                name,
+                rng.uniform(0.1, L - 0.1),
+                rng.uniform(0.1, W - 0.1),
+                rng.uniform(-np.pi, np.pi),
+            ):
                 break
     return desk
 
@@ -390,8 +441,9 @@ def camera_rays(camera: Camera) -> np.ndarray:
     fx = (WIDTH / 2) / np.tan(FOV_X / 2)
     fy = (HEIGHT / 2) / np.tan(FOV_Y / 2)
     u, v = np.meshgrid(np.arange(WIDTH) + 0.5, np.arange(HEIGHT) + 0.5)
-    local = np.column_stack([(u.ravel() - WIDTH / 2) / fx, (v.ravel() - HEIGHT / 2) / fy,
-                             np.ones(u.size)])  # fmt: skip
+    local = np.column_stack(
+        [(u.ravel() - WIDTH / 2) / fx, (v.ravel() - HEIGHT / 2) / fy, np.ones(u.size)]
+    )
     local /= np.linalg.norm(local, axis=1, keepdims=True)
     return local @ camera.rotation.T
 
@@ -451,8 +503,11 @@ def annotation_scene(desk: Desk, frame: Scan, scene_id: str) -> Scene:
         counts[name] = counts.get(name, 0) + 1
         object_id = name if counts[name] == 1 else f"{name}_{counts[name] - 1}"
         label = CLASS_MAP.get(name, name)
-        objects.append(SceneObject.from_yaw(object_id, label, centre, yaw, extents,
-                                            np.flatnonzero(frame.object_of == index)))  # fmt: skip
+        objects.append(
+            SceneObject.from_yaw(
+                object_id, label, centre, yaw, extents, np.flatnonzero(frame.object_of == index)
+            )
+        )
     return Scene(scene_id, tuple(objects), frame.camera.viewpoint)
 
 
@@ -468,9 +523,12 @@ def simulate_scene(seed: int, owner: Owner, scene_id: str) -> tuple[Desk, Scan, 
 def _quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
     """(w, x, y, z) of a rotation matrix."""
     w = np.sqrt(max(1e-12, 1 + np.trace(rotation))) / 2
-    return (float(w), float((rotation[2, 1] - rotation[1, 2]) / (4 * w)),
-            float((rotation[0, 2] - rotation[2, 0]) / (4 * w)),
-            float((rotation[1, 0] - rotation[0, 1]) / (4 * w)))  # fmt: skip
+    return (
+        float(w),
+        float((rotation[2, 1] - rotation[1, 2]) / (4 * w)),
+        float((rotation[0, 2] - rotation[2, 0]) / (4 * w)),
+        float((rotation[1, 0] - rotation[0, 1]) / (4 * w)),
+    )
 
 
 def dataset_scene(seed: int, number: int, scenes_per_owner: int = 2) -> tuple[Desk, Scan, Scene]:
@@ -522,12 +580,27 @@ def generate_dataset(
         _, frame, annotation = dataset_scene(seed, number, scenes_per_owner)
         scene_id = annotation.id
         camera = frame.camera
-        write_pcd_arrays(out / f"{scene_id}.pcd", frame.points, frame.colours, WIDTH, HEIGHT,
-                         (*camera.position, *_quaternion(camera.rotation)))  # fmt: skip
+        write_pcd_arrays(
+            out / f"{scene_id}.pcd",
+            frame.points,
+            frame.colours,
+            WIDTH,
+            HEIGHT,
+            (*camera.position, *_quaternion(camera.rotation)),
+        )
         write_text_atomic(out / f"{scene_id}.xml", kth_xml(annotation, f"{scene_id}.pcd"))
-        write_text_atomic(out / f"{scene_id}.viewpoint.json", json.dumps({
-            "position": camera.position.tolist(), "direction": camera.rotation[:, 2].tolist(),
-            "R_world_camera": camera.rotation.tolist()}, indent=1) + "\n")  # fmt: skip
+        write_text_atomic(
+            out / f"{scene_id}.viewpoint.json",
+            json.dumps(
+                {
+                    "position": camera.position.tolist(),
+                    "direction": camera.rotation[:, 2].tolist(),
+                    "R_world_camera": camera.rotation.tolist(),
+                },
+                indent=1,
+            )
+            + "\n",
+        )
         written.append(out / f"{scene_id}.xml")
         if progress is not None:
             progress(number)
