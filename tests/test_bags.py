@@ -11,7 +11,7 @@ from cloudgen import desk_cloud
 from conftest import synthetic_desks
 from typer.testing import CliRunner
 
-from pqsr.cli.app import app
+from pqsr.cli import app
 from pqsr.errors import DataFileError
 from pqsr.io.bags import BagFrame, read_bag, write_bag
 from pqsr.models.registry import make_model, save_model

@@ -10,8 +10,9 @@ import pytest
 from test_io import write_xml
 from typer.testing import CliRunner
 
+import pqsr
 from pqsr import KnowledgeFileError, SpatialKnowledge, load_scenes, relation_values
-from pqsr.cli.app import app
+from pqsr.cli import app
 
 runner = CliRunner()
 
@@ -228,21 +229,30 @@ def test_readme_relations_command_on_real_xml(kth_xml):
 
 
 def test_cli_defaults_are_the_librarys():
-    """The CLI repeats three constants so that --help needs no numpy; they must agree."""
-    from pqsr.cli import app as cli
+    """The CLI and the library read their shared defaults from one dependency-free module."""
+    from pqsr import defaults
+    from pqsr.cli import models
     from pqsr.core import scene
-    from pqsr.models import registry as models
+    from pqsr.models import registry
     from pqsr.perception import features
 
-    assert cli.DEFAULT_GROUP == scene.DEFAULT_GROUP
-    assert cli.DEFAULT_NOISE == features.DEFAULT_NOISE
-    assert cli.DEFAULT_MODEL == models.DEFAULT_MODEL
+    assert scene.DEFAULT_GROUP is defaults.DEFAULT_GROUP == models.DEFAULT_GROUP
+    assert features.DEFAULT_NOISE is defaults.DEFAULT_NOISE
+    assert registry.DEFAULT_MODEL is defaults.DEFAULT_MODEL
+
+
+def test_version_and_help_by_task():
+    result = run("--version")
+    assert result.exit_code == 0 and result.output.strip() == f"pqsr {pqsr.__version__}"
+    shown = run("--help").output
+    panels = ["Recognise objects", "Experiments", "The paper's workflow"]
+    assert all(p in shown for p in panels)
+    assert [shown.index(p) for p in panels] == sorted(shown.index(p) for p in panels)
+    assert shown.index("train ") < shown.index("detect ") < shown.index("segment ")
 
 
 def test_help_imports_no_numerical_library():
-    code = (
-        "import sys, pqsr.cli.app; print(sorted({'numpy', 'sklearn', 'scipy'} & set(sys.modules)))"
-    )
+    code = "import sys, pqsr.cli; print(sorted({'numpy', 'sklearn', 'scipy'} & set(sys.modules)))"
     completed = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     )
@@ -267,7 +277,7 @@ def test_console_script_exit_codes_and_internal_errors(tmp_path, desk):
     )
     assert bad.returncode == 2 and "No such command" in bad.stderr and "Traceback" not in bad.stderr
     code = (
-        "import sys, pqsr.cli.app as c, pqsr.relations.knowledge as k\n"
+        "import sys, pqsr.cli.application as c, pqsr.relations.knowledge as k\n"
         "def boom(*a, **kw): raise RuntimeError('a bug')\n"
         "k.SpatialKnowledge.fit = boom\n"
         f"sys.argv = ['pqsr', 'learn', {str(desk)!r}, '--out', 'y.json']\n"

@@ -12,12 +12,13 @@ from conftest import TOOL_DIR, need
 from typer.testing import CliRunner
 
 import pqsr
-from pqsr.cli.app import app
+from pqsr.cli import app
 from pqsr.core.geometry import minimum_area_rectangle
 from pqsr.errors import DataFileError
 from pqsr.io.clouds import PointCloud, read_cloud, write_pcd
+from pqsr.perception.cloud_training import match_segments
 from pqsr.perception.features import CLOUD_FEATURES
-from pqsr.perception.segmented_cloud import match_segments, scene_from_segmentation
+from pqsr.perception.segmented_cloud import scene_from_segmentation
 from pqsr.segmentation.objects import segment_cloud
 from pqsr.segmentation.plane import SegmentationError, SegmentationParams
 

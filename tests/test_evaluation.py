@@ -12,7 +12,7 @@ from conftest import synthetic_desks
 from typer.testing import CliRunner
 
 import pqsr
-from pqsr.cli.app import app
+from pqsr.cli import app
 from pqsr.core.classes import choose_classes
 from pqsr.core.scene import SceneObject, scene_group
 from pqsr.evaluation.runs import (
@@ -29,9 +29,9 @@ from pqsr.evaluation.runs import (
     run_evaluation,
 )
 from pqsr.perception.front_ends import BoxObserver, restrict
+from pqsr.report.evaluation_report import PREDICTION_COLUMNS, evaluation_document, evaluation_schema
 from pqsr.report.figures import evaluated_scene_figure
 from pqsr.report.plots import plot_field, plot_scene, plot_tables
-from pqsr.report.writers import PREDICTION_COLUMNS, evaluation_document, evaluation_schema
 
 runner = CliRunner()
 
@@ -484,7 +484,7 @@ def test_folds_on_two_processes_and_on_dask_give_the_same_results():
 
 
 def test_the_model_study_trains_on_fewer_desks_and_noisier_boxes(tmp_path):
-    from pqsr.cli.app import app
+    from pqsr.cli import app
     from pqsr.evaluation.model_study import fewer_desks, model_study
 
     scenes = synthetic_desks(4, 2)

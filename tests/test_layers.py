@@ -10,7 +10,7 @@ import pqsr
 PACKAGE = Path(pqsr.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_version", "errors"),
+    ("_version", "errors", "defaults"),
     ("core",),
     ("io",),
     ("segmentation", "relations", "search"),

@@ -133,7 +133,7 @@ def test_segment_writes_its_json_and_picture_or_neither(tmp_path):
     from cloudgen import desk_cloud
     from typer.testing import CliRunner
 
-    from pqsr.cli.app import app
+    from pqsr.cli import app
     from pqsr.io.clouds import write_pcd
 
     cloud, _ = desk_cloud(0)

@@ -11,7 +11,7 @@ from conftest import KTH_JSON, need, synthetic_desks
 from test_evaluation import write_bundle
 from typer.testing import CliRunner
 
-from pqsr.cli.app import app
+from pqsr.cli import app
 from pqsr.core.scene import SceneObject
 from pqsr.errors import KnowledgeFileError
 from pqsr.evaluation.detectors import ConfusionDetector, TrueClassDetector, make_detector

@@ -10,7 +10,7 @@ from conftest import synthetic_desks
 from test_evaluation import write_bundle
 from typer.testing import CliRunner
 
-from pqsr.cli.app import app
+from pqsr.cli import app
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 

@@ -10,7 +10,7 @@ from conftest import box, scene_of, synthetic_desks
 from test_evaluation import write_bundle
 from typer.testing import CliRunner
 
-from pqsr.cli.app import app
+from pqsr.cli import app
 from pqsr.core.scene import SceneObject
 from pqsr.evaluation.runs import desk_folds
 from pqsr.evaluation.search_study import search_study

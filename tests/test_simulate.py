@@ -11,9 +11,9 @@ import pytest
 from typer.testing import CliRunner
 
 import pqsr
-from pqsr.cli.app import app
+from pqsr.cli import app
 from pqsr.io.clouds import read_cloud
-from pqsr.report.writers import evaluation_schema
+from pqsr.report.evaluation_report import evaluation_schema
 from pqsr.sim.desks import (
     Camera,
     Desk,

@@ -1,5 +1,5 @@
 """``python -m pqsr``: the command line, as the ``pqsr`` script runs it."""
 
-from pqsr.cli.app import main
+from pqsr.cli import main
 
 main()

@@ -1,3 +1,6 @@
 """The ``pqsr`` command line: each command parses its options, calls one library function and
-prints.
-"""
+prints. :func:`main` is the console script's entry point."""
+
+from .application import app, main
+
+__all__ = ["app", "main"]

@@ -18,6 +18,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..defaults import DEFAULT_GROUP
 from .geometry import footprint_corners, yaw_rotation
 
 TABLE_CLASS = "Table"
@@ -351,10 +352,6 @@ class Scene:
             self.viewpoint if viewpoint is None else viewpoint,
             self.source,
         )
-
-
-DEFAULT_GROUP = r"^([^_]+)"
-"""Default desk pattern: the first token of the scene id (``David_Table_131028_Aft_seg``)."""
 
 
 def scene_group(scene: Scene | str, pattern: str = DEFAULT_GROUP) -> str:

@@ -12,14 +12,17 @@
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import stat
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..errors import DataFileError
 
@@ -263,3 +266,18 @@ def _same(a: Path, b: Path) -> bool:
     except OSError:
         return False
     return os.path.realpath(a) == os.path.realpath(b)
+
+
+def write_json(path: str | Path, document: Mapping[str, Any]) -> None:
+    """Write a document as indented JSON, atomically; NaN is written as null."""
+    write_text_atomic(path, json.dumps(_finite(document), indent=1) + "\n")
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value

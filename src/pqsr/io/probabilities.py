@@ -13,6 +13,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -105,30 +106,37 @@ def probability_rows(
     return P / P.sum(axis=1, keepdims=True)
 
 
-def reranked_document(
-    scene: Scene,
-    classes: Sequence[str],
-    perception: np.ndarray,
-    context: np.ndarray,
-    reranked: np.ndarray,
-    source: str,
-    context_name: str = "field_intensity",
-    source_name: str = "knowledge",
-) -> dict:
-    """``pqsr rerank``'s output for one scene (JSON-ready); arrays of shape (k, C).
+class Reranker(Protocol):
+    """What re-ranks a detector's distributions: a model file's model or a knowledge file's
+    knowledge (:class:`pqsr.models.base.SceneModel`,
+    :class:`pqsr.relations.knowledge.SpatialKnowledge`)."""
 
-    ``context`` is the field intensity (knowledge files) or the model's context log-ratio
-    (model files), stored under ``context_name``; ``source`` names the file.
-    """
-    classes = list(classes)
+    classes_: tuple[str, ...]
+    context_name: ClassVar[str]
+    source_name: ClassVar[str]
+
+    def context(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray: ...
+
+    def rerank(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray: ...
+
+
+def reranked_document(
+    scene: Scene, reranker: Reranker, perception: np.ndarray, source: str
+) -> dict[str, Any]:
+    """``pqsr rerank``'s output for one scene (JSON-ready): each object's perception, the
+    reranker's context term (under its :attr:`~Reranker.context_name`) and the re-ranked
+    distribution; ``perception`` has shape (k, C), ``source`` names the reranker's file."""
+    classes = list(reranker.classes_)
+    context = reranker.context(scene, perception)
+    reranked = reranker.rerank(scene, perception)
     return {
         "scene": scene.id,
-        source_name: source,
+        reranker.source_name: source,
         "classes": classes,
         "objects": {
             object_id: {
                 "perception": dict(zip(classes, perception[i].tolist(), strict=True)),
-                context_name: dict(zip(classes, context[i].tolist(), strict=True)),
+                reranker.context_name: dict(zip(classes, context[i].tolist(), strict=True)),
                 "reranked": dict(zip(classes, reranked[i].tolist(), strict=True)),
                 "label_before": classes[int(np.argmax(perception[i]))],
                 "label": classes[int(np.argmax(reranked[i]))],

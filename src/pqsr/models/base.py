@@ -263,6 +263,15 @@ class SceneModel(BaseEstimator):
     def _context_weight(self) -> float:
         raise NotImplementedError
 
+    context_name: ClassVar[str] = "context_log_ratio"
+    """What :meth:`context` gives, as ``pqsr rerank``'s document names it."""
+    source_name: ClassVar[str] = "model"
+    """What this is, as ``pqsr rerank``'s document names its file."""
+
+    def context(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
+        """The context term of :meth:`rerank`: :meth:`context_log_ratio`, (k, C)."""
+        return self.context_log_ratio(scene, probabilities)
+
     def unknown_score(self, features: np.ndarray) -> np.ndarray:
         """The largest class-conditional log-density of each row of ``features``: (n,)."""
         self._check_fitted()

@@ -29,6 +29,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ..defaults import DEFAULT_MODEL
 from ..errors import KnowledgeFileError
 from ..io.atomic import write_text_atomic
 from ..io.files import read_json
@@ -44,7 +45,6 @@ MODELS: dict[str, type[PaperModel] | type[LearnedModel] | type[MetricModel]] = {
 }
 """Every model by the name ``--model`` takes."""
 
-DEFAULT_MODEL = "learned"
 
 __all__ = [
     "DEFAULT_MODEL",
@@ -55,6 +55,7 @@ __all__ = [
     "PaperModel",
     "Recognition",
     "SceneModel",
+    "check_model_names",
     "load_model",
     "make_model",
     "model_from_data",
@@ -73,6 +74,24 @@ def make_model(name: str, **params: Any) -> PaperModel | LearnedModel | MetricMo
     if name not in MODELS:
         raise ValueError(f"unknown model {name!r}; known: {', '.join(MODELS)}")
     return MODELS[name](**params)
+
+
+def check_model_names(text: str) -> list[str]:
+    """Model names from a comma-separated list, each checked against :data:`MODELS` (so that an
+    unknown model fails before any data is read).
+
+    Examples
+    --------
+    >>> check_model_names("learned, paper")
+    ['learned', 'paper']
+    """
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ValueError("--model needs at least one name")
+    for name in names:
+        if name not in MODELS:
+            raise ValueError(f"unknown model {name!r}; known: {', '.join(MODELS)}")
+    return names
 
 
 def save_model(model: SceneModel, path: str | Path, **provenance: Any) -> None:

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..core.geometry import minimum_area_rectangle
 from ..core.scene import Scene, table_height
+from ..defaults import DEFAULT_NOISE
 
 BOX_FEATURES: tuple[str, ...] = (
     "extent_major",
@@ -37,8 +38,6 @@ BOX_FEATURES: tuple[str, ...] = (
     "top_height",
 )
 
-DEFAULT_NOISE = 0.01
-"""Standard deviation of the sensor noise on box extents and heights, metres."""
 
 MIN_EXTENT = 1e-3
 """Noisy extents are kept at least this large (metres): a sensor never measures a negative size."""

@@ -32,8 +32,9 @@ import numpy as np
 from ..core.classes import PAPER_CLASSES
 from ..core.scene import DEFAULT_GROUP, Scene, scene_group
 from ..segmentation.plane import SegmentationParams
+from .cloud_training import check_indices, match_segments
 from .features import BOX_FEATURES, CLOUD_FEATURES, DEFAULT_NOISE, box_features, scene_seed
-from .segmented_cloud import TopView, check_indices, match_segments, segment_file
+from .segmented_cloud import TopView, segment_file
 
 Others = Literal["drop", "reference"]
 

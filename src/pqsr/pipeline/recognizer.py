@@ -153,6 +153,33 @@ class Recognizer:
             raise DataFileError(knowledge, str(error)) from None
         return cls(scene_model, SegmentationParams() if params is None else params, seed)
 
+    @classmethod
+    def open(
+        cls,
+        model: str | Path | None = None,
+        perception: str | Path | None = None,
+        knowledge: str | Path | None = None,
+        params: SegmentationParams | None = None,
+        seed: int = 0,
+        unknown: bool = True,
+    ) -> Recognizer:
+        """A recognizer from a model file (``pqsr train``), or from a perception file with a
+        knowledge file (the paper's workflow); exactly one of the two must be given."""
+        params = SegmentationParams() if params is None else params
+        if model is not None:
+            if perception is not None or knowledge is not None:
+                raise ValueError("give --model, or --perception with --knowledge, not both")
+            from ..models.registry import load_model
+
+            return cls(load_model(model), params, seed, unknown)
+        if perception is None or knowledge is None:
+            raise ValueError(
+                "give a model file (--model, from `pqsr train`), or --perception with --knowledge"
+            )
+        recognizer = cls.from_files(perception, knowledge, params, seed)
+        recognizer.unknown = unknown
+        return recognizer
+
     def observe(self, segmented: SegmentedCloud) -> Observation:
         """The segments as an observation with the model's features (the table first)."""
         rows = np.vstack([segmented.table_features, segmented.features])
@@ -188,3 +215,18 @@ class Recognizer:
         unknown = result.unknown.copy() if self.unknown else np.zeros(len(observed.scene), bool)
         unknown[0] = False
         return Detection(segmented, classes, result.before, result.after, unknown)  # -> labels
+
+
+def load_reranker(
+    model: str | Path | None = None, knowledge: str | Path | None = None
+) -> tuple[SceneModel | SpatialKnowledge, Path]:
+    """What ``pqsr rerank`` re-ranks with, and its file: a model file (any model, from
+    ``pqsr train``) or a knowledge file (``pqsr learn``, the paper's ``P * FI``); exactly one."""
+    if (model is None) == (knowledge is None):
+        raise ValueError("give a model file (--model) or a knowledge file (--knowledge)")
+    if model is not None:
+        from ..models.registry import load_model
+
+        return load_model(model), Path(model)
+    assert knowledge is not None
+    return SpatialKnowledge.load(knowledge), Path(knowledge)

@@ -3,7 +3,7 @@
 * Box front end (default): KTH JSON bundles, XML files or folders of them; each annotated box
   is measured with sensor noise (:class:`pqsr.perception.front_ends.BoxObserver`).
 * Cloud front end: KTH annotation XML files with point indices, each cloud found beside its
-  XML (:func:`pqsr.perception.segmented_cloud.cloud_of`); every cloud is segmented and the segments
+  XML (:func:`pqsr.perception.cloud_training.cloud_of`); every cloud is segmented and the segments
   matched to the annotations (:class:`pqsr.perception.front_ends.CloudObserver`).
 
 The model (``learned`` or ``paper``) is fitted on every scene given and returned with what
@@ -26,9 +26,9 @@ from ..io.files import read_json
 from ..io.probabilities import probability_rows
 from ..models.base import SceneModel
 from ..models.registry import make_model
+from ..perception.cloud_training import cloud_of
 from ..perception.features import DEFAULT_NOISE
 from ..perception.front_ends import BoxObserver, CloudObserver, Observer, Others
-from ..perception.segmented_cloud import cloud_of
 from ..segmentation.plane import SegmentationParams
 
 FrontEnd = Literal["box", "cloud"]

@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 
@@ -359,6 +359,15 @@ class SpatialKnowledge:
         """
         P = check_probabilities(probabilities, len(scene), len(self._fitted_classes()))
         return rerank_scores(P, self.field_intensity(scene, P, viewpoint), self.fi_floor)
+
+    context_name: ClassVar[str] = "field_intensity"
+    """What :meth:`context` gives, as ``pqsr rerank``'s document names it."""
+    source_name: ClassVar[str] = "knowledge"
+    """What this is, as ``pqsr rerank``'s document names its file."""
+
+    def context(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
+        """The context term that :meth:`rerank` multiplies in: the field intensity, (k, C)."""
+        return self.field_intensity(scene, probabilities)
 
     def rerank(
         self, scene: Scene, probabilities: np.ndarray, viewpoint: Viewpoint | None = None

@@ -1,10 +1,10 @@
 """What the report shows, computed: the tables, the models' fields, and one labelled scene.
 
 :func:`report_figures` turns an evaluation's results into plain data that
-:mod:`pqsr.report.plots` draws and :mod:`pqsr.report.writers` lays out; drawing fits nothing. The
-fields are those of the models themselves, each fitted once more on every training scene of the
-evaluation (the union of the folds' training sets): the paper's Fig. 2 fields from the paper
-model's Eq. 15 knowledge, and, when the learned model uses context, the fields it learned.
+:mod:`pqsr.report.plots` draws and :mod:`pqsr.report.evaluation_report` lays out; drawing fits
+nothing. The fields are those of the models themselves, each fitted once more on every training
+scene of the evaluation (the union of the folds' training sets): the paper's Fig. 2 fields from the
+paper model's Eq. 15 knowledge, and, when the learned model uses context, the fields it learned.
 """
 
 from __future__ import annotations

@@ -60,6 +60,45 @@ class SegmentationParams:
                 raise ValueError(f"{name} must be positive; got {getattr(self, name)!r}")
         if self.ransac_iterations < 1 or self.min_points < 1:
             raise ValueError("ransac_iterations and min_points must be at least 1")
+        if self.colour_tolerance is not None and not self.colour_tolerance > 0:
+            raise ValueError(
+                f"colour_tolerance must be positive or None; got {self.colour_tolerance!r}"
+            )
+        if not 0 < self.min_table_area < 1e4:
+            raise ValueError(
+                f"min_table_area must be a positive area (m²); got {self.min_table_area!r}"
+            )
+
+    @classmethod
+    def from_options(
+        cls, up: str = "auto", colour_tolerance: str = "60", min_table_area: float = 0.1
+    ) -> SegmentationParams:
+        """Parameters from the command line's text: ``up`` is ``"auto"`` (found from the
+        cloud) or ``"x,y,z"``; ``colour_tolerance`` a number or ``"none"`` (geometry alone).
+
+        Examples
+        --------
+        >>> SegmentationParams.from_options("0,0,1", "none").up
+        (0.0, 0.0, 1.0)
+        """
+        colour: float | None = None
+        if colour_tolerance.strip().lower() != "none":
+            try:
+                colour = float(colour_tolerance)
+            except ValueError:
+                raise ValueError(
+                    f"colour_tolerance must be a number or 'none'; got {colour_tolerance!r}"
+                ) from None
+        vector: tuple[float, float, float] | None = None
+        if up.strip().lower() != "auto":
+            try:
+                values = tuple(float(v) for v in up.split(","))
+            except ValueError:
+                values = ()
+            if len(values) != 3:
+                raise ValueError(f"up must be 'auto' or three comma-separated numbers; got {up!r}")
+            vector = (values[0], values[1], values[2])
+        return cls(up=vector, colour_tolerance=colour, min_table_area=float(min_table_area))
 
 
 @dataclass(frozen=True, eq=False)

@@ -22,11 +22,11 @@ from ..core.scene import DEFAULT_GROUP
 from ..errors import DataFileError
 from ..evaluation.runs import explicit_fold, run_evaluation
 from ..io.annotations import load_scenes
-from ..io.atomic import all_or_none, write_text_atomic
+from ..io.atomic import all_or_none, write_json, write_text_atomic
 from ..models.registry import make_model
 from ..perception.front_ends import CloudObserver
+from ..report.evaluation_report import evaluation_document, write_html_report, write_png_report
 from ..report.figures import report_figures
-from ..report.writers import evaluation_document, write_html_report, write_json, write_png_report
 from .desks import generate_dataset
 
 N_SCENES, N_TRAIN, PER_OWNER = 26, 6, 2

@@ -13,7 +13,7 @@ import numpy as np
 
 from .._version import __version__
 from ..errors import DataFileError
-from ..io.atomic import all_or_none, read_back, write_text_atomic
+from ..io.atomic import all_or_none, read_back, write_json, write_text_atomic
 
 if TYPE_CHECKING:
     from ..evaluation.runs import Fold, Predictions
@@ -170,21 +170,6 @@ def predictions_csv(results: Mapping[str, tuple[dict, Predictions]]) -> str:
                 ]
             )
     return buffer.getvalue()
-
-
-def write_json(path: str | Path, document: dict) -> None:
-    """Write a document as indented JSON, atomically; NaN is written as null."""
-    write_text_atomic(path, json.dumps(_finite(document), indent=1) + "\n")
-
-
-def _finite(value):
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
 
 
 def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str, list[Path]]:

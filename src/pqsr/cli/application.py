@@ -1,0 +1,110 @@
+"""The ``pqsr`` application: its global options, its commands, and the entry point.
+
+Each group of commands lives in a module of its own (:mod:`~pqsr.cli.models`,
+:mod:`~pqsr.cli.detect`, :mod:`~pqsr.cli.clouds`, :mod:`~pqsr.cli.experiments`,
+:mod:`~pqsr.cli.paper`); importing them registers them on :data:`pqsr.cli.common.app`. Every
+command turns a :class:`pqsr.errors.PqsrError` (or a bad value) into one line on stderr and exit
+status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from .._version import __version__
+from . import clouds, detect, experiments, models, paper, simulation  # noqa: F401 (commands)
+from .common import VERBOSE, app, say, tell
+
+COMMAND_ORDER = (
+    "train", "detect", "rerank", "calibrate", "where", "segment", "score-segments",
+    "evaluate", "study", "evaluate-where", "generate", "demo",
+    "learn", "relations", "field", "train-perception",
+)  # fmt: skip
+"""How ``pqsr --help`` lists the commands within each panel: by task, most used first."""
+
+
+def _name(command: typer.models.CommandInfo) -> str:
+    callback = command.callback
+    return command.name or (callback.__name__.replace("_", "-") if callback else "")
+
+
+app.registered_commands.sort(key=lambda command: COMMAND_ORDER.index(_name(command)))
+
+
+def _version(value: bool) -> None:
+    if value:
+        say(f"pqsr {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    verbose: Annotated[
+        bool, typer.Option("--verbose/--quiet", help="List every annotation row left out.")
+    ] = False,
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
+    debug: Annotated[
+        bool,
+        typer.Option(
+            "--debug", help="Show the traceback of an internal error (or set PQSR_DEBUG=1)."
+        ),
+    ] = False,
+) -> None:
+    """Context-aware object recognition with probabilistic qualitative spatial relations."""
+    VERBOSE["on"] = verbose
+
+
+def main() -> None:
+    """Entry point of the ``pqsr`` console script.
+
+    User errors are one line and exit status 2 (each command's own handler); Ctrl-C is
+    "interrupted", status 130; SIGTERM ends the command as Ctrl-C would, so a file being
+    written is cleaned away and nothing half-written is left; any other exception is a bug:
+    one line and status 70, or the traceback with ``--debug`` or ``PQSR_DEBUG=1``.
+    """
+    import os
+    import signal
+    import sys
+
+    debug = os.environ.get("PQSR_DEBUG") == "1" or "--debug" in sys.argv
+    if "--debug" in sys.argv:
+        sys.argv.remove("--debug")
+
+    def terminated(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminated)
+    try:
+        code = app(standalone_mode=False)
+    except KeyboardInterrupt:
+        tell("interrupted")
+        sys.exit(130)
+    except typer.Exit as done:
+        sys.exit(done.exit_code)
+    except Exception as error:  # the last guard: a bug, told in one line
+        if type(error).__name__ == "Abort":  # Ctrl-C as the command-line library reports it
+            tell("interrupted")
+            sys.exit(130)
+        show = getattr(error, "show", None)
+        if callable(show) and hasattr(error, "exit_code"):
+            show()  # a usage error: the library's own message
+            sys.exit(error.exit_code)
+        if debug:
+            raise
+        tell(
+            f"internal error: {type(error).__name__}: {error} — a bug in pqsr; rerun with "
+            "--debug (or PQSR_DEBUG=1) for the traceback, and please report it"
+        )
+        sys.exit(70)
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,236 @@
+"""What every command shares: the application, the consoles, user errors, outputs, options.
+
+The library is imported inside each command, so that ``pqsr --help`` does not pay for numpy,
+SciPy or scikit-learn; this module imports only typer, rich and :mod:`pqsr.defaults`.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
+
+import typer
+from rich.console import Console
+
+if TYPE_CHECKING:
+    from ..core.scene import Scene
+
+app = typer.Typer(
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    help="Context-aware object recognition with probabilistic qualitative spatial relations.",
+)
+console = Console()
+if not console.is_terminal:
+    console = Console(width=140)  # piped output: wide enough that no table truncates
+errors = Console(stderr=True)
+
+RECOGNISE = "Recognise objects"
+PAPER = "The paper's workflow (knowledge and perception files)"
+EXPERIMENTS = "Experiments"
+"""The panels of ``pqsr --help``, by task."""
+
+VERBOSE = {"on": False}
+"""Set by ``pqsr --verbose``: every dropped annotation row is listed, not only counted."""
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def user_errors(command: F) -> F:
+    """Run a command; report user errors as one line on stderr and exit 2."""
+
+    @functools.wraps(command)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from ..errors import PqsrError
+
+        try:
+            return command(*args, **kwargs)
+        except (PqsrError, ValueError) as error:
+            tell(f"error: {error}")
+            raise typer.Exit(2) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def tell(text: str) -> None:
+    """One line on stderr, as written (no markup, no wrapping)."""
+    errors.print(text, highlight=False, markup=False, soft_wrap=True)
+
+
+def say(text: str) -> None:
+    """One line on stdout, as written."""
+    console.print(text, highlight=False, markup=False)
+
+
+def outputs(paths: Sequence[Path | None], inputs: Sequence[Path | None]) -> None:
+    """Check every output before any work (see :func:`pqsr.io.atomic.check_outputs`)."""
+    from ..io.atomic import check_outputs
+
+    check_outputs(list(paths), list(inputs))
+
+
+def folder_output(folder: Path) -> None:
+    """A folder to write into: it may exist (as a folder); its parent must."""
+    from ..errors import DataFileError
+
+    if folder.exists() and not folder.is_dir():
+        raise DataFileError(folder, "is a file, not a folder to write into")
+    parent = folder.parent if str(folder.parent) else Path(".")
+    if not folder.exists() and not parent.is_dir():
+        raise DataFileError(folder, f"folder {parent} does not exist")
+
+
+@contextmanager
+def warnings_printed() -> Iterator[None]:
+    """pqsr's warnings (data left out or changed) on stderr, one line each; dropped annotation
+    rows as one summary line unless ``--verbose``."""
+    from ..errors import PqsrWarning
+    from ..io.annotations import AnnotationWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PqsrWarning)
+        yield
+    dropped = [w for w in caught if issubclass(w.category, AnnotationWarning)]
+    for warning in caught:
+        if issubclass(warning.category, AnnotationWarning) and not VERBOSE["on"]:
+            continue
+        if issubclass(warning.category, PqsrWarning):
+            tell(f"warning: {warning.message}")
+        else:
+            warnings.warn_explicit(
+                warning.message, warning.category, warning.filename, warning.lineno
+            )
+    if dropped and not VERBOSE["on"]:
+        tell(
+            f"warning: left out {len(dropped)} annotation row(s) with impossible values "
+            "(pqsr --verbose ... lists them)"
+        )
+
+
+def class_map_of(path: Path | None) -> dict[str, str] | None:
+    """The class map file's merges, or None."""
+    from ..io.annotations import load_class_map
+
+    return load_class_map(path) if path is not None else None
+
+
+def scenes_of(paths: Sequence[Path], class_map: Path | None) -> list[Scene]:
+    """Load scenes; annotation warnings become one line each on stderr."""
+    from ..io.annotations import load_scenes
+
+    with warnings_printed():
+        return load_scenes(list(paths), class_map=class_map_of(class_map))
+
+
+def one_scene(path: Path, scene_id: str | None, class_map: Path | None = None) -> Scene:
+    """One scene of a file: the only one, or the one named by ``--scene-id``."""
+    from ..io.annotations import choose_scene
+
+    return choose_scene(scenes_of([path], class_map), path, scene_id)
+
+
+def names(text: str | None, option: str = "--classes") -> list[str] | None:
+    """Comma-separated names, or None when the option was not given."""
+    if text is None:
+        return None
+    found = [n.strip() for n in text.split(",") if n.strip()]
+    if not found:
+        raise ValueError(f"{option} needs at least one name")
+    return found
+
+
+def class_choice(text: str) -> Sequence[str] | str:
+    """``--classes``: ``paper``, ``all`` or a comma-separated list."""
+    return text if text in ("paper", "all") else names(text) or []
+
+
+def paths(values: Sequence[str] | None) -> list[Path]:
+    """Paths from repeated options, each of which may also be comma-separated."""
+    return [Path(p) for value in values or [] for p in value.split(",") if p.strip()]
+
+
+def joint_params(joint: str | None) -> dict[str, str]:
+    """``--joint`` as model parameters (every model takes it)."""
+    if joint is None:
+        return {}
+    from ..context.joint import JOINT_METHODS
+
+    if joint not in JOINT_METHODS:
+        raise ValueError(f"--joint must be one of {', '.join(JOINT_METHODS)}; got {joint!r}")
+    return {"joint": joint}
+
+
+def on_off(value: str, option: str) -> bool:
+    """An ``on``/``off`` option."""
+    if value not in ("on", "off"):
+        raise ValueError(f"{option} must be 'on' or 'off'; got {value!r}")
+    return value == "on"
+
+
+WorkersOption = Annotated[
+    int, typer.Option(help="Processes on this machine (the model is loaded once in each).")
+]
+SchedulerOption = Annotated[
+    str | None,
+    typer.Option(
+        help="A Dask scheduler address (tcp://host:8786), or 'local' for a "
+        "LocalCluster of --workers processes (needs pqsr[dask])."
+    ),
+]
+ClassMapOption = Annotated[
+    Path | None,
+    typer.Option("--class-map", help="JSON file mapping annotated class names to merged ones."),
+]
+UpOption = Annotated[
+    str,
+    typer.Option(
+        help="The cloud's up direction, x,y,z, or 'auto': found from the cloud (the "
+        "dominant plane orientation facing the sensor), at any camera tilt."
+    ),
+]
+SeedOption = Annotated[int, typer.Option(help="Seed of the plane RANSAC.")]
+ColourOption = Annotated[
+    str,
+    typer.Option(
+        help="RGB distance within which a voxel joins a region, or 'none': parts by "
+        "geometry alone (textured objects, shaded faces)."
+    ),
+]
+TableAreaOption = Annotated[
+    float, typer.Option(help="Smallest table top (m²), as its rectangle; less for close-ups.")
+]
+PaperOption = Annotated[
+    bool,
+    typer.Option("--paper/--no-paper", help="Relations exactly as the paper (reference scale)."),
+]
+JointOption = Annotated[
+    str | None,
+    typer.Option(
+        help="Label each scene at once: 'anneal' (simulated annealing; the metric "
+        "model's default), 'icm', 'exact' (small scenes; larger are annealed), or "
+        "'none' (each object alone; the paper's and the learned model's default)."
+    ),
+]
+ModelFileOption = Annotated[
+    Path | None, typer.Option("--model", help="Model file from `pqsr train` (any model).")
+]
+SceneIdOption = Annotated[str | None, typer.Option(help="Which scene of a bundle.")]
+GroupOption = Annotated[str, typer.Option(help="Regex whose first group names a scene's desk.")]
+ClassesOption = Annotated[
+    str, typer.Option(help="'paper' (the six classes) or a comma-separated list.")
+]
+MinCountOption = Annotated[
+    int | None, typer.Option(help="Every class with at least this many training objects.")
+]
+OthersOption = Annotated[
+    str, typer.Option(help="Objects of other classes: 'drop' or keep as 'reference'.")
+]
+NoiseOption = Annotated[float, typer.Option(help="Box front end noise (m).")]
+UnknownQuantileOption = Annotated[
+    float, typer.Option(help="Share of known objects the Unknown threshold may reject.")
+]

@@ -1,0 +1,203 @@
+"""``pqsr detect``: label the objects of one cloud, or of many clouds and recordings."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from .common import (
+    RECOGNISE,
+    ColourOption,
+    ModelFileOption,
+    SchedulerOption,
+    SeedOption,
+    TableAreaOption,
+    UpOption,
+    WorkersOption,
+    app,
+    console,
+    errors,
+    on_off,
+    outputs,
+    say,
+    tell,
+    user_errors,
+)
+
+if TYPE_CHECKING:
+    from ..segmentation.plane import SegmentationParams
+
+
+@app.command(rich_help_panel=RECOGNISE)
+@user_errors
+def detect(
+    inputs: Annotated[
+        list[str],
+        typer.Argument(
+            help="Clouds (.pcd, .ply), folders, globs and ROS bags (.bag, .db3, "
+            ".mcap, a ROS 2 bag folder).",
+            metavar="INPUT...",
+        ),
+    ],
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="One cloud: its objects with their labels.")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Many: one JSON line a frame (.jsonl).")
+    ] = None,
+    model: ModelFileOption = None,
+    perception: Annotated[
+        Path | None, typer.Option(help="Or a file from `pqsr train-perception` (with --knowledge).")
+    ] = None,
+    knowledge: Annotated[Path | None, typer.Option(help="File from `pqsr learn`.")] = None,
+    png: Annotated[Path | None, typer.Option(help="Top-down picture with labels.")] = None,
+    unknown: Annotated[
+        str, typer.Option(help="'on': segments unlike every known class are Unknown; 'off'.")
+    ] = "on",
+    where_class: Annotated[
+        str | None, typer.Option("--where", help="Also map where an object of this class is.")
+    ] = None,
+    topic: Annotated[
+        str | None, typer.Option(help="Bags: the PointCloud2 topic (default: the only one).")
+    ] = None,
+    every: Annotated[int, typer.Option(help="Bags: every N-th frame.")] = 1,
+    start: Annotated[
+        float | None, typer.Option(help="Bags: from this many seconds after the bag starts.")
+    ] = None,
+    end: Annotated[float | None, typer.Option(help="Bags: up to this many seconds.")] = None,
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
+    resume: Annotated[
+        bool, typer.Option(help="--out: continue a results file, after the frames it holds.")
+    ] = False,
+    up: UpOption = "auto",
+    colour_tolerance: ColourOption = "60",
+    min_table_area: TableAreaOption = 0.1,
+    seed: SeedOption = 0,
+) -> None:
+    """Segment a cloud, perceive each object, re-rank with spatial context, label it.
+
+    One cloud with --json (and --png, --where); or clouds, folders, globs and bags with --out.
+    """
+    from ..segmentation.plane import SegmentationParams
+
+    if out is not None:
+        if json_out is not None or png is not None or where_class is not None:
+            raise ValueError("--out labels many frames; --json, --png and --where are for one")
+        if model is None:
+            raise ValueError("--out needs a model file (--model, from `pqsr train`)")
+        if every < 1:
+            raise ValueError(f"--every must be at least 1; got {every}")
+        _detect_many(
+            inputs,
+            out,
+            model,
+            on_off(unknown, "--unknown"),
+            SegmentationParams.from_options(up, colour_tolerance, min_table_area),
+            seed=seed,
+            topic=topic,
+            every=every,
+            start=start,
+            end=end,
+            workers=workers,
+            scheduler=scheduler,
+            resume=resume,
+        )
+        return
+    if json_out is None:
+        raise ValueError("give --json OUT for one cloud, or --out RESULTS.jsonl for many")
+    if len(inputs) != 1 or not inputs[0].lower().endswith((".pcd", ".ply")):
+        raise ValueError("--json takes one .pcd or .ply cloud; use --out for many or for bags")
+    cloud = Path(inputs[0])
+    outputs([json_out, png], [cloud, model, perception, knowledge])
+    from ..pipeline.recognizer import Recognizer
+    from ..report.scene_outputs import write_detection
+    from .scene_tables import detection_table
+
+    params = SegmentationParams.from_options(up, colour_tolerance, min_table_area)
+    recognizer = Recognizer.open(
+        model, perception, knowledge, params, seed, on_off(unknown, "--unknown")
+    )
+    detection = recognizer.detect(cloud)
+    write_detection(recognizer, detection, json_out, png, where_class)
+    detection_table(console, cloud.name, detection)
+    say(f"wrote {json_out}")
+
+
+def _detect_many(
+    inputs: list[str],
+    out: Path,
+    model: Path,
+    unknown: bool,
+    params: SegmentationParams,
+    *,
+    seed: int,
+    topic: str | None,
+    every: int,
+    start: float | None,
+    end: float | None,
+    workers: int,
+    scheduler: str | None,
+    resume: bool,
+) -> None:
+    """Many frames to one JSON line each, with a progress bar on a terminal."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from ..pipeline.batch import detect_many, expand_inputs
+
+    paths = expand_inputs(inputs)
+    outputs([out], [*paths, model])  # never an input, resumed or not
+    show = errors.is_terminal and not os.environ.get("CI")
+    columns = [
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.fields[rate]}"),
+        TimeElapsedColumn(),
+    ]
+    began = time.perf_counter()
+    with Progress(*columns, console=errors, transient=True, disable=not show) as bar:
+        task = bar.add_task("frames", total=None, rate="")
+
+        def progress(done: int, failed: int, skipped: int) -> None:
+            rate = (done + failed) / max(time.perf_counter() - began, 1e-9)
+            bar.update(
+                task,
+                completed=done + failed,
+                rate=f"{rate:.1f} frames/s, {failed} failed, {skipped} already done",
+            )
+
+        summary = detect_many(
+            paths,
+            model,
+            out,
+            params,
+            seed=seed,
+            unknown=unknown,
+            topic=topic,
+            every=every,
+            start=start,
+            end=end,
+            workers=workers,
+            scheduler=scheduler,
+            resume=resume,
+            progress=progress,
+        )
+    for problem in summary.errors or []:
+        tell(f"warning: {problem}")
+    rate = (summary.done + summary.failed) / max(summary.seconds, 1e-9)
+    line = (
+        f"{summary.done} frames labelled, {summary.failed} failed, {summary.skipped} "
+        f"already in {out}; {rate:.2f} frames/s; wrote {out}"
+    )
+    if out.is_file():
+        say(line)
+    else:  # the results stream to stdout or a pipe: the summary must not join them
+        tell(line)
+    if summary.done == 0 and summary.skipped == 0:
+        sys.stdout.flush()
+        raise typer.Exit(2)  # nothing could be read

@@ -1,0 +1,248 @@
+"""Experiments on labelled scenes: ``pqsr evaluate``, ``study`` and ``evaluate-where``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ..defaults import DEFAULT_GROUP, DEFAULT_MODEL, DEFAULT_NOISE, UNKNOWN_QUANTILE
+from .common import (
+    EXPERIMENTS,
+    ClassesOption,
+    ClassMapOption,
+    GroupOption,
+    JointOption,
+    MinCountOption,
+    NoiseOption,
+    OthersOption,
+    SchedulerOption,
+    UnknownQuantileOption,
+    WorkersOption,
+    app,
+    class_choice,
+    class_map_of,
+    console,
+    errors,
+    joint_params,
+    outputs,
+    paths,
+    say,
+    scenes_of,
+    tell,
+    user_errors,
+    warnings_printed,
+)
+
+
+@app.command(rich_help_panel=EXPERIMENTS)
+@user_errors
+def evaluate(
+    scenes: Annotated[
+        list[Path] | None,
+        typer.Argument(help="Labelled scenes for --split desk or paper (bundles, XML, folders)."),
+    ] = None,
+    split: Annotated[str, typer.Option(help="'desk' (leave one desk out) or 'paper'.")] = "desk",
+    train: Annotated[
+        list[str] | None, typer.Option(help="Training files or folders (repeat or comma-separate).")
+    ] = None,
+    test: Annotated[
+        list[str] | None, typer.Option(help="Test files or folders (with --train).")
+    ] = None,
+    group: GroupOption = DEFAULT_GROUP,
+    repeats: Annotated[int, typer.Option(help="Draws for --split paper.")] = 10,
+    workers: WorkersOption = 1,
+    scheduler: SchedulerOption = None,
+    seed: Annotated[int, typer.Option(help="Seed of the draws and of the sensor noise.")] = 0,
+    desk_disjoint: Annotated[
+        bool, typer.Option(help="--split paper: train and test scenes from different desks.")
+    ] = True,
+    classes: ClassesOption = "paper",
+    min_count: MinCountOption = None,
+    others: OthersOption = "drop",
+    noise: NoiseOption = DEFAULT_NOISE,
+    model: Annotated[
+        str,
+        typer.Option(
+            help="Model(s), comma-separated: 'learned' (default, strongest), 'paper' "
+            "(the paper as docs/method.md reads it) or 'metric'. The first is the one --json "
+            "puts at the top."
+        ),
+    ] = DEFAULT_MODEL,
+    detector: Annotated[
+        str | None,
+        typer.Option(
+            help="Re-rank a simulated detector instead of perception: 'true:P' (the "
+            "true class at P) or 'confusion' (drawn from perception's confusions)."
+        ),
+    ] = None,
+    calibrate: Annotated[
+        bool,
+        typer.Option(
+            "--calibrate/--no-calibrate", help="With --detector: calibrate on held-out desks."
+        ),
+    ] = False,
+    unknown_quantile: UnknownQuantileOption = UNKNOWN_QUANTILE,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Write every figure here.")
+    ] = None,
+    report: Annotated[Path | None, typer.Option(help="Folder for the PNG report.")] = None,
+    predictions: Annotated[
+        Path | None,
+        typer.Option(help="CSV of every object's answers before and after, per model and fold."),
+    ] = None,
+    class_map: ClassMapOption = None,
+    joint: JointOption = None,
+) -> None:
+    """Measure perception alone and re-ranked on labelled scenes (Tables 2 and 3, accuracy)."""
+    inputs = [*(scenes or []), *paths(train), *paths(test), class_map]
+    # The report folder may not exist yet (it is made); then its parent must.
+    page = None if report is None else report / "report.html" if report.is_dir() else report
+    outputs([json_out, page, predictions], inputs)
+    from rich.progress import Progress, TaskID
+
+    from ..evaluation.experiment import evaluate_files
+    from ..report.evaluation_report import write_evaluation
+    from . import tables as show
+
+    model_params = {"unknown_quantile": unknown_quantile, **joint_params(joint)}
+    bar = Progress(console=errors, transient=True)  # started once the data is read
+    task: list[TaskID] = []
+
+    def started(n: int, kind: str) -> None:
+        bar.start()
+        task.append(bar.add_task(f"{kind} folds", total=n))
+
+    with warnings_printed():
+        try:
+            run = evaluate_files(
+                scenes or [],
+                models=model,
+                split=split,
+                train=paths(train),
+                test=paths(test),
+                group=group,
+                repeats=repeats,
+                seed=seed,
+                desk_disjoint=desk_disjoint,
+                classes=class_choice(classes),
+                min_count=min_count,
+                others=others,  # type: ignore[arg-type]
+                noise=noise,
+                detector=detector,
+                calibrate=calibrate,
+                model_params=model_params,
+                workers=workers,
+                scheduler=scheduler,
+                class_map=class_map_of(class_map),
+                on_folds=started,
+                progress=lambda _: bar.advance(task[0]),
+            )
+        finally:
+            if task:
+                bar.stop()
+    for name in run.results:
+        show.evaluation(console, run.results[name][0], run.classes, run.split)
+    if len(run.results) > 1:
+        show.comparison(console, run.results)
+    written = write_evaluation(
+        run.results, run.split, run.folds, run.observer, json_out, report, predictions
+    )
+    for path in (json_out, predictions):
+        if path is not None:
+            say(f"wrote {path}")
+    if report is not None:
+        pictures = sum(path.suffix == ".png" for path in written)
+        say(f"wrote {pictures} pictures and report.html into {report}")
+
+
+@app.command(rich_help_panel=EXPERIMENTS)
+@user_errors
+def study(
+    scenes: Annotated[list[Path], typer.Argument(help="Labelled scenes (bundles, XML, folders).")],
+    out: Annotated[Path, typer.Option(help="Folder for study.json and study.png.")],
+    model: Annotated[
+        str, typer.Option("--model", help="Model(s), comma-separated.")
+    ] = "paper,learned,metric",
+    desks: Annotated[
+        str, typer.Option(help="Numbers of training desks, comma-separated.")
+    ] = "1,2,4,8,14",
+    noise: Annotated[
+        str, typer.Option(help="Box noises (m), comma-separated.")
+    ] = "0.005,0.01,0.02,0.04",
+    classes: ClassesOption = "paper",
+    min_count: MinCountOption = None,
+    seed: Annotated[int, typer.Option(help="Seeds the desks drawn and the box noise.")] = 0,
+    group: GroupOption = DEFAULT_GROUP,
+    workers: Annotated[int, typer.Option(help="Processes for the folds.")] = 1,
+    class_map: ClassMapOption = None,
+) -> None:
+    """Every model on fewer training desks and noisier boxes: accuracy and log-loss curves.
+
+    Qualitative against metric context, leave one desk out.
+    """
+    json_out, png = out / "study.json", out / "study.png"
+    # The folder may not exist yet (it is made); then its parent must.
+    outputs([json_out, png] if out.is_dir() else [out], [*scenes, class_map])
+    from ..core.classes import choose_classes
+    from ..evaluation.model_study import model_study
+    from ..io.atomic import all_or_none, write_json
+    from ..models.registry import check_model_names
+    from ..report.plots import plot_study
+    from .tables import study_table
+
+    models = check_model_names(model)
+    try:
+        counts = [int(v) for v in desks.split(",") if v.strip()]
+        noises = [float(v) for v in noise.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(
+            "--desks takes whole numbers and --noise numbers, comma-separated"
+        ) from None
+    pool = scenes_of(scenes, class_map)
+    chosen = choose_classes(pool, class_choice(classes), min_count)
+    result = model_study(
+        pool, models, chosen, counts, noises, seed, group, workers, lambda s: tell(f"done: {s}")
+    )
+    study_table(console, result)
+    out.mkdir(parents=True, exist_ok=True)
+    with all_or_none():
+        write_json(json_out, result)
+        plot_study(result, png)
+    say(f"wrote {json_out} and {png}")
+
+
+@app.command("evaluate-where", rich_help_panel=EXPERIMENTS)
+@user_errors
+def evaluate_where(
+    scenes: Annotated[list[Path], typer.Argument(help="Labelled scenes (bundles, XML, folders).")],
+    model: Annotated[
+        str, typer.Option("--model", help="Model(s), comma-separated.")
+    ] = "learned,paper",
+    group: GroupOption = DEFAULT_GROUP,
+    resolution: Annotated[float, typer.Option(help="Cell size (m).")] = 0.02,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Every figure.")] = None,
+    class_map: ClassMapOption = None,
+) -> None:
+    """Object search, leave one desk out: each object removed, where each model says it is."""
+    outputs([json_out], [*scenes, class_map])
+    from rich.progress import Progress
+
+    from ..evaluation.runs import desk_folds
+    from ..evaluation.search_study import search_study
+    from ..io.atomic import write_json
+    from ..models.registry import check_model_names
+    from .tables import search_table
+
+    models = check_model_names(model)
+    folds = desk_folds(scenes_of(scenes, class_map), group)
+    with Progress(console=errors, transient=True) as bar:
+        task = bar.add_task("desks", total=len(folds))
+        result = search_study(
+            folds, models, resolution=resolution, progress=lambda _: bar.advance(task)
+        )
+    search_table(console, result)
+    if json_out is not None:
+        write_json(json_out, result)
+        say(f"wrote {json_out}")

@@ -1,0 +1,72 @@
+"""Simulated desks: ``pqsr generate`` and ``pqsr demo`` (the paper's experiment on them)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import EXPERIMENTS, app, console, errors, folder_output, say, user_errors
+
+
+@app.command(rich_help_panel=EXPERIMENTS)
+@user_errors
+def generate(
+    scenes: Annotated[int, typer.Option("--scenes", help="How many scenes.")] = 26,
+    seed: Annotated[int, typer.Option(help="Seed of the whole set.")] = 0,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write into.")] = Path(
+        "generated"
+    ),
+    per_owner: Annotated[int, typer.Option(help="Scenes per desk owner.")] = 2,
+) -> None:
+    """Simulate office desks seen by a Kinect V2: PCD, KTH annotation XML and viewpoint each."""
+    folder_output(out)
+    from rich.progress import Progress
+
+    from ..sim.desks import generate_dataset
+
+    with Progress(console=errors, transient=True) as bar:
+        task = bar.add_task("simulating", total=scenes)
+        files = generate_dataset(scenes, seed, out, per_owner, lambda _: bar.advance(task))
+    say(f"wrote {len(files)} scenes (.pcd, .xml, .viewpoint.json) into {out}")
+
+
+@app.command(rich_help_panel=EXPERIMENTS)
+@user_errors
+def demo(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for scenes and results.")] = Path(
+        "demo"
+    ),
+    scenes: Annotated[int, typer.Option("--scenes", help="Scenes in all.")] = 26,
+    train: Annotated[int, typer.Option("--train", help="Training scenes (the rest evaluate).")] = 6,
+    seed: Annotated[int, typer.Option(help="Seed of the simulated desks.")] = 0,
+    model: Annotated[
+        str,
+        typer.Option(help="Model(s), comma-separated; the first goes to the top of results.json."),
+    ] = "paper,learned",
+) -> None:
+    """The paper's experiment end to end on simulated Kinect V2 desks, with an HTML report."""
+    folder_output(out)
+    from rich.progress import Progress, TaskID
+
+    from ..models.registry import check_model_names
+    from ..sim.demo import run_demo
+    from . import tables as show
+
+    models = check_model_names(model)  # an unknown model fails before anything is written
+    with Progress(console=errors, transient=True) as bar:
+        tasks: dict[str, TaskID] = {}
+
+        def progress(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total)
+            bar.update(tasks[stage], completed=done)
+
+        result = run_demo(out, models, scenes, train, seed, progress)
+    classes = result.results[models[0]][0]["settings"]["classes"]
+    for name in models:
+        show.evaluation(console, result.results[name][0], classes, result.split)
+    if len(models) > 1:
+        show.comparison(console, result.results)
+    say(f"wrote {' and '.join(str(p) for p in result.written)}")
