@@ -8,7 +8,7 @@ literally (never as rich markup).
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rich.console import Console
@@ -120,7 +120,7 @@ def relations_table(
     return shown
 
 
-def reranked_table(console: Console, document: dict) -> None:
+def reranked_table(console: Console, document: dict[str, Any]) -> None:
     """Perceived and re-ranked label of every object (``pqsr rerank``'s output)."""
     table = Table(title=Text(f"Re-ranked {document['scene']}"))
     for column in ("object", "perception", "p", "re-ranked", "p'"):

@@ -7,7 +7,7 @@ literally (never as rich markup).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rich.console import Console
@@ -27,7 +27,7 @@ def fmt(value: float | None, digits: int = 3) -> str:
     return "-" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
 
 
-def comparison(console: Console, results: dict) -> None:
+def comparison(console: Console, results: dict[str, Any]) -> None:
     table = Table(title="Models side by side on the same folds (pooled)")
     table.add_column("model")
     for column in (
@@ -54,7 +54,9 @@ def comparison(console: Console, results: dict) -> None:
     console.print(table)
 
 
-def evaluation(console: Console, result: dict, classes: Sequence[str], split: dict) -> None:
+def evaluation(
+    console: Console, result: dict[str, Any], classes: Sequence[str], split: dict[str, Any]
+) -> None:
     """One model's evaluation: the summary, per-class recall, Tables 2 and 3, per fold."""
     from ..evaluation.runs import column_best
 
@@ -149,7 +151,7 @@ def groups(names: list[str]) -> str:
     return ",".join(names) if len(names) <= 3 else f"{len(names)} desks ({names[0]}, ...)"
 
 
-def search_table(console: Console, result: dict) -> None:
+def search_table(console: Console, result: dict[str, Any]) -> None:
     """Search-area fractions of each model and baseline, overall and per class."""
     methods = result["methods"]
     classes = sorted({c for m in methods.values() for c in m["per_class"]})
@@ -172,7 +174,7 @@ def search_table(console: Console, result: dict) -> None:
     console.print(table)
 
 
-def study_table(console: Console, study: dict) -> None:
+def study_table(console: Console, study: dict[str, Any]) -> None:
     """Accuracy and log-loss after context of each model, per training desks and noise."""
     for key, title in (("desks", "training desks"), ("noise", "box noise (m)")):
         table = Table(

@@ -29,6 +29,7 @@ on evaluation data.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any, cast
 
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
@@ -87,7 +88,7 @@ def context_features(
 def normalised_probabilities(probabilities: np.ndarray) -> np.ndarray:
     """Perceived distributions as the context features use them: floored and normalised."""
     P = np.clip(probabilities, PROBABILITY_FLOOR, None)
-    return P / P.sum(axis=1, keepdims=True)
+    return cast("np.ndarray", P / P.sum(axis=1, keepdims=True))
 
 
 def feature_names(classes: Sequence[str], relations: Sequence[str] = RELATION_NAMES) -> list[str]:
@@ -99,7 +100,7 @@ def feature_names(classes: Sequence[str], relations: Sequence[str] = RELATION_NA
     )
 
 
-class ContextClassifier(ClassifierMixin, BaseEstimator):
+class ContextClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
     """Multinomial logistic regression on standardised features, ``C`` chosen by grouped CV.
 
     Parameters
@@ -146,7 +147,7 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):
         self.n_splits = n_splits
 
     def _standardise(self, X: np.ndarray) -> np.ndarray:
-        return (X - self.mean_) / self.scale_
+        return cast("np.ndarray", (X - self.mean_) / self.scale_)
 
     def _check_parameters(self) -> None:
         if self.C != "auto" and not (
@@ -245,16 +246,16 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):
         logits = self._standardise(X) @ self.coef_.T + self.intercept_
         logits -= logits.max(axis=1, keepdims=True)
         odds = np.exp(logits)
-        return odds / odds.sum(axis=1, keepdims=True)
+        return cast("np.ndarray", odds / odds.sum(axis=1, keepdims=True))
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """The most probable class of each row: ndarray of shape (n,)."""
         best = np.argmax(self.predict_proba(X), axis=1)
-        return self.classes_[best]
+        return cast("np.ndarray", self.classes_[best])
 
     # -- files ----------------------------------------------------------------------------
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The fitted regression as a JSON-ready mapping (what prediction needs)."""
         check_is_fitted(self, "coef_")
         if not np.issubdtype(self.classes_.dtype, np.integer):
@@ -340,7 +341,7 @@ def spread_columns(proba: np.ndarray, columns: np.ndarray, n_classes: int) -> np
     """
     out = np.full((len(proba), n_classes), PROBABILITY_FLOOR)
     out[:, columns] = np.maximum(proba, PROBABILITY_FLOOR)
-    return out / out.sum(axis=1, keepdims=True)
+    return cast("np.ndarray", out / out.sum(axis=1, keepdims=True))
 
 
 def blend(log_p: np.ndarray, log_q: np.ndarray, alpha: float) -> np.ndarray:
@@ -365,7 +366,7 @@ def blend(log_p: np.ndarray, log_q: np.ndarray, alpha: float) -> np.ndarray:
     blended = (1 - alpha) * log_p + alpha * log_q
     blended -= blended.max(axis=1, keepdims=True)
     out = np.exp(blended)
-    return out / out.sum(axis=1, keepdims=True)
+    return cast("np.ndarray", out / out.sum(axis=1, keepdims=True))
 
 
 def blend_log_loss(log_p: np.ndarray, log_q: np.ndarray, y: np.ndarray, alpha: float) -> float:

@@ -27,7 +27,7 @@ object's distribution (its argmax is the joint label at a local maximum), for lo
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 
@@ -50,7 +50,7 @@ def symmetric(pairwise: np.ndarray) -> np.ndarray:
     both = pairwise + pairwise.transpose(1, 0, 3, 2)
     k = len(pairwise)
     both[np.arange(k), np.arange(k)] = 0.0
-    return both
+    return cast("np.ndarray", both)
 
 
 def scene_score(labels: np.ndarray, unary: np.ndarray, pairwise: np.ndarray) -> float:
@@ -80,7 +80,7 @@ def conditionals(labels: np.ndarray, unary: np.ndarray, pairwise: np.ndarray) ->
     logits = unary + _field(labels, pairwise)
     logits -= logits.max(axis=1, keepdims=True)
     out = np.exp(logits)
-    return out / out.sum(axis=1, keepdims=True)
+    return cast("np.ndarray", out / out.sum(axis=1, keepdims=True))
 
 
 def icm(unary: np.ndarray, pairwise: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
@@ -117,7 +117,7 @@ def anneal(
     k, n_classes = unary.shape
     labels = np.argmax(unary, axis=1)
     if k < 2 or n_classes < 2:
-        return labels
+        return cast("np.ndarray", labels)
     rng = np.random.default_rng(seed)
     steps = sweeps * k
     sites = rng.integers(0, k, steps)
@@ -169,7 +169,7 @@ def exact(unary: np.ndarray, pairwise: np.ndarray, chunk: int = 20_000) -> np.nd
         top = int(np.argmax(score))
         if score[top] > best_score:
             best_score, best = float(score[top]), labels[top].copy()
-    return best
+    return cast("np.ndarray", best)
 
 
 def label_scene(
@@ -244,7 +244,7 @@ def anneal_local(
     k, n_classes = unary.shape
     labels = np.argmax(unary, axis=1)
     if k < 2:
-        return labels
+        return cast("np.ndarray", labels)
     rng = np.random.default_rng(seed)
     steps = LOCAL_SWEEPS * k
     temperatures = T0 * (T1 / T0) ** (np.arange(steps) / max(steps - 1, 1))

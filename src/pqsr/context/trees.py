@@ -9,7 +9,7 @@ level for all rows at once; a row goes left where ``x[feature] <= threshold``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from sklearn.ensemble import HistGradientBoostingClassifier
@@ -140,9 +140,9 @@ class BoostedTrees:
         logits = self.decision_function(X)
         logits -= logits.max(axis=1, keepdims=True)
         odds = np.exp(logits)
-        return odds / odds.sum(axis=1, keepdims=True)
+        return cast("np.ndarray", odds / odds.sum(axis=1, keepdims=True))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The fitted ensemble as a JSON-ready mapping."""
         return {
             "classes": self.classes_.tolist(),
@@ -208,7 +208,7 @@ def _bounded(values: np.ndarray) -> bool:
     return bool(np.all(np.isfinite(values)) and np.all(np.abs(values) <= MAX_VALUE))
 
 
-def _tree(data: Any, index: int, n_columns: int, n_features: int) -> dict:
+def _tree(data: Any, index: int, n_columns: int, n_features: int) -> dict[str, Any]:
     """One tree of a file, checked: every inner node's children come after it (so walking
     ends), leaves have feature -1, features and columns are in range."""
     where = f"boosted context tree {index}"

@@ -6,6 +6,8 @@ estimate and the pictures all take them from here.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 _UNIT_SQUARE = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]]) / 2.0
@@ -60,7 +62,7 @@ def footprint_corners(
     centres = np.asarray(centres, dtype=float)[:, None, :2]
     rotations = np.asarray(rotations, dtype=float)[:, :2, :2]
     local = _UNIT_SQUARE[None] * np.asarray(extents, dtype=float)[:, None, :2]  # (k, 4, 2)
-    return centres + local @ rotations.transpose(0, 2, 1)
+    return cast("np.ndarray", centres + local @ rotations.transpose(0, 2, 1))
 
 
 def _outside_octagon(points_2d: np.ndarray) -> np.ndarray:

@@ -50,7 +50,9 @@ def _state(setup: Callable[[], Any], key: str) -> Any:
     return _STATE[key]
 
 
-def _run_batch(setup: Callable[[], Any], key: str, task: Callable, items: list) -> list:
+def _run_batch(
+    setup: Callable[[], Any], key: str, task: Callable[..., Any], items: list[Any]
+) -> list[Any]:
     state = _state(setup, key)
     return [task(state, item) for item in items]
 
@@ -106,8 +108,8 @@ def map_ordered(
     yield from _on_dask(task, batches, setup, key, workers, scheduler)
 
 
-def _batches(items: Iterable[Any], size: int) -> Iterator[list]:
-    current: list = []
+def _batches(items: Iterable[Any], size: int) -> Iterator[list[Any]]:
+    current: list[Any] = []
     for item in items:
         current.append(item)
         if len(current) == size:
@@ -117,9 +119,11 @@ def _batches(items: Iterable[Any], size: int) -> Iterator[list]:
         yield current
 
 
-def _ordered(submit: Callable[[list], Any], batches: Iterator[list], window: int) -> Iterator:
+def _ordered(
+    submit: Callable[[list[Any]], Any], batches: Iterator[list[Any]], window: int
+) -> Iterator[Any]:
     """Keep ``window`` batches in flight; yield their results in order."""
-    pending: deque = deque()
+    pending: deque[Any] = deque()
     for items in batches:
         pending.append(submit(items))
         if len(pending) >= window:
@@ -129,13 +133,13 @@ def _ordered(submit: Callable[[list], Any], batches: Iterator[list], window: int
 
 
 def _on_dask(
-    task: Callable,
-    batches: Iterator[list],
-    setup: Callable,
+    task: Callable[..., Any],
+    batches: Iterator[list[Any]],
+    setup: Callable[..., Any],
     key: str,
     workers: int,
     scheduler: str,
-) -> Iterator:
+) -> Iterator[Any]:
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -156,7 +160,7 @@ def _on_dask(
     try:
         size = max(len(client.scheduler_info().get("workers", {})), 1)
 
-        def submit(items: list) -> Any:
+        def submit(items: list[Any]) -> Any:
             # The items go to the cluster first (scattered), then the task that names them:
             # a task graph stays small however large the clouds.
             scattered = client.scatter(items, hash=False)

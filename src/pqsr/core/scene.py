@@ -14,6 +14,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -134,7 +135,10 @@ class SceneObject:
     @property
     def footprint(self) -> np.ndarray:
         """The corners of the box seen from above: ndarray of shape (4, 2), counter-clockwise."""
-        return footprint_corners(self.centre[None], self.rotation[None], self.extents[None])[0]
+        return cast(
+            "np.ndarray",
+            footprint_corners(self.centre[None], self.rotation[None], self.extents[None])[0],
+        )
 
     def with_label(self, label: str | None) -> SceneObject:
         """The same object with another class label."""
@@ -217,7 +221,9 @@ class Viewpoint:
         ndarray of shape (..., 3)
             ``c_o q`` for each point ``q``.
         """
-        return (np.asarray(points_world, dtype=float) - self.position) @ self.rotation.T
+        return cast(
+            "np.ndarray", (np.asarray(points_world, dtype=float) - self.position) @ self.rotation.T
+        )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Viewpoint):

@@ -16,12 +16,13 @@ Every point is the pooled accuracy and log-loss over the held-out desks, percept
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..core.classes import PAPER_CLASSES
-from ..core.scene import DEFAULT_GROUP, Scene, scene_group
-from ..perception.features import DEFAULT_NOISE
+from ..core.scene import Scene, scene_group
+from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
 from ..perception.front_ends import BoxObserver
 from .runs import Fold, desk_folds, run_evaluation
 
@@ -59,7 +60,7 @@ def model_study(
     pattern: str = DEFAULT_GROUP,
     workers: int = 1,
     progress: Callable[[str], None] | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """Every model's figures for each number of training desks and each box noise.
 
     Returns
@@ -75,7 +76,7 @@ def model_study(
     folds = desk_folds(scenes, pattern)
     n_desks = len(folds)
 
-    def figures(chosen: Sequence[Fold], noise: float) -> dict:
+    def figures(chosen: Sequence[Fold], noise: float) -> dict[str, Any]:
         observer = BoxObserver(tuple(classes), noise=noise, seed=seed, group_pattern=pattern)
         results = run_evaluation(chosen, observer, models, seed=seed, workers=workers)
         return {name: {k: results[name][0][k] for k in FIGURES} for name in models}

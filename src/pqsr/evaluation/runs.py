@@ -17,11 +17,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ..core.parallel import map_ordered
-from ..core.scene import DEFAULT_GROUP, Scene, scene_group
+from ..core.scene import Scene, scene_group
+from ..defaults import DEFAULT_GROUP
 from ..models.base import Recognition, SceneModel
 from ..models.registry import DEFAULT_MODEL, make_model
 from ..perception.front_ends import Observation, Observer
@@ -131,7 +133,7 @@ def make_folds(
     repeats: int = 10,
     seed: int = 0,
     desk_disjoint: bool = True,
-) -> tuple[list[Fold], dict]:
+) -> tuple[list[Fold], dict[str, Any]]:
     """The folds of ``--split desk`` or ``--split paper``, and their description.
 
     Returns
@@ -242,7 +244,7 @@ def headline(table: np.ndarray) -> list[bool | None]:
     ]
 
 
-def summarise(y: np.ndarray, P: np.ndarray, classes: Sequence[str]) -> dict:
+def summarise(y: np.ndarray, P: np.ndarray, classes: Sequence[str]) -> dict[str, Any]:
     """Accuracy, macro-F1, log-loss and per-class recall of one set of predictions."""
     return {
         "accuracy": accuracy(y, P),
@@ -256,7 +258,7 @@ def summarise(y: np.ndarray, P: np.ndarray, classes: Sequence[str]) -> dict:
 
 def context_changes(
     y: np.ndarray, before: np.ndarray, after: np.ndarray, classes: Sequence[str]
-) -> dict:
+) -> dict[str, Any]:
     """How many answers context put right and how many right ones it overruled.
 
     Accuracy before and after says only the balance; a user who puts context behind a
@@ -302,7 +304,7 @@ def context_changes(
     }
 
 
-def _nan_to_none(values: np.ndarray) -> list:
+def _nan_to_none(values: np.ndarray) -> list[Any]:
     return [None if np.isnan(v) else float(v) for v in np.asarray(values, dtype=float).ravel()]
 
 
@@ -417,7 +419,7 @@ def calibrate_on_held_out_desks(
     detector: Detector,
     seed: int = 0,
     model_params: Mapping[str, object] | None = None,
-) -> dict | None:
+) -> dict[str, Any] | None:
     """Calibration of model ``name`` to ``detector`` as a user would make it: a model fitted
     on half of the training desks (every other one, sorted), calibrated on the other half.
 
@@ -440,7 +442,7 @@ def calibrate_on_held_out_desks(
     return model.calibration_
 
 
-def report_predictions(predictions: Predictions, classes: Sequence[str]) -> dict:
+def report_predictions(predictions: Predictions, classes: Sequence[str]) -> dict[str, Any]:
     """Every figure of one fold or of the pool: metrics and the Table 2 / 3 analogues."""
     n = len(classes)
     y = predictions.y
@@ -496,7 +498,7 @@ class FoldJob:
     train: list[Observation]
     test: list[Observation]
     models: tuple[str, ...]
-    params: dict
+    params: dict[str, Any]
     detector: str | None
     calibrate: bool
     seed: int
@@ -507,7 +509,9 @@ def _no_state() -> None:
     return None
 
 
-def evaluate_fold(_: None, job: FoldJob) -> dict[str, tuple[Predictions, dict, dict]]:
+def evaluate_fold(
+    _: None, job: FoldJob
+) -> dict[str, tuple[Predictions, dict[str, Any], dict[str, Any]]]:
     """Fit every model on one fold's training observations and predict its test ones.
 
     Returns
@@ -541,7 +545,7 @@ def run_evaluation(
     model_params: Mapping[str, object] | None = None,
     workers: int = 1,
     scheduler: str | None = None,
-) -> dict[str, tuple[dict, Predictions]]:
+) -> dict[str, tuple[dict[str, Any], Predictions]]:
     """Fit and evaluate each model on every fold; report each fold and the pool.
 
     The folds run one after another, or on ``workers`` processes, or on a Dask cluster
@@ -595,8 +599,8 @@ def run_evaluation(
         return [observed[s.id] for s in scenes]
 
     parts: dict[str, list[Predictions]] = {name: [] for name in models}
-    fold_reports: dict[str, list[dict]] = {name: [] for name in models}
-    description: dict[str, dict] = {}
+    fold_reports: dict[str, list[dict[str, Any]]] = {name: [] for name in models}
+    description: dict[str, dict[str, Any]] = {}
     if calibrate and detector is None:
         raise ValueError("calibration needs a --detector to calibrate to")
     # Observed here, once a scene; the folds then run anywhere (pqsr.core.parallel), in order.

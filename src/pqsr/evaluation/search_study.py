@@ -11,6 +11,7 @@ desks' tables.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +31,7 @@ def search_study(
     classes: Sequence[str] = PAPER_CLASSES,
     resolution: float = 0.02,
     progress: Callable[[Fold], None] | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """Search-area fractions and log-densities of every model and baseline, pooled over folds.
 
     Returns
@@ -75,8 +76,8 @@ def search_study(
     }
 
 
-def _summary(rows: Sequence[tuple[str, float, float]]) -> dict:
-    def stats(chosen: Sequence[tuple[str, float, float]]) -> dict:
+def _summary(rows: Sequence[tuple[str, float, float]]) -> dict[str, Any]:
+    def stats(chosen: Sequence[tuple[str, float, float]]) -> dict[str, Any]:
         fractions = np.array([r[1] for r in chosen])
         logs = np.array([r[2] for r in chosen])
         finite = logs[np.isfinite(logs)]

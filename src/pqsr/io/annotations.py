@@ -15,6 +15,7 @@ import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -153,7 +154,9 @@ def _unique_id(name: str, taken: dict[str, int]) -> str:
             return candidate
 
 
-def _numbers(values: Mapping[str, object], keys: Sequence[str], where: str, path: Path) -> dict:
+def _numbers(
+    values: Mapping[str, object], keys: Sequence[str], where: str, path: Path
+) -> dict[str, Any]:
     out = {}
     for key in keys:
         if key not in values:
@@ -173,7 +176,7 @@ _DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infi
 
 
 def _convert_rows(
-    rows: Iterable[tuple[str, dict, dict, np.ndarray | None]],
+    rows: Iterable[tuple[str, dict[str, Any], dict[str, Any], np.ndarray | None]],
     scene_id: str,
     class_map: Mapping[str, str] | None,
 ) -> list[SceneObject]:
@@ -257,7 +260,9 @@ def _child_text(element: ET.Element, tag: str, where: str, path: Path) -> str:
     return child.text.strip()
 
 
-def _xml_numbers(element: ET.Element | None, keys: Sequence[str], where: str, path: Path) -> dict:
+def _xml_numbers(
+    element: ET.Element | None, keys: Sequence[str], where: str, path: Path
+) -> dict[str, Any]:
     if element is None:
         raise DataFileError(path, f"{where}: missing element")
     return _numbers({k: _child_text(element, k, where, path) for k in keys}, keys, where, path)

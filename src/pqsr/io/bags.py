@@ -267,7 +267,7 @@ def _one_line(error: BaseException) -> str:
 
 def write_bag(
     path: str | Path,
-    frames: Iterator[tuple[np.ndarray, np.ndarray | None, int, int]] | list,
+    frames: Iterator[tuple[np.ndarray, np.ndarray | None, int, int]] | list[Any],
     topic: str = "/camera/depth/points",
     frame_id: str = "camera_depth_optical_frame",
     ros: int = 2,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -162,7 +163,9 @@ def _one_line(error: Exception, limit: int = 160) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _parse(path: Path, kind: str, parse) -> tuple[np.ndarray, int, int, int]:
+def _parse(
+    path: Path, kind: str, parse: Callable[[io.BytesIO], tuple[np.ndarray, int, int, int]]
+) -> tuple[np.ndarray, int, int, int]:
     """Read a file and parse it with a library; any failure names the file and the problem.
 
     ``parse(buffer)`` returns (structured points, declared point count, width, height).
@@ -267,11 +270,11 @@ def read_pcd(path: str | Path) -> PointCloud:
     DataFileError
         If the file is missing, malformed or truncated.
     """
-    import pypcd4
+    from pypcd4 import pypcd4
 
-    def parse(buffer):
-        check_pcd_header(buffer.getvalue(), path)
-        cloud = pypcd4.PointCloud.from_fileobj(buffer)
+    def parse(buffer: io.BytesIO) -> tuple[np.ndarray, int, int, int]:
+        check_pcd_header(buffer.getvalue(), Path(path))
+        cloud = pypcd4.PointCloud.from_fileobj(buffer)  # type: ignore[arg-type]  # any binary file
         meta = cloud.metadata
         sensor.extend(float(v) for v in tuple(meta.viewpoint)[:7])
         return cloud.pc_data, meta.points, int(meta.width), int(meta.height)
@@ -297,7 +300,7 @@ def read_ply(path: str | Path) -> PointCloud:
     """
     import plyfile
 
-    def parse(buffer):
+    def parse(buffer: io.BytesIO) -> tuple[np.ndarray, int, int, int]:
         ply = plyfile.PlyData.read(buffer)
         if "vertex" not in [element.name for element in ply.elements]:
             raise ValueError("no 'vertex' element")
@@ -362,7 +365,7 @@ def write_pcd_arrays(
         PCD's VIEWPOINT: sensor position and orientation quaternion (w, x, y, z).
     encoding : {"binary", "ascii", "binary_compressed"}
     """
-    import pypcd4
+    from pypcd4 import pypcd4
 
     choices = {
         "binary": pypcd4.Encoding.BINARY,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import TypeGuard
+from typing import Any, TypeGuard
 
 from ..errors import DataFileError
 
@@ -70,7 +70,7 @@ def check_header(
     what: str,
     again: str,
     hint: str = "",
-) -> dict:
+) -> dict[str, Any]:
     """The first check of every file pqsr writes: its ``format`` name and ``format_version``.
 
     Parameters

@@ -13,7 +13,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar, Protocol, cast
 
 import numpy as np
 
@@ -50,7 +50,7 @@ def read_probabilities(path: str | Path, scene: Scene, classes: Sequence[str]) -
 
 
 def probability_rows(
-    data: dict, scene: Scene, classes: Sequence[str], path: str | Path
+    data: dict[str, Any], scene: Scene, classes: Sequence[str], path: str | Path
 ) -> np.ndarray:
     """One scene's ``{object id: {class: probability}}`` as a ``(k, C)`` matrix (see
     :func:`read_probabilities`); errors name ``path``."""
@@ -103,7 +103,7 @@ def probability_rows(
             stacklevel=2,
         )
     P /= P.max(axis=1, keepdims=True)  # scores as large as 1e308 sum without overflow
-    return P / P.sum(axis=1, keepdims=True)
+    return cast("np.ndarray", P / P.sum(axis=1, keepdims=True))
 
 
 class Reranker(Protocol):

@@ -36,7 +36,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from sklearn.base import BaseEstimator
@@ -143,17 +143,17 @@ def scored_scene(item: Observation) -> Scene:
 def normalised_log(P: np.ndarray) -> np.ndarray:
     """``log`` of rows normalised to 1, floored at 1e-12."""
     P = np.asarray(P, dtype=float)
-    return np.log(np.maximum(P / P.sum(axis=1, keepdims=True), LOG_FLOOR))
+    return cast("np.ndarray", np.log(np.maximum(P / P.sum(axis=1, keepdims=True), LOG_FLOOR)))
 
 
 def softmax(logits: np.ndarray) -> np.ndarray:
     """Rows of ``exp(logits)`` normalised to 1."""
     logits = logits - logits.max(axis=1, keepdims=True)
     out = np.exp(logits)
-    return out / out.sum(axis=1, keepdims=True)
+    return cast("np.ndarray", out / out.sum(axis=1, keepdims=True))
 
 
-class SceneModel(BaseEstimator):
+class SceneModel(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
     """Base of the complete models: see the module docstring.
 
     Subclasses set ``name``, implement ``fit`` (calling :meth:`_fit_common` and
@@ -204,7 +204,7 @@ class SceneModel(BaseEstimator):
             "objects_per_class": {c: int(n) for c, n in zip(classes, counts, strict=True)},
             "groups": sorted({o.group for o in items}),
         }
-        self.calibration_: dict | None = None
+        self.calibration_: dict[str, Any] | None = None
         return classes
 
     def _inner_perceptions(
@@ -222,7 +222,7 @@ class SceneModel(BaseEstimator):
         return out
 
     def _fit_unknown(
-        self, items: Sequence[Observation], perception: FeatureClassifier, inner: Mapping
+        self, items: Sequence[Observation], perception: FeatureClassifier, inner: Mapping[str, Any]
     ) -> None:
         """The Unknown threshold: a quantile of out-of-desk scores of the training objects."""
         scores = []
@@ -277,7 +277,7 @@ class SceneModel(BaseEstimator):
         self._check_fitted()
         if not len(features):
             return np.zeros(0)
-        return self.perception_.log_likelihood(features).max(axis=1)
+        return cast("np.ndarray", self.perception_.log_likelihood(features).max(axis=1))
 
     def unknown(self, item: Observation) -> np.ndarray:
         """Which objects are unlike every known class: ndarray of bool, shape (k,)."""
@@ -500,7 +500,9 @@ class SceneModel(BaseEstimator):
             knowledge.relation_names_,
             references=Boxes.of(scene),
         )  # (R, n, C): each relation's class mass around each cell
-        return np.einsum("rnj,rj->n", weighted, knowledge.f_[:, k, :]) / len(weighted)
+        return cast(
+            "np.ndarray", np.einsum("rnj,rj->n", weighted, knowledge.f_[:, k, :]) / len(weighted)
+        )
 
     def predict_proba(self, item: Observation) -> np.ndarray:
         """The re-ranked distribution of every object: ndarray of shape (k, C), rows sum to 1."""
@@ -509,11 +511,11 @@ class SceneModel(BaseEstimator):
     def predict(self, item: Observation) -> np.ndarray:
         """The re-ranked label of every object: ndarray of str, shape (k,)."""
         after = self.predict_proba(item)
-        return np.array(self.classes_, dtype=object)[np.argmax(after, axis=1)]
+        return cast("np.ndarray", np.array(self.classes_, dtype=object)[np.argmax(after, axis=1)])
 
     # -- files -----------------------------------------------------------------------------
 
-    def to_dict(self, **provenance: Any) -> dict:
+    def to_dict(self, **provenance: Any) -> dict[str, Any]:
         """The fitted model as a JSON-ready mapping (the model file, version 1).
 
         ``provenance`` (for example ``front_end`` and ``sources``) is stored as given.
@@ -540,14 +542,14 @@ class SceneModel(BaseEstimator):
             **self._fitted_to_dict(),
         }
 
-    def _fitted_to_dict(self) -> dict:
+    def _fitted_to_dict(self) -> dict[str, Any]:
         raise NotImplementedError
 
-    def _fitted_from_dict(self, data: dict, path: Path) -> None:
+    def _fitted_from_dict(self, data: dict[str, Any], path: Path) -> None:
         raise NotImplementedError
 
     @classmethod
-    def from_dict(cls, data: dict, path: str | Path = "<model>") -> SceneModel:
+    def from_dict(cls, data: dict[str, Any], path: str | Path = "<model>") -> SceneModel:
         """Rebuild a model of this class from :meth:`to_dict` output (checked by
         :func:`pqsr.models.registry.load_model`, which also checks the format)."""
         path = Path(path)
@@ -593,7 +595,7 @@ class SceneModel(BaseEstimator):
         return model
 
 
-def check_format(data: object, path: str | Path) -> dict:
+def check_format(data: object, path: str | Path) -> dict[str, Any]:
     """The top level of a model file: format, version and the common fields.
 
     Raises

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 from sklearn.model_selection import GroupKFold
@@ -206,7 +207,7 @@ class LearnedModel(SceneModel):
     def _relation_params(self) -> RelationParams:
         return RelationParams() if self.relation_params is None else self.relation_params
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         """What the model is and what it chose, for the results."""
         context = getattr(self, "context_", None)
         chosen = (
@@ -411,7 +412,7 @@ class LearnedModel(SceneModel):
         objects with these measured features (k, n_features), the boosted context blended in."""
         P = np.asarray(P, dtype=float)
         if self.context_ is None:
-            return P / P.sum(axis=1, keepdims=True)
+            return cast("np.ndarray", P / P.sum(axis=1, keepdims=True))
         features = self._features(scene, P)
         Q = np.zeros((len(P), len(self.classes_)))
         Q[:, self.context_columns_] = self.context_.predict_proba(features)
@@ -503,8 +504,8 @@ class LearnedModel(SceneModel):
             field += relative[names.index(f"{name}(t, {reference})")] * values[r, :, 0]
         return FieldGrid(xs, xs, field.reshape(len(xs), len(xs)), extents)
 
-    def _fitted_to_dict(self) -> dict:
-        def context(model: ContextClassifier | None) -> dict | None:
+    def _fitted_to_dict(self) -> dict[str, Any]:
+        def context(model: ContextClassifier | None) -> dict[str, Any] | None:
             return None if model is None else model.to_dict()
 
         return {
@@ -520,7 +521,7 @@ class LearnedModel(SceneModel):
             "search": self.search_.to_dict(),
         }
 
-    def _fitted_from_dict(self, data: dict, path: Path) -> None:
+    def _fitted_from_dict(self, data: dict[str, Any], path: Path) -> None:
         n_classes = len(self.classes_)
         knowledge = SpatialKnowledge.from_dict(data["knowledge"], path)
         if knowledge.classes_ != self.classes_:
@@ -588,7 +589,7 @@ far context can push a class down (to ``log(floor / prior)``)."""
 def _log_ratio(Q: np.ndarray, prior: np.ndarray, floor: float) -> np.ndarray:
     """``log Q - log prior`` with ``Q`` floored at ``floor`` and renormalised: shape (n, C)."""
     Q = np.maximum(Q, floor)
-    return np.log(Q / Q.sum(axis=1, keepdims=True)) - np.log(prior)
+    return cast("np.ndarray", np.log(Q / Q.sum(axis=1, keepdims=True)) - np.log(prior))
 
 
 def _best_weight(prior: np.ndarray, Q: np.ndarray, y: np.ndarray) -> tuple[float, float]:

@@ -34,9 +34,9 @@ top-down spatial reasoning and bottom-up object class recognition for scene unde
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -140,9 +140,11 @@ class Mixture:
         z = np.einsum("mij,...mj->...mi", self._inverse_cholesky, centred)
         terms = self._log_norm - 0.5 * np.einsum("...mi,...mi->...m", z, z)
         top = terms.max(axis=-1, keepdims=True)
-        return (top + np.log(np.exp(terms - top).sum(axis=-1, keepdims=True)))[..., 0]
+        return cast(
+            "np.ndarray", (top + np.log(np.exp(terms - top).sum(axis=-1, keepdims=True)))[..., 0]
+        )
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "weights": self.weights.tolist(),
             "means": self.means.tolist(),
@@ -163,7 +165,7 @@ class Mixture:
 def pair_offsets(scene: Scene) -> np.ndarray:
     """``x[i, j]``: centre of object ``j`` minus centre of object ``i``, table frame: (k, k, 3)."""
     centres = np.array([o.centre for o in scene.objects], dtype=float).reshape(-1, 3)
-    return centres[None, :, :] - centres[:, None, :]
+    return cast("np.ndarray", centres[None, :, :] - centres[:, None, :])
 
 
 class MetricModel(SceneModel):
@@ -254,7 +256,7 @@ class MetricModel(SceneModel):
         ):
             raise ValueError(f"weight_grid must be numbers in [0, 1000]; got {grid!r}")
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         """What the model is and what it chose, for the results."""
         return {
             "name": self.name,
@@ -324,7 +326,9 @@ class MetricModel(SceneModel):
         both = (present.T.astype(float) @ present + 1.0) / (n + 2.0)
         return background, pairs, np.log(both) - np.log(np.outer(single, single))
 
-    def _choose_weight(self, items, inner) -> tuple[float, dict[float, float]]:
+    def _choose_weight(
+        self, items: Sequence[Observation], inner: Mapping[str, FeatureClassifier]
+    ) -> tuple[float, dict[float, float]]:
         """The weight of least log-loss, each object labelled alone: the training desks in
         ``INNER_FOLDS`` groups, each group's scenes perceived by a perception fitted without
         their desk and scored by pair mixtures fitted without the group."""
@@ -383,7 +387,7 @@ class MetricModel(SceneModel):
         b)`` with ``b`` the ``background`` share, in the order of ``pairs_``: shape (n, P)."""
         background = self.background_.log_density(x)
         ratio = np.exp(np.clip(self._pair_log_densities(x) - background[:, None], -50.0, 50.0))
-        return np.log((1.0 - self.background) * ratio + self.background)
+        return cast("np.ndarray", np.log((1.0 - self.background) * ratio + self.background))
 
     def _components(self) -> tuple[np.ndarray, ...]:
         """Every pair mixture's components stacked, for :meth:`_pair_log_densities`: sizes,
@@ -392,7 +396,7 @@ class MetricModel(SceneModel):
         Kept until ``pairs_`` is another table."""
         cached = getattr(self, "_stacked_components", None)
         if cached is not None and cached[0] is self.pairs_:
-            return cached[1]
+            return cast("tuple[np.ndarray, ...]", cached[1])
         mixtures = list(self.pairs_.values())
         sizes = np.array([len(m.weights) for m in mixtures])
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
@@ -433,7 +437,7 @@ class MetricModel(SceneModel):
 
     def _mean_field(self, scene: Scene, P: np.ndarray, weight: float) -> np.ndarray:
         """Each object's pair terms, its neighbours weighed by ``P``: (k, C)."""
-        return np.einsum("ijab,jb->ia", self._pairwise(scene, weight), P)
+        return cast("np.ndarray", np.einsum("ijab,jb->ia", self._pairwise(scene, weight), P))
 
     def _map_scores(
         self, scene: Scene, class_name: str, grid: TableGrid, P: np.ndarray
@@ -500,7 +504,7 @@ class MetricModel(SceneModel):
             after = self.label_jointly(item.scene, P)[1]
         return Recognition(P, after, after, self.unknown(item))
 
-    def _fitted_to_dict(self) -> dict:
+    def _fitted_to_dict(self) -> dict[str, Any]:
         return {
             "weight": self.weight_,
             "background": self.background_.to_dict(),
@@ -509,7 +513,7 @@ class MetricModel(SceneModel):
             "heights": self.heights_.tolist(),
         }
 
-    def _fitted_from_dict(self, data: dict, path: Path) -> None:
+    def _fitted_from_dict(self, data: dict[str, Any], path: Path) -> None:
         n_classes = len(self.classes_)
         weight = data["weight"]
         if not (_number(weight) and 0 <= weight <= 1e3):

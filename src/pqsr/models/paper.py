@@ -92,7 +92,7 @@ class PaperModel(SceneModel):
     def _relation_params(self) -> RelationParams:
         return RelationParams.paper() if self.relation_params is None else self.relation_params
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         """What the model is, for the results."""
         return {
             "name": self.name,
@@ -114,10 +114,10 @@ class PaperModel(SceneModel):
         self.knowledge_ = SpatialKnowledge(
             classes=classes,
             relation_params=self._relation_params(),
-            denominator=self.denominator,
-            smoothing=self.smoothing,  # type: ignore[arg-type]
-            reference=self.reference,
-            fi_floor=self.fi_floor,  # type: ignore[arg-type]
+            denominator=self.denominator,  # type: ignore[arg-type]
+            smoothing=self.smoothing,
+            reference=self.reference,  # type: ignore[arg-type]
+            fi_floor=self.fi_floor,
         ).fit(scored_scene(o) for o in items)
         self._fit_unknown(items, perception, self._inner_perceptions(items, _eq1))
         self.perception_ = perception
@@ -171,10 +171,10 @@ class PaperModel(SceneModel):
         self._check_fitted()
         return self.knowledge_.field_grid(relation, reference, target, half_width, resolution)
 
-    def _fitted_to_dict(self) -> dict:
+    def _fitted_to_dict(self) -> dict[str, Any]:
         return {"knowledge": self.knowledge_.to_dict()}
 
-    def _fitted_from_dict(self, data: dict, path: Path) -> None:
+    def _fitted_from_dict(self, data: dict[str, Any], path: Path) -> None:
         knowledge = SpatialKnowledge.from_dict(data["knowledge"], path)
         if knowledge.classes_ != self.classes_:
             raise ValueError("the knowledge's classes are not the model's")

@@ -47,6 +47,7 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -134,7 +135,7 @@ def _mixture_from(
     return _mixture(weights, means, covariances)
 
 
-class FeatureClassifier(ClassifierMixin, BaseEstimator):
+class FeatureClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
     """Per-feature likelihoods combined by Eq. 1 (or as naive Bayes).
 
     Parameters
@@ -368,18 +369,18 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             if weights.shape != (Z.shape[1],) or np.any(weights < 0) or weights.sum() <= 0:
                 expected = f"{Z.shape[1]} non-negative numbers, not all 0"
                 raise ValueError(f"weights must be {expected}; got {self.weights!r}")
-        return weights / weights.sum()
+        return cast("np.ndarray", weights / weights.sum())
 
     def _log_likelihoods(self, Z: np.ndarray) -> np.ndarray:
         """``log p(z_i | K)`` of shape (n, features, C)."""
         diff = Z[:, :, None] - self.theta_.T[None, :, :]
         var = self.var_.T[None, :, :]
-        return -0.5 * (np.log(2 * np.pi * var) + diff**2 / var)
+        return cast("np.ndarray", -0.5 * (np.log(2 * np.pi * var) + diff**2 / var))
 
     def _feature_posteriors(self, Z: np.ndarray) -> np.ndarray:
         """``P(K | z_i)`` of shape (n, features, C)."""
         joint = self._log_likelihoods(Z) + np.log(self.class_prior_)[None, None, :]
-        return np.exp(joint - logsumexp(joint, axis=2, keepdims=True))
+        return cast("np.ndarray", np.exp(joint - logsumexp(joint, axis=2, keepdims=True)))
 
     def log_likelihood(self, X: np.ndarray) -> np.ndarray:
         """Class-conditional log-density of each object's (log-)features: shape (n, C).
@@ -394,11 +395,11 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
             return self._joint_log_likelihood(Z)
         if self.combination == "mixture":
             return self._mixture_log_likelihood(Z)
-        return self._log_likelihoods(Z).sum(axis=1)
+        return cast("np.ndarray", self._log_likelihoods(Z).sum(axis=1))
 
     def predict_log_proba(self, X: np.ndarray) -> np.ndarray:
         """Log of :meth:`predict_proba`."""
-        return np.log(np.maximum(self.predict_proba(X), 1e-300))
+        return cast("np.ndarray", np.log(np.maximum(self.predict_proba(X), 1e-300)))
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
         """Class distribution of each object.
@@ -415,19 +416,19 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
         Z = self._transform(X)
         if self.combination in ("multivariate", "mixture"):
             joint = self.log_likelihood(X) + np.log(self.class_prior_)[None, :]
-            return np.exp(joint - logsumexp(joint, axis=1, keepdims=True))
+            return cast("np.ndarray", np.exp(joint - logsumexp(joint, axis=1, keepdims=True)))
         if self.combination == "mean":
             posteriors = self._feature_posteriors(Z)
             P = np.einsum("nfc,f->nc", posteriors, self.weights_)
-            return P / P.sum(axis=1, keepdims=True)
+            return cast("np.ndarray", P / P.sum(axis=1, keepdims=True))
         joint = np.einsum("nfc,f->nc", self._log_likelihoods(Z), self.weights_ * Z.shape[1])
         joint += np.log(self.class_prior_)[None, :]
-        return np.exp(joint - logsumexp(joint, axis=1, keepdims=True))
+        return cast("np.ndarray", np.exp(joint - logsumexp(joint, axis=1, keepdims=True)))
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Most probable class of each object: ndarray of shape (n,)."""
         best = np.argmax(self.predict_proba(X), axis=1)
-        return self.classes_[best]
+        return cast("np.ndarray", self.classes_[best])
 
     def probabilities_for(self, X: np.ndarray, classes: Sequence[str]) -> np.ndarray:
         """:meth:`predict_proba` with columns in the order of ``classes``.
@@ -455,7 +456,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):
 
     # -- files ----------------------------------------------------------------------------
 
-    def to_dict(self, features: Sequence[str]) -> dict:
+    def to_dict(self, features: Sequence[str]) -> dict[str, Any]:
         """The fitted classifier and the names of its features as a JSON-ready mapping.
 
         Parameters

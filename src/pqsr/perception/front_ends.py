@@ -25,15 +25,16 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
 from ..core.classes import PAPER_CLASSES
-from ..core.scene import DEFAULT_GROUP, Scene, scene_group
+from ..core.scene import Scene, scene_group
+from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
 from ..segmentation.plane import SegmentationParams
 from .cloud_training import check_indices, match_segments
-from .features import BOX_FEATURES, CLOUD_FEATURES, DEFAULT_NOISE, box_features, scene_seed
+from .features import BOX_FEATURES, CLOUD_FEATURES, box_features, scene_seed
 from .segmented_cloud import TopView, segment_file
 
 Others = Literal["drop", "reference"]
@@ -78,7 +79,7 @@ class Observer(Protocol):
 
     def __call__(self, scene: Scene, /) -> Observation: ...
 
-    def describe(self) -> dict: ...
+    def describe(self) -> dict[str, Any]: ...
 
 
 def restrict(scene: Scene, classes: Sequence[str], others: Others) -> tuple[Scene, np.ndarray]:
@@ -198,7 +199,7 @@ class BoxObserver:
             scene, features, self.classes, self.others, self.group_pattern, self.features
         )
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         """The front end's settings, as written into results."""
         return {
             "front_end": self.front_end,
@@ -300,7 +301,7 @@ class CloudObserver:
             annotated.id,
         )
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         """The front end's settings, as written into results."""
         params = {k: list(v) if isinstance(v, tuple) else v for k, v in vars(self.params).items()}
         return {

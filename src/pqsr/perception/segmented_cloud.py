@@ -22,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -116,7 +116,7 @@ class SegmentedCloud:
         step = max(1, len(self.points_table) // max_points)
         return TopView(self.points_table[::step, :2].copy(), self.point_segments[::step].copy())
 
-    def to_document(self) -> dict:
+    def to_document(self) -> dict[str, Any]:
         """The segmentation as ``pqsr segment`` writes it (JSON-ready)."""
         segmentation = self.segmentation
         return {

@@ -25,13 +25,16 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..core.parallel import map_ordered
 from ..errors import DataFileError, PqsrError
 from ..io.bags import BagFrame, FrameError, is_bag, read_bag
 from ..io.clouds import PointCloud, read_cloud
 from ..segmentation.plane import SegmentationParams
+
+if TYPE_CHECKING:
+    from .recognizer import Recognizer
 
 CLOUD_SUFFIXES = (".pcd", ".ply")
 
@@ -119,7 +122,7 @@ def frames(
 
 def load_recognizer(
     model_file: bytes, source: str, params: SegmentationParams, seed: int, unknown: bool
-):
+) -> Recognizer:
     """A :class:`~pqsr.pipeline.recognizer.Recognizer` from a model file's bytes (each worker's
     setup: the bytes travel, not a path, so a cluster needs no shared file system for them)."""
     from ..errors import KnowledgeFileError
@@ -133,7 +136,7 @@ def load_recognizer(
     return recognizer
 
 
-def detect_frame(recognizer, frame: Frame) -> dict:
+def detect_frame(recognizer: Recognizer, frame: Frame) -> dict[str, Any]:
     """One frame's JSON line (see the module docstring); never raises for bad input."""
     head = {"source": frame.source, "frame": frame.frame, "stamp": frame.stamp}
     if frame.error is not None:
@@ -260,7 +263,7 @@ def detect_many(
     # A bad model file fails here, once, naming it; the serial loop uses this recognizer,
     # each worker loads its own from the same bytes.
     loaded = load_recognizer(model_file, str(model), params, seed, unknown)
-    done_before: set = set()
+    done_before: set[Any] = set()
     regular = out.is_file() or not out.exists()  # a FIFO or /dev/stdout is written as a stream
     if regular and out.exists() and not resume:
         raise DataFileError(out, "exists; give --resume to continue it, or another --out")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -68,7 +69,7 @@ class Detection:
             for i, unknown in zip(best, self.unknown[1:], strict=True)
         ]
 
-    def to_document(self) -> dict:
+    def to_document(self) -> dict[str, Any]:
         """``pqsr detect``'s JSON: the segmentation, and per segment both distributions, the
         labels and whether it is Unknown."""
         document = self.segmented.to_document()

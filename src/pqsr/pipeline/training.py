@@ -14,12 +14,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from ..core.classes import choose_classes
-from ..core.scene import DEFAULT_GROUP, TABLE_CLASS, Scene
+from ..core.scene import TABLE_CLASS, Scene
+from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
 from ..errors import DataFileError
 from ..io.annotations import load_scenes
 from ..io.files import read_json
@@ -27,7 +28,6 @@ from ..io.probabilities import probability_rows
 from ..models.base import SceneModel
 from ..models.registry import make_model
 from ..perception.cloud_training import cloud_of
-from ..perception.features import DEFAULT_NOISE
 from ..perception.front_ends import BoxObserver, CloudObserver, Observer, Others
 from ..segmentation.plane import SegmentationParams
 
@@ -55,7 +55,7 @@ def train_model(
     params: SegmentationParams | None = None,
     class_map: Mapping[str, str] | None = None,
     **model_params: object,
-) -> tuple[SceneModel, dict]:
+) -> tuple[SceneModel, dict[str, Any]]:
     """Fit a complete model on every scene of ``sources``.
 
     Parameters
@@ -104,7 +104,9 @@ def train_model(
     return estimator, {"front_end": observer.describe(), "sources": [str(s) for s in sources]}
 
 
-def calibrate_from_files(model: SceneModel, scenes: Sequence[Scene], probs: str | Path) -> dict:
+def calibrate_from_files(
+    model: SceneModel, scenes: Sequence[Scene], probs: str | Path
+) -> dict[str, Any]:
     """Calibrate ``model`` to a detector from its outputs on held-out labelled scenes.
 
     Parameters

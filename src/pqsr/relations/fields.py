@@ -28,7 +28,7 @@ the origin, a target of its class's typical size placed at every point of a top-
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 
@@ -73,7 +73,7 @@ def check_probabilities(probabilities: np.ndarray, n_objects: int, n_classes: in
     if np.any(totals <= 0):
         rows = np.flatnonzero(totals[:, 0] <= 0).tolist()
         raise ValueError(f"probability rows {rows} sum to 0; every object needs a distribution")
-    return P / totals
+    return cast("np.ndarray", P / totals)
 
 
 def reference_distribution(P: np.ndarray, mode: ReferenceMode = "soft") -> np.ndarray:
@@ -141,7 +141,7 @@ def field_intensity_from_expected(expected: np.ndarray, f: np.ndarray) -> np.nda
     -------
     ndarray of shape (k, C)
     """
-    return np.einsum("rtj,rkj->tk", expected, f) / expected.shape[0]
+    return cast("np.ndarray", np.einsum("rtj,rkj->tk", expected, f) / expected.shape[0])
 
 
 def rerank_scores(
@@ -164,7 +164,7 @@ def rerank_scores(
     if not 0.0 <= fi_floor <= 1.0:
         raise ValueError(f"fi_floor must be in [0, 1]; got {fi_floor!r}")
     floor = fi_floor * intensity.max(axis=1, keepdims=True)
-    return probabilities * np.maximum(intensity, floor)
+    return cast("np.ndarray", probabilities * np.maximum(intensity, floor))
 
 
 def normalise_scores(scores: np.ndarray, probabilities: np.ndarray) -> np.ndarray:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -389,7 +389,7 @@ class SpatialKnowledge:
 
     # -- files ----------------------------------------------------------------------------
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The knowledge as a JSON-ready mapping (the file format, version 1)."""
         self._check_fitted()
         return {

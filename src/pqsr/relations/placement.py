@@ -32,6 +32,8 @@ the object (forward and left, at 20 cm), which says *which side* its neighbours 
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from ..core.scene import TABLE_CLASS, Scene, table_height
@@ -100,7 +102,7 @@ def _distance_inside(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     lengths = np.linalg.norm(edges, axis=1)
     keep = lengths > 1e-12
     if not keep.any():
-        return -np.linalg.norm(points - polygon[0], axis=1)
+        return cast("np.ndarray", -np.linalg.norm(points - polygon[0], axis=1))
     edges, starts, lengths = edges[keep], polygon[keep], lengths[keep]
     normals = np.column_stack([-edges[:, 1], edges[:, 0]]) / lengths[:, None]
     area = np.sum(
@@ -109,7 +111,7 @@ def _distance_inside(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     if area < 0:  # clockwise: the left normals point out
         normals = -normals
     distances = np.einsum("nmd,md->nm", points[:, None, :] - starts[None, :, :], normals)
-    return distances.min(axis=1)
+    return cast("np.ndarray", distances.min(axis=1))
 
 
 def neighbour_masses(scene: Scene, probabilities: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, fields
 from functools import cached_property
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, cast
 
 import numpy as np
 
@@ -179,7 +179,7 @@ def normalise(
     np.copyto(degree, 0.0, where=degree > 1.0)
     if holds is not None:
         degree *= holds
-    return degree
+    return cast("np.ndarray", degree)
 
 
 class PairGeometry:
@@ -242,7 +242,7 @@ class PairGeometry:
         else:
             combined *= self.params.k_near**2 / 2.0  # v^2 = d^2 / (k^2 A / 2)
         np.divide(squared, combined, out=squared)
-        return np.sqrt(squared, out=squared)
+        return cast("np.ndarray", np.sqrt(squared, out=squared))
 
     @cached_property
     def near_degree(self) -> np.ndarray:
@@ -256,7 +256,7 @@ class PairGeometry:
         half = self.references.extents[:, :2] / 2.0
         inside = np.abs(x) <= half[:, 0]
         inside &= np.abs(y) <= half[:, 1]
-        return inside
+        return cast("np.ndarray", inside)
 
     @cached_property
     def over_face(self) -> np.ndarray:
@@ -274,8 +274,9 @@ class PairGeometry:
         alpha = x + gamma * axes[:, 2, 0]
         eta = y + gamma * axes[:, 2, 1]
         half = self.references.extents[:, :2] / 2.0
-        return (
-            (np.abs(alpha) <= half[:, 0]) & (np.abs(eta) <= half[:, 1]) & (gamma < 0.0) & crossable
+        return cast(
+            "np.ndarray",
+            (np.abs(alpha) <= half[:, 0]) & (np.abs(eta) <= half[:, 1]) & (gamma < 0.0) & crossable,
         )
 
     @cached_property
@@ -288,7 +289,7 @@ class PairGeometry:
             )
         scale = np.add.outer(self.targets.extents[:, 0], width_s)
         scale *= self.params.xi / 2.0
-        return scale
+        return cast("np.ndarray", scale)
 
     def separation(self, axis: int) -> np.ndarray:
         """``(c_o t_p) - (c_o s_p)`` along a viewer axis (0 forward, 1 left)."""
@@ -298,7 +299,7 @@ class PairGeometry:
             cache[axis] = np.subtract.outer(
                 self.targets.centres @ direction, self.references.centres @ direction
             )
-        return cache[axis]
+        return cast("np.ndarray", cache[axis])
 
     def projective_degree(self, axis: int) -> np.ndarray:
         """Eq. 14's degree for the separation along ``axis``, before its side is chosen."""
@@ -307,7 +308,7 @@ class PairGeometry:
             v = np.abs(self.separation(axis))
             v /= self.projective_scale
             cache[axis] = normalise(v, out=v)
-        return cache[axis]
+        return cast("np.ndarray", cache[axis])
 
 
 def near(pairs: PairGeometry) -> np.ndarray:
@@ -317,7 +318,7 @@ def near(pairs: PairGeometry) -> np.ndarray:
 
 def above(pairs: PairGeometry) -> np.ndarray:
     """Degree to which each target is above each reference (Eq. 10-11, over its face)."""
-    return pairs.near_degree * pairs.over_face
+    return cast("np.ndarray", pairs.near_degree * pairs.over_face)
 
 
 def on(pairs: PairGeometry) -> np.ndarray:
@@ -590,7 +591,7 @@ class RelationValues:
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
-            return self.values[self.names.index(name)]
+            return cast("np.ndarray", self.values[self.names.index(name)])
         except ValueError:
             raise KeyError(f"no relation {name!r}; have {list(self.names)}") from None
 

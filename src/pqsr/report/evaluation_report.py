@@ -7,7 +7,7 @@ import platform
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -38,13 +38,15 @@ def versions() -> dict[str, str]:
     }
 
 
-def evaluation_schema() -> dict:
+def evaluation_schema() -> dict[str, Any]:
     """The JSON Schema of :func:`evaluation_document`'s output (shipped with the package)."""
     text = resources.files("pqsr").joinpath("schemas/evaluation.schema.json").read_text("utf-8")
-    return json.loads(text)
+    return cast("dict[str, Any]", json.loads(text))
 
 
-def evaluation_document(results: Mapping[str, tuple[dict, object]], split: dict) -> dict:
+def evaluation_document(
+    results: Mapping[str, tuple[dict[str, Any], object]], split: dict[str, Any]
+) -> dict[str, Any]:
     """The ``--json`` document: schema tag, the first model's pooled figures at the top level,
     every model's under ``models`` when there are several, the split and the versions."""
     names = list(results)
@@ -61,8 +63,8 @@ def evaluation_document(results: Mapping[str, tuple[dict, object]], split: dict)
 
 
 def write_evaluation(
-    results: dict,
-    split: dict,
+    results: dict[str, Any],
+    split: dict[str, Any],
     folds: Sequence[Fold],
     observer: Observer,
     json_path: str | Path | None = None,
@@ -86,7 +88,14 @@ def write_evaluation(
         return written + _write_evaluation(results, split, folds, observer, json_path, report_dir)
 
 
-def _write_evaluation(results, split, folds, observer, json_path, report_dir) -> list[Path]:
+def _write_evaluation(
+    results: dict[str, Any],
+    split: dict[str, Any],
+    folds: Sequence[Fold],
+    observer: Observer,
+    json_path: str | Path | None,
+    report_dir: str | Path | None,
+) -> list[Path]:
     written: list[Path] = []
     if json_path is not None:
         write_json(json_path, evaluation_document(results, split))
@@ -118,7 +127,7 @@ PREDICTION_COLUMNS: tuple[str, ...] = (
 answer of perception alone and with context, and the probability each gave the true class."""
 
 
-def predictions_csv(results: Mapping[str, tuple[dict, Predictions]]) -> str:
+def predictions_csv(results: Mapping[str, tuple[dict[str, Any], Predictions]]) -> str:
     """Every evaluated object's answers, one CSV row per model, fold and object.
 
     Parameters
@@ -220,7 +229,7 @@ def _image(path: Path) -> str:
     return f'<img alt="{path.stem}" src="data:image/png;base64,{data}">'
 
 
-def _html_table(table, classes: Sequence[str], digits: int) -> str:
+def _html_table(table: Any, classes: Sequence[str], digits: int) -> str:
     import html
 
     from ..evaluation.runs import column_best
@@ -240,8 +249,8 @@ def _html_table(table, classes: Sequence[str], digits: int) -> str:
 
 def write_html_report(
     path: str | Path,
-    results: dict,
-    split: dict,
+    results: dict[str, Any],
+    split: dict[str, Any],
     figures: ReportFigures,
     pictures: dict[str, list[Path]],
     missed: int | None = None,
@@ -379,7 +388,7 @@ def write_html_report(
     return path
 
 
-def _title(split: dict) -> str:
+def _title(split: dict[str, Any]) -> str:
     return {
         "demo": "pqsr demo: the paper's experiment on simulated Kinect V2 desks",
         "desk": "pqsr evaluation: leave one desk out",
@@ -388,7 +397,7 @@ def _title(split: dict) -> str:
     }.get(split.get("kind", ""), "pqsr evaluation")
 
 
-def _what_was_run(split: dict, missed: int | None) -> str:
+def _what_was_run(split: dict[str, Any], missed: int | None) -> str:
     import html
 
     kind = split.get("kind")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -67,7 +68,7 @@ class ReportFigures:
 
 
 def report_figures(
-    results: Mapping[str, tuple[dict, Predictions]],
+    results: Mapping[str, tuple[dict[str, Any], Predictions]],
     folds: Sequence[Fold],
     observer: Observer,
 ) -> ReportFigures:

@@ -12,6 +12,7 @@ import io
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -71,7 +72,7 @@ def segmentation_figure(
     return SceneFigure(scene, captions, [False] * len(scene), view, note)
 
 
-def _pyplot():
+def _pyplot() -> Any:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -80,7 +81,7 @@ def _pyplot():
     return plt
 
 
-def _save(figure, path: str | Path) -> Path:
+def _save(figure: Any, path: str | Path) -> Path:
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
     _pyplot().close(figure)
@@ -375,7 +376,7 @@ def plot_search_map(
     return _save(figure, path)
 
 
-def plot_study(study: dict, path: str | Path) -> Path:
+def plot_study(study: dict[str, Any], path: str | Path) -> Path:
     """Accuracy and log-loss of each model against training desks and box noise
     (:func:`pqsr.evaluation.model_study.model_study`'s result): a 2 x 2 figure; solid lines with
     context, dashed perception alone."""

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
 
@@ -54,10 +55,10 @@ class SearchMap:
     free: np.ndarray
     resolution: float
 
-    def peaks(self, n: int = 3, separation: float = 0.1) -> list[dict]:
+    def peaks(self, n: int = 3, separation: float = 0.1) -> list[dict[str, Any]]:
         """The ``n`` highest cells at least ``separation`` metres apart: ``{"x", "y", "p"}``."""
         order = np.argsort(-self.density, axis=None, kind="stable")
-        chosen: list[dict] = []
+        chosen: list[dict[str, Any]] = []
         gx, gy = np.meshgrid(self.x, self.y)
         for flat in order:
             if len(chosen) == n or self.density.flat[flat] <= 0:
@@ -75,7 +76,7 @@ class SearchMap:
             return iy, ix
         return None
 
-    def to_dict(self, peaks: int = 3) -> dict:
+    def to_dict(self, peaks: int = 3) -> dict[str, Any]:
         """JSON-ready: the grid, the density and the top peaks."""
         return {
             "class": self.class_name,
@@ -237,7 +238,7 @@ class PositionPrior:
         key = (class_name, round(resolution, 6))
         if key not in cache:
             cache[key] = _DensityImage.of(seen, self.bandwidth, resolution)
-        return cache[key].at(points)
+        return cast("np.ndarray", cache[key].at(points))
 
     def where(self, scene: Scene, class_name: str, resolution: float = 0.02) -> SearchMap:
         """The prior's map over this scene's free table."""
@@ -316,7 +317,7 @@ class OffsetModel:
             image = self._image((class_name, str(obj.label)), resolution)
             if image is not None:
                 logs += self.exponent_ * np.log(image.at(points - obj.centre[:2]) + FLOOR)
-        return np.exp(logs - logs.max()) if len(logs) else logs
+        return cast("np.ndarray", np.exp(logs - logs.max()) if len(logs) else logs)
 
     def _image(self, pair: tuple[str, str], resolution: float) -> _DensityImage | None:
         cache = self.__dict__.setdefault("_images", {})
@@ -326,9 +327,9 @@ class OffsetModel:
             cache[key] = (
                 None if data is None else _DensityImage.of(data, self.bandwidths_[pair], resolution)
             )
-        return cache[key]
+        return cast("_DensityImage | None", cache[key])
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
         return {
             "exponent": self.exponent_,
@@ -408,7 +409,9 @@ def _points(value: object) -> np.ndarray:
     return array
 
 
-def _offsets(scenes: Sequence[Scene]) -> tuple[dict, dict]:
+def _offsets(
+    scenes: Sequence[Scene],
+) -> tuple[dict[tuple[str, str], np.ndarray], dict[tuple[str, str], float]]:
     found: dict[tuple[str, str], list[np.ndarray]] = {}
     for scene in scenes:
         labelled = [o for o in scene.objects if o.label is not None and o.label != TABLE_CLASS]

@@ -52,6 +52,7 @@ model, and ``T_table_cloud``, the transform taking cloud points into the table f
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any, cast
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -104,7 +105,7 @@ class Segmentation:
 
     def to_table(self, points: np.ndarray) -> np.ndarray:
         """Cloud points (n, 3) in the table frame."""
-        return points @ self.T_table_cloud[:3, :3].T + self.T_table_cloud[:3, 3]
+        return cast("np.ndarray", points @ self.T_table_cloud[:3, :3].T + self.T_table_cloud[:3, 3])
 
 
 def over_table(
@@ -141,13 +142,14 @@ def over_table(
     else:
         least = np.maximum(MIN_HEIGHT, 3.0 * depth_noise(distance))
     z = points_table[:, 2]
-    return (
+    return cast(
+        "np.ndarray",
         (z > least)
         & (z < params.max_height)
         & (points_table[:, 0] > -params.margin)
         & (points_table[:, 0] < table_size[0] + params.margin)
         & (points_table[:, 1] > -params.margin)
-        & (points_table[:, 1] < table_size[1] + params.margin)
+        & (points_table[:, 1] < table_size[1] + params.margin),
     )
 
 
@@ -212,7 +214,7 @@ def cluster_objects(
 
 
 def _grow_regions(
-    graph, colour: np.ndarray, weight: np.ndarray, params: SegmentationParams
+    graph: Any, colour: np.ndarray, weight: np.ndarray, params: SegmentationParams
 ) -> np.ndarray:
     """Colour region growing over the voxel graph (CSR adjacency); returns a region per voxel."""
     n = len(colour)

@@ -9,6 +9,7 @@ dominant plane orientation of the cloud facing the sensor; the support plane
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import cast
 
 import numpy as np
 
@@ -111,7 +112,7 @@ class Plane:
 
     def height(self, points: np.ndarray) -> np.ndarray:
         """Signed distance of points above the plane: ndarray of shape (n,)."""
-        return points @ self.normal + self.offset
+        return cast("np.ndarray", points @ self.normal + self.offset)
 
     @property
     def model(self) -> tuple[float, float, float, float]:
@@ -205,7 +206,7 @@ def _largest_patch(
         return inliers
     patch_of = patches[cells[:, 0], cells[:, 1]]
     largest = np.bincount(patch_of)[1:].argmax() + 1
-    return inliers[patch_of == largest]
+    return cast("np.ndarray", inliers[patch_of == largest])
 
 
 def find_support_plane(
@@ -445,7 +446,7 @@ def rough_up(cloud: PointCloud, grid: bool) -> np.ndarray | None:
     turn = cloud.sensor_orientation
     # The identity is every file's default orientation, so it says nothing.
     if turn is not None and not np.allclose(np.abs(turn), (1.0, 0.0, 0.0, 0.0)):
-        return quaternion_matrix(turn) @ OPTICAL_UP
+        return cast("np.ndarray | None", quaternion_matrix(turn) @ OPTICAL_UP)
     if grid and not position:
         return OPTICAL_UP
     return None

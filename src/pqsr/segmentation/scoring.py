@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +37,7 @@ def read_point_labels(path: str | Path) -> np.ndarray:
     """
     import io
 
-    import pypcd4
+    from pypcd4 import pypcd4
 
     from ..io.clouds import check_pcd_header
     from ..io.files import read_bytes
@@ -93,7 +94,7 @@ class SegmentationScore:
     def found_fraction(self) -> float:
         return float(np.mean([p.found for p in self.parts])) if self.parts else float("nan")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "n_segments": self.n_segments,
             "n_parts": len(self.parts),

@@ -39,6 +39,8 @@ over a range around each of them rather than at one point; see the README.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from scipy import ndimage
 from scipy.sparse import coo_matrix
@@ -62,7 +64,7 @@ def step_limit(distance: np.ndarray, angle: float) -> np.ndarray:
     angle`` each: a surface seen at up to about 75 degrees) plus three standard deviations of
     the depth noise on each of the two pixels."""
     distance = np.asarray(distance, dtype=float)
-    return 4.0 * angle * distance + 3.0 * np.sqrt(2.0) * depth_noise(distance)
+    return cast("np.ndarray", 4.0 * angle * distance + 3.0 * np.sqrt(2.0) * depth_noise(distance))
 
 
 def pixel_angle(points: np.ndarray, sensor: np.ndarray) -> float:
@@ -126,7 +128,10 @@ def least_eigenvectors(matrices: np.ndarray) -> np.ndarray:
         lengths = np.sqrt(np.einsum("pcn,pcn->pn", candidates, candidates))
         best = np.argmax(lengths, axis=0)
         columns = np.arange(len(a))
-        return (candidates[best, :, columns] / lengths[best, columns][:, None]).reshape(-1, 3)
+        return cast(
+            "np.ndarray",
+            (candidates[best, :, columns] / lengths[best, columns][:, None]).reshape(-1, 3),
+        )
 
 
 def grid_normals(
@@ -156,7 +161,7 @@ def grid_normals(
     local = np.where(mask[..., None], points - centre, 0.0)  # centred: sums stay accurate
 
     def box(values: np.ndarray) -> np.ndarray:
-        return ndimage.uniform_filter(values, size, mode="constant")
+        return cast("np.ndarray", ndimage.uniform_filter(values, size, mode="constant"))
 
     count = box(weight)[mask]
     usable = count * size * size >= 2.5  # at least three pixels in the window
@@ -177,7 +182,7 @@ def grid_normals(
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Dot products along the last axis of two (h, w, 3) arrays."""
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+    return cast("np.ndarray", a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2])
 
 
 def fold_pixels(

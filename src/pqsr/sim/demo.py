@@ -16,9 +16,10 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..core.classes import PAPER_CLASSES
-from ..core.scene import DEFAULT_GROUP
+from ..defaults import DEFAULT_GROUP
 from ..errors import DataFileError
 from ..evaluation.runs import explicit_fold, run_evaluation
 from ..io.annotations import load_scenes
@@ -35,7 +36,10 @@ LOCK = ".pqsr-demo.lock"
 
 
 def ensure_scenes(
-    folder: Path, n_scenes: int = N_SCENES, seed: int = 0, progress: Callable | None = None
+    folder: Path,
+    n_scenes: int = N_SCENES,
+    seed: int = 0,
+    progress: Callable[..., Any] | None = None,
 ) -> list[Path]:
     """The annotation files of the demo's scenes, generated unless the folder already holds
     exactly the same set.
@@ -85,7 +89,7 @@ def ensure_scenes(
     return files
 
 
-def _read_manifest(path: Path) -> dict | None:
+def _read_manifest(path: Path) -> dict[str, Any] | None:
     try:
         recorded = json.loads(path.read_bytes())
     except (OSError, ValueError, RecursionError):
@@ -150,9 +154,9 @@ class DemoResult:
         ``results.json`` and ``report.html``.
     """
 
-    results: dict
-    split: dict
-    document: dict
+    results: dict[str, Any]
+    split: dict[str, Any]
+    document: dict[str, Any]
     missed: int
     written: list[Path]
 
@@ -188,7 +192,16 @@ def run_demo(
         return _run(folder, scene_folder, models, n_scenes, n_train, seed, generated, segmented)
 
 
-def _run(folder, scene_folder, models, n_scenes, n_train, seed, generated, segmented):
+def _run(
+    folder: Path,
+    scene_folder: Path,
+    models: Sequence[str],
+    n_scenes: int,
+    n_train: int,
+    seed: int,
+    generated: Callable[..., Any] | None,
+    segmented: Callable[..., Any] | None,
+) -> DemoResult:
     files = ensure_scenes(scene_folder, n_scenes, seed, generated)
     scenes = load_scenes(files)
     clouds = {s.id: Path(f).with_suffix(".pcd") for s, f in zip(scenes, files, strict=True)}

@@ -24,8 +24,10 @@ of them), and at random (1 %); each point has its surface's colour, shaded by th
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -35,6 +37,8 @@ from ..core.scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, plane_patch
 WIDTH, HEIGHT = 512, 424
 FOV_X, FOV_Y = np.deg2rad(70.6), np.deg2rad(60.0)
 MIN_RANGE, MAX_RANGE = 0.5, 4.5
+Vector = Sequence[float] | np.ndarray
+"""A point or a size: three numbers, or an array of them."""
 GRAZING = np.cos(np.deg2rad(80.0))
 EDGE_JUMP = 0.03
 
@@ -126,7 +130,9 @@ class Desk:
     objects: list[tuple[str, np.ndarray, float, np.ndarray]] = field(default_factory=list)
     primitives: list[Primitive] = field(default_factory=list)
 
-    def add(self, name: str, centre, yaw: float, extents, parts: list[Primitive]) -> None:
+    def add(
+        self, name: str, centre: Vector, yaw: float, extents: Vector, parts: list[Primitive]
+    ) -> None:
         """An annotated object (name, box centre, yaw, box extents) and its solids."""
         index = len(self.objects)
         self.objects.append((name, np.asarray(centre, float), float(yaw), np.asarray(extents)))
@@ -135,7 +141,9 @@ class Desk:
                 Primitive(part.kind, part.centre, part.yaw, part.size, part.colour, index)
             )
 
-    def footprints_free(self, centre, extents, yaw: float, margin: float = 0.02) -> bool:
+    def footprints_free(
+        self, centre: Vector, extents: Vector, yaw: float, margin: float = 0.02
+    ) -> bool:
         """No other object's footprint overlaps this one's (separating axes of rectangles)."""
         mine = _corners(centre, yaw, np.asarray(extents[:2]) + margin)
         return not any(
@@ -144,10 +152,13 @@ class Desk:
         )
 
 
-def _corners(centre, yaw: float, size) -> np.ndarray:
-    return footprint_corners(
-        np.asarray(centre, dtype=float)[None], yaw_rotation(yaw)[None], np.asarray(size)[None]
-    )[0]
+def _corners(centre: Vector, yaw: float, size: Vector) -> np.ndarray:
+    return cast(
+        "np.ndarray",
+        footprint_corners(
+            np.asarray(centre, dtype=float)[None], yaw_rotation(yaw)[None], np.asarray(size)[None]
+        )[0],
+    )
 
 
 def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
@@ -165,13 +176,13 @@ def _size(name: str, rng: np.random.Generator) -> np.ndarray:
     return np.maximum(np.asarray(median) + rng.normal(0, spread), 0.005)
 
 
-def _local(centre, yaw: float, offset) -> tuple[float, float, float]:
+def _local(centre: Vector, yaw: float, offset: Vector) -> tuple[float, float, float]:
     c, s = np.cos(yaw), np.sin(yaw)
     x, y, z = offset
     return (centre[0] + c * x - s * y, centre[1] + s * x + c * y, z)
 
 
-def _shape(name: str, centre, yaw: float, e: np.ndarray) -> list[Primitive]:
+def _shape(name: str, centre: Vector, yaw: float, e: np.ndarray) -> list[Primitive]:
     """The solids of an object of class ``name`` with box centre, yaw and extents ``e``."""
     colour = COLOURS[name]
     x, y = centre[0], centre[1]
@@ -330,7 +341,7 @@ def place_camera(desk: Desk, rng: np.random.Generator) -> Camera:
     return look_at(position, target)
 
 
-def look_at(position, target) -> Camera:
+def look_at(position: Vector, target: Vector) -> Camera:
     """An upright camera (not rolled) at ``position`` looking at ``target``, table frame."""
     position = np.asarray(position, dtype=float)
     forward = np.asarray(target, dtype=float) - position
@@ -388,7 +399,9 @@ def ray_cast(
     return best, which, normal
 
 
-def _intersect(kind: str, size: np.ndarray, o: np.ndarray, d: np.ndarray):
+def _intersect(
+    kind: str, size: np.ndarray, o: np.ndarray, d: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Distance to a primitive in its own frame (inf for a miss) and the local normals."""
     n = len(d)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -445,7 +458,7 @@ def camera_rays(camera: Camera) -> np.ndarray:
         [(u.ravel() - WIDTH / 2) / fx, (v.ravel() - HEIGHT / 2) / fy, np.ones(u.size)]
     )
     local /= np.linalg.norm(local, axis=1, keepdims=True)
-    return local @ camera.rotation.T
+    return cast("np.ndarray", local @ camera.rotation.T)
 
 
 def depth_noise(depth: np.ndarray) -> np.ndarray:
@@ -553,7 +566,11 @@ def dataset_scene(seed: int, number: int, scenes_per_owner: int = 2) -> tuple[De
 
 
 def generate_dataset(
-    n_scenes: int, seed: int, out: str | Path, scenes_per_owner: int = 2, progress=None
+    n_scenes: int,
+    seed: int,
+    out: str | Path,
+    scenes_per_owner: int = 2,
+    progress: Callable[[int], None] | None = None,
 ) -> list[Path]:
     """Write ``n_scenes`` simulated scenes into ``out``: for each, ``<id>.pcd`` (binary,
     organised 512 x 424 with NaN), ``<id>.xml`` (KTH annotation with point indices and the
