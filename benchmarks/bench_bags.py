@@ -9,7 +9,7 @@ they are turned into their camera's optical frame, as a robot records them, and 
 round-robin as ``--frames`` PointCloud2 messages into a ROS 1 bag. A model is
 trained on the real KTH desks when ``../shared/data`` is there, else on the simulated desks'
 annotations. Each run is the whole command in a fresh process (start-up included), so the
-figures are what a user sees; the in-process figure times ``Recognizer.detect_cloud`` alone.
+figures are what a user sees; the in-process figure times ``Recogniser.detect_cloud`` alone.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def main() -> None:
     from pqsr.io.bags import write_bag
     from pqsr.io.clouds import read_cloud
     from pqsr.models.registry import load_model
-    from pqsr.pipeline.recognizer import Recognizer
+    from pqsr.pipeline.recogniser import Recogniser
 
     with tempfile.TemporaryDirectory() as name:
         folder = Path(name)
@@ -92,14 +92,14 @@ def main() -> None:
             f"{args.frames} frames of {loaded[0].width} x {loaded[0].height} in {bag.name} "
             f"({size:.0f} MB); model trained on {Path(source).name}"
         )
-        recognizer = Recognizer(load_model(folder / "model.json"))
-        recognizer.detect_cloud(loaded[0])
+        recogniser = Recogniser(load_model(folder / "model.json"))
+        recogniser.detect_cloud(loaded[0])
         began = time.perf_counter()
         for cloud in loaded:
-            recognizer.detect_cloud(cloud)
+            recogniser.detect_cloud(cloud)
         in_process = (time.perf_counter() - began) / len(loaded)
         print(
-            f"in-process pipeline (Recognizer.detect_cloud): {in_process:.3f} s a frame, "
+            f"in-process pipeline (Recogniser.detect_cloud): {in_process:.3f} s a frame, "
             f"{1 / in_process:.2f} frames/s"
         )
         dask = ["--workers", "2", "--scheduler", "local"]

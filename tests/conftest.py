@@ -7,8 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hypothesis import settings
+from threadpoolctl import threadpool_limits
 
 from pqsr.core.scene import Scene, SceneObject, Viewpoint, default_viewpoint
+
+# pytest runs two tests at a time (-n auto on two cores): one BLAS thread each, as the
+# project's own workers run, or the two oversubscribe the cores.
+threadpool_limits(limits=1)
 
 # The same examples on every run: CI must not meet a case no developer has seen.
 settings.register_profile("pqsr", derandomize=True, deadline=None)

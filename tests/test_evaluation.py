@@ -430,6 +430,7 @@ def test_cli_evaluate_and_field_errors(tmp_path):
     assert result.exit_code == 0 and (tmp_path / "f.png").stat().st_size > 5000
 
 
+@pytest.mark.slow  # every KTH fold: CI runs it with -m slow
 def test_real_desks_leave_one_desk_out(kth_json, tmp_path):
     out, report = tmp_path / "out.json", tmp_path / "rep"
     result = runner.invoke(
@@ -445,6 +446,8 @@ def test_real_desks_leave_one_desk_out(kth_json, tmp_path):
             str(report),
             "--model",
             "learned,paper",
+            "--workers",
+            "2",  # the same numbers as serially (tested), in half the time
         ],
     )
     assert result.exit_code == 0, result.output

@@ -282,7 +282,7 @@ def _use_model(model) -> None:
         return  # a model of other features refuses such observations itself
     P = model.predict_proba(observation)
     assert np.all(np.isfinite(P)) and np.allclose(P.sum(axis=1), 1)
-    where = model.where(SCENE, model.classes_[-1])
+    where = model.where(SCENE, model.classes_[-1], resolution=0.05)  # every path, fewer cells
     assert np.all(np.isfinite(where.density))
 
 
@@ -377,19 +377,27 @@ def _leaves(value, path=()):
         yield path
 
 
-@pytest.mark.parametrize("name", ["knowledge", "perception", "model", "probabilities", "bundle"])
-def test_every_field_set_to_an_extreme_is_read_or_refused(name, folder):
-    """Each field of each seed file, one at a time, set to each of :data:`SWEPT`."""
-    for seed in SEEDS[name]:
-        document = json.loads(seed)
-        for path in _leaves(document):
+SWEEPS = [
+    (name, index)
+    for name in ("knowledge", "perception", "model", "probabilities", "bundle")
+    for index in range(len(SEEDS[name]))
+]
+
+
+@pytest.mark.parametrize(("name", "index"), SWEEPS)
+def test_every_field_set_to_an_extreme_is_read_or_refused(name, index, folder):
+    """Each field of a seed file, one at a time, set to each of :data:`SWEPT`."""
+    document = json.loads(SEEDS[name][index])
+    for path in list(_leaves(document)):
+        if not path:
             for value in SWEPT:
-                edited = json.loads(seed)
-                parent = edited
-                for step in path[:-1]:
-                    parent = parent[step]
-                if path:
-                    parent[path[-1]] = value
-                else:
-                    edited = value
-                _run(name, json.dumps(edited).encode(), folder)
+                _run(name, json.dumps(value).encode(), folder)
+            continue
+        parent = document
+        for step in path[:-1]:
+            parent = parent[step]
+        original = parent[path[-1]]
+        for value in SWEPT:
+            parent[path[-1]] = value  # one field changed, put back below
+            _run(name, json.dumps(document).encode(), folder)
+        parent[path[-1]] = original

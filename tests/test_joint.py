@@ -213,13 +213,14 @@ def test_every_model_labels_a_scene_jointly(name, joint):
 
     observer = BoxObserver()
     train = [observer(s) for s in synthetic_desks(4, 2)]
-    model = make_model(name, joint=joint).fit(train)
+    small = {"trees": 0} if name == "learned" else {}  # the trees are not what is tested
+    model = make_model(name, joint=joint, **small).fit(train)
     item = train[0]
     recognition = model.recognise(item)
     np.testing.assert_allclose(recognition.after.sum(axis=1), 1.0)
     labels, after = model.label_jointly(item.scene, model.perceive(item))
     np.testing.assert_array_equal(np.argmax(after, axis=1), labels)  # a local maximum
-    again = make_model(name, joint=joint).fit(train).recognise(item)
+    again = make_model(name, joint=joint, **small).fit(train).recognise(item)
     np.testing.assert_array_equal(again.after, recognition.after)  # seeded
     with pytest.raises(ValueError, match="joint must be one of"):
         make_model(name, joint="greedy").fit(train)

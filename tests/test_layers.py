@@ -100,3 +100,18 @@ def test_no_module_imports_upward():
 def test_the_top_of_the_package_holds_few_modules():
     top = sorted(p.name for p in PACKAGE.glob("*.py"))
     assert len(top) <= TOP_LEVEL_LIMIT, top
+
+
+EXPORTED_BEFORE = """DEFAULT_CLASS_MAP MODELS PAPER_CLASSES RELATIONS RELATION_NAMES TABLE_CLASS
+AnnotationWarning BoxObserver CloudObserver ContextClassifier DataFileError FeatureClassifier
+KnowledgeFileError LearnedModel NotFittedError Observation PaperModel PointCloud PqsrError
+Recognizer Relation RelationParams RelationValues Scene SceneObject SpatialKnowledge Viewpoint
+__version__ class_of default_viewpoint desk_folds explicit_fold load_model load_scenes
+make_model paper_folds read_cloud relation_values run_evaluation save_model scene_group
+segment_file train_model""".split()
+"""Every name ``pqsr`` exported before its modules moved into subpackages."""
+
+
+def test_every_name_exported_before_the_move_is_still_importable():
+    missing = [name for name in EXPORTED_BEFORE if not hasattr(pqsr, name)]
+    assert missing == [] and set(EXPORTED_BEFORE) <= set(pqsr.__all__)

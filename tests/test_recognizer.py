@@ -1,4 +1,4 @@
-"""The whole recognizer: model files, re-ranking any detector, calibration, Unknown."""
+"""The whole recogniser: model files, re-ranking any detector, calibration, Unknown."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from typer.testing import CliRunner
 from pqsr.cli import app
 from pqsr.core.scene import SceneObject
 from pqsr.errors import KnowledgeFileError
-from pqsr.evaluation.detectors import ConfusionDetector, TrueClassDetector, make_detector
 from pqsr.evaluation.runs import desk_folds, run_evaluation
+from pqsr.evaluation.simulated_detectors import ConfusionDetector, TrueClassDetector, make_detector
 from pqsr.io.annotations import load_scenes
 from pqsr.io.clouds import write_pcd
 from pqsr.models.registry import MODELS, load_model, make_model, save_model
@@ -272,6 +272,7 @@ def test_a_trained_file_scores_held_out_desks_as_evaluate_does(tmp_path):
     assert json.loads(out.read_text())["accuracy_after"] == right / total
 
 
+@pytest.mark.slow  # every KTH fold: CI runs it with -m slow
 def test_real_desks_a_model_file_reproduces_the_held_out_desk(tmp_path):
     need(KTH_JSON)
     from pqsr.evaluation.runs import predict_fold

@@ -15,11 +15,17 @@ from pqsr.cli import app
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
-def open_in_chromium(page_path: Path, screenshot: Path | None = None) -> dict:
-    """Load a page headless; return its console errors, images and section ids."""
+def need_browser():
+    """Skip the calling test, before any work, without Playwright or Debian's Chromium."""
     sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
     if CHROMIUM is None:
         pytest.skip("Debian's chromium is not installed (CI installs it)")
+    return sync_api
+
+
+def open_in_chromium(page_path: Path, screenshot: Path | None = None) -> dict:
+    """Load a page headless; return its console errors, images and section ids."""
+    sync_api = need_browser()
     with sync_api.sync_playwright() as playwright:
         browser = playwright.chromium.launch(
             executable_path=CHROMIUM,
@@ -49,6 +55,7 @@ def open_in_chromium(page_path: Path, screenshot: Path | None = None) -> dict:
 
 
 def test_evaluation_report_opens_in_a_browser(tmp_path):
+    need_browser()
     bundle = write_bundle(tmp_path / "b.json", synthetic_desks(4, 3))
     report = tmp_path / "report"
     result = CliRunner().invoke(

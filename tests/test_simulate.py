@@ -22,11 +22,11 @@ from pqsr.sim.desks import (
     _shape,
     camera_rays,
     dataset_scene,
-    depth_noise,
     generate_dataset,
     ray_cast,
     scan,
     simulate_scene,
+    simulated_depth_noise,
 )
 
 runner = CliRunner()
@@ -63,7 +63,7 @@ def _bare_desk() -> Desk:
 
 
 def test_depth_noise_has_the_documented_spread():
-    assert depth_noise(1.0) == pytest.approx(0.0015 + 0.0025 * 0.25)
+    assert simulated_depth_noise(1.0) == pytest.approx(0.0015 + 0.0025 * 0.25)
     desk = _bare_desk()
     camera = Camera(
         np.array([0.8, -0.6, 0.7]), np.column_stack([[1.0, 0, 0], [0, -0.6, -0.8], [0, 0.8, -0.6]])
@@ -76,7 +76,7 @@ def test_depth_noise_has_the_documented_spread():
     points, directions = frame.points[on_table], rays[on_table]
     distance = np.linalg.norm(points - camera.position, axis=1)
     depth = distance * (directions @ camera.rotation[:, 2])
-    standardised = points[:, 2] / (depth_noise(depth) * np.abs(directions[:, 2]))
+    standardised = points[:, 2] / (simulated_depth_noise(depth) * np.abs(directions[:, 2]))
     assert len(standardised) > 10000
     assert np.std(standardised) == pytest.approx(1.0, rel=0.1)
 

@@ -13,7 +13,12 @@ from pqsr.core.geometry import minimum_area_rectangle, quaternion_matrix
 from pqsr.io.clouds import PointCloud
 from pqsr.segmentation.objects import segment_cloud
 from pqsr.segmentation.plane import OPTICAL_UP, SegmentationError, SegmentationParams, rough_up
-from pqsr.segmentation.surfaces import depth_noise, fold_pixels, least_eigenvectors, step_limit
+from pqsr.segmentation.surfaces import (
+    expected_depth_noise,
+    fold_pixels,
+    least_eigenvectors,
+    step_limit,
+)
 
 MOSD = DATA / "mosd" / "learn"
 
@@ -39,8 +44,8 @@ def test_least_eigenvectors_are_numpys():
 
 
 def test_depth_noise_and_step_limit_by_hand():
-    assert depth_noise(1.4) == pytest.approx(0.0012 + 0.0019 * 1.0)
-    assert depth_noise(0.4) == pytest.approx(0.0012)
+    assert expected_depth_noise(1.4) == pytest.approx(0.0012 + 0.0019 * 1.0)
+    assert expected_depth_noise(0.4) == pytest.approx(0.0012)
     # 4 footprints of 2 mm, plus 3 sqrt(2) sigma at 1 m: 0.0012 + 0.0019 * 0.36 = 0.001884.
     assert step_limit(1.0, 0.002) == pytest.approx(0.008 + 3 * np.sqrt(2) * 0.001884)
 

@@ -3,7 +3,7 @@
 The data flows: labelled scenes (:func:`load_scenes`) -> relation values
 (:func:`relation_values`) -> learned knowledge (:class:`SpatialKnowledge`) -> field intensity
 and re-ranked class distributions (:meth:`SpatialKnowledge.rerank`). For clouds,
-:class:`Recognizer` runs cloud -> segments -> features -> distributions -> context -> labels;
+:class:`Recogniser` runs cloud -> segments -> features -> distributions -> context -> labels;
 for experiments, :func:`run_evaluation` fits the models of :data:`MODELS` on observations made
 by a front end (:class:`BoxObserver`, :class:`CloudObserver`).
 
@@ -56,7 +56,8 @@ _EXPORTS = {
     "desk_folds": "evaluation.runs",
     "paper_folds": "evaluation.runs",
     "explicit_fold": "evaluation.runs",
-    "Recognizer": "pipeline.recognizer",
+    "Recogniser": "pipeline.recogniser",
+    "Recognizer": "pipeline.recogniser",
     "load_model": "models.registry",
     "save_model": "models.registry",
     "train_model": "pipeline.training",
@@ -83,6 +84,7 @@ __all__ = [
     "PaperModel",
     "PointCloud",
     "PqsrError",
+    "Recogniser",
     "Recognizer",
     "Relation",
     "RelationParams",
@@ -148,7 +150,7 @@ if TYPE_CHECKING:
     from .perception.classifier import FeatureClassifier
     from .perception.front_ends import BoxObserver, CloudObserver, Observation
     from .perception.segmented_cloud import segment_file
-    from .pipeline.recognizer import Recognizer
+    from .pipeline.recogniser import Recogniser, Recognizer
     from .pipeline.training import train_model
     from .relations.knowledge import SpatialKnowledge
     from .relations.qualitative import (

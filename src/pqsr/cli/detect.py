@@ -115,16 +115,16 @@ def detect(
         raise ValueError("--json takes one .pcd or .ply cloud; use --out for many or for bags")
     cloud = Path(inputs[0])
     outputs([json_out, png], [cloud, model, perception, knowledge])
-    from ..pipeline.recognizer import Recognizer
+    from ..pipeline.recogniser import Recogniser
     from ..report.scene_outputs import write_detection
     from .scene_tables import detection_table
 
     params = SegmentationParams.from_options(up, colour_tolerance, min_table_area)
-    recognizer = Recognizer.open(
+    recogniser = Recogniser.open(
         model, perception, knowledge, params, seed, on_off(unknown, "--unknown")
     )
-    detection = recognizer.detect(cloud)
-    write_detection(recognizer, detection, json_out, png, where_class)
+    detection = recogniser.detect(cloud)
+    write_detection(recogniser, detection, json_out, png, where_class)
     detection_table(console, cloud.name, detection)
     say(f"wrote {json_out}")
 

@@ -65,7 +65,7 @@ def train(
     class_map: ClassMapOption = None,
     joint: JointOption = None,
 ) -> None:
-    """Fit a whole recognizer (perception and context) and write it to one model file."""
+    """Fit a whole recogniser (perception and context) and write it to one model file."""
     outputs([out], [*sources, class_map])
     from ..models.registry import save_model
     from ..pipeline.training import train_model
@@ -148,7 +148,7 @@ def rerank(
     outputs([out], [scene, probs, model, knowledge, class_map])
     from ..io.atomic import write_json
     from ..io.probabilities import read_probabilities, reranked_document
-    from ..pipeline.recognizer import load_reranker
+    from ..pipeline.recogniser import load_reranker
     from .scene_tables import reranked_table
 
     reranker, source = load_reranker(model, knowledge)

@@ -21,7 +21,7 @@ from .tables import fmt
 
 if TYPE_CHECKING:
     from ..perception.cloud_training import TrainingCloud
-    from ..pipeline.recognizer import Detection
+    from ..pipeline.recogniser import Detection
     from ..relations.knowledge import SpatialKnowledge
     from ..segmentation.scoring import SegmentationScore
 

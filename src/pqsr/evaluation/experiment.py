@@ -20,8 +20,8 @@ from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
 from ..io.annotations import load_scenes
 from ..models.registry import check_model_names
 from ..perception.front_ends import BoxObserver, Others
-from .detectors import make_detector
 from .runs import Fold, explicit_fold, make_folds, run_evaluation
+from .simulated_detectors import make_detector
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from ..defaults import DEFAULT_GROUP
 from ..models.base import Recognition, SceneModel
 from ..models.registry import DEFAULT_MODEL, make_model
 from ..perception.front_ends import Observation, Observer
-from .detectors import ConfusionDetector, TrueClassDetector, make_detector
+from .simulated_detectors import ConfusionDetector, TrueClassDetector, make_detector
 
 Detector = TrueClassDetector | ConfusionDetector
 
@@ -563,8 +563,8 @@ def run_evaluation(
     progress : callable, optional
         Called with each fold once every model is done with it.
     detector : str, optional
-        A simulated external detector (:func:`pqsr.evaluation.detectors.make_detector`) whose
-        distributions each model re-ranks instead of its own perception's.
+        A simulated external detector (:func:`pqsr.evaluation.simulated_detectors.make_detector`)
+        whose distributions each model re-ranks instead of its own perception's.
     calibrate : bool
         With a detector: calibrate each model to it on held-out training desks first
         (:func:`calibrate_on_held_out_desks`).

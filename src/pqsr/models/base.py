@@ -33,6 +33,7 @@ A file (:meth:`SceneModel.to_dict`, :func:`pqsr.models.registry.load_model`)
 
 from __future__ import annotations
 
+from abc import ABCMeta, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,12 +43,14 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from .._version import __version__
+from ..context.joint import JOINT_METHODS
+from ..core.params import Constraint, Grid, InstanceOf, Interval, Options, validate_params
 from ..core.scene import Scene
 from ..errors import KnowledgeFileError, NotFittedError
 from ..io.files import check_header
-from ..io.files import is_number as _number
 from ..perception.classifier import PERCEPTIONS, FeatureClassifier
 from ..perception.front_ends import Observation
+from ..relations.fields import FieldGrid
 from ..relations.qualitative import Boxes, RelationParams, weighted_relations
 from ..search.maps import SearchMap, TableGrid, search_map, table_grid
 
@@ -125,14 +128,15 @@ def fit_perception(
     return FeatureClassifier(combination=combination, shrinkage=shrinkage).fit(X, y)
 
 
-def check_perception_params(perception: object, shrinkage: object, uniform: object) -> None:
-    """Refuse a perception the learned and metric models cannot use (a ValueError)."""
-    if perception not in PERCEPTIONS:
-        raise ValueError(f"perception must be one of {', '.join(PERCEPTIONS)}; got {perception!r}")
-    if not (_number(shrinkage) and 0 <= shrinkage <= 1e6):
-        raise ValueError(f"shrinkage must be in [0, 1e6]; got {shrinkage!r}")
-    if not (_number(uniform) and 0 <= uniform < 1):
-        raise ValueError(f"uniform must be in [0, 1); got {uniform!r}")
+PERCEPTION_CONSTRAINTS: dict[str, list[Constraint]] = {
+    "perception": [Options(tuple(PERCEPTIONS))],
+    "shrinkage": [Interval(0, 1e6)],
+    "uniform": [Interval(0, 1, closed="left")],
+}
+"""The learned and metric models' perception parameters (:func:`fit_perception`)."""
+
+SEED: list[Constraint] = [Interval(0, 2**32 - 1, whole=True)]
+"""A random seed: what numpy's generators take."""
 
 
 def scored_scene(item: Observation) -> Scene:
@@ -153,12 +157,20 @@ def softmax(logits: np.ndarray) -> np.ndarray:
     return cast("np.ndarray", out / out.sum(axis=1, keepdims=True))
 
 
-class SceneModel(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
+class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # sklearn is untyped
     """Base of the complete models: see the module docstring.
 
-    Subclasses set ``name``, implement ``fit`` (calling :meth:`_fit_common` and
-    :meth:`_fit_unknown`), ``perceive``, ``recognise``, ``context_log_ratio``,
-    ``_context_weight``, ``describe`` and ``_fitted_to_dict`` / ``_fitted_from_dict``.
+    An abstract base: a subclass sets ``name`` and its ``_parameter_constraints``, and
+    implements the abstract hooks (``fit``, ``describe``, ``perceive``, ``recognise``,
+    ``context_log_ratio``, ``_context_weight``, ``field_grid``, ``_fitted_to_dict`` and
+    ``_fitted_from_dict``); everything else (re-ranking any detector, calibration, joint
+    labelling, Unknown, object search, the model file) is built here on those hooks.
+
+    The estimator contract is scikit-learn's (parameters stored by ``__init__`` and nothing
+    else done there, so ``clone``, ``get_params`` and ``set_params`` work), but ``fit`` takes
+    a sequence of observations (a scene each, with its objects' features) rather than
+    ``(X, y)``: the context of an object is the other objects of its scene, so rows are not
+    independent samples and scikit-learn's data checks do not apply.
     """
 
     name: ClassVar[str] = ""
@@ -173,20 +185,26 @@ class SceneModel(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
                 f"this {type(self).__name__} is not fitted; call fit() with observations first"
             )
 
-    def _check_params(self) -> None:
-        """Refuse hyper-parameters the model cannot use, naming the one (a ValueError); every
-        model adds its own. Run by ``fit`` and when a model file is read."""
-        if not (_number(self.unknown_quantile) and 0 <= self.unknown_quantile < 1):
-            raise ValueError(f"unknown_quantile must be in [0, 1); got {self.unknown_quantile!r}")
-        from ..context.joint import JOINT_METHODS
+    _parameter_constraints: ClassVar[dict[str, list[Constraint]]] = {
+        "unknown_quantile": [Interval(0, 1, closed="left")],
+        "joint": [Options(JOINT_METHODS)],
+        "relation_params": [InstanceOf(RelationParams, optional=True)],
+    }
+    """What each hyper-parameter accepts; a subclass adds its own (the classes' tables are
+    merged along the method resolution order)."""
 
-        if self.joint not in JOINT_METHODS:
-            raise ValueError(f"joint must be one of {', '.join(JOINT_METHODS)}; got {self.joint!r}")
-        relation_params = getattr(self, "relation_params", None)
-        if relation_params is not None and not isinstance(relation_params, RelationParams):
-            raise ValueError(
-                f"relation_params must be relation parameters; got {relation_params!r}"
-            )
+    @classmethod
+    def parameter_constraints(cls) -> dict[str, list[Constraint]]:
+        """Every hyper-parameter's constraints, the model's own and its bases'."""
+        merged: dict[str, list[Constraint]] = {}
+        for klass in reversed(cls.__mro__):
+            merged.update(vars(klass).get("_parameter_constraints", {}))
+        return merged
+
+    def _check_params(self) -> None:
+        """Refuse hyper-parameters the model cannot use, naming the one (a ValueError). Run by
+        ``fit`` and when a model file is read."""
+        validate_params(self.get_params(deep=False), self.parameter_constraints())
 
     def _fit_common(self, items: Sequence[Observation]) -> tuple[str, ...]:
         self._check_params()
@@ -240,28 +258,60 @@ class SceneModel(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
 
     # -- using -----------------------------------------------------------------------------
 
+    @abstractmethod
+    def fit(self, items: Sequence[Observation]) -> SceneModel:
+        """Fit perception, context and the Unknown threshold on observations; returns self.
+
+        Implementations call :meth:`_fit_common` first and :meth:`_fit_unknown` last.
+        """
+
+    @abstractmethod
+    def describe(self) -> dict[str, Any]:
+        """What the fitted model is, for people: ``name``, ``perception``, ``context``."""
+
+    @abstractmethod
     def perceive(self, item: Observation) -> np.ndarray:
         """Perception's distribution of every object: ndarray of shape (k, C)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def recognise(self, item: Observation, perceived: np.ndarray | None = None) -> Recognition:
         """Perception, re-ranked distribution and Table 3's score for every object.
 
         ``perceived`` (k, C) replaces the model's own perception where the caller knows
         better (a segmented table is a table); it is re-ranked as the model re-ranks its own.
         """
-        raise NotImplementedError
 
+    @abstractmethod
     def context_log_ratio(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
         """What the scene's layout says for each class of each object: shape (k, C).
 
         ``probabilities`` (k, C) weigh the neighbours (as references); an object's own row
         does not enter its own term.
         """
-        raise NotImplementedError
 
+    @abstractmethod
     def _context_weight(self) -> float:
-        raise NotImplementedError
+        """The weight ``beta`` of :meth:`context_log_ratio` in :meth:`rerank` uncalibrated."""
+
+    @abstractmethod
+    def field_grid(
+        self,
+        reference: str,
+        target: str | None = None,
+        relation: str | None = None,
+        half_width: float = 1.0,
+        resolution: int = 161,
+    ) -> FieldGrid:
+        """What the model learned of where ``target`` stands around a ``reference`` (of its
+        typical size, at the origin), on a ``resolution`` x ``resolution`` top-down grid of
+        half-width ``half_width`` metres; through one ``relation`` where the model has
+        qualitative relations, or all of them (None). Each model's own reading: see its
+        class."""
+
+    def report_fields(self) -> list[tuple[str, str | None, str | None]]:
+        """The ``(reference, target, relation)`` fields a report draws of this model: none
+        unless a model says which of its fields are worth a look."""
+        return []
 
     context_name: ClassVar[str] = "context_log_ratio"
     """What :meth:`context` gives, as ``pqsr rerank``'s document names it."""
@@ -516,7 +566,7 @@ class SceneModel(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
     # -- files -----------------------------------------------------------------------------
 
     def to_dict(self, **provenance: Any) -> dict[str, Any]:
-        """The fitted model as a JSON-ready mapping (the model file, version 1).
+        """The fitted model as a JSON-ready mapping (the model file, :data:`FORMAT_VERSION`).
 
         ``provenance`` (for example ``front_end`` and ``sources``) is stored as given.
         """
@@ -542,11 +592,15 @@ class SceneModel(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
             **self._fitted_to_dict(),
         }
 
+    @abstractmethod
     def _fitted_to_dict(self) -> dict[str, Any]:
-        raise NotImplementedError
+        """The fitted arrays particular to the model, JSON-ready (:meth:`to_dict` adds the
+        rest)."""
 
+    @abstractmethod
     def _fitted_from_dict(self, data: dict[str, Any], path: Path) -> None:
-        raise NotImplementedError
+        """Set the fitted arrays particular to the model from :meth:`_fitted_to_dict`'s
+        output, checking each (errors name ``path``)."""
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], path: str | Path = "<model>") -> SceneModel:
@@ -558,9 +612,9 @@ class SceneModel(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
             from ..relations.qualitative import RelationParams
 
             params["relation_params"] = RelationParams.from_dict(params["relation_params"])
-        for key in ("C_grid", "alpha_grid", "weight_grid"):
-            if isinstance(params.get(key), list):
-                params[key] = tuple(params[key])
+        for key, accepted in cls.parameter_constraints().items():
+            if any(isinstance(c, Grid) for c in accepted) and isinstance(params.get(key), list):
+                params[key] = tuple(params[key])  # grids are kept as tuples
         model = cls(**params)
         model._check_params()
         classes = data["classes"]

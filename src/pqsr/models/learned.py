@@ -3,11 +3,10 @@
 Perception is a Gaussian mixture per class over the log-features (full covariances, so
 correlated features are not double-counted; 1 to 3 components by BIC, so a class with two
 shapes keeps both; :class:`pqsr.perception.classifier.FeatureClassifier`), mixed with 1 % of a
-uniform
-distribution so that a class missing from the training scenes is unlikely rather than
-impossible. Context is learned twice from the same inner cross-validation over the training
-desks (perception fitted without a desk perceives that desk, so context learns from the
-mistakes perception really makes; :mod:`pqsr.context.classifier`):
+uniform distribution so that a class missing from the training scenes is unlikely rather than
+impossible. Context is learned from one inner cross-validation over the training desks: a
+perception fitted without a desk perceives that desk, so context learns from the mistakes
+perception really makes (:mod:`pqsr.context.classifier`). It is learned three ways:
 
 * the *stacked* context, a logistic regression on ``log P`` and the relation features,
   blended with perception: what re-ranks the model's own perception (``recognise``,
@@ -16,36 +15,27 @@ mistakes perception really makes; :mod:`pqsr.context.classifier`):
   context's features, the measured features themselves, where the object stands on its table
   and how much of each class stands around it within 10 and 30 cm and on which side
   (:mod:`pqsr.relations.placement`), blended geometrically with the stacked result, its weight
-  chosen on the same out-of-desk folds (0 included). A linear regression can only add up evidence;
-  trees can say "flat, at the back, with a keyboard in front: a laptop", and with the
-  measured features they can cut sizes where no Gaussian's boundary lies. Measured leave
-  one desk out on the KTH desks (mixture perception): six classes 0.951 -> 0.963 with both,
-  log-loss 0.101; 20 classes 0.732 -> 0.759, log-loss 0.772 (the regression alone, with the
-  single-Gaussian perception of before: 0.957 and 0.737).
+  chosen on the same out-of-desk folds (0 included). A linear regression can only add up
+  evidence; trees can say "flat, at the back, with a keyboard in front: a laptop", and cut
+  sizes where no Gaussian's boundary lies;
 * the *detector-independent* context, the same regression without the object's own ``log P``
-  and with each neighbour taken as its most likely class: its ``log Q(k | context) -
-  log prior(k)`` multiplies any other detector's distribution (:meth:`LearnedModel.rerank`,
-  see :mod:`pqsr.models.base`). The stacked one learned how sharp this perception is and
-  overrules softer inputs (measured: a detector always right at p = 0.9 fell to 0.61
-  accuracy). Soft neighbours were not enough either: another detector's spread of 0.02 over
-  each wrong class, where this perception puts 0.002, shifted the standardised features of
-  rare classes far out of the training range (context-alone accuracy 0.84 with this
-  perception, 0.66 with that detector); the most likely class of a neighbour does not depend
-  on how sharp the detector is.
+  and with each neighbour taken as its most likely class: its ``log Q(k | context) - log
+  prior(k)`` multiplies any other detector's distribution (:meth:`LearnedModel.rerank`, see
+  :mod:`pqsr.models.base`). The stacked context has learned how sharp this perception is and
+  would overrule a softer detector; and a neighbour's most likely class, unlike its spread,
+  does not depend on how sharp the detector is.
 
 Context learned on one owner's desk does not transfer to another's, and with fewer than
 ``min_desks`` (3) training desks there is no held-out desk to find that out on: the inner
-cross-validation would run within a desk and trust context far too much (measured: 6 scenes of
-one desk, accuracy 0.88 falls to 0.78). Then the model uses no context: the paper's field
-intensity was measured as the alternative and, over this perception, gains 2 objects in 1038
-while raising log-loss from 0.64 to 0.85 (at any floor from 0.01 to 0.5).
+cross-validation would run within a desk and trust context far too much. Then the model uses
+no context. What these choices measure is in ``docs/results.md`` and ``docs/models.md``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from sklearn.model_selection import GroupKFold
@@ -63,8 +53,8 @@ from ..context.classifier import (
     spread_columns,
 )
 from ..context.trees import BoostedTrees
+from ..core.params import Constraint, Grid, Interval, Options
 from ..core.scene import Scene
-from ..io.files import is_number as _number
 from ..perception.classifier import PERCEPTIONS, FeatureClassifier
 from ..perception.front_ends import Observation
 from ..relations.fields import (
@@ -86,9 +76,10 @@ from ..relations.qualitative import (
 from ..search.maps import OffsetModel, TableGrid
 from .base import (
     BETA_GRID,
+    PERCEPTION_CONSTRAINTS,
+    SEED,
     Recognition,
     SceneModel,
-    check_perception_params,
     fit_perception,
     perceive_with,
     scored_scene,
@@ -171,6 +162,18 @@ class LearnedModel(SceneModel):
     """
 
     name = "learned"
+
+    _parameter_constraints: ClassVar[dict[str, list[Constraint]]] = {
+        **PERCEPTION_CONSTRAINTS,
+        "C": [Options(("auto",)), Interval(0, 1e6, closed="right")],
+        "alpha": [Options(("auto",)), Interval(0, 1)],
+        "min_desks": [Interval(2, 10**6, whole=True)],
+        "C_grid": [Grid(Interval(0, 1e6))],
+        "alpha_grid": [Grid(Interval(0, 1))],
+        "trees": [Interval(0, 10**4, whole=True)],
+        "boosted_weight": [Options(("auto",)), Interval(0, 1)],
+        "seed": SEED,
+    }
 
     def __init__(
         self,
@@ -264,34 +267,6 @@ class LearnedModel(SceneModel):
         (:func:`pqsr.relations.placement.neighbour_masses`): shape (k, F + n_features + 6 + 4 C)."""
         P = normalised_probabilities(P)
         return np.hstack([linear, measured, table_placement(scene), neighbour_masses(scene, P)])
-
-    def _check_params(self) -> None:
-        super()._check_params()
-        if self.alpha != "auto" and not (_number(self.alpha) and 0 <= self.alpha <= 1):
-            raise ValueError(f"alpha must be in [0, 1] or 'auto'; got {self.alpha!r}")
-        if self.C != "auto" and not (_number(self.C) and 0 < self.C <= 1e6):
-            raise ValueError(f"C must be in (0, 1e6] or 'auto'; got {self.C!r}")
-        check_perception_params(self.perception, self.shrinkage, self.uniform)
-        if type(self.trees) is not int or not 0 <= self.trees <= 10**4:
-            raise ValueError(f"trees must be a whole number in [0, 10000]; got {self.trees!r}")
-        if self.boosted_weight != "auto" and not (
-            _number(self.boosted_weight) and 0 <= self.boosted_weight <= 1
-        ):
-            raise ValueError(
-                f"boosted_weight must be in [0, 1] or 'auto'; got {self.boosted_weight!r}"
-            )
-        if type(self.seed) is not int:
-            raise ValueError(f"seed must be a whole number; got {self.seed!r}")
-        if type(self.min_desks) is not int or not 2 <= self.min_desks <= 10**6:
-            raise ValueError(f"min_desks must be a whole number >= 2; got {self.min_desks!r}")
-        for name, low, high in (("C_grid", 0, 1e6), ("alpha_grid", 0, 1)):
-            grid = getattr(self, name)
-            if not (
-                isinstance(grid, Sequence)
-                and grid
-                and all(_number(v) and low <= v <= high for v in grid)
-            ):
-                raise ValueError(f"{name} must be numbers in [{low}, {high:g}]; got {grid!r}")
 
     def fit(self, items: Sequence[Observation]) -> LearnedModel:
         """Fit perception, the Unknown threshold, and both contexts by inner CV over desks."""
@@ -462,7 +437,7 @@ class LearnedModel(SceneModel):
     def field_grid(
         self,
         reference: str,
-        target: str,
+        target: str | None = None,
         relation: str | None = None,
         half_width: float = 1.0,
         resolution: int = 161,
@@ -480,6 +455,8 @@ class LearnedModel(SceneModel):
             If the model learned no context, or never saw a ``target``.
         """
         self._check_fitted()
+        if target is None:
+            raise ValueError("the learned model's fields are of one target class; give target")
         context = self.context_
         if context is None:
             raise ValueError("this model learned no context (fewer than min_desks training desks)")
@@ -503,6 +480,19 @@ class LearnedModel(SceneModel):
         for r, name in enumerate(relations):
             field += relative[names.index(f"{name}(t, {reference})")] * values[r, :, 0]
         return FieldGrid(xs, xs, field.reshape(len(xs), len(xs)), extents)
+
+    def report_fields(self) -> list[tuple[str, str | None, str | None]]:
+        """The learned fields worth a look: where mice, mugs, monitors and phones stand around
+        keyboards and monitors (none when the model learned no context)."""
+        if self.context_ is None:
+            return []
+        pairs = [
+            ("Keyboard", "Mouse"),
+            ("Keyboard", "Mug"),
+            ("Keyboard", "Monitor"),
+            ("Monitor", "Phone"),
+        ]
+        return [(r, t, None) for r, t in pairs]
 
     def _fitted_to_dict(self) -> dict[str, Any]:
         def context(model: ContextClassifier | None) -> dict[str, Any] | None:

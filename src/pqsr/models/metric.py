@@ -24,9 +24,9 @@ top-down spatial reasoning and bottom-up object class recognition for scene unde
   ``weight_grid`` (0 included: no context) by the log-loss of labelling each object alone on
   the training desks, in three groups of desks, each perceived by a perception fitted
   without its desk and scored by pair mixtures fitted without its group. With one training
-  desk there is nothing to validate on, and the weight is 0. (Choosing it with mixtures
-  fitted on every training desk, the held-out ones included, trusted context far too much:
-  on 2 training desks the accuracy fell from 0.931 to 0.776.)
+  desk there is nothing to validate on, and the weight is 0. (Mixtures fitted on every
+  training desk, the held-out ones included, would score their own desks and trust context
+  far too much.)
 * Labelling (``joint``): ``anneal`` (the paper's simulated annealing, seeded by ``seed``),
   ``icm``, ``exact`` (small scenes), or ``none``: each object alone, its neighbours weighed by
   their perceived distributions (one mean-field step).
@@ -36,21 +36,24 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import numpy as np
 
 from ..context.joint import conditionals, label_scene, symmetric
+from ..core.params import Constraint, Grid, Interval, Options
 from ..core.scene import Scene
 from ..io.files import is_number as _number
 from ..perception.classifier import PERCEPTIONS, FeatureClassifier
 from ..perception.front_ends import Observation
+from ..relations.fields import FieldGrid, grid_targets
 from ..search.maps import TableGrid
 from .base import (
+    PERCEPTION_CONSTRAINTS,
     SEARCH_BLOCK,
+    SEED,
     Recognition,
     SceneModel,
-    check_perception_params,
     fit_perception,
     normalised_log,
     perceive_with,
@@ -209,6 +212,16 @@ class MetricModel(SceneModel):
 
     name = "metric"
 
+    _parameter_constraints: ClassVar[dict[str, list[Constraint]]] = {
+        **PERCEPTION_CONSTRAINTS,
+        "weight": [Options(("auto",)), Interval(0, 1e3)],
+        "max_components": [Interval(1, 20, whole=True)],
+        "min_pairs": [Interval(2, 10**6, whole=True)],
+        "background": [Interval(1e-6, 1, closed="left")],
+        "weight_grid": [Grid(Interval(0, 1e3))],
+        "seed": SEED,
+    }
+
     def __init__(
         self,
         joint: str = "anneal",
@@ -234,27 +247,6 @@ class MetricModel(SceneModel):
         self.weight_grid = weight_grid
         self.seed = seed
         self.unknown_quantile = unknown_quantile
-
-    def _check_params(self) -> None:
-        super()._check_params()  # ``joint`` among them
-        if self.weight != "auto" and not (_number(self.weight) and 0 <= self.weight <= 1e3):
-            raise ValueError(f"weight must be in [0, 1000] or 'auto'; got {self.weight!r}")
-        for name, low, high in (
-            ("max_components", 1, 20),
-            ("min_pairs", 2, 10**6),
-            ("seed", 0, 2**32 - 1),
-        ):
-            value = getattr(self, name)
-            if type(value) is not int or not low <= value <= high:
-                raise ValueError(f"{name} must be a whole number in [{low}, {high}]; got {value!r}")
-        if not (_number(self.background) and 1e-6 <= self.background < 1):
-            raise ValueError(f"background must be in [1e-6, 1); got {self.background!r}")
-        check_perception_params(self.perception, self.shrinkage, self.uniform)
-        grid = self.weight_grid
-        if not (
-            isinstance(grid, Sequence) and grid and all(_number(v) and 0 <= v <= 1e3 for v in grid)
-        ):
-            raise ValueError(f"weight_grid must be numbers in [0, 1000]; got {grid!r}")
 
     def describe(self) -> dict[str, Any]:
         """What the model is and what it chose, for the results."""
@@ -503,6 +495,45 @@ class MetricModel(SceneModel):
         else:
             after = self.label_jointly(item.scene, P)[1]
         return Recognition(P, after, after, self.unknown(item))
+
+    def field_grid(
+        self,
+        reference: str,
+        target: str | None = None,
+        relation: str | None = None,
+        half_width: float = 1.0,
+        resolution: int = 161,
+    ) -> FieldGrid:
+        """Where the model says a ``target`` stands around a ``reference`` at the origin: the
+        pair term a target centred at each grid point (at its class's median height) would
+        have, ``log((1 - b) p(x | reference, target) / p_bg(x) + b)``; positive where the
+        placement speaks for ``target``. The metric model has no qualitative relations, so
+        ``relation`` must be None; ``target`` is required.
+
+        Raises
+        ------
+        ValueError
+            For an unknown class, a relation, no target, or a pair the model has no mixture of.
+        """
+        self._check_fitted()
+        if relation is not None:
+            raise ValueError("the metric model has no qualitative relations; leave relation out")
+        if target is None:
+            raise ValueError("the metric model's fields are of one target class; give target")
+        for name in (reference, target):
+            if name not in self.classes_:
+                raise ValueError(f"unknown class {name!r}; known: {', '.join(self.classes_)}")
+        pair = (self.classes_.index(reference), self.classes_.index(target))
+        if pair not in self.pairs_:
+            raise ValueError(f"the model has no mixture of a {target} around a {reference}")
+        xs, _ = grid_targets(np.ones(3), 0.0, half_width, resolution)
+        gx, gy = np.meshgrid(xs, xs)
+        dz = self.heights_[pair[1]] - self.heights_[pair[0]]
+        offsets = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, dz)])
+        column = list(self.pairs_).index(pair)
+        values = self._log_ratios(offsets)[:, column].reshape(resolution, resolution)
+        extents = np.full(3, 0.1)  # the metric model keeps no sizes: a marker at the origin
+        return FieldGrid(xs, xs, values, extents)
 
     def _fitted_to_dict(self) -> dict[str, Any]:
         return {

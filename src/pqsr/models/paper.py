@@ -12,11 +12,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from ..core.scene import Scene
+from ..core.params import Constraint
+from ..core.scene import TABLE_CLASS, Scene
 from ..perception.classifier import FeatureClassifier
 from ..perception.front_ends import Observation
 from ..relations.fields import FieldGrid, check_probabilities
@@ -61,6 +62,12 @@ class PaperModel(SceneModel):
 
     name = "paper"
 
+    _parameter_constraints: ClassVar[dict[str, list[Constraint]]] = {
+        name: SpatialKnowledge._parameter_constraints[name]
+        for name in ("denominator", "smoothing", "reference", "fi_floor")
+    }
+    """The knowledge's own constraints on the parameters the model hands it."""
+
     def __init__(
         self,
         relation_params: RelationParams | None = None,
@@ -78,16 +85,6 @@ class PaperModel(SceneModel):
         self.reference = reference
         self.fi_floor = fi_floor
         self.unknown_quantile = unknown_quantile
-
-    def _check_params(self) -> None:
-        super()._check_params()
-        same: dict[str, Any] = {
-            "denominator": self.denominator,
-            "smoothing": self.smoothing,
-            "reference": self.reference,
-            "fi_floor": self.fi_floor,
-        }
-        SpatialKnowledge(**same)._check_parameters()  # the knowledge's own checks of them
 
     def _relation_params(self) -> RelationParams:
         return RelationParams.paper() if self.relation_params is None else self.relation_params
@@ -160,16 +157,38 @@ class PaperModel(SceneModel):
 
     def field_grid(
         self,
-        relation: str,
         reference: str,
         target: str | None = None,
+        relation: str | None = None,
         half_width: float = 1.0,
         resolution: int = 161,
     ) -> FieldGrid:
         """The field ``f(r, target, reference) * r(t, s)`` the model uses, on a top-down grid
-        (:meth:`pqsr.relations.knowledge.SpatialKnowledge.field_grid`)."""
+        (:meth:`pqsr.relations.knowledge.SpatialKnowledge.field_grid`): of one relation, or
+        (``relation=None``) the mean over the relations, as the field intensity takes it; of
+        one target class, or (``target=None``) summed over every class seen."""
         self._check_fitted()
-        return self.knowledge_.field_grid(relation, reference, target, half_width, resolution)
+        knowledge = self.knowledge_
+        names = [relation] if relation is not None else list(knowledge.relation_names_)
+        grids = [
+            knowledge.field_grid(name, reference, target, half_width, resolution) for name in names
+        ]
+        if len(grids) == 1:
+            return grids[0]
+        mean = np.mean([g.values for g in grids], axis=0)
+        return FieldGrid(grids[0].x, grids[0].y, mean, grids[0].reference_extents)
+
+    def report_fields(self) -> list[tuple[str, str | None, str | None]]:
+        """The paper's Fig. 2 fields (summed over targets) and two that separate mice from
+        mugs."""
+        return [
+            ("Monitor", None, "behind"),
+            ("Keyboard", None, "near"),
+            (TABLE_CLASS, None, "leftOf"),
+            ("Keyboard", None, "on"),
+            ("Keyboard", "Mouse", "rightOf"),
+            ("Keyboard", "Mug", "leftOf"),
+        ]
 
     def _fitted_to_dict(self) -> dict[str, Any]:
         return {"knowledge": self.knowledge_.to_dict()}

@@ -38,12 +38,14 @@ from .learned import LearnedModel
 from .metric import MetricModel
 from .paper import PaperModel
 
-MODELS: dict[str, type[PaperModel] | type[LearnedModel] | type[MetricModel]] = {
+MODELS: dict[str, type[SceneModel]] = {
     "paper": PaperModel,
     "learned": LearnedModel,
     "metric": MetricModel,
 }
-"""Every model by the name ``--model`` takes."""
+"""Every model by the name ``--model`` takes. A new model is a :class:`SceneModel` subclass in
+a file of its own and one line here; ``train``, ``evaluate``, ``detect`` and model files then
+know it by name."""
 
 
 __all__ = [
@@ -63,7 +65,7 @@ __all__ = [
 ]
 
 
-def make_model(name: str, **params: Any) -> PaperModel | LearnedModel | MetricModel:
+def make_model(name: str, **params: Any) -> SceneModel:
     """A model by name, with its hyper-parameters.
 
     Examples
@@ -105,7 +107,7 @@ def save_model(model: SceneModel, path: str | Path, **provenance: Any) -> None:
     write_text_atomic(path, text + "\n")
 
 
-def load_model(path: str | Path) -> PaperModel | LearnedModel | MetricModel:
+def load_model(path: str | Path) -> SceneModel:
     """Read a model file written by :func:`save_model` (``pqsr train``).
 
     Raises
@@ -118,7 +120,7 @@ def load_model(path: str | Path) -> PaperModel | LearnedModel | MetricModel:
     return model_from_data(read_json(path, KnowledgeFileError), path)
 
 
-def model_from_data(data: object, path: str | Path) -> PaperModel | LearnedModel | MetricModel:
+def model_from_data(data: object, path: str | Path) -> SceneModel:
     """A model from a model file's parsed JSON (:func:`load_model` without the reading);
     errors name ``path``."""
     path = Path(path)

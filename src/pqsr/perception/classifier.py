@@ -28,10 +28,8 @@ posterior ``P(K | x_i)``, and the object's distribution combines them:
     covariance shrunk toward the pooled covariance of all classes' components,
     ``(n S + tau S_pooled) / (n + tau)`` with ``tau = shrinkage``: a handful of objects cannot
     give a full covariance of their own, and a component's typical shape is tighter than a
-    whole class's (measured leave one desk out on the KTH desks, perception alone: 20 classes
-    0.716 with the small classes shrunk toward the classes' pooled covariance as the
-    multivariate combination does, 0.732 so; on 2 and 4 training desks 0.676 and 0.714,
-    ``pqsr study SCENES --min-count 30 --desks 2,4 --model learned``). One class
+    whole class's, whose spread holds every shape of the class (docs/results.md measures
+    both targets of the shrinkage). One class
     can then have two shapes (the KTH "phones" are mobiles and desk phones; lamps stand or hang
     over the desk) that one ellipsoid would blur into the others.
     Feature weights do not apply; ``shrinkage`` applies to the small classes.

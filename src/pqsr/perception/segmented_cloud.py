@@ -1,9 +1,9 @@
 """Segmented clouds: from a cloud file to a scene of segments with their features.
 
-The first half of the flow that :meth:`pqsr.pipeline.recognizer.Recognizer.detect` runs::
+The first half of the flow that :meth:`pqsr.pipeline.recogniser.Recogniser.detect` runs::
 
     cloud file -> segments -> features -> distributions -> context -> labels
-    read_cloud    segment_cloud   scene_from_segmentation   (a model, pqsr.pipeline.recognizer)
+    read_cloud    segment_cloud   scene_from_segmentation   (a model, pqsr.pipeline.recogniser)
 
 * :func:`segment_file` reads a PCD or PLY cloud, finds the table and the objects on it
   (:func:`pqsr.segmentation.objects.segment_cloud`) and turns the segments into a

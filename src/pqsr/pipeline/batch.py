@@ -34,7 +34,7 @@ from ..io.clouds import PointCloud, read_cloud
 from ..segmentation.plane import SegmentationParams
 
 if TYPE_CHECKING:
-    from .recognizer import Recognizer
+    from .recogniser import Recogniser
 
 CLOUD_SUFFIXES = (".pcd", ".ply")
 
@@ -120,30 +120,30 @@ def frames(
             yield Frame(str(path), error=str(error))
 
 
-def load_recognizer(
+def load_recogniser(
     model_file: bytes, source: str, params: SegmentationParams, seed: int, unknown: bool
-) -> Recognizer:
-    """A :class:`~pqsr.pipeline.recognizer.Recognizer` from a model file's bytes (each worker's
+) -> Recogniser:
+    """A :class:`~pqsr.pipeline.recogniser.Recogniser` from a model file's bytes (each worker's
     setup: the bytes travel, not a path, so a cluster needs no shared file system for them)."""
     from ..errors import KnowledgeFileError
     from ..io.files import parse_json
     from ..models.registry import model_from_data
-    from .recognizer import Recognizer
+    from .recogniser import Recogniser
 
     model = model_from_data(parse_json(model_file, source, KnowledgeFileError), source)
-    recognizer = Recognizer(model, params, seed)
-    recognizer.unknown = unknown
-    return recognizer
+    recogniser = Recogniser(model, params, seed)
+    recogniser.unknown = unknown
+    return recogniser
 
 
-def detect_frame(recognizer: Recognizer, frame: Frame) -> dict[str, Any]:
+def detect_frame(recogniser: Recogniser, frame: Frame) -> dict[str, Any]:
     """One frame's JSON line (see the module docstring); never raises for bad input."""
     head = {"source": frame.source, "frame": frame.frame, "stamp": frame.stamp}
     if frame.error is not None:
         return {**head, "error": frame.error}
     try:
         cloud = frame.cloud if frame.cloud is not None else read_cloud(frame.source)
-        detection = recognizer.detect_cloud(cloud, _scene_id(frame))
+        detection = recogniser.detect_cloud(cloud, _scene_id(frame))
     except PqsrError as error:
         return {**head, "error": str(error)}
     except ValueError as error:
@@ -260,9 +260,9 @@ def detect_many(
     paths = expand_inputs(inputs)
     params = SegmentationParams() if params is None else params
     model_file = read_bytes(model)
-    # A bad model file fails here, once, naming it; the serial loop uses this recognizer,
+    # A bad model file fails here, once, naming it; the serial loop uses this recogniser,
     # each worker loads its own from the same bytes.
-    loaded = load_recognizer(model_file, str(model), params, seed, unknown)
+    loaded = load_recogniser(model_file, str(model), params, seed, unknown)
     done_before: set[Any] = set()
     regular = out.is_file() or not out.exists()  # a FIFO or /dev/stdout is written as a stream
     if regular and out.exists() and not resume:
@@ -282,7 +282,7 @@ def detect_many(
             yield frame
 
     setup: Callable[[], Any] = functools.partial(
-        load_recognizer, model_file, str(model), params, seed, unknown
+        load_recogniser, model_file, str(model), params, seed, unknown
     )
     if workers == 1 and scheduler is None:
         setup = functools.partial(_same, loaded)

@@ -25,6 +25,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from .._version import __version__
+from ..core.params import Constraint, InstanceOf, Interval, Options, validate_params
 from ..core.scene import Scene, Viewpoint, table_height
 from ..errors import KnowledgeFileError, NotFittedError
 from ..io.atomic import write_text_atomic
@@ -130,19 +131,19 @@ class SpatialKnowledge:
 
     # -- learning -------------------------------------------------------------------------
 
-    def _check_parameters(self) -> None:
-        if self.denominator not in ("targets", "pairs"):
-            raise ValueError(f"denominator must be 'targets' or 'pairs'; got {self.denominator!r}")
-        if not (isinstance(self.smoothing, int | float) and 0 <= self.smoothing < 1):
-            raise ValueError(f"smoothing must be a number in [0, 1); got {self.smoothing!r}")
-        if self.reference not in ("soft", "hard"):
-            raise ValueError(f"reference must be 'soft' or 'hard'; got {self.reference!r}")
-        if not (isinstance(self.fi_floor, int | float) and 0 <= self.fi_floor <= 1):
-            raise ValueError(f"fi_floor must be a number in [0, 1]; got {self.fi_floor!r}")
-        if self.relation_params is not None and not isinstance(
-            self.relation_params, RelationParams
-        ):
-            raise TypeError("relation_params must be a RelationParams")
+    _parameter_constraints: ClassVar[dict[str, list[Constraint]]] = {
+        "denominator": [Options(("targets", "pairs"))],
+        "smoothing": [Interval(0, 1, closed="left")],
+        "reference": [Options(("soft", "hard"))],
+        "fi_floor": [Interval(0, 1)],
+        "relation_params": [InstanceOf(RelationParams, optional=True)],
+    }
+    """What each hyper-parameter accepts (:func:`pqsr.core.params.validate_params`)."""
+
+    def _check_params(self) -> None:
+        """Refuse hyper-parameters outside :attr:`_parameter_constraints` (a ValueError)."""
+        params = {name: getattr(self, name) for name in self._parameter_constraints}
+        validate_params(params, self._parameter_constraints)
 
     def fit(self, scenes: Iterable[Scene]) -> SpatialKnowledge:
         """Learn ``f`` from labelled scenes.
@@ -156,7 +157,7 @@ class SpatialKnowledge:
         -------
         self
         """
-        self._check_parameters()
+        self._check_params()
         scenes = list(scenes)
         if self.classes is None:
             classes = sorted({o.label for s in scenes for o in s.objects if o.label is not None})
@@ -480,7 +481,7 @@ class SpatialKnowledge:
                 reference=data["reference"],
                 fi_floor=data["fi_floor"],
             )
-            model._check_parameters()
+            model._check_params()
         except (TypeError, ValueError) as error:
             raise fail(str(error)) from None
         n_c = len(classes)

@@ -407,8 +407,7 @@ def relations_of_kind(kind: Literal["binary", "projective"]) -> tuple[str, ...]:
 
 
 BLOCK = 128
-"""Most targets per block (measured by benchmarks/bench_context.py): every relation is
-computed for a block of targets against all references at once."""
+"""Most targets per block (benchmarks/bench_context.py): a block of targets at once."""
 
 BLOCK_ELEMENTS = 2**19
 """Most (target, reference) pairs per block: with many references a block holds fewer

@@ -186,9 +186,9 @@ def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str,
 
     * ``tables_<model>.png``: Table 2 and Table 3 analogues side by side, for each model;
     * ``field_<relation>_<reference>[_<target>].png``: the paper's fields
-      (:data:`pqsr.report.figures.PAPER_FIELDS`);
+      (:meth:`pqsr.models.paper.PaperModel.report_fields`);
     * ``learned_<reference>_<target>.png``, when the learned model uses context: its fields
-      (:data:`pqsr.report.figures.LEARNED_FIELDS`);
+      (:meth:`pqsr.models.learned.LearnedModel.report_fields`);
     * ``scene.png``: the evaluated scene where context changed most labels, with the
       perceived and re-ranked labels and the errors marked.
 

@@ -21,25 +21,6 @@ from ..models.registry import LearnedModel, PaperModel
 from ..perception.front_ends import Observation, Observer
 from .plots import FieldFigure, SceneFigure
 
-PAPER_FIELDS: tuple[tuple[str, str, str | None], ...] = (
-    ("behind", "Monitor", None),
-    ("near", "Keyboard", None),
-    ("leftOf", "Table", None),
-    ("on", "Keyboard", None),
-    ("rightOf", "Keyboard", "Mouse"),
-    ("leftOf", "Keyboard", "Mug"),
-)
-"""(relation, reference, target) of the fields drawn: the paper's Fig. 2 (summed over targets),
-and two that separate mice and mugs."""
-
-LEARNED_FIELDS: tuple[tuple[str, str], ...] = (
-    ("Keyboard", "Mouse"),
-    ("Keyboard", "Mug"),
-    ("Keyboard", "Monitor"),
-    ("Monitor", "Phone"),
-)
-"""(reference, target) pairs whose learned fields are drawn."""
-
 
 @dataclass(frozen=True)
 class ReportFigures:
@@ -103,12 +84,12 @@ def report_figures(
     fields = [
         FieldFigure(
             "_".join(p for p in ("field", relation, reference, target) if p),
-            paper.field_grid(relation, reference, target, 1.3 if reference == TABLE_CLASS else 0.8),
+            paper.field_grid(reference, target, relation, _half_width(reference)),
             f"SPF {relation}({target or 'any class'}, {reference})",
             "f(r, target, reference) * r(t, s)",
             diverging=False,
         )
-        for relation, reference, target in PAPER_FIELDS
+        for reference, target, relation in paper.report_fields()
         if reference in seen and (target is None or target in seen)
     ]
     learned_fields, alpha = [], None
@@ -119,17 +100,22 @@ def report_figures(
             learned_fields = [
                 FieldFigure(
                     f"learned_{reference}_{target}",
-                    learned.field_grid(reference, target, half_width=0.8),
+                    learned.field_grid(reference, target, relation, _half_width(reference)),
                     f"learned: a {reference} at the origin, evidence for {target} (all relations)",
                     f"logit of {target} minus mean logit",
                     diverging=True,
                 )
-                for reference, target in LEARNED_FIELDS
+                for reference, target, relation in learned.report_fields()
                 if reference in seen and target in seen
             ]
     first = next(iter(results))
     scene = _scene_figure(results[first][1], folds, observer, classes, first)
     return ReportFigures(classes, tables, fields, learned_fields, alpha, scene)
+
+
+def _half_width(reference: str) -> float:
+    """How far around a reference a field is drawn: the table's reach, or a desk object's."""
+    return 1.3 if reference == TABLE_CLASS else 0.8
 
 
 def _scene_figure(

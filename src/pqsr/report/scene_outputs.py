@@ -14,7 +14,7 @@ from .plots import plot_scene, plot_search_map, segmentation_figure
 
 if TYPE_CHECKING:
     from ..perception.segmented_cloud import SegmentedCloud
-    from ..pipeline.recognizer import Detection, Recognizer
+    from ..pipeline.recogniser import Detection, Recogniser
     from ..pipeline.where import SceneSearch
 
 
@@ -27,7 +27,7 @@ def write_segmentation(segmented: SegmentedCloud, json_path: Path, png: Path | N
 
 
 def write_detection(
-    recognizer: Recognizer,
+    recogniser: Recogniser,
     detection: Detection,
     json_path: Path,
     png: Path | None = None,
@@ -39,7 +39,7 @@ def write_detection(
     document = detection.to_document()
     if where_class is not None:
         scene = detection.segmented.scene
-        found = recognizer.model.where(scene, where_class, probabilities=detection.reranked)
+        found = recogniser.model.where(scene, where_class, probabilities=detection.reranked)
         document["where"] = found.to_dict()
     with all_or_none():
         write_json(json_path, document)

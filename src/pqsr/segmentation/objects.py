@@ -126,21 +126,21 @@ def over_table(
     distance : ndarray of shape (n,), optional
         Each point's distance from the sensor. With ``min_height`` None the least height
         is three standard deviations of a depth camera's noise at that distance
-        (:func:`pqsr.segmentation.surfaces.depth_noise`), at least ``MIN_HEIGHT``; without
+        (:func:`pqsr.segmentation.surfaces.expected_depth_noise`), at least ``MIN_HEIGHT``; without
         distances, ``UNSEEN_MIN_HEIGHT``.
 
     Returns
     -------
     ndarray of bool, shape (n,)
     """
-    from .surfaces import depth_noise
+    from .surfaces import expected_depth_noise
 
     if params.min_height is not None:
         least: np.ndarray | float = params.min_height
     elif distance is None:
         least = UNSEEN_MIN_HEIGHT
     else:
-        least = np.maximum(MIN_HEIGHT, 3.0 * depth_noise(distance))
+        least = np.maximum(MIN_HEIGHT, 3.0 * expected_depth_noise(distance))
     z = points_table[:, 2]
     return cast(
         "np.ndarray",

@@ -50,7 +50,7 @@ NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
 """Pixel offsets (rows, columns) of the 8-neighbourhood, each pair once."""
 
 
-def depth_noise(distance: np.ndarray) -> np.ndarray:
+def expected_depth_noise(distance: np.ndarray) -> np.ndarray:
     """Standard deviation of a structured-light depth camera's depth, metres, at range
     ``distance`` (metres): the axial noise model of Nguyen, Izadi and Lovell (2012) for the
     Kinect, ``0.0012 + 0.0019 (d - 0.4)^2``; it grows with the square of the range."""
@@ -64,7 +64,9 @@ def step_limit(distance: np.ndarray, angle: float) -> np.ndarray:
     angle`` each: a surface seen at up to about 75 degrees) plus three standard deviations of
     the depth noise on each of the two pixels."""
     distance = np.asarray(distance, dtype=float)
-    return cast("np.ndarray", 4.0 * angle * distance + 3.0 * np.sqrt(2.0) * depth_noise(distance))
+    return cast(
+        "np.ndarray", 4.0 * angle * distance + 3.0 * np.sqrt(2.0) * expected_depth_noise(distance)
+    )
 
 
 def pixel_angle(points: np.ndarray, sensor: np.ndarray) -> float:

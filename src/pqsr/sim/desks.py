@@ -461,7 +461,7 @@ def camera_rays(camera: Camera) -> np.ndarray:
     return cast("np.ndarray", local @ camera.rotation.T)
 
 
-def depth_noise(depth: np.ndarray) -> np.ndarray:
+def simulated_depth_noise(depth: np.ndarray) -> np.ndarray:
     """Standard deviation (m) of the depth noise at a depth (m): ``0.0015 + 0.0025 (z - 0.5)^2``."""
     return 0.0015 + 0.0025 * (np.asarray(depth) - 0.5) ** 2
 
@@ -495,7 +495,7 @@ def scan(desk: Desk, camera: Camera, rng: np.random.Generator) -> Scan:
         jump[:-1] |= np.abs(np.diff(grid, axis=0)) > EDGE_JUMP
     valid &= ~(jump.ravel() & (rng.random(len(valid)) < 0.5))
     valid &= rng.random(len(valid)) >= 0.01
-    noisy = distance + rng.normal(0.0, 1.0, len(distance)) * depth_noise(
+    noisy = distance + rng.normal(0.0, 1.0, len(distance)) * simulated_depth_noise(
         np.where(valid, depth, 1.0)
     )
     points = camera.position + directions * np.where(valid, noisy, np.nan)[:, None]

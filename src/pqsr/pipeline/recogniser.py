@@ -1,6 +1,6 @@
 """From a cloud file to labelled objects: the whole flow, top to bottom.
 
-:meth:`Recognizer.detect` is the program::
+:meth:`Recogniser.detect` is the program::
 
     cloud file -> segments -> features -> distributions -> context -> labels
     read_cloud, segment_cloud, scene_from_segmentation   model.perceive   model.recognise
@@ -107,7 +107,7 @@ def legacy_model(perception: FeatureClassifier, knowledge: SpatialKnowledge) -> 
 
 
 @dataclass
-class Recognizer:
+class Recogniser:
     """A fitted model for clouds: ``detect(path)`` labels the objects of a cloud file.
 
     Parameters
@@ -142,7 +142,7 @@ class Recognizer:
         knowledge: str | Path,
         params: SegmentationParams | None = None,
         seed: int = 0,
-    ) -> Recognizer:
+    ) -> Recogniser:
         """Load a perception file and a knowledge file; errors name the file at fault."""
         model, features = FeatureClassifier.load(perception)
         if list(features) != list(CLOUD_FEATURES):
@@ -163,8 +163,8 @@ class Recognizer:
         params: SegmentationParams | None = None,
         seed: int = 0,
         unknown: bool = True,
-    ) -> Recognizer:
-        """A recognizer from a model file (``pqsr train``), or from a perception file with a
+    ) -> Recogniser:
+        """A recogniser from a model file (``pqsr train``), or from a perception file with a
         knowledge file (the paper's workflow); exactly one of the two must be given."""
         params = SegmentationParams() if params is None else params
         if model is not None:
@@ -177,9 +177,9 @@ class Recognizer:
             raise ValueError(
                 "give a model file (--model, from `pqsr train`), or --perception with --knowledge"
             )
-        recognizer = cls.from_files(perception, knowledge, params, seed)
-        recognizer.unknown = unknown
-        return recognizer
+        recogniser = cls.from_files(perception, knowledge, params, seed)
+        recogniser.unknown = unknown
+        return recogniser
 
     def observe(self, segmented: SegmentedCloud) -> Observation:
         """The segments as an observation with the model's features (the table first)."""
@@ -231,3 +231,7 @@ def load_reranker(
         return load_model(model), Path(model)
     assert knowledge is not None
     return SpatialKnowledge.load(knowledge), Path(knowledge)
+
+
+Recognizer = Recogniser
+"""The name of before (American spelling); the API spells it as ``recognise`` does."""
