@@ -86,15 +86,27 @@ def folder_output(folder: Path) -> None:
 
 
 @contextmanager
-def warnings_printed() -> Iterator[None]:
+def warnings_printed() -> Iterator[Callable[[], None]]:
     """pqsr's warnings (data left out or changed) on stderr, one line each; dropped annotation
-    rows as one summary line unless ``--verbose``."""
+    rows as one summary line unless ``--verbose``. They are printed when the block ends, or
+    earlier by calling what it yields (say, once the data is read and the long work starts)."""
     from ..errors import PqsrWarning
-    from ..io.annotations import AnnotationWarning
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", PqsrWarning)
-        yield
+
+        def flush() -> None:
+            _print_warnings(list(caught))
+            caught.clear()
+
+        yield flush
+    _print_warnings(caught)
+
+
+def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
+    from ..errors import PqsrWarning
+    from ..io.annotations import AnnotationWarning
+
     dropped = [w for w in caught if issubclass(w.category, AnnotationWarning)]
     for warning in caught:
         if issubclass(warning.category, AnnotationWarning) and not VERBOSE["on"]:

@@ -110,11 +110,13 @@ def evaluate(
     bar = Progress(console=errors, transient=True)  # started once the data is read
     task: list[TaskID] = []
 
-    def started(n: int, kind: str) -> None:
-        bar.start()
-        task.append(bar.add_task(f"{kind} folds", total=n))
+    with warnings_printed() as flush:
 
-    with warnings_printed():
+        def started(n: int, kind: str) -> None:
+            flush()  # what reading the scenes left out, before the long work
+            bar.start()
+            task.append(bar.add_task(f"{kind} folds", total=n))
+
         try:
             run = evaluate_files(
                 scenes or [],
