@@ -96,7 +96,7 @@ def test_learned_model_keeps_perception_when_context_is_noise():
 def test_models_follow_the_estimator_contract(name):
     observer = BoxObserver()
     items = [observer(s) for s in synthetic_desks(4, 2)]
-    model = make_model(name)
+    model = make_model(name, **({"trees": 10} if name == "learned" else {}))  # a few trees do
     before = model.get_params()
     with pytest.raises(NotFittedError, match="not fitted"):
         model.predict(items[0])
@@ -116,15 +116,15 @@ def test_models_follow_the_estimator_contract(name):
 def test_learned_model_needs_three_desks_for_context():
     observer = BoxObserver()
     items = [observer(s) for s in synthetic_desks(4, 2)]
-    model = LearnedModel().fit(items)
+    model = LearnedModel(trees=0).fit(items)  # the regression's context; trees not tested here
     assert model.context_ is not None and "logistic" in model.describe()["context"]
     assert 0.0 <= model.alpha_ <= 1.0 and model.alpha_ in model.cv_blend_log_loss_
-    one_desk = LearnedModel().fit(items[:2])
+    one_desk = LearnedModel(trees=0).fit(items[:2])
     assert one_desk.context_ is None and one_desk.describe()["context"].startswith("none")
     result = one_desk.recognise(items[3])
     np.testing.assert_allclose(result.after, result.before, rtol=1e-12)
     assert np.all(result.before > 0)  # the uniform mix: nothing is impossible
-    fixed = LearnedModel(alpha=0.0).fit(items)
+    fixed = LearnedModel(alpha=0.0, trees=0).fit(items)
     result = fixed.recognise(items[3])
     np.testing.assert_allclose(result.after, result.before / result.before.sum(1, keepdims=True))
     with pytest.raises(ValueError, match="alpha"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 
 import numpy as np
@@ -29,6 +30,26 @@ runner = CliRunner()
 def observations():
     observer = BoxObserver()
     return [observer(s) for s in synthetic_desks(4, 3)]
+
+
+@pytest.fixture(scope="module")
+def learned_on_all(observations):
+    """A learned model fitted on every observation, shared by the tests that only use it."""
+    return make_model("learned").fit(observations)
+
+
+@pytest.fixture(scope="module")
+def learned_on_nine(observations):
+    """A learned model fitted on the first nine observations (the rest are held out)."""
+    return make_model("learned").fit(observations[:9])
+
+
+@pytest.fixture(scope="module")
+def learned_file(learned_on_all, tmp_path_factory):
+    """One saved learned model's text, which the damaged-file tests each edit a copy of."""
+    path = tmp_path_factory.mktemp("model") / "m.json"
+    save_model(learned_on_all, path)
+    return path.read_text()
 
 
 @pytest.mark.parametrize("name", list(MODELS))
@@ -63,10 +84,9 @@ def test_model_file_round_trip_is_exact(tmp_path, observations, name):
         (lambda d: d["perception"].update(classes=[0, 1, 2, 3, 4, 9]), "outside the model's"),
     ],
 )
-def test_damaged_model_files_are_refused_naming_the_file(tmp_path, observations, edit, message):
+def test_damaged_model_files_are_refused_naming_the_file(tmp_path, learned_file, edit, message):
     path = tmp_path / "m.json"
-    save_model(make_model("learned").fit(observations), path)
-    document = json.loads(path.read_text())
+    document = json.loads(learned_file)
     edit(document)
     path.write_text(json.dumps(document))
     with pytest.raises(KnowledgeFileError, match=message) as caught:
@@ -92,8 +112,8 @@ def test_detectors_by_hand(observations):
         make_detector("true:1.5", [])
 
 
-def test_calibration_never_does_worse_than_the_detector_on_its_data(observations):
-    model = make_model("learned").fit(observations[:9])
+def test_calibration_never_does_worse_than_the_detector_on_its_data(observations, learned_on_nine):
+    model = copy.deepcopy(learned_on_nine)  # calibrate() changes it
     held = observations[9:]
     detector = TrueClassDetector(0.6)  # always right, and under-states itself
     labels = [np.where(o.scored, o.labels, -1) for o in held]
@@ -108,9 +128,9 @@ def test_calibration_never_does_worse_than_the_detector_on_its_data(observations
         model.calibrate([held[0].scene], [detector(held[0])], [labels[0]], tau_grid=(2.0,))
 
 
-def test_the_learned_context_term_ignores_how_sharp_the_detector_is(observations):
+def test_the_learned_context_term_ignores_how_sharp_the_detector_is(observations, learned_on_nine):
     """It sees neighbours as their most likely class and never the object's own row."""
-    model = make_model("learned").fit(observations[:9])
+    model = learned_on_nine
     item = observations[10]
     soft = TrueClassDetector(0.5)(item)
     sharp = TrueClassDetector(0.99)(item)
@@ -125,8 +145,8 @@ def test_the_learned_context_term_ignores_how_sharp_the_detector_is(observations
     )
 
 
-def test_unknown_flags_what_is_unlike_every_class(observations):
-    model = make_model("learned").fit(observations)
+def test_unknown_flags_what_is_unlike_every_class(observations, learned_on_all):
+    model = learned_on_all
     observer = BoxObserver(others="reference")
     scene = synthetic_desks(1, 1, seed=9)[0]
     wardrobe = SceneObject.from_yaw("Wardrobe", "Wardrobe", [0.2, 0.6, 0.9], 0.0, [1.2, 0.6, 1.8])
@@ -135,7 +155,9 @@ def test_unknown_flags_what_is_unlike_every_class(observations):
     assert unknown[item.scene.ids.index("Wardrobe")] and not unknown[item.scored].any()
     rejected = np.concatenate([model.unknown(o)[o.scored] for o in observations])
     assert rejected.mean() <= 0.05  # about unknown_quantile of the training objects
-    never = make_model("learned", unknown_quantile=0.0).fit(observations)
+    never = make_model("learned", unknown_quantile=0.0, trees=0).fit(
+        observations
+    )  # no trees: not tested
     assert not never.unknown(item).any()
 
 

@@ -56,7 +56,8 @@ def test_position_prior_peaks_where_the_class_stood():
 def fitted():
     observer = BoxObserver()
     items = [observer(s) for s in synthetic_desks(4, 3)]
-    return {name: make_model(name).fit(items) for name in ("learned", "paper")}
+    small = {"learned": {"trees": 0}, "paper": {}}  # object search does not use the trees
+    return {name: make_model(name, **small[name]).fit(items) for name in ("learned", "paper")}
 
 
 @pytest.mark.parametrize("name", ["learned", "paper"])
