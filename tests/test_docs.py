@@ -38,7 +38,7 @@ def _blocks() -> list[tuple[Path, int, str, str]]:
 BLOCKS = _blocks()
 
 
-def _marks(language: str, code: str) -> list[pytest.MarkDecorator]:
+def _marks(code: str) -> list[pytest.MarkDecorator]:
     trains = "pqsr train" in code or ".fit(" in code
     return [pytest.mark.slow] if REAL_DATA in code and trains else []
 
@@ -70,7 +70,7 @@ def test_every_page_holds_its_blocks():
 
 @pytest.mark.parametrize(
     ("page", "number", "language", "code"),
-    [pytest.param(*b, id=f"{b[0].name}-{b[1]}", marks=_marks(b[2], b[3])) for b in BLOCKS],
+    [pytest.param(*b, id=f"{b[0].name}-{b[1]}", marks=_marks(b[3])) for b in BLOCKS],
 )
 def test_block_runs(page, number, language, code, folders, monkeypatch):
     cwd = folders[page]

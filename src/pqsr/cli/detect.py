@@ -124,7 +124,8 @@ def detect(
         model, perception, knowledge, params, seed, on_off(unknown, "--unknown")
     )
     detection = recogniser.detect(cloud)
-    write_detection(recogniser, detection, json_out, png, where_class)
+    found = None if where_class is None else recogniser.where(detection, where_class)
+    write_detection(detection, json_out, png, found)
     detection_table(console, cloud.name, detection)
     say(f"wrote {json_out}")
 

@@ -14,7 +14,7 @@ from typing import Any, cast
 import numpy as np
 from sklearn.ensemble import HistGradientBoostingClassifier
 
-from ..io.files import is_number as _number
+from ..core.params import is_number as _number
 
 MAX_NODES = 1 << 12
 """Most nodes a tree read from a file may have (a fit here makes at most 2 * 15 - 1), which

@@ -13,11 +13,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, TypeGuard
 
 
-def _is_real(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+def is_number(value: object) -> TypeGuard[int | float]:
+    """A number as a file or caller may give one: an int or float, not a boolean (JSON's
+    ``true`` is no count)."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -39,9 +41,9 @@ class Interval:
     def accepts(self, value: object) -> bool:
         if self.whole and type(value) is not int:
             return False
-        if not _is_real(value):
+        if not (is_number(value) and math.isfinite(value)):
             return False
-        number = float(value)  # type: ignore[arg-type]
+        number = float(value)
         above = number >= self.low if self.closed in ("both", "left") else number > self.low
         below = number <= self.high if self.closed in ("both", "right") else number < self.high
         return above and below

@@ -20,9 +20,10 @@ from typing import Any
 import numpy as np
 
 from ..core.classes import class_of
+from ..core.params import is_number
 from ..core.scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, default_viewpoint, plane_patch
 from ..errors import DataFileError, PqsrWarning
-from .files import is_number, read_bytes, read_json
+from .files import read_bytes, read_json
 
 MAX_DIMENSION = 10.0
 """Box extents above this (metres) are annotation faults (the KTH tool wrote some near 1e35)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any, TypeGuard
+from typing import Any
 
 from ..errors import DataFileError
 
@@ -54,12 +54,6 @@ def _bounded_int(text: str) -> int | float:
     """A JSON integer; one of more than 18 digits becomes a float (inf beyond 1e308), which
     every reader then checks, instead of an int too large for any array."""
     return int(text) if len(text.lstrip("-")) <= 18 else float(text)
-
-
-def is_number(value: object) -> TypeGuard[int | float]:
-    """A number as a file or caller may give one: an int or float, not a boolean (JSON's
-    ``true`` is no count)."""
-    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def check_header(

@@ -42,8 +42,8 @@ import numpy as np
 
 from ..context.joint import conditionals, label_scene, symmetric
 from ..core.params import Constraint, Grid, Interval, Options
+from ..core.params import is_number as _number
 from ..core.scene import Scene
-from ..io.files import is_number as _number
 from ..perception.classifier import PERCEPTIONS, FeatureClassifier
 from ..perception.front_ends import Observation
 from ..relations.fields import FieldGrid, grid_targets

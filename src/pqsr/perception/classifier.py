@@ -56,10 +56,10 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from .._version import __version__
+from ..core.params import is_number as _number
 from ..errors import KnowledgeFileError
 from ..io.atomic import write_text_atomic
 from ..io.files import check_header, read_json
-from ..io.files import is_number as _number
 
 LOG_FLOOR = 1e-4
 MIN_VARIANCE = 1e-20

@@ -23,11 +23,13 @@ from ..errors import DataFileError
 from ..io.clouds import PointCloud, read_cloud
 from ..models.base import UNKNOWN, SceneModel
 from ..models.paper import PaperModel
+from ..models.registry import load_model
 from ..perception.classifier import FeatureClassifier
 from ..perception.features import CLOUD_FEATURES
 from ..perception.front_ends import Observation
 from ..perception.segmented_cloud import SegmentedCloud, scene_from_segmentation
 from ..relations.knowledge import SpatialKnowledge
+from ..search.maps import SearchMap
 from ..segmentation.objects import segment_cloud
 from ..segmentation.plane import SegmentationParams
 
@@ -142,6 +144,7 @@ class Recogniser:
         knowledge: str | Path,
         params: SegmentationParams | None = None,
         seed: int = 0,
+        unknown: bool = True,
     ) -> Recogniser:
         """Load a perception file and a knowledge file; errors name the file at fault."""
         model, features = FeatureClassifier.load(perception)
@@ -152,7 +155,7 @@ class Recogniser:
             scene_model = legacy_model(model, kb)
         except ValueError as error:
             raise DataFileError(knowledge, str(error)) from None
-        return cls(scene_model, SegmentationParams() if params is None else params, seed)
+        return cls(scene_model, SegmentationParams() if params is None else params, seed, unknown)
 
     @classmethod
     def open(
@@ -170,16 +173,12 @@ class Recogniser:
         if model is not None:
             if perception is not None or knowledge is not None:
                 raise ValueError("give --model, or --perception with --knowledge, not both")
-            from ..models.registry import load_model
-
             return cls(load_model(model), params, seed, unknown)
         if perception is None or knowledge is None:
             raise ValueError(
                 "give a model file (--model, from `pqsr train`), or --perception with --knowledge"
             )
-        recogniser = cls.from_files(perception, knowledge, params, seed)
-        recogniser.unknown = unknown
-        return recogniser
+        return cls.from_files(perception, knowledge, params, seed, unknown)
 
     def observe(self, segmented: SegmentedCloud) -> Observation:
         """The segments as an observation with the model's features (the table first)."""
@@ -202,6 +201,12 @@ class Recogniser:
         path = Path(path)
         return self.detect_cloud(read_cloud(path), path.stem)
 
+    def where(self, detection: Detection, class_name: str) -> SearchMap:
+        """Where an object of ``class_name`` is likely to be on the detected table, from the
+        objects detected there, weighed by their re-ranked distributions."""
+        scene = detection.segmented.scene
+        return self.model.where(scene, class_name, probabilities=detection.reranked)
+
     def detect_cloud(self, cloud: PointCloud, scene_id: str = "cloud") -> Detection:
         """Label the objects of a cloud (from a file, a ROS message or an array)."""
         segmentation = segment_cloud(cloud, self.params, self.seed)  # cloud -> segments
@@ -223,14 +228,11 @@ def load_reranker(
 ) -> tuple[SceneModel | SpatialKnowledge, Path]:
     """What ``pqsr rerank`` re-ranks with, and its file: a model file (any model, from
     ``pqsr train``) or a knowledge file (``pqsr learn``, the paper's ``P * FI``); exactly one."""
-    if (model is None) == (knowledge is None):
-        raise ValueError("give a model file (--model) or a knowledge file (--knowledge)")
-    if model is not None:
-        from ..models.registry import load_model
-
+    if model is not None and knowledge is None:
         return load_model(model), Path(model)
-    assert knowledge is not None
-    return SpatialKnowledge.load(knowledge), Path(knowledge)
+    if knowledge is not None and model is None:
+        return SpatialKnowledge.load(knowledge), Path(knowledge)
+    raise ValueError("give a model file (--model) or a knowledge file (--knowledge)")
 
 
 Recognizer = Recogniser

@@ -14,8 +14,9 @@ from .plots import plot_scene, plot_search_map, segmentation_figure
 
 if TYPE_CHECKING:
     from ..perception.segmented_cloud import SegmentedCloud
-    from ..pipeline.recogniser import Detection, Recogniser
+    from ..pipeline.recogniser import Detection
     from ..pipeline.where import SceneSearch
+    from ..search.maps import SearchMap
 
 
 def write_segmentation(segmented: SegmentedCloud, json_path: Path, png: Path | None) -> None:
@@ -27,20 +28,16 @@ def write_segmentation(segmented: SegmentedCloud, json_path: Path, png: Path | N
 
 
 def write_detection(
-    recogniser: Recogniser,
     detection: Detection,
     json_path: Path,
     png: Path | None = None,
-    where_class: str | None = None,
+    where: SearchMap | None = None,
 ) -> dict[str, Any]:
-    """``pqsr detect``'s outputs for one cloud: the labelled objects (and, with
-    ``where_class``, where an object of that class would be), and their picture. Returns the
-    document written."""
+    """``pqsr detect``'s outputs for one cloud: the labelled objects (and, given ``where``,
+    where an object of its class would be), and their picture. Returns the document written."""
     document = detection.to_document()
-    if where_class is not None:
-        scene = detection.segmented.scene
-        found = recogniser.model.where(scene, where_class, probabilities=detection.reranked)
-        document["where"] = found.to_dict()
+    if where is not None:
+        document["where"] = where.to_dict()
     with all_or_none():
         write_json(json_path, document)
         if png is not None:
