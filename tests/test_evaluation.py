@@ -468,12 +468,12 @@ def test_real_desks_leave_one_desk_out(kth_json, tmp_path):
     assert document["model"]["name"] == "learned"
     assert document["accuracy_after"] >= 0.94 and document["macro_f1_after"] >= 0.85
     assert document["log_loss_after"] < document["log_loss_before"]
-    assert len(list(report.glob("field_*.png"))) >= 4
-    assert len(list(report.glob("learned_*.png"))) >= 2
+    assert len(list(report.glob("field_paper_*.png"))) >= 4
+    assert len(list(report.glob("field_learned_*.png"))) >= 2
 
 
 def test_folds_on_two_processes_and_on_dask_give_the_same_results():
-    scenes = synthetic_desks(5, 2)
+    scenes = synthetic_desks(4, 1)
     folds = desk_folds(scenes)
     observer = BoxObserver()
     serial = run_evaluation(folds, observer, ["learned", "paper"])

@@ -1,7 +1,7 @@
 """Fuzzing every reader: random bytes and mutated valid files end in a result or a PqsrError.
 
-Each reader gets :data:`EXAMPLES` generated files (``PQSR_FUZZ_EXAMPLES`` changes it; the
-default, 1,500 for each of eight formats, is 12,000 examples in about a minute). A file that
+Each reader gets :data:`EXAMPLES` generated files: 300 for each of eight formats in the
+quick suite, and ``PQSR_FUZZ_EXAMPLES`` changes it (``.ci/run`` runs 1,500 each). A file that
 reads must then be usable: a model predicts, knowledge scores a scene, a cloud has finite
 points. Any other exception, a warning that is not a PqsrWarning aside, is a bug.
 
@@ -37,7 +37,7 @@ from pqsr.perception.classifier import FeatureClassifier
 from pqsr.perception.front_ends import BoxObserver
 from pqsr.relations.knowledge import SpatialKnowledge
 
-EXAMPLES = int(os.environ.get("PQSR_FUZZ_EXAMPLES", 1500))
+EXAMPLES = int(os.environ.get("PQSR_FUZZ_EXAMPLES", 300))
 FUZZ = settings(
     max_examples=EXAMPLES,
     deadline=None,

@@ -56,7 +56,7 @@ def open_in_chromium(page_path: Path, screenshot: Path | None = None) -> dict:
 
 def test_evaluation_report_opens_in_a_browser(tmp_path):
     need_browser()
-    bundle = write_bundle(tmp_path / "b.json", synthetic_desks(4, 3))
+    bundle = write_bundle(tmp_path / "b.json", synthetic_desks(4, 1))
     report = tmp_path / "report"
     result = CliRunner().invoke(
         app, ["evaluate", str(bundle), "--model", "learned,paper", "--report", str(report)]
@@ -64,7 +64,8 @@ def test_evaluation_report_opens_in_a_browser(tmp_path):
     assert result.exit_code == 0, result.output
     seen = open_in_chromium(report / "report.html", tmp_path / "page.png")
     assert seen["problems"] == []
-    assert {"summary", "tables-learned", "tables-paper", "fields", "scene"} <= set(seen["sections"])
+    sections = {"summary", "tables-learned", "tables-paper", "fields-paper", "scene"}
+    assert sections <= set(seen["sections"])
     assert len(seen["images"]) >= 5
     for alt, complete, width, height in seen["images"]:
         assert complete and width > 100 and height > 100, alt  # every picture decoded

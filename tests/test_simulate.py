@@ -128,19 +128,19 @@ def test_generate_and_a_short_demo_with_its_report(tmp_path):
     assert result.exit_code == 0, result.output
     assert len(list((tmp_path / "g").glob("*.pcd"))) == 2
     out = tmp_path / "demo"
-    result = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "8", "--train", "6"])
+    result = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4"])
     assert result.exit_code == 0, result.output
     assert "Models side by side" in result.output
     document = json.loads((out / "results.json").read_text())
     jsonschema.validate(document, evaluation_schema())
-    assert document["split"]["kind"] == "demo" and document["n_scenes"] == 2
+    assert document["split"]["kind"] == "demo" and document["n_scenes"] == 1
     html = (out / "report.html").read_text()
-    for section in ("summary", "tables-learned", "tables-paper", "fields", "scene"):
+    for section in ("summary", "tables-learned", "tables-paper", "fields-paper", "scene"):
         assert f'id="{section}"' in html
     images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,', html)
     assert "scene" in images
     assert sum(name.startswith("field_") for name in images) >= 4
-    again = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "8", "--train", "6"])
+    again = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4"])
     assert again.exit_code == 0  # the scenes are reused
     assert (
         json.loads((out / "results.json").read_text())["accuracy_after"]

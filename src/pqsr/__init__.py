@@ -58,8 +58,10 @@ _EXPORTS = {
     "explicit_fold": "evaluation.runs",
     "Recogniser": "pipeline.recogniser",
     "Recognizer": "pipeline.recogniser",
-    "load_model": "models.registry",
-    "save_model": "models.registry",
+    "load_model": "models.files",
+    "save_model": "models.files",
+    "load": "models.files",
+    "save": "models.files",
     "train_model": "pipeline.training",
     "segment_file": "perception.segmented_cloud",
 }
@@ -98,6 +100,7 @@ __all__ = [
     "default_viewpoint",
     "desk_folds",
     "explicit_fold",
+    "load",
     "load_model",
     "load_scenes",
     "make_model",
@@ -105,6 +108,7 @@ __all__ = [
     "read_cloud",
     "relation_values",
     "run_evaluation",
+    "save",
     "save_model",
     "scene_group",
     "segment_file",
@@ -139,14 +143,8 @@ if TYPE_CHECKING:
     from .evaluation.runs import desk_folds, explicit_fold, paper_folds, run_evaluation
     from .io.annotations import AnnotationWarning, load_scenes
     from .io.clouds import PointCloud, read_cloud
-    from .models.registry import (
-        MODELS,
-        LearnedModel,
-        PaperModel,
-        load_model,
-        make_model,
-        save_model,
-    )
+    from .models.files import load, load_model, save, save_model
+    from .models.registry import MODELS, LearnedModel, PaperModel, make_model
     from .perception.classifier import FeatureClassifier
     from .perception.front_ends import BoxObserver, CloudObserver, Observation
     from .perception.segmented_cloud import segment_file

@@ -148,9 +148,7 @@ def evaluate(
         show.evaluation(console, run.results[name][0], run.classes, run.split)
     if len(run.results) > 1:
         show.comparison(console, run.results)
-    written = write_evaluation(
-        run.results, run.split, run.folds, run.observer, json_out, report, predictions
-    )
+    written = write_evaluation(run, json_out, report, predictions)
     for path in (json_out, predictions):
         if path is not None:
             say(f"wrote {path}")

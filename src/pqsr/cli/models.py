@@ -67,7 +67,7 @@ def train(
 ) -> None:
     """Fit a whole recogniser (perception and context) and write it to one model file."""
     outputs([out], [*sources, class_map])
-    from ..models.registry import save_model
+    from ..models.files import save
     from ..pipeline.training import train_model
     from ..segmentation.plane import SegmentationParams
 
@@ -88,7 +88,7 @@ def train(
             unknown_quantile=unknown_quantile,
             **joint_params(joint),
         )
-    save_model(fitted, out, **provenance)
+    save(fitted, out, **provenance)
     summary = fitted.training_
     say(
         f"trained {fitted.name} on {summary['n_objects']} objects of "
@@ -114,13 +114,13 @@ def calibrate(
 ) -> None:
     """Fit how much context re-weighs your detector, on scenes held out from training."""
     outputs([out], [*scenes, model, probs, class_map])
-    from ..models.registry import load_model, save_model
+    from ..models.files import load_model, save
     from ..pipeline.training import calibrate_from_files
 
     fitted = load_model(model)
     with warnings_printed():
         calibration = calibrate_from_files(fitted, scenes_of(scenes, class_map), probs)
-    save_model(fitted, out)
+    save(fitted, out)
     say(
         f"calibrated on {calibration['n_objects']} objects: tau {calibration['tau']:g}, "
         f"beta {calibration['beta']:g}; log-loss {calibration['log_loss_detector']:.3f} "
@@ -181,7 +181,7 @@ def where(
     and their true positions are marked.
     """
     outputs([json_out, png], [scene, model, class_map])
-    from ..models.registry import load_model
+    from ..models.files import load_model
     from ..pipeline.where import search_scene
     from ..report.scene_outputs import write_search
 

@@ -53,6 +53,7 @@ def learn(
 ) -> None:
     """Learn spatial knowledge f(r, a, b) (Eq. 15) from labelled scenes and write it to a file."""
     outputs([out], [*scenes, class_map])
+    from ..models.files import save
     from ..relations.knowledge import SpatialKnowledge
     from ..relations.qualitative import RelationParams
     from .scene_tables import knowledge_summary
@@ -67,7 +68,7 @@ def learn(
     start = time.perf_counter()
     model.fit(loaded)
     elapsed = time.perf_counter() - start
-    model.save(out)
+    save(model, out)
     knowledge_summary(console, model, sum(len(s) for s in loaded), top, min_count, with_table)
     say(f"learned from {len(loaded)} scenes in {elapsed * 1000:.0f} ms; wrote {out}")
 
@@ -114,12 +115,12 @@ def field(
 ) -> None:
     """Draw a learned spatial potential field top-down around a reference (the paper's Fig. 2)."""
     outputs([out], [knowledge])
-    from ..relations.knowledge import SpatialKnowledge
+    from ..pipeline.recogniser import load_knowledge
     from ..report.plots import plot_field
 
     if not half_width > 0:
         raise ValueError(f"--half-width must be positive; got {half_width}")
-    grid = SpatialKnowledge.load(knowledge).field_grid(relation, reference, target, half_width)
+    grid = load_knowledge(knowledge).field_grid(relation, reference, target, half_width)
     title = f"SPF {relation}({target or 'any class'}, {reference})"
     plot_field(grid, out, title, "f(r, target, reference) * r(t, s)")
     say(f"wrote {out}")
@@ -145,6 +146,7 @@ def train_perception(
     Each cloud is segmented and its segments matched to the annotated objects.
     """
     outputs([out], [*labelled, class_map])
+    from ..models.files import save
     from ..perception.cloud_training import train_perception as train
     from ..perception.features import CLOUD_FEATURES
     from ..segmentation.plane import SegmentationParams
@@ -152,7 +154,7 @@ def train_perception(
 
     params = SegmentationParams.from_options(up)
     model, clouds = train(labelled, combination, params, seed, class_map_of(class_map))
-    model.save(out, CLOUD_FEATURES)
+    save(model, out, features=CLOUD_FEATURES)
     training_clouds_table(console, clouds)
     n = sum(len(c.matched) for c in clouds)
     say(f"trained on {n} segments of {len(model.classes_)} classes; wrote {out}")

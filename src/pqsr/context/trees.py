@@ -9,11 +9,13 @@ level for all rows at once; a row goes left where ``x[feature] <= threshold``.
 
 from __future__ import annotations
 
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import numpy as np
+from sklearn.base import BaseEstimator
 from sklearn.ensemble import HistGradientBoostingClassifier
 
+from ..core.params import Constraint, Interval, validate_params
 from ..core.params import is_number as _number
 
 MAX_NODES = 1 << 12
@@ -24,7 +26,7 @@ MAX_VALUE = 1e6
 """Bound on every threshold, leaf value and baseline read from a file."""
 
 
-class BoostedTrees:
+class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
     """A multinomial gradient-boosted tree ensemble over integer class indices.
 
     Parameters
@@ -35,6 +37,9 @@ class BoostedTrees:
     max_leaf_nodes : int, default 15
     l2_regularization : float, default 1.0
     seed : int, default 0
+
+    A scikit-learn estimator (``clone``, ``get_params`` and ``set_params`` work); it predicts
+    from its own arrays, not from the scikit-learn model it was fitted with.
 
     Attributes
     ----------
@@ -69,6 +74,19 @@ class BoostedTrees:
         self.l2_regularization = l2_regularization
         self.seed = seed
 
+    _parameter_constraints: ClassVar[dict[str, list[Constraint]]] = {
+        "iterations": [Interval(1, 10_000, whole=True)],
+        "learning_rate": [Interval(0, 1, closed="right")],
+        "max_leaf_nodes": [Interval(2, 2**10, whole=True)],
+        "l2_regularization": [Interval(0, 1e6)],
+        "seed": [Interval(0, 2**32 - 1, whole=True)],
+    }
+    """What each hyper-parameter accepts (:func:`pqsr.core.params.validate_params`)."""
+
+    def _check_params(self) -> None:
+        """Refuse hyper-parameters outside :attr:`_parameter_constraints` (a ValueError)."""
+        validate_params(self.get_params(), self._parameter_constraints)
+
     def fit(self, X: np.ndarray, y: np.ndarray) -> BoostedTrees:
         """Fit on finite features ``X`` (n, F) and class indices ``y`` (n,).
 
@@ -76,6 +94,7 @@ class BoostedTrees:
         -------
         self
         """
+        self._check_params()
         X = np.asarray(X, dtype=float)
         y = np.asarray(y)
         if X.ndim != 2 or len(X) != len(y) or not np.all(np.isfinite(X)):
@@ -145,6 +164,7 @@ class BoostedTrees:
     def to_dict(self) -> dict[str, Any]:
         """The fitted ensemble as a JSON-ready mapping."""
         return {
+            "params": self.get_params(),
             "classes": self.classes_.tolist(),
             "n_features": int(self.n_features_in_),
             "baseline": self.baseline_.tolist(),
@@ -180,7 +200,14 @@ class BoostedTrees:
             raise ValueError("boosted context 'n_features' must be a positive whole number")
         if baseline.shape != (max(len(classes), 1),) or not _bounded(baseline):
             raise ValueError(f"boosted context 'baseline' must be {len(classes)} numbers")
-        model = cls()
+        params = data.get("params", {})  # files written before hold no parameters
+        if not isinstance(params, dict) or not set(params) <= set(cls._parameter_constraints):
+            raise ValueError(
+                "boosted context 'params' must map some of "
+                f"{', '.join(cls._parameter_constraints)} to values"
+            )
+        model = cls(**params)
+        model._check_params()
         model.classes_, model.n_features_in_, model.baseline_ = classes, n_features, baseline
         model.trees_ = [_tree(t, i, len(classes), n_features) for i, t in enumerate(data["trees"])]
         return model

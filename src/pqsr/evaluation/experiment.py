@@ -10,7 +10,7 @@ writes.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -18,9 +18,10 @@ from ..core.classes import choose_classes
 from ..core.scene import Scene
 from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
 from ..io.annotations import load_scenes
+from ..models.base import SceneModel
 from ..models.registry import check_model_names
 from ..perception.front_ends import BoxObserver, Others
-from .runs import Fold, explicit_fold, make_folds, run_evaluation
+from .runs import Fold, explicit_fold, fit_on_all_training, make_folds, run_evaluation
 from .simulated_detectors import make_detector
 
 
@@ -39,6 +40,8 @@ class Evaluation:
     observer : BoxObserver
         The front end every model saw.
     classes : tuple of str
+    model_params : dict
+        The hyper-parameters every model was made with.
     """
 
     results: dict[str, Any]
@@ -46,6 +49,12 @@ class Evaluation:
     folds: list[Fold]
     observer: BoxObserver
     classes: tuple[str, ...]
+    model_params: dict[str, Any] = field(default_factory=dict)
+
+    def report_models(self) -> dict[str, SceneModel]:
+        """Every evaluated model fitted on all the evaluation's training scenes, for the
+        report's pictures (:func:`pqsr.evaluation.runs.fit_on_all_training`)."""
+        return fit_on_all_training(self.folds, self.observer, list(self.results), self.model_params)
 
 
 def evaluation_folds(
@@ -139,4 +148,4 @@ def evaluate_files(
         workers,
         scheduler,
     )
-    return Evaluation(results, split_info, folds, observer, chosen)
+    return Evaluation(results, split_info, folds, observer, chosen, dict(model_params or {}))

@@ -534,6 +534,26 @@ def evaluate_fold(
     return out
 
 
+def fit_on_all_training(
+    folds: Sequence[Fold],
+    observer: Observer,
+    models: Sequence[str],
+    model_params: Mapping[str, object] | None = None,
+) -> dict[str, SceneModel]:
+    """Each model fitted once on every training scene of the evaluation (the union of the
+    folds' training sets, in order of first appearance): the models a report draws, since a
+    fold's own model saw only part of the data.
+
+    Returns
+    -------
+    dict of model name to fitted SceneModel
+    """
+    training = {s.id: s for fold in folds for s in fold.train}
+    items = [observer(s) for s in training.values()]
+    params = dict(model_params or {})
+    return {name: make_model(name, **params).fit(items) for name in models}
+
+
 def run_evaluation(
     folds: Sequence[Fold],
     observer: Observer,

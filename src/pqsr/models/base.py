@@ -66,6 +66,39 @@ UNKNOWN = "Unknown"
 
 
 @dataclass(frozen=True)
+class FieldView:
+    """One of a model's fields as a report draws it (:meth:`SceneModel.report_fields`).
+
+    Attributes
+    ----------
+    reference, target, relation
+        The arguments of :meth:`SceneModel.field_grid`.
+    title : str
+        The picture's title.
+    value : str
+        What the colour means.
+    diverging : bool
+        Whether values run from against (negative) to for (positive) rather than from 0 up.
+    half_width : float
+        How far around the reference the field is drawn, in metres.
+    """
+
+    reference: str
+    target: str | None
+    relation: str | None
+    title: str
+    value: str
+    diverging: bool
+    half_width: float
+
+    @property
+    def name(self) -> str:
+        """A file-name stem: the parts that are set, joined by underscores."""
+        parts = (self.relation, self.reference, self.target)
+        return "_".join(p for p in parts if p)
+
+
+@dataclass(frozen=True)
 class Recognition:
     """A model's output for one scene: arrays over all its objects.
 
@@ -308,10 +341,24 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         qualitative relations, or all of them (None). Each model's own reading: see its
         class."""
 
-    def report_fields(self) -> list[tuple[str, str | None, str | None]]:
-        """The ``(reference, target, relation)`` fields a report draws of this model: none
-        unless a model says which of its fields are worth a look."""
+    def report_fields(self) -> list[FieldView]:
+        """The fields a report draws of this model, with their captions: none unless a model
+        says which of its fields are worth a look. Only classes the model was trained on
+        objects of are drawn (:meth:`_trained_on`)."""
         return []
+
+    def report_text(self) -> str:
+        """What a report says of :meth:`report_fields` beside the pictures (plain text; none
+        by default)."""
+        return ""
+
+    context_table_title: ClassVar[str] = "With context: mean probability (Table 3)"
+    """The title of the mean-score table after context (the paper's Table 3)."""
+
+    def _trained_on(self, *names: str | None) -> bool:
+        """Whether the training set held objects of every named class (None is any class)."""
+        counts = self.training_.get("objects_per_class", {})
+        return all(name is None or counts.get(name, 0) > 0 for name in names)
 
     context_name: ClassVar[str] = "context_log_ratio"
     """What :meth:`context` gives, as ``pqsr rerank``'s document names it."""
@@ -572,16 +619,12 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         """
         self._check_fitted()
         provenance = {**getattr(self, "provenance_", {}), **provenance}
-        params = {
-            k: (v.to_dict() if hasattr(v, "to_dict") else list(v) if isinstance(v, tuple) else v)
-            for k, v in self.get_params().items()
-        }
         return {
             "format": FORMAT_NAME,
             "format_version": FORMAT_VERSION,
             "pqsr_version": __version__,
             "model": self.name,
-            "params": params,
+            "params": self._params_to_dict(),
             "classes": list(self.classes_),
             "features": list(self.features_),
             "training": self.training_,
@@ -591,6 +634,24 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             "perception": self.perception_.to_dict(self.features_),
             **self._fitted_to_dict(),
         }
+
+    def _params_to_dict(self) -> dict[str, Any]:
+        """The hyper-parameters as a model file holds them (JSON-ready)."""
+        return {
+            k: (v.to_dict() if hasattr(v, "to_dict") else list(v) if isinstance(v, tuple) else v)
+            for k, v in self.get_params(deep=False).items()
+        }
+
+    @classmethod
+    def _params_from_dict(cls, params: dict[str, Any]) -> dict[str, Any]:
+        """The ``__init__`` arguments from :meth:`_params_to_dict`'s output."""
+        params = dict(params)
+        if isinstance(params.get("relation_params"), dict):
+            params["relation_params"] = RelationParams.from_dict(params["relation_params"])
+        for key, accepted in cls.parameter_constraints().items():
+            if any(isinstance(c, Grid) for c in accepted) and isinstance(params.get(key), list):
+                params[key] = tuple(params[key])  # grids are kept as tuples
+        return params
 
     @abstractmethod
     def _fitted_to_dict(self) -> dict[str, Any]:
@@ -607,15 +668,9 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         """Rebuild a model of this class from :meth:`to_dict` output (checked by
         :func:`pqsr.models.registry.load_model`, which also checks the format)."""
         path = Path(path)
-        params = dict(data["params"])
-        if isinstance(params.get("relation_params"), dict):
-            from ..relations.qualitative import RelationParams
-
-            params["relation_params"] = RelationParams.from_dict(params["relation_params"])
-        for key, accepted in cls.parameter_constraints().items():
-            if any(isinstance(c, Grid) for c in accepted) and isinstance(params.get(key), list):
-                params[key] = tuple(params[key])  # grids are kept as tuples
-        model = cls(**params)
+        if not isinstance(data["params"], dict):
+            raise ValueError("'params' must be a mapping")
+        model = cls(**cls._params_from_dict(data["params"]))
         model._check_params()
         classes = data["classes"]
         features = data["features"]

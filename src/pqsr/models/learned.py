@@ -78,6 +78,7 @@ from .base import (
     BETA_GRID,
     PERCEPTION_CONSTRAINTS,
     SEED,
+    FieldView,
     Recognition,
     SceneModel,
     fit_perception,
@@ -481,9 +482,28 @@ class LearnedModel(SceneModel):
             field += relative[names.index(f"{name}(t, {reference})")] * values[r, :, 0]
         return FieldGrid(xs, xs, field.reshape(len(xs), len(xs)), extents)
 
-    def report_fields(self) -> list[tuple[str, str | None, str | None]]:
-        """The learned fields worth a look: where mice, mugs, monitors and phones stand around
-        keyboards and monitors (none when the model learned no context)."""
+    def report_text(self) -> str:
+        """How to read :meth:`report_fields`, with the weight the context got."""
+        self._check_fitted()
+        if self.context_ is None:
+            return (
+                "Nothing here: on these training desks the learned context did not beat "
+                "perception alone on held-out desks (its weight is 0), so the learned model "
+                "uses perception alone and its fields are not shown."
+            )
+        return (
+            f"Its weight against perception, chosen on the training desks: alpha = "
+            f"{self.alpha_:.2f}. Red: a reference of the named class at that offset speaks for "
+            "the target class, blue: against it. The seams along x = 0 and y = 0 are where a "
+            "target passes from one side of the reference to the other (left of to right of, "
+            "behind to in front of): the relations are defined by sides. Inside the reference's "
+            "footprint on and above take over, and saturate."
+        )
+
+    def report_fields(self) -> list[FieldView]:
+        """Where mice, mugs, monitors and phones stand around keyboards and monitors, of the
+        classes the model was trained on (none when the model learned no context)."""
+        self._check_fitted()
         if self.context_ is None:
             return []
         pairs = [
@@ -492,7 +512,19 @@ class LearnedModel(SceneModel):
             ("Keyboard", "Monitor"),
             ("Monitor", "Phone"),
         ]
-        return [(r, t, None) for r, t in pairs]
+        return [
+            FieldView(
+                reference,
+                target,
+                None,
+                f"learned: a {reference} at the origin, evidence for {target} (all relations)",
+                f"logit of {target} minus mean logit",
+                diverging=True,
+                half_width=0.8,
+            )
+            for reference, target in pairs
+            if self._trained_on(reference, target)
+        ]
 
     def _fitted_to_dict(self) -> dict[str, Any]:
         def context(model: ContextClassifier | None) -> dict[str, Any] | None:

@@ -12,18 +12,22 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
+from sklearn.base import clone
 
-from ..core.params import Constraint
+from ..core.params import Constraint, InstanceOf
 from ..core.scene import TABLE_CLASS, Scene
 from ..perception.classifier import FeatureClassifier
 from ..perception.front_ends import Observation
 from ..relations.fields import FieldGrid, check_probabilities
 from ..relations.knowledge import SpatialKnowledge
 from ..relations.qualitative import RelationParams
-from .base import Recognition, SceneModel, perceive_with, scored_scene, training_set
+from .base import FieldView, Recognition, SceneModel, perceive_with, scored_scene, training_set
+
+FLAT_KNOWLEDGE_PARAMS = ("relation_params", "denominator", "smoothing", "reference", "fi_floor")
+"""The knowledge's hyper-parameters, which model files of before held as the model's own."""
 
 
 def _eq1(items: Sequence[Observation]) -> FeatureClassifier:
@@ -35,10 +39,10 @@ class PaperModel(SceneModel):
 
     Parameters
     ----------
-    relation_params : RelationParams, optional
-        By default the paper's (:meth:`RelationParams.paper`).
-    denominator, smoothing, reference, fi_floor
-        As :class:`pqsr.relations.knowledge.SpatialKnowledge`.
+    knowledge : SpatialKnowledge, optional
+        The knowledge to fit (unfitted; its hyper-parameters are the model's context's). By
+        default ``SpatialKnowledge(relation_params=RelationParams.paper())``. Its ``classes``
+        are set to the model's class set when fitted.
     unknown_quantile : float, default 0.01
         Share of training objects (scored out of their desk) below the Unknown threshold; 0
         disables Unknown.
@@ -63,44 +67,39 @@ class PaperModel(SceneModel):
     name = "paper"
 
     _parameter_constraints: ClassVar[dict[str, list[Constraint]]] = {
-        name: SpatialKnowledge._parameter_constraints[name]
-        for name in ("denominator", "smoothing", "reference", "fi_floor")
+        "knowledge": [InstanceOf(SpatialKnowledge, optional=True)],
     }
-    """The knowledge's own constraints on the parameters the model hands it."""
 
     def __init__(
         self,
-        relation_params: RelationParams | None = None,
-        denominator: str = "targets",
-        smoothing: float = 1e-3,
-        reference: str = "soft",
-        fi_floor: float = 0.01,
+        knowledge: SpatialKnowledge | None = None,
         unknown_quantile: float = 0.01,
         joint: str = "none",
     ) -> None:
-        self.joint = joint
-        self.relation_params = relation_params
-        self.denominator = denominator
-        self.smoothing = smoothing
-        self.reference = reference
-        self.fi_floor = fi_floor
+        self.knowledge = knowledge
         self.unknown_quantile = unknown_quantile
+        self.joint = joint
 
-    def _relation_params(self) -> RelationParams:
-        return RelationParams.paper() if self.relation_params is None else self.relation_params
+    def _knowledge(self) -> SpatialKnowledge:
+        """The knowledge to fit: the one given, or the paper's."""
+        if self.knowledge is None:
+            return SpatialKnowledge(relation_params=RelationParams.paper())
+        return cast("SpatialKnowledge", clone(self.knowledge))
 
     def describe(self) -> dict[str, Any]:
         """What the model is, for the results."""
+        knowledge = self.knowledge_ if hasattr(self, "knowledge_") else self._knowledge()
+        relation_params = knowledge.relation_params
         return {
             "name": self.name,
             "perception": "Eq. 1 (mean of per-feature posteriors)",
             "context": "the paper's field intensity: perception times how well the "
             "layout fits each class",
-            "relation_params": self._relation_params().to_dict(),
-            "denominator": self.denominator,
-            "smoothing": self.smoothing,
-            "reference": self.reference,
-            "fi_floor": self.fi_floor,
+            "relation_params": (relation_params or RelationParams()).to_dict(),
+            "denominator": knowledge.denominator,
+            "smoothing": knowledge.smoothing,
+            "reference": knowledge.reference,
+            "fi_floor": knowledge.fi_floor,
             "joint": self.joint,
         }
 
@@ -108,14 +107,9 @@ class PaperModel(SceneModel):
         """Fit Eq. 1 perception, Eq. 15 knowledge and the Unknown threshold."""
         classes = self._fit_common(items)
         perception = _eq1(items)
-        self.knowledge_ = SpatialKnowledge(
-            classes=classes,
-            relation_params=self._relation_params(),
-            denominator=self.denominator,  # type: ignore[arg-type]
-            smoothing=self.smoothing,
-            reference=self.reference,  # type: ignore[arg-type]
-            fi_floor=self.fi_floor,
-        ).fit(scored_scene(o) for o in items)
+        knowledge = self._knowledge()
+        knowledge.classes = classes
+        self.knowledge_: SpatialKnowledge = knowledge.fit(scored_scene(o) for o in items)
         self._fit_unknown(items, perception, self._inner_perceptions(items, _eq1))
         self.perception_ = perception
         return self
@@ -130,7 +124,7 @@ class PaperModel(SceneModel):
         P = check_probabilities(probabilities, len(scene), len(self.classes_))
         intensity = self.knowledge_.field_intensity(scene, P)
         top = intensity.max(axis=1, keepdims=True)
-        floored = np.maximum(intensity, self.fi_floor * top)
+        floored = np.maximum(intensity, self.knowledge_.fi_floor * top)
         return np.where(top > 0, np.log(np.where(top > 0, floored, 1.0)), 0.0)
 
     def _context_weight(self) -> float:
@@ -178,10 +172,22 @@ class PaperModel(SceneModel):
         mean = np.mean([g.values for g in grids], axis=0)
         return FieldGrid(grids[0].x, grids[0].y, mean, grids[0].reference_extents)
 
-    def report_fields(self) -> list[tuple[str, str | None, str | None]]:
+    def report_text(self) -> str:
+        """How to read :meth:`report_fields`."""
+        return (
+            "The colour at each point is how strongly an object placed there stands in the "
+            "relation to the reference, weighted by how often the training scenes had such a "
+            "pair: bright where that class is expected. These are the paper's Fig. 2 fields and "
+            "two that tell mice from mugs."
+        )
+
+    context_table_title: ClassVar[str] = "Re-ranked: mean P * FI (Table 3)"
+
+    def report_fields(self) -> list[FieldView]:
         """The paper's Fig. 2 fields (summed over targets) and two that separate mice from
-        mugs."""
-        return [
+        mugs, of the classes the model was trained on."""
+        self._check_fitted()
+        chosen = [
             ("Monitor", None, "behind"),
             ("Keyboard", None, "near"),
             (TABLE_CLASS, None, "leftOf"),
@@ -189,6 +195,47 @@ class PaperModel(SceneModel):
             ("Keyboard", "Mouse", "rightOf"),
             ("Keyboard", "Mug", "leftOf"),
         ]
+        return [
+            FieldView(
+                reference,
+                target,
+                relation,
+                f"SPF {relation}({target or 'any class'}, {reference})",
+                "f(r, target, reference) * r(t, s)",
+                diverging=False,
+                half_width=1.3 if reference == TABLE_CLASS else 0.8,
+            )
+            for reference, target, relation in chosen
+            if self._trained_on(reference, target)
+        ]
+
+    def _params_to_dict(self) -> dict[str, Any]:
+        """The knowledge's hyper-parameters stand in for the knowledge."""
+        knowledge = None if self.knowledge is None else self.knowledge.params_to_dict()
+        return {
+            "knowledge": knowledge,
+            "unknown_quantile": self.unknown_quantile,
+            "joint": self.joint,
+        }
+
+    @classmethod
+    def _params_from_dict(cls, params: dict[str, Any]) -> dict[str, Any]:
+        """As :meth:`_params_to_dict` wrote them; a file written before the model took a
+        knowledge (its relation parameters, denominator, smoothing, reference and floor as the
+        model's own) gives them to the knowledge."""
+        params = dict(params)
+        flat = {k: params.pop(k) for k in FLAT_KNOWLEDGE_PARAMS if k in params}
+        if flat:
+            flat.setdefault("relation_params", None)
+            if flat["relation_params"] is None:
+                flat["relation_params"] = RelationParams.paper().to_dict()
+            params["knowledge"] = flat
+        knowledge = params.get("knowledge")
+        if knowledge is not None:
+            if not isinstance(knowledge, dict):
+                raise ValueError("'params.knowledge' must be a mapping of hyper-parameters")
+            params["knowledge"] = SpatialKnowledge.params_from_dict(knowledge)
+        return params
 
     def _fitted_to_dict(self) -> dict[str, Any]:
         return {"knowledge": self.knowledge_.to_dict()}

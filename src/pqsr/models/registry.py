@@ -18,22 +18,19 @@ and ``predict(observation)`` the ``k`` labels. ``recognise`` gives what an evalu
 ``rerank(scene, P)`` re-ranks any detector's distributions; ``unknown`` flags objects unlike
 every class; ``calibrate`` fits the re-ranking to a detector (:mod:`pqsr.models.base`).
 
-A model is saved whole, perception and context, as one JSON file (:func:`save_model`,
-:func:`load_model`). A new model is a subclass of :class:`pqsr.models.base.SceneModel` and a
-line in :data:`MODELS`.
+A model is saved whole, perception and context, as one JSON file
+(:func:`pqsr.models.files.save` and :func:`pqsr.models.files.load`, which save and load
+knowledge and perception files too). A new model is a subclass of
+:class:`pqsr.models.base.SceneModel` and a line in :data:`MODELS`.
 """
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
 from typing import Any
 
 from ..defaults import DEFAULT_MODEL
-from ..errors import KnowledgeFileError
-from ..io.atomic import write_text_atomic
-from ..io.files import read_json
-from .base import UNKNOWN, Recognition, SceneModel, check_format
+from .base import UNKNOWN, Recognition, SceneModel
+from .files import load, load_model, model_from_data, save, save_model
 from .learned import LearnedModel
 from .metric import MetricModel
 from .paper import PaperModel
@@ -58,9 +55,11 @@ __all__ = [
     "Recognition",
     "SceneModel",
     "check_model_names",
+    "load",
     "load_model",
     "make_model",
     "model_from_data",
+    "save",
     "save_model",
 ]
 
@@ -94,45 +93,3 @@ def check_model_names(text: str) -> list[str]:
         if name not in MODELS:
             raise ValueError(f"unknown model {name!r}; known: {', '.join(MODELS)}")
     return names
-
-
-def save_model(model: SceneModel, path: str | Path, **provenance: Any) -> None:
-    """Write a fitted model to one JSON file, atomically.
-
-    ``provenance`` (``front_end``, ``sources``) is stored with it.
-    """
-    # Compact: the learned model's search offsets are thousands of numbers (about 136 KB so,
-    # 320 KB indented); `python -m json.tool` shows the file laid out.
-    text = json.dumps(model.to_dict(**provenance), separators=(",", ":"))
-    write_text_atomic(path, text + "\n")
-
-
-def load_model(path: str | Path) -> SceneModel:
-    """Read a model file written by :func:`save_model` (``pqsr train``).
-
-    Raises
-    ------
-    KnowledgeFileError
-        Naming the file: not a model file, another version, or any field missing,
-        malformed or inconsistent.
-    """
-    path = Path(path)
-    return model_from_data(read_json(path, KnowledgeFileError), path)
-
-
-def model_from_data(data: object, path: str | Path) -> SceneModel:
-    """A model from a model file's parsed JSON (:func:`load_model` without the reading);
-    errors name ``path``."""
-    path = Path(path)
-    data = check_format(data, path)
-    name = data["model"]
-    if not isinstance(name, str) or name not in MODELS:
-        raise KnowledgeFileError(path, f"unknown model {name!r}; known: {', '.join(MODELS)}")
-    try:
-        model = MODELS[name].from_dict(data, path)
-    except KnowledgeFileError:
-        raise
-    except (KeyError, TypeError, ValueError, OverflowError) as error:
-        what = f"missing field {error}" if isinstance(error, KeyError) else str(error)
-        raise KnowledgeFileError(path, f"damaged model file ({what})") from None
-    return model

@@ -17,13 +17,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from sklearn.base import clone
 
 from ..core.scene import TABLE_CLASS
 from ..errors import DataFileError
 from ..io.clouds import PointCloud, read_cloud
 from ..models.base import UNKNOWN, SceneModel
+from ..models.files import load, load_model
 from ..models.paper import PaperModel
-from ..models.registry import load_model
 from ..perception.classifier import FeatureClassifier
 from ..perception.features import CLOUD_FEATURES
 from ..perception.front_ends import Observation
@@ -96,12 +97,12 @@ def legacy_model(perception: FeatureClassifier, knowledge: SpatialKnowledge) -> 
         raise ValueError(
             f"the knowledge has no classes {', '.join(unknown)} that the perception knows"
         )
-    model = PaperModel(relation_params=knowledge.relation_params_, fi_floor=knowledge.fi_floor)
-    indexed = FeatureClassifier(**perception.get_params())
-    for name, value in vars(perception).items():
-        if name.endswith("_") or name == "_cholesky":
-            setattr(indexed, name, value)
-    indexed.classes_ = np.array([knowledge.classes_.index(str(c)) for c in perception.classes_])
+    model = PaperModel(knowledge=clone(knowledge))
+    # The model's perception numbers its classes by the model's class set; the file's names
+    # them. The same fitted arrays, renumbered, through the file format's own checks.
+    data = perception.to_dict(CLOUD_FEATURES)
+    data["classes"] = [knowledge.classes_.index(str(c)) for c in perception.classes_]
+    indexed, _ = FeatureClassifier.from_dict(data)
     model.perception_, model.knowledge_ = indexed, knowledge
     model.classes_, model.features_ = knowledge.classes_, CLOUD_FEATURES
     model.training_, model.calibration_, model.unknown_threshold_ = {}, None, -np.inf
@@ -147,10 +148,14 @@ class Recogniser:
         unknown: bool = True,
     ) -> Recogniser:
         """Load a perception file and a knowledge file; errors name the file at fault."""
-        model, features = FeatureClassifier.load(perception)
-        if list(features) != list(CLOUD_FEATURES):
-            raise DataFileError(perception, f"its features {features} are not the cloud features")
-        kb = SpatialKnowledge.load(knowledge)
+        model = load(perception)
+        if not isinstance(model, FeatureClassifier):
+            raise DataFileError(perception, "not a perception file (from `pqsr train-perception`)")
+        if list(model.features_) != list(CLOUD_FEATURES):
+            raise DataFileError(
+                perception, f"its features {list(model.features_)} are not the cloud features"
+            )
+        kb = load_knowledge(knowledge)
         try:
             scene_model = legacy_model(model, kb)
         except ValueError as error:
@@ -223,6 +228,14 @@ class Recogniser:
         return Detection(segmented, classes, result.before, result.after, unknown)  # -> labels
 
 
+def load_knowledge(path: str | Path) -> SpatialKnowledge:
+    """A knowledge file (``pqsr learn``); any other file is refused, naming it."""
+    knowledge = load(path)
+    if not isinstance(knowledge, SpatialKnowledge):
+        raise DataFileError(path, "not a knowledge file (from `pqsr learn`)")
+    return knowledge
+
+
 def load_reranker(
     model: str | Path | None = None, knowledge: str | Path | None = None
 ) -> tuple[SceneModel | SpatialKnowledge, Path]:
@@ -231,7 +244,7 @@ def load_reranker(
     if model is not None and knowledge is None:
         return load_model(model), Path(model)
     if knowledge is not None and model is None:
-        return SpatialKnowledge.load(knowledge), Path(knowledge)
+        return load_knowledge(knowledge), Path(knowledge)
     raise ValueError("give a model file (--model) or a knowledge file (--knowledge)")
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import numpy as np
+from sklearn.base import BaseEstimator
 
 from .._version import __version__
 from ..core.params import Constraint, InstanceOf, Interval, Options, validate_params
@@ -63,7 +64,7 @@ grows by at most 1 per pair of objects), and small enough that nothing computed 
 overflows."""
 
 
-class SpatialKnowledge:
+class SpatialKnowledge(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
     """Spatial knowledge learned from labelled scenes, and the re-ranker built on it.
 
     Parameters
@@ -83,6 +84,11 @@ class SpatialKnowledge:
         How a reference's class is taken in the field intensity.
     fi_floor : float, default 0.01
         Floor on the field intensity, as a fraction of the object's largest.
+
+    A scikit-learn estimator in its contract (``__init__`` stores the parameters and does
+    nothing else, so ``clone``, ``get_params`` and ``set_params`` work), but ``fit`` takes
+    scenes rather than ``(X, y)``: a pair's relation needs both objects and the viewer, so
+    rows are not independent samples and scikit-learn's data checks do not apply.
 
     Attributes
     ----------
@@ -144,6 +150,31 @@ class SpatialKnowledge:
         """Refuse hyper-parameters outside :attr:`_parameter_constraints` (a ValueError)."""
         params = {name: getattr(self, name) for name in self._parameter_constraints}
         validate_params(params, self._parameter_constraints)
+
+    def params_to_dict(self) -> dict[str, Any]:
+        """The hyper-parameters, JSON-ready (as a model file holds a paper model's)."""
+        return {
+            "classes": None if self.classes is None else list(self.classes),
+            "relations": None if self.relations is None else list(self.relations),
+            "relation_params": (
+                None if self.relation_params is None else self.relation_params.to_dict()
+            ),
+            "denominator": self.denominator,
+            "smoothing": self.smoothing,
+            "reference": self.reference,
+            "fi_floor": self.fi_floor,
+        }
+
+    @classmethod
+    def params_from_dict(cls, data: dict[str, Any]) -> SpatialKnowledge:
+        """An unfitted knowledge from :meth:`params_to_dict`'s output, its parameters checked
+        (a ValueError or TypeError names the one at fault)."""
+        params = dict(data)
+        if isinstance(params.get("relation_params"), dict):
+            params["relation_params"] = RelationParams.from_dict(params["relation_params"])
+        knowledge = cls(**params)
+        knowledge._check_params()
+        return knowledge
 
     def fit(self, scenes: Iterable[Scene]) -> SpatialKnowledge:
         """Learn ``f`` from labelled scenes.
@@ -528,10 +559,6 @@ class SpatialKnowledge:
             raise fail("'f' does not match 'sums', the counts and 'smoothing' (edited by hand?)")
         model.f_ = stored
         return model
-
-    def __repr__(self) -> str:
-        fitted = f", {len(self.classes_)} classes" if hasattr(self, "f_") else ", not fitted"
-        return f"SpatialKnowledge(denominator={self.denominator!r}{fitted})"
 
 
 __all__ = ["FORMAT_VERSION", "RELATION_NAMES", "SpatialKnowledge"]

@@ -16,8 +16,8 @@ from ..errors import DataFileError
 from ..io.atomic import all_or_none, read_back, write_json, write_text_atomic
 
 if TYPE_CHECKING:
-    from ..evaluation.runs import Fold, Predictions
-    from ..perception.front_ends import Observer
+    from ..evaluation.experiment import Evaluation
+    from ..evaluation.runs import Predictions
     from .figures import ReportFigures
 
 SCHEMA_NAME = "pqsr-evaluation"
@@ -63,15 +63,13 @@ def evaluation_document(
 
 
 def write_evaluation(
-    results: dict[str, Any],
-    split: dict[str, Any],
-    folds: Sequence[Fold],
-    observer: Observer,
+    run: Evaluation,
     json_path: str | Path | None = None,
     report_dir: str | Path | None = None,
     predictions_path: str | Path | None = None,
 ) -> list[Path]:
-    """Write an evaluation's ``--json`` document, its ``--report`` pictures and its
+    """Write an evaluation's ``--json`` document, its ``--report`` pictures (of its models
+    fitted on all its training scenes, :meth:`Evaluation.report_models`) and its
     ``--predictions`` table (:func:`predictions_csv`), as asked: all of them, or none when one
     fails.
 
@@ -80,36 +78,24 @@ def write_evaluation(
     list of Path
         The files written.
     """
+    models = run.report_models() if report_dir is not None else {}
     with all_or_none():
-        written = []
+        written: list[Path] = []
         if predictions_path is not None:
-            write_text_atomic(predictions_path, predictions_csv(results))
+            write_text_atomic(predictions_path, predictions_csv(run.results))
             written.append(Path(predictions_path))
-        return written + _write_evaluation(results, split, folds, observer, json_path, report_dir)
+        if json_path is not None:
+            write_json(json_path, evaluation_document(run.results, run.split))
+            written.append(Path(json_path))
+        if report_dir is not None:
+            from .figures import report_figures
 
-
-def _write_evaluation(
-    results: dict[str, Any],
-    split: dict[str, Any],
-    folds: Sequence[Fold],
-    observer: Observer,
-    json_path: str | Path | None,
-    report_dir: str | Path | None,
-) -> list[Path]:
-    written: list[Path] = []
-    if json_path is not None:
-        write_json(json_path, evaluation_document(results, split))
-        written.append(Path(json_path))
-    if report_dir is not None:
-        from .figures import report_figures
-
-        figures = report_figures(results, folds, observer)
-        pictures = write_png_report(report_dir, figures)
-        written += [path for paths in pictures.values() for path in paths]
-        written.append(
-            write_html_report(Path(report_dir) / "report.html", results, split, figures, pictures)
-        )
-    return written
+            figures = report_figures(run.results, models, run.folds, run.observer)
+            pictures = write_png_report(report_dir, figures)
+            written += [path for paths in pictures.values() for path in paths]
+            page = Path(report_dir) / "report.html"
+            written.append(write_html_report(page, run.results, run.split, figures, pictures))
+        return written
 
 
 PREDICTION_COLUMNS: tuple[str, ...] = (
@@ -185,18 +171,15 @@ def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str,
     """Draw the report's pictures into ``directory`` (created if needed).
 
     * ``tables_<model>.png``: Table 2 and Table 3 analogues side by side, for each model;
-    * ``field_<relation>_<reference>[_<target>].png``: the paper's fields
-      (:meth:`pqsr.models.paper.PaperModel.report_fields`);
-    * ``learned_<reference>_<target>.png``, when the learned model uses context: its fields
-      (:meth:`pqsr.models.learned.LearnedModel.report_fields`);
+    * ``field_<model>_<relation>_<reference>_<target>.png`` (the parts that are set): the
+      fields each model offers (:meth:`pqsr.models.base.SceneModel.report_fields`);
     * ``scene.png``: the evaluated scene where context changed most labels, with the
       perceived and re-ranked labels and the errors marked.
 
     Returns
     -------
     dict of str to list of Path
-        The files written, under ``"tables:<model>"``, ``"fields"``, ``"learned"`` and
-        ``"scene"``.
+        The files written, under ``"tables:<model>"``, ``"fields:<model>"`` and ``"scene"``.
     """
     from .plots import plot_field, plot_scene, plot_tables
 
@@ -212,10 +195,8 @@ def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str,
         written[f"tables:{name}"] = [
             plot_tables([table2, table3], figures.classes, directory / f"tables_{name}.png", titles)
         ]
-    written["fields"] = [plot_field(f, directory / f"{f.name}.png") for f in figures.fields]
-    written["learned"] = [
-        plot_field(f, directory / f"{f.name}.png") for f in figures.learned_fields
-    ]
+    for name, fields in figures.fields.items():
+        written[f"fields:{name}"] = [plot_field(f, directory / f"{f.name}.png") for f in fields]
     written["scene"] = (
         [plot_scene(figures.scene, directory / "scene.png")] if figures.scene is not None else []
     )
@@ -264,7 +245,7 @@ def write_html_report(
     results : dict of model name to (report, pooled)
     split : dict
     figures : ReportFigures
-    pictures : dict with keys "tables:<model>", "fields", "learned", "scene" (lists of PNGs)
+    pictures : dict with keys "tables:<model>", "fields:<model>", "scene" (lists of PNGs)
         As :func:`write_png_report` returns it.
     missed : int, optional
         Annotated objects of the class set that no segment matched (the demo's clouds).
@@ -304,11 +285,7 @@ def write_html_report(
     )
     for name in names:
         report = results[name][0]
-        third = (
-            "mean score P × FI, perception times field intensity, unnormalised as in the paper"
-            if report["model"]["name"] == "paper"
-            else "mean re-ranked probability"
-        )
+        third = figures.tables[name][2][1]
         sections.append(
             f'<section id="tables-{html.escape(name)}"><h2>Tables 2 and 3, model '
             f"{html.escape(name)}</h2>"
@@ -318,49 +295,32 @@ def write_html_report(
             "the diagonal for every class.</p>"
             "<h3>Table 2: perception alone, mean probability</h3>"
             + _html_table(report["table2"]["mean_probability"], classes, 3)
-            + f"<h3>Table 3: with context, {third}</h3>"
+            + f"<h3>{html.escape(third)}</h3>"
             + _html_table(report["table3"]["mean_score"], classes, 4)
             + "</section>"
         )
-    fields = []
-    for figure, picture in zip(figures.fields, pictures.get("fields", []), strict=False):
-        peak = float(figure.grid.values.max())
-        empty = (
-            '<p class="note">Nearly empty: no such pair was seen in the training scenes '
-            f"(the largest value, {peak:.4f}, is the smoothing).</p>"
-            if peak < 0.01
-            else ""
-        )
-        fields.append(f"<figure>{_image(picture)}{empty}</figure>")
-    sections.append(
-        '<section id="fields"><h2>Spatial potential fields, learned from the training scenes'
-        "</h2><p>Seen from above, a reference object of typical size sits at the origin "
-        "(cyan box) and the viewer stands below the picture. The colour at each point is how "
-        "strongly an object placed there stands in the relation to the reference, weighted by "
-        "how often the training scenes had such a pair: bright where that class is expected. "
-        "These are the paper's Fig. 2 fields and two that tell mice from mugs.</p>"
-        + "".join(fields)
-        + "</section>"
-    )
-    alpha = figures.learned_alpha
-    if pictures.get("learned") and alpha:
+    for name, text in figures.texts.items():
+        fields = []
+        for figure, picture in zip(
+            figures.fields[name], pictures.get(f"fields:{name}", []), strict=False
+        ):
+            peak = float(figure.grid.values.max())
+            empty = (
+                '<p class="note">Nearly empty: no such pair was seen in the training scenes '
+                f"(the largest value is {peak:.4f}).</p>"
+                if not figure.diverging and peak < 0.01
+                else ""
+            )
+            fields.append(f"<figure>{_image(picture)}{empty}</figure>")
+        if not fields and not text:
+            continue
         sections.append(
-            '<section id="learned-fields"><h2>What the learned context uses</h2>'
-            f"<p>Its weight against perception, chosen on the training desks: alpha = "
-            f"{alpha:.2f}. Red: a reference of the named class at that offset speaks for the "
-            "target class, blue: against it. The seams along x = 0 and y = 0 are where a target "
-            "passes from one side of the reference to the other (left of to right of, behind to "
-            "in front of): the relations are defined by sides. Inside the reference's footprint "
-            "on and above take over, and saturate.</p>"
-            + "".join(_image(p) for p in pictures["learned"])
+            f'<section id="fields-{html.escape(name)}"><h2>What the context of model '
+            f"{html.escape(name)} learned from the training scenes</h2>"
+            "<p>Seen from above, a reference object of typical size sits at the origin (cyan "
+            f"box) and the viewer stands below the picture. {html.escape(text)}</p>"
+            + "".join(fields)
             + "</section>"
-        )
-    elif "learned" in results:
-        sections.append(
-            '<section id="learned-fields"><h2>What the learned context uses</h2><p>Nothing '
-            "here: on these training desks the learned context did not beat perception alone "
-            "on held-out desks (its weight is 0), so the learned model uses perception alone "
-            "and its fields are not shown.</p></section>"
         )
     sections.append(
         '<section id="scene"><h2>One evaluation scene</h2>'

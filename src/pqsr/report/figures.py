@@ -1,10 +1,9 @@
 """What the report shows, computed: the tables, the models' fields, and one labelled scene.
 
-:func:`report_figures` turns an evaluation's results into plain data that
+:func:`report_figures` turns an evaluation's results and its fitted models into plain data that
 :mod:`pqsr.report.plots` draws and :mod:`pqsr.report.evaluation_report` lays out; drawing fits
-nothing. The fields are those of the models themselves, each fitted once more on every training
-scene of the evaluation (the union of the folds' training sets): the paper's Fig. 2 fields from the
-paper model's Eq. 15 knowledge, and, when the learned model uses context, the fields it learned.
+nothing. Each model says which of its fields are worth a look and how to caption them
+(:meth:`pqsr.models.base.SceneModel.report_fields`); this module names no model.
 """
 
 from __future__ import annotations
@@ -17,9 +16,11 @@ import numpy as np
 
 from ..core.scene import TABLE_CLASS
 from ..evaluation.runs import Fold, Predictions
-from ..models.registry import LearnedModel, PaperModel
+from ..models.base import SceneModel
 from ..perception.front_ends import Observation, Observer
 from .plots import FieldFigure, SceneFigure
+
+TABLE2_TITLE = "Perception: mean probability (Table 2)"
 
 
 @dataclass(frozen=True)
@@ -31,25 +32,23 @@ class ReportFigures:
     classes : tuple of str
     tables : dict of model name to (table2, table3, titles)
         Mean-score tables of shape (C, C), rows predicted, columns true.
-    fields : list of FieldFigure
-        The paper's Fig. 2 fields.
-    learned_fields : list of FieldFigure
-        Those of the learned model, when it uses context.
-    learned_alpha : float or None
-        The learned model's weight of context against perception.
+    fields : dict of model name to list of FieldFigure
+        The fields each model offers (:meth:`SceneModel.report_fields`), maybe none.
+    texts : dict of model name to str
+        How to read each model's fields (:meth:`SceneModel.report_text`).
     scene : SceneFigure or None
     """
 
     classes: tuple[str, ...]
     tables: dict[str, tuple[np.ndarray, np.ndarray, tuple[str, str]]]
-    fields: list[FieldFigure]
-    learned_fields: list[FieldFigure]
-    learned_alpha: float | None
+    fields: dict[str, list[FieldFigure]]
+    texts: dict[str, str]
     scene: SceneFigure | None
 
 
 def report_figures(
     results: Mapping[str, tuple[dict[str, Any], Predictions]],
+    models: Mapping[str, SceneModel],
     folds: Sequence[Fold],
     observer: Observer,
 ) -> ReportFigures:
@@ -59,63 +58,40 @@ def report_figures(
     ----------
     results : mapping of model name to (report, pooled predictions)
         The first model's predictions choose the scene shown.
+    models : mapping of model name to fitted SceneModel
+        The models whose fields are drawn, fitted as the caller chose
+        (:func:`pqsr.evaluation.runs.fit_on_all_training`); one for each of ``results``.
     folds : sequence of Fold
-        The evaluation's folds; the models are fitted once more on all their training scenes.
+        The evaluation's folds.
     observer : Observer
         The front end the evaluation used (it remembers what it observed).
     """
     classes = tuple(observer.classes)
-    tables = {}
-    for name, (report, _) in results.items():
-        third = (
-            "Re-ranked: mean P * FI (Table 3)"
-            if report["model"]["name"] == "paper"
-            else ("With learned context: mean probability (Table 3)")
-        )
-        tables[name] = (
+    tables = {
+        name: (
             np.array(report["table2"]["mean_probability"], dtype=float),
             np.array(report["table3"]["mean_score"], dtype=float),
-            ("Perception: mean probability (Table 2)", third),
+            (TABLE2_TITLE, models[name].context_table_title),
         )
-    training = {s.id: s for fold in folds for s in fold.train}
-    items = [observer(s) for s in training.values()]
-    paper = PaperModel().fit(items)
-    seen = {c for c, n in zip(paper.classes_, paper.knowledge_.target_counts_, strict=True) if n}
-    fields = [
-        FieldFigure(
-            "_".join(p for p in ("field", relation, reference, target) if p),
-            paper.field_grid(reference, target, relation, _half_width(reference)),
-            f"SPF {relation}({target or 'any class'}, {reference})",
-            "f(r, target, reference) * r(t, s)",
-            diverging=False,
-        )
-        for reference, target, relation in paper.report_fields()
-        if reference in seen and (target is None or target in seen)
-    ]
-    learned_fields, alpha = [], None
-    if "learned" in results:
-        learned = LearnedModel().fit(items)
-        if learned.context_ is not None:
-            alpha = learned.alpha_
-            learned_fields = [
-                FieldFigure(
-                    f"learned_{reference}_{target}",
-                    learned.field_grid(reference, target, relation, _half_width(reference)),
-                    f"learned: a {reference} at the origin, evidence for {target} (all relations)",
-                    f"logit of {target} minus mean logit",
-                    diverging=True,
-                )
-                for reference, target, relation in learned.report_fields()
-                if reference in seen and target in seen
-            ]
+        for name, (report, _) in results.items()
+    }
+    fields = {
+        name: [
+            FieldFigure(
+                f"field_{name}_{view.name}",
+                model.field_grid(view.reference, view.target, view.relation, view.half_width),
+                view.title,
+                view.value,
+                view.diverging,
+            )
+            for view in model.report_fields()
+        ]
+        for name, model in models.items()
+    }
+    texts = {name: model.report_text() for name, model in models.items()}
     first = next(iter(results))
     scene = _scene_figure(results[first][1], folds, observer, classes, first)
-    return ReportFigures(classes, tables, fields, learned_fields, alpha, scene)
-
-
-def _half_width(reference: str) -> float:
-    """How far around a reference a field is drawn: the table's reach, or a desk object's."""
-    return 1.3 if reference == TABLE_CLASS else 0.8
+    return ReportFigures(classes, tables, fields, texts, scene)
 
 
 def _scene_figure(

@@ -21,7 +21,7 @@ from typing import Any
 from ..core.classes import PAPER_CLASSES
 from ..defaults import DEFAULT_GROUP
 from ..errors import DataFileError
-from ..evaluation.runs import explicit_fold, run_evaluation
+from ..evaluation.runs import explicit_fold, fit_on_all_training, run_evaluation
 from ..io.annotations import load_scenes
 from ..io.atomic import all_or_none, write_json, write_text_atomic
 from ..models.registry import make_model
@@ -217,7 +217,7 @@ def _run(
         "sources": [str(scene_folder)],
     }
     document = evaluation_document(results, split)
-    figures = report_figures(results, folds, observer)
+    figures = report_figures(results, fit_on_all_training(folds, observer, models), folds, observer)
     missed = sum(len(v) for v in observer.missed.values())
     with all_or_none():
         write_json(folder / "results.json", document)
