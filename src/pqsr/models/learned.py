@@ -485,7 +485,7 @@ class LearnedModel(SceneModel):
     def report_text(self) -> str:
         """How to read :meth:`report_fields`, with the weight the context got."""
         self._check_fitted()
-        if self.context_ is None:
+        if self.context_ is None or not self.alpha_:
             return (
                 "Nothing here: on these training desks the learned context did not beat "
                 "perception alone on held-out desks (its weight is 0), so the learned model "
@@ -502,9 +502,10 @@ class LearnedModel(SceneModel):
 
     def report_fields(self) -> list[FieldView]:
         """Where mice, mugs, monitors and phones stand around keyboards and monitors, of the
-        classes the model was trained on (none when the model learned no context)."""
+        classes the model was trained on (none when the model uses no context: none learned,
+        or its weight 0)."""
         self._check_fitted()
-        if self.context_ is None:
+        if self.context_ is None or not self.alpha_:
             return []
         pairs = [
             ("Keyboard", "Mouse"),
