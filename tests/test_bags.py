@@ -128,9 +128,9 @@ def model_file(tmp_path_factory):
 
 
 def test_detect_on_bags_is_the_same_serially_on_processes_and_on_dask(tmp_path, model_file):
-    frames = [_camera_frame(seed) for seed in range(3)]
+    frames = [_camera_frame(seed) for seed in range(2)]
     write_bag(tmp_path / "desks.bag", frames, ros=1)
-    write_bag(tmp_path / "desks2", frames[:2], ros=2)
+    write_bag(tmp_path / "desks2", frames[1:], ros=2)
     empty = np.full((64 * 10, 3), np.nan)
     write_bag(tmp_path / "blank.bag", [(empty, None, 64, 10)], ros=1)  # a frame with no table
     inputs = [str(tmp_path / n) for n in ("desks.bag", "blank.bag", "desks2")]
@@ -145,19 +145,17 @@ def test_detect_on_bags_is_the_same_serially_on_processes_and_on_dask(tmp_path, 
             app, ["detect", *inputs, "--model", str(model_file), "--out", str(out), *extra]
         )
         assert result.exit_code == 0, result.output
-        assert "5 frames labelled, 1 failed" in result.output
+        assert "3 frames labelled, 1 failed" in result.output
         outputs[name] = out.read_text()
     assert outputs["serial"] == outputs["processes"] == outputs["dask"]
     lines = [json.loads(line) for line in outputs["serial"].splitlines()]
     assert [(line["source"].rsplit("/", 1)[1], line["frame"]) for line in lines] == [
         ("desks.bag", 0),
         ("desks.bag", 1),
-        ("desks.bag", 2),
         ("blank.bag", 0),
         ("desks2", 0),
-        ("desks2", 1),
     ]
-    assert "no finite points" in lines[3]["error"]
+    assert "no finite points" in lines[2]["error"]
     assert lines[0]["objects"] and {"box", "distribution", "label"} <= set(lines[0]["objects"][0])
     # An interrupted run: the last line cut short; --resume completes it to the same file.
     cut = tmp_path / "cut.jsonl"

@@ -2,9 +2,10 @@
 
 Each group of commands lives in a module of its own (:mod:`~pqsr.cli.models`,
 :mod:`~pqsr.cli.detect`, :mod:`~pqsr.cli.clouds`, :mod:`~pqsr.cli.experiments`,
-:mod:`~pqsr.cli.paper`); importing them registers them on :data:`pqsr.cli.common.app`. Every
-command turns a :class:`pqsr.errors.PqsrError` (or a bad value) into one line on stderr and exit
-status 2, without a traceback.
+:mod:`~pqsr.cli.studies`, :mod:`~pqsr.cli.simulation`, :mod:`~pqsr.cli.paper`); importing them
+registers them on :data:`pqsr.cli.common.app`. Every command turns a
+:class:`pqsr.errors.PqsrError` (or a bad value) into one line on stderr and exit status 2,
+without a traceback.
 """
 
 from __future__ import annotations
@@ -14,12 +15,12 @@ from typing import Annotated
 import typer
 
 from .._version import __version__
-from . import clouds, detect, experiments, models, paper, simulation  # noqa: F401 (commands)
+from . import clouds, detect, experiments, models, paper, simulation, studies  # noqa: F401
 from .common import VERBOSE, app, say, tell
 
 COMMAND_ORDER = (
     "train", "detect", "rerank", "calibrate", "where", "segment", "score-segments",
-    "evaluate", "study", "evaluate-where", "generate", "demo",
+    "evaluate", "study", "study-detectors", "evaluate-where", "generate", "demo",
     "learn", "relations", "field", "train-perception",
 )  # fmt: skip
 """How ``pqsr --help`` lists the commands within each panel: by task, most used first."""

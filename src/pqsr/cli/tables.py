@@ -196,3 +196,29 @@ def study_table(console: Console, study: dict[str, Any]) -> None:
                 ],
             )
         console.print(table)
+
+
+def detector_table(console: Console, study: dict[str, Any]) -> None:
+    """Each model behind each detector: accuracy and log-loss alone, re-ranked, calibrated."""
+    for model in study["models"]:
+        table = Table(
+            title=Text(
+                f"{model}, leave one desk out ({study['n_objects']} objects): accuracy / "
+                "log-loss of the detector alone, re-ranked, and re-ranked calibrated"
+            )
+        )
+        for column in ("detector", "alone", "re-ranked", "calibrated"):
+            table.add_column(column, justify="left" if column == "detector" else "right")
+        for spec, row in study["results"][model].items():
+            calibrated = (
+                f"{row['accuracy_calibrated']:.3f} / {row['log_loss_calibrated']:.3f}"
+                if "accuracy_calibrated" in row
+                else "-"
+            )
+            table.add_row(
+                spec,
+                f"{row['accuracy_before']:.3f} / {row['log_loss_before']:.3f}",
+                f"{row['accuracy_after']:.3f} / {row['log_loss_after']:.3f}",
+                calibrated,
+            )
+        console.print(table)

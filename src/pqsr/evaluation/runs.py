@@ -27,9 +27,7 @@ from ..defaults import DEFAULT_GROUP
 from ..models.base import Recognition, SceneModel
 from ..models.registry import DEFAULT_MODEL, make_model
 from ..perception.front_ends import Observation, Observer
-from .simulated_detectors import ConfusionDetector, TrueClassDetector, make_detector
-
-Detector = TrueClassDetector | ConfusionDetector
+from .simulated_detectors import Detector, make_detector
 
 LOG_LOSS_EPS = 1e-15
 
@@ -413,6 +411,19 @@ def predict_fold(
     return Predictions.pooled(parts, n_classes)
 
 
+def calibration_split(
+    train: Sequence[Observation],
+) -> tuple[list[Observation], list[Observation]] | None:
+    """How a user would calibrate: fit on half the training desks (every other one, sorted),
+    calibrate on the scored scenes of the other half; None with fewer than two desks."""
+    desks = sorted({o.group for o in train})
+    if len(desks) < 2:
+        return None
+    fit_on = set(desks[0::2])
+    held = [o for o in train if o.group not in fit_on and o.scored.any()]
+    return [o for o in train if o.group in fit_on], held
+
+
 def calibrate_on_held_out_desks(
     name: str,
     train: Sequence[Observation],
@@ -421,19 +432,18 @@ def calibrate_on_held_out_desks(
     model_params: Mapping[str, object] | None = None,
 ) -> dict[str, Any] | None:
     """Calibration of model ``name`` to ``detector`` as a user would make it: a model fitted
-    on half of the training desks (every other one, sorted), calibrated on the other half.
+    on half of the training desks, calibrated on the other half (:func:`calibration_split`).
 
     Returns
     -------
     dict or None
         ``calibration_`` of that model; None with fewer than two training desks.
     """
-    desks = sorted({o.group for o in train})
-    if len(desks) < 2:
+    split = calibration_split(train)
+    if split is None:
         return None
-    fit_on = set(desks[0::2])
-    model = make_model(name, **(model_params or {})).fit([o for o in train if o.group in fit_on])
-    held = [o for o in train if o.group not in fit_on and o.scored.any()]
+    fit_on, held = split
+    model = make_model(name, **(model_params or {})).fit(fit_on)
     model.calibrate(
         [o.scene for o in held],
         [detector(o, seed) for o in held],

@@ -144,3 +144,65 @@ def reranked_document(
             for i, object_id in enumerate(scene.ids)
         },
     }
+
+
+MAX_CONFUSION_BYTES = 1 << 20
+"""The largest confusion CSV read (a 300-class table of counts fits many times)."""
+
+
+def read_confusion(path: str | Path, classes: Sequence[str]) -> np.ndarray:
+    """A detector's confusion counts from a CSV file, in the order of ``classes``.
+
+    The first row names the predicted classes (its first cell is free, e.g.
+    ``true\\predicted``), each further row starts with a true class and gives the counts of
+    each predicted class: every class of ``classes`` once as a row and as a column, in any
+    order, the counts finite and non-negative.
+
+    Returns
+    -------
+    ndarray of shape (C, C)
+        ``[true, predicted]`` counts.
+
+    Raises
+    ------
+    DataFileError
+        Naming the file and the problem.
+    """
+    import csv
+    import io
+
+    from .files import read_bytes
+
+    path = Path(path)
+    raw = read_bytes(path, limit=MAX_CONFUSION_BYTES)
+    try:
+        rows = [r for r in csv.reader(io.StringIO(raw.decode("utf-8-sig"))) if any(r)]
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise DataFileError(path, f"not a CSV file ({error})") from None
+    if len(rows) < 2:
+        raise DataFileError(path, "a confusion table needs a header row and a row per class")
+    columns = [c.strip() for c in rows[0][1:]]
+    names = [r[0].strip() for r in rows[1:]]
+    wanted = set(classes)
+    for what, found in (("columns", columns), ("rows", names)):
+        if len(set(found)) != len(found) or set(found) != wanted:
+            raise DataFileError(
+                path,
+                f"its {what} must name each class once: {', '.join(classes)}; "
+                f"found {', '.join(found)}",
+            )
+    counts = np.zeros((len(classes), len(classes)))
+    for row, name in zip(rows[1:], names, strict=True):
+        if len(row) != len(columns) + 1:
+            raise DataFileError(path, f"row {name!r} has {len(row) - 1} counts for {len(columns)}")
+        try:
+            values = [float(v) for v in row[1:]]
+        except ValueError:
+            raise DataFileError(
+                path, f"row {name!r} holds something that is not a number"
+            ) from None
+        for column, value in zip(columns, values, strict=True):
+            if not (np.isfinite(value) and 0 <= value <= 1e12):
+                raise DataFileError(path, f"row {name!r}: counts must be numbers in [0, 1e12]")
+            counts[list(classes).index(name), list(classes).index(column)] = value
+    return counts

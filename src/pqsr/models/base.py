@@ -15,8 +15,10 @@ Re-ranking any detector's distributions (:meth:`SceneModel.rerank`)
 Calibration to a detector (:meth:`SceneModel.calibrate`)
     On held-out scenes with a detector's outputs and the true classes, ``(tau, beta)`` are
     chosen from a grid: the smallest log-loss among the pairs that get at least as many
-    objects right as the detector alone. ``(1, 0)``, the detector alone, is on the grid, so on
-    the calibration data re-ranking is never worse than the detector in either sense. A
+    objects right as the detector alone and as the uncalibrated default. ``(1, 0)``, the
+    detector alone, and the default are candidates, so on the calibration data calibrated
+    re-ranking is never worse than the detector in either sense, and never worse than the
+    default where the default does not lose objects the detector had right. A
     detector whose confidences are not probabilities (always right at 0.6, say) gets a large
     ``tau``.
 Unknown (:meth:`SceneModel.unknown`)
@@ -468,7 +470,7 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         -------
         self
             With ``calibration_`` = ``{"tau", "beta", "log_loss", "log_loss_detector",
-            "n_objects"}``.
+            "log_loss_uncalibrated", "n_objects"}``.
         """
         self._check_fitted()
         if not (len(scenes) == len(probabilities) == len(labels)) or not scenes:
@@ -491,24 +493,37 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             raise ValueError("no labelled objects to calibrate on")
         log_p, ratio, y = np.concatenate(logs), np.concatenate(ratios), np.concatenate(truths)
         rows = np.arange(len(y))
-        alone = int(np.sum(np.argmax(log_p, axis=1) == y))
+
+        def right(tau: float, beta: float) -> int:
+            return int(np.sum(np.argmax(tau * log_p + beta * ratio, axis=1) == y))
+
+        def loss(tau: float, beta: float) -> float:
+            logits = tau * log_p + beta * ratio
+            logits -= logits.max(axis=1, keepdims=True)
+            return float(np.mean(np.log(np.exp(logits).sum(axis=1)) - logits[rows, y]))
+
+        # Never fewer right than the detector alone nor than the uncalibrated default, on
+        # these scenes; among those, the least log-loss. Both are candidates and the better
+        # of the two qualifies, so the choice gets as many right as either and, when the
+        # default qualifies, no more log-loss than it.
+        default = (1.0, self._context_weight())
+        bar = max(right(1.0, 0.0), right(*default))
+        pairs = sorted({(float(t), float(b)) for t in tau_grid for b in beta_grid} | {default})
         best = None
-        for tau in tau_grid:
-            for beta in beta_grid:
-                logits = tau * log_p + beta * ratio
-                if int(np.sum(np.argmax(logits, axis=1) == y)) < alone:
-                    continue  # never fewer right than the detector alone, on these scenes
-                logits -= logits.max(axis=1, keepdims=True)
-                loss = float(np.mean(np.log(np.exp(logits).sum(axis=1)) - logits[rows, y]))
-                if best is None or loss < best[0] - 1e-12:
-                    best = (loss, float(tau), float(beta))
-        assert best is not None  # (1, 0) is the detector alone
+        for tau, beta in pairs:
+            if right(tau, beta) < bar:
+                continue
+            candidate = loss(tau, beta)
+            if best is None or candidate < best[0] - 1e-12:
+                best = (candidate, tau, beta)
+        assert best is not None  # the better of the detector alone and the default
         detector = float(-np.mean(log_p[rows, y]))
         self.calibration_ = {
             "tau": best[1],
             "beta": best[2],
             "log_loss": best[0],
             "log_loss_detector": detector,
+            "log_loss_uncalibrated": loss(*default),
             "n_objects": len(y),
         }
         return self

@@ -23,7 +23,9 @@ perception really makes (:mod:`pqsr.context.classifier`). It is learned three wa
   prior(k)`` multiplies any other detector's distribution (:meth:`LearnedModel.rerank`, see
   :mod:`pqsr.models.base`). The stacked context has learned how sharp this perception is and
   would overrule a softer detector; and a neighbour's most likely class, unlike its spread,
-  does not depend on how sharp the detector is.
+  does not depend on how sharp the detector is. It is fitted on neighbours mislabelled as
+  poorer detectors would label them, and its weight is chosen so that it holds behind a whole
+  family of detectors (:mod:`pqsr.context.robust`).
 
 Context learned on one owner's desk does not transfer to another's, and with fewer than
 ``min_desks`` (3) training desks there is no held-out desk to find that out on: the inner
@@ -51,6 +53,12 @@ from ..context.classifier import (
     feature_names,
     normalised_probabilities,
     spread_columns,
+)
+from ..context.robust import (
+    NEIGHBOUR_ERRORS,
+    PERCEPTION_ACCURACY,
+    choose_robust_weight,
+    noisy_labels,
 )
 from ..context.trees import BoostedTrees
 from ..core.params import Constraint, Grid, Interval, Options
@@ -84,7 +92,6 @@ from .base import (
     fit_perception,
     perceive_with,
     scored_scene,
-    softmax,
 )
 
 
@@ -146,9 +153,13 @@ class LearnedModel(SceneModel):
     prior_ : ndarray of shape (C,)
         Class frequencies of the training objects (floored).
     context_weight_ : float
-        ``beta`` of the detector-independent context, chosen out of fold (0 without context).
+        ``beta`` of the detector-independent context, chosen to hold behind a family of
+        simulated detectors on the out-of-desk context (:mod:`pqsr.context.robust`; 0 without
+        context).
     context_floor_ : float
         Floor on its probabilities (:data:`FLOOR_GRID`), chosen with ``context_weight_``.
+    robust_figures_ : dict
+        What that choice gives over the family on the training desks.
     boosted_ : BoostedTrees or None
         The boosted context (:meth:`_boosted_features`); None without context, with
         ``trees=0`` or when its weight is 0.
@@ -245,9 +256,14 @@ class LearnedModel(SceneModel):
 
     def _independent_features(self, scene: Scene, P: np.ndarray) -> np.ndarray:
         """Relation and co-occurrence features with every neighbour as its argmax class."""
-        hard = np.zeros_like(P, dtype=float)
-        hard[np.arange(len(P)), np.argmax(P, axis=1)] = 1.0
-        return self._features(scene, hard)[:, P.shape[1] :]
+        return self._labelled_features(scene, np.argmax(P, axis=1), P.shape[1])
+
+    def _labelled_features(self, scene: Scene, labels: np.ndarray, n_classes: int) -> np.ndarray:
+        """The detector-independent context's features with the neighbours of these class
+        indices (k,): shape (k, F - C)."""
+        hard = np.zeros((len(labels), n_classes))
+        hard[np.arange(len(labels)), labels] = 1.0
+        return self._features(scene, hard)[:, n_classes:]
 
     def _features(self, scene: Scene, P: np.ndarray) -> np.ndarray:
         weighted = weighted_relations(
@@ -289,6 +305,7 @@ class LearnedModel(SceneModel):
         self.context_columns_ = self.independent_columns_ = np.zeros(0, dtype=int)
         self.alpha_ = self.context_weight_ = 0.0
         self.context_floor_ = FLOOR_GRID[0]
+        self.robust_figures_: dict[str, float] = {}
         self.cv_blend_log_loss_: dict[float, float] = {}
         self.boosted_: BoostedTrees | None = None
         self.boosted_weight_ = 0.0
@@ -297,7 +314,9 @@ class LearnedModel(SceneModel):
             self.perception_ = perception
             return self
         with_trees = self.trees > 0 and self.boosted_weight != 0
-        X, B, H, y, g = [], [], [], [], []
+        X, B, y, g = [], [], [], []
+        H: list[list[np.ndarray]] = [[] for _ in range(1 + len(NEIGHBOUR_ERRORS))]
+        rng = np.random.default_rng(self.seed)
         for held_out, inner_perception in inner.items():
             for item in items:
                 if item.group != held_out or not item.scored.any():
@@ -308,7 +327,15 @@ class LearnedModel(SceneModel):
                 if with_trees:
                     boosted = self._boosted_features(item.scene, P, item.features, linear)
                     B.append(boosted[item.scored])
-                H.append(self._independent_features(item.scene, P)[item.scored])
+                # The copies of the detector-independent context (pqsr.context.robust): the
+                # neighbours as this perception labels them, then mislabelled at each rate.
+                perceived = np.argmax(P, axis=1)
+                H[0].append(self._labelled_features(item.scene, perceived, n_classes)[item.scored])
+                for copy, error in enumerate(NEIGHBOUR_ERRORS, start=1):
+                    noisy = noisy_labels(item.labels, perceived, error, n_classes, rng)
+                    H[copy].append(
+                        self._labelled_features(item.scene, noisy, n_classes)[item.scored]
+                    )
                 y.append(item.labels[item.scored])
                 g.extend([held_out] * int(item.scored.sum()))
         features, labels, groups = np.concatenate(X), np.concatenate(y), np.array(g)
@@ -332,13 +359,26 @@ class LearnedModel(SceneModel):
                 features[:, :n_classes],
                 spread_columns(context.cv_proba_, columns, n_classes),
             )
+        copies = len(H)
         independent = ContextClassifier(C=self.C, C_grid=self.C_grid).fit(
-            np.concatenate(H), labels, groups
+            np.concatenate([np.concatenate(rows) for rows in H]),
+            np.tile(labels, copies),
+            np.tile(groups, copies),  # a copy stays with its desk: out of fold is out of desk
         )
         self.independent_columns_ = independent.classes_.astype(int)
         if independent.cv_proba_ is not None:
             Q = spread_columns(independent.cv_proba_, self.independent_columns_, n_classes)
-            self.context_weight_, self.context_floor_ = _best_weight(self.prior_, Q, labels)
+            ratios = [
+                {floor: _log_ratio(part, self.prior_, floor) for floor in FLOOR_GRID}
+                for part in np.split(Q, copies)
+            ]
+            self.context_weight_, self.context_floor_, self.robust_figures_ = choose_robust_weight(
+                ratios,
+                [labels] * copies,
+                [PERCEPTION_ACCURACY] + [1.0 - e for e in NEIGHBOUR_ERRORS],
+                BETA_GRID,
+                seed=self.seed,
+            )
         self.independent_context_ = independent
         self.context_, self.context_columns_ = context, columns
         self.perception_ = perception
@@ -561,7 +601,7 @@ class LearnedModel(SceneModel):
         self.search_ = OffsetModel.from_dict(data["search"])
         self.knowledge_, self.prior_ = knowledge, prior
         self.alpha_, self.context_weight_, self.context_floor_ = alpha, weight, floor
-        self.cv_blend_log_loss_ = {}
+        self.cv_blend_log_loss_, self.robust_figures_ = {}, {}
         width = n_classes + len(RELATION_NAMES) * n_classes + n_classes
         self.context_, self.context_columns_ = self._context_from(data["context"], width)
         self.independent_context_, self.independent_columns_ = self._context_from(
@@ -613,19 +653,3 @@ def _log_ratio(Q: np.ndarray, prior: np.ndarray, floor: float) -> np.ndarray:
     """``log Q - log prior`` with ``Q`` floored at ``floor`` and renormalised: shape (n, C)."""
     Q = np.maximum(Q, floor)
     return cast("np.ndarray", np.log(Q / Q.sum(axis=1, keepdims=True)) - np.log(prior))
-
-
-def _best_weight(prior: np.ndarray, Q: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    """The ``(beta, floor)`` of :data:`pqsr.models.base.BETA_GRID` x :data:`FLOOR_GRID` for
-    which ``softmax(log prior + beta * log_ratio)`` has the smallest log-loss, context alone on
-    out-of-fold ``Q`` (n, C); ties go to the smaller weight and the more cautious floor."""
-    rows = np.arange(len(y))
-    best: tuple[float, float, float] | None = None
-    for floor in FLOOR_GRID:
-        ratio = _log_ratio(Q, prior, floor)
-        for beta in BETA_GRID:
-            loss = float(-np.mean(np.log(softmax(np.log(prior) + beta * ratio)[rows, y])))
-            if best is None or loss < best[0] - 1e-12:
-                best = (loss, beta, floor)
-    assert best is not None
-    return best[1], best[2]

@@ -22,7 +22,7 @@ from sklearn.base import clone
 from ..core.scene import TABLE_CLASS
 from ..errors import DataFileError
 from ..io.clouds import PointCloud, read_cloud
-from ..models.base import UNKNOWN, SceneModel
+from ..models.base import UNKNOWN, Recognition, SceneModel
 from ..models.files import load, load_model
 from ..models.paper import PaperModel
 from ..perception.classifier import FeatureClassifier
@@ -212,6 +212,23 @@ class Recogniser:
         scene = detection.segmented.scene
         return self.model.where(scene, class_name, probabilities=detection.reranked)
 
+    def _context(self, observed: Observation, perceived: np.ndarray) -> Recognition:
+        """The model's context on the segments' perception.
+
+        A model trained on segmented clouds (``--front-end cloud``) re-ranks as it was
+        fitted to (:meth:`SceneModel.recognise`). One trained on annotated boxes perceives
+        segments, whose boxes its perception never saw; what its own-perception context
+        learned of how sharp and how right that perception is does not hold for them, so the
+        segments' perception is re-ranked as any detector's is, with the detector-independent
+        context (:meth:`SceneModel.rerank`). Joint labelling is the model's own either way.
+        """
+        provenance = getattr(self.model, "provenance_", {}).get("front_end", {})
+        trained_on_clouds = isinstance(provenance, dict) and provenance.get("front_end") == "cloud"
+        if trained_on_clouds or self.model.joint != "none":
+            return self.model.recognise(observed, perceived)
+        after = self.model.rerank(observed.scene, perceived)
+        return Recognition(perceived, after, after, self.model.unknown(observed))
+
     def detect_cloud(self, cloud: PointCloud, scene_id: str = "cloud") -> Detection:
         """Label the objects of a cloud (from a file, a ROS message or an array)."""
         segmentation = segment_cloud(cloud, self.params, self.seed)  # cloud -> segments
@@ -222,7 +239,7 @@ class Recogniser:
         perceived[0] = 1.0 / len(classes)
         if TABLE_CLASS in classes:  # the segmentation found the table: it is one
             perceived[0] = np.eye(len(classes))[classes.index(TABLE_CLASS)]
-        result = self.model.recognise(observed, perceived)  # -> context
+        result = self._context(observed, perceived)  # -> context
         unknown = result.unknown.copy() if self.unknown else np.zeros(len(observed.scene), bool)
         unknown[0] = False
         return Detection(segmented, classes, result.before, result.after, unknown)  # -> labels

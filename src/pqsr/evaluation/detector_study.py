@@ -1,0 +1,230 @@
+"""Context behind a family of detectors (``pqsr study-detectors``): does it help whoever's
+detector it sits behind?
+
+On leave-one-desk-out folds, every model is fitted once per fold; then, for every simulated
+detector of the family (:mod:`pqsr.evaluation.simulated_detectors`), the detector's
+distributions of the held-out desk are re-ranked by the model's context
+(:meth:`pqsr.models.base.SceneModel.rerank`), uncalibrated and calibrated. The calibration is
+made as a user would make it (:func:`pqsr.evaluation.runs.calibrate_on_held_out_desks`): a
+model fitted on half the fold's training desks, calibrated to the detector on the other half;
+that half-desk model is fitted once per fold and model, and calibrated anew for each detector.
+
+Every figure is pooled over the held-out desks: accuracy and log-loss of the detector alone
+("before") and re-ranked ("after").
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..core.parallel import map_ordered
+from ..models.base import SceneModel
+from ..models.registry import make_model
+from ..perception.front_ends import Observation, Observer
+from .runs import Fold, Predictions, calibration_split, predict_fold, summarise
+from .simulated_detectors import Detector, make_detector
+
+ACCURACIES = (0.6, 0.8, 0.95)
+CONFIDENCES = (0.5, 0.6, 0.8, 0.9, 0.99)
+ERRORS = ("uniform", "confusion")
+
+
+def detector_family(
+    accuracies: Sequence[float] = ACCURACIES,
+    confidences: Sequence[float] = CONFIDENCES,
+    errors: Sequence[str] = ERRORS,
+) -> list[str]:
+    """The specs of every detector of the grid ``accuracies x confidences x errors``.
+
+    Examples
+    --------
+    >>> detector_family([0.8], [0.6, 0.9], ["uniform"])
+    ['a=0.8,p=0.6', 'a=0.8,p=0.9']
+    """
+    specs = []
+    for error, a, p in itertools.product(errors, accuracies, confidences):
+        spec = f"a={a:g},p={p:g}"
+        specs.append(spec if error == "uniform" else f"{spec},errors={error}")
+    return specs
+
+
+@dataclass(frozen=True, eq=False)
+class StudyJob:
+    """One fold of the study, so that it can run in another process."""
+
+    train: list[Observation]
+    test: list[Observation]
+    models: tuple[str, ...]
+    detectors: tuple[str, ...]
+    calibrate: bool
+    seed: int
+    n_classes: int
+    params: dict[str, Any]
+
+
+def _half_desk_model(
+    name: str, train: Sequence[Observation], params: Mapping[str, Any]
+) -> tuple[SceneModel | None, list[Observation]]:
+    """The model :func:`pqsr.evaluation.runs.calibrate_on_held_out_desks` calibrates, and the
+    scenes it is calibrated on (:func:`pqsr.evaluation.runs.calibration_split`)."""
+    split = calibration_split(train)
+    if split is None:
+        return None, []
+    fit_on, held = split
+    return make_model(name, **params).fit(fit_on), held
+
+
+def _no_state() -> None:
+    return None
+
+
+def study_fold(_: None, job: StudyJob) -> dict[str, dict[str, dict[str, Predictions]]]:
+    """Every model's predictions behind every detector on one fold.
+
+    Returns
+    -------
+    dict of model name to dict of detector spec to dict of ``"uncalibrated"`` (and
+    ``"calibrated"``) to Predictions
+    """
+    detectors: dict[str, Detector] = {s: make_detector(s, job.train) for s in job.detectors}
+    out: dict[str, dict[str, dict[str, Predictions]]] = {}
+    for name in job.models:
+        model = make_model(name, **job.params).fit(job.train)
+        half, held = _half_desk_model(name, job.train, job.params) if job.calibrate else (None, [])
+        out[name] = {}
+        for spec, detector in detectors.items():
+            runs = {
+                "uncalibrated": predict_fold(model, job.test, job.n_classes, detector, job.seed)
+            }
+            if half is not None:
+                fitted = copy.deepcopy(half)
+                fitted.calibrate(
+                    [o.scene for o in held],
+                    [detector(o, job.seed) for o in held],
+                    [np.where(o.scored, o.labels, -1) for o in held],
+                )
+                calibrated = copy.copy(model)
+                calibrated.calibration_ = fitted.calibration_
+                runs["calibrated"] = predict_fold(
+                    calibrated, job.test, job.n_classes, detector, job.seed
+                )
+            out[name][spec] = runs
+    return out
+
+
+def detector_study(
+    folds: Sequence[Fold],
+    observer: Observer,
+    models: Sequence[str],
+    detectors: Sequence[str],
+    calibrate: bool = True,
+    seed: int = 0,
+    model_params: Mapping[str, Any] | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: Callable[[Fold], None] | None = None,
+) -> dict[str, Any]:
+    """Every model behind every detector, on the folds.
+
+    Parameters
+    ----------
+    folds : sequence of Fold
+    observer : Observer
+    models : sequence of str
+        Names from :data:`pqsr.models.registry.MODELS`.
+    detectors : sequence of str
+        Detector specs (:func:`pqsr.evaluation.simulated_detectors.make_detector`).
+    calibrate : bool
+        Also calibrate each model to each detector on half the training desks.
+    seed : int
+        Seeds the detectors' draws.
+    model_params : mapping, optional
+    workers, scheduler
+        Where the folds run (:func:`pqsr.core.parallel.map_ordered`).
+
+    Returns
+    -------
+    dict
+        ``results``: for each model and detector, ``accuracy_before``, ``log_loss_before``,
+        ``accuracy_after``, ``log_loss_after`` and, calibrated, ``accuracy_calibrated``,
+        ``log_loss_calibrated``; ``models``, ``detectors``, ``classes``, ``n_folds``,
+        ``n_objects``, ``seed``.
+    """
+    if not folds or not models or not detectors:
+        raise ValueError("the detector study needs folds, models and detectors")
+    params = dict(model_params or {})
+    for name in models:
+        make_model(name, **params)
+    for spec in detectors:
+        make_detector(spec, [])  # a bad spec fails before any work
+    classes = tuple(observer.classes)
+    observed: dict[str, Observation] = {}
+
+    def items(fold_scenes: Sequence[Any]) -> list[Observation]:
+        for scene in fold_scenes:
+            if scene.id not in observed:
+                observed[scene.id] = observer(scene)
+        return [observed[s.id] for s in fold_scenes]
+
+    jobs = (
+        StudyJob(
+            items(f.train),
+            items(f.test),
+            tuple(models),
+            tuple(detectors),
+            calibrate,
+            seed,
+            len(classes),
+            params,
+        )
+        for f in folds
+    )
+    parts: dict[str, dict[str, dict[str, list[Predictions]]]] = {}
+    for fold, outcome in zip(
+        folds, map_ordered(study_fold, jobs, _no_state, workers, scheduler), strict=True
+    ):
+        for name, by_detector in outcome.items():
+            for spec, runs in by_detector.items():
+                for kind, predictions in runs.items():
+                    parts.setdefault(name, {}).setdefault(spec, {}).setdefault(kind, []).append(
+                        predictions
+                    )
+        if progress is not None:
+            progress(fold)
+    results: dict[str, dict[str, dict[str, float]]] = {}
+    n_objects = 0
+    for name, by_detector in parts.items():
+        results[name] = {}
+        for spec, runs in by_detector.items():
+            plain = Predictions.pooled(runs["uncalibrated"], len(classes))
+            before = summarise(plain.y, plain.before, classes)
+            after = summarise(plain.y, plain.after, classes)
+            row = {
+                "accuracy_before": before["accuracy"],
+                "log_loss_before": before["log_loss"],
+                "accuracy_after": after["accuracy"],
+                "log_loss_after": after["log_loss"],
+            }
+            if "calibrated" in runs:
+                pooled = Predictions.pooled(runs["calibrated"], len(classes))
+                calibrated = summarise(pooled.y, pooled.after, classes)
+                row["accuracy_calibrated"] = calibrated["accuracy"]
+                row["log_loss_calibrated"] = calibrated["log_loss"]
+            results[name][spec] = row
+            n_objects = len(plain.y)
+    return {
+        "results": results,
+        "models": list(models),
+        "detectors": list(detectors),
+        "classes": list(classes),
+        "n_folds": len(folds),
+        "n_objects": n_objects,
+        "seed": seed,
+        "calibrated": calibrate,
+    }
