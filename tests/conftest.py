@@ -2,6 +2,16 @@
 
 from __future__ import annotations
 
+import os
+
+# pytest runs two tests at a time (-n auto on two cores): one thread each, as the project's
+# own workers run, or the two oversubscribe the cores. OpenMP (scikit-learn's boosted trees)
+# reads this when it is loaded, which is after this file, so threadpool_limits below cannot
+# reach it; a spinning OpenMP team beside another test is many times slower than one thread.
+# Set before numpy is imported, it holds for every library and for the commands the tests
+# start.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 from pathlib import Path
 
 import numpy as np
@@ -11,9 +21,7 @@ from threadpoolctl import threadpool_limits
 
 from pqsr.core.scene import Scene, SceneObject, Viewpoint, default_viewpoint
 
-# pytest runs two tests at a time (-n auto on two cores): one BLAS thread each, as the
-# project's own workers run, or the two oversubscribe the cores.
-threadpool_limits(limits=1)
+threadpool_limits(limits=1)  # BLAS, loaded with numpy
 
 # The same examples on every run: CI must not meet a case no developer has seen.
 settings.register_profile("pqsr", derandomize=True, deadline=None)

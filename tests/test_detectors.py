@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -181,3 +182,50 @@ def test_real_desks_context_holds_behind_the_family(tmp_path):
         for spec, row in rows.items():
             assert row["accuracy_after"] >= row["accuracy_before"] - 0.002, (model, spec)
             assert row["log_loss_after"] <= row["log_loss_before"], (model, spec)
+
+
+def test_context_never_raises_a_class_the_detector_ruled_out():
+    from pqsr.context.robust import RULED_OUT, keep_ruled_out_below
+
+    rng = np.random.default_rng(2)
+    P = rng.dirichlet(np.full(6, 0.3), 5000)
+    unary = np.log(P)
+    context = rng.normal(0, 8, P.shape)  # a context far surer than any fitted one
+    capped = keep_ruled_out_below(unary, context, P)
+    top = np.argmax(unary + capped, axis=1)
+    assert np.all(P[np.arange(len(P)), top] >= RULED_OUT)
+    plausible = P >= RULED_OUT
+    np.testing.assert_array_equal(capped[plausible], context[plausible])  # left alone there
+    assert np.all(capped <= context)
+    # The same with a sharper or flatter detector term (calibrated tau).
+    capped = keep_ruled_out_below(2.0 * unary, context, P)
+    assert np.all(P[np.arange(len(P)), np.argmax(2.0 * unary + capped, axis=1)] >= RULED_OUT)
+
+
+def test_the_learned_rerank_keeps_ruled_out_classes_down_on_a_crowded_table(items):
+    from pqsr.context.robust import RULED_OUT
+    from pqsr.models.registry import make_model
+
+    model = make_model("learned", trees=0).fit(items)
+    assert model.independent_features_ == "saturated"
+    rng = np.random.default_rng(0)
+    scene = items[0].scene
+    crowded = scene.replace(  # the desk's objects four times over, a little apart
+        objects=[
+            dataclasses.replace(
+                o, id=f"{o.id}_{n}", centre=o.centre + np.array([0.03 * n, 0.02 * n, 0])
+            )
+            for n in range(4)
+            for o in scene.objects
+        ]
+    )
+    P = rng.dirichlet(np.full(len(model.classes_), 0.2), len(crowded))
+    after = model.rerank(crowded, P)
+    np.testing.assert_allclose(after.sum(axis=1), 1.0)
+    assert np.all(P[np.arange(len(P)), np.argmax(after, axis=1)] >= RULED_OUT)
+    # A model file of before (summed neighbour features) keeps its reading.
+    data = model.to_dict()
+    del data["independent_features"]
+    from pqsr.models.files import model_from_data
+
+    assert model_from_data(data, "old.json").independent_features_ == "sums"

@@ -12,6 +12,7 @@ JSON, structure (a value replaced by another type, a key removed, a list emptied
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import os
@@ -129,7 +130,7 @@ def _seed_files() -> dict[str, list[bytes]]:
     models = []
     for name, params in (
         ("paper", {}),
-        ("learned", {}),
+        ("learned", {"trees": 0}),  # the fourth seed holds the trees' fields
         ("metric", {}),
         ("learned", {"trees": 3, "boosted_weight": 0.5}),
     ):
@@ -158,7 +159,15 @@ def _ply(points: np.ndarray, binary: bool) -> bytes:
     return buffer.getvalue()
 
 
-SEEDS = _seed_files()
+@functools.cache
+def seeds() -> dict[str, list[bytes]]:
+    """The seed files, made once per process and only where a fuzzing test runs (a worker
+    that only collects this module fits nothing)."""
+    return _seed_files()
+
+
+SEED_COUNTS = {"knowledge": 1, "perception": 1, "model": 4, "probabilities": 1, "bundle": 1}
+"""How many seed files :func:`_seed_files` makes of each swept format."""
 SCENE = _scene()
 OBSERVATION = BoxObserver()(SCENE)
 
@@ -333,14 +342,14 @@ def _run(name: str, data: bytes, folder: Path) -> None:
 
 @pytest.mark.parametrize("name", list(READERS))
 def test_every_reader_ends_in_a_result_or_its_own_error(name, folder):
-    seeds = SEEDS[name]
+    seeds_ = seeds()[name]
     suffix, read, use, _ = READERS[name]
-    for seed in seeds:  # the seeds themselves are valid
+    for seed in seeds_:  # the seeds themselves are valid
         (folder / f"seed{suffix}").write_bytes(seed)
         use(read(folder / f"seed{suffix}"))
 
     @FUZZ
-    @given(data=files(seeds, READERS[name][3]))
+    @given(data=files(seeds_, READERS[name][3]))
     def fuzz(data):
         _run(name, data, folder)
 
@@ -349,7 +358,7 @@ def test_every_reader_ends_in_a_result_or_its_own_error(name, folder):
 
 def test_viewpoint_files_end_in_a_viewpoint_or_an_error(folder):
     @settings(max_examples=max(EXAMPLES // 5, 10), deadline=None)
-    @given(data=files(SEEDS["viewpoint"], True))
+    @given(data=files(seeds()["viewpoint"], True))
     def fuzz(data):
         path = folder / "fuzzed.viewpoint.json"
         path.write_bytes(data)
@@ -380,14 +389,15 @@ def _leaves(value, path=()):
 SWEEPS = [
     (name, index)
     for name in ("knowledge", "perception", "model", "probabilities", "bundle")
-    for index in range(len(SEEDS[name]))
+    for index in range(SEED_COUNTS[name])
 ]
 
 
 @pytest.mark.parametrize(("name", "index"), SWEEPS)
 def test_every_field_set_to_an_extreme_is_read_or_refused(name, index, folder):
     """Each field of a seed file, one at a time, set to each of :data:`SWEPT`."""
-    document = json.loads(SEEDS[name][index])
+    assert len(seeds()[name]) == SEED_COUNTS[name]
+    document = json.loads(seeds()[name][index])
     for path in list(_leaves(document)):
         if not path:
             for value in SWEPT:

@@ -107,7 +107,8 @@ def test_search_study_and_cli_where(tmp_path, fitted):
     assert len(document["peaks"]) == 3 and len(document["true_positions"]) == 1
     assert np.sum(document["density"]) == pytest.approx(1.0)
     assert (tmp_path / "w.png").stat().st_size > 5000
-    result = CliRunner().invoke(app, ["evaluate-where", str(bundle), "--resolution", "0.05"])
+    small = write_bundle(tmp_path / "small.json", synthetic_desks(3, 1))  # the command's path
+    result = CliRunner().invoke(app, ["evaluate-where", str(small), "--resolution", "0.08"])
     assert result.exit_code == 0 and "position prior" in result.output
 
 

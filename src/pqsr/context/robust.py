@@ -22,6 +22,9 @@ How far context may move an answer
     family, lose no accuracy (at most :data:`ACCURACY_SLACK`) and no log-loss; ``beta = 0``
     (the detector alone) always qualifies, so the default never does worse on the training
     desks than the detector alone.
+Which classes context may raise
+    None the detector all but rules out (:func:`keep_ruled_out_below`): context re-ranks a
+    detector's hypotheses and makes no new ones, however sure it is.
 """
 
 from __future__ import annotations
@@ -43,6 +46,50 @@ CONFIDENCES = (0.5, 0.6, 0.8, 0.9, 0.99)
 
 ACCURACY_SLACK = 0.002
 """Accuracy a re-ranking may lose against the detector alone and still count as holding."""
+
+
+RULED_OUT = 0.01
+"""A class the detector gives less than this is one context may not raise above the
+detector's most likely class (:func:`keep_ruled_out_below`)."""
+
+
+def keep_ruled_out_below(unary: np.ndarray, context: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """The context term, capped so that no class ``P`` all but rules out (below
+    :data:`RULED_OUT`) ends above the class ``P`` finds most likely.
+
+    Context re-ranks the detector's hypotheses; it does not make new ones. A context model
+    meets scenes unlike its training desks (a crowded real table, a segment that is half an
+    object) and is then confident where it has no ground to be; a detector that gives a class
+    under 1 % has looked at the object and all but excluded it.
+
+    Parameters
+    ----------
+    unary : ndarray of shape (k, C)
+        The detector's term (``tau * log P``).
+    context : ndarray of shape (k, C)
+        The context's term (``beta * L``).
+    P : ndarray of shape (k, C)
+        The detector's distributions, rows normalised.
+
+    Returns
+    -------
+    ndarray of shape (k, C)
+        ``context`` where no ruled-out class would overtake; elsewhere lowered just enough.
+
+    Examples
+    --------
+    >>> P = np.array([[0.98, 0.015, 0.005]])
+    >>> after = keep_ruled_out_below(np.log(P), np.array([[0.0, 3.0, 9.0]]), P)
+    >>> int(np.argmax(np.log(P) + after))  # the 0.015 class may win; the 0.005 one may not
+    1
+    """
+    if not len(P):
+        return context
+    rows = np.arange(len(P))
+    top = np.argmax(P, axis=1)
+    ceiling = (unary[rows, top] + context[rows, top])[:, None] - unary - 1e-6
+    ruled_out = P < RULED_OUT
+    return np.where(ruled_out, np.minimum(context, ceiling), context)
 
 
 def noisy_labels(
@@ -145,9 +192,9 @@ def choose_robust_weight(
                 rows = np.arange(len(y))
                 L = ratios[floor]
                 for log_p in detectors:
-                    after = _softmax_log(log_p + beta * L)
-                    before = np.exp(log_p)
-                    acc_before = float(np.mean(np.argmax(before, axis=1) == y))
+                    P = np.exp(log_p)
+                    after = _softmax_log(log_p + keep_ruled_out_below(log_p, beta * L, P))
+                    acc_before = float(np.mean(np.argmax(P, axis=1) == y))
                     acc_after = float(np.mean(np.argmax(after, axis=1) == y))
                     loss_before = float(-np.mean(log_p[rows, y]))
                     loss_after = float(-np.mean(np.log(np.maximum(after[rows, y], 1e-300))))

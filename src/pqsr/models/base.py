@@ -12,6 +12,9 @@ Re-ranking any detector's distributions (:meth:`SceneModel.rerank`)
     distribution. For a calibrated detector this is Bayes' rule with context as independent
     evidence. ``tau = 1`` and ``beta`` = the model's own weight unless the model was
     calibrated.
+    Context re-ranks the detector's hypotheses and makes no new ones: a class the detector
+    gives under 1 % never ends above its most likely class
+    (:func:`pqsr.context.robust.keep_ruled_out_below`).
 Calibration to a detector (:meth:`SceneModel.calibrate`)
     On held-out scenes with a detector's outputs and the true classes, ``(tau, beta)`` are
     chosen from a grid: the smallest log-loss among the pairs that get at least as many
@@ -46,6 +49,7 @@ from sklearn.base import BaseEstimator
 
 from .._version import __version__
 from ..context.joint import JOINT_METHODS
+from ..context.robust import keep_ruled_out_below
 from ..core.params import Constraint, Grid, InstanceOf, Interval, Options, validate_params
 from ..core.scene import Scene
 from ..errors import KnowledgeFileError, NotFittedError
@@ -394,6 +398,10 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
     def rerank(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
         """Re-rank any detector's distributions with the scene's context (see the module).
 
+        ``softmax(tau log P + beta L)``, the context term capped so that no class the
+        detector gives under :data:`RULED_OUT` ends above its most likely class
+        (:func:`pqsr.context.robust.keep_ruled_out_below`).
+
         Parameters
         ----------
         scene : Scene
@@ -410,7 +418,10 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         self._check_fitted()
         P = check_probabilities(probabilities, len(scene), len(self.classes_))
         tau, beta = self.rerank_weights()
-        return softmax(tau * normalised_log(P) + beta * self.context_log_ratio(scene, P))
+        unary = tau * normalised_log(P)
+        context = beta * self.context_log_ratio(scene, P)
+        P = P / P.sum(axis=1, keepdims=True)
+        return softmax(unary + keep_ruled_out_below(unary, context, P))
 
     def label_jointly(
         self, scene: Scene, probabilities: np.ndarray
@@ -494,11 +505,18 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         log_p, ratio, y = np.concatenate(logs), np.concatenate(ratios), np.concatenate(truths)
         rows = np.arange(len(y))
 
+        P = np.exp(log_p)
+
+        def logits_of(tau: float, beta: float) -> np.ndarray:
+            unary = tau * log_p
+            capped = keep_ruled_out_below(unary, beta * ratio, P)  # as rerank does
+            return cast("np.ndarray", unary + capped)
+
         def right(tau: float, beta: float) -> int:
-            return int(np.sum(np.argmax(tau * log_p + beta * ratio, axis=1) == y))
+            return int(np.sum(np.argmax(logits_of(tau, beta), axis=1) == y))
 
         def loss(tau: float, beta: float) -> float:
-            logits = tau * log_p + beta * ratio
+            logits = logits_of(tau, beta)
             logits -= logits.max(axis=1, keepdims=True)
             return float(np.mean(np.log(np.exp(logits).sum(axis=1)) - logits[rows, y]))
 

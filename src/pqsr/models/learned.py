@@ -260,10 +260,21 @@ class LearnedModel(SceneModel):
 
     def _labelled_features(self, scene: Scene, labels: np.ndarray, n_classes: int) -> np.ndarray:
         """The detector-independent context's features with the neighbours of these class
-        indices (k,): shape (k, F - C)."""
+        indices (k,): shape (k, F - C).
+
+        Each relation's class mass and each class count is saturated, ``1 - exp(-m)``: how
+        surely there is such a neighbour, rather than how many. Summed masses grow with the
+        clutter, and a linear model extrapolates them; a crowded table (a real desk's cloud
+        holds three times the objects of a training desk) would then make its answers
+        confident beyond anything seen in training. Model files written before read the sums
+        (``independent_features``).
+        """
         hard = np.zeros((len(labels), n_classes))
         hard[np.arange(len(labels)), labels] = 1.0
-        return self._features(scene, hard)[:, n_classes:]
+        masses = self._features(scene, hard)[:, n_classes:]
+        if self.independent_features_ == "sums":
+            return masses
+        return cast("np.ndarray", -np.expm1(-np.maximum(masses, 0.0)))
 
     def _features(self, scene: Scene, P: np.ndarray) -> np.ndarray:
         weighted = weighted_relations(
@@ -306,6 +317,7 @@ class LearnedModel(SceneModel):
         self.alpha_ = self.context_weight_ = 0.0
         self.context_floor_ = FLOOR_GRID[0]
         self.robust_figures_: dict[str, float] = {}
+        self.independent_features_ = "saturated"
         self.cv_blend_log_loss_: dict[float, float] = {}
         self.boosted_: BoostedTrees | None = None
         self.boosted_weight_ = 0.0
@@ -577,6 +589,7 @@ class LearnedModel(SceneModel):
             "context": context(self.context_),
             "alpha": self.alpha_,
             "independent_context": context(self.independent_context_),
+            "independent_features": self.independent_features_,
             "context_weight": self.context_weight_,
             "context_floor": self.context_floor_,
             "boosted": None if self.boosted_ is None else self.boosted_.to_dict(),
@@ -602,6 +615,9 @@ class LearnedModel(SceneModel):
         self.knowledge_, self.prior_ = knowledge, prior
         self.alpha_, self.context_weight_, self.context_floor_ = alpha, weight, floor
         self.cv_blend_log_loss_, self.robust_figures_ = {}, {}
+        self.independent_features_ = data.get("independent_features", "sums")
+        if self.independent_features_ not in ("sums", "saturated"):
+            raise ValueError("'independent_features' must be 'sums' or 'saturated'")
         width = n_classes + len(RELATION_NAMES) * n_classes + n_classes
         self.context_, self.context_columns_ = self._context_from(data["context"], width)
         self.independent_context_, self.independent_columns_ = self._context_from(
