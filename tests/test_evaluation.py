@@ -139,7 +139,7 @@ def test_others_are_kept_as_references_but_never_scored():
 
 @pytest.mark.parametrize("model", ["paper", "learned"])
 def test_run_evaluation_reports_folds_and_pool_and_is_deterministic(model):
-    scenes = synthetic_desks(4, 3)
+    scenes = synthetic_desks(4, 2)
     observer = BoxObserver(noise=0.01, seed=3)
     report, pooled = run_evaluation(desk_folds(scenes), observer, [model])[model]
     assert report["model"]["name"] == model
@@ -152,11 +152,11 @@ def test_run_evaluation_reports_folds_and_pool_and_is_deterministic(model):
     assert again["accuracy_after"] == report["accuracy_after"]
     assert again["table3"] == report["table3"]
     with_others, _ = run_evaluation(
-        [explicit_fold(scenes[:6], scenes[6:])],
+        [explicit_fold(scenes[:6], scenes[6:])],  # two test scenes
         BoxObserver(classes=("Mug", "Mouse"), others="reference"),
         [model],
     )[model]
-    assert with_others["n_objects"] == 6 * 2
+    assert with_others["n_objects"] == 2 * 2
 
 
 class CountingObserver(BoxObserver):

@@ -387,7 +387,14 @@ def _leaves(value, path=()):
 
 
 SWEEPS = [
-    (name, index)
+    pytest.param(
+        name,
+        index,
+        id=f"{name}-{index}",
+        # The learned, metric and boosted model files hold thousands of fields: their sweeps
+        # run with the long tests (.ci/run runs them); the paper model's runs every time.
+        marks=[pytest.mark.slow] if name == "model" and index > 0 else [],
+    )
     for name in ("knowledge", "perception", "model", "probabilities", "bundle")
     for index in range(SEED_COUNTS[name])
 ]

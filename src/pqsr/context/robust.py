@@ -79,7 +79,7 @@ def keep_ruled_out_below(unary: np.ndarray, context: np.ndarray, P: np.ndarray) 
     Examples
     --------
     >>> P = np.array([[0.98, 0.015, 0.005]])
-    >>> after = keep_ruled_out_below(np.log(P), np.array([[0.0, 3.0, 9.0]]), P)
+    >>> after = keep_ruled_out_below(np.log(P), np.array([[0.0, 5.0, 9.0]]), P)
     >>> int(np.argmax(np.log(P) + after))  # the 0.015 class may win; the 0.005 one may not
     1
     """
