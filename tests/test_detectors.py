@@ -229,3 +229,23 @@ def test_the_learned_rerank_keeps_ruled_out_classes_down_on_a_crowded_table(item
     from pqsr.models.files import model_from_data
 
     assert model_from_data(data, "old.json").independent_features_ == "sums"
+
+
+def test_a_box_trained_model_re_ranks_segments_as_any_detector(items):
+    """Segments are not the boxes its perception was fitted on: the detector-independent
+    context re-ranks them, and no segment leaves as a class perception ruled out."""
+    from cloudgen import desk_cloud
+
+    from pqsr.context.robust import RULED_OUT
+    from pqsr.models.registry import make_model
+    from pqsr.pipeline.recogniser import Recogniser
+
+    model = make_model("learned", trees=0).fit(items)
+    recogniser = Recogniser(model)
+    cloud, _ = desk_cloud()
+    detection = recogniser.detect_cloud(cloud, "desk")
+    observed = recogniser.observe(detection.segmented)
+    expected = model.rerank(observed.scene, detection.perception)
+    np.testing.assert_allclose(detection.reranked, expected)
+    rows = np.arange(len(expected))
+    assert np.all(detection.perception[rows, np.argmax(detection.reranked, axis=1)] >= RULED_OUT)

@@ -140,12 +140,19 @@ def test_generate_and_a_short_demo_with_its_report(tmp_path):
     images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,', html)
     assert "scene" in images
     assert sum(name.startswith("field_") for name in images) >= 4
+
+
+@pytest.mark.slow
+def test_a_second_demo_reuses_its_scenes_and_repeats_its_figures(tmp_path):
+    out = tmp_path / "demo"
+    first = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4"])
+    assert first.exit_code == 0, first.output
+    document = json.loads((out / "results.json").read_text())
+    stamp = (out / "scenes" / "Owner00_Table_0.pcd").stat().st_mtime_ns
     again = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4"])
-    assert again.exit_code == 0  # the scenes are reused
-    assert (
-        json.loads((out / "results.json").read_text())["accuracy_after"]
-        == document["accuracy_after"]
-    )
+    assert again.exit_code == 0, again.output
+    assert (out / "scenes" / "Owner00_Table_0.pcd").stat().st_mtime_ns == stamp  # reused
+    assert json.loads((out / "results.json").read_text()) == document
 
 
 def test_demo_scenes_are_reused_only_when_every_file_is_the_one_recorded(tmp_path):

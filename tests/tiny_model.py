@@ -15,14 +15,8 @@ import numpy as np
 
 from pqsr.core.params import Constraint, Interval
 from pqsr.core.scene import Scene
-from pqsr.models.base import (
-    Recognition,
-    SceneModel,
-    fit_perception,
-    normalised_log,
-    perceive_with,
-    softmax,
-)
+from pqsr.models.base import Recognition, SceneModel
+from pqsr.models.fitting import fit_perception, normalised_log, perceive_with, softmax
 from pqsr.perception.front_ends import Observation
 from pqsr.relations.fields import FieldGrid
 

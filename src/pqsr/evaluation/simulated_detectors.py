@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..models.base import perceive_with, training_set
+from ..models.fitting import perceive_with, training_set
 from ..perception.classifier import FeatureClassifier
 from ..perception.features import scene_seed
 from ..perception.front_ends import Observation

@@ -52,19 +52,18 @@ from ..context.joint import JOINT_METHODS
 from ..context.robust import keep_ruled_out_below
 from ..core.params import Constraint, Grid, InstanceOf, Interval, Options, validate_params
 from ..core.scene import Scene
-from ..errors import KnowledgeFileError, NotFittedError
-from ..io.files import check_header
-from ..perception.classifier import PERCEPTIONS, FeatureClassifier
+from ..errors import NotFittedError
+from ..perception.classifier import FeatureClassifier
 from ..perception.front_ends import Observation
 from ..relations.fields import FieldGrid
 from ..relations.qualitative import Boxes, RelationParams, weighted_relations
 from ..search.maps import SearchMap, TableGrid, search_map, table_grid
+from .fitting import class_set, normalised_log, softmax, training_set
 
 FORMAT_NAME = "pqsr-model"
 FORMAT_VERSION = 2
 TAU_GRID = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0)
 BETA_GRID = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
-LOG_FLOOR = 1e-12
 SEARCH_BLOCK = 4096
 """Cells scored at once by :meth:`SceneModel.where`."""
 UNKNOWN = "Unknown"
@@ -125,75 +124,6 @@ class Recognition:
     after: np.ndarray
     scores: np.ndarray
     unknown: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
-
-
-def class_set(items: Sequence[Observation]) -> tuple[str, ...]:
-    """The class set of observations, which must all share it."""
-    if not items:
-        raise ValueError("no training scenes")
-    classes = items[0].classes
-    if any(o.classes != classes for o in items):
-        raise ValueError("the training observations have different class sets")
-    return classes
-
-
-def training_set(items: Sequence[Observation]) -> tuple[np.ndarray, np.ndarray]:
-    """Features (n, F) and class indices (n,) of every scored object."""
-    X = [o.features[o.scored] for o in items]
-    y = [o.labels[o.scored] for o in items]
-    if not X or sum(len(v) for v in y) == 0:
-        raise ValueError("no training objects of the class set")
-    return np.concatenate(X), np.concatenate(y)
-
-
-def perceive_with(
-    model: FeatureClassifier, features: np.ndarray, n_classes: int, uniform: float = 0.0
-) -> np.ndarray:
-    """A perception model's distributions over the whole class set: shape (k, C)."""
-    P = np.zeros((len(features), n_classes))
-    if len(features):
-        P[:, model.classes_] = model.predict_proba(features)
-    # An object unlike every class gets a uniform distribution rather than none.
-    P = np.where(P.sum(axis=1, keepdims=True) > 0, P, 1.0 / n_classes)
-    return (1.0 - uniform) * P + uniform / n_classes
-
-
-def fit_perception(
-    items: Sequence[Observation], combination: str, shrinkage: float
-) -> FeatureClassifier:
-    """The learned and metric models' perception (``combination`` of
-    :data:`pqsr.perception.classifier.PERCEPTIONS`), fitted on the scored objects of ``items``."""
-    X, y = training_set(items)
-    return FeatureClassifier(combination=combination, shrinkage=shrinkage).fit(X, y)
-
-
-PERCEPTION_CONSTRAINTS: dict[str, list[Constraint]] = {
-    "perception": [Options(tuple(PERCEPTIONS))],
-    "shrinkage": [Interval(0, 1e6)],
-    "uniform": [Interval(0, 1, closed="left")],
-}
-"""The learned and metric models' perception parameters (:func:`fit_perception`)."""
-
-SEED: list[Constraint] = [Interval(0, 2**32 - 1, whole=True)]
-"""A random seed: what numpy's generators take."""
-
-
-def scored_scene(item: Observation) -> Scene:
-    """The observation's scene with only its scored objects (those of the class set)."""
-    return item.scene.replace(objects=[item.scene.objects[i] for i in np.flatnonzero(item.scored)])
-
-
-def normalised_log(P: np.ndarray) -> np.ndarray:
-    """``log`` of rows normalised to 1, floored at 1e-12."""
-    P = np.asarray(P, dtype=float)
-    return cast("np.ndarray", np.log(np.maximum(P / P.sum(axis=1, keepdims=True), LOG_FLOOR)))
-
-
-def softmax(logits: np.ndarray) -> np.ndarray:
-    """Rows of ``exp(logits)`` normalised to 1."""
-    logits = logits - logits.max(axis=1, keepdims=True)
-    out = np.exp(logits)
-    return cast("np.ndarray", out / out.sum(axis=1, keepdims=True))
 
 
 class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # sklearn is untyped
@@ -735,37 +665,3 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         model.provenance_ = {k: data[k] for k in ("front_end", "sources") if k in data}
         model._fitted_from_dict(data, path)
         return model
-
-
-def check_format(data: object, path: str | Path) -> dict[str, Any]:
-    """The top level of a model file: format, version and the common fields.
-
-    Raises
-    ------
-    KnowledgeFileError
-        Naming ``path``.
-    """
-    data = check_header(
-        data,
-        path,
-        FORMAT_NAME,
-        FORMAT_VERSION,
-        "model",
-        "train it again with `pqsr train`",
-        " (another pqsr file: knowledge and perception files go with --knowledge and "
-        "--perception; pqsr train makes a model file)",
-    )
-    required = (
-        "model",
-        "params",
-        "classes",
-        "features",
-        "training",
-        "unknown_threshold",
-        "calibration",
-        "perception",
-    )
-    missing = [k for k in required if k not in data]
-    if missing:
-        raise KnowledgeFileError(path, f"missing field(s) {', '.join(missing)}")
-    return data

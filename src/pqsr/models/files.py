@@ -26,13 +26,14 @@ from typing import Any, Union
 
 from ..errors import KnowledgeFileError
 from ..io.atomic import write_text_atomic
-from ..io.files import read_json
+from ..io.files import check_header, read_json
 from ..perception.classifier import FORMAT_NAME as PERCEPTION_FORMAT
 from ..perception.classifier import FeatureClassifier
 from ..relations.knowledge import FORMAT_NAME as KNOWLEDGE_FORMAT
 from ..relations.knowledge import SpatialKnowledge
 from .base import FORMAT_NAME as MODEL_FORMAT
-from .base import SceneModel, check_format
+from .base import FORMAT_VERSION as MODEL_VERSION
+from .base import SceneModel
 
 Fitted = Union[SceneModel, SpatialKnowledge, FeatureClassifier]  # noqa: UP007  # runtime alias
 """Anything :func:`save` writes and :func:`load` reads."""
@@ -70,6 +71,40 @@ def save(fitted: Fitted, path: str | Path, **provenance: Any) -> None:
     else:
         raise TypeError(f"pqsr cannot save a {type(fitted).__name__}")
     write_text_atomic(path, text + "\n")
+
+
+def check_format(data: object, path: str | Path) -> dict[str, Any]:
+    """The top level of a model file: format, version and the common fields.
+
+    Raises
+    ------
+    KnowledgeFileError
+        Naming ``path``.
+    """
+    data = check_header(
+        data,
+        path,
+        MODEL_FORMAT,
+        MODEL_VERSION,
+        "model",
+        "train it again with `pqsr train`",
+        " (another pqsr file: knowledge and perception files go with --knowledge and "
+        "--perception; pqsr train makes a model file)",
+    )
+    required = (
+        "model",
+        "params",
+        "classes",
+        "features",
+        "training",
+        "unknown_threshold",
+        "calibration",
+        "perception",
+    )
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise KnowledgeFileError(path, f"missing field(s) {', '.join(missing)}")
+    return data
 
 
 def _perception(data: object, path: Path) -> FeatureClassifier:

@@ -82,17 +82,8 @@ from ..relations.qualitative import (
     weighted_relations,
 )
 from ..search.maps import OffsetModel, TableGrid
-from .base import (
-    BETA_GRID,
-    PERCEPTION_CONSTRAINTS,
-    SEED,
-    FieldView,
-    Recognition,
-    SceneModel,
-    fit_perception,
-    perceive_with,
-    scored_scene,
-)
+from .base import BETA_GRID, FieldView, Recognition, SceneModel
+from .fitting import PERCEPTION_CONSTRAINTS, SEED, fit_perception, perceive_with, scored_scene
 
 
 class LearnedModel(SceneModel):

@@ -48,12 +48,10 @@ from ..perception.classifier import PERCEPTIONS, FeatureClassifier
 from ..perception.front_ends import Observation
 from ..relations.fields import FieldGrid, grid_targets
 from ..search.maps import TableGrid
-from .base import (
+from .base import SEARCH_BLOCK, Recognition, SceneModel
+from .fitting import (
     PERCEPTION_CONSTRAINTS,
-    SEARCH_BLOCK,
     SEED,
-    Recognition,
-    SceneModel,
     fit_perception,
     normalised_log,
     perceive_with,

@@ -24,7 +24,8 @@ from ..perception.front_ends import Observation
 from ..relations.fields import FieldGrid, check_probabilities
 from ..relations.knowledge import SpatialKnowledge
 from ..relations.qualitative import RelationParams
-from .base import FieldView, Recognition, SceneModel, perceive_with, scored_scene, training_set
+from .base import FieldView, Recognition, SceneModel
+from .fitting import perceive_with, scored_scene, training_set
 
 FLAT_KNOWLEDGE_PARAMS = ("relation_params", "denominator", "smoothing", "reference", "fi_floor")
 """The knowledge's hyper-parameters, which model files of before held as the model's own."""
