@@ -27,7 +27,14 @@ from ..core.parallel import map_ordered
 from ..models.base import SceneModel
 from ..models.registry import make_model
 from ..perception.front_ends import Observation, Observer
-from .runs import Fold, Predictions, calibration_split, predict_fold, summarise
+from .runs import (
+    Fold,
+    Predictions,
+    calibration_split,
+    observe_once,
+    predict_fold,
+    summarise,
+)
 from .simulated_detectors import Detector, make_detector
 
 ACCURACIES = (0.6, 0.8, 0.95)
@@ -164,13 +171,7 @@ def detector_study(
     for spec in detectors:
         make_detector(spec, [])  # a bad spec fails before any work
     classes = tuple(observer.classes)
-    observed: dict[str, Observation] = {}
-
-    def items(fold_scenes: Sequence[Any]) -> list[Observation]:
-        for scene in fold_scenes:
-            if scene.id not in observed:
-                observed[scene.id] = observer(scene)
-        return [observed[s.id] for s in fold_scenes]
+    items = observe_once(observer)
 
     jobs = (
         StudyJob(

@@ -564,6 +564,20 @@ def fit_on_all_training(
     return {name: make_model(name, **params).fit(items) for name in models}
 
 
+def observe_once(observer: Observer) -> Callable[[Sequence[Scene]], list[Observation]]:
+    """The observations of scenes, each scene observed once however many folds hold it (a box
+    front end draws its noise once a scene, a cloud front end segments once)."""
+    observed: dict[str, Observation] = {}
+
+    def items(scenes: Sequence[Scene]) -> list[Observation]:
+        for scene in scenes:
+            if scene.id not in observed:
+                observed[scene.id] = observer(scene)
+        return [observed[s.id] for s in scenes]
+
+    return items
+
+
 def run_evaluation(
     folds: Sequence[Fold],
     observer: Observer,
@@ -620,14 +634,7 @@ def run_evaluation(
     for name in models:
         make_model(name, **params)  # unknown names and parameters fail before any work
     classes = observer.classes
-    observed: dict[str, Observation] = {}
-
-    def items(scenes: Sequence[Scene]) -> list[Observation]:
-        for scene in scenes:
-            if scene.id not in observed:
-                observed[scene.id] = observer(scene)
-        return [observed[s.id] for s in scenes]
-
+    items = observe_once(observer)
     parts: dict[str, list[Predictions]] = {name: [] for name in models}
     fold_reports: dict[str, list[dict[str, Any]]] = {name: [] for name in models}
     description: dict[str, dict[str, Any]] = {}
