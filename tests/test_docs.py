@@ -83,6 +83,14 @@ def test_block_runs(page, number, language, code, folders, monkeypatch):
         generate_dataset(6, 0, cwd / "demo" / "scenes")  # what `pqsr demo` reuses
     if language == "bash":
         _run_bash(code, cwd)
+        if (cwd / "real.json").is_file() and "real.json" in code:  # the real desk cloud
+            import json
+
+            # Context makes no new hypotheses: no segment leaves it as a class its
+            # perception gave under 1 % (issue 25).
+            for segment in json.loads((cwd / "real.json").read_text())["segments"]:
+                after = max(segment["reranked"], key=segment["reranked"].get)
+                assert segment["perception"][after] >= 0.01, segment["id"]
         return
     monkeypatch.chdir(cwd)
     namespace: dict = {}
