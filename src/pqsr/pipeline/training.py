@@ -101,7 +101,9 @@ def train_model(
     else:
         raise ValueError(f"front end must be 'box' or 'cloud'; got {front_end!r}")
     estimator.fit([observer(scene) for scene in scenes])
-    return estimator, {"front_end": observer.describe(), "sources": [str(s) for s in sources]}
+    provenance = {"front_end": observer.describe(), "sources": [str(s) for s in sources]}
+    estimator.provenance_ = provenance  # what a model file records, so that the same holds unsaved
+    return estimator, provenance
 
 
 def calibrate_from_files(
