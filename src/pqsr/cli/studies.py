@@ -166,7 +166,8 @@ def study_detectors(
     models = check_model_names(model)
     specs = list(detector) if detector else detector_family()
     pool = scenes_of(scenes, class_map)
-    observer = BoxObserver(choose_classes(pool, class_choice(classes), min_count), seed=seed)
+    chosen = choose_classes(pool, class_choice(classes), min_count)
+    observer = BoxObserver(chosen, seed=seed, group_pattern=group)  # desks as the folds see them
     folds = desk_folds(pool, group)
     with Progress(console=errors, transient=True) as bar:
         task = bar.add_task("desks", total=len(folds))

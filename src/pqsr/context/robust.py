@@ -178,37 +178,41 @@ def choose_robust_weight(
         raise ValueError("the weights must include 0 (the detector alone)")
     n_classes = next(iter(log_ratios[0].values())).shape[1]
     rng = np.random.default_rng(seed)
-    # The detectors' own distributions, drawn once, shared by every candidate.
-    draws = [
-        [np.log(simulated_detector(y, a, p, n_classes, rng)) for p in confidences]
-        for y, a in zip(labels, accuracies, strict=True)
-    ]
+    # The detectors' own distributions and what they score alone, drawn once, shared by
+    # every candidate: (log P, P, accuracy alone, log-loss alone) for each copy and confidence.
+    draws = []
+    for y, a in zip(labels, accuracies, strict=True):
+        rows = np.arange(len(y))
+        per_copy = []
+        for p in confidences:
+            log_p = np.log(simulated_detector(y, a, p, n_classes, rng))
+            P = np.exp(log_p)
+            accuracy = float(np.mean(np.argmax(P, axis=1) == y))
+            per_copy.append((log_p, P, accuracy, float(-np.mean(log_p[rows, y]))))
+        draws.append(per_copy)
+    mean_before = float(np.mean([d[3] for per_copy in draws for d in per_copy]))
     floors = sorted(log_ratios[0], reverse=True)  # most cautious first
     best: tuple[float, float, float, dict[str, float]] | None = None
     for floor in floors:
         for beta in sorted(betas):
-            holds, losses, before_losses, worst = True, [], [], np.inf
-            for ratios, y, detectors in zip(log_ratios, labels, draws, strict=True):
+            holds, losses, worst = True, [], np.inf
+            for ratios, y, per_copy in zip(log_ratios, labels, draws, strict=True):
                 rows = np.arange(len(y))
                 L = ratios[floor]
-                for log_p in detectors:
-                    P = np.exp(log_p)
+                for log_p, P, acc_before, loss_before in per_copy:
                     after = _softmax_log(log_p + keep_ruled_out_below(log_p, beta * L, P))
-                    acc_before = float(np.mean(np.argmax(P, axis=1) == y))
                     acc_after = float(np.mean(np.argmax(after, axis=1) == y))
-                    loss_before = float(-np.mean(log_p[rows, y]))
                     loss_after = float(-np.mean(np.log(np.maximum(after[rows, y], 1e-300))))
                     worst = min(worst, acc_after - acc_before)
                     if acc_after < acc_before - ACCURACY_SLACK or loss_after > loss_before + 1e-9:
                         holds = False
                     losses.append(loss_after)
-                    before_losses.append(loss_before)
             if not holds:
                 continue
             mean = float(np.mean(losses))
             if best is None or mean < best[0] - 1e-9:
                 figures = {
-                    "mean_log_loss_before": float(np.mean(before_losses)),
+                    "mean_log_loss_before": mean_before,
                     "mean_log_loss_after": mean,
                     "worst_accuracy_change": float(worst),
                 }

@@ -110,14 +110,13 @@ def study_fold(_: None, job: StudyJob) -> dict[str, dict[str, dict[str, Predicti
                 "uncalibrated": predict_fold(model, job.test, job.n_classes, detector, job.seed)
             }
             if half is not None:
-                fitted = copy.deepcopy(half)
-                fitted.calibrate(
+                half.calibrate(  # sets only calibration_, anew for each detector
                     [o.scene for o in held],
                     [detector(o, job.seed) for o in held],
                     [np.where(o.scored, o.labels, -1) for o in held],
                 )
                 calibrated = copy.copy(model)
-                calibrated.calibration_ = fitted.calibration_
+                calibrated.calibration_ = half.calibration_
                 runs["calibrated"] = predict_fold(
                     calibrated, job.test, job.n_classes, detector, job.seed
                 )

@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 from ..errors import KnowledgeFileError
 from ..io.atomic import write_text_atomic
@@ -35,7 +35,7 @@ from .base import FORMAT_NAME as MODEL_FORMAT
 from .base import FORMAT_VERSION as MODEL_VERSION
 from .base import SceneModel
 
-Fitted = Union[SceneModel, SpatialKnowledge, FeatureClassifier]  # noqa: UP007  # runtime alias
+Fitted = SceneModel | SpatialKnowledge | FeatureClassifier
 """Anything :func:`save` writes and :func:`load` reads."""
 
 
