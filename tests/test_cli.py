@@ -402,3 +402,15 @@ def test_numbers_too_large_and_booleans_as_versions_are_refused(tmp_path, knowle
         changed.write_text(json.dumps({**data, **edit}))
         with pytest.raises(KnowledgeFileError, match=message):
             SpatialKnowledge.load(changed)
+
+
+def test_command_modules_carry_annotations_as_objects() -> None:
+    """Postponed (string) annotations would be compiled anew for every option at each start."""
+    import __future__
+
+    import importlib
+
+    commands = ("application", "clouds", "detect", "experiments", "models", "paper")
+    for name in (*commands, "simulation", "studies"):
+        module = importlib.import_module(f"pqsr.cli.{name}")
+        assert getattr(module, "annotations", None) is not __future__.annotations, name

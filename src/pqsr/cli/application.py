@@ -6,9 +6,12 @@ Each group of commands lives in a module of its own (:mod:`~pqsr.cli.models`,
 registers them on :data:`pqsr.cli.common.app`. Every command turns a
 :class:`pqsr.errors.PqsrError` (or a bad value) into one line on stderr and exit status 2,
 without a traceback.
-"""
 
-from __future__ import annotations
+The command modules carry their annotations as objects, not as postponed strings (no
+``from __future__ import annotations``): typer reads every command's signature at each start,
+and strings would be compiled and evaluated for every option of every command before even
+``pqsr --help`` answers (``benchmarks/bench_cli.py`` times it).
+"""
 
 from typing import Annotated
 

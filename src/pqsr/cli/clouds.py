@@ -1,7 +1,5 @@
 """Clouds to segments, and segments scored (``pqsr segment``, ``pqsr score-segments``)."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated
 

@@ -1,7 +1,5 @@
 """``pqsr detect``: label the objects of one cloud, or of many clouds and recordings."""
 
-from __future__ import annotations
-
 import os
 import sys
 import time
@@ -135,7 +133,7 @@ def _detect_many(
     out: Path,
     model: Path,
     unknown: bool,
-    params: SegmentationParams,
+    params: "SegmentationParams",
     *,
     seed: int,
     topic: str | None,

@@ -1,7 +1,5 @@
 """``pqsr evaluate``: perception alone and with context on labelled scenes, fold by fold."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated
 

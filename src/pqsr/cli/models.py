@@ -1,7 +1,5 @@
 """A model file made and used: ``pqsr train``, ``calibrate``, ``rerank`` and ``where``."""
 
-from __future__ import annotations
-
 import time
 from pathlib import Path
 from typing import Annotated

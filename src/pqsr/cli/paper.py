@@ -1,8 +1,6 @@
 """The paper's workflow: learn knowledge, look at relations and fields, train perception on
 clouds (``pqsr learn``, ``relations``, ``field``, ``train-perception``)."""
 
-from __future__ import annotations
-
 import time
 from pathlib import Path
 from typing import Annotated

@@ -1,7 +1,5 @@
 """Simulated desks: ``pqsr generate`` and ``pqsr demo`` (the paper's experiment on them)."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated
 

@@ -1,8 +1,6 @@
 """Studies on labelled scenes: ``pqsr study`` (fewer desks, noisier boxes),
 ``study-detectors`` (context behind a family of detectors) and ``evaluate-where``."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated
 
