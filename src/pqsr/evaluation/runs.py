@@ -370,11 +370,14 @@ def predict_fold(
     n_classes: int,
     detector: Detector | None = None,
     seed: int = 0,
+    jointly: bool = False,
 ) -> Predictions:
     """Run a fitted model on every test scene and keep the scored objects.
 
     With a ``detector``, its distributions replace the model's perception and the model
-    re-ranks them (:meth:`pqsr.models.base.SceneModel.rerank`).
+    re-ranks them (:meth:`pqsr.models.base.SceneModel.rerank`), each object alone as
+    ``pqsr rerank`` does; with ``jointly`` too, the model labels each scene at once by its
+    ``joint`` method (:meth:`pqsr.models.base.SceneModel.label_jointly`).
     """
     parts = []
     for item in items:
@@ -384,7 +387,10 @@ def predict_fold(
             result = model.recognise(item)
         else:
             given = detector(item, seed)
-            after = model.rerank(item.scene, given)
+            if jointly:
+                after = model.label_jointly(item.scene, given)[1]
+            else:
+                after = model.rerank(item.scene, given)
             result = Recognition(given, after, after, model.unknown(item))
         keep = item.scored
         known = item.scene.labels
@@ -450,6 +456,18 @@ def calibrate_on_held_out_desks(
         [np.where(o.scored, o.labels, -1) for o in held],
     )
     return model.calibration_
+
+
+def carried_over(calibration: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """A half-desk model's calibration as the model fitted on all the training desks takes it.
+
+    The weights carry over, except when the calibration kept the half-desk model's own
+    uncalibrated default: the full model then keeps its own default (None), which is what a
+    user calibrating that model would have kept.
+    """
+    if calibration is None or calibration.get("default", False):
+        return None
+    return dict(calibration)
 
 
 def report_predictions(predictions: Predictions, classes: Sequence[str]) -> dict[str, Any]:
@@ -535,10 +553,11 @@ def evaluate_fold(
         model = make_model(name, **job.params).fit(job.train)
         described = model.describe()
         if simulated is not None and job.calibrate:
-            model.calibration_ = calibrate_on_held_out_desks(
+            calibration = calibrate_on_held_out_desks(
                 name, job.train, simulated, job.seed, job.params
             )
-            described["calibration"] = model.calibration_
+            model.calibration_ = carried_over(calibration)
+            described["calibration"] = calibration
         predictions = predict_fold(model, job.test, job.n_classes, simulated, job.seed)
         out[name] = (predictions, report_predictions(predictions, classes), described)
     return out
