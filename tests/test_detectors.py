@@ -156,13 +156,14 @@ def test_the_study_runs_every_model_behind_every_detector(tmp_path):
         [
             *("study-detectors", str(bundle), "--model", "paper"),
             *("--detector", "a=0.8,p=0.9", "--no-calibrate", "--json", str(out)),
+            *("--joint", "icm"),
         ],
     )
     assert done.exit_code == 0, done.output
     assert "a=0.8,p=0.9" in done.output
-    assert (
-        "accuracy_calibrated" not in json.loads(out.read_text())["results"]["paper"]["a=0.8,p=0.9"]
-    )
+    written = json.loads(out.read_text())
+    assert "accuracy_calibrated" not in written["results"]["paper"]["a=0.8,p=0.9"]
+    assert (written["joint"], result["joint"]) == ("icm", "none")
     bad = runner.invoke(app, ["study-detectors", str(bundle), "--detector", "a=2,p=0.5"])
     assert bad.exit_code == 2 and "accuracy a must be in" in bad.output
 

@@ -7,7 +7,8 @@ distributions of the held-out desk are re-ranked by the model's context
 (:meth:`pqsr.models.base.SceneModel.rerank`), uncalibrated and calibrated. The calibration is
 made as a user would make it (:func:`pqsr.evaluation.runs.calibrate_on_held_out_desks`): a
 model fitted on half the fold's training desks, calibrated to the detector on the other half;
-that half-desk model is fitted once per fold and model, and calibrated anew for each detector.
+that half-desk model is fitted once per fold and model, and calibrated anew for each detector;
+its weights carry over to the model of the whole fold (:func:`~pqsr.evaluation.runs.carried_over`).
 
 Every figure is pooled over the held-out desks: accuracy and log-loss of the detector alone
 ("before") and re-ranked ("after").
@@ -31,6 +32,7 @@ from .runs import (
     Fold,
     Predictions,
     calibration_split,
+    carried_over,
     observe_once,
     predict_fold,
     summarise,
@@ -73,6 +75,7 @@ class StudyJob:
     seed: int
     n_classes: int
     params: dict[str, Any]
+    jointly: bool
 
 
 def _half_desk_model(
@@ -107,7 +110,9 @@ def study_fold(_: None, job: StudyJob) -> dict[str, dict[str, dict[str, Predicti
         out[name] = {}
         for spec, detector in detectors.items():
             runs = {
-                "uncalibrated": predict_fold(model, job.test, job.n_classes, detector, job.seed)
+                "uncalibrated": predict_fold(
+                    model, job.test, job.n_classes, detector, job.seed, job.jointly
+                )
             }
             if half is not None:
                 half.calibrate(  # sets only calibration_, anew for each detector
@@ -116,9 +121,9 @@ def study_fold(_: None, job: StudyJob) -> dict[str, dict[str, dict[str, Predicti
                     [np.where(o.scored, o.labels, -1) for o in held],
                 )
                 calibrated = copy.copy(model)
-                calibrated.calibration_ = half.calibration_
+                calibrated.calibration_ = carried_over(half.calibration_)
                 runs["calibrated"] = predict_fold(
-                    calibrated, job.test, job.n_classes, detector, job.seed
+                    calibrated, job.test, job.n_classes, detector, job.seed, job.jointly
                 )
             out[name][spec] = runs
     return out
@@ -132,6 +137,7 @@ def detector_study(
     calibrate: bool = True,
     seed: int = 0,
     model_params: Mapping[str, Any] | None = None,
+    joint: str | None = None,
     workers: int = 1,
     scheduler: str | None = None,
     progress: Callable[[Fold], None] | None = None,
@@ -151,6 +157,10 @@ def detector_study(
     seed : int
         Seeds the detectors' draws.
     model_params : mapping, optional
+    joint : str, optional
+        Label each held-out scene at once by this method of
+        :func:`pqsr.context.joint.label_scene_local` (every model takes it); by default each
+        object is re-ranked alone, as ``pqsr rerank`` does.
     workers, scheduler
         Where the folds run (:func:`pqsr.core.parallel.map_ordered`).
 
@@ -165,6 +175,9 @@ def detector_study(
     if not folds or not models or not detectors:
         raise ValueError("the detector study needs folds, models and detectors")
     params = dict(model_params or {})
+    if joint is not None:
+        params["joint"] = joint
+    jointly = joint is not None and joint != "none"
     for name in models:
         make_model(name, **params)
     for spec in detectors:
@@ -182,6 +195,7 @@ def detector_study(
             seed,
             len(classes),
             params,
+            jointly,
         )
         for f in folds
     )
@@ -227,4 +241,5 @@ def detector_study(
         "n_objects": n_objects,
         "seed": seed,
         "calibrated": calibrate,
+        "joint": joint if jointly else "none",
     }
