@@ -128,43 +128,6 @@ def test_calibration_never_does_worse_than_the_detector_on_its_data(observations
         model.calibrate([held[0].scene], [detector(held[0])], [labels[0]], tau_grid=(2.0,))
 
 
-def _calibrated_on(model, item, ratio, betas):
-    """``model`` calibrated on three objects of ``item`` whose context term is ``ratio``."""
-    model = copy.copy(model)
-    model.context_log_ratio = lambda scene, P: ratio
-    model._context_weight = lambda: 0.0  # the default is the detector alone
-    P = np.full((len(item.scene), 6), 0.02)
-    P[:, 0] = 0.9  # right on every object: accuracy cannot tell the pairs apart
-    y = np.full(len(item.scene), -1)
-    y[:3] = 0
-    return model.calibrate([item.scene], [P], [y], tau_grid=(1.0,), beta_grid=betas)
-
-
-def test_calibration_keeps_the_default_unless_another_weight_is_better_beyond_noise(
-    observations, learned_on_nine
-):
-    item = observations[9]
-    ratio = np.zeros((len(item.scene), 6))
-    ratio[:3, 0], ratio[:3, 1] = [1.0, 1.0, -0.4], [-1.0, -1.0, 0.4]  # two helped, one hurt
-    betas = (0.0, 0.5, 1.0, 2.0)
-
-    def per_object(beta):  # the loss of the true class 0, by hand: log(sum_c P_c e^(b r_c))
-        logits = np.log([0.9, *[0.02] * 5]) + beta * ratio[:3]
-        return np.log(np.exp(logits).sum(axis=1)) - logits[:, 0]
-
-    for beta in betas[1:]:  # every weight lowers the mean loss, within one standard error
-        gain = per_object(0.0) - per_object(beta)
-        assert 0 < gain.mean() < gain.std(ddof=1) / np.sqrt(3)
-    calibration = _calibrated_on(learned_on_nine, item, ratio, betas).calibration_
-    assert (calibration["beta"], calibration["default"]) == (0.0, True)
-    assert calibration["log_loss"] == pytest.approx(per_object(0.0).mean())
-
-    ratio[2, 0], ratio[2, 1] = 1.0, -1.0  # all three helped alike: no noise, a real gain
-    calibration = _calibrated_on(learned_on_nine, item, ratio, betas).calibration_
-    assert (calibration["beta"], calibration["default"]) == (2.0, False)
-    assert calibration["log_loss"] == pytest.approx(per_object(2.0).mean())
-
-
 def test_the_learned_context_term_ignores_how_sharp_the_detector_is(observations, learned_on_nine):
     """It sees neighbours as their most likely class and never the object's own row."""
     model = learned_on_nine

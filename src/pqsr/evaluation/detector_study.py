@@ -7,8 +7,7 @@ distributions of the held-out desk are re-ranked by the model's context
 (:meth:`pqsr.models.base.SceneModel.rerank`), uncalibrated and calibrated. The calibration is
 made as a user would make it (:func:`pqsr.evaluation.runs.calibrate_on_held_out_desks`): a
 model fitted on half the fold's training desks, calibrated to the detector on the other half;
-that half-desk model is fitted once per fold and model, and calibrated anew for each detector;
-its weights carry over to the model of the whole fold (:func:`~pqsr.evaluation.runs.carried_over`).
+that half-desk model is fitted once per fold and model, and calibrated anew for each detector.
 
 Every figure is pooled over the held-out desks: accuracy and log-loss of the detector alone
 ("before") and re-ranked ("after").
@@ -32,7 +31,6 @@ from .runs import (
     Fold,
     Predictions,
     calibration_split,
-    carried_over,
     observe_once,
     predict_fold,
     summarise,
@@ -121,7 +119,7 @@ def study_fold(_: None, job: StudyJob) -> dict[str, dict[str, dict[str, Predicti
                     [np.where(o.scored, o.labels, -1) for o in held],
                 )
                 calibrated = copy.copy(model)
-                calibrated.calibration_ = carried_over(half.calibration_)
+                calibrated.calibration_ = half.calibration_
                 runs["calibrated"] = predict_fold(
                     calibrated, job.test, job.n_classes, detector, job.seed, job.jointly
                 )

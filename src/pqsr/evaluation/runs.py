@@ -458,18 +458,6 @@ def calibrate_on_held_out_desks(
     return model.calibration_
 
 
-def carried_over(calibration: Mapping[str, Any] | None) -> dict[str, Any] | None:
-    """A half-desk model's calibration as the model fitted on all the training desks takes it.
-
-    The weights carry over, except when the calibration kept the half-desk model's own
-    uncalibrated default: the full model then keeps its own default (None), which is what a
-    user calibrating that model would have kept.
-    """
-    if calibration is None or calibration.get("default", False):
-        return None
-    return dict(calibration)
-
-
 def report_predictions(predictions: Predictions, classes: Sequence[str]) -> dict[str, Any]:
     """Every figure of one fold or of the pool: metrics and the Table 2 / 3 analogues."""
     n = len(classes)
@@ -553,11 +541,10 @@ def evaluate_fold(
         model = make_model(name, **job.params).fit(job.train)
         described = model.describe()
         if simulated is not None and job.calibrate:
-            calibration = calibrate_on_held_out_desks(
+            model.calibration_ = calibrate_on_held_out_desks(
                 name, job.train, simulated, job.seed, job.params
             )
-            model.calibration_ = carried_over(calibration)
-            described["calibration"] = calibration
+            described["calibration"] = model.calibration_
         predictions = predict_fold(model, job.test, job.n_classes, simulated, job.seed)
         out[name] = (predictions, report_predictions(predictions, classes), described)
     return out

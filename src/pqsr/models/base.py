@@ -21,9 +21,7 @@ Calibration to a detector (:meth:`SceneModel.calibrate`)
     objects right as the detector alone and as the uncalibrated default. ``(1, 0)``, the
     detector alone, and the default are candidates, so on the calibration data calibrated
     re-ranking is never worse than the detector in either sense, and never worse than the
-    default where the default does not lose objects the detector had right. The default
-    is kept unless another pair's log-loss is lower by more than one standard error of the
-    per-object difference, so that the choice does not follow the calibration scenes' noise. A
+    default where the default does not lose objects the detector had right. A
     detector whose confidences are not probabilities (always right at 0.6, say) gets a large
     ``tau``.
 Unknown (:meth:`SceneModel.unknown`)
@@ -412,9 +410,8 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         Returns
         -------
         self
-            With ``calibration_`` = ``{"tau", "beta", "default", "log_loss",
-            "log_loss_detector", "log_loss_uncalibrated", "n_objects"}``; ``default`` says
-            the uncalibrated weights were kept.
+            With ``calibration_`` = ``{"tau", "beta", "log_loss", "log_loss_detector",
+            "log_loss_uncalibrated", "n_objects"}``.
         """
         self._check_fitted()
         if not (len(scenes) == len(probabilities) == len(labels)) or not scenes:
@@ -448,40 +445,33 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         def right(tau: float, beta: float) -> int:
             return int(np.sum(np.argmax(logits_of(tau, beta), axis=1) == y))
 
-        def losses(tau: float, beta: float) -> np.ndarray:
+        def loss(tau: float, beta: float) -> float:
             logits = logits_of(tau, beta)
             logits -= logits.max(axis=1, keepdims=True)
-            return cast("np.ndarray", np.log(np.exp(logits).sum(axis=1)) - logits[rows, y])
+            return float(np.mean(np.log(np.exp(logits).sum(axis=1)) - logits[rows, y]))
 
         # Never fewer right than the detector alone nor than the uncalibrated default, on
         # these scenes; among those, the least log-loss. Both are candidates and the better
-        # of the two qualifies, so the choice gets as many right as either. When the default
-        # qualifies, another pair replaces it only if its log-loss is lower by more than one
-        # standard error of the per-object difference (the one-standard-error rule): picking
-        # the least of some sixty losses on a few hundred objects otherwise follows their
-        # noise, and a weight that fits these scenes by chance does worse on the next ones.
+        # of the two qualifies, so the choice gets as many right as either and, when the
+        # default qualifies, no more log-loss than it.
         default = (1.0, self._context_weight())
         bar = max(right(1.0, 0.0), right(*default))
         pairs = sorted({(float(t), float(b)) for t in tau_grid for b in beta_grid} | {default})
-        qualified = [pair for pair in pairs if right(*pair) >= bar]
-        per_object = {pair: losses(*pair) for pair in qualified}
-        if default in per_object:
-            best = default
-            for pair, values in per_object.items():
-                gain = per_object[default] - values
-                error = float(gain.std(ddof=1) / np.sqrt(len(gain))) if len(gain) > 1 else 0.0
-                if gain.mean() > error and values.mean() < per_object[best].mean() - 1e-12:
-                    best = pair
-        else:
-            best = min(qualified, key=lambda pair: float(per_object[pair].mean()))
+        best = None
+        for tau, beta in pairs:
+            if right(tau, beta) < bar:
+                continue
+            candidate = loss(tau, beta)
+            if best is None or candidate < best[0] - 1e-12:
+                best = (candidate, tau, beta)
+        assert best is not None  # the better of the detector alone and the default
         detector = float(-np.mean(log_p[rows, y]))
         self.calibration_ = {
-            "tau": best[0],
-            "beta": best[1],
-            "default": best == default,
-            "log_loss": float(per_object[best].mean()),
+            "tau": best[1],
+            "beta": best[2],
+            "log_loss": best[0],
             "log_loss_detector": detector,
-            "log_loss_uncalibrated": float(losses(*default).mean()),
+            "log_loss_uncalibrated": loss(*default),
             "n_objects": len(y),
         }
         return self

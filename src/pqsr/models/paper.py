@@ -134,7 +134,7 @@ class PaperModel(SceneModel):
     def rerank(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
         """``P * FI`` as the paper re-ranks, or the calibrated ``P^tau FI^beta``."""
         self._check_fitted()
-        if self.calibration_ is None or self.calibration_.get("default", False):
+        if self.calibration_ is None:
             return self.knowledge_.rerank(scene, probabilities)
         return super().rerank(scene, probabilities)
 
