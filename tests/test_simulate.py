@@ -20,6 +20,7 @@ from pqsr.sim.desks import (
     Owner,
     Primitive,
     _shape,
+    annotated_desks,
     camera_rays,
     dataset_scene,
     generate_dataset,
@@ -102,6 +103,24 @@ def test_same_seed_same_scene():
     assert all(x == y for x, y in zip(a[2].objects, b[2].objects, strict=True))
     c = simulate_scene(8, owner, "Owner00_Table_0")
     assert not np.array_equal(a[1].points, c[1].points, equal_nan=True)
+
+
+def test_annotated_desks_are_boxes_of_owners_drawn_under_a_seed():
+    desks = annotated_desks(6, seed=4, scenes_per_owner=3)
+    assert [d.id for d in desks] == [f"Annotated00{k}_Table_{j}" for k in (0, 1) for j in (0, 1, 2)]
+
+    def boxes(scenes):
+        return [(o.id, o.centre.tolist(), o.extents.tolist()) for s in scenes for o in s.objects]
+
+    assert boxes(desks) == boxes(annotated_desks(6, seed=4, scenes_per_owner=3))  # seeded
+    assert boxes(desks) != boxes(annotated_desks(6, seed=5, scenes_per_owner=3))
+    assert boxes(desks[:3]) == boxes(annotated_desks(3, seed=4, scenes_per_owner=3))  # a prefix
+    for desk in desks:
+        assert desk.labels[0] == "Table" and {"Keyboard", "Monitor"} <= set(desk.labels)
+        assert all(o.indices is None for o in desk.objects)  # no cloud, no pixels
+        assert desk.viewpoint.position[1] < 0  # seen from in front of the desk
+    with pytest.raises(ValueError, match="at least 1"):
+        annotated_desks(0, seed=0)
 
 
 def test_written_scenes_load_back_to_the_same_objects(tmp_path):

@@ -508,20 +508,48 @@ def scan(desk: Desk, camera: Camera, rng: np.random.Generator) -> Scan:
     return Scan(points, colours, object_of, camera)
 
 
-def annotation_scene(desk: Desk, frame: Scan, scene_id: str) -> Scene:
-    """The desk's objects as an annotated scene (table first), with each object's pixels."""
+def annotation_scene(
+    desk: Desk, frame: Scan | None, scene_id: str, camera: Camera | None = None
+) -> Scene:
+    """The desk's objects as an annotated scene (table first), with each object's pixels in
+    ``frame``; without a frame, boxes alone, seen from ``camera`` (the frame's otherwise)."""
     table = plane_patch(TABLE_CLASS, [desk.length / 2, desk.width / 2], [desk.length, desk.width])
     objects, counts = [table], dict[str, int]()
     for index, (name, centre, yaw, extents) in enumerate(desk.objects):
         counts[name] = counts.get(name, 0) + 1
         object_id = name if counts[name] == 1 else f"{name}_{counts[name] - 1}"
         label = CLASS_MAP.get(name, name)
-        objects.append(
-            SceneObject.from_yaw(
-                object_id, label, centre, yaw, extents, np.flatnonzero(frame.object_of == index)
-            )
-        )
-    return Scene(scene_id, tuple(objects), frame.camera.viewpoint)
+        pixels = None if frame is None else np.flatnonzero(frame.object_of == index)
+        objects.append(SceneObject.from_yaw(object_id, label, centre, yaw, extents, pixels))
+    seen_from = camera if camera is not None or frame is None else frame.camera
+    if seen_from is None:
+        raise ValueError("a scene without a frame needs the camera it is seen from")
+    return Scene(scene_id, tuple(objects), seen_from.viewpoint)
+
+
+def annotated_desks(n_scenes: int, seed: int, scenes_per_owner: int = 2) -> list[Scene]:
+    """``n_scenes`` annotated desks of ``n_scenes / scenes_per_owner`` owners, boxes only.
+
+    As real annotated data comes (many desks annotated with boxes, few recorded as clouds),
+    these are what context can learn from: each is an owner's desk and a viewpoint drawn as
+    for :func:`dataset_scene`, without the ray casting, so a desk takes a millisecond. Owner
+    ``k``'s scenes are ``Annotated<k>_Table_<j>``; the owners come from ``default_rng([seed,
+    2])``, a stream :func:`dataset_scene` never draws from.
+    """
+    if n_scenes < 1 or scenes_per_owner < 1:
+        raise ValueError("n_scenes and scenes_per_owner must be at least 1")
+    owners_rng = np.random.default_rng([seed, 2])
+    scenes: list[Scene] = []
+    owner = Owner.draw(owners_rng)
+    for number in range(n_scenes):
+        k, j = divmod(number, scenes_per_owner)
+        if j == 0 and number:
+            owner = Owner.draw(owners_rng)
+        rng = np.random.default_rng([seed, 3, number])
+        desk = generate_desk(owner, rng)
+        camera = place_camera(desk, rng)
+        scenes.append(annotation_scene(desk, None, f"Annotated{k:03d}_Table_{j}", camera))
+    return scenes
 
 
 def simulate_scene(seed: int, owner: Owner, scene_id: str) -> tuple[Desk, Scan, Scene]:
