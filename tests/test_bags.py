@@ -4,6 +4,7 @@ and on a local Dask cluster, the same lines."""
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from conftest import synthetic_desks
 from typer.testing import CliRunner
 
 from pqsr.cli import app
-from pqsr.errors import DataFileError
+from pqsr.errors import DataFileError, PqsrWarning
 from pqsr.io.bags import BagFrame, read_bag, write_bag
 from pqsr.models.registry import make_model, save_model
 from pqsr.perception.front_ends import BoxObserver
@@ -186,6 +187,28 @@ def test_detect_inputs_folders_globs_and_their_errors(tmp_path, model_file):
     assert [p.name for p in expand_inputs([str(tmp_path / "c*.pcd")])] == ["c0.pcd", "c1.pcd"]
     with pytest.raises(DataFileError, match="matches no file"):
         expand_inputs([str(tmp_path / "*.ply")])
+    # Special files in a folder or a glob could block or never end: skipped, named.
+    special = tmp_path / "special"
+    special.mkdir()
+    os.mkfifo(special / "x.pcd")
+    os.mkfifo(special / "x.bag")
+    (special / "zero.pcd").symlink_to("/dev/zero")
+    write_pcd_arrays(special / "real.pcd", points, colours, width, height)
+    for given in (special, special / "*"):
+        with pytest.warns(PqsrWarning, match="not a regular file") as caught:
+            assert [p.name for p in expand_inputs([str(given)])] == ["real.pcd"]
+        assert sorted(str(w.message).split(":")[0].rsplit("/", 1)[1] for w in caught) == [
+            "x.bag",
+            "x.pcd",
+            "zero.pcd",
+        ]
+    done = runner.invoke(
+        app,
+        ["detect", str(special), "--model", str(model_file), "--out", str(tmp_path / "s.jsonl")],
+    )
+    assert done.exit_code == 0, done.output
+    assert done.output.count("skipped, not a regular file") == 3
+    assert len((tmp_path / "s.jsonl").read_text().splitlines()) == 1
     with pytest.raises(DataFileError, match="neither a cloud"):
         expand_inputs([str(tmp_path / "notes.txt")])
     result = runner.invoke(

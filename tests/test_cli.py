@@ -414,3 +414,45 @@ def test_command_modules_carry_annotations_as_objects() -> None:
     for name in (*commands, "simulation", "studies"):
         module = importlib.import_module(f"pqsr.cli.{name}")
         assert getattr(module, "annotations", None) is not __future__.annotations, name
+
+
+LIMITED = """
+import resource, sys
+limit = int(sys.argv[1]) << 20
+resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+sys.argv = ["pqsr", *sys.argv[2:]]
+from pqsr.cli import main
+main()
+"""
+
+
+def test_commands_work_under_a_two_gib_address_space_limit(tmp_path):
+    """Clusters and containers cap the address space: no bound on what may be read (4 GiB
+    by default) may be an allocation of that size."""
+    from cloudgen import desk_cloud
+    from conftest import synthetic_desks
+    from test_evaluation import write_bundle
+
+    from pqsr.io.clouds import write_pcd
+
+    bundle = write_bundle(tmp_path / "b.json", synthetic_desks(3, 1))
+    write_pcd(tmp_path / "c.pcd", desk_cloud()[0])
+    commands = [
+        ["relations", str(bundle), "--scene-id", "Desk0_Table_0"],
+        ["learn", str(bundle), "--out", str(tmp_path / "kb.json")],
+        ["train", str(bundle), "--model", "paper", "--out", str(tmp_path / "m.json")],
+        ["segment", str(tmp_path / "c.pcd"), "--json", str(tmp_path / "s.json")],
+        [
+            "detect",
+            str(tmp_path / "c.pcd"),
+            "--model",
+            str(tmp_path / "m.json"),
+            "--json",
+            str(tmp_path / "d.json"),
+        ],
+    ]
+    for command in commands:
+        done = subprocess.run(
+            [sys.executable, "-c", LIMITED, "2048", *command], capture_output=True, text=True
+        )
+        assert done.returncode == 0, (command, done.stderr[-2000:])

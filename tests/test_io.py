@@ -312,3 +312,26 @@ def test_a_generated_folder_loads_with_its_viewpoints_and_skips_pqsr_files(tmp_p
     (folder / "Desk_1.viewpoint.json").write_text("[]")
     with pytest.raises(DataFileError, match=r"Desk_1\.viewpoint\.json: expected"):
         pqsr.load_scenes(folder)
+
+
+def test_reading_is_bounded_without_allocating_the_bound(tmp_path, monkeypatch):
+    import tracemalloc
+
+    from pqsr.io import files
+    from pqsr.io.files import read_bytes
+
+    sparse = tmp_path / "sparse.json"
+    with open(sparse, "wb") as stream:
+        stream.truncate(2**30)  # 1 GiB that takes no disk
+    tracemalloc.start()
+    with pytest.raises(DataFileError, match="larger than 1,048,576 bytes"):
+        read_bytes(sparse, limit=2**20)  # refused by its size: nothing read
+    monkeypatch.setattr(files, "READ_STEP", 2**16)
+    with pytest.raises(DataFileError, match="larger than 1,048,576 bytes"):
+        read_bytes("/dev/zero", limit=2**20)  # no size to check: read a step at a time
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 4 * 2**20
+    small = tmp_path / "small.json"
+    small.write_bytes(b"{}")
+    assert read_bytes(small, limit=2**62) == b"{}"  # a bound far beyond memory is no allocation

@@ -25,6 +25,7 @@ from .common import (
     say,
     tell,
     user_errors,
+    warnings_printed,
 )
 
 if TYPE_CHECKING:
@@ -149,7 +150,8 @@ def _detect_many(
 
     from ..pipeline.batch import detect_many, expand_inputs
 
-    paths = expand_inputs(inputs)
+    with warnings_printed():  # special files of a folder or a glob, skipped
+        paths = expand_inputs(inputs)
     outputs([out], [*paths, model])  # never an input, resumed or not
     show = errors.is_terminal and not os.environ.get("CI")
     columns = [

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from ..errors import DataFileError
 
@@ -14,10 +15,19 @@ MAX_FILE_BYTES = int(os.environ.get("PQSR_MAX_FILE_BYTES", 4 * 2**30))
 that never ends is cut off there with an error, not read until memory runs out."""
 
 
+READ_STEP = 1 << 24
+"""Bytes read at a time from a file whose size is not known beforehand (a pipe, a device)."""
+
+
 def read_bytes(
     path: str | Path, error: type[DataFileError] = DataFileError, limit: int | None = None
 ) -> bytes:
     """The file's bytes, at most ``limit`` (default :data:`MAX_FILE_BYTES`).
+
+    The bound is never an allocation of its size: a regular file larger than the limit is
+    refused by its size before anything is read, and one within it is read at its size; a
+    pipe or a device is read :data:`READ_STEP` bytes at a time until it ends or passes the
+    limit.
 
     Raises
     ------
@@ -25,14 +35,33 @@ def read_bytes(
         (or ``error``) naming the file: missing, unreadable, or larger than the limit.
     """
     limit = MAX_FILE_BYTES if limit is None else limit
+    too_large = f"larger than {limit:,} bytes (set PQSR_MAX_FILE_BYTES to read it)"
     try:
         with open(path, "rb") as stream:
-            data = stream.read(limit + 1)
+            status = os.fstat(stream.fileno())
+            if stat.S_ISREG(status.st_mode):
+                if status.st_size > limit:
+                    raise error(path, too_large)
+                data = stream.read(status.st_size + 1)  # one more: a file that grew meanwhile
+            else:
+                data = _read_in_steps(stream, limit + 1)
     except OSError as failure:
         raise error(path, f"cannot read ({failure.strerror})") from None
     if len(data) > limit:
-        raise error(path, f"larger than {limit:,} bytes (set PQSR_MAX_FILE_BYTES to read it)")
+        raise error(path, too_large)
     return data
+
+
+def _read_in_steps(stream: BinaryIO, most: int) -> bytes:
+    """At most ``most`` bytes of ``stream``, read :data:`READ_STEP` at a time."""
+    parts, total = [], 0
+    while total < most:
+        part = stream.read(min(READ_STEP, most - total))
+        if not part:
+            break
+        parts.append(part)
+        total += len(part)
+    return b"".join(parts)
 
 
 def read_json(path: str | Path, error: type[DataFileError] = DataFileError) -> object:

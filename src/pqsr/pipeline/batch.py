@@ -22,13 +22,14 @@ import glob
 import json
 import os
 import time
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..core.parallel import map_ordered
-from ..errors import DataFileError, PqsrError
+from ..errors import DataFileError, PqsrError, PqsrWarning
 from ..io.bags import BagFrame, FrameError, is_bag, read_bag
 from ..io.clouds import PointCloud, read_cloud
 from ..segmentation.plane import SegmentationParams
@@ -59,6 +60,11 @@ class Frame:
 def expand_inputs(inputs: Sequence[str | Path]) -> list[Path]:
     """Clouds and bags named by paths, folders (their clouds and bags, sorted) and globs.
 
+    What a folder or a glob holds is read only if it is a regular file (or a ROS 2 bag
+    folder): a FIFO, a device or a socket there, or a link to one, is skipped with a
+    :class:`~pqsr.errors.PqsrWarning` naming it, for it could block or never end. Named on
+    the command line, it is read, as ``cat`` reads it.
+
     Raises
     ------
     DataFileError
@@ -72,15 +78,17 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[Path]:
             matches = sorted(glob.glob(text, recursive=True))
             if not matches:
                 raise DataFileError(text, "matches no file")
-            paths = [Path(m) for m in matches]
+            paths = _ordinary([Path(m) for m in matches])
         else:
             paths = [Path(text)]
         for path in paths:
             if is_bag(path):
                 found.append(path)
             elif path.is_dir():
-                found += sorted(
-                    p for p in path.iterdir() if p.suffix.lower() in CLOUD_SUFFIXES or is_bag(p)
+                found += _ordinary(
+                    sorted(
+                        p for p in path.iterdir() if p.suffix.lower() in CLOUD_SUFFIXES or is_bag(p)
+                    )
                 )
             elif path.suffix.lower() in CLOUD_SUFFIXES:
                 if not path.exists():
@@ -91,6 +99,23 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[Path]:
             else:
                 raise DataFileError(path, "neither a cloud (.pcd, .ply) nor a ROS bag")
     return found
+
+
+def _ordinary(paths: Sequence[Path]) -> list[Path]:
+    """The paths that are regular files, folders, or missing (dangling links are named when
+    read); the others (FIFOs, devices, sockets) skipped with a warning naming each."""
+    kept = []
+    for path in paths:
+        if path.exists() and not (path.is_file() or path.is_dir()):
+            warnings.warn(
+                f"{path}: skipped, not a regular file (a FIFO, a device or a socket; name "
+                "it alone to read it)",
+                PqsrWarning,
+                stacklevel=3,
+            )
+            continue
+        kept.append(path)
+    return kept
 
 
 def frames(
