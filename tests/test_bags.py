@@ -255,3 +255,36 @@ def test_a_topic_of_another_type_is_named_with_its_type(tmp_path):
         list(read_bag(tmp_path / "chat", topic="/chatter"))
     with pytest.raises(DataFileError, match="give --topic: PointCloud2 topics in the bag: none"):
         list(read_bag(tmp_path / "chat"))
+
+
+def test_batch_options_are_checked_before_any_output_naming_the_option(tmp_path, model_file):
+    write_bag(tmp_path / "one.bag", [_camera_frame(0)], ros=1)
+    out = tmp_path / "r.jsonl"
+    base = ["detect", str(tmp_path / "one.bag"), "--model", str(model_file), "--out", str(out)]
+    refused = {
+        ("--start", "5", "--end", "1"): "--start: must come before --end; got 5 and 1",
+        ("--start", "nan"): "--start: must be a finite number of seconds >= 0; got nan",
+        ("--end", "inf"): "--end: must be a finite number of seconds >= 0; got inf",
+        ("--start", "-inf"): "--start: must be a finite number",
+        ("--end", "-1"): "--end: must be a finite number",
+        ("--every", "0"): "--every: must be at least 1",
+        ("--workers", "0"): "--workers: must be at least 1",
+        ("--workers", "100000"): "--workers: 100000 is more than",
+        ("--start", "100"): "no frame to label in",  # past the recording's end
+    }
+    for options, message in refused.items():
+        done = runner.invoke(app, [*base, *options])
+        assert done.exit_code == 2 and f"error: {message}" in done.output, (options, done.output)
+        assert not out.exists(), options  # nothing made by a refused run
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    done = runner.invoke(app, ["detect", str(empty), "--model", str(model_file), "--out", str(out)])
+    assert done.exit_code == 2 and "holds no cloud (.pcd, .ply) and no ROS bag" in done.output
+    assert not out.exists()
+    fifo = tmp_path / "results.fifo"
+    os.mkfifo(fifo)  # no reader: refused before any frame, not a hang
+    done = runner.invoke(app, [*base[:-1], str(fifo)])
+    assert done.exit_code == 2 and "cannot write (a FIFO with no reader)" in done.output
+    far = runner.invoke(app, [*base, "--end", "1e300"])  # beyond any recording: all of it
+    assert far.exit_code == 0, far.output
+    assert len(out.read_text().splitlines()) == 1

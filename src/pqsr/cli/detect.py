@@ -11,9 +11,11 @@ import typer
 from .common import (
     RECOGNISE,
     ColourOption,
+    EndOption,
     ModelFileOption,
     SchedulerOption,
     SeedOption,
+    StartOption,
     TableAreaOption,
     UpOption,
     WorkersOption,
@@ -65,10 +67,8 @@ def detect(
         str | None, typer.Option(help="Bags: the PointCloud2 topic (default: the only one).")
     ] = None,
     every: Annotated[int, typer.Option(help="Bags: every N-th frame.")] = 1,
-    start: Annotated[
-        float | None, typer.Option(help="Bags: from this many seconds after the bag starts.")
-    ] = None,
-    end: Annotated[float | None, typer.Option(help="Bags: up to this many seconds.")] = None,
+    start: StartOption = None,
+    end: EndOption = None,
     workers: WorkersOption = 1,
     scheduler: SchedulerOption = None,
     resume: Annotated[
@@ -91,7 +91,9 @@ def detect(
         if model is None:
             raise ValueError("--out needs a model file (--model, from `pqsr train`)")
         if every < 1:
-            raise ValueError(f"--every must be at least 1; got {every}")
+            raise ValueError(f"--every: must be at least 1; got {every}")
+        if start is not None and end is not None and start >= end:
+            raise ValueError(f"--start: must come before --end; got {start:g} and {end:g}")
         _detect_many(
             inputs,
             out,
@@ -191,9 +193,10 @@ def _detect_many(
     for problem in summary.errors or []:
         tell(f"warning: {problem}")
     rate = (summary.done + summary.failed) / max(summary.seconds, 1e-9)
+    wrote = f"; wrote {out}" if summary.done + summary.failed else ""
     line = (
         f"{summary.done} frames labelled, {summary.failed} failed, {summary.skipped} "
-        f"already in {out}; {rate:.2f} frames/s; wrote {out}"
+        f"already in {out}; {rate:.2f} frames/s{wrote}"
     )
     if out.is_file():
         say(line)
@@ -201,4 +204,12 @@ def _detect_many(
         tell(line)
     if summary.done == 0 and summary.skipped == 0:
         sys.stdout.flush()
-        raise typer.Exit(2)  # nothing could be read
+        if summary.failed:
+            tell(f"error: none of the {summary.failed} frames could be labelled (see above)")
+        else:
+            tell(
+                "error: no frame to label in "
+                + ", ".join(inputs)
+                + (" between --start and --end" if start is not None or end is not None else "")
+            )
+        raise typer.Exit(2)

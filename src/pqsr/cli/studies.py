@@ -47,7 +47,7 @@ def study(
     min_count: MinCountOption = None,
     seed: Annotated[int, typer.Option(help="Seeds the desks drawn and the box noise.")] = 0,
     group: GroupOption = DEFAULT_GROUP,
-    workers: Annotated[int, typer.Option(help="Processes for the folds.")] = 1,
+    workers: WorkersOption = 1,
     class_map: ClassMapOption = None,
 ) -> None:
     """Every model on fewer training desks and noisier boxes: accuracy and log-loss curves.

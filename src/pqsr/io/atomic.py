@@ -22,7 +22,7 @@ from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from ..errors import DataFileError
 
@@ -223,6 +223,27 @@ def _write_in_place(path: Path, target: Path, data: bytes) -> None:
         raise DataFileError(path, f"cannot write ({error.strerror})") from None
     finally:
         os.close(fd)
+
+
+def open_for_appending(path: str | Path) -> TextIO:
+    """A text stream that appends to ``path``: a regular file (made if missing), or a FIFO or
+    device written as a stream, opened without blocking so that a FIFO with no reader is an
+    error naming it rather than a hang.
+
+    Raises
+    ------
+    DataFileError
+    """
+    path = Path(path)
+    try:
+        if path.is_file() or not path.exists():
+            return open(path, "a", encoding="utf-8")
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_NONBLOCK)
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "w", encoding="utf-8")
+    except OSError as error:
+        problem = "a FIFO with no reader" if error.errno == 6 else error.strerror  # ENXIO
+        raise DataFileError(path, f"cannot write ({problem})") from None
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:

@@ -12,6 +12,7 @@ points dropped as :func:`~pqsr.io.clouds.read_cloud` drops them. The frame's hea
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,8 @@ from .clouds import MAX_CLOUD_BYTES, PointCloud
 
 POINTCLOUD2 = ("sensor_msgs/msg/PointCloud2", "sensor_msgs/PointCloud2")
 BAG_SUFFIXES = (".bag", ".db3", ".mcap")
+LATEST_NS = 2**62
+"""The farthest ``start``/``end`` reach past a bag's start (ns; about 146 years)."""
 
 # sensor_msgs/PointField datatypes: numpy kind and size.
 _DATATYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
@@ -201,6 +204,9 @@ def read_bag(
     path = Path(path)
     if every < 1:
         raise ValueError(f"every must be at least 1; got {every}")
+    for name, seconds in (("start", start), ("end", end)):
+        if seconds is not None and not (math.isfinite(seconds) and seconds >= 0):
+            raise ValueError(f"{name} must be a finite number of seconds >= 0; got {seconds}")
     if not path.exists():
         raise DataFileError(path, "no such bag")
     try:
@@ -223,8 +229,9 @@ def read_bag(
             )
         connections = [c for c in reader.connections if c.topic == topic]
         first = reader.start_time
-        low = None if start is None else first + int(start * 1e9)
-        high = None if end is None else first + int(end * 1e9) + 1
+        # Nanoseconds past the start, capped within int64 (a century is 3.2e18 ns).
+        low = None if start is None else first + int(min(start * 1e9, LATEST_NS))
+        high = None if end is None else first + int(min(end * 1e9, LATEST_NS)) + 1
         index = -1
         # Every message of the topic is counted (not decoded) from the start, so that a frame's
         # index does not depend on the window asked for (it keys --resume).

@@ -17,6 +17,7 @@ A line: ``{"source", "frame" (index on the bag's topic, or null for a file), "st
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import glob
 import json
@@ -30,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..core.parallel import map_ordered
 from ..errors import DataFileError, PqsrError, PqsrWarning
+from ..io.atomic import open_for_appending
 from ..io.bags import BagFrame, FrameError, is_bag, read_bag
 from ..io.clouds import PointCloud, read_cloud
 from ..segmentation.plane import SegmentationParams
@@ -283,6 +285,10 @@ def detect_many(
     began = time.perf_counter()
     out = Path(out)
     paths = expand_inputs(inputs)
+    if not paths:
+        raise DataFileError(
+            ", ".join(map(str, inputs)), "holds no cloud (.pcd, .ply) and no ROS bag"
+        )
     params = SegmentationParams() if params is None else params
     model_file = read_bytes(model)
     # A bad model file fails here, once, naming it; the serial loop uses this recogniser,
@@ -311,8 +317,15 @@ def detect_many(
     )
     if workers == 1 and scheduler is None:
         setup = functools.partial(_same, loaded)
-    with open(out, "a", encoding="utf-8") as stream:
+    # A stream (a FIFO, a device) is opened now: one with no reader is refused before any
+    # work. A file is opened with the first result, so a run that labels no frame makes none.
+    stream = None if regular else open_for_appending(out)
+    with contextlib.ExitStack() as closing:
+        if stream is not None:
+            closing.enter_context(stream)
         for line in map_ordered(detect_frame, todo(), setup, workers, scheduler, batch=4):
+            if stream is None:
+                stream = closing.enter_context(open_for_appending(out))
             stream.write(json.dumps(line, separators=(",", ":")) + "\n")
             stream.flush()
             if "error" in line:
@@ -323,7 +336,7 @@ def detect_many(
                 summary.done += 1
             if progress is not None:
                 progress(summary.done, summary.failed, skipped)
-        if regular:
+        if regular and stream is not None:
             os.fsync(stream.fileno())
     summary.skipped = skipped
     summary.seconds = time.perf_counter() - began
