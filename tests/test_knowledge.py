@@ -228,7 +228,7 @@ def _saved(tmp_path) -> tuple[dict, object]:
         (lambda d: d["relation_params"].update(xi=-1), r"xi must be in \[1e-6, 1e12\]"),
         (lambda d: d["relation_params"].update(colour=1), "unknown relation parameter"),
         (lambda d: d["f"]["near"][0].__setitem__(0, 0.5), "does not match"),
-        (lambda d: d["sums"]["on"][0].__setitem__(0, float("nan")), r"numbers in \[0, 1e\+12\]"),
+        (lambda d: d["sums"]["on"][0].__setitem__(0, -1.0), r"numbers in \[0, 1e\+12\]"),
         (lambda d: d["target_counts"].__setitem__(0, 1e-320), "whole numbers"),
         (lambda d: d.update(denominator="mean"), "denominator"),
     ],

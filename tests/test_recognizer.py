@@ -82,13 +82,17 @@ def test_model_file_round_trip_is_exact(tmp_path, observations, name):
         (lambda d: d.update(prior=[0.5, 0.5]), "'prior' must be 6 positive numbers"),
         (lambda d: d.update(calibration={"tau": -1, "beta": 0}), "tau > 0"),
         (lambda d: d["perception"].update(classes=[0, 1, 2, 3, 4, 9]), "outside the model's"),
+        (lambda d: d.update(unknown_threshold=float("nan")), "NaN is not a JSON number"),
+        (lambda d: d.update(context_weight=float("-inf")), "-Infinity is not a JSON number"),
+        (lambda d: d.update(unknown_threshold="1e999"), "must be a finite number"),
     ],
 )
 def test_damaged_model_files_are_refused_naming_the_file(tmp_path, learned_file, edit, message):
     path = tmp_path / "m.json"
     document = json.loads(learned_file)
     edit(document)
-    path.write_text(json.dumps(document))
+    # A number too large for a float (written as a quoted string above) reads as infinity.
+    path.write_text(json.dumps(document).replace('"1e999"', "1e999"))
     with pytest.raises(KnowledgeFileError, match=message) as caught:
         load_model(path)
     assert str(caught.value).startswith(str(path))

@@ -72,11 +72,23 @@ def read_json(path: str | Path, error: type[DataFileError] = DataFileError) -> o
 def parse_json(raw: bytes, path: str | Path, error: type[DataFileError] = DataFileError) -> object:
     """Parse the bytes of a JSON file (as :func:`read_json` does; errors name ``path``)."""
     try:
-        return json.loads(raw.decode("utf-8"), parse_int=_bounded_int)
+        return json.loads(raw.decode("utf-8"), parse_int=_bounded_int, parse_constant=_no_constant)
+    except _NotANumber as constant:
+        raise error(path, f"not valid JSON ({constant} is not a JSON number)") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as failure:
         raise error(path, f"not valid JSON ({failure})") from None
     except RecursionError:
         raise error(path, "not valid JSON here: nested too deep") from None
+
+
+class _NotANumber(ValueError):
+    """``NaN``, ``Infinity`` or ``-Infinity``, which Python's json reads and JSON forbids."""
+
+
+def _no_constant(text: str) -> float:
+    """pqsr writes no such number (see :func:`pqsr.io.atomic.write_json`), and a threshold,
+    weight or probability of NaN would pass every range check; refused where it is read."""
+    raise _NotANumber(text)
 
 
 def _bounded_int(text: str) -> int | float:

@@ -651,8 +651,10 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             raise ValueError("the perception knows classes outside the model's")
         model.perception_ = perception
         threshold = data["unknown_threshold"]
-        if threshold is not None and not isinstance(threshold, int | float):
-            raise ValueError("'unknown_threshold' must be a number")
+        if threshold is not None and not (
+            isinstance(threshold, int | float) and np.isfinite(threshold)
+        ):
+            raise ValueError("'unknown_threshold' must be a finite number (or null for none)")
         model.unknown_threshold_ = -np.inf if threshold is None else float(threshold)
         calibration = data["calibration"]
         if calibration is not None:
