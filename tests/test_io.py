@@ -335,3 +335,31 @@ def test_reading_is_bounded_without_allocating_the_bound(tmp_path, monkeypatch):
     small = tmp_path / "small.json"
     small.write_bytes(b"{}")
     assert read_bytes(small, limit=2**62) == b"{}"  # a bound far beyond memory is no allocation
+
+
+def test_probabilities_name_each_object_and_class_once_and_long_lists_are_cut(tmp_path):
+    from pqsr.errors import PqsrWarning
+    from pqsr.io.probabilities import read_probabilities
+
+    scene = pqsr.load_scenes(write_xml(tmp_path))[0]
+    classes = ["Table", *sorted({o.label for o in scene.objects[1:]})]
+    path = tmp_path / "p.json"
+    first = scene.ids[1]
+    rows = ", ".join(f'"{i}": {{"{classes[1]}": 1}}' for i in scene.ids[1:])
+    path.write_text(f'{{{rows}, "{first}": {{"{classes[1]}": 0.5}}}}')  # an object twice
+    with pytest.raises(DataFileError, match=f"'{first}' is named twice in one object"):
+        read_probabilities(path, scene, classes)
+    twice = {i: {classes[1]: 1} for i in scene.ids[1:]}
+    path.write_text(json.dumps(twice)[:-2] + f', "{classes[1]}": 0.2}}}}')  # a class twice
+    with pytest.raises(DataFileError, match="named twice"):
+        read_probabilities(path, scene, classes)
+    many = {i: {classes[1]: 1.0, **{f"Class{n}": 0.1 for n in range(10**4)}} for i in scene.ids}
+    path.write_text(json.dumps(many))
+    with pytest.warns(PqsrWarning) as caught:
+        read_probabilities(path, scene, classes)
+    (message,) = [str(w.message) for w in caught]
+    assert "and 9995 more (10000 in all)" in message and len(message) < 500
+    path.write_text(json.dumps({**many, **{f"ghost{n}": {classes[1]: 1} for n in range(10**4)}}))
+    with pytest.raises(DataFileError, match=r"more \(10000 in all\) are not in scene") as error:
+        read_probabilities(path, scene, classes)
+    assert len(str(error.value)) < 500

@@ -6,6 +6,7 @@ interface turns it into one line on stderr and a non-zero exit status.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 
@@ -40,3 +41,20 @@ class PqsrWarning(UserWarning):
 
 class NotFittedError(PqsrError, ValueError, AttributeError):
     """A model was used before it was fitted or loaded (the same bases as scikit-learn's)."""
+
+
+def some_of(names: Sequence[str], shown: int = 5) -> str:
+    """The first ``shown`` names, comma-separated, and how many more: a message that names
+    100,000 unknown ids stays one readable line.
+
+    Examples
+    --------
+    >>> some_of(["a", "b"])
+    'a, b'
+    >>> some_of([str(i) for i in range(8)], shown=3)
+    '0, 1, 2 and 5 more (8 in all)'
+    """
+    names = [str(n) for n in names]
+    if len(names) <= shown:
+        return ", ".join(names)
+    return f"{', '.join(names[:shown])} and {len(names) - shown} more ({len(names)} in all)"

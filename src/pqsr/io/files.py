@@ -72,9 +72,16 @@ def read_json(path: str | Path, error: type[DataFileError] = DataFileError) -> o
 def parse_json(raw: bytes, path: str | Path, error: type[DataFileError] = DataFileError) -> object:
     """Parse the bytes of a JSON file (as :func:`read_json` does; errors name ``path``)."""
     try:
-        return json.loads(raw.decode("utf-8"), parse_int=_bounded_int, parse_constant=_no_constant)
+        return json.loads(
+            raw.decode("utf-8"),
+            parse_int=_bounded_int,
+            parse_constant=_no_constant,
+            object_pairs_hook=_unique_keys,
+        )
     except _NotANumber as constant:
         raise error(path, f"not valid JSON ({constant} is not a JSON number)") from None
+    except _TwiceNamed as key:
+        raise error(path, f"{key} is named twice in one object; which one counts?") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as failure:
         raise error(path, f"not valid JSON ({failure})") from None
     except RecursionError:
@@ -89,6 +96,23 @@ def _no_constant(text: str) -> float:
     """pqsr writes no such number (see :func:`pqsr.io.atomic.write_json`), and a threshold,
     weight or probability of NaN would pass every range check; refused where it is read."""
     raise _NotANumber(text)
+
+
+class _TwiceNamed(ValueError):
+    """A key twice in one JSON object (Python's json would keep the last, silently)."""
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object as a dict, its keys each once: the same object id or class twice in a
+    probabilities file would otherwise leave which one counts to the writer's order."""
+    found = dict(pairs)
+    if len(found) < len(pairs):
+        seen: set[str] = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise _TwiceNamed(repr(key))
+            seen.add(key)
+    return found
 
 
 def _bounded_int(text: str) -> int | float:

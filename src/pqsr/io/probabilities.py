@@ -18,7 +18,7 @@ from typing import Any, ClassVar, Protocol, cast
 import numpy as np
 
 from ..core.scene import TABLE_CLASS, Scene
-from ..errors import DataFileError, PqsrWarning
+from ..errors import DataFileError, PqsrWarning, some_of
 from .files import read_json
 
 
@@ -61,11 +61,11 @@ def probability_rows(
     ]
     if missing:
         raise DataFileError(
-            path, f"no probabilities for object(s) {', '.join(missing)} of {scene.id}"
+            path, f"no probabilities for object(s) {some_of(missing)} of {scene.id}"
         )
     extra = sorted(set(data) - set(scene.ids))
     if extra:
-        raise DataFileError(path, f"object(s) {', '.join(extra)} are not in scene {scene.id}")
+        raise DataFileError(path, f"object(s) {some_of(extra)} are not in scene {scene.id}")
     index = {c: j for j, c in enumerate(classes)}
     P = np.zeros((len(scene), len(classes)))
     ignored: set[str] = set()
@@ -97,8 +97,8 @@ def probability_rows(
             )
     if ignored:
         warnings.warn(
-            f"{path}: left out the class(es) {', '.join(sorted(ignored))}, which the model does "
-            f"not know (it knows {', '.join(classes)})",
+            f"{path}: left out the class(es) {some_of(sorted(ignored))}, which the model does "
+            f"not know (it knows {some_of(classes, 20)})",
             PqsrWarning,
             stacklevel=2,
         )
