@@ -271,3 +271,26 @@ def test_save_is_atomic_and_leaves_no_temporary(tmp_path, monkeypatch):
     fitted().save(path)
     assert json.loads(path.read_text())["format"] == "pqsr-knowledge"
     assert [p.name for p in tmp_path.iterdir()] == ["k.json"]
+
+
+def test_a_class_set_too_large_for_the_relation_table_is_refused_up_front(tmp_path):
+    from test_evaluation import write_bundle
+    from typer.testing import CliRunner
+
+    from pqsr.cli import app
+    from pqsr.core.scene import Scene, SceneObject, Viewpoint
+
+    import itertools
+
+    letters = "abcdefghijklmnopqrstuvwxyz"
+    names = ["Clutter" + "".join(t) for t in itertools.product(letters, repeat=3)][:3000]
+    objects = [  # a bundle's class is its object's name: with the table, 3,001 classes
+        SceneObject.from_yaw(name, name, [0.01 * i, 0.5, 0.05], 0.0, [0.05] * 3)
+        for i, name in enumerate(names)
+    ]
+    scene = Scene("Desk_1", tuple(objects), Viewpoint([0.0, -1.0, 1.0], [0.0, 1.0, -0.5]))
+    bundle = write_bundle(tmp_path / "b.json", [scene])
+    done = CliRunner().invoke(app, ["learn", str(bundle), "--out", str(tmp_path / "kb.json")])
+    assert done.exit_code == 2
+    assert "3,001 classes make a 7 x 3,001 x 3,001 relation table of 0.5 GiB" in done.output
+    assert not (tmp_path / "kb.json").exists()

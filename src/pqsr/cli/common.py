@@ -219,6 +219,19 @@ def _seconds(param: typer.CallbackParam, value: float | None) -> float | None:
     return value
 
 
+def _cell_size(value: float) -> float:
+    """``--resolution``: a cell size that is a positive, finite number of metres."""
+    import math
+
+    if not (math.isfinite(value) and value > 0):
+        raise refuse("--resolution", f"must be a positive number of metres; got {value}")
+    return value
+
+
+ResolutionOption = Annotated[
+    float,
+    typer.Option(help="Cell size (m); a grid holds at most 4 million.", callback=_cell_size),
+]
 StartOption = Annotated[
     float | None,
     typer.Option(help="Bags: from this many seconds after the bag starts.", callback=_seconds),

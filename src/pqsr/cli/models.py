@@ -16,6 +16,7 @@ from .common import (
     ModelFileOption,
     NoiseOption,
     OthersOption,
+    ResolutionOption,
     SceneIdOption,
     UnknownQuantileOption,
     UpOption,
@@ -170,7 +171,7 @@ def where(
     json_out: Annotated[Path, typer.Option("--json", help="The map and its peaks (JSON).")],
     png: Annotated[Path | None, typer.Option(help="The table with the heat map.")] = None,
     scene_id: SceneIdOption = None,
-    resolution: Annotated[float, typer.Option(help="Cell size (m).")] = 0.02,
+    resolution: ResolutionOption = 0.02,
     class_map: ClassMapOption = None,
 ) -> None:
     """Where to look for an object of a class, from the objects of a scene (object search).

@@ -62,6 +62,29 @@ MAX_SUM = 1e12
 """The largest count or sum a knowledge file may hold: far beyond any training set (a sum
 grows by at most 1 per pair of objects), and small enough that nothing computed from it
 overflows."""
+MAX_TABLE_BYTES = 256 * 2**20
+"""The largest relation table (relations x classes x classes, float64) a fit makes: 2,189
+classes under the seven relations. Fitting and re-ranking hold a few tables of this size, so
+a class set beyond it (12,000 names of clutter, say) is refused up front with its size."""
+
+
+def check_table_size(n_relations: int, n_classes: int) -> None:
+    """Refuse a class set whose relation table would pass :data:`MAX_TABLE_BYTES`.
+
+    Raises
+    ------
+    ValueError
+        Naming the class count and the table's size.
+    """
+    size = 8 * n_relations * n_classes * n_classes
+    if size > MAX_TABLE_BYTES:
+        most = int((MAX_TABLE_BYTES / (8 * max(n_relations, 1))) ** 0.5)
+        raise ValueError(
+            f"{n_classes:,} classes make a {n_relations} x {n_classes:,} x {n_classes:,} "
+            f"relation table of {size / 2**30:.1f} GiB; at most {most:,} classes fit "
+            f"{MAX_TABLE_BYTES // 2**20} MiB: merge classes (--class-map) or keep the common "
+            "ones (--min-count)"
+        )
 
 
 class SpatialKnowledge(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
@@ -204,6 +227,7 @@ class SpatialKnowledge(BaseEstimator):  # type: ignore[misc]  # sklearn is untyp
             RelationParams() if self.relation_params is None else self.relation_params
         )
         n_r, n_c = len(self.relation_names_), len(classes)
+        check_table_size(n_r, n_c)
         self.sums_ = np.zeros((n_r, n_c, n_c))
         self.pair_counts_ = np.zeros((n_c, n_c))
         self.target_counts_ = np.zeros(n_c)
