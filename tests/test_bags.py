@@ -288,3 +288,43 @@ def test_batch_options_are_checked_before_any_output_naming_the_option(tmp_path,
     far = runner.invoke(app, [*base, "--end", "1e300"])  # beyond any recording: all of it
     assert far.exit_code == 0, far.output
     assert len(out.read_text().splitlines()) == 1
+
+
+def test_resume_keeps_every_whole_line_and_appends_only_to_its_own_run(
+    tmp_path, model_file, monkeypatch
+):
+    import fcntl
+
+    from pqsr.io.clouds import write_pcd_arrays
+
+    points, colours, width, height = _organised()
+    for name in ("a", "b"):
+        write_pcd_arrays(tmp_path / f"{name}.pcd", points, colours, width, height)
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "r.jsonl"
+    run = ["--model", str(model_file), "--out", str(out)]
+    assert runner.invoke(app, ["detect", "a.pcd", *run]).exit_code == 0
+    whole = out.read_text()
+    assert whole.count("\n") == 1 and '"run":' in whole
+    out.write_text(whole.rstrip("\n"))  # one whole line, its newline missing: nothing to drop
+    done = runner.invoke(app, ["detect", "./a.pcd", str(tmp_path / "b.pcd"), *run, "--resume"])
+    assert done.exit_code == 0, done.output
+    assert "1 frames labelled, 0 failed, 1 already in" in done.output  # ./a.pcd is a.pcd
+    lines = out.read_text().splitlines()
+    assert lines[0] == whole.rstrip("\n") and len(lines) == 2
+    out.write_text(out.read_text() + lines[1][:30])  # a line cut short by a killed run
+    done = runner.invoke(app, ["detect", "a.pcd", "b.pcd", *run, "--resume"])
+    assert done.exit_code == 0, done.output
+    assert "dropped its last line, cut short by an interrupted run (30 bytes)" in done.output
+    assert out.read_text().splitlines() == lines
+    other = runner.invoke(app, ["detect", "a.pcd", *run, "--resume", "--seed", "1"])
+    assert other.exit_code == 2 and "line 1 was made by another model or other settings" in (
+        other.output
+    )
+    with open(out, "a") as holder:  # another run writing it
+        fcntl.flock(holder.fileno(), fcntl.LOCK_EX)
+        second = runner.invoke(app, ["detect", "a.pcd", *run, "--resume"])
+    assert second.exit_code == 2 and "another pqsr detect is writing it" in second.output
+    folder = runner.invoke(app, ["detect", "a.pcd", *run[:-1], str(tmp_path), "--resume"])
+    assert folder.exit_code == 2 and "is a folder; give a results file" in folder.output
+    assert out.read_text().splitlines() == lines

@@ -274,13 +274,13 @@ def test_save_is_atomic_and_leaves_no_temporary(tmp_path, monkeypatch):
 
 
 def test_a_class_set_too_large_for_the_relation_table_is_refused_up_front(tmp_path):
+    import itertools
+
     from test_evaluation import write_bundle
     from typer.testing import CliRunner
 
     from pqsr.cli import app
     from pqsr.core.scene import Scene, SceneObject, Viewpoint
-
-    import itertools
 
     letters = "abcdefghijklmnopqrstuvwxyz"
     names = ["Clutter" + "".join(t) for t in itertools.product(letters, repeat=3)][:3000]

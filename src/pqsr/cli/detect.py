@@ -163,7 +163,10 @@ def _detect_many(
         TimeElapsedColumn(),
     ]
     began = time.perf_counter()
-    with Progress(*columns, console=errors, transient=True, disable=not show) as bar:
+    with (
+        warnings_printed(),  # a cut-off last line dropped by --resume, say
+        Progress(*columns, console=errors, transient=True, disable=not show) as bar,
+    ):
         task = bar.add_task("frames", total=None, rate="")
 
         def progress(done: int, failed: int, skipped: int) -> None:

@@ -12,14 +12,18 @@ written. A frame that cannot be labelled (no table, a damaged message) is a line
 A line: ``{"source", "frame" (index on the bag's topic, or null for a file), "stamp"
 (nanoseconds, or null), "frame_id", "topic", "table": {"plane", "T_table_cloud", "size"},
 "objects": [{"id", "box": {"centre", "extents", "yaw"}, "n_points", "distribution",
-"label"}], "classes"}`` or ``{"source", "frame", "stamp", "error"}``.
+"label"}], "classes", "run"}`` or ``{"source", "frame", "stamp", "topic" (bags), "error",
+"run"}``; ``run`` is :func:`run_digest`, which ``resume`` checks.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import fcntl
 import functools
 import glob
+import hashlib
 import json
 import os
 import time
@@ -27,7 +31,7 @@ import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TextIO
 
 from ..core.parallel import map_ordered
 from ..errors import DataFileError, PqsrError, PqsrWarning
@@ -40,6 +44,10 @@ if TYPE_CHECKING:
     from .recogniser import Recogniser
 
 CLOUD_SUFFIXES = (".pcd", ".ply")
+
+
+FrameKey = tuple[str, str | None, int | None]
+"""A frame's identity (:func:`frame_key`): source's real path, topic, index on the topic."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,8 +63,18 @@ class Frame:
     error: str | None = None
 
     @property
-    def key(self) -> tuple[str, int | None]:
-        return (self.source, self.frame)
+    def key(self) -> FrameKey:
+        """What identifies the frame however its source was spelt: the source's real path,
+        the topic and the index on it (see :func:`frame_key`)."""
+        return frame_key(self.source, self.topic, self.frame)
+
+
+def frame_key(
+    source: str, topic: str | None, frame: int | None
+) -> tuple[str, str | None, int | None]:
+    """A frame's identity for ``--resume``: ``./a.pcd``, ``a.pcd`` and its absolute path, or
+    a link to it, are one source."""
+    return (os.path.realpath(source), topic, frame)
 
 
 def expand_inputs(inputs: Sequence[str | Path]) -> list[Path]:
@@ -166,6 +184,8 @@ def load_recogniser(
 def detect_frame(recogniser: Recogniser, frame: Frame) -> dict[str, Any]:
     """One frame's JSON line (see the module docstring); never raises for bad input."""
     head = {"source": frame.source, "frame": frame.frame, "stamp": frame.stamp}
+    if frame.topic is not None:
+        head["topic"] = frame.topic
     if frame.error is not None:
         return {**head, "error": frame.error}
     try:
@@ -226,19 +246,46 @@ class BatchSummary:
     errors: list[str] | None = None
 
 
-def written_keys(path: Path) -> set[tuple[str, int | None]]:
-    """The (source, frame) of every complete line of a results file (a last line cut short by
-    an interrupted run is not counted, and is removed by :func:`detect_many`)."""
+def run_digest(model_file: bytes, params: SegmentationParams, seed: int, unknown: bool) -> str:
+    """What a results file's lines were made with (the ``"run"`` of each line): the first 16
+    hex digits of the SHA-256 of the model file and of the settings that change a label."""
+    settings = json.dumps(
+        {"segmentation": dataclasses.asdict(params), "seed": seed, "unknown": unknown},
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256(model_file + b"\0" + settings.encode()).hexdigest()[:16]
+
+
+def written_keys(path: Path, run: str) -> set[FrameKey]:
+    """The frames (:meth:`Frame.key`) a results file holds, each line checked to be of this
+    ``run`` (:func:`run_digest`); a last line cut short by an interrupted run is not counted.
+
+    Raises
+    ------
+    DataFileError
+        For a file that is not a results file, or whose lines another model or other
+        settings made (appending to it would mix two runs in one file).
+    """
     keys = set()
     with open(path, "rb") as stream:
-        for line in stream:
-            if not line.endswith(b"\n"):
-                break
+        for number, line in enumerate(stream, start=1):
             try:
                 entry = json.loads(line)
-                keys.add((entry["source"], entry["frame"]))
+                key = frame_key(entry["source"], entry.get("topic"), entry["frame"])
             except (ValueError, KeyError, TypeError):
+                if not line.endswith(b"\n"):
+                    break  # the cut-off last line of an interrupted run
                 raise DataFileError(path, "not a pqsr detect results file (JSON lines)") from None
+            written = entry.get("run")
+            if written != run:
+                made = f"run {written}" if written else "an older pqsr, which recorded no run"
+                raise DataFileError(
+                    path,
+                    f"line {number} was made by another model or other settings ({made}; "
+                    f"this is run {run}); give another --out",
+                )
+            keys.add(key)
     return keys
 
 
@@ -294,38 +341,45 @@ def detect_many(
     # A bad model file fails here, once, naming it; the serial loop uses this recogniser,
     # each worker loads its own from the same bytes.
     loaded = load_recogniser(model_file, str(model), params, seed, unknown)
+    run = run_digest(model_file, params, seed, unknown)
     done_before: set[Any] = set()
+    if out.is_dir():
+        raise DataFileError(out, "is a folder; give a results file (.jsonl)")
     regular = out.is_file() or not out.exists()  # a FIFO or /dev/stdout is written as a stream
     if regular and out.exists() and not resume:
         raise DataFileError(out, "exists; give --resume to continue it, or another --out")
-    if resume and regular and out.exists():
-        done_before = written_keys(out)
-        _cut_partial_line(out)
-    summary = BatchSummary(errors=[])
-    skipped = 0
-
-    def todo() -> Iterator[Frame]:
-        nonlocal skipped
-        for frame in frames(paths, topic, every, start, end):
-            if frame.key in done_before:
-                skipped += 1
-                continue
-            yield frame
-
-    setup: Callable[[], Any] = functools.partial(
-        load_recogniser, model_file, str(model), params, seed, unknown
-    )
-    if workers == 1 and scheduler is None:
-        setup = functools.partial(_same, loaded)
-    # A stream (a FIFO, a device) is opened now: one with no reader is refused before any
-    # work. A file is opened with the first result, so a run that labels no frame makes none.
-    stream = None if regular else open_for_appending(out)
+    stream: TextIO | None = None
     with contextlib.ExitStack() as closing:
-        if stream is not None:
-            closing.enter_context(stream)
+        if resume and regular and out.exists():
+            # Held for the whole run: a second writer is refused, not interleaved.
+            stream = closing.enter_context(_locked_for_appending(out))
+            done_before = written_keys(out, run)
+            _complete_last_line(out)
+        elif not regular:
+            # A stream (a FIFO, a device) is opened now: one with no reader is refused before
+            # any work. A new file is made with the first result, so a run that labels no
+            # frame makes none.
+            stream = closing.enter_context(open_for_appending(out))
+        summary = BatchSummary(errors=[])
+        skipped = 0
+
+        def todo() -> Iterator[Frame]:
+            nonlocal skipped
+            for frame in frames(paths, topic, every, start, end):
+                if frame.key in done_before:
+                    skipped += 1
+                    continue
+                yield frame
+
+        setup: Callable[[], Any] = functools.partial(
+            load_recogniser, model_file, str(model), params, seed, unknown
+        )
+        if workers == 1 and scheduler is None:
+            setup = functools.partial(_same, loaded)
         for line in map_ordered(detect_frame, todo(), setup, workers, scheduler, batch=4):
-            if stream is None:
-                stream = closing.enter_context(open_for_appending(out))
+            if stream is None:  # a new file, made now (one made meanwhile is refused)
+                stream = closing.enter_context(_new_results_file(out))
+            line["run"] = run
             stream.write(json.dumps(line, separators=(",", ":")) + "\n")
             stream.flush()
             if "error" in line:
@@ -338,7 +392,7 @@ def detect_many(
                 progress(summary.done, summary.failed, skipped)
         if regular and stream is not None:
             os.fsync(stream.fileno())
-    summary.skipped = skipped
+        summary.skipped = skipped
     summary.seconds = time.perf_counter() - began
     return summary
 
@@ -347,10 +401,74 @@ def _same(value: Any) -> Any:
     return value
 
 
-def _cut_partial_line(path: Path) -> None:
-    """Drop a last line without its newline (a run killed while writing it)."""
+def _locked_for_appending(path: Path) -> TextIO:
+    """An existing results file opened to append, under an exclusive advisory lock.
+
+    Raises
+    ------
+    DataFileError
+        When another run holds it.
+    """
+    stream = open_for_appending(path)
+    try:
+        fcntl.flock(stream.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        stream.close()
+        raise DataFileError(path, "another pqsr detect is writing it; wait for it to end") from None
+    return stream
+
+
+def _new_results_file(path: Path) -> TextIO:
+    """A results file made now, and locked as :func:`_locked_for_appending` locks one.
+
+    Raises
+    ------
+    DataFileError
+        When the file appeared since the run began (another run made it).
+    """
+    try:
+        stream = open(path, "x", encoding="utf-8")
+    except FileExistsError:
+        raise DataFileError(
+            path, "was made by another run meanwhile; give --resume to continue it"
+        ) from None
+    except OSError as error:
+        raise DataFileError(path, f"cannot write ({error.strerror})") from None
+    fcntl.flock(stream.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    return stream
+
+
+def _complete_last_line(path: Path) -> None:
+    """End a results file on a whole line before appending to it.
+
+    A last line without its newline that is a whole JSON line (a file edited by hand, or cut
+    just before its newline) gets the newline; one that does not parse (a run killed while
+    writing it) is dropped, with a warning saying how many bytes, and only that line.
+    """
     with open(path, "rb+") as stream:
-        data = stream.read()
-        end = data.rfind(b"\n") + 1
-        if end != len(data):
-            stream.truncate(end)
+        size = stream.seek(0, os.SEEK_END)
+        step = min(size, 1 << 20)
+        while True:  # the last newline, read backwards a block at a time
+            stream.seek(size - step)
+            tail = stream.read(step)
+            cut = tail.rfind(b"\n")
+            if cut >= 0 or step == size:
+                break
+            step = min(size, 2 * step)
+        start = size - step + cut + 1
+        if start == size:
+            return
+        stream.seek(start)
+        last = stream.read()
+        try:
+            json.loads(last)
+        except ValueError:
+            stream.truncate(start)
+            warnings.warn(
+                f"{path}: dropped its last line, cut short by an interrupted run "
+                f"({len(last):,} bytes)",
+                PqsrWarning,
+                stacklevel=3,
+            )
+            return
+        stream.write(b"\n")
