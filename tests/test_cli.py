@@ -61,6 +61,9 @@ def test_learn_options(tmp_path, desk):
     model = SpatialKnowledge.load(out)
     assert model.classes_ == ("Mouse", "Monitor") and model.denominator == "pairs"
     assert model.relation_params_.projective_scale == "reference"
+    refused = run("learn", desk, "--out", tmp_path / "other.json", "--top", "-1")
+    assert refused.exit_code == 2 and "error: --top: must be 0 or more; got -1" in refused.output
+    assert not (tmp_path / "other.json").exists()
 
 
 def test_relations_prints_the_values_of_each_pair(desk):

@@ -62,6 +62,28 @@ def test_nan_points_are_dropped_with_their_file_positions_kept(tmp_path):
     assert cloud.colours is None
 
 
+def test_coordinates_no_frame_has_are_dropped_or_ignored(tmp_path):
+    import warnings
+
+    from pqsr.io.clouds import write_pcd_arrays
+
+    path = tmp_path / "far.pcd"
+    path.write_text(
+        "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\n"
+        "VIEWPOINT 1e308 0 0 1 0 0 0\nPOINTS 3\nDATA ascii\n1e300 0 0\n1 2 3\n0 -2e9 0\n"
+    )
+    cloud = read_cloud(path)
+    assert cloud.indices.tolist() == [1] and cloud.sensor is None and cloud.sensor_orientation is None
+    points = desk_cloud(0)[0].points
+    sane, mad = tmp_path / "sane.pcd", tmp_path / "mad.pcd"
+    write_pcd_arrays(sane, points, viewpoint=(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+    write_pcd_arrays(mad, points, viewpoint=(1e308, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow on the way
+        found = [segment_cloud(read_cloud(p)).n_segments for p in (sane, mad)]
+    assert found[1] == found[0] == len(BOXES)
+
+
 def test_separate_rgb_fields_and_ply_files(tmp_path):
     path = tmp_path / "rgb.pcd"
     path.write_text(

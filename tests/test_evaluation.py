@@ -530,3 +530,16 @@ def test_the_model_study_trains_on_fewer_desks_and_noisier_boxes(tmp_path):
         app, ["study", str(bundle), "--out", str(tmp_path / "t"), "--desks", "one"]
     )
     assert bad.exit_code == 2 and "--desks takes whole numbers" in bad.output
+    (tmp_path / "a file").write_text("kept")
+    refused = {  # four desks: a fold trains on three
+        ("--desks", "4"): "--desks: 4 is more than the 3 training desks of a fold",
+        ("--desks", ""): "--desks: needs numbers of desks of 1 or more",
+        ("--desks", "0,1"): "--desks: needs numbers of desks of 1 or more",
+        ("--noise", "nan"): "--noise: needs finite noises of 0 m or more",
+        ("--out", str(tmp_path / "a file")): "is a file, not a folder to write into",
+    }
+    for options, message in refused.items():
+        given = ["study", str(bundle), "--out", str(tmp_path / "t"), "--model", "paper"]
+        bad = CliRunner().invoke(app, [*given, *options])
+        assert bad.exit_code == 2 and f"{message}" in bad.output, (options, bad.output)
+    assert not (tmp_path / "t").exists() and (tmp_path / "a file").read_text() == "kept"

@@ -219,6 +219,13 @@ def _seconds(param: typer.CallbackParam, value: float | None) -> float | None:
     return value
 
 
+def not_negative(param: typer.CallbackParam, value: int) -> int:
+    """An option that counts something: 0 or more."""
+    if value < 0:
+        raise refuse(f"--{param.name}", f"must be 0 or more; got {value}")
+    return value
+
+
 def _cell_size(value: float) -> float:
     """``--resolution``: a cell size that is a positive, finite number of metres."""
     import math

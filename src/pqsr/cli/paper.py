@@ -18,6 +18,7 @@ from .common import (
     class_map_of,
     console,
     names,
+    not_negative,
     one_scene,
     outputs,
     say,
@@ -39,7 +40,9 @@ def learn(
     ] = "targets",
     smoothing: Annotated[float, typer.Option(help="Added to every learned value.")] = 1e-3,
     paper: PaperOption = False,
-    top: Annotated[int, typer.Option(help="Rows per relation in the summary.")] = 3,
+    top: Annotated[
+        int, typer.Option(help="Rows per relation in the summary.", callback=not_negative)
+    ] = 3,
     min_count: Annotated[
         int, typer.Option(help="Summary shows only classes with at least this many objects.")
     ] = 20,

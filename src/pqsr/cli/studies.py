@@ -20,6 +20,7 @@ from .common import (
     class_choice,
     console,
     errors,
+    folder_output,
     joint_params,
     outputs,
     say,
@@ -38,8 +39,12 @@ def study(
         str, typer.Option("--model", help="Model(s), comma-separated.")
     ] = "paper,learned,metric",
     desks: Annotated[
-        str, typer.Option(help="Numbers of training desks, comma-separated.")
-    ] = "1,2,4,8,14",
+        str | None,
+        typer.Option(
+            help="Numbers of training desks, comma-separated (default: 1, 2, 4, 8 and all "
+            "a fold has, 14 on the KTH desks)."
+        ),
+    ] = None,
     noise: Annotated[
         str, typer.Option(help="Box noises (m), comma-separated.")
     ] = "0.005,0.01,0.02,0.04",
@@ -55,7 +60,7 @@ def study(
     Qualitative against metric context, leave one desk out.
     """
     json_out, png = out / "study.json", out / "study.png"
-    # The folder may not exist yet (it is made); then its parent must.
+    folder_output(out)  # it may not exist yet (it is made); then its parent must
     outputs([json_out, png] if out.is_dir() else [out], [*scenes, class_map])
     from ..core.classes import choose_classes
     from ..evaluation.model_study import model_study
@@ -66,13 +71,27 @@ def study(
 
     models = check_model_names(model)
     try:
-        counts = [int(v) for v in desks.split(",") if v.strip()]
+        counts = [int(v) for v in ("1" if desks is None else desks).split(",") if v.strip()]
         noises = [float(v) for v in noise.split(",") if v.strip()]
     except ValueError:
         raise ValueError(
             "--desks takes whole numbers and --noise numbers, comma-separated"
         ) from None
+    if not counts or min(counts) < 1:
+        raise ValueError(f"--desks: needs numbers of desks of 1 or more; got {desks!r}")
+    if not noises or not all(0 <= v < float("inf") for v in noises):
+        raise ValueError(f"--noise: needs finite noises of 0 m or more; got {noise!r}")
     pool = scenes_of(scenes, class_map)
+    from ..core.scene import scene_group
+
+    training = len({scene_group(s, group) for s in pool}) - 1  # each fold leaves one desk out
+    if desks is None:
+        counts = [c for c in (1, 2, 4, 8) if c < training] + [training]
+    if max(counts) > training:
+        raise ValueError(
+            f"--desks: {max(counts)} is more than the {training} training desks of a fold "
+            "(leave one desk out)"
+        )
     chosen = choose_classes(pool, class_choice(classes), min_count)
     result = model_study(
         pool, models, chosen, counts, noises, seed, group, workers, lambda s: tell(f"done: {s}")

@@ -106,6 +106,13 @@ def _unpack_rgb(packed: np.ndarray) -> np.ndarray:
     return np.column_stack([(bits >> 16) & 255, (bits >> 8) & 255, bits & 255]).astype(np.uint8)
 
 
+MAX_COORDINATE = 1e9
+"""The largest coordinate (m) a point or a sensor position may have: far beyond any frame a
+cloud is given in (Earth-centred coordinates are under 7e6 m), and small enough that the
+geometry computed from it never overflows. Points beyond are dropped as NaN points are; a
+sensor position beyond (a PCD's VIEWPOINT of 1e308, say) is taken as not given."""
+
+
 def _from_fields(
     data: np.ndarray,
     path: Path,
@@ -127,7 +134,10 @@ def _from_fields(
         colours = np.column_stack([data[n] for n in ("r", "g", "b")]).astype(np.uint8)
     elif all(n in names for n in ("red", "green", "blue")):
         colours = np.column_stack([data[n] for n in ("red", "green", "blue")]).astype(np.uint8)
-    finite = np.all(np.isfinite(xyz), axis=1)
+    with np.errstate(invalid="ignore"):
+        finite = np.all(np.abs(xyz) <= MAX_COORDINATE, axis=1)  # NaN compares False
+    if sensor is not None and not all(abs(v) <= MAX_COORDINATE for v in sensor):
+        sensor = orientation = None  # a position no sensor had: as if none were given
     return PointCloud(
         xyz[finite],
         None if colours is None else colours[finite],
