@@ -73,7 +73,8 @@ def test_coordinates_no_frame_has_are_dropped_or_ignored(tmp_path):
         "VIEWPOINT 1e308 0 0 1 0 0 0\nPOINTS 3\nDATA ascii\n1e300 0 0\n1 2 3\n0 -2e9 0\n"
     )
     cloud = read_cloud(path)
-    assert cloud.indices.tolist() == [1] and cloud.sensor is None and cloud.sensor_orientation is None
+    assert cloud.indices.tolist() == [1]
+    assert cloud.sensor is None and cloud.sensor_orientation is None
     points = desk_cloud(0)[0].points
     sane, mad = tmp_path / "sane.pcd", tmp_path / "mad.pcd"
     write_pcd_arrays(sane, points, viewpoint=(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
