@@ -448,6 +448,14 @@ def test_score_segments_on_a_hand_made_labelled_cloud(tmp_path, desk):
         ],
     )
     assert result.exit_code == 2 and "not valid JSON" in result.output
+    for wrong in (1.5, True):  # an index that is no index is refused, never cut to one
+        bad = json.loads(segments.read_text())
+        bad["segments"][1]["indices"][0] = wrong
+        (tmp_path / "bad.json").write_text(json.dumps(bad))
+        given = ["score-segments", labelled, "--segments", str(tmp_path / "bad.json")]
+        result = runner.invoke(app, given)
+        assert result.exit_code == 2
+        assert f"segment 1: point indices must be whole numbers; got {wrong!r}" in result.output
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -201,6 +201,26 @@ def whole_objects(labels: np.ndarray) -> np.ndarray:
     return np.where(labels >= FIRST_OBJECT_LABEL, labels // 10 * 10, labels)
 
 
+def _point_indices(values: object, path: str | Path, segment: int) -> np.ndarray:
+    """A segment's point indices: a list of whole numbers (1.5 or true is not an index that
+    ``pqsr segment`` writes, and would be cut to one silently).
+
+    Raises
+    ------
+    DataFileError
+    """
+    if not isinstance(values, list) or not all(type(v) is int for v in values):
+        shown = (
+            next((v for v in values if type(v) is not int), values)
+            if isinstance(values, list)
+            else values
+        )
+        raise DataFileError(
+            path, f"segment {segment}: point indices must be whole numbers; got {shown!r}"
+        )
+    return np.asarray(values, dtype=np.int64)
+
+
 def score_file(
     cloud: str | Path, segments: str | Path, min_points: int = 100
 ) -> tuple[SegmentationScore, SegmentationScore]:
@@ -221,15 +241,17 @@ def score_file(
     document = read_json(segments)
     try:
         entries = document["segments"]  # type: ignore[index]
-        indices = [np.asarray(s["indices"], dtype=np.int64) for s in entries]
+        indices = [_point_indices(s["indices"], segments, n) for n, s in enumerate(entries)]
         parts = [
-            np.asarray(p, dtype=np.int64)
-            for s, whole in zip(entries, indices, strict=True)
+            p if isinstance(p, np.ndarray) else _point_indices(p, segments, n)
+            for n, (s, whole) in enumerate(zip(entries, indices, strict=True))
             for p in (s["parts"] if "parts" in s else [whole])
         ]
         plane = np.array(document["table"]["plane"], dtype=np.float64)  # type: ignore[index]
         if any(i.ndim != 1 for i in [*indices, *parts]) or plane.shape != (4,):
             raise ValueError
+    except DataFileError:
+        raise
     except (KeyError, TypeError, ValueError, OverflowError):
         raise DataFileError(segments, "not a segments file from `pqsr segment`") from None
     points = read_cloud(cloud).file_points()
