@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 
 import numpy as np
 import pytest
@@ -328,3 +329,55 @@ def test_resume_keeps_every_whole_line_and_appends_only_to_its_own_run(
     folder = runner.invoke(app, ["detect", "a.pcd", *run[:-1], str(tmp_path), "--resume"])
     assert folder.exit_code == 2 and "is a folder; give a results file" in folder.output
     assert out.read_text().splitlines() == lines
+
+
+@pytest.mark.parametrize(
+    ("sent", "to_group", "status", "said"),
+    [
+        (signal.SIGINT, True, 130, "interrupted\n"),  # Ctrl-C: the terminal signals the group
+        (signal.SIGTERM, False, 143, "terminated\n"),
+        (signal.SIGKILL, False, -9, ""),  # the workers must end by themselves
+    ],
+)
+def test_signals_end_a_run_with_workers_in_one_line_leaving_no_process(
+    tmp_path, model_file, sent, to_group, status, said
+):
+    import subprocess
+    import sys
+    import time
+
+    from pqsr.io.clouds import write_pcd_arrays
+
+    points, colours, width, height = _organised()
+    write_pcd_arrays(tmp_path / "c.pcd", points, colours, width, height)
+    folder = tmp_path / "clouds"
+    folder.mkdir()
+    for i in range(400):
+        (folder / f"{i:03d}.pcd").symlink_to(tmp_path / "c.pcd")
+    out = tmp_path / "r.jsonl"
+    command = ["detect", str(folder), "--model", str(model_file), "--out", str(out)]
+    run = subprocess.Popen(
+        [sys.executable, "-m", "pqsr", *command, "--workers", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal's job
+    )
+    for _ in range(600):  # until the workers are at work
+        if out.exists() and out.stat().st_size:
+            break
+        time.sleep(0.05)
+    if to_group:
+        os.killpg(run.pid, sent)
+    else:
+        run.send_signal(sent)
+    _, errors = run.communicate(timeout=60)
+    assert run.returncode == status and errors == said, errors
+    for _ in range(100):  # a killed parent's workers notice within a second
+        left = subprocess.run(["pgrep", "-g", str(run.pid)], capture_output=True, text=True)
+        if not left.stdout.split():
+            break
+        time.sleep(0.1)
+    assert not left.stdout.split()
+    lines = out.read_text().splitlines()
+    assert 0 < len(lines) < 400 and all(line.endswith("}") for line in lines[:-1])

@@ -69,9 +69,10 @@ def main() -> None:
     """Entry point of the ``pqsr`` console script.
 
     User errors are one line and exit status 2 (each command's own handler); Ctrl-C is
-    "interrupted", status 130; SIGTERM ends the command as Ctrl-C would, so a file being
-    written is cleaned away and nothing half-written is left; any other exception is a bug:
-    one line and status 70, or the traceback with ``--debug`` or ``PQSR_DEBUG=1``.
+    "interrupted", status 130; SIGTERM is "terminated", status 143, and ends the command
+    as Ctrl-C would, so a file being written is cleaned away and nothing half-written is
+    left; any other exception is a bug: one line and status 70, or the traceback with
+    ``--debug`` or ``PQSR_DEBUG=1``.
     """
     import os
     import signal
@@ -82,11 +83,14 @@ def main() -> None:
         sys.argv.remove("--debug")
 
     def terminated(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
+        raise Terminated
 
     signal.signal(signal.SIGTERM, terminated)
     try:
         code = app(standalone_mode=False)
+    except Terminated:
+        tell("terminated")
+        sys.exit(143)
     except KeyboardInterrupt:
         tell("interrupted")
         sys.exit(130)
@@ -107,7 +111,15 @@ def main() -> None:
             "--debug (or PQSR_DEBUG=1) for the traceback, and please report it"
         )
         sys.exit(70)
+    if code == 130:  # the command-line library's answer to Ctrl-C in a command, unsaid
+        tell("interrupted")
     sys.exit(code if isinstance(code, int) else 0)
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised where the command is: a BaseException, so that no ``except
+    Exception`` on the way takes it for an error to go on from, and every ``finally`` (and
+    the atomic writes' clean-up) runs."""
 
 
 if __name__ == "__main__":

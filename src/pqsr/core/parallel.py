@@ -23,7 +23,11 @@ of them) for anything but the serial loop.
 from __future__ import annotations
 
 import hashlib
+import os
 import pickle
+import signal
+import threading
+import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -100,12 +104,45 @@ def map_ordered(
     key = hashlib.sha256(pickle.dumps(setup)).hexdigest()
     batches = _batches(items, batch)
     if scheduler is None:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        pool = ProcessPoolExecutor(
+            max_workers=workers, initializer=_worker_started, initargs=(os.getpid(),)
+        )
+        try:
             yield from _ordered(
                 lambda b: pool.submit(_run_batch, setup, key, task, b), batches, 2 * workers
             )
+        except BaseException:  # Ctrl-C, SIGTERM, an error, or the caller stopped early
+            _stop(pool)
+            raise
+        pool.shutdown()
         return
     yield from _on_dask(task, batches, setup, key, workers, scheduler)
+
+
+def _worker_started(parent: int) -> None:
+    """Set up a worker process: Ctrl-C, which the terminal sends to every process of the
+    group, is the parent's to handle (it stops the workers; a worker would print its own
+    traceback); and a worker whose parent is gone, even killed, ends by itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_end_with, args=(parent,), daemon=True).start()
+
+
+def _end_with(parent: int) -> None:
+    """Wait, in a worker's thread, until the parent process is gone; then end the worker."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now: queued work cancelled, running workers ended (not waited for)."""
+    processes = list(getattr(pool, "_processes", {}).values())  # not public; None if renamed
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(5)
 
 
 def _batches(items: Iterable[Any], size: int) -> Iterator[list[Any]]:
