@@ -381,3 +381,74 @@ def test_signals_end_a_run_with_workers_in_one_line_leaving_no_process(
     assert not left.stdout.split()
     lines = out.read_text().splitlines()
     assert 0 < len(lines) < 400 and all(line.endswith("}") for line in lines[:-1])
+
+
+@pytest.mark.parametrize(
+    ("name", "ros", "compression"),
+    [
+        ("bz2.bag", 1, "bz2"),
+        ("lz4.bag", 1, "lz4"),
+        ("chunks.mcap", 2, "storage"),
+        ("messages", 2, "message"),
+        ("file", 2, "file"),
+    ],
+)
+def test_compressed_recordings_that_expand_too_far_are_refused_early(
+    tmp_path, monkeypatch, name, ros, compression
+):
+    """A decompression bomb: megabytes of zeros that compress to almost nothing, refused
+    once what came out passes the bound, never held whole."""
+    import tracemalloc
+
+    from pqsr.io import bag_compression
+    from pqsr.io.bags import read_bag
+
+    points, _, width, height = _organised()
+    small, bomb = tmp_path / f"small{name}", tmp_path / name
+    write_bag(small, [(points, None, width, height)], ros=ros, compression=compression)
+    zeros = np.zeros((2_000_000, 3))  # 24 MB of points
+    write_bag(bomb, [(zeros, None, len(zeros), 1)], ros=ros, compression=compression)
+    files = list(bomb.rglob("*")) if bomb.is_dir() else [bomb]
+    assert sum(f.stat().st_size for f in files) < 2**20
+    monkeypatch.setattr(bag_compression, "MAX_CHUNK_BYTES", 4 * 2**20)
+    read = list(read_bag(small))  # what is small reads as before
+    assert len(read) == 1 and not isinstance(read[0], DataFileError)
+    tracemalloc.start()
+    try:
+        got = list(read_bag(bomb))
+        problem = str(got[-1]) if got and isinstance(got[-1], DataFileError) else ""
+    except DataFileError as refused:  # a whole compressed file: refused when opened
+        problem = str(refused)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert "expands beyond 4,194,304 bytes" in problem, problem
+    assert str(bomb) in problem
+    assert peak < 16 * 2**20  # not the 24 MB the bomb holds, nor its copies
+
+
+def test_bounded_decompressors_by_hand():
+    import bz2
+
+    import lz4.frame
+
+    from pqsr.io.bag_compression import (
+        ExpansionError,
+        _zstd,
+        bounded_bz2,
+        bounded_lz4,
+        bounded_zstd,
+    )
+
+    zstd = _zstd()
+    data = b"a" * 10 + b"b" * 5
+    for compress, bounded, streams in (
+        (bz2.compress, bounded_bz2, True),
+        (zstd.compress, bounded_zstd, True),
+        (lz4.frame.compress, bounded_lz4, False),
+    ):
+        packed = compress(data[:10]) + compress(data[10:]) if streams else compress(data)
+        assert bounded(packed, 15) == data  # at the bound: all of it, every stream
+        with pytest.raises(ExpansionError, match="expands beyond 14 bytes"):
+            bounded(packed, 14)
+    with pytest.raises(ValueError, match="ended before the end-of-stream"):
+        bounded_bz2(bz2.compress(data)[:-4], 100)  # cut short

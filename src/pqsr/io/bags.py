@@ -201,6 +201,9 @@ def read_bag(
             path, "reading ROS bags needs rosbags: pip install 'pqsr[ros]'"
         ) from None
 
+    from .bag_compression import bound_decompression
+
+    bound_decompression()
     path = Path(path)
     if every < 1:
         raise ValueError(f"every must be at least 1; got {every}")
@@ -279,6 +282,7 @@ def write_bag(
     frame_id: str = "camera_depth_optical_frame",
     ros: int = 2,
     big_endian: bool = False,
+    compression: str | None = None,
 ) -> None:
     """Write clouds as ``sensor_msgs/PointCloud2`` messages into a new bag (for tests, and to
     turn PCD files into a recording).
@@ -294,6 +298,9 @@ def write_bag(
     ros : {1, 2}
     big_endian : bool, default False
         Write the point data big-endian (``is_bigendian``), as some sensors do.
+    compression : str, optional
+        ROS 1: ``"bz2"`` or ``"lz4"`` chunks; ROS 2: zstd by ``"message"``, by ``"file"``, or
+        (MCAP) by ``"storage"`` chunk.
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -308,12 +315,16 @@ def write_bag(
         from rosbags.rosbag1 import Writer as Writer1
 
         writer: Any = Writer1(path)
+        if compression is not None:
+            writer.set_compression(Writer1.CompressionFormat[compression.upper()])
     else:
-        from rosbags.rosbag2 import StoragePlugin
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
         from rosbags.rosbag2 import Writer as Writer2
 
         plugin = StoragePlugin.MCAP if path.suffix == ".mcap" else StoragePlugin.SQLITE3
         writer = Writer2(path, version=9, storage_plugin=plugin)
+        if compression is not None:
+            writer.set_compression(CompressionMode[compression.upper()], CompressionFormat.ZSTD)
     with writer:
         connection = writer.add_connection(topic, PointCloud2.__msgtype__, typestore=store)
         for number, (points, colours, width, height) in enumerate(frames):
