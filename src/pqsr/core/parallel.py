@@ -169,6 +169,60 @@ def _ordered(
         yield from pending.popleft().result()
 
 
+DASK_TIMEOUT = float(os.environ.get("PQSR_DASK_TIMEOUT", "10"))
+"""Seconds to wait for a Dask scheduler to answer, and for it to have a worker
+(``PQSR_DASK_TIMEOUT``)."""
+
+
+def _connect(scheduler: str) -> Any:
+    """A Dask client of ``scheduler``, within :data:`DASK_TIMEOUT`; whatever the peer does
+    (no answer, junk, an unknown address), one error naming it.
+
+    Raises
+    ------
+    ValueError
+    """
+    import logging
+
+    import dask
+    from distributed import Client
+
+    seconds = f"{DASK_TIMEOUT:g}s"
+    quiet = logging.getLogger("distributed")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)  # its log of a failed connection is the error below
+    made: dict[str, Any] = {}
+
+    def make() -> None:
+        try:
+            with dask.config.set({"distributed.comm.timeouts.connect": seconds}):
+                made["client"] = Client(scheduler, timeout=DASK_TIMEOUT, set_as_default=False)
+        except BaseException as error:  # OSError, TimeoutError, a protocol error, MemoryError
+            made["error"] = error
+
+    # In a thread of its own, waited for at most the timeout and a little: a peer that
+    # accepts and never answers keeps distributed's handshake waiting whatever its timeouts.
+    trying = threading.Thread(target=make, daemon=True)
+    try:
+        trying.start()
+        trying.join(DASK_TIMEOUT + 2)
+    finally:
+        quiet.setLevel(level)
+    if "client" in made:
+        return made["client"]
+    error = made.get("error")
+    problem = (
+        "no answer"
+        if error is None
+        else f"{type(error).__name__}: {error}"
+        if str(error)
+        else type(error).__name__
+    )
+    raise ValueError(
+        f"cannot talk to the Dask scheduler {scheduler} within {DASK_TIMEOUT:g} s ({problem[:200]})"
+    )
+
+
 def _on_dask(
     task: Callable[..., Any],
     batches: Iterator[list[Any]],
@@ -190,11 +244,16 @@ def _on_dask(
         client = Client(cluster)
     else:
         cluster = None
-        try:
-            client = Client(scheduler, timeout=10)
-        except (OSError, TimeoutError) as error:
-            raise ValueError(f"cannot reach the Dask scheduler {scheduler} ({error})") from None
+        client = _connect(scheduler)
     try:
+        if cluster is None:
+            try:
+                client.wait_for_workers(1, timeout=DASK_TIMEOUT)
+            except Exception:  # distributed's own TimeoutError, or the link lost meanwhile
+                raise ValueError(
+                    f"the Dask scheduler {scheduler} has no workers (waited {DASK_TIMEOUT:g} s; "
+                    "PQSR_DASK_TIMEOUT sets how long)"
+                ) from None
         size = max(len(client.scheduler_info().get("workers", {})), 1)
 
         def submit(items: list[Any]) -> Any:
