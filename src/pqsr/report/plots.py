@@ -402,7 +402,10 @@ def plot_study(study: dict[str, Any], path: str | Path) -> Path:
                     alpha=0.5,
                     label=f"{model} (perception alone)",
                 )
-            ax.set_xscale(scale)
+            if len(xs) > 1 and np.all(xs > 0):
+                ax.set_xscale(scale)  # a log axis needs points, all above zero
+            else:  # one point, or exact boxes (noise 0): a linear axis around them
+                ax.set_xlim(xs.min() - 0.5, xs.max() + 0.5)
             ax.set_xticks(xs, [f"{x:g}" for x in xs])
             ax.minorticks_off()
             ax.set_ylabel("accuracy" if figure_name == "accuracy" else "log-loss")

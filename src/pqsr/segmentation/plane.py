@@ -57,13 +57,13 @@ class SegmentationParams:
             if up.shape != (3,) or not np.isfinite(up).all() or np.linalg.norm(up) == 0:
                 raise ValueError(f"up must be a non-zero 3-vector; got {self.up!r}")
         for name in ("plane_threshold", "voxel", "tolerance", "max_height"):
-            if not getattr(self, name) > 0:
+            if not 0 < getattr(self, name) < np.inf:
                 raise ValueError(f"{name} must be positive; got {getattr(self, name)!r}")
         if self.ransac_iterations < 1 or self.min_points < 1:
             raise ValueError("ransac_iterations and min_points must be at least 1")
-        if self.colour_tolerance is not None and not self.colour_tolerance > 0:
-            raise ValueError(
-                f"colour_tolerance must be positive or None; got {self.colour_tolerance!r}"
+        if self.colour_tolerance is not None and not 0 < self.colour_tolerance <= 1000:
+            raise ValueError(  # RGB distances are at most 442; 'none' leaves colour out
+                f"colour_tolerance must be in (0, 1000] or None; got {self.colour_tolerance!r}"
             )
         if not 0 < self.min_table_area < 1e4:
             raise ValueError(

@@ -1,0 +1,112 @@
+"""Fuzzing the command line's options: any value of any option ends in a result (status 0)
+or in the project's own refusal (status 2, one ``error:`` line), never an internal error.
+
+Values are drawn from what a hostile or careless user types: extreme numbers (NaN,
+infinities, 1e300, negative, zero), whole numbers where fractions go and back, empty and
+junk strings. ``PQSR_OPTION_EXAMPLES`` sets the examples a command (100 in the quick suite;
+``.ci/run`` runs 400 each, 2,000 in all).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+from conftest import synthetic_desks
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_evaluation import write_bundle
+from typer.testing import CliRunner
+
+from pqsr.cli import app
+from pqsr.io.clouds import write_pcd
+from pqsr.models.registry import make_model, save_model
+from pqsr.perception.front_ends import BoxObserver
+
+EXAMPLES = int(os.environ.get("PQSR_OPTION_EXAMPLES", 100))
+OPTIONS = settings(
+    max_examples=EXAMPLES,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+NUMBERS = st.sampled_from(
+    ["nan", "inf", "-inf", "1e300", "-1e300", "0", "-0", "-1", "1", "2", "0.5", "1e-9", "5e-5",
+     "7", "100000", "1.5", "", "x", "1,2", "0x10", "9" * 30]
+)  # fmt: skip
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    from cloudgen import desk_cloud
+
+    folder = tmp_path_factory.mktemp("options")
+    scenes = synthetic_desks(4, 1)
+    bundle = write_bundle(folder / "b.json", scenes)
+    model = make_model("paper").fit([BoxObserver()(s) for s in scenes])
+    save_model(model, folder / "m.json")
+    write_pcd(folder / "c.pcd", desk_cloud(0)[0])
+    return folder, bundle, scenes[0].id
+
+
+def _ends_well(arguments: list[str], out: Path) -> None:
+    done = runner.invoke(app, arguments)
+    text = done.output
+    assert done.exit_code in (0, 2), (arguments, text[-600:])
+    assert "internal error" not in text and "Traceback" not in text, (arguments, text[-600:])
+    if done.exit_code == 2:
+        assert "error" in text.lower(), (arguments, text)  # ours, or the parser's usage error
+    for written in out.parent.glob(out.name + "*"):
+        shutil.rmtree(written) if written.is_dir() else written.unlink()
+
+
+def _pairs(names: list[str]) -> st.SearchStrategy[list[str]]:
+    """Some of ``names``, each given a drawn value, flattened to arguments."""
+    return st.lists(st.tuples(st.sampled_from(names), NUMBERS), max_size=4).map(
+        lambda chosen: [word for name, value in chosen for word in (name, value)]
+    )
+
+
+@OPTIONS
+@given(_pairs(["--every", "--start", "--end", "--workers", "--seed", "--min-table-area",
+               "--colour-tolerance"]))  # fmt: skip
+def test_detect_options(inputs, options):
+    folder, _, _ = inputs
+    out = folder / "r.jsonl"
+    model = ["--model", str(folder / "m.json")]
+    _ends_well(["detect", str(folder / "c.pcd"), *model, "--out", str(out), *options], out)
+
+
+@OPTIONS
+@given(_pairs(["--resolution", "--class"]))
+def test_where_options(inputs, options):
+    folder, bundle, scene_id = inputs
+    out = folder / "w.json"
+    given = ["where", str(bundle), "--scene-id", scene_id, "--model", str(folder / "m.json")]
+    _ends_well([*given, "--class", "Mug", "--json", str(out), *options], out)
+
+
+@OPTIONS
+@given(_pairs(["--workers", "--min-count", "--seed", "--unknown-quantile", "--noise"]))
+def test_evaluate_options(inputs, options):
+    folder, bundle, _ = inputs
+    out = folder / "e.json"
+    _ends_well(["evaluate", str(bundle), "--model", "paper", "--json", str(out), *options], out)
+
+
+@OPTIONS
+@given(_pairs(["--desks", "--noise", "--workers", "--seed"]))
+def test_study_options(inputs, options):
+    folder, bundle, _ = inputs
+    out = folder / "study"
+    _ends_well(["study", str(bundle), "--model", "paper", "--out", str(out), *options], out)
+
+
+@OPTIONS
+@given(_pairs(["--top", "--min-count", "--smoothing", "--denominator"]))
+def test_learn_options(inputs, options):
+    folder, bundle, _ = inputs
+    out = folder / "kb.json"
+    _ends_well(["learn", str(bundle), "--out", str(out), *options], out)
