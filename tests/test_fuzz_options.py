@@ -69,44 +69,49 @@ def _pairs(names: list[str]) -> st.SearchStrategy[list[str]]:
     )
 
 
-@OPTIONS
-@given(_pairs(["--every", "--start", "--end", "--workers", "--seed", "--min-table-area",
-               "--colour-tolerance"]))  # fmt: skip
-def test_detect_options(inputs, options):
-    folder, _, _ = inputs
-    out = folder / "r.jsonl"
-    model = ["--model", str(folder / "m.json")]
-    _ends_well(["detect", str(folder / "c.pcd"), *model, "--out", str(out), *options], out)
+COMMANDS = {
+    # command: (its arguments before the options, {where} filled in; the output; its options)
+    "detect": (
+        ["detect", "{folder}/c.pcd", "--model", "{folder}/m.json", "--out", "{out}"],
+        "r.jsonl",
+        ["--every", "--start", "--end", "--workers", "--seed", "--min-table-area",
+         "--colour-tolerance"],
+    ),
+    "where": (
+        ["where", "{bundle}", "--scene-id", "{scene}", "--model", "{folder}/m.json",
+         "--class", "Mug", "--json", "{out}"],
+        "w.json",
+        ["--resolution", "--class"],
+    ),
+    "evaluate": (
+        ["evaluate", "{bundle}", "--model", "paper", "--json", "{out}"],
+        "e.json",
+        ["--workers", "--min-count", "--seed", "--unknown-quantile", "--noise"],
+    ),
+    "study": (
+        ["study", "{bundle}", "--model", "paper", "--out", "{out}"],
+        "study",
+        ["--desks", "--noise", "--workers", "--seed"],
+    ),
+    "learn": (
+        ["learn", "{bundle}", "--out", "{out}"],
+        "kb.json",
+        ["--top", "--min-count", "--smoothing", "--denominator"],
+    ),
+}  # fmt: skip
 
 
-@OPTIONS
-@given(_pairs(["--resolution", "--class"]))
-def test_where_options(inputs, options):
-    folder, bundle, scene_id = inputs
-    out = folder / "w.json"
-    given = ["where", str(bundle), "--scene-id", scene_id, "--model", str(folder / "m.json")]
-    _ends_well([*given, "--class", "Mug", "--json", str(out), *options], out)
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_every_option_value_ends_in_a_result_or_a_refusal(inputs, command):
+    folder, bundle, scene = inputs
+    words, output, names = COMMANDS[command]
+    out = folder / output
+    fill = {"folder": folder, "bundle": bundle, "scene": scene, "out": out}
+    arguments = [word.format(**fill) for word in words]
 
+    @OPTIONS
+    @given(_pairs(names))
+    def run(options: list[str]) -> None:
+        _ends_well([*arguments, *options], out)
 
-@OPTIONS
-@given(_pairs(["--workers", "--min-count", "--seed", "--unknown-quantile", "--noise"]))
-def test_evaluate_options(inputs, options):
-    folder, bundle, _ = inputs
-    out = folder / "e.json"
-    _ends_well(["evaluate", str(bundle), "--model", "paper", "--json", str(out), *options], out)
-
-
-@OPTIONS
-@given(_pairs(["--desks", "--noise", "--workers", "--seed"]))
-def test_study_options(inputs, options):
-    folder, bundle, _ = inputs
-    out = folder / "study"
-    _ends_well(["study", str(bundle), "--model", "paper", "--out", str(out), *options], out)
-
-
-@OPTIONS
-@given(_pairs(["--top", "--min-count", "--smoothing", "--denominator"]))
-def test_learn_options(inputs, options):
-    folder, bundle, _ = inputs
-    out = folder / "kb.json"
-    _ends_well(["learn", str(bundle), "--out", str(out), *options], out)
+    run()

@@ -40,17 +40,23 @@ def bounded_bz2(data: bytes, limit: int | None = None) -> bytes:
     ------
     ExpansionError
     """
+    return _every_stream(data, limit, bz2.BZ2Decompressor, "the end-of-stream marker")
+
+
+def _every_stream(data: bytes, limit: int | None, make: Callable[[], Any], end: str) -> bytes:
+    """Decompress the streams (frames) of ``data`` one after another, each by a decompressor
+    ``make()`` gives, stopping as soon as more than ``limit`` bytes came out."""
     limit = MAX_CHUNK_BYTES if limit is None else limit
     parts, total = [], 0
     while data:
-        decompressor = bz2.BZ2Decompressor()
+        decompressor = make()
         part = decompressor.decompress(data, max_length=limit - total + 1)
         total += len(part)
         parts.append(part)
         if total > limit or not (decompressor.eof or decompressor.needs_input):
             raise ExpansionError(_too_large(limit))
         if not decompressor.eof:
-            raise ValueError("compressed data ended before the end-of-stream marker")
+            raise ValueError(f"compressed data ended before {end}")
         data = decompressor.unused_data
     return b"".join(parts)
 
@@ -79,20 +85,7 @@ def bounded_zstd(data: bytes, limit: int | None = None) -> bytes:
     ------
     ExpansionError
     """
-    zstd = _zstd()
-    limit = MAX_CHUNK_BYTES if limit is None else limit
-    parts, total = [], 0
-    while data:
-        decompressor = zstd.ZstdDecompressor()
-        part = decompressor.decompress(data, max_length=limit - total + 1)
-        total += len(part)
-        parts.append(part)
-        if total > limit or not (decompressor.eof or decompressor.needs_input):
-            raise ExpansionError(_too_large(limit))
-        if not decompressor.eof:
-            raise ValueError("compressed data ended inside a frame")
-        data = decompressor.unused_data
-    return b"".join(parts)
+    return _every_stream(data, limit, _zstd().ZstdDecompressor, "the end of a frame")
 
 
 class _BoundedStream:
