@@ -136,7 +136,7 @@ def _end_with(parent: int) -> None:
 
 def _stop(pool: ProcessPoolExecutor) -> None:
     """Stop a pool now: queued work cancelled, running workers ended (not waited for)."""
-    processes = list(getattr(pool, "_processes", {}).values())  # not public; None if renamed
+    processes = list(getattr(pool, "_processes", {}).values())  # not public: none to end if renamed
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         if process.is_alive():

@@ -69,9 +69,7 @@ class Frame:
         return frame_key(self.source, self.topic, self.frame)
 
 
-def frame_key(
-    source: str, topic: str | None, frame: int | None
-) -> tuple[str, str | None, int | None]:
+def frame_key(source: str, topic: str | None, frame: int | None) -> FrameKey:
     """A frame's identity for ``--resume``: ``./a.pcd``, ``a.pcd`` and its absolute path, or
     a link to it, are one source."""
     return (os.path.realpath(source), topic, frame)
