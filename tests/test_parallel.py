@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import socket
+import subprocess
+import sys
 import threading
 import time
 
@@ -49,16 +52,29 @@ def _peer(answer: bytes | None) -> tuple[str, threading.Event]:
 
 
 @pytest.mark.parametrize("answer", [b"\xff" * 4096, None], ids=["junk", "silent"])
-def test_a_scheduler_that_is_not_one_is_named_within_the_timeout(monkeypatch, answer):
-    monkeypatch.setattr(parallel, "DASK_TIMEOUT", 2.0)
+def test_a_scheduler_that_is_not_one_is_named_within_the_timeout(tmp_path, answer):
+    """Run as a user runs it, in a process of its own: a client that never got an answer
+    leaves distributed's threads waiting in the process that tried."""
+    from conftest import synthetic_desks
+    from test_evaluation import write_bundle
+
+    bundle = write_bundle(tmp_path / "b.json", synthetic_desks(3, 1))
     address, done = _peer(answer)
     began = time.perf_counter()
     try:
-        with pytest.raises(ValueError, match=f"cannot talk to the Dask scheduler {address}"):
-            list(map_ordered(_double, [1, 2], _no_state, 1, scheduler=address))
+        run = subprocess.run(
+            [sys.executable, "-m", "pqsr", "evaluate", str(bundle), "--scheduler", address],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={**os.environ, "PQSR_DASK_TIMEOUT": "2"},
+        )
     finally:
         done.set()
-    assert time.perf_counter() - began < 30  # not a hang
+    assert run.returncode == 2, run.stderr
+    assert f"error: cannot talk to the Dask scheduler {address} within 2 s" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr  # and no log of distributed
+    assert time.perf_counter() - began < 60  # not a hang
 
 
 def test_a_scheduler_without_workers_is_named(monkeypatch):

@@ -178,49 +178,51 @@ def _connect(scheduler: str) -> Any:
     """A Dask client of ``scheduler``, within :data:`DASK_TIMEOUT`; whatever the peer does
     (no answer, junk, an unknown address), one error naming it.
 
+    The scheduler is first asked who it is on a connection of its own, every step under
+    one deadline; only one that answers as a Dask scheduler gets a client. (A client made
+    for a peer that never answers waits whatever its timeouts, and one that failed prints
+    its own traceback when it is collected.)
+
     Raises
     ------
     ValueError
     """
+    import asyncio
     import logging
 
-    import dask
     from distributed import Client
+    from distributed.comm import connect
 
-    seconds = f"{DASK_TIMEOUT:g}s"
+    async def identity() -> Any:
+        comm = await connect(scheduler, timeout=DASK_TIMEOUT)
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            comm.abort()
+
     quiet = logging.getLogger("distributed")
     level = quiet.level
     quiet.setLevel(logging.CRITICAL)  # its log of a failed connection is the error below
-    made: dict[str, Any] = {}
-
-    def make() -> None:
-        try:
-            with dask.config.set({"distributed.comm.timeouts.connect": seconds}):
-                made["client"] = Client(scheduler, timeout=DASK_TIMEOUT, set_as_default=False)
-        except BaseException as error:  # OSError, TimeoutError, a protocol error, MemoryError
-            made["error"] = error
-
-    # In a thread of its own, waited for at most the timeout and a little: a peer that
-    # accepts and never answers keeps distributed's handshake waiting whatever its timeouts.
-    trying = threading.Thread(target=make, daemon=True)
     try:
-        trying.start()
-        trying.join(DASK_TIMEOUT + 2)
+        answer = asyncio.run(asyncio.wait_for(identity(), DASK_TIMEOUT))
+        if not (isinstance(answer, dict) and answer.get("type") == "Scheduler"):
+            raise ValueError(f"it answers as {str(answer)[:80]!r}, not as a Dask scheduler")
+        return Client(scheduler, timeout=DASK_TIMEOUT, set_as_default=False)
+    except Exception as error:  # OSError, TimeoutError, a protocol error, MemoryError on junk
+        problem = (
+            "no answer"
+            if isinstance(error, TimeoutError)
+            else f"{type(error).__name__}: {error}"
+            if str(error)
+            else type(error).__name__
+        )
+        raise ValueError(
+            f"cannot talk to the Dask scheduler {scheduler} within {DASK_TIMEOUT:g} s "
+            f"({problem[:200]})"
+        ) from None
     finally:
         quiet.setLevel(level)
-    if "client" in made:
-        return made["client"]
-    error = made.get("error")
-    problem = (
-        "no answer"
-        if error is None
-        else f"{type(error).__name__}: {error}"
-        if str(error)
-        else type(error).__name__
-    )
-    raise ValueError(
-        f"cannot talk to the Dask scheduler {scheduler} within {DASK_TIMEOUT:g} s ({problem[:200]})"
-    )
 
 
 def _on_dask(
