@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from .checks import not_negative
 from .common import (
     PAPER,
     ClassMapOption,
@@ -18,7 +19,6 @@ from .common import (
     class_map_of,
     console,
     names,
-    not_negative,
     one_scene,
     outputs,
     say,
