@@ -363,6 +363,7 @@ def test_behind_a_detector_joint_labelling_labels_each_scene_at_once(observation
         [model.label_jointly(o.scene, detector(o, 3))[1][o.scored] for o in held]
     )
     np.testing.assert_allclose(jointly.after, expected)
+    assert not np.allclose(jointly.after, alone.after)  # the flag is not ignored
     np.testing.assert_allclose(
         alone.after,
         np.concatenate([model.rerank(o.scene, detector(o, 3))[o.scored] for o in held]),

@@ -71,27 +71,13 @@ def study(
 
     models = check_model_names(model)
     try:
-        counts = [int(v) for v in ("1" if desks is None else desks).split(",") if v.strip()]
+        counts = None if desks is None else [int(v) for v in desks.split(",") if v.strip()]
         noises = [float(v) for v in noise.split(",") if v.strip()]
     except ValueError:
         raise ValueError(
             "--desks takes whole numbers and --noise numbers, comma-separated"
         ) from None
-    if not counts or min(counts) < 1:
-        raise ValueError(f"--desks: needs numbers of desks of 1 or more; got {desks!r}")
-    if not noises or not all(0 <= v < float("inf") for v in noises):
-        raise ValueError(f"--noise: needs finite noises of 0 m or more; got {noise!r}")
     pool = scenes_of(scenes, class_map)
-    from ..core.scene import scene_group
-
-    training = len({scene_group(s, group) for s in pool}) - 1  # each fold leaves one desk out
-    if desks is None:
-        counts = [c for c in (1, 2, 4, 8) if c < training] + [training]
-    if max(counts) > training:
-        raise ValueError(
-            f"--desks: {max(counts)} is more than the {training} training desks of a fold "
-            "(leave one desk out)"
-        )
     chosen = choose_classes(pool, class_choice(classes), min_count)
     result = model_study(
         pool, models, chosen, counts, noises, seed, group, workers, lambda s: tell(f"done: {s}")

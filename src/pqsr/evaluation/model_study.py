@@ -26,7 +26,9 @@ from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
 from ..perception.front_ends import BoxObserver
 from .runs import Fold, desk_folds, run_evaluation
 
-DESKS = (1, 2, 4, 8, 14)
+DESKS = (1, 2, 4, 8)
+"""The numbers of training desks tried by default, those a fold has fewer of, and then all
+it has (14 on the 15 KTH desks)."""
 NOISES = (0.005, 0.01, 0.02, 0.04)
 FIGURES = (
     "accuracy_before",
@@ -54,7 +56,7 @@ def model_study(
     scenes: Sequence[Scene],
     models: Sequence[str] = ("paper", "learned", "metric"),
     classes: Sequence[str] = PAPER_CLASSES,
-    desks: Sequence[int] = DESKS,
+    desks: Sequence[int] | None = None,
     noises: Sequence[float] = NOISES,
     seed: int = 0,
     pattern: str = DEFAULT_GROUP,
@@ -69,12 +71,20 @@ def model_study(
         ``desks``: for each ``n`` (as a string), each model's :data:`FIGURES`; ``noise``: the
         same for each noise; ``models``, ``classes``, ``n_desks`` (in the data), ``seed``.
     """
-    if any(type(n) is not int or n < 1 for n in desks):
-        raise ValueError(f"training desks must be whole numbers >= 1; got {list(desks)}")
-    if any(not (np.isfinite(s) and 0 <= s <= 1) for s in noises):
-        raise ValueError(f"noise must be in [0, 1] m; got {list(noises)}")
+    if desks is not None and (not desks or any(type(n) is not int or n < 1 for n in desks)):
+        raise ValueError(f"--desks: needs numbers of desks of 1 or more; got {list(desks)}")
+    if not noises or any(not (np.isfinite(s) and 0 <= s <= 1) for s in noises):
+        raise ValueError(f"--noise: needs finite noises of 0 m or more, to 1 m; got {list(noises)}")
     folds = desk_folds(scenes, pattern)
     n_desks = len(folds)
+    training = n_desks - 1  # each fold leaves one desk out
+    if desks is None:
+        desks = [n for n in DESKS if n < training] + [training]
+    if max(desks) > training:
+        raise ValueError(
+            f"--desks: {max(desks)} is more than the {training} training desks of a fold "
+            "(leave one desk out)"
+        )
 
     def figures(chosen: Sequence[Fold], noise: float) -> dict[str, Any]:
         observer = BoxObserver(tuple(classes), noise=noise, seed=seed, group_pattern=pattern)
@@ -83,8 +93,6 @@ def model_study(
 
     by_desks = {}
     for n in desks:
-        if n > n_desks - 1:
-            continue
         by_desks[str(n)] = figures([fewer_desks(f, n, seed, pattern) for f in folds], DEFAULT_NOISE)
         if progress is not None:
             progress(f"{n} training desks")

@@ -95,11 +95,20 @@ class _BoundedStream:
         self._stream, self._limit, self._read = stream, limit, 0
 
     def read(self, size: int = -1) -> bytes:
-        chunk = self._stream.read(size if size >= 0 else 1 << 20)
-        self._read += len(chunk)
-        if self._read > self._limit:
-            raise ExpansionError(_too_large(self._limit))
-        return chunk
+        """Up to ``size`` bytes (all, for -1), taken 1 MiB at a time: reading to the end is
+        never one allocation of the bound's size."""
+        parts = []
+        while size < 0 or size > 0:
+            step = 1 << 20 if size < 0 else min(size, 1 << 20)
+            part = self._stream.read(step)
+            self._read += len(part)
+            if self._read > self._limit:
+                raise ExpansionError(_too_large(self._limit))
+            if not part:
+                break
+            parts.append(part)
+            size -= 0 if size < 0 else len(part)
+        return b"".join(parts)
 
     def __enter__(self) -> _BoundedStream:
         return self

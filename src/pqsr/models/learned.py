@@ -63,6 +63,7 @@ from ..context.robust import (
 from ..context.trees import BoostedTrees
 from ..core.params import Constraint, Grid, Interval, Options
 from ..core.scene import Scene
+from ..errors import some_of
 from ..perception.classifier import PERCEPTIONS, FeatureClassifier
 from ..perception.front_ends import Observation
 from ..relations.fields import (
@@ -511,7 +512,7 @@ class LearnedModel(SceneModel):
         if target not in classes or classes.index(target) not in rows:
             raise ValueError(f"the model never saw a {target}")
         if reference not in classes:
-            raise ValueError(f"unknown class {reference!r}; known: {', '.join(classes)}")
+            raise ValueError(f"unknown class {reference!r}; known: {some_of(classes, 20)}")
         relative = coef[rows[classes.index(target)]] - coef.mean(axis=0)
         relations = [relation] if relation is not None else list(RELATION_NAMES)
         extents, elevation = self.knowledge_.typical_box(reference)

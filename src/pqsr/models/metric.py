@@ -44,6 +44,7 @@ from ..context.joint import conditionals, label_scene, symmetric
 from ..core.params import Constraint, Grid, Interval, Options
 from ..core.params import is_number as _number
 from ..core.scene import Scene
+from ..errors import some_of
 from ..perception.classifier import PERCEPTIONS, FeatureClassifier
 from ..perception.front_ends import Observation
 from ..relations.fields import FieldGrid, grid_targets
@@ -520,7 +521,7 @@ class MetricModel(SceneModel):
             raise ValueError("the metric model's fields are of one target class; give target")
         for name in (reference, target):
             if name not in self.classes_:
-                raise ValueError(f"unknown class {name!r}; known: {', '.join(self.classes_)}")
+                raise ValueError(f"unknown class {name!r}; known: {some_of(self.classes_, 20)}")
         pair = (self.classes_.index(reference), self.classes_.index(target))
         if pair not in self.pairs_:
             raise ValueError(f"the model has no mixture of a {target} around a {reference}")

@@ -57,7 +57,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from .._version import __version__
 from ..core.params import is_number as _number
-from ..errors import KnowledgeFileError
+from ..errors import KnowledgeFileError, some_of
 from ..io.atomic import write_text_atomic
 from ..io.files import check_header, read_json
 
@@ -442,7 +442,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
         missing = [c for c in known if c not in classes]
         if missing:
             raise ValueError(
-                f"classes {', '.join(missing)} of the perception model are not among "
+                f"classes {some_of(missing)} of the perception model are not among "
                 f"{', '.join(map(str, classes))}"
             )
         P = self.predict_proba(X)

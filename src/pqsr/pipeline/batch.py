@@ -265,15 +265,25 @@ def written_keys(path: Path, run: str) -> set[FrameKey]:
         For a file that is not a results file, or whose lines another model or other
         settings made (appending to it would mix two runs in one file).
     """
+    return _read_results(path, run)[0]
+
+
+def _read_results(path: Path, run: str) -> tuple[set[FrameKey], int, bytes | None]:
+    """What :func:`written_keys` gives, with the offset just past the file's last newline
+    and, when the file does not end in one, its last line if that line is cut short (None
+    when that line is whole, or there is none)."""
     keys = set()
+    end, cut = 0, None
     with open(path, "rb") as stream:
         for number, line in enumerate(stream, start=1):
+            whole = line.endswith(b"\n")
             try:
                 entry = json.loads(line)
                 key = frame_key(entry["source"], entry.get("topic"), entry["frame"])
             except (ValueError, KeyError, TypeError):
-                if not line.endswith(b"\n"):
-                    break  # the cut-off last line of an interrupted run
+                if not whole:
+                    cut = line  # the cut-off last line of an interrupted run
+                    break
                 raise DataFileError(path, "not a pqsr detect results file (JSON lines)") from None
             written = entry.get("run")
             if written != run:
@@ -284,7 +294,9 @@ def written_keys(path: Path, run: str) -> set[FrameKey]:
                     f"this is run {run}); give another --out",
                 )
             keys.add(key)
-    return keys
+            if whole:
+                end += len(line)
+    return keys, end, cut
 
 
 def detect_many(
@@ -351,8 +363,8 @@ def detect_many(
         if resume and regular and out.exists():
             # Held for the whole run: a second writer is refused, not interleaved.
             stream = closing.enter_context(_locked_for_appending(out))
-            done_before = written_keys(out, run)
-            _complete_last_line(out)
+            done_before, end, cut = _read_results(out, run)
+            _end_on_a_whole_line(out, end, cut)
         elif not regular:
             # A stream (a FIFO, a device) is opened now: one with no reader is refused before
             # any work. A new file is made with the first result, so a run that labels no
@@ -436,37 +448,23 @@ def _new_results_file(path: Path) -> TextIO:
     return stream
 
 
-def _complete_last_line(path: Path) -> None:
-    """End a results file on a whole line before appending to it.
+def _end_on_a_whole_line(path: Path, end: int, cut: bytes | None) -> None:
+    """End a results file on a whole line before appending to it (see :func:`_read_results`).
 
-    A last line without its newline that is a whole JSON line (a file edited by hand, or cut
-    just before its newline) gets the newline; one that does not parse (a run killed while
-    writing it) is dropped, with a warning saying how many bytes, and only that line.
+    A last line without its newline that is a whole results line (a file edited by hand, or
+    cut just before its newline) gets the newline; one cut short (a run killed while writing
+    it) is dropped, with a warning saying how many bytes, and only that line.
     """
     with open(path, "rb+") as stream:
         size = stream.seek(0, os.SEEK_END)
-        step = min(size, 1 << 20)
-        while True:  # the last newline, read backwards a block at a time
-            stream.seek(size - step)
-            tail = stream.read(step)
-            cut = tail.rfind(b"\n")
-            if cut >= 0 or step == size:
-                break
-            step = min(size, 2 * step)
-        start = size - step + cut + 1
-        if start == size:
+        if size == end:
             return
-        stream.seek(start)
-        last = stream.read()
-        try:
-            json.loads(last)
-        except ValueError:
-            stream.truncate(start)
-            warnings.warn(
-                f"{path}: dropped its last line, cut short by an interrupted run "
-                f"({len(last):,} bytes)",
-                PqsrWarning,
-                stacklevel=3,
-            )
+        if cut is None:
+            stream.write(b"\n")
             return
-        stream.write(b"\n")
+        stream.truncate(end)
+    warnings.warn(
+        f"{path}: dropped its last line, cut short by an interrupted run ({len(cut):,} bytes)",
+        PqsrWarning,
+        stacklevel=3,
+    )

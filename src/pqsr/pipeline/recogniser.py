@@ -20,7 +20,7 @@ import numpy as np
 from sklearn.base import clone
 
 from ..core.scene import TABLE_CLASS
-from ..errors import DataFileError
+from ..errors import DataFileError, some_of
 from ..io.clouds import PointCloud, read_cloud
 from ..models.base import UNKNOWN, Recognition, SceneModel
 from ..models.files import load, load_model
@@ -95,7 +95,7 @@ def legacy_model(perception: FeatureClassifier, knowledge: SpatialKnowledge) -> 
     unknown = [str(c) for c in perception.classes_ if c not in knowledge.classes_]
     if unknown:
         raise ValueError(
-            f"the knowledge has no classes {', '.join(unknown)} that the perception knows"
+            f"the knowledge has no classes {some_of(unknown)} that the perception knows"
         )
     model = PaperModel(knowledge=clone(knowledge))
     # The model's perception numbers its classes by the model's class set; the file's names

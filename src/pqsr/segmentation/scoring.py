@@ -209,14 +209,10 @@ def _point_indices(values: object, path: str | Path, segment: int) -> np.ndarray
     ------
     DataFileError
     """
-    if not isinstance(values, list) or not all(type(v) is int for v in values):
-        shown = (
-            next((v for v in values if type(v) is not int), values)
-            if isinstance(values, list)
-            else values
-        )
+    wrong = [v for v in values if type(v) is not int] if isinstance(values, list) else [values]
+    if wrong:
         raise DataFileError(
-            path, f"segment {segment}: point indices must be whole numbers; got {shown!r}"
+            path, f"segment {segment}: point indices must be whole numbers; got {wrong[0]!r}"
         )
     return np.asarray(values, dtype=np.int64)
 

@@ -521,7 +521,7 @@ def annotation_scene(
         label = CLASS_MAP.get(name, name)
         pixels = None if frame is None else np.flatnonzero(frame.object_of == index)
         objects.append(SceneObject.from_yaw(object_id, label, centre, yaw, extents, pixels))
-    seen_from = camera if camera is not None or frame is None else frame.camera
+    seen_from = frame.camera if camera is None and frame is not None else camera
     if seen_from is None:
         raise ValueError("a scene without a frame needs the camera it is seen from")
     return Scene(scene_id, tuple(objects), seen_from.viewpoint)
@@ -539,14 +539,12 @@ def annotated_desks(n_scenes: int, seed: int, scenes_per_owner: int = 2) -> list
     if n_scenes < 1 or scenes_per_owner < 1:
         raise ValueError("n_scenes and scenes_per_owner must be at least 1")
     owners_rng = np.random.default_rng([seed, 2])
+    owners = [Owner.draw(owners_rng) for _ in range(-(-n_scenes // scenes_per_owner))]
     scenes: list[Scene] = []
-    owner = Owner.draw(owners_rng)
     for number in range(n_scenes):
         k, j = divmod(number, scenes_per_owner)
-        if j == 0 and number:
-            owner = Owner.draw(owners_rng)
         rng = np.random.default_rng([seed, 3, number])
-        desk = generate_desk(owner, rng)
+        desk = generate_desk(owners[k], rng)
         camera = place_camera(desk, rng)
         scenes.append(annotation_scene(desk, None, f"Annotated{k:03d}_Table_{j}", camera))
     return scenes
