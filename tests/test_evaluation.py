@@ -60,6 +60,7 @@ def test_context_changes_count_what_context_put_right_and_overruled_by_hand():
         "overruled": 1,
         "corrected_per_class": {"a": 1, "b": 0, "c": 1},
         "overruled_per_class": {"a": 1, "b": 0, "c": 0},
+        "errors_before_per_class": {"a": 1, "b": 0, "c": 1},  # objects 1 and 3
     }
     # The counts are the balance the accuracies show.
     assert accuracy(Y, after) - accuracy(Y, P) == pytest.approx((2 - 1) / 4)
@@ -373,7 +374,7 @@ def test_cli_evaluate_explicit_split_writes_json_and_report(tmp_path):
     document = json.loads(out.read_text())
     jsonschema.validate(document, evaluation_schema())
     assert document["split"]["kind"] == "explicit" and document["n_scenes"] == 2
-    assert {p.name for p in report.iterdir()} >= {"tables_learned.png", "scene.png"}
+    assert {p.name for p in report.iterdir()} >= {"tables_learned.png", "scene_1.png"}
 
 
 def test_cli_evaluate_writes_every_objects_answers(tmp_path):

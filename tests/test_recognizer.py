@@ -116,18 +116,28 @@ def test_detectors_by_hand(observations):
         make_detector("true:1.5", [])
 
 
-def test_calibration_never_does_worse_than_the_detector_on_its_data(observations, learned_on_nine):
-    model = copy.deepcopy(learned_on_nine)  # calibrate() changes it
+def test_calibration_never_does_worse_than_the_default_on_its_data(observations, learned_on_nine):
     held = observations[9:]
     detector = TrueClassDetector(0.6)  # always right, and under-states itself
+    scenes = [o.scene for o in held]
+    given = [detector(o) for o in held]
     labels = [np.where(o.scored, o.labels, -1) for o in held]
-    model.calibrate([o.scene for o in held], [detector(o) for o in held], labels)
+
+    def right(model):
+        return sum(
+            int(np.sum(np.argmax(model.rerank(s, P), axis=1)[y >= 0] == y[y >= 0]))
+            for s, P, y in zip(scenes, given, labels, strict=True)
+        )
+
+    default = right(learned_on_nine)
+    model = copy.deepcopy(learned_on_nine).calibrate(scenes, given, labels)
     calibration = model.calibration_
     assert calibration["log_loss"] <= calibration["log_loss_detector"]
-    assert calibration["tau"] > 1  # it learned to trust the detector more than it says
-    for item, y in zip(held, labels, strict=True):
-        after = model.rerank(item.scene, detector(item))
-        assert np.all(np.argmax(after, axis=1)[y >= 0] == y[y >= 0])
+    assert right(model) >= default  # never fewer right than the default on its data
+    # The same scenes twelve times over: where the default overrules this detector, the
+    # detector's lead is now evidence enough, and every answer is its own.
+    many = copy.deepcopy(learned_on_nine).calibrate(scenes * 12, given * 12, labels * 12)
+    assert right(many) == sum(int(np.sum(y >= 0)) for y in labels)
     with pytest.raises(ValueError, match="tau = 1 and beta = 0"):
         model.calibrate([held[0].scene], [detector(held[0])], [labels[0]], tau_grid=(2.0,))
 
@@ -235,7 +245,8 @@ def test_cli_train_rerank_calibrate_and_detect_with_either_model(tmp_path):
             ],
         )
         assert result.exit_code == 0, result.output
-        assert load_model(calibrated).calibration_["tau"] > 1
+        fitted = load_model(calibrated).calibration_
+        assert fitted["log_loss"] <= fitted["log_loss_detector"]  # surer than 0.6, rightly
         assert json.loads(calibrated.read_text())["sources"] == [str(bundle)]  # kept
     cloud, _ = desk_cloud()
     write_pcd(tmp_path / "desk.pcd", cloud)
@@ -368,3 +379,94 @@ def test_behind_a_detector_joint_labelling_labels_each_scene_at_once(observation
         alone.after,
         np.concatenate([model.rerank(o.scene, detector(o, 3))[o.scored] for o in held]),
     )
+
+
+@pytest.mark.parametrize("name", ["learned", "paper"])
+def test_perception_taken_from_other_data_keeps_the_context(tmp_path, observations, name):
+    """Context from many annotated desks, perception from few clouds, as real data comes."""
+    context_from = [BoxObserver(seed=5)(s) for s in synthetic_desks(5, 2, seed=3)]
+    model = make_model(name).fit(context_from)
+    scene = observations[0].scene
+    flat = np.full((len(scene), 6), 1 / 6)
+    knowledge = model.context_log_ratio(scene, flat)
+    model.take_perception_from(observations)
+    assert model.perception_is_separate()
+    figures = model.training_["perception_from"]
+    assert figures["n_scenes"] == len(observations)
+    assert figures["groups"] == sorted({o.group for o in observations})
+    assert model.training_["n_scenes"] == len(context_from)  # the context's data, kept
+    np.testing.assert_allclose(model.context_log_ratio(scene, flat), knowledge)
+    assert model.calibration_ is not None  # to the new perception, desk by desk out of it
+    assert figures["uniform"] >= model._default_uniform()
+    item = observations[5]
+    result = model.recognise(item)
+    np.testing.assert_allclose(result.before, model.perceive(item))
+    np.testing.assert_allclose(result.after, model.rerank(item.scene, result.before))
+    path = tmp_path / "m.json"
+    save_model(model, path)
+    loaded = load_model(path)
+    assert loaded.perception_is_separate()
+    np.testing.assert_allclose(loaded.recognise(item).after, result.after)
+    with pytest.raises(ValueError, match="model's classes"):
+        make_model(name).fit(context_from).take_perception_from(
+            [BoxObserver(classes=("Table", "Mug"))(s) for s in synthetic_desks(2, 1)]
+        )
+
+
+def test_evaluation_can_take_context_from_other_scenes():
+    scenes = synthetic_desks(4, 2)
+    context_from = [BoxObserver(seed=1)(s) for s in synthetic_desks(6, 2, seed=8)]
+    results = run_evaluation(
+        desk_folds(scenes)[:2], BoxObserver(), ["paper"], context_from=context_from
+    )
+    report = results["paper"][0]
+    assert report["context_from"] == {"n_scenes": 12, "n_groups": 6}
+    assert report["folds"][0]["accuracy_before"] > 0.5
+    with pytest.raises(ValueError, match="takes the context from the training scenes"):
+        run_evaluation(
+            desk_folds(scenes),
+            BoxObserver(),
+            ["paper"],
+            detector="true:0.8",
+            calibrate=True,
+            context_from=context_from,
+        )
+
+
+def test_many_desks_share_a_bounded_number_of_inner_perceptions(monkeypatch, observations):
+    import pqsr.models.base as base
+
+    monkeypatch.setattr(base, "INNER_FOLDS", 3)
+    many = [BoxObserver()(s) for s in synthetic_desks(7, 1, seed=2)]
+    fitted_without: list[set[str]] = []
+
+    def make(items):
+        fitted_without.append({o.group for o in many} - {o.group for o in items})
+        return len(fitted_without) - 1
+
+    inner = make_model("paper")._inner_perceptions(many, make)
+    assert len(fitted_without) == 3
+    assert sorted(inner) == sorted({o.group for o in many})
+    for group, index in inner.items():
+        assert group in fitted_without[index]  # every desk perceived by one fitted without it
+
+
+def test_the_uniform_share_mixed_into_a_perception_fitted_apart():
+    from types import SimpleNamespace
+
+    from pqsr.models.base import UNIFORM_GRID, _uniform_share_for
+
+    def item(labels):
+        return SimpleNamespace(scored=np.ones(len(labels), bool), labels=np.array(labels))
+
+    sure = [np.array([[1.0, 0.0], [0.0, 1.0]])]
+    # Both right and certain: any uniform share only costs, so the floor.
+    assert _uniform_share_for(sure, [item([0, 1])], 0.01) == 0.01
+    # One certain and wrong: log((1 - u) + u / 2) + log(u / 2) grows with u up to the grid's end.
+    assert _uniform_share_for(sure, [item([0, 0])], 0.01) == max(UNIFORM_GRID)
+    # Nine right, one wrong, at 0.95: -[9 log(0.95 (1 - u) + u / 2) + log(0.05 (1 - u) + u / 2)]
+    # / 10 is 0.3302, 0.3252 and 0.3324 at u = 0.05, 0.1 and 0.2: least at 0.1.
+    P = [np.tile([0.95, 0.05], (10, 1))]
+    assert _uniform_share_for(P, [item([0] * 9 + [1])], 0.01) == 0.1
+    assert _uniform_share_for(P, [item([0] * 9 + [1])], 0.2) == 0.2  # never below the floor
+    assert _uniform_share_for([], [], 0.03) == 0.03

@@ -156,7 +156,7 @@ def study_detectors(
     """Context behind simulated detectors, leave one desk out: each alone, re-ranked, calibrated.
 
     Accuracy and log-loss of each detector alone, re-ranked by each model's context, and
-    re-ranked after calibrating to it on half the training desks.
+    re-ranked after calibrating to it on the training desks, cross-fitted.
     """
     outputs([json_out], [*scenes, class_map])
     from rich.progress import Progress

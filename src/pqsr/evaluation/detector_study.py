@@ -4,10 +4,11 @@ detector it sits behind?
 On leave-one-desk-out folds, every model is fitted once per fold; then, for every simulated
 detector of the family (:mod:`pqsr.evaluation.simulated_detectors`), the detector's
 distributions of the held-out desk are re-ranked by the model's context
-(:meth:`pqsr.models.base.SceneModel.rerank`), uncalibrated and calibrated. The calibration is
-made as a user would make it (:func:`pqsr.evaluation.runs.calibrate_on_held_out_desks`): a
-model fitted on half the fold's training desks, calibrated to the detector on the other half;
-that half-desk model is fitted once per fold and model, and calibrated anew for each detector.
+(:meth:`pqsr.models.base.SceneModel.rerank`), uncalibrated and calibrated. The fold's model is
+calibrated to each detector on its own training desks, cross-fitted
+(:func:`pqsr.evaluation.runs.calibrate_cross_fitted`): each desk's context from a model
+fitted on the half of the desks without it. The two half-desk models are fitted once per fold
+and model; the calibration is made anew for each detector.
 
 Every figure is pooled over the held-out desks: accuracy and log-loss of the detector alone
 ("before") and re-ranked ("after").
@@ -21,16 +22,14 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from ..core.parallel import map_ordered
-from ..models.base import SceneModel
 from ..models.registry import make_model
 from ..perception.front_ends import Observation, Observer
 from .runs import (
     Fold,
     Predictions,
-    calibration_split,
+    calibrate_cross_fitted,
+    calibration_halves,
     observe_once,
     predict_fold,
     summarise,
@@ -76,18 +75,6 @@ class StudyJob:
     jointly: bool
 
 
-def _half_desk_model(
-    name: str, train: Sequence[Observation], params: Mapping[str, Any]
-) -> tuple[SceneModel | None, list[Observation]]:
-    """The model :func:`pqsr.evaluation.runs.calibrate_on_held_out_desks` calibrates, and the
-    scenes it is calibrated on (:func:`pqsr.evaluation.runs.calibration_split`)."""
-    split = calibration_split(train)
-    if split is None:
-        return None, []
-    fit_on, held = split
-    return make_model(name, **params).fit(fit_on), held
-
-
 def _no_state() -> None:
     return None
 
@@ -104,7 +91,7 @@ def study_fold(_: None, job: StudyJob) -> dict[str, dict[str, dict[str, Predicti
     out: dict[str, dict[str, dict[str, Predictions]]] = {}
     for name in job.models:
         model = make_model(name, **job.params).fit(job.train)
-        half, held = _half_desk_model(name, job.train, job.params) if job.calibrate else (None, [])
+        halves = calibration_halves(name, job.train, job.params) if job.calibrate else []
         out[name] = {}
         for spec, detector in detectors.items():
             runs = {
@@ -112,14 +99,8 @@ def study_fold(_: None, job: StudyJob) -> dict[str, dict[str, dict[str, Predicti
                     model, job.test, job.n_classes, detector, job.seed, job.jointly
                 )
             }
-            if half is not None:
-                half.calibrate(  # sets only calibration_, anew for each detector
-                    [o.scene for o in held],
-                    [detector(o, job.seed) for o in held],
-                    [np.where(o.scored, o.labels, -1) for o in held],
-                )
-                calibrated = copy.copy(model)
-                calibrated.calibration_ = half.calibration_
+            calibrated = copy.copy(model)  # calibration_ is set on the copy, anew per detector
+            if calibrate_cross_fitted(calibrated, halves, detector, job.seed) is not None:
                 runs["calibrated"] = predict_fold(
                     calibrated, job.test, job.n_classes, detector, job.seed, job.jointly
                 )
@@ -151,7 +132,7 @@ def detector_study(
     detectors : sequence of str
         Detector specs (:func:`pqsr.evaluation.simulated_detectors.make_detector`).
     calibrate : bool
-        Also calibrate each model to each detector on half the training desks.
+        Also calibrate each model to each detector on its training desks, cross-fitted.
     seed : int
         Seeds the detectors' draws.
     model_params : mapping, optional

@@ -15,6 +15,7 @@ each scene is observed once and every model and fold sees the same observation.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -274,8 +275,9 @@ def context_changes(
     -------
     dict
         ``corrected`` (wrong before, right after) and ``overruled`` (right before, wrong
-        after), each a count of objects, and ``corrected_per_class`` and
-        ``overruled_per_class``, the same counted by true class.
+        after), each a count of objects; ``corrected_per_class`` and
+        ``overruled_per_class``, the same counted by true class, and
+        ``errors_before_per_class``, perception's errors by true class.
 
     Examples
     --------
@@ -299,6 +301,7 @@ def context_changes(
         "overruled": int(overruled.sum()),
         "corrected_per_class": per_class(corrected),
         "overruled_per_class": per_class(overruled),
+        "errors_before_per_class": per_class(~right_before),
     }
 
 
@@ -417,44 +420,64 @@ def predict_fold(
     return Predictions.pooled(parts, n_classes)
 
 
-def calibration_split(
-    train: Sequence[Observation],
-) -> tuple[list[Observation], list[Observation]] | None:
-    """How a user would calibrate: fit on half the training desks (every other one, sorted),
-    calibrate on the scored scenes of the other half; None with fewer than two desks."""
+def calibration_halves(
+    name: str, train: Sequence[Observation], model_params: Mapping[str, object] | None = None
+) -> list[tuple[SceneModel, list[Observation]]]:
+    """The two half-models of a cross-fitted calibration: model ``name`` fitted on every
+    other training desk (sorted) and on the rest, each paired with the scored observations
+    of the half it was not fitted on; empty with fewer than two desks."""
     desks = sorted({o.group for o in train})
     if len(desks) < 2:
-        return None
-    fit_on = set(desks[0::2])
-    held = [o for o in train if o.group not in fit_on and o.scored.any()]
-    return [o for o in train if o.group in fit_on], held
+        return []
+    halves = []
+    for fit_on in (set(desks[0::2]), set(desks[1::2])):
+        model = make_model(name, **(model_params or {})).fit(
+            [o for o in train if o.group in fit_on]
+        )
+        halves.append((model, [o for o in train if o.group not in fit_on and o.scored.any()]))
+    return halves
 
 
-def calibrate_on_held_out_desks(
-    name: str,
-    train: Sequence[Observation],
+def calibrate_cross_fitted(
+    model: SceneModel,
+    halves: Sequence[tuple[SceneModel, Sequence[Observation]]],
     detector: Detector,
     seed: int = 0,
-    model_params: Mapping[str, object] | None = None,
 ) -> dict[str, Any] | None:
-    """Calibration of model ``name`` to ``detector`` as a user would make it: a model fitted
-    on half of the training desks, calibrated on the other half (:func:`calibration_split`).
+    """Calibrate ``model`` to ``detector`` on its own training desks, cross-fitted.
+
+    A user calibrates on scenes the model was not trained on. Without such scenes, each
+    training desk's context is taken from a model fitted without it (``halves``,
+    :func:`calibration_halves`), so that the context calibrated is what the model says on a
+    new desk, and the uncalibrated default the choice must not fall below is ``model``'s own
+    (a model fitted on half the desks chooses a different weight of its own).
+
+    Parameters
+    ----------
+    model : SceneModel
+        Fitted on all of the training desks; ``calibration_`` is set in place.
+    halves : sequence of (SceneModel, sequence of Observation)
+        Each a model and the scored observations it was not fitted on.
+    detector : Detector
+    seed : int
+        Seeds the detector's draws.
 
     Returns
     -------
     dict or None
-        ``calibration_`` of that model; None with fewer than two training desks.
+        ``model.calibration_``; None (and ``model`` unchanged) without halves.
     """
-    split = calibration_split(train)
-    if split is None:
+    scenes, given, labels, context = [], [], [], []
+    for half, held in halves:
+        for o in held:
+            P = detector(o, seed)
+            scenes.append(o.scene)
+            given.append(P)
+            labels.append(np.where(o.scored, o.labels, -1))
+            context.append(half.context_log_ratio(o.scene, P))
+    if not scenes:
         return None
-    fit_on, held = split
-    model = make_model(name, **(model_params or {})).fit(fit_on)
-    model.calibrate(
-        [o.scene for o in held],
-        [detector(o, seed) for o in held],
-        [np.where(o.scored, o.labels, -1) for o in held],
-    )
+    model.calibrate(scenes, given, labels, context=context)
     return model.calibration_
 
 
@@ -519,6 +542,8 @@ class FoldJob:
     calibrate: bool
     seed: int
     n_classes: int
+    context_from: tuple[Observation, ...] = ()
+    fitted: Mapping[str, SceneModel] = field(default_factory=dict)
 
 
 def _no_state() -> None:
@@ -538,16 +563,32 @@ def evaluate_fold(
     simulated = None if job.detector is None else make_detector(job.detector, job.train)
     out = {}
     for name in job.models:
-        model = make_model(name, **job.params).fit(job.train)
+        if name in job.fitted:
+            model = copy.copy(job.fitted[name])  # calibration below must not reach the caller's
+        else:
+            model = fit_model(name, job.train, job.params, job.context_from)
         described = model.describe()
         if simulated is not None and job.calibrate:
-            model.calibration_ = calibrate_on_held_out_desks(
-                name, job.train, simulated, job.seed, job.params
-            )
-            described["calibration"] = model.calibration_
+            halves = calibration_halves(name, job.train, job.params)
+            described["calibration"] = calibrate_cross_fitted(model, halves, simulated, job.seed)
         predictions = predict_fold(model, job.test, job.n_classes, simulated, job.seed)
         out[name] = (predictions, report_predictions(predictions, classes), described)
     return out
+
+
+def fit_model(
+    name: str,
+    train: Sequence[Observation],
+    model_params: Mapping[str, object] | None = None,
+    context_from: Sequence[Observation] = (),
+) -> SceneModel:
+    """Model ``name`` fitted on ``train``; or, with ``context_from``, its context fitted on
+    those (many annotated desks, say) and its perception on ``train``
+    (:meth:`pqsr.models.base.SceneModel.take_perception_from`)."""
+    model = make_model(name, **(model_params or {}))
+    if not context_from:
+        return model.fit(train)
+    return model.fit(context_from).take_perception_from(train)
 
 
 def fit_on_all_training(
@@ -555,10 +596,11 @@ def fit_on_all_training(
     observer: Observer,
     models: Sequence[str],
     model_params: Mapping[str, object] | None = None,
+    context_from: Sequence[Observation] = (),
 ) -> dict[str, SceneModel]:
     """Each model fitted once on every training scene of the evaluation (the union of the
     folds' training sets, in order of first appearance): the models a report draws, since a
-    fold's own model saw only part of the data.
+    fold's own model saw only part of the data. ``context_from`` as :func:`fit_model`.
 
     Returns
     -------
@@ -566,8 +608,7 @@ def fit_on_all_training(
     """
     training = {s.id: s for fold in folds for s in fold.train}
     items = [observer(s) for s in training.values()]
-    params = dict(model_params or {})
-    return {name: make_model(name, **params).fit(items) for name in models}
+    return {name: fit_model(name, items, model_params, context_from) for name in models}
 
 
 def observe_once(observer: Observer) -> Callable[[Sequence[Scene]], list[Observation]]:
@@ -595,6 +636,8 @@ def run_evaluation(
     model_params: Mapping[str, object] | None = None,
     workers: int = 1,
     scheduler: str | None = None,
+    context_from: Sequence[Observation] = (),
+    fitted: Mapping[str, SceneModel] | None = None,
 ) -> dict[str, tuple[dict[str, Any], Predictions]]:
     """Fit and evaluate each model on every fold; report each fold and the pool.
 
@@ -616,21 +659,28 @@ def run_evaluation(
         A simulated external detector (:func:`pqsr.evaluation.simulated_detectors.make_detector`)
         whose distributions each model re-ranks instead of its own perception's.
     calibrate : bool
-        With a detector: calibrate each model to it on held-out training desks first
-        (:func:`calibrate_on_held_out_desks`).
+        With a detector: calibrate each model to it on its training desks first, cross-fitted
+        (:func:`calibrate_cross_fitted`).
     seed : int
         Seeds the detector's draws.
     model_params : mapping, optional
         Hyper-parameters every model is made with (``unknown_quantile``, say).
     workers, scheduler
         Where the folds run.
+    context_from : sequence of Observation
+        When given, every fold's models learn their context from these (many annotated
+        desks, say) and their perception from the fold's training scenes (:func:`fit_model`).
+    fitted : mapping of model name to SceneModel, optional
+        With a single fold: models already fitted on its training scenes (by
+        :func:`fit_on_all_training`, say), evaluated as they are rather than fitted again.
 
     Returns
     -------
     dict of model name to (report, pooled predictions)
         ``report`` holds the pooled figures at the top level (see :func:`report_predictions`),
         ``folds`` with each fold's figures and scenes, ``spread`` with the mean and standard
-        deviation of the per-fold figures, ``model`` and ``settings`` (the front end's).
+        deviation of the per-fold figures, ``model`` and ``settings`` (the front end's), and
+        with ``context_from``, ``context_from`` (its scenes and desks).
     """
     if not folds:
         raise ValueError("no folds to evaluate")
@@ -646,6 +696,10 @@ def run_evaluation(
     description: dict[str, dict[str, Any]] = {}
     if calibrate and detector is None:
         raise ValueError("calibration needs a --detector to calibrate to")
+    if calibrate and context_from:
+        raise ValueError("calibration to a detector takes the context from the training scenes")
+    if fitted and len(folds) != 1:
+        raise ValueError("models fitted beforehand stand for a single fold's")
     # Observed here, once a scene; the folds then run anywhere (pqsr.core.parallel), in order.
     jobs = (
         FoldJob(
@@ -658,6 +712,8 @@ def run_evaluation(
             calibrate,
             seed,
             len(classes),
+            tuple(context_from),
+            dict(fitted or {}),
         )
         for fold in folds
     )
@@ -695,5 +751,10 @@ def run_evaluation(
         report["settings"] = observer.describe()
         if detector is not None:
             report["detector"] = {"spec": detector, "calibrated": calibrate, "seed": seed}
+        if context_from:
+            report["context_from"] = {
+                "n_scenes": len(context_from),
+                "n_groups": len({o.group for o in context_from}),
+            }
         results[name] = (report, pooled)
     return results

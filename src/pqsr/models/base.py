@@ -17,13 +17,14 @@ Re-ranking any detector's distributions (:meth:`SceneModel.rerank`)
     (:func:`pqsr.context.robust.keep_ruled_out_below`).
 Calibration to a detector (:meth:`SceneModel.calibrate`)
     On held-out scenes with a detector's outputs and the true classes, ``(tau, beta)`` are
-    chosen from a grid: the smallest log-loss among the pairs that get at least as many
-    objects right as the detector alone and as the uncalibrated default. ``(1, 0)``, the
-    detector alone, and the default are candidates, so on the calibration data calibrated
-    re-ranking is never worse than the detector in either sense, and never worse than the
-    default where the default does not lose objects the detector had right. A
-    detector whose confidences are not probabilities (always right at 0.6, say) gets a large
-    ``tau``.
+    chosen from a grid (:func:`pqsr.context.calibration.choose_weights`): the smallest
+    log-loss among the pairs that answer as the uncalibrated default does, and those that
+    answer otherwise (the detector alone among them) and beat it clearly. On the calibration
+    data calibrated re-ranking never gets fewer objects right than the default. A detector
+    whose confidences are not probabilities (always right at 0.6, say) gets a large ``tau``.
+Perception from other data (:meth:`SceneModel.take_perception_from`)
+    Context learned from many annotated desks, perception from the segments of few clouds;
+    the model then re-ranks its own perception as any detector's, calibrated to it.
 Unknown (:meth:`SceneModel.unknown`)
     An object whose features are unlikely under every class (its largest class-conditional
     log-density, :meth:`pqsr.perception.classifier.FeatureClassifier.log_likelihood`, below a
@@ -48,6 +49,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from .._version import __version__
+from ..context.calibration import BETA_GRID, TAU_GRID, choose_weights
 from ..context.joint import JOINT_METHODS
 from ..context.robust import keep_ruled_out_below
 from ..core.params import Constraint, Grid, InstanceOf, Interval, Options, validate_params
@@ -58,12 +60,16 @@ from ..perception.front_ends import Observation
 from ..relations.fields import FieldGrid
 from ..relations.qualitative import Boxes, RelationParams, weighted_relations
 from ..search.maps import SearchMap, TableGrid, search_map, table_grid
-from .fitting import class_set, normalised_log, softmax, training_set
+from .fitting import class_set, normalised_log, perceive_with, softmax, training_set
 
 FORMAT_NAME = "pqsr-model"
 FORMAT_VERSION = 2
-TAU_GRID = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0)
-BETA_GRID = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
+INNER_FOLDS = 15
+"""Most perceptions fitted without part of the training desks
+(:meth:`SceneModel._inner_perceptions`): one a desk up to this many desks, as in a
+leave-one-desk-out fold of the 15 KTH desks."""
+UNIFORM_GRID = (0.01, 0.02, 0.05, 0.1, 0.2, 0.3)
+"""Shares of a uniform distribution :meth:`SceneModel.take_perception_from` chooses among."""
 SEARCH_BLOCK = 4096
 """Cells scored at once by :meth:`SceneModel.where`."""
 UNKNOWN = "Unknown"
@@ -197,15 +203,26 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
     def _inner_perceptions(
         self, items: Sequence[Observation], make: Callable[[Sequence[Observation]], Any]
     ) -> dict[str, Any]:
-        """For each group (desk), a perception fitted without it (none with one group)."""
+        """For each group (desk), a perception fitted without it (none with one group).
+
+        Up to :data:`INNER_FOLDS` desks, one perception a desk; beyond, the desks (sorted) are
+        dealt into that many sets and each set's perception is fitted without the whole set,
+        so that hundreds of annotated desks cost as much as :data:`INNER_FOLDS` do.
+        """
         groups = sorted({o.group for o in items})
         if len(groups) < 2:
             return {}
+        sets = (
+            [groups[i::INNER_FOLDS] for i in range(INNER_FOLDS)]
+            if len(groups) > INNER_FOLDS
+            else [[g] for g in groups]
+        )
         out = {}
-        for held_out in groups:
-            inner = [o for o in items if o.group != held_out]
+        for held_out in sets:
+            inner = [o for o in items if o.group not in held_out]
             if any(o.scored.any() for o in inner):
-                out[held_out] = make(inner)
+                perception = make(inner)
+                out.update(dict.fromkeys(held_out, perception))
         return out
 
     def _fit_unknown(
@@ -224,6 +241,102 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             if self.unknown_quantile > 0
             else -np.inf
         )
+
+    # -- perception from other data ------------------------------------------------------
+
+    def _new_perception(self, items: Sequence[Observation]) -> FeatureClassifier:
+        """A perception of this model's kind fitted on ``items``: what :meth:`fit` fits."""
+        raise NotImplementedError(f"the {self.name} model cannot take its perception elsewhere")
+
+    def _default_uniform(self) -> float:
+        """The share of a uniform distribution the model mixes into perception (none)."""
+        return 0.0
+
+    def _uniform_share(self) -> float:
+        """The share of a uniform distribution mixed into perception: the model's own, or the
+        one :meth:`take_perception_from` chose for a perception fitted apart."""
+        fitted = getattr(self, "training_", {}).get("perception_from", {}).get("uniform")
+        return self._default_uniform() if fitted is None else float(fitted)
+
+    def perception_is_separate(self) -> bool:
+        """Whether perception was fitted on other data than the context
+        (:meth:`take_perception_from`); the model then re-ranks its own perception as any
+        detector's (:meth:`rerank`)."""
+        return "perception_from" in getattr(self, "training_", {})
+
+    def take_perception_from(self, items: Sequence[Observation]) -> SceneModel:
+        """Perception and the Unknown threshold fitted anew on ``items``; the context kept.
+
+        Real data comes as many desks annotated with boxes and few recorded as clouds: the
+        context learns from the many (:meth:`fit` on their box observations), perception from
+        the segments of the few. What the model's context learned of its *own* perception (the
+        learned model's stacked context) does not hold for the new one, so from now on every
+        object is re-ranked as any detector's distribution is (:meth:`rerank`), calibrated to
+        the new perception on ``items`` (:meth:`calibrate`), each desk of ``items`` perceived
+        by a perception fitted without it. The context was not fitted on ``items``: what it
+        says there is what it says on a new desk.
+
+        A perception fitted on few clouds is sure of itself where it has no ground to be (an
+        owner's mug unlike the three it saw), and a class it gives under 1 % is one context
+        may not raise (:func:`pqsr.context.robust.keep_ruled_out_below`). So the share of a
+        uniform distribution mixed into it is chosen on those desks too: the one of
+        :data:`UNIFORM_GRID` of least out-of-desk log-loss, never below the model's own.
+
+        Parameters
+        ----------
+        items : sequence of Observation
+            Of the model's classes; every one with the same features (a cloud front end's, say).
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        ValueError
+            Other classes than the model's, features that differ, or no scored object.
+        """
+        self._check_fitted()
+        if not items or any(tuple(o.classes) != self.classes_ for o in items):
+            raise ValueError(
+                "perception must be fitted on observations of the model's classes "
+                f"({some_of(self.classes_, 20)})"
+            )
+        names = tuple(items[0].feature_names)
+        if any(tuple(o.feature_names) != names for o in items):
+            raise ValueError("the observations for perception have different features")
+        _, y = training_set(items)
+        if not len(y):
+            raise ValueError("no labelled objects to fit perception on")
+        perception = self._new_perception(items)
+        inner = self._inner_perceptions(items, self._new_perception)
+        self.perception_, self.features_ = perception, names
+        self._fit_unknown(items, perception, inner)
+        counts = np.bincount(y, minlength=len(self.classes_))
+        self.training_ = {
+            **self.training_,
+            "perception_from": {
+                "n_scenes": len(items),
+                "n_objects": len(y),
+                "objects_per_class": {
+                    c: int(n) for c, n in zip(self.classes_, counts, strict=True)
+                },
+                "groups": sorted({o.group for o in items}),
+            },
+        }
+        self.calibration_ = None
+        held = [o for o in items if o.scored.any() and o.group in inner]
+        n = len(self.classes_)
+        alone = [perceive_with(inner[o.group], o.features, n) for o in held]
+        uniform = _uniform_share_for(alone, held, self._default_uniform())
+        self.training_["perception_from"]["uniform"] = uniform
+        if held:
+            self.calibrate(
+                [o.scene for o in held],
+                [(1 - uniform) * P + uniform / n for P in alone],
+                [np.where(o.scored, o.labels, -1) for o in held],
+            )
+        return self
 
     # -- using -----------------------------------------------------------------------------
 
@@ -396,8 +509,10 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         labels: Sequence[np.ndarray],
         tau_grid: Sequence[float] = TAU_GRID,
         beta_grid: Sequence[float] = BETA_GRID,
+        context: Sequence[np.ndarray] | None = None,
     ) -> SceneModel:
-        """Fit ``(tau, beta)`` of :meth:`rerank` to a detector, on scenes held out from training.
+        """Fit ``(tau, beta)`` of :meth:`rerank` to a detector, on scenes held out from training
+        (:func:`pqsr.context.calibration.choose_weights`).
 
         Parameters
         ----------
@@ -406,6 +521,12 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             The detector's distributions for each scene's objects.
         labels : sequence of ndarray of int, shape (k_i,)
             True class index of each object, -1 for objects not to score.
+        tau_grid, beta_grid : sequence of float
+        context : sequence of ndarray of shape (k_i, C), optional
+            Each scene's context log-ratio, when it is to come from elsewhere than this
+            model (from models fitted without the scene, when the scenes are this model's
+            training scenes: :func:`pqsr.evaluation.runs.calibrate_cross_fitted`); by default
+            :meth:`context_log_ratio`.
 
         Returns
         -------
@@ -413,67 +534,37 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             With ``calibration_`` = ``{"tau", "beta", "log_loss", "log_loss_detector",
             "log_loss_uncalibrated", "n_objects"}``.
         """
-        self._check_fitted()
-        if not (len(scenes) == len(probabilities) == len(labels)) or not scenes:
-            raise ValueError("calibration needs as many scenes, probability sets and label sets")
-        if 1.0 not in tau_grid or 0.0 not in beta_grid:
-            raise ValueError("the grids must hold tau = 1 and beta = 0 (the detector alone)")
-        logs, ratios, truths = [], [], []
         from ..relations.fields import check_probabilities
 
-        for scene, P, y in zip(scenes, probabilities, labels, strict=True):
+        self._check_fitted()
+        n = len(scenes)
+        if not (n == len(probabilities) == len(labels)) or not scenes:
+            raise ValueError("calibration needs as many scenes, probability sets and label sets")
+        if context is not None and len(context) != n:
+            raise ValueError("calibration needs one context log-ratio per scene")
+        logs, ratios, truths = [], [], []
+        for i, (scene, P, y) in enumerate(zip(scenes, probabilities, labels, strict=True)):
             P = check_probabilities(P, len(scene), len(self.classes_))
             y = np.asarray(y, dtype=int)
             keep = y >= 0
             if not keep.any():
                 continue
+            ratio = self.context_log_ratio(scene, P) if context is None else context[i]
+            if np.shape(ratio) != P.shape:
+                raise ValueError(f"scene {scene.id!r}: its context log-ratio is not {P.shape}")
             logs.append(normalised_log(P)[keep])
-            ratios.append(self.context_log_ratio(scene, P)[keep])
+            ratios.append(np.asarray(ratio, dtype=float)[keep])
             truths.append(y[keep])
         if not truths:
             raise ValueError("no labelled objects to calibrate on")
-        log_p, ratio, y = np.concatenate(logs), np.concatenate(ratios), np.concatenate(truths)
-        rows = np.arange(len(y))
-
-        P = np.exp(log_p)
-
-        def logits_of(tau: float, beta: float) -> np.ndarray:
-            unary = tau * log_p
-            capped = keep_ruled_out_below(unary, beta * ratio, P)  # as rerank does
-            return cast("np.ndarray", unary + capped)
-
-        def right(tau: float, beta: float) -> int:
-            return int(np.sum(np.argmax(logits_of(tau, beta), axis=1) == y))
-
-        def loss(tau: float, beta: float) -> float:
-            logits = logits_of(tau, beta)
-            logits -= logits.max(axis=1, keepdims=True)
-            return float(np.mean(np.log(np.exp(logits).sum(axis=1)) - logits[rows, y]))
-
-        # Never fewer right than the detector alone nor than the uncalibrated default, on
-        # these scenes; among those, the least log-loss. Both are candidates and the better
-        # of the two qualifies, so the choice gets as many right as either and, when the
-        # default qualifies, no more log-loss than it.
-        default = (1.0, self._context_weight())
-        bar = max(right(1.0, 0.0), right(*default))
-        pairs = sorted({(float(t), float(b)) for t in tau_grid for b in beta_grid} | {default})
-        best = None
-        for tau, beta in pairs:
-            if right(tau, beta) < bar:
-                continue
-            candidate = loss(tau, beta)
-            if best is None or candidate < best[0] - 1e-12:
-                best = (candidate, tau, beta)
-        assert best is not None  # the better of the detector alone and the default
-        detector = float(-np.mean(log_p[rows, y]))
-        self.calibration_ = {
-            "tau": best[1],
-            "beta": best[2],
-            "log_loss": best[0],
-            "log_loss_detector": detector,
-            "log_loss_uncalibrated": loss(*default),
-            "n_objects": len(y),
-        }
+        self.calibration_ = choose_weights(
+            np.concatenate(logs),
+            np.concatenate(ratios),
+            np.concatenate(truths),
+            self._context_weight(),
+            tau_grid,
+            beta_grid,
+        )
         return self
 
     # -- where to look ---------------------------------------------------------------------
@@ -667,3 +758,21 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         model.provenance_ = {k: data[k] for k in ("front_end", "sources") if k in data}
         model._fitted_from_dict(data, path)
         return model
+
+
+def _uniform_share_for(
+    perceived: Sequence[np.ndarray], items: Sequence[Observation], floor: float
+) -> float:
+    """The share of :data:`UNIFORM_GRID` (at least ``floor``) of least log-loss when mixed
+    into out-of-desk distributions ``perceived`` (one (k, C) array per item) of the items'
+    scored objects; ``floor`` without any."""
+    rows = [P[o.scored] for P, o in zip(perceived, items, strict=True)]
+    truths = [o.labels[o.scored] for o in items]
+    if not rows or not sum(len(y) for y in truths):
+        return floor
+    P, y = np.concatenate(rows), np.concatenate(truths)
+    n = P.shape[1]
+    shares = sorted({floor, *(u for u in UNIFORM_GRID if u >= floor)})
+    with np.errstate(divide="ignore"):  # no share at all may leave a true class at 0
+        losses = [-np.mean(np.log((1 - u) * P[np.arange(len(y)), y] + u / n)) for u in shares]
+    return float(shares[int(np.argmin(losses))])

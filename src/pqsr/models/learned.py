@@ -42,6 +42,7 @@ from typing import Any, ClassVar, cast
 import numpy as np
 from sklearn.model_selection import GroupKFold
 
+from ..context.calibration import BETA_GRID
 from ..context.classifier import (
     DEFAULT_ALPHA_GRID,
     DEFAULT_C_GRID,
@@ -83,7 +84,7 @@ from ..relations.qualitative import (
     weighted_relations,
 )
 from ..search.maps import OffsetModel, TableGrid
-from .base import BETA_GRID, FieldView, Recognition, SceneModel
+from .base import FieldView, Recognition, SceneModel
 from .fitting import PERCEPTION_CONSTRAINTS, SEED, fit_perception, perceive_with, scored_scene
 
 
@@ -245,6 +246,12 @@ class LearnedModel(SceneModel):
 
     def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
         return fit_perception(items, self.perception, self.shrinkage)
+
+    def _new_perception(self, items: Sequence[Observation]) -> FeatureClassifier:
+        return self._perception(items)
+
+    def _default_uniform(self) -> float:
+        return float(self.uniform)
 
     def _independent_features(self, scene: Scene, P: np.ndarray) -> np.ndarray:
         """Relation and co-occurrence features with every neighbour as its argmax class."""
@@ -425,7 +432,9 @@ class LearnedModel(SceneModel):
 
     def perceive(self, item: Observation) -> np.ndarray:
         self.check_features(item)
-        return perceive_with(self.perception_, item.features, len(self.classes_), self.uniform)
+        return perceive_with(
+            self.perception_, item.features, len(self.classes_), self._uniform_share()
+        )
 
     def _stacked(self, scene: Scene, P: np.ndarray, measured: np.ndarray) -> np.ndarray:
         """The stacked context's re-ranking of this model's own perception ``P`` (k, C) of
@@ -476,7 +485,10 @@ class LearnedModel(SceneModel):
         if self.joint != "none":
             after = self.label_jointly(item.scene, P)[1]
             return Recognition(P, after, after, self.unknown(item))
-        after = self._stacked(item.scene, P, item.features)
+        if self.perception_is_separate():  # the stacked context knows another perception
+            after = self.rerank(item.scene, P)
+        else:
+            after = self._stacked(item.scene, P, item.features)
         return Recognition(P, after, after, self.unknown(item))
 
     def field_grid(

@@ -265,6 +265,12 @@ class MetricModel(SceneModel):
     def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
         return fit_perception(items, self.perception, self.shrinkage)
 
+    def _new_perception(self, items: Sequence[Observation]) -> FeatureClassifier:
+        return self._perception(items)
+
+    def _default_uniform(self) -> float:
+        return float(self.uniform)
+
     def fit(self, items: Sequence[Observation]) -> MetricModel:
         """Fit perception, the pair mixtures, co-occurrence and the weight."""
         classes = self._fit_common(items)
@@ -457,7 +463,9 @@ class MetricModel(SceneModel):
 
     def perceive(self, item: Observation) -> np.ndarray:
         self.check_features(item)
-        return perceive_with(self.perception_, item.features, len(self.classes_), self.uniform)
+        return perceive_with(
+            self.perception_, item.features, len(self.classes_), self._uniform_share()
+        )
 
     def context_log_ratio(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
         """The pair terms of each object, its neighbours weighed by ``probabilities``."""

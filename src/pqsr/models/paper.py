@@ -117,7 +117,12 @@ class PaperModel(SceneModel):
 
     def perceive(self, item: Observation) -> np.ndarray:
         self.check_features(item)
-        return perceive_with(self.perception_, item.features, len(self.classes_))
+        return perceive_with(
+            self.perception_, item.features, len(self.classes_), self._uniform_share()
+        )
+
+    def _new_perception(self, items: Sequence[Observation]) -> FeatureClassifier:
+        return _eq1(items)
 
     def context_log_ratio(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
         """``log FI`` with the floor of the re-ranking; 0 for an object without context."""
@@ -143,9 +148,15 @@ class PaperModel(SceneModel):
         if self.joint != "none":
             after = self.label_jointly(item.scene, P)[1]
             return Recognition(P, after, self.knowledge_.scores(item.scene, P), self.unknown(item))
+        # P * FI, as the paper; calibrated to the perception when it was fitted apart
+        after = (
+            self.rerank(item.scene, P)
+            if self.perception_is_separate()
+            else self.knowledge_.rerank(item.scene, P)
+        )
         return Recognition(
             P,
-            self.knowledge_.rerank(item.scene, P),
+            after,
             self.knowledge_.scores(item.scene, P),
             self.unknown(item),
         )

@@ -1,0 +1,170 @@
+"""How far context re-weighs one detector: the choice of ``(tau, beta)`` for re-ranking.
+
+Re-ranking (:meth:`pqsr.models.base.SceneModel.rerank`) gives ``softmax(tau log P + beta L)``,
+``L`` the context's log-ratio, capped so that no class the detector all but rules out rises
+above its answer (:func:`pqsr.context.robust.keep_ruled_out_below`). Calibration chooses the
+pair on labelled objects with the detector's outputs, in two steps:
+
+The reference
+    The uncalibrated default, ``(1, default weight)``. Scaling both terms by ``c``,
+    ``(c, c * beta)``, changes how sharp the answer is and none of the answers; these pairs
+    always qualify.
+A different answer
+    A pair of the grid that answers otherwise (the detector alone, ``(1, 0)``, among them)
+    qualifies only when, on these objects, it puts right more of the reference's errors than
+    it gets wrong of its right answers by more than ``z`` standard errors of that difference
+    (``wins - losses > z sqrt(wins + losses)``, the paired sign test's normal form), ``z`` the
+    one-sided normal quantile of :data:`FAMILY_ERROR` shared among the grid's pairs
+    (Bonferroni: with the 63 pairs of the default grids, ``z = 3.16``). The best of 63 pairs
+    beats the reference on the calibration objects by chance alone, and calibration objects
+    are rarely the scenes the model will meet (the study of a family of detectors calibrates
+    on the training desks, their context cross-fitted by models of half the desks, which
+    trust context less than the full model and so ask for too much of it, or for none); a
+    pair that wins by that much holds on the next desk.
+
+Among the qualifying pairs, the one of smallest log-loss, measured against targets that leave
+``1 / (n + 2)`` of each of the ``n`` objects' weight to the other classes (Laplace's rule of
+succession for an error rate: a few objects all answered right do not make the answers
+certain). So on the calibration objects the choice never gets fewer right than the default,
+and where it keeps the default's answers it keeps them on every scene.
+
+``L`` must be what the model will say on scenes it was not trained on. A user calibrates on
+held-out scenes; :func:`pqsr.evaluation.runs.calibrate_cross_fitted` gets such ``L`` on the
+training desks themselves, each half's from a model fitted on the other half.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, cast
+
+import numpy as np
+
+from .robust import keep_ruled_out_below
+
+TAU_GRID = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0)
+"""Candidate exponents of the detector's distribution."""
+BETA_GRID = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
+"""Candidate weights of the context."""
+FAMILY_ERROR = 0.05
+"""The chance, over the whole grid, of taking a pair that answers otherwise for one that is no
+better than the reference (:func:`significance`)."""
+
+
+def significance(n_pairs: int, family_error: float = FAMILY_ERROR) -> float:
+    """Standard errors by which one of ``n_pairs`` pairs must beat the reference: the
+    one-sided normal quantile of ``family_error / n_pairs`` (Bonferroni).
+
+    Examples
+    --------
+    >>> round(significance(63), 2)
+    3.16
+    """
+    from scipy.stats import norm
+
+    return float(norm.isf(family_error / max(1, n_pairs)))
+
+
+def choose_weights(
+    log_p: np.ndarray,
+    ratio: np.ndarray,
+    y: np.ndarray,
+    default_beta: float,
+    tau_grid: Sequence[float] = TAU_GRID,
+    beta_grid: Sequence[float] = BETA_GRID,
+    z: float | None = None,
+) -> dict[str, Any]:
+    """The calibrated ``(tau, beta)`` for one detector.
+
+    Parameters
+    ----------
+    log_p : ndarray of shape (n, C)
+        Log of the detector's (normalised) distributions, one row per labelled object.
+    ratio : ndarray of shape (n, C)
+        The context's log-ratio ``L`` for each object.
+    y : ndarray of int, shape (n,)
+        True class indices, all in ``[0, C)``.
+    default_beta : float
+        The model's own context weight (the uncalibrated default, ``tau = 1``).
+    tau_grid, beta_grid : sequence of float
+        Must hold ``tau = 1`` and ``beta = 0``.
+    z : float, optional
+        Standard errors by which a pair that answers otherwise must beat the reference; by
+        default :func:`significance` of the grid's pairs.
+
+    Returns
+    -------
+    dict
+        ``{"tau", "beta", "log_loss", "log_loss_detector", "log_loss_uncalibrated",
+        "n_objects"}``; log-losses are means in nats.
+
+    Raises
+    ------
+    ValueError
+        No objects, shapes that disagree, a label outside the classes, or grids without the
+        detector alone.
+    """
+    log_p, ratio, y = np.asarray(log_p, float), np.asarray(ratio, float), np.asarray(y, int)
+    if log_p.ndim != 2 or log_p.shape != ratio.shape or y.shape != (len(log_p),):
+        raise ValueError("log_p and ratio must be (n, C) and y (n,)")
+    if not len(y):
+        raise ValueError("no labelled objects to calibrate on")
+    if np.any((y < 0) | (y >= log_p.shape[1])):
+        raise ValueError("a label is outside the classes")
+    if 1.0 not in tau_grid or 0.0 not in beta_grid:
+        raise ValueError("the grids must hold tau = 1 and beta = 0 (the detector alone)")
+    rows = np.arange(len(y))
+    P = np.exp(log_p)
+
+    def logits_of(tau: float, beta: float) -> np.ndarray:
+        unary = tau * log_p
+        capped = keep_ruled_out_below(unary, beta * ratio, P)  # as rerank does
+        return cast("np.ndarray", unary + capped)
+
+    def log_after(tau: float, beta: float) -> np.ndarray:
+        logits = logits_of(tau, beta)
+        logits -= logits.max(axis=1, keepdims=True)
+        return cast("np.ndarray", logits - np.log(np.exp(logits).sum(axis=1, keepdims=True)))
+
+    def loss(tau: float, beta: float) -> float:
+        return float(-np.mean(log_after(tau, beta)[rows, y]))
+
+    # The choice's loss: the log-loss against targets that keep 1 / (n + 2) of each object's
+    # weight for the other classes (Laplace's rule for an error rate seen in none of n
+    # objects). On objects all answered right, the plain log-loss falls for ever as the
+    # answers are sharpened, and a handful of objects would choose tau = 20.
+    n_classes = log_p.shape[1]
+    smooth = 1.0 / (len(y) + 2)
+    targets = np.full(log_p.shape, smooth / max(1, n_classes - 1))
+    targets[rows, y] = 1.0 - smooth
+
+    def choice_loss(tau: float, beta: float) -> float:
+        return float(-np.mean(np.sum(targets * log_after(tau, beta), axis=1)))
+
+    reference = (1.0, float(default_beta))
+    answers = np.argmax(logits_of(*reference), axis=1)
+    kept = answers == y
+    scaled = {(float(c), float(c) * reference[1]) for c in tau_grid}
+    grid = {(float(t), float(b)) for t in tau_grid for b in beta_grid}
+    pairs = sorted(grid | scaled)
+    z = significance(len(grid)) if z is None else float(z)
+    best = None
+    for tau, beta in pairs:
+        changed = np.argmax(logits_of(tau, beta), axis=1)
+        if (tau, beta) not in scaled and np.any(changed != answers):
+            wins = int(np.sum(~kept & (changed == y)))
+            losses = int(np.sum(kept & (changed != y)))
+            if wins - losses <= z * np.sqrt(wins + losses):
+                continue
+        candidate = choice_loss(tau, beta)
+        if best is None or candidate < best[0] - 1e-12:
+            best = (candidate, tau, beta)
+    assert best is not None  # the reference itself
+    return {
+        "tau": best[1],
+        "beta": best[2],
+        "log_loss": loss(best[1], best[2]),
+        "log_loss_detector": float(-np.mean(log_p[rows, y])),
+        "log_loss_uncalibrated": loss(*reference),
+        "n_objects": len(y),
+    }
