@@ -16,7 +16,7 @@ from pqsr.cli import app
 from pqsr.core.geometry import minimum_area_rectangle
 from pqsr.errors import DataFileError
 from pqsr.io.clouds import PointCloud, read_cloud, write_pcd
-from pqsr.perception.cloud_training import match_segments
+from pqsr.perception.cloud_training import match_segments, why_unmatched
 from pqsr.perception.features import CLOUD_FEATURES
 from pqsr.perception.segmented_cloud import scene_from_segmentation
 from pqsr.segmentation.objects import segment_cloud
@@ -307,6 +307,45 @@ def test_real_desk_cloud_segments_match_the_labelled_points():
         assert max(ious) >= 0.8, (obj.id, max(ious))
     matched = match_segments(result.indices, annotated)
     assert sorted(m for m in matched if m) == ["Book", "Laptop", "Mug", "Pencil_case"]
+
+
+def test_each_missed_object_is_told_why():
+    from pqsr.core.scene import Scene, SceneObject, default_viewpoint
+
+    def obj(name: str, indices: range) -> SceneObject:
+        where = [0.5, 0.5, 0.05], 0.0, [0.1, 0.1, 0.1]
+        return SceneObject.from_yaw(name, name, *where, np.arange(indices.start, indices.stop))
+
+    table = SceneObject("Table", "Table", [0.8, 0.4, 0.0], np.eye(3), [1.6, 0.8, 0.0])
+    scene = Scene(
+        "s",
+        [
+            table,
+            obj("Found", range(0, 100)),
+            obj("Hidden", range(0, 0)),
+            obj("Flat", range(100, 150)),
+            obj("Split", range(200, 300)),
+            obj("Left", range(300, 340)),
+            obj("Right", range(340, 400)),
+            obj("Buried", range(400, 420)),
+        ],
+        default_viewpoint(table),
+    )
+    segments = [
+        np.arange(0, 100),  # Found, exactly
+        np.arange(200, 240),  # 40 % of Split
+        np.arange(240, 270),
+        np.arange(300, 400),  # Left and Right as one
+        np.arange(400, 500),  # Buried among 80 points of nothing annotated
+    ]
+    assert match_segments(segments, scene)[0] == "Found"
+    reasons = why_unmatched(segments, scene)
+    assert set(reasons) == {"Hidden", "Flat", "Split", "Left", "Buried"}
+    assert reasons["Hidden"].startswith("not seen")
+    assert reasons["Flat"].startswith("its 50 points are in no segment")
+    assert reasons["Split"] == "split: the largest of 2 segments holds 40% of its points"
+    assert reasons["Left"] == "merged with Right into one segment"  # 60 of 100 are Right's
+    assert reasons["Buried"] == "its segment holds 80 points of other things"
 
 
 def test_segment_box_puts_the_longer_side_first_and_turns_with_it():

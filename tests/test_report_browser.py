@@ -64,7 +64,7 @@ def test_evaluation_report_opens_in_a_browser(tmp_path):
     assert result.exit_code == 0, result.output
     seen = open_in_chromium(report / "report.html", tmp_path / "page.png")
     assert seen["problems"] == []
-    sections = {"summary", "tables-learned", "tables-paper", "fields-paper", "scene"}
+    sections = {"summary", "tables-learned", "tables-paper", "fields-paper", "scene", "changes"}
     assert sections <= set(seen["sections"])
     assert len(seen["images"]) >= 5
     for alt, complete, width, height in seen["images"]:

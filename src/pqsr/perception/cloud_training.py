@@ -59,20 +59,8 @@ def match_segments(
     objects = [o for o in annotated.objects if o.label is not None and o.label != TABLE_CLASS]
     with_indices = [o for o in objects if o.indices is not None and len(o.indices)]
     if with_indices:
-        scores = []
-        for s, points in enumerate(segment_indices):
-            for a, obj in enumerate(with_indices):
-                assert obj.indices is not None
-                common = np.intersect1d(points, obj.indices, assume_unique=False).size
-                union = len(np.union1d(points, obj.indices))
-                if union and common / union >= min_iou:
-                    scores.append((common / union, s, a))
-        used_segments, used_objects = set(), set()
-        for _, s, a in sorted(scores, reverse=True):
-            if s not in used_segments and a not in used_objects:
-                labels[s] = with_indices[a].label
-                used_segments.add(s)
-                used_objects.add(a)
+        for s, a in _assignment(segment_indices, with_indices, min_iou).items():
+            labels[s] = with_indices[a].label
         return labels
     if segment_boxes is None:
         return labels
@@ -83,6 +71,118 @@ def match_segments(
                 labels[s] = obj.label
                 break
     return labels
+
+
+def _common_points(
+    segment_indices: Sequence[np.ndarray], objects: Sequence[SceneObject]
+) -> np.ndarray:
+    """(segments, objects) counts of the points each segment shares with each object.
+
+    With disjoint objects (as annotations are) every point is given its object once and each
+    segment's points are counted by object in one pass; objects that share points are
+    intersected pair by pair.
+    """
+    common = np.zeros((len(segment_indices), len(objects)), dtype=np.int64)
+    if not len(segment_indices) or not len(objects):
+        return common
+    owned = [np.unique(np.asarray(o.indices, dtype=np.int64)) for o in objects]
+    every = np.concatenate(owned)
+    if len(np.unique(every)) < len(every):  # objects that share points
+        for s, points in enumerate(segment_indices):
+            for a, mine in enumerate(owned):
+                common[s, a] = np.intersect1d(points, mine).size
+        return common
+    size = int(max(every.max(initial=-1), *(int(p.max(initial=-1)) for p in segment_indices)))
+    owner = np.full(size + 2, len(objects), dtype=np.int64)  # len(objects): nobody's
+    for a, mine in enumerate(owned):
+        owner[mine] = a
+    for s, points in enumerate(segment_indices):
+        unique = np.unique(np.asarray(points, dtype=np.int64))
+        common[s] = np.bincount(owner[unique], minlength=len(objects) + 1)[: len(objects)]
+    return common
+
+
+def _assignment(
+    segment_indices: Sequence[np.ndarray], objects: Sequence[SceneObject], min_iou: float
+) -> dict[int, int]:
+    """Segment index to object index: point-set IoU at least ``min_iou``, best pairs first,
+    each segment and each object once."""
+    common = _common_points(segment_indices, objects)
+    sizes = np.array([len(np.unique(np.asarray(o.indices))) for o in objects])
+    scores: list[tuple[float, int, int]] = []
+    for row, points in enumerate(segment_indices):
+        union = len(np.unique(np.asarray(points))) + sizes - common[row]
+        good = (union > 0) & (common[row] >= min_iou * np.maximum(union, 1))
+        scores.extend((float(common[row, a] / union[a]), row, int(a)) for a in np.flatnonzero(good))
+    chosen: dict[int, int] = {}
+    for _, segment, obj in sorted(scores, reverse=True):
+        if segment not in chosen and obj not in chosen.values():
+            chosen[segment] = obj
+    return chosen
+
+
+def why_unmatched(
+    segment_indices: Sequence[np.ndarray], annotated: Scene, min_iou: float = 0.5
+) -> dict[str, str]:
+    """Why each annotated object (not the table) that :func:`match_segments` leaves without a
+    segment, by point indices, was missed.
+
+    Parameters
+    ----------
+    segment_indices : sequence of ndarray of int
+        Each segment's point indices.
+    annotated : Scene
+    min_iou : float
+        As :func:`match_segments`.
+
+    Returns
+    -------
+    dict of object id to reason
+        One sentence per missed object: not seen (no points), in no segment (its points were
+        taken for the table or left out), split over several segments, merged with other
+        objects into one, or in a segment mostly of other points.
+    """
+    objects = [o for o in annotated.objects if o.label is not None and o.label != TABLE_CLASS]
+    with_indices = [o for o in objects if o.indices is not None and len(o.indices)]
+    found = {
+        with_indices[a].id for a in _assignment(segment_indices, with_indices, min_iou).values()
+    }
+    overlap = _common_points(segment_indices, with_indices)
+    column = {o.id: k for k, o in enumerate(with_indices)}
+    reasons = {}
+    for obj in objects:
+        if obj.id in found:
+            continue
+        if obj.indices is None or not len(obj.indices):
+            reasons[obj.id] = "not seen: no points of it in the cloud"
+            continue
+        common = overlap[:, column[obj.id]]
+        if not common.size or common.max() == 0:
+            reasons[obj.id] = (
+                f"its {len(obj.indices)} points are in no segment (taken for the table or "
+                "left out as too small)"
+            )
+            continue
+        best = int(np.argmax(common))
+        share = common[best] / len(obj.indices)
+        if share < 0.5:
+            reasons[obj.id] = (
+                f"split: the largest of {int(np.sum(common > 0))} segments holds "
+                f"{share:.0%} of its points"
+            )
+            continue
+        others = [
+            o.id
+            for k, o in enumerate(with_indices)
+            if o.id != obj.id and overlap[best, k] > 0.2 * len(segment_indices[best])
+        ]
+        reasons[obj.id] = (
+            f"merged with {', '.join(others)} into one segment"
+            if others
+            else f"its segment holds {len(segment_indices[best]) - common[best]} points "
+            "of other things"
+        )
+    return reasons
 
 
 def cloud_of(annotation: str | Path) -> Path:

@@ -33,7 +33,7 @@ from ..core.classes import PAPER_CLASSES
 from ..core.scene import Scene, scene_group
 from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
 from ..segmentation.plane import SegmentationParams
-from .cloud_training import check_indices, match_segments
+from .cloud_training import check_indices, match_segments, why_unmatched
 from .features import BOX_FEATURES, CLOUD_FEATURES, box_features, scene_seed
 from .segmented_cloud import TopView, segment_file
 
@@ -211,6 +211,15 @@ class BoxObserver:
         }
 
 
+@dataclass(frozen=True)
+class MissedObject:
+    """An annotated object no segment matched: its id, its class, and why it was missed."""
+
+    id: str
+    label: str
+    reason: str
+
+
 class CloudObserver:
     """The cloud front end: each scene's cloud segmented and measured (``front_end = "cloud"``).
 
@@ -233,8 +242,9 @@ class CloudObserver:
 
     Attributes
     ----------
-    missed : dict of scene id to list of str
-        Classes of the annotated objects of the class set that no segment matched.
+    missed : dict of scene id to list of MissedObject
+        The annotated objects of the class set that no segment matched, and why
+        (:func:`pqsr.perception.cloud_training.why_unmatched`).
     views : dict of scene id to TopView
         For pictures.
     """
@@ -260,7 +270,7 @@ class CloudObserver:
         self.params = SegmentationParams() if params is None else params
         self.group_pattern = group_pattern
         self.progress = progress
-        self.missed: dict[str, list[str]] = {}
+        self.missed: dict[str, list[MissedObject]] = {}
         self.views: dict[str, TopView] = {}
         self._seen: dict[str, Observation] = {}
 
@@ -284,11 +294,11 @@ class CloudObserver:
         ]
         scene = segmented.scene.replace(objects=objects)
         features = np.vstack([segmented.table_features, segmented.features])
-        found = {m for m in matched if m is not None}
+        reasons = why_unmatched(segmented.indices, annotated)
         self.missed[annotated.id] = [
-            o.label
+            MissedObject(o.id, str(o.label), reasons[o.id])
             for o in annotated.objects[1:]
-            if o.label in self.classes and o.label not in found
+            if o.label in self.classes and o.id in reasons
         ]
         self.views[annotated.id] = segmented.top_view()
         return observation(

@@ -18,6 +18,7 @@ from ..io.atomic import all_or_none, read_back, write_json, write_text_atomic
 if TYPE_CHECKING:
     from ..evaluation.experiment import Evaluation
     from ..evaluation.runs import Predictions
+    from ..perception.front_ends import MissedObject
     from .figures import ReportFigures
 
 SCHEMA_NAME = "pqsr-evaluation"
@@ -173,8 +174,8 @@ def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str,
     * ``tables_<model>.png``: Table 2 and Table 3 analogues side by side, for each model;
     * ``field_<model>_<relation>_<reference>_<target>.png`` (the parts that are set): the
       fields each model offers (:meth:`pqsr.models.base.SceneModel.report_fields`);
-    * ``scene.png``: the evaluated scene where context changed most labels, with the
-      perceived and re-ranked labels and the errors marked.
+    * ``scene_<k>.png``: the evaluated scenes where context changed most labels, with the
+      perceived and re-ranked labels, the changes and the errors marked.
 
     Returns
     -------
@@ -197,9 +198,10 @@ def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str,
         ]
     for name, fields in figures.fields.items():
         written[f"fields:{name}"] = [plot_field(f, directory / f"{f.name}.png") for f in fields]
-    written["scene"] = (
-        [plot_scene(figures.scene, directory / "scene.png")] if figures.scene is not None else []
-    )
+    written["scene"] = [
+        plot_scene(figure, directory / f"scene_{k}.png")
+        for k, figure in enumerate(figures.scenes, start=1)
+    ]
     return written
 
 
@@ -234,7 +236,7 @@ def write_html_report(
     split: dict[str, Any],
     figures: ReportFigures,
     pictures: dict[str, list[Path]],
-    missed: int | None = None,
+    missed: Mapping[str, Sequence[MissedObject]] | None = None,
 ) -> Path:
     """A self-contained HTML report (pictures embedded): the models' figures side by side,
     Tables 2 and 3 of each, the potential fields, and a labelled scene, each with a sentence
@@ -247,8 +249,9 @@ def write_html_report(
     figures : ReportFigures
     pictures : dict with keys "tables:<model>", "fields:<model>", "scene" (lists of PNGs)
         As :func:`write_png_report` returns it.
-    missed : int, optional
-        Annotated objects of the class set that no segment matched (the demo's clouds).
+    missed : dict of scene id to list of MissedObject, optional
+        Annotated objects of the class set that no segment matched, and why (the demo's
+        clouds); listed in the report.
     """
     import html
 
@@ -270,7 +273,11 @@ def write_html_report(
             + f"<td>{report['n_objects']}</td>"
             + f"<td>{html.escape(report['model']['context'])}</td></tr>"
         )
-    sections = [f"<h1>{html.escape(_title(split))}</h1>", f"<p>{_what_was_run(split, missed)}</p>"]
+    n_missed = None if missed is None else sum(len(v) for v in missed.values())
+    sections = [
+        f"<h1>{html.escape(_title(split))}</h1>",
+        f"<p>{_what_was_run(split, n_missed)}</p>",
+    ]
     sections.append(
         '<section id="summary"><h2>Accuracy before and after</h2>'
         "<p><em>Before</em> is perception alone, <em>after</em> perception re-ranked with "
@@ -283,6 +290,19 @@ def write_html_report(
         "<th>log-loss after</th><th>put right</th><th>overruled</th><th>objects</th>"
         "<th>context</th></tr>" + "".join(rows) + "</table></section>"
     )
+    sections.append(_changes_per_class(results, classes))
+    sections.append(
+        '<section id="scene"><h2>Where context changed most</h2>'
+        "<p>The evaluated scenes where context changed most labels, seen from above: the "
+        "table's outline and each object's box, numbered; the list beside gives each object's "
+        "label before and after context (perceived -> re-ranked), marks the ones context "
+        "changed, and gives the true class where the label after context is wrong. Green: "
+        "context put it right; red: wrong after context.</p>"
+        + "".join(_image(p) for p in pictures.get("scene", []))
+        + "</section>"
+    )
+    if missed:
+        sections.append(_missed_section(missed))
     for name in names:
         report = results[name][0]
         third = figures.tables[name][2][1]
@@ -322,14 +342,6 @@ def write_html_report(
             + "".join(fields)
             + "</section>"
         )
-    sections.append(
-        '<section id="scene"><h2>One evaluation scene</h2>'
-        "<p>Seen from above: the table's outline and each object's box, numbered; the list "
-        "beside gives each object's perceived and re-ranked label (perceived -> re-ranked) and, "
-        "where the re-ranked one is wrong, the true class. Wrong objects are red.</p>"
-        + "".join(_image(p) for p in pictures.get("scene", []))
-        + "</section>"
-    )
     versions_text = ", ".join(f"{k} {v}" for k, v in versions().items())
     sections.append(f"<footer><p>{html.escape(versions_text)}</p></footer>")
     style = (
@@ -346,6 +358,54 @@ def write_html_report(
     )
     write_text_atomic(path, document)
     return path
+
+
+def _changes_per_class(results: dict[str, Any], classes: Sequence[str]) -> str:
+    """What context did to each class: perception's errors, put right, overruled, per model."""
+    import html
+
+    head = "".join(f'<th colspan="3">{html.escape(name)}</th>' for name in results)
+    sub = "<th>errors before</th><th>put right</th><th>overruled</th>" * len(results)
+    rows = []
+    for c in classes:
+        cells = []
+        for report, _ in results.values():
+            changes = report["context_changes"]
+            errors = changes.get("errors_before_per_class", {}).get(c, "")
+            cells.append(
+                f"<td>{errors}</td><td>{changes['corrected_per_class'].get(c, 0)}</td>"
+                f"<td>{changes['overruled_per_class'].get(c, 0)}</td>"
+            )
+        rows.append(f"<tr><th>{html.escape(c)}</th>{''.join(cells)}</tr>")
+    return (
+        '<section id="changes"><h2>What context did, class by class</h2>'
+        "<p>For the objects of each true class: how many perception alone had wrong, how many "
+        "of them context put right, and how many right answers it overruled.</p>"
+        f'<table class="grid"><tr><th rowspan="2">class</th>{head}</tr><tr>{sub}</tr>'
+        + "".join(rows)
+        + "</table></section>"
+    )
+
+
+def _missed_section(missed: Mapping[str, Sequence[MissedObject]]) -> str:
+    """Every annotated object no segment matched, and why; these are not scored."""
+    import html
+
+    rows = "".join(
+        f"<tr><td>{html.escape(scene)}</td><td>{html.escape(m.id)}</td>"
+        f'<td>{html.escape(m.label)}</td><td style="text-align:left">'
+        f"{html.escape(m.reason)}</td></tr>"
+        for scene, objects in missed.items()
+        for m in objects
+    )
+    return (
+        '<section id="missed"><h2>Objects the segmentation missed</h2>'
+        "<p>Annotated objects that no segment matched (point sets overlapping by at least half "
+        "of their union), and why; they are not scored.</p>"
+        '<table class="grid"><tr><th>scene</th><th>object</th><th>class</th><th>why</th></tr>'
+        + rows
+        + "</table></section>"
+    )
 
 
 def _title(split: dict[str, Any]) -> str:
@@ -367,6 +427,13 @@ def _what_was_run(split: dict[str, Any], missed: int | None) -> str:
             f"{split['seed']}); every cloud went through the point-cloud pipeline and its "
             "segments were matched to the annotations by point indices."
         )
+        if split.get("n_annotated"):
+            text += (
+                f" Perception learned from the {split['n_train']} training clouds, context from "
+                f"{split['n_annotated']} desks of {split['n_annotated_owners']} other owners "
+                "annotated with boxes (as real data comes: many annotated desks, few clouds); "
+                "the evaluation desks' owners are in neither."
+            )
     elif kind == "desk":
         text = (
             "Each desk was evaluated once with models trained on all the other desks "

@@ -21,6 +21,8 @@ from ..perception.front_ends import Observation, Observer
 from .plots import FieldFigure, SceneFigure
 
 TABLE2_TITLE = "Perception: mean probability (Table 2)"
+CHANGED_SCENES = 3
+"""Scenes the report shows where context changed most labels."""
 
 
 @dataclass(frozen=True)
@@ -36,14 +38,16 @@ class ReportFigures:
         The fields each model offers (:meth:`SceneModel.report_fields`), maybe none.
     texts : dict of model name to str
         How to read each model's fields (:meth:`SceneModel.report_text`).
-    scene : SceneFigure or None
+    scenes : list of SceneFigure
+        The evaluated scenes where context changed most labels (at most
+        :data:`CHANGED_SCENES`; the first scene when it changed none).
     """
 
     classes: tuple[str, ...]
     tables: dict[str, tuple[np.ndarray, np.ndarray, tuple[str, str]]]
     fields: dict[str, list[FieldFigure]]
     texts: dict[str, str]
-    scene: SceneFigure | None
+    scenes: list[SceneFigure]
 
 
 def report_figures(
@@ -90,38 +94,47 @@ def report_figures(
     }
     texts = {name: model.report_text() for name, model in models.items()}
     first = next(iter(results))
-    scene = _scene_figure(results[first][1], folds, observer, classes, first)
-    return ReportFigures(classes, tables, fields, texts, scene)
+    scenes = _scene_figures(results[first][1], folds, observer, classes, first)
+    return ReportFigures(classes, tables, fields, texts, scenes)
 
 
-def _scene_figure(
+def _scene_figures(
     pooled: Predictions,
     folds: Sequence[Fold],
     observer: Observer,
     classes: tuple[str, ...],
     model: str,
-) -> SceneFigure | None:
-    """The evaluated scene where context changed most labels (the first such)."""
+) -> list[SceneFigure]:
+    """The evaluated scenes where context changed most labels, most first (ties in order);
+    the first scene alone when context changed none."""
     if not len(pooled.y):
-        return None
+        return []
     changed = np.argmax(pooled.before, axis=1) != np.argmax(pooled.after, axis=1)
     ids = np.array(pooled.scene_ids)
     names, first = np.unique(ids, return_index=True)
+    in_order = list(names[np.argsort(first)])
     counts = {n: int(changed[ids == n].sum()) for n in names}
-    best = max(names[np.argsort(first)], key=lambda n: counts[n])
-    annotated = next(s for fold in folds for s in fold.test if s.id == best)
-    observed = observer(annotated)
-    rows = [i for i, s in enumerate(pooled.scene_ids) if s == best]
-    figure = evaluated_scene_figure(observed, pooled, rows, classes)
+    chosen = sorted((n for n in in_order if counts[n]), key=lambda n: -counts[n])
+    chosen = chosen[:CHANGED_SCENES] or in_order[:1]
     views = getattr(observer, "views", {})
-    note = (
-        f"Model {model}: context changed {counts[best]} label(s) here, more than in any other "
-        "evaluated scene."
-        if counts[best]
-        else f"Model {model}: context changed no label in "
-        "any evaluated scene; this is the first one."
-    )
-    return replace(figure, view=views.get(best), note=note)
+    figures = []
+    for rank, name in enumerate(chosen, start=1):
+        annotated = next(s for fold in folds for s in fold.test if s.id == name)
+        rows = [i for i, s in enumerate(pooled.scene_ids) if s == name]
+        figure = evaluated_scene_figure(observer(annotated), pooled, rows, classes)
+        most = "the most" if rank == 1 else f"the {_ORDINALS.get(rank, f'{rank}th')} most"
+        note = (
+            f"Model {model}: context changed {counts[name]} label(s) here (green: put right, "
+            f"red: wrong after context), {most} of any evaluated scene."
+            if counts[name]
+            else f"Model {model}: context changed no label in any evaluated scene; this is "
+            "the first one."
+        )
+        figures.append(replace(figure, view=views.get(name), note=note))
+    return figures
+
+
+_ORDINALS = {2: "second", 3: "third"}
 
 
 def evaluated_scene_figure(
@@ -129,22 +142,27 @@ def evaluated_scene_figure(
 ) -> SceneFigure:
     """Captions ``id / perceived -> re-ranked (/ true)`` for the scored objects of a scene."""
     by_id = {pooled.object_ids[i]: i for i in rows}
-    captions, wrong = [], []
+    captions, wrong, changed = [], [], []
     for obj, label in zip(observed.scene.objects, observed.labels, strict=True):
         if obj.label == TABLE_CLASS and obj.id not in by_id:
             captions.append("")
             wrong.append(False)
+            changed.append(False)
         elif obj.id in by_id:
             i = by_id[obj.id]
             before = classes[int(np.argmax(pooled.before[i]))]
             after = classes[int(np.argmax(pooled.after[i]))]
             true = classes[int(label)]
-            lines = [obj.id, f"{before} -> {after}"] + ([f"true: {true}"] if after != true else [])
+            mark = " (changed by context)" if before != after else ""
+            lines = [obj.id, f"{before} -> {after}{mark}"]
+            lines += [f"true: {true}"] if after != true else []
             # The table is the frame the others stand in: captioned only when it is wrong.
             right_table = obj.label == TABLE_CLASS and after == true
             captions.append("" if right_table else "\n".join(lines))
             wrong.append(after != true)
+            changed.append(before != after)
         else:
             captions.append(f"{obj.id}\n(not scored)")
             wrong.append(False)
-    return SceneFigure(observed.scene, captions, wrong)
+            changed.append(False)
+    return SceneFigure(observed.scene, captions, wrong, changed=changed)

@@ -51,6 +51,8 @@ class SceneFigure:
         The cloud's points from above, when the scene was segmented from one.
     note : str
         A sentence on what the picture shows.
+    changed : list of bool, optional
+        One per object: did context change its label (green where that put it right).
     """
 
     scene: Scene
@@ -58,6 +60,7 @@ class SceneFigure:
     wrong: list[bool]
     view: TopView | None = None
     note: str = ""
+    changed: list[bool] | None = None
 
 
 def segmentation_figure(
@@ -231,7 +234,8 @@ def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
 
     The cloud's points over the table (if any) are drawn beneath, coloured by segment, the
     table and noise grey. Each object's box carries its number; the list beside the picture
-    gives its caption, so that no two captions overlap. Wrong objects are red, in both.
+    gives its caption, so that no two captions overlap. Wrong objects are red, in both; objects
+    whose label context changed to the right one are green.
     """
     plt = _pyplot()
     from matplotlib.colors import ListedColormap
@@ -262,9 +266,14 @@ def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
             linewidths=0,
         )
     lines: list[tuple[str, str]] = []
+    changed = scene_figure.changed or [False] * len(scene.objects)
+
+    def colour_of(i: int) -> str:
+        return "red" if scene_figure.wrong[i] else ("tab:green" if changed[i] else "black")
+
     for number, i in enumerate(listed, start=1):
-        obj, bad = scene.objects[i], scene_figure.wrong[i]
-        colour = "red" if bad else "black"
+        obj = scene.objects[i]
+        colour = colour_of(i)
         ax.text(
             *obj.centre[:2],
             str(number),
@@ -285,7 +294,7 @@ def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
         lines.append((f"{number}. {parts[0]}: " + "; ".join(parts[1:]), colour))
     for i, (obj, outline) in enumerate(zip(scene.objects, corners, strict=True)):
         table = obj.label == TABLE_CLASS
-        colour = "red" if scene_figure.wrong[i] else ("0.35" if table else "black")
+        colour = "0.35" if table and colour_of(i) == "black" else colour_of(i)
         ax.add_patch(
             Polygon(
                 outline, closed=True, fill=False, edgecolor=colour, linewidth=1.0 if table else 1.3
