@@ -147,28 +147,41 @@ def test_generate_and_a_short_demo_with_its_report(tmp_path):
     assert result.exit_code == 0, result.output
     assert len(list((tmp_path / "g").glob("*.pcd"))) == 2
     out = tmp_path / "demo"
-    result = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4"])
+    result = runner.invoke(
+        app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4", "--annotated", "24"]
+    )
     assert result.exit_code == 0, result.output
     assert "Models side by side" in result.output
     document = json.loads((out / "results.json").read_text())
     jsonschema.validate(document, evaluation_schema())
     assert document["split"]["kind"] == "demo" and document["n_scenes"] == 1
     html = (out / "report.html").read_text()
-    for section in ("summary", "tables-learned", "tables-paper", "fields-paper", "scene"):
+    for section in (
+        "summary",
+        "changes",
+        "tables-learned",
+        "tables-paper",
+        "fields-paper",
+        "scene",
+    ):
         assert f'id="{section}"' in html
     images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,', html)
-    assert "scene" in images
+    assert "scene_1" in images
     assert sum(name.startswith("field_") for name in images) >= 4
 
 
 @pytest.mark.slow
 def test_a_second_demo_reuses_its_scenes_and_repeats_its_figures(tmp_path):
     out = tmp_path / "demo"
-    first = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4"])
+    first = runner.invoke(
+        app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4", "--annotated", "24"]
+    )
     assert first.exit_code == 0, first.output
     document = json.loads((out / "results.json").read_text())
     stamp = (out / "scenes" / "Owner00_Table_0.pcd").stat().st_mtime_ns
-    again = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4"])
+    again = runner.invoke(
+        app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4", "--annotated", "24"]
+    )
     assert again.exit_code == 0, again.output
     assert (out / "scenes" / "Owner00_Table_0.pcd").stat().st_mtime_ns == stamp  # reused
     assert json.loads((out / "results.json").read_text()) == document
@@ -203,3 +216,23 @@ def test_a_demo_folder_is_held_by_one_run_at_a_time(tmp_path):
             run_demo(tmp_path, n_scenes=3, n_train=1)
     with folder_lock(tmp_path):  # released when the first run ends
         pass
+
+
+@pytest.mark.slow
+def test_the_demo_shows_context_putting_perception_right(tmp_path):
+    """Issue 26's targets for the default demo (seed 0, six classes)."""
+    out = tmp_path / "demo"
+    result = runner.invoke(app, ["demo", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    document = json.loads((out / "results.json").read_text())
+    for name, report in document["models"].items():
+        assert 0.88 <= report["accuracy_before"] <= 0.96, name  # as hard as real desks
+        assert report["accuracy_after"] >= report["accuracy_before"], name
+        assert report["log_loss_after"] < report["log_loss_before"], name
+    learned = document["models"]["learned"]["context_changes"]
+    errors = sum(learned["errors_before_per_class"].values())
+    assert learned["corrected"] >= errors / 3
+    assert learned["overruled"] <= learned["corrected"] / 4
+    html = (out / "report.html").read_text()
+    for section in ("changes", "scene", "missed"):
+        assert f'id="{section}"' in html

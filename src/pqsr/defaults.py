@@ -15,3 +15,6 @@ DEFAULT_MODEL = "learned"
 
 UNKNOWN_QUANTILE = 0.01
 """Share of known objects the Unknown threshold may reject."""
+
+DEMO_ANNOTATED = 200
+"""Desks annotated with boxes (two scenes an owner) that ``pqsr demo``'s context learns from."""

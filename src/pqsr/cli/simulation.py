@@ -5,6 +5,8 @@ from typing import Annotated
 
 import typer
 
+from ..defaults import DEMO_ANNOTATED
+from .checks import refuse
 from .common import EXPERIMENTS, app, console, errors, folder_output, say, user_errors
 
 
@@ -30,6 +32,12 @@ def generate(
     say(f"wrote {len(files)} scenes (.pcd, .xml, .viewpoint.json) into {out}")
 
 
+def _class_set(value: str) -> str:
+    if value not in ("paper", "many"):
+        raise refuse("--classes", f"must be 'paper' or 'many'; got {value!r}")
+    return value
+
+
 @app.command(rich_help_panel=EXPERIMENTS)
 @user_errors
 def demo(
@@ -43,8 +51,28 @@ def demo(
         str,
         typer.Option(help="Model(s), comma-separated; the first goes to the top of results.json."),
     ] = "paper,learned",
+    annotated: Annotated[
+        int,
+        typer.Option(
+            "--annotated",
+            min=1,
+            help="Desks annotated with boxes (of other owners) that context learns from.",
+        ),
+    ] = DEMO_ANNOTATED,
+    classes: Annotated[
+        str,
+        typer.Option(
+            "--classes",
+            help="'paper' (the paper's six) or 'many' (those and Papers, Book, Bottle, Glass, "
+            "Laptop, Lamp).",
+            callback=_class_set,
+        ),
+    ] = "paper",
 ) -> None:
-    """The paper's experiment end to end on simulated Kinect V2 desks, with an HTML report."""
+    """The paper's experiment end to end on simulated Kinect V2 desks, with an HTML report.
+
+    Perception learns from the training scenes' clouds, context from many annotated desks.
+    """
     folder_output(out)
     from rich.progress import Progress, TaskID
 
@@ -61,7 +89,7 @@ def demo(
                 tasks[stage] = bar.add_task(stage, total=total)
             bar.update(tasks[stage], completed=done)
 
-        result = run_demo(out, models, scenes, train, seed, progress)
+        result = run_demo(out, models, scenes, train, seed, progress, annotated, classes)
     classes = result.results[models[0]][0]["settings"]["classes"]
     for name in models:
         show.evaluation(console, result.results[name][0], classes, result.split)

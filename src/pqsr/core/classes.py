@@ -16,6 +16,18 @@ if TYPE_CHECKING:
 PAPER_CLASSES: tuple[str, ...] = (TABLE_CLASS, "Keyboard", "Monitor", "Mouse", "Mug", "Phone")
 """The six classes of the paper's experiment (Section 5)."""
 
+DEMO_MANY_CLASSES: tuple[str, ...] = (
+    *PAPER_CLASSES,
+    "Papers",
+    "Book",
+    "Bottle",
+    "Glass",
+    "Laptop",
+    "Lamp",
+)
+"""The many-class variant of ``pqsr demo``: the paper's six and every other class the
+simulator places (a glass beside the mug, papers and books as flat as a mobile)."""
+
 DEFAULT_CLASS_MAP: dict[str, str] = {"Telephone": "Phone", "Mobile": "Phone"}
 """Merges applied unless a class map overrides them: KTH desks have both kinds of phone."""
 

@@ -1,10 +1,12 @@
 """The paper's experiment end to end on simulated Kinect V2 desks (``pqsr demo``).
 
 26 scenes of 13 desk owners (two each) are generated (or reused), every cloud goes through the
-whole point-cloud pipeline (support plane, segmentation, boxes, features), segments are matched
-to the annotations by point indices, and, as in the paper, perception and knowledge are
-trained on 6 scenes (the first three owners) and evaluated on the other 20 (ten owners the
-models never saw). Objects the segmentation missed are counted, not scored.
+whole point-cloud pipeline (support plane, segmentation, boxes, features), and segments are
+matched to the annotations by point indices. As real data comes (many desks annotated with
+boxes, few recorded as clouds), context is learned from :data:`N_ANNOTATED` annotated desks
+of other owners (:func:`pqsr.sim.desks.annotated_desks`, boxes only) and perception from 6
+clouds (the first three owners); both are evaluated on the clouds of the other 20 scenes (ten
+owners neither saw). Objects the segmentation missed are listed with the reason, not scored.
 """
 
 from __future__ import annotations
@@ -18,19 +20,23 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..core.classes import PAPER_CLASSES
-from ..defaults import DEFAULT_GROUP
+from ..core.classes import DEMO_MANY_CLASSES, PAPER_CLASSES
+from ..defaults import DEFAULT_GROUP, DEMO_ANNOTATED
 from ..errors import DataFileError
 from ..evaluation.runs import explicit_fold, fit_on_all_training, run_evaluation
 from ..io.annotations import load_scenes
 from ..io.atomic import all_or_none, write_json, write_text_atomic
 from ..models.registry import make_model
-from ..perception.front_ends import CloudObserver
+from ..perception.front_ends import BoxObserver, CloudObserver
 from ..report.evaluation_report import evaluation_document, write_html_report, write_png_report
 from ..report.figures import report_figures
-from .desks import generate_dataset
+from .desks import SIMULATOR_VERSION, annotated_desks, generate_dataset
 
 N_SCENES, N_TRAIN, PER_OWNER = 26, 6, 2
+CLASS_SETS = {"paper": PAPER_CLASSES, "many": DEMO_MANY_CLASSES}
+"""The demo's class sets: the paper's six, or those and the rest the simulator places."""
+N_ANNOTATED = DEMO_ANNOTATED
+"""Annotated desks (boxes only, two scenes an owner) the demo's context learns from."""
 MANIFEST = "manifest.json"
 LOCK = ".pqsr-demo.lock"
 
@@ -55,6 +61,7 @@ def ensure_scenes(
         "n_scenes": n_scenes,
         "seed": seed,
         "scenes_per_owner": PER_OWNER,
+        "simulator": SIMULATOR_VERSION,
     }
     recorded = _read_manifest(manifest)
     if recorded is not None and {k: recorded.get(k) for k in expected} == expected:
@@ -168,14 +175,22 @@ def run_demo(
     n_train: int = N_TRAIN,
     seed: int = 0,
     progress: Callable[[str, int, int], None] | None = None,
+    n_annotated: int = N_ANNOTATED,
+    class_set: str = "paper",
 ) -> DemoResult:
-    """Generate (or reuse), segment, train on ``n_train`` scenes, evaluate on the rest, and
-    write ``results.json`` and ``report.html`` (pictures in ``report_files/``) into ``folder``.
+    """Generate (or reuse), segment, learn perception from ``n_train`` scenes and context from
+    ``n_annotated`` annotated desks, evaluate on the rest of the scenes, and write
+    ``results.json`` and ``report.html`` (pictures in ``report_files/``) into ``folder``;
+    ``class_set`` is a key of :data:`CLASS_SETS`.
     """
     if not 1 <= n_train < n_scenes:
         raise ValueError(f"need 1 <= train scenes < scenes; got {n_train} of {n_scenes}")
     if not models:
         raise ValueError("no models to run")
+    if class_set not in CLASS_SETS:
+        raise ValueError(f"class set must be one of {', '.join(CLASS_SETS)}; got {class_set!r}")
+    if n_annotated < 1:
+        raise ValueError(f"need at least one annotated desk for context; got {n_annotated}")
     for name in models:
         make_model(name)  # unknown names fail before any work
     scene_folder = folder / "scenes"
@@ -189,40 +204,57 @@ def run_demo(
             progress("segmenting clouds", count, n_scenes)
 
     with folder_lock(folder):
-        return _run(folder, scene_folder, models, n_scenes, n_train, seed, generated, segmented)
+        return _run(
+            folder,
+            scene_folder,
+            models,
+            (n_scenes, n_train, n_annotated),
+            CLASS_SETS[class_set],
+            seed,
+            generated,
+            segmented,
+        )
 
 
 def _run(
     folder: Path,
     scene_folder: Path,
     models: Sequence[str],
-    n_scenes: int,
-    n_train: int,
+    counts: tuple[int, int, int],
+    classes: Sequence[str],
     seed: int,
     generated: Callable[..., Any] | None,
     segmented: Callable[..., Any] | None,
 ) -> DemoResult:
+    n_scenes, n_train, n_annotated = counts
     files = ensure_scenes(scene_folder, n_scenes, seed, generated)
     scenes = load_scenes(files)
     clouds = {s.id: Path(f).with_suffix(".pcd") for s, f in zip(scenes, files, strict=True)}
-    observer = CloudObserver(clouds, PAPER_CLASSES, others="reference", progress=segmented)
+    observer = CloudObserver(clouds, classes, others="reference", progress=segmented)
+    desks = annotated_desks(n_annotated, seed, PER_OWNER)
+    boxes = BoxObserver(classes, others="reference", seed=seed)
+    context_from = [boxes(desk) for desk in desks]
     folds = [explicit_fold(scenes[:n_train], scenes[n_train:])]
-    results = run_evaluation(folds, observer, models)
+    # One fold: the models the report draws are the fold's own, fitted once.
+    fitted = fit_on_all_training(folds, observer, models, context_from=context_from)
+    results = run_evaluation(folds, observer, models, context_from=context_from, fitted=fitted)
     split = {
         "kind": "demo",
         "group_pattern": DEFAULT_GROUP,
         "seed": seed,
         "n_train": n_train,
         "n_test": n_scenes - n_train,
+        "n_annotated": len(desks),
+        "n_annotated_owners": len({o.group for o in context_from}),
         "sources": [str(scene_folder)],
     }
     document = evaluation_document(results, split)
-    figures = report_figures(results, fit_on_all_training(folds, observer, models), folds, observer)
+    figures = report_figures(results, fitted, folds, observer)
     missed = sum(len(v) for v in observer.missed.values())
     with all_or_none():
         write_json(folder / "results.json", document)
         pictures = write_png_report(folder / "report_files", figures)
         report = write_html_report(
-            folder / "report.html", results, split, figures, pictures, missed
+            folder / "report.html", results, split, figures, pictures, observer.missed
         )
     return DemoResult(results, split, document, missed, [folder / "results.json", report])

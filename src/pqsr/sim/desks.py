@@ -1,10 +1,13 @@
 """Simulated office desks seen through a Kinect V2, with annotations in the KTH format.
 
 Desks (:func:`generate_desk`) are drawn per *owner* (:class:`Owner`: handedness, where the mug
-and the phone go, one or two monitors or a laptop, how much clutter) under a seed. Sizes and
-relative placements are calibrated on the statistics of the 351 real KTH desks in
-``shared/data`` (medians and spreads below; no real data is copied): e.g. monitors stand 0.23 m
-behind the keyboard, the mouse 0.33 m to its right (98 % of desks), mugs on the owner's side.
+and the phone go, one or two monitors or a laptop, how much clutter, and their own objects,
+whose sizes all their scenes share) under a seed. Sizes and relative placements are calibrated
+on the statistics of the 351 real KTH desks in ``shared/data`` (medians and spreads below; no
+real data is copied): e.g. monitors stand 0.23 m behind the keyboard, the mouse 0.33 m to its
+right (98 % of desks), mugs on the owner's side; between owners an object's size varies as
+much as the real annotated boxes of its class do, so that classes overlap where real ones do
+(a mobile and a mouse, a mug and a glass, a stack of papers and a book).
 
 Every object is built from primitives (:class:`Primitive`: upright boxes, vertical cylinders,
 ellipsoids): a monitor is a panel on a neck on a base, a mug a cylinder with a handle, a mouse
@@ -17,13 +20,19 @@ The sensor (:func:`scan`): 512 x 424 pixels, 70.6 x 60 degrees field of view, de
 0.5-4.5 m, at a person's or robot's eye height 1.0-1.6 m above the floor in front of the desk,
 looking down at it. Every pixel's ray is cast against every primitive (occlusion is real);
 depth noise along the ray has standard deviation ``0.0015 + 0.0025 (z - 0.5)^2`` metres at
-depth z (2 mm at 1 m, 7 mm at 2 m); returns are missing (NaN) where the surface is seen at
-more than 80 degrees from its normal, at depth edges (a neighbour 3 cm nearer or farther, half
-of them), and at random (1 %); each point has its surface's colour, shaded by the angle.
+depth z (2 mm at 1 m, 7 mm at 2 m: the quadratic growth Nguyen, Izadi and Lovell fitted for
+the first Kinect, "Modeling Kinect Sensor Noise for Improved 3D Reconstruction and Tracking",
+3DIMPVT 2012; it errs on the noisy side of a Kinect V2 at desk range). Returns are missing
+(NaN) where the surface is seen at more than 80 degrees from its normal, at random (1 %), for
+most rays through a glass (:data:`GLASS_RETURNS`), and for half of the pixels at depth edges (a
+neighbour 3 cm nearer or farther); the other half are *flying pixels*, as a time-of-flight
+camera's pixel that sees both sides of an edge returns a depth between the two. Each point has
+its surface's colour, shaded by the angle.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +43,9 @@ import numpy as np
 from ..core.geometry import footprint_corners, yaw_rotation
 from ..core.scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, plane_patch
 
+SIMULATOR_VERSION = 2
+"""Changes whenever the same seed makes other scenes (2: owners' own objects, real size
+spreads, glasses, flying pixels), so that a demo folder of another version is made again."""
 WIDTH, HEIGHT = 512, 424
 FOV_X, FOV_Y = np.deg2rad(70.6), np.deg2rad(60.0)
 MIN_RANGE, MAX_RANGE = 0.5, 4.5
@@ -41,22 +53,35 @@ Vector = Sequence[float] | np.ndarray
 """A point or a size: three numbers, or an array of them."""
 GRAZING = np.cos(np.deg2rad(80.0))
 EDGE_JUMP = 0.03
+"""Depth step (m) between neighbouring pixels that makes an edge."""
+EDGE_DROPPED = 0.5
+"""Share of edge pixels the sensor's own filter removes; the rest are flying pixels."""
+GLASS_RETURNS = 0.3
+"""Share of the rays meeting a glass that return (time-of-flight light passes through it)."""
 
-# Calibration from the real KTH desks (median extents (long, short, height) in metres, their
-# spread, and the position relative to the keyboard's centre: x to the right, y away).
+# Calibration from the real KTH desks: the median extents (long, short, height) in metres of
+# each class's annotated boxes, and their spread, (p90 - p10) / 2.563, the standard deviation a
+# normal distribution with that 10-90 % range has. Boxes of the 351 desks; an owner's objects
+# are drawn from these once (between owners the spread is the real one) and vary by
+# WITHIN_OWNER from scene to scene. The monitor's and the lamp's shapes are the simulator's own;
+# a mobile and a desk telephone are both "Phone" in the real data, whose spread mixes the two.
 SIZES = {
-    "Keyboard": ((0.445, 0.150, 0.030), (0.03, 0.01, 0.006)),
-    "Monitor": ((0.549, 0.203, 0.470), (0.06, 0.03, 0.05)),
-    "Mouse": ((0.115, 0.065, 0.038), (0.01, 0.006, 0.004)),
-    "Mug": ((0.090, 0.090, 0.105), (0.008, 0.008, 0.012)),
-    "Telephone": ((0.230, 0.190, 0.090), (0.02, 0.02, 0.01)),
-    "Mobile": ((0.140, 0.070, 0.010), (0.01, 0.005, 0.002)),
-    "Papers": ((0.297, 0.210, 0.015), (0.02, 0.01, 0.008)),
-    "Book": ((0.252, 0.189, 0.060), (0.04, 0.03, 0.02)),
-    "Laptop": ((0.340, 0.240, 0.220), (0.03, 0.02, 0.02)),
-    "Bottle": ((0.070, 0.070, 0.230), (0.008, 0.008, 0.03)),
-    "Lamp": ((0.180, 0.160, 0.450), (0.02, 0.02, 0.06)),
+    "Keyboard": ((0.445, 0.150, 0.050), (0.020, 0.037, 0.016)),
+    "Monitor": ((0.549, 0.203, 0.470), (0.073, 0.063, 0.051)),
+    "Mouse": ((0.127, 0.079, 0.050), (0.016, 0.013, 0.010)),
+    "Mug": ((0.134, 0.107, 0.111), (0.024, 0.016, 0.018)),
+    "Glass": ((0.093, 0.093, 0.124), (0.018, 0.018, 0.026)),
+    "Telephone": ((0.230, 0.190, 0.090), (0.030, 0.030, 0.015)),
+    "Mobile": ((0.140, 0.070, 0.015), (0.012, 0.006, 0.004)),
+    "Papers": ((0.309, 0.232, 0.057), (0.055, 0.048, 0.034)),
+    "Book": ((0.252, 0.189, 0.075), (0.045, 0.041, 0.046)),
+    "Laptop": ((0.357, 0.282, 0.216), (0.027, 0.040, 0.030)),
+    "Bottle": ((0.097, 0.087, 0.233), (0.018, 0.018, 0.043)),
+    "Lamp": ((0.180, 0.160, 0.450), (0.020, 0.020, 0.060)),
 }
+WITHIN_OWNER = 0.03
+"""Relative spread of an owner's object from one scene to the next (a stack of papers grows, a
+monitor is turned)."""
 MONITOR_BEHIND = (0.23, 0.05)  # metres behind the keyboard, spread
 MOUSE_SIDE = (0.33, 0.05)
 COLOURS = {
@@ -71,17 +96,38 @@ COLOURS = {
     "Book": (60, 90, 160),
     "Laptop": (150, 150, 155),
     "Bottle": (60, 160, 80),
+    "Glass": (190, 205, 210),
     "Lamp": (220, 200, 60),
     "floor": (110, 100, 90),
     "wall": (225, 225, 220),
 }
+PALETTES: dict[str, tuple[tuple[int, int, int], ...]] = {
+    "Keyboard": ((40, 40, 45), (25, 25, 25), (220, 220, 215), (170, 170, 175)),
+    "Monitor": ((25, 25, 30), (45, 45, 50), (200, 200, 200)),
+    "Mouse": ((60, 60, 70), (20, 20, 20), (230, 230, 230), (150, 150, 160)),
+    "Mug": ((200, 60, 50), (240, 240, 235), (40, 60, 150), (30, 30, 30), (230, 200, 60)),
+    "Glass": ((190, 205, 210),),
+    "Telephone": ((95, 90, 110), (30, 30, 30), (200, 200, 195)),
+    "Mobile": ((20, 20, 20), (230, 230, 230), (120, 120, 130)),
+    "Papers": ((240, 240, 235), (230, 225, 200)),
+    "Book": ((60, 90, 160), (160, 50, 40), (40, 120, 60), (230, 220, 200), (30, 30, 30)),
+    "Laptop": ((150, 150, 155), (30, 30, 35), (200, 200, 205)),
+    "Bottle": ((60, 160, 80), (200, 220, 230), (40, 80, 170), (230, 230, 230)),
+    "Lamp": ((220, 200, 60), (30, 30, 30), (230, 230, 230)),
+}
+"""The colours an owner's object of each class may have, one drawn per owner: as in real
+offices, a mug or a book may be any colour and a keyboard, a mouse and a mobile are all often
+black, so that colour tells classes apart no better than it does on real desks."""
 CLASS_MAP = {"Telephone": "Phone", "Mobile": "Phone"}
 
 
 @dataclass(frozen=True)
 class Owner:
-    """The habits of a desk's owner, which all of their scenes share (``mobile``: how often
-    the phone on the desk is their mobile rather than the desk phone)."""
+    """The habits and belongings of a desk's owner, which all of their scenes share
+    (``mobile``: how often the phone on the desk is their mobile rather than the desk phone;
+    ``glass``: how often a glass stands by the mug; ``belongings`` and ``colours``: the extents
+    and the colour of each of their objects, drawn once from :data:`SIZES` and
+    :data:`PALETTES`)."""
 
     right_handed: bool
     mug_right: bool
@@ -91,26 +137,51 @@ class Owner:
     mobile: float
     clutter: int
     keyboard_shift: float
+    glass: float = 0.0
+    belongings: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+    colours: tuple[tuple[str, tuple[int, int, int]], ...] = ()
 
     @classmethod
     def draw(cls, rng: np.random.Generator) -> Owner:
         right = bool(rng.random() < 0.9)
-        return cls(
-            right_handed=right,
-            mug_right=bool(rng.random() < 0.7),
-            phone_right=bool(rng.random() < 0.35),
-            two_monitors=bool(rng.random() < 0.4),
-            laptop=bool(rng.random() < 0.3),
-            mobile=float(rng.uniform(0.1, 0.5)),
-            clutter=int(rng.integers(1, 4)),
-            keyboard_shift=float(rng.normal(0.0, 0.12)),
+        mug_right = bool(rng.random() < 0.7)
+        phone_right = bool(rng.random() < 0.35)
+        two_monitors = bool(rng.random() < 0.4)
+        laptop = bool(rng.random() < 0.3)
+        mobile = float(rng.uniform(0.1, 0.5))
+        clutter = int(rng.integers(1, 4))
+        keyboard_shift = float(rng.normal(0.0, 0.12))
+        glass = float(rng.uniform(0.0, 0.4))
+        belongings = tuple(
+            (name, cast("tuple[float, float, float]", tuple(map(float, _drawn(*sizes, rng)))))
+            for name, sizes in SIZES.items()
         )
+        colours = tuple(
+            (name, palette[int(rng.integers(len(palette)))]) for name, palette in PALETTES.items()
+        )
+        return cls(
+            right, mug_right, phone_right, two_monitors, laptop, mobile, clutter,
+            keyboard_shift, glass, belongings, colours,
+        )  # fmt: skip
+
+    def colour_of(self, name: str) -> tuple[int, int, int]:
+        """The colour of the owner's object ``name`` (the class's first for an owner made by
+        hand)."""
+        return dict(self.colours).get(name, COLOURS[name])
+
+    def size_of(self, name: str, rng: np.random.Generator) -> np.ndarray:
+        """Extents of the owner's object ``name`` in one scene: theirs, varied a little."""
+        own = dict(self.belongings).get(name)
+        if own is None:  # an owner made by hand: any object of the class
+            return _drawn(*SIZES[name], rng)
+        return np.maximum(np.asarray(own) * (1 + rng.normal(0, WITHIN_OWNER, 3)), 0.005)
 
 
 @dataclass(frozen=True)
 class Primitive:
     """A solid: ``kind`` "box" (extents), "cylinder" (radius, radius, height, vertical axis) or
-    "ellipsoid" (semi-axes); centre and yaw in the table frame; its object's index (-1: none)."""
+    "ellipsoid" (semi-axes); centre and yaw in the table frame; its object's index (-1: none);
+    the share of the sensor's rays that return from it (a glass lets most through)."""
 
     kind: str
     centre: tuple[float, float, float]
@@ -118,6 +189,7 @@ class Primitive:
     size: tuple[float, float, float]
     colour: tuple[int, int, int]
     owner: int = -1
+    returns: float = 1.0
 
 
 @dataclass
@@ -137,9 +209,7 @@ class Desk:
         index = len(self.objects)
         self.objects.append((name, np.asarray(centre, float), float(yaw), np.asarray(extents)))
         for part in parts:
-            self.primitives.append(
-                Primitive(part.kind, part.centre, part.yaw, part.size, part.colour, index)
-            )
+            self.primitives.append(dataclasses.replace(part, owner=index))
 
     def footprints_free(
         self, centre: Vector, extents: Vector, yaw: float, margin: float = 0.02
@@ -171,9 +241,13 @@ def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
     return True
 
 
-def _size(name: str, rng: np.random.Generator) -> np.ndarray:
-    median, spread = SIZES[name]
-    return np.maximum(np.asarray(median) + rng.normal(0, spread), 0.005)
+def _drawn(
+    median: Sequence[float], spread: Sequence[float], rng: np.random.Generator
+) -> np.ndarray:
+    """Extents drawn around ``median`` with ``spread``, the long side kept the longer."""
+    e = np.maximum(np.asarray(median) + rng.normal(0, spread), 0.005)
+    e[:2] = np.sort(e[:2])[::-1]
+    return e
 
 
 def _local(centre: Vector, yaw: float, offset: Vector) -> tuple[float, float, float]:
@@ -182,9 +256,16 @@ def _local(centre: Vector, yaw: float, offset: Vector) -> tuple[float, float, fl
     return (centre[0] + c * x - s * y, centre[1] + s * x + c * y, z)
 
 
-def _shape(name: str, centre: Vector, yaw: float, e: np.ndarray) -> list[Primitive]:
-    """The solids of an object of class ``name`` with box centre, yaw and extents ``e``."""
-    colour = COLOURS[name]
+def _shape(
+    name: str,
+    centre: Vector,
+    yaw: float,
+    e: np.ndarray,
+    colour: tuple[int, int, int] | None = None,
+) -> list[Primitive]:
+    """The solids of an object of class ``name`` with box centre, yaw and extents ``e``, of
+    ``colour`` (by default the class's first)."""
+    colour = COLOURS[name] if colour is None else colour
     x, y = centre[0], centre[1]
     if name == "Monitor":
         panel_height = e[2] * 0.7
@@ -220,8 +301,10 @@ def _shape(name: str, centre: Vector, yaw: float, e: np.ndarray) -> list[Primiti
         ]
     if name == "Mouse":
         return [Primitive("ellipsoid", (x, y, 0.0), yaw, (e[0] / 2, e[1] / 2, e[2]), colour)]
-    if name == "Bottle":
-        return [Primitive("cylinder", (x, y, e[2] / 2), 0.0, (e[0] / 2, e[0] / 2, e[2]), colour)]
+    if name in ("Bottle", "Glass"):
+        returns = GLASS_RETURNS if name == "Glass" else 1.0
+        size = (e[0] / 2, e[0] / 2, e[2])
+        return [Primitive("cylinder", (x, y, e[2] / 2), 0.0, size, colour, returns=returns)]
     if name == "Telephone":
         return [
             Primitive("box", (x, y, e[2] * 0.3), yaw, (e[0], e[1], e[2] * 0.6), colour),
@@ -269,13 +352,13 @@ def generate_desk(owner: Owner, rng: np.random.Generator) -> Desk:
     L, W = desk.length, desk.width
 
     def place(name: str, x: float, y: float, yaw: float) -> bool:
-        e = _size(name, rng)
+        e = owner.size_of(name, rng)
         x = float(np.clip(x, e[0] / 2 + 0.02, L - e[0] / 2 - 0.02))
         y = float(np.clip(y, e[1] / 2 + 0.02, W - e[1] / 2 - 0.02))
         centre = np.array([x, y, e[2] / 2])
         if not desk.footprints_free(centre, e, yaw, margin=0.0):
             return False
-        desk.add(name, centre, yaw, e, _shape(name, centre, yaw, e))
+        desk.add(name, centre, yaw, e, _shape(name, centre, yaw, e, owner.colour_of(name)))
         return True
 
     kx = L / 2 + owner.keyboard_shift + rng.normal(0, 0.03)
@@ -296,6 +379,12 @@ def generate_desk(owner: Owner, rng: np.random.Generator) -> Desk:
     for _ in range(5):
         if place("Mug", kx + mug_side * rng.uniform(0.42, 0.62), ky + rng.uniform(0.0, 0.2), 0.0):
             break
+    if rng.random() < owner.glass:  # a glass by the mug, or where the mug would be
+        for _ in range(5):
+            if place(
+                "Glass", kx + mug_side * rng.uniform(0.4, 0.7), ky + rng.uniform(0.0, 0.3), 0.0
+            ):
+                break
     phone_side = 1.0 if owner.phone_right else -1.0
     phone = "Mobile" if rng.random() < owner.mobile else "Telephone"
     for _ in range(5):
@@ -461,6 +550,23 @@ def camera_rays(camera: Camera) -> np.ndarray:
     return cast("np.ndarray", local @ camera.rotation.T)
 
 
+def _across_the_edge(grid: np.ndarray) -> np.ndarray:
+    """For each pixel of a (rows, columns) depth image, the depth of the 4-neighbour farthest
+    from its own when that is more than :data:`EDGE_JUMP` away; NaN elsewhere."""
+    best = np.full(grid.shape, np.nan)
+    gap = np.zeros(grid.shape)
+    padded = np.pad(grid, 1, constant_values=np.nan)
+    rows, columns = grid.shape
+    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        other = padded[1 + dr : 1 + dr + rows, 1 + dc : 1 + dc + columns]
+        with np.errstate(invalid="ignore"):
+            jump = np.abs(other - grid)
+            wider = jump > np.maximum(gap, EDGE_JUMP)
+        best = np.where(wider, other, best)
+        gap = np.where(wider, jump, gap)
+    return best
+
+
 def simulated_depth_noise(depth: np.ndarray) -> np.ndarray:
     """Standard deviation (m) of the depth noise at a depth (m): ``0.0015 + 0.0025 (z - 0.5)^2``."""
     return 0.0015 + 0.0025 * (np.asarray(depth) - 0.5) ** 2
@@ -487,14 +593,21 @@ def scan(desk: Desk, camera: Camera, rng: np.random.Generator) -> Scan:
     cosine = np.abs(np.einsum("ij,ij->i", normal, directions))
     valid &= cosine >= GRAZING
     grid = np.where(valid, depth, np.nan).reshape(HEIGHT, WIDTH)
-    jump = np.zeros_like(grid, dtype=bool)
-    with np.errstate(invalid="ignore"):
-        jump[:, 1:] |= np.abs(np.diff(grid, axis=1)) > EDGE_JUMP
-        jump[:, :-1] |= np.abs(np.diff(grid, axis=1)) > EDGE_JUMP
-        jump[1:] |= np.abs(np.diff(grid, axis=0)) > EDGE_JUMP
-        jump[:-1] |= np.abs(np.diff(grid, axis=0)) > EDGE_JUMP
-    valid &= ~(jump.ravel() & (rng.random(len(valid)) < 0.5))
+    across = _across_the_edge(grid).ravel()  # the depth on the far side of an edge, or NaN
+    edge = np.isfinite(across)
+    valid &= ~(edge & (rng.random(len(valid)) < EDGE_DROPPED))
     valid &= rng.random(len(valid)) >= 0.01
+    returns = np.array([p.returns for p in everything] + [1.0])[which]  # -1: nothing hit
+    valid &= rng.random(len(valid)) < returns
+    # A flying pixel: a time-of-flight pixel that sees both sides of an edge returns a depth
+    # between them (a "mixed pixel"), so a veil of points trails from an object's outline
+    # towards what lies behind or in front of it.
+    mixed = np.where(edge & valid, rng.random(len(valid)), 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        distance = np.where(
+            mixed > 0, distance * (1 + mixed * (np.nan_to_num(across) / depth - 1)), distance
+        )
+    depth = distance * (directions @ camera.rotation[:, 2])
     noisy = distance + rng.normal(0.0, 1.0, len(distance)) * simulated_depth_noise(
         np.where(valid, depth, 1.0)
     )
