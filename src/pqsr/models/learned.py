@@ -232,9 +232,7 @@ class LearnedModel(SceneModel):
         return {
             "name": self.name,
             "perception": PERCEPTIONS[self.perception],
-            "context": "a logistic regression on the relations to the neighbours"
-            if context is not None
-            else "none: fewer than min_desks training desks to validate it on",
+            "context": self._context_text(context is not None),
             "relation_params": self._relation_params().to_dict(),
             "shrinkage": self.shrinkage,
             "uniform": self.uniform,
@@ -243,6 +241,22 @@ class LearnedModel(SceneModel):
             "trees": self.trees,
             **chosen,
         }
+
+    def _context_text(self, fitted: bool) -> str:
+        """What re-ranks this model's perception, in a phrase for reports."""
+        if not fitted:
+            return "none: fewer than min_desks training desks to validate it on"
+        if self.perception_is_separate():
+            return (
+                "learned from other desks than perception: a logistic regression on the "
+                "neighbours' most likely classes, calibrated to this perception"
+            )
+        if self.trees > 0 and getattr(self, "boosted_weight_", 0.0) > 0:
+            return (
+                "a logistic regression on perception and the relations to the neighbours, "
+                "blended with boosted trees on where each object stands"
+            )
+        return "a logistic regression on perception and the relations to the neighbours"
 
     def _perception(self, items: Sequence[Observation]) -> FeatureClassifier:
         return fit_perception(items, self.perception, self.shrinkage)
