@@ -328,6 +328,7 @@ def test_each_missed_object_is_told_why():
             obj("Left", range(300, 340)),
             obj("Right", range(340, 400)),
             obj("Buried", range(400, 420)),
+            obj("Clipped", range(500, 600)),
         ],
         default_viewpoint(table),
     )
@@ -337,15 +338,17 @@ def test_each_missed_object_is_told_why():
         np.arange(240, 270),
         np.arange(300, 400),  # Left and Right as one
         np.arange(400, 500),  # Buried among 80 points of nothing annotated
+        np.arange(590, 600),  # 10 % of Clipped; the rest in no segment
     ]
     assert match_segments(segments, scene)[0] == "Found"
     reasons = why_unmatched(segments, scene)
-    assert set(reasons) == {"Hidden", "Flat", "Split", "Left", "Buried"}
+    assert set(reasons) == {"Hidden", "Flat", "Split", "Left", "Buried", "Clipped"}
     assert reasons["Hidden"].startswith("not seen")
     assert reasons["Flat"].startswith("its 50 points are in no segment")
     assert reasons["Split"] == "split: the largest of 2 segments holds 40% of its points"
     assert reasons["Left"] == "merged with Right into one segment"  # 60 of 100 are Right's
     assert reasons["Buried"] == "its segment holds 80 points of other things"
+    assert reasons["Clipped"].startswith("only 10% of its points are in a segment")
 
 
 def test_segment_box_puts_the_longer_side_first_and_turns_with_it():

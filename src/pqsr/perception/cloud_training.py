@@ -165,10 +165,16 @@ def why_unmatched(
             continue
         best = int(np.argmax(common))
         share = common[best] / len(obj.indices)
+        pieces = int(np.sum(common > 0))
+        if share < 0.5 and pieces == 1:
+            reasons[obj.id] = (
+                f"only {share:.0%} of its points are in a segment (the rest were taken for "
+                "the table or left out)"
+            )
+            continue
         if share < 0.5:
             reasons[obj.id] = (
-                f"split: the largest of {int(np.sum(common > 0))} segments holds "
-                f"{share:.0%} of its points"
+                f"split: the largest of {pieces} segments holds {share:.0%} of its points"
             )
             continue
         others = [
