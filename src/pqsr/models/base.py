@@ -21,7 +21,8 @@ Calibration to a detector (:meth:`SceneModel.calibrate`)
     log-loss among the pairs that answer as the uncalibrated default does, and those that
     answer otherwise (the detector alone among them) and beat it clearly. On the calibration
     data calibrated re-ranking never gets fewer objects right than the default. A detector
-    whose confidences are not probabilities (always right at 0.6, say) gets a large ``tau``.
+    whose confidences are not probabilities (always right at 0.6, say) is made surer, as
+    sure as the number of objects it was right on warrants.
 Perception from other data (:meth:`SceneModel.take_perception_from`)
     Context learned from many annotated desks, perception from the segments of few clouds;
     the model then re-ranks its own perception as any detector's, calibrated to it.
