@@ -16,7 +16,7 @@ from pqsr.cli import app
 from pqsr.core.geometry import minimum_area_rectangle
 from pqsr.errors import DataFileError
 from pqsr.io.clouds import PointCloud, read_cloud, write_pcd
-from pqsr.perception.cloud_training import match_segments, why_unmatched
+from pqsr.perception.cloud_training import match_segments, match_with_reasons
 from pqsr.perception.features import CLOUD_FEATURES
 from pqsr.perception.segmented_cloud import scene_from_segmentation
 from pqsr.segmentation.objects import segment_cloud
@@ -341,7 +341,8 @@ def test_each_missed_object_is_told_why():
         np.arange(590, 600),  # 10 % of Clipped; the rest in no segment
     ]
     assert match_segments(segments, scene)[0] == "Found"
-    reasons = why_unmatched(segments, scene)
+    labels, reasons = match_with_reasons(segments, scene)
+    assert labels == ["Found", None, None, "Right", None, None]  # 60 of its 100 are Right's
     assert set(reasons) == {"Hidden", "Flat", "Split", "Left", "Buried", "Clipped"}
     assert reasons["Hidden"].startswith("not seen")
     assert reasons["Flat"].startswith("its 50 points are in no segment")

@@ -18,3 +18,6 @@ UNKNOWN_QUANTILE = 0.01
 
 DEMO_ANNOTATED = 200
 """Desks annotated with boxes (two scenes an owner) that ``pqsr demo``'s context learns from."""
+
+DEMO_CLASS_SETS = ("paper", "many")
+"""``pqsr demo --classes``: the paper's six, or those and the rest the simulator places."""

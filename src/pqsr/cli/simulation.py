@@ -5,7 +5,7 @@ from typing import Annotated
 
 import typer
 
-from ..defaults import DEMO_ANNOTATED
+from ..defaults import DEMO_ANNOTATED, DEMO_CLASS_SETS
 from .checks import refuse
 from .common import EXPERIMENTS, app, console, errors, folder_output, say, user_errors
 
@@ -33,8 +33,8 @@ def generate(
 
 
 def _class_set(value: str) -> str:
-    if value not in ("paper", "many"):
-        raise refuse("--classes", f"must be 'paper' or 'many'; got {value!r}")
+    if value not in DEMO_CLASS_SETS:
+        raise refuse("--classes", f"must be one of {', '.join(DEMO_CLASS_SETS)}; got {value!r}")
     return value
 
 

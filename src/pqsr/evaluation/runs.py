@@ -429,13 +429,13 @@ def calibration_halves(
     desks = sorted({o.group for o in train})
     if len(desks) < 2:
         return []
-    halves = []
-    for fit_on in (set(desks[0::2]), set(desks[1::2])):
-        model = make_model(name, **(model_params or {})).fit(
-            [o for o in train if o.group in fit_on]
+    return [
+        (
+            fit_model(name, [o for o in train if o.group in fit_on], model_params),
+            [o for o in train if o.group not in fit_on and o.scored.any()],
         )
-        halves.append((model, [o for o in train if o.group not in fit_on and o.scored.any()]))
-    return halves
+        for fit_on in (set(desks[0::2]), set(desks[1::2]))
+    ]
 
 
 def calibrate_cross_fitted(

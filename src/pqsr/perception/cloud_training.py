@@ -52,19 +52,15 @@ def match_segments(
     """The annotated class of each segment, or None.
 
     By point indices where the annotation has them (intersection over union of the point sets,
-    at least ``min_iou``, each annotated object matched once, best first); otherwise by boxes:
-    a segment takes the class of the annotated object whose footprint holds its centre.
+    at least ``min_iou``, each annotated object matched once, best first:
+    :func:`match_with_reasons`); otherwise by boxes: a segment takes the class of the
+    annotated object whose footprint holds its centre.
     """
+    objects = _annotated_objects(annotated)
+    if any(o.indices is not None and len(o.indices) for o in objects):
+        return match_with_reasons(segment_indices, annotated, min_iou)[0]
     labels: list[str | None] = [None] * len(segment_indices)
-    objects = [o for o in annotated.objects if o.label is not None and o.label != TABLE_CLASS]
-    with_indices = [o for o in objects if o.indices is not None and len(o.indices)]
-    if with_indices:
-        for s, a in _assignment(segment_indices, with_indices, min_iou).items():
-            labels[s] = with_indices[a].label
-        return labels
-    if segment_boxes is None:
-        return labels
-    for s, box in enumerate(segment_boxes):
+    for s, box in enumerate(segment_boxes or []):
         for obj in objects:
             local = obj.rotation.T @ (box.centre - obj.centre)
             if np.all(np.abs(local[:2]) <= obj.extents[:2] / 2):
@@ -73,59 +69,64 @@ def match_segments(
     return labels
 
 
+def _annotated_objects(annotated: Scene) -> list[SceneObject]:
+    return [o for o in annotated.objects if o.label is not None and o.label != TABLE_CLASS]
+
+
 def _common_points(
-    segment_indices: Sequence[np.ndarray], objects: Sequence[SceneObject]
+    segment_indices: Sequence[np.ndarray], owned: Sequence[np.ndarray]
 ) -> np.ndarray:
-    """(segments, objects) counts of the points each segment shares with each object.
+    """(segments, objects) counts of the points each segment shares with each object's
+    (unique) points ``owned``.
 
     With disjoint objects (as annotations are) every point is given its object once and each
     segment's points are counted by object in one pass; objects that share points are
     intersected pair by pair.
     """
-    common = np.zeros((len(segment_indices), len(objects)), dtype=np.int64)
-    if not len(segment_indices) or not len(objects):
+    common = np.zeros((len(segment_indices), len(owned)), dtype=np.int64)
+    if not len(segment_indices) or not len(owned):
         return common
-    owned = [np.unique(np.asarray(o.indices, dtype=np.int64)) for o in objects]
     every = np.concatenate(owned)
     if len(np.unique(every)) < len(every):  # objects that share points
         for s, points in enumerate(segment_indices):
             for a, mine in enumerate(owned):
                 common[s, a] = np.intersect1d(points, mine).size
         return common
-    size = int(max(every.max(initial=-1), *(int(p.max(initial=-1)) for p in segment_indices)))
-    owner = np.full(size + 2, len(objects), dtype=np.int64)  # len(objects): nobody's
+    top = max(int(every.max(initial=-1)), *(int(p.max(initial=-1)) for p in segment_indices))
+    owner = np.full(top + 2, len(owned), dtype=np.int64)  # len(owned): nobody's
     for a, mine in enumerate(owned):
         owner[mine] = a
     for s, points in enumerate(segment_indices):
-        unique = np.unique(np.asarray(points, dtype=np.int64))
-        common[s] = np.bincount(owner[unique], minlength=len(objects) + 1)[: len(objects)]
+        common[s] = np.bincount(owner[points], minlength=len(owned) + 1)[: len(owned)]
     return common
 
 
 def _assignment(
-    segment_indices: Sequence[np.ndarray], objects: Sequence[SceneObject], min_iou: float
+    common: np.ndarray, segment_sizes: np.ndarray, object_sizes: np.ndarray, min_iou: float
 ) -> dict[int, int]:
     """Segment index to object index: point-set IoU at least ``min_iou``, best pairs first,
-    each segment and each object once."""
-    common = _common_points(segment_indices, objects)
-    sizes = np.array([len(np.unique(np.asarray(o.indices))) for o in objects])
-    scores: list[tuple[float, int, int]] = []
-    for row, points in enumerate(segment_indices):
-        union = len(np.unique(np.asarray(points))) + sizes - common[row]
-        good = (union > 0) & (common[row] >= min_iou * np.maximum(union, 1))
-        scores.extend((float(common[row, a] / union[a]), row, int(a)) for a in np.flatnonzero(good))
+    each segment and each object once; ``common`` as :func:`_common_points` gives it."""
+    union = segment_sizes[:, None] + object_sizes[None, :] - common
+    good = (union > 0) & (common >= min_iou * np.maximum(union, 1))
+    scores = sorted(
+        (
+            (float(common[s, a] / union[s, a]), int(s), int(a))
+            for s, a in zip(*np.nonzero(good), strict=True)
+        ),
+        reverse=True,
+    )
     chosen: dict[int, int] = {}
-    for _, segment, obj in sorted(scores, reverse=True):
+    for _, segment, obj in scores:
         if segment not in chosen and obj not in chosen.values():
             chosen[segment] = obj
     return chosen
 
 
-def why_unmatched(
+def match_with_reasons(
     segment_indices: Sequence[np.ndarray], annotated: Scene, min_iou: float = 0.5
-) -> dict[str, str]:
-    """Why each annotated object (not the table) that :func:`match_segments` leaves without a
-    segment, by point indices, was missed.
+) -> tuple[list[str | None], dict[str, str]]:
+    """Segments matched to annotated objects by point indices, and why each object (not the
+    table) that no segment took was missed.
 
     Parameters
     ----------
@@ -133,62 +134,71 @@ def why_unmatched(
         Each segment's point indices.
     annotated : Scene
     min_iou : float
-        As :func:`match_segments`.
+        Least intersection over union of a segment's and an object's points.
 
     Returns
     -------
-    dict of object id to reason
+    labels : list of str or None
+        The annotated class of each segment (as :func:`match_segments`).
+    reasons : dict of object id to reason
         One sentence per missed object: not seen (no points), in no segment (its points were
-        taken for the table or left out), split over several segments, merged with other
-        objects into one, or in a segment mostly of other points.
+        taken for the table or left out), only a small part in one, split over several
+        segments, merged with other objects into one, or in a segment mostly of other points.
     """
-    objects = [o for o in annotated.objects if o.label is not None and o.label != TABLE_CLASS]
+    segments = [np.unique(np.asarray(p, dtype=np.int64)) for p in segment_indices]
+    objects = _annotated_objects(annotated)
     with_indices = [o for o in objects if o.indices is not None and len(o.indices)]
-    found = {
-        with_indices[a].id for a in _assignment(segment_indices, with_indices, min_iou).values()
-    }
-    overlap = _common_points(segment_indices, with_indices)
+    owned = [np.unique(np.asarray(o.indices, dtype=np.int64)) for o in with_indices]
+    overlap = _common_points(segments, owned)
+    segment_sizes = np.array([len(p) for p in segments], dtype=np.int64)
+    chosen = _assignment(
+        overlap, segment_sizes, np.array([len(p) for p in owned], dtype=np.int64), min_iou
+    )
+    labels: list[str | None] = [None] * len(segments)
+    for s, a in chosen.items():
+        labels[s] = with_indices[a].label
+    found = {with_indices[a].id for a in chosen.values()}
     column = {o.id: k for k, o in enumerate(with_indices)}
     reasons = {}
     for obj in objects:
         if obj.id in found:
             continue
-        if obj.indices is None or not len(obj.indices):
+        if obj.id not in column:
             reasons[obj.id] = "not seen: no points of it in the cloud"
             continue
+        mine = len(owned[column[obj.id]])
         common = overlap[:, column[obj.id]]
         if not common.size or common.max() == 0:
             reasons[obj.id] = (
-                f"its {len(obj.indices)} points are in no segment (taken for the table or "
-                "left out as too small)"
+                f"its {mine} points are in no segment (taken for the table or left out as "
+                "too small)"
             )
             continue
         best = int(np.argmax(common))
-        share = common[best] / len(obj.indices)
+        share = common[best] / mine
         pieces = int(np.sum(common > 0))
         if share < 0.5 and pieces == 1:
             reasons[obj.id] = (
                 f"only {share:.0%} of its points are in a segment (the rest were taken for "
                 "the table or left out)"
             )
-            continue
-        if share < 0.5:
+        elif share < 0.5:
             reasons[obj.id] = (
                 f"split: the largest of {pieces} segments holds {share:.0%} of its points"
             )
-            continue
-        others = [
-            o.id
-            for k, o in enumerate(with_indices)
-            if o.id != obj.id and overlap[best, k] > 0.2 * len(segment_indices[best])
-        ]
-        reasons[obj.id] = (
-            f"merged with {', '.join(others)} into one segment"
-            if others
-            else f"its segment holds {len(segment_indices[best]) - common[best]} points "
-            "of other things"
-        )
-    return reasons
+        else:
+            others = [
+                o.id
+                for k, o in enumerate(with_indices)
+                if o.id != obj.id and overlap[best, k] > 0.2 * segment_sizes[best]
+            ]
+            reasons[obj.id] = (
+                f"merged with {', '.join(others)} into one segment"
+                if others
+                else f"its segment holds {segment_sizes[best] - common[best]} points of other "
+                "things"
+            )
+    return labels, reasons
 
 
 def cloud_of(annotation: str | Path) -> Path:

@@ -33,7 +33,7 @@ from ..core.classes import PAPER_CLASSES
 from ..core.scene import Scene, scene_group
 from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
 from ..segmentation.plane import SegmentationParams
-from .cloud_training import check_indices, match_segments, why_unmatched
+from .cloud_training import check_indices, match_with_reasons
 from .features import BOX_FEATURES, CLOUD_FEATURES, box_features, scene_seed
 from .segmented_cloud import TopView, segment_file
 
@@ -244,7 +244,7 @@ class CloudObserver:
     ----------
     missed : dict of scene id to list of MissedObject
         The annotated objects of the class set that no segment matched, and why
-        (:func:`pqsr.perception.cloud_training.why_unmatched`).
+        (:func:`pqsr.perception.cloud_training.match_with_reasons`).
     views : dict of scene id to TopView
         For pictures.
     """
@@ -287,14 +287,13 @@ class CloudObserver:
         cloud = self.clouds[annotated.id]
         segmented = segment_file(cloud, self.params, self.seed, annotated.id)
         check_indices(annotated, segmented, cloud)
-        matched = match_segments(segmented.indices, annotated)
+        matched, reasons = match_with_reasons(segmented.indices, annotated)
         objects = [segmented.scene.objects[0]] + [
             obj.with_label(label)
             for obj, label in zip(segmented.scene.objects[1:], matched, strict=True)
         ]
         scene = segmented.scene.replace(objects=objects)
         features = np.vstack([segmented.table_features, segmented.features])
-        reasons = why_unmatched(segmented.indices, annotated)
         self.missed[annotated.id] = [
             MissedObject(o.id, str(o.label), reasons[o.id])
             for o in annotated.objects[1:]

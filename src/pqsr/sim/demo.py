@@ -3,8 +3,9 @@
 26 scenes of 13 desk owners (two each) are generated (or reused), every cloud goes through the
 whole point-cloud pipeline (support plane, segmentation, boxes, features), and segments are
 matched to the annotations by point indices. As real data comes (many desks annotated with
-boxes, few recorded as clouds), context is learned from :data:`N_ANNOTATED` annotated desks
-of other owners (:func:`pqsr.sim.desks.annotated_desks`, boxes only) and perception from 6
+boxes, few recorded as clouds), context is learned from
+:data:`pqsr.defaults.DEMO_ANNOTATED` annotated desks of other owners
+(:func:`pqsr.sim.desks.annotated_desks`, boxes only) and perception from 6
 clouds (the first three owners); both are evaluated on the clouds of the other 20 scenes (ten
 owners neither saw). Objects the segmentation missed are listed with the reason, not scored.
 """
@@ -21,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.classes import DEMO_MANY_CLASSES, PAPER_CLASSES
-from ..defaults import DEFAULT_GROUP, DEMO_ANNOTATED
+from ..defaults import DEFAULT_GROUP, DEMO_ANNOTATED, DEMO_CLASS_SETS
 from ..errors import DataFileError
 from ..evaluation.runs import explicit_fold, fit_on_all_training, run_evaluation
 from ..io.annotations import load_scenes
@@ -33,10 +34,8 @@ from ..report.figures import report_figures
 from .desks import SIMULATOR_VERSION, annotated_desks, generate_dataset
 
 N_SCENES, N_TRAIN, PER_OWNER = 26, 6, 2
-CLASS_SETS = {"paper": PAPER_CLASSES, "many": DEMO_MANY_CLASSES}
-"""The demo's class sets: the paper's six, or those and the rest the simulator places."""
-N_ANNOTATED = DEMO_ANNOTATED
-"""Annotated desks (boxes only, two scenes an owner) the demo's context learns from."""
+CLASS_SETS = dict(zip(DEMO_CLASS_SETS, (PAPER_CLASSES, DEMO_MANY_CLASSES), strict=True))
+"""The classes of each of :data:`pqsr.defaults.DEMO_CLASS_SETS`."""
 MANIFEST = "manifest.json"
 LOCK = ".pqsr-demo.lock"
 
@@ -175,7 +174,7 @@ def run_demo(
     n_train: int = N_TRAIN,
     seed: int = 0,
     progress: Callable[[str, int, int], None] | None = None,
-    n_annotated: int = N_ANNOTATED,
+    n_annotated: int = DEMO_ANNOTATED,
     class_set: str = "paper",
 ) -> DemoResult:
     """Generate (or reuse), segment, learn perception from ``n_train`` scenes and context from

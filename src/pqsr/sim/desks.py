@@ -84,23 +84,6 @@ WITHIN_OWNER = 0.03
 monitor is turned)."""
 MONITOR_BEHIND = (0.23, 0.05)  # metres behind the keyboard, spread
 MOUSE_SIDE = (0.33, 0.05)
-COLOURS = {
-    "Table": (150, 120, 90),
-    "Keyboard": (40, 40, 45),
-    "Monitor": (25, 25, 30),
-    "Mouse": (60, 60, 70),
-    "Mug": (200, 60, 50),
-    "Telephone": (95, 90, 110),
-    "Mobile": (20, 20, 20),
-    "Papers": (240, 240, 235),
-    "Book": (60, 90, 160),
-    "Laptop": (150, 150, 155),
-    "Bottle": (60, 160, 80),
-    "Glass": (190, 205, 210),
-    "Lamp": (220, 200, 60),
-    "floor": (110, 100, 90),
-    "wall": (225, 225, 220),
-}
 PALETTES: dict[str, tuple[tuple[int, int, int], ...]] = {
     "Keyboard": ((40, 40, 45), (25, 25, 25), (220, 220, 215), (170, 170, 175)),
     "Monitor": ((25, 25, 30), (45, 45, 50), (200, 200, 200)),
@@ -118,6 +101,13 @@ PALETTES: dict[str, tuple[tuple[int, int, int], ...]] = {
 """The colours an owner's object of each class may have, one drawn per owner: as in real
 offices, a mug or a book may be any colour and a keyboard, a mouse and a mobile are all often
 black, so that colour tells classes apart no better than it does on real desks."""
+COLOURS = {
+    **{name: palette[0] for name, palette in PALETTES.items()},
+    "Table": (150, 120, 90),
+    "floor": (110, 100, 90),
+    "wall": (225, 225, 220),
+}
+"""The surroundings' colours, and each class's first (an object not of an owner's drawing)."""
 CLASS_MAP = {"Telephone": "Phone", "Mobile": "Phone"}
 
 
