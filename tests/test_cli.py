@@ -453,9 +453,35 @@ def test_commands_work_under_a_two_gib_address_space_limit(tmp_path):
             "--json",
             str(tmp_path / "d.json"),
         ],
+        ["evaluate", str(bundle), "--model", "learned,paper", "--json", str(tmp_path / "e.json")],
+        ["study", str(bundle), "--model", "paper", "--out", str(tmp_path / "study")],
+        [
+            "where",
+            str(bundle),
+            "--scene-id",
+            "Desk0_Table_0",
+            "--model",
+            str(tmp_path / "m.json"),
+            "--class",
+            "Mug",
+            "--json",
+            str(tmp_path / "w.json"),
+        ],
     ]
     for command in commands:
         done = subprocess.run(
             [sys.executable, "-c", LIMITED, "2048", *command], capture_output=True, text=True
         )
         assert done.returncode == 0, (command, done.stderr[-2000:])
+
+
+@pytest.mark.slow
+def test_the_demo_runs_under_a_two_gib_address_space_limit(tmp_path):
+    """The first command a newcomer runs, on a machine that caps the address space."""
+    done = subprocess.run(
+        [sys.executable, "-c", LIMITED, "2048", "demo", "--out", str(tmp_path / "demo")],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (tmp_path / "demo" / "report.html").is_file()

@@ -590,7 +590,7 @@ def test_segment_by_geometry_alone_and_a_smaller_table(tmp_path, desk):
     bad = runner.invoke(
         app, ["segment", str(tmp_path / "desk.pcd"), "--json", str(out), "--colour-tolerance", "-1"]
     )
-    assert bad.exit_code == 2 and "colour_tolerance must be in (0, 1000]" in bad.output
+    assert bad.exit_code == 2 and "error: --colour-tolerance: must be in (0, 1000]" in bad.output
 
 
 def test_an_ascii_pcd_promising_more_values_than_its_text_holds_is_refused(tmp_path):

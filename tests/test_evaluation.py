@@ -345,7 +345,9 @@ def test_cli_min_count_chooses_the_classes_as_the_readme_runs_it(tmp_path):
     result = runner.invoke(app, ["evaluate", str(bundle), "--min-count", "4", "--json", str(out)])
     assert "Lamp" not in json.loads(out.read_text())["settings"]["classes"]
     result = runner.invoke(app, ["evaluate", str(bundle), "--min-count", "100"])
-    assert result.exit_code == 2 and "at least two distinct classes" in result.stderr
+    assert result.exit_code == 2 and result.stderr.startswith(
+        "error: --min-count: 100 leaves 0 of the 7"
+    )
 
 
 def test_cli_evaluate_explicit_split_writes_json_and_report(tmp_path):
@@ -530,7 +532,7 @@ def test_the_model_study_trains_on_fewer_desks_and_noisier_boxes(tmp_path):
     bad = CliRunner().invoke(
         app, ["study", str(bundle), "--out", str(tmp_path / "t"), "--desks", "one"]
     )
-    assert bad.exit_code == 2 and "--desks takes whole numbers" in bad.output
+    assert bad.exit_code == 2 and "error: --desks: takes whole numbers" in bad.output
     (tmp_path / "a file").write_text("kept")
     refused = {  # four desks: a fold trains on three
         ("--desks", "4"): "--desks: 4 is more than the 3 training desks of a fold",

@@ -3,13 +3,16 @@ or in the project's own refusal (status 2, one ``error:`` line), never an intern
 
 Values are drawn from what a hostile or careless user types: extreme numbers (NaN,
 infinities, 1e300, negative, zero), whole numbers where fractions go and back, empty and
-junk strings. ``PQSR_OPTION_EXAMPLES`` sets the examples a command (100 in the quick suite;
-``.ci/run`` runs 400 each, 2,000 in all).
+junk strings; for ``calibrate``, whose input is a detector's outputs, the probabilities file.
+A refusal must take the promised form, ``error: <option or file>: <problem>``.
+``PQSR_OPTION_EXAMPLES`` sets the examples a command (100 in the quick suite; ``.ci/run``
+runs 1,700 each, 10,200 in all).
 """
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -36,6 +39,8 @@ NUMBERS = st.sampled_from(
      "7", "100000", "1.5", "", "x", "1,2", "0x10", "9" * 30]
 )  # fmt: skip
 runner = CliRunner()
+NAMED = re.compile(r"error: (--[a-z][a-z-]*|\S*[/.]\S*): \S")
+"""The promised form of a refusal: ``error: <option or file>: <problem>``."""
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +63,8 @@ def _ends_well(arguments: list[str], out: Path) -> None:
     assert "internal error" not in text and "Traceback" not in text, (arguments, text[-600:])
     if done.exit_code == 2:
         assert "error" in text.lower(), (arguments, text)  # ours, or the parser's usage error
+        ours = [line for line in text.splitlines() if line.startswith("error:")]
+        assert all(NAMED.match(line) for line in ours), (arguments, ours)
     for written in out.parent.glob(out.name + "*"):
         shutil.rmtree(written) if written.is_dir() else written.unlink()
 
@@ -113,5 +120,32 @@ def test_every_option_value_ends_in_a_result_or_a_refusal(inputs, command):
     @given(_pairs(names))
     def run(options: list[str]) -> None:
         _ends_well([*arguments, *options], out)
+
+    run()
+
+
+CLASS_NAMES = st.sampled_from(["Mug", "Mouse", "Keyboard", "Monitor", "Cup", "", "Mug "])
+
+
+@pytest.mark.parametrize("command", ["calibrate"])
+def test_every_probability_file_ends_in_a_calibration_or_a_refusal(inputs, command):
+    """``calibrate`` has no numeric option; what a user gives it is the detector's outputs, so
+    those are drawn: numbers as typed (written raw, so ``nan`` and ``1,2`` are bad JSON),
+    classes the model knows and does not, objects left out."""
+    folder, bundle, scene = inputs
+    out = folder / "calibrated.json"
+    probs = folder / "p.json"
+    objects = ["Keyboard", "Mouse", "Mug", "Phone", "NoSuchObject"]
+    arguments = [command, str(bundle), "--model", f"{folder}/m.json", "--probs", str(probs)]
+
+    @OPTIONS
+    @given(st.lists(st.tuples(st.sampled_from(objects), CLASS_NAMES, NUMBERS), max_size=6))
+    def run(rows: list[tuple[str, str, str]]) -> None:
+        by_object: dict[str, list[str]] = {}
+        for name, label, value in rows:
+            by_object.setdefault(name, []).append(f'"{label}": {value}')
+        body = ", ".join(f'"{name}": {{{", ".join(v)}}}' for name, v in by_object.items())
+        probs.write_text(f'{{"{scene}": {{{body}}}}}')
+        _ends_well([*arguments, "--out", str(out)], out)
 
     run()

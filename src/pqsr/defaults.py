@@ -10,6 +10,10 @@ DEFAULT_GROUP = r"^([^_]+)"
 DEFAULT_NOISE = 0.01
 """Standard deviation of the sensor noise on box extents and heights, metres."""
 
+MAX_NOISE = 1.0
+"""The largest box noise taken, metres: beyond a desk's size, no box is left to read (and
+1e300 would make the features infinite)."""
+
 DEFAULT_MODEL = "learned"
 """The model ``pqsr train`` fits unless told otherwise."""
 

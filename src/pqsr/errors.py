@@ -11,7 +11,24 @@ from pathlib import Path
 
 
 class PqsrError(Exception):
-    """Base class of every error pqsr raises on purpose."""
+    """Base class of every error pqsr raises on purpose.
+
+    Every one survives pickling whatever its constructor takes, so that an error raised in a
+    worker process reaches the parent as itself (Python rebuilds an exception by calling its
+    class with ``args``, which fails for ``DataFileError(path, problem)`` and breaks the
+    whole pool).
+    """
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (_rebuilt, (type(self), self.args, self.__dict__))
+
+
+def _rebuilt(kind: type[PqsrError], args: tuple[object, ...], state: dict[str, object]) -> object:
+    """``kind`` with ``args`` and attributes ``state``, without calling its ``__init__``."""
+    error = kind.__new__(kind, *args)
+    error.args = args
+    error.__dict__.update(state)
+    return error
 
 
 class DataFileError(PqsrError, ValueError):
@@ -29,6 +46,32 @@ class DataFileError(PqsrError, ValueError):
         self.path = Path(path)
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
+
+
+class ParameterError(PqsrError, ValueError):
+    """A parameter has a value it cannot take.
+
+    The parameter's name is kept apart from the problem, so that the command line names the
+    option a user typed (``min_table_area`` is ``--min-table-area``) while a Python caller
+    reads the keyword it passed.
+
+    Parameters
+    ----------
+    name : str
+        The parameter, as a keyword (``min_table_area``).
+    problem : str
+        What is wrong, as it reads after the name (``"must be positive; got -1"``).
+
+    Examples
+    --------
+    >>> str(ParameterError("voxel", "must be positive; got 0"))
+    'voxel must be positive; got 0'
+    """
+
+    def __init__(self, name: str, problem: str) -> None:
+        self.name = name
+        self.problem = problem
+        super().__init__(f"{name} {problem}")
 
 
 class KnowledgeFileError(DataFileError):

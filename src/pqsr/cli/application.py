@@ -100,9 +100,8 @@ def main() -> None:
         if type(error).__name__ == "Abort":  # Ctrl-C as the command-line library reports it
             tell("interrupted")
             sys.exit(130)
-        show = getattr(error, "show", None)
-        if callable(show) and hasattr(error, "exit_code"):
-            show()  # a usage error: the library's own message
+        if callable(getattr(error, "show", None)) and hasattr(error, "exit_code"):
+            tell(usage_line(error))  # a usage error: one line, as pqsr's own
             sys.exit(error.exit_code)
         if debug:
             raise
@@ -114,6 +113,39 @@ def main() -> None:
     if code == 130:  # the command-line library's answer to Ctrl-C in a command, unsaid
         tell("interrupted")
     sys.exit(code if isinstance(code, int) else 0)
+
+
+def usage_line(error: Exception) -> str:
+    """A usage error of the command-line library (an option mistyped, missing or unknown) as
+    pqsr's one line, ``error: --OPTION: problem (see 'pqsr COMMAND --help')``, instead of the
+    library's framed box of several lines.
+
+    Examples
+    --------
+    >>> import typer
+    >>> usage_line(typer.BadParameter("'x' is not a valid integer.", param_hint="--seed"))
+    "error: --seed: 'x' is not a valid integer"
+    """
+    context = getattr(error, "ctx", None)
+    path = getattr(context, "command_path", "") or "pqsr"
+    see = f" (see '{path} --help')" if context is not None else ""
+    param = getattr(error, "param", None)
+    opts = [o for o in getattr(param, "opts", ()) if o.startswith("--")]
+    hint = getattr(error, "param_hint", None)
+    if not opts and isinstance(hint, str) and hint.startswith("--"):
+        opts = [hint]
+    name = max(opts, key=len) if opts else getattr(error, "option_name", None)
+    message = str(getattr(error, "message", "") or error).rstrip(".")
+    kind = type(error).__name__
+    if kind == "MissingParameter" and name:
+        return f"error: {name}: missing{see}"
+    if kind == "NoSuchOption" and name:
+        return f"error: {name}: no such option{see}"
+    if kind in ("BadParameter", "BadOptionUsage") and name:
+        return f"error: {name}: {message}{see}"
+    format_message = getattr(error, "format_message", None)
+    text = str(format_message() if callable(format_message) else error).rstrip(".")
+    return f"error: {text}{see}"
 
 
 class Terminated(BaseException):

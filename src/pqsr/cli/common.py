@@ -16,9 +16,11 @@ from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 import typer
 from rich.console import Console
 
-from .checks import cell_size, seconds, workers
+from .checks import cell_size, not_negative, seconds, workers
 
 if TYPE_CHECKING:
+    from rich.progress import Progress
+
     from ..core.scene import Scene
 
 app = typer.Typer(
@@ -48,15 +50,50 @@ def user_errors(command: F) -> F:
 
     @functools.wraps(command)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        from ..errors import PqsrError
+        from ..errors import ParameterError, PqsrError
 
         try:
             return command(*args, **kwargs)
+        except ParameterError as error:
+            tell(f"error: {option_named(command, error.name)}: {error.problem}")
+            raise typer.Exit(2) from None
         except (PqsrError, ValueError) as error:
             tell(f"error: {error}")
             raise typer.Exit(2) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def option_named(command: Callable[..., Any], name: str) -> str:
+    """``command``'s option for the library's parameter ``name`` (``min_table_area`` is
+    ``--min-table-area``, ``class_name`` is ``--class`` where declared so, a count ``n_scenes``
+    is ``--scenes``), read from the
+    command's signature; ``name`` itself when the command has no such option."""
+    import inspect
+    from typing import get_args
+
+    parameters = inspect.signature(command).parameters
+    # A library's count n_scenes is the command's --scenes.
+    parameter = parameters.get(name) or parameters.get(name.removeprefix("n_"))
+    if parameter is None:
+        return name
+    for info in get_args(parameter.annotation)[1:]:
+        if isinstance(info, typer.models.OptionInfo):
+            # Inside Annotated, typer takes Option's first argument (its default) as a name.
+            names = [info.default, *(info.param_decls or ())]
+            declared = [d for d in names if isinstance(d, str) and d.startswith("--")]
+            return max(declared, key=len) if declared else "--" + name.replace("_", "-")
+    return name
+
+
+def progress_bar(*columns: Any, show: bool = True) -> Progress:
+    """A transient progress bar on stderr, drawn only on a terminal (and when ``show``):
+    piped or logged, a bar is noise, and its end a stray blank line before an error."""
+    from rich.progress import Progress
+
+    return Progress(
+        *columns, console=errors, transient=True, disable=not (show and errors.is_terminal)
+    )
 
 
 def tell(text: str) -> None:
@@ -223,7 +260,7 @@ UpOption = Annotated[
         "dominant plane orientation facing the sensor), at any camera tilt."
     ),
 ]
-SeedOption = Annotated[int, typer.Option(help="Seed of the plane RANSAC.")]
+SeedOption = Annotated[int, typer.Option(help="Seed of the plane RANSAC.", callback=not_negative)]
 ColourOption = Annotated[
     str,
     typer.Option(

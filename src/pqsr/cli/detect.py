@@ -24,6 +24,7 @@ from .common import (
     errors,
     on_off,
     outputs,
+    progress_bar,
     say,
     tell,
     user_errors,
@@ -83,13 +84,14 @@ def detect(
 
     One cloud with --json (and --png, --where); or clouds, folders, globs and bags with --out.
     """
+    from ..errors import ParameterError
     from ..segmentation.plane import SegmentationParams
 
     if out is not None:
         if json_out is not None or png is not None or where_class is not None:
             raise ValueError("--out labels many frames; --json, --png and --where are for one")
         if model is None:
-            raise ValueError("--out needs a model file (--model, from `pqsr train`)")
+            raise ParameterError("out", "needs a model file (--model, from `pqsr train`)")
         if every < 1:
             raise ValueError(f"--every: must be at least 1; got {every}")
         if start is not None and end is not None and start >= end:
@@ -148,7 +150,7 @@ def _detect_many(
     resume: bool,
 ) -> None:
     """Many frames to one JSON line each, with a progress bar on a terminal."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
 
     from ..pipeline.batch import detect_many, expand_inputs
 
@@ -165,7 +167,7 @@ def _detect_many(
     began = time.perf_counter()
     with (
         warnings_printed(),  # a cut-off last line dropped by --resume, say
-        Progress(*columns, console=errors, transient=True, disable=not show) as bar,
+        progress_bar(*columns, show=show) as bar,
     ):
         task = bar.add_task("frames", total=None, rate="")
 
@@ -208,7 +210,10 @@ def _detect_many(
     if summary.done == 0 and summary.skipped == 0:
         sys.stdout.flush()
         if summary.failed:
-            tell(f"error: none of the {summary.failed} frames could be labelled (see above)")
+            tell(
+                f"error: {out}: not written: none of the {summary.failed} frames could be "
+                "labelled (see above)"
+            )
         else:
             tell(
                 "error: no frame to label in "

@@ -6,6 +6,7 @@ from typing import Annotated
 import typer
 
 from ..defaults import DEFAULT_GROUP, DEFAULT_MODEL, DEFAULT_NOISE, UNKNOWN_QUANTILE
+from .checks import not_negative
 from .common import (
     EXPERIMENTS,
     ClassesOption,
@@ -22,10 +23,10 @@ from .common import (
     class_choice,
     class_map_of,
     console,
-    errors,
     joint_params,
     outputs,
     paths,
+    progress_bar,
     say,
     user_errors,
     warnings_printed,
@@ -50,7 +51,9 @@ def evaluate(
     repeats: Annotated[int, typer.Option(help="Draws for --split paper.")] = 10,
     workers: WorkersOption = 1,
     scheduler: SchedulerOption = None,
-    seed: Annotated[int, typer.Option(help="Seed of the draws and of the sensor noise.")] = 0,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the draws and of the sensor noise.", callback=not_negative)
+    ] = 0,
     desk_disjoint: Annotated[
         bool, typer.Option(help="--split paper: train and test scenes from different desks.")
     ] = True,
@@ -96,14 +99,14 @@ def evaluate(
     # The report folder may not exist yet (it is made); then its parent must.
     page = None if report is None else report / "report.html" if report.is_dir() else report
     outputs([json_out, page, predictions], inputs)
-    from rich.progress import Progress, TaskID
+    from rich.progress import TaskID
 
     from ..evaluation.experiment import evaluate_files
     from ..report.evaluation_report import write_evaluation
     from . import tables as show
 
     model_params = {"unknown_quantile": unknown_quantile, **joint_params(joint)}
-    bar = Progress(console=errors, transient=True)  # started once the data is read
+    bar = progress_bar()  # started once the data is read
     task: list[TaskID] = []
 
     with warnings_printed() as flush:

@@ -7,6 +7,7 @@ from typing import Annotated
 import typer
 
 from ..defaults import DEFAULT_GROUP, DEFAULT_MODEL, DEFAULT_NOISE, UNKNOWN_QUANTILE
+from .checks import not_negative
 from .common import (
     RECOGNISE,
     ClassMapOption,
@@ -57,7 +58,10 @@ def train(
     min_count: MinCountOption = None,
     others: OthersOption = "drop",
     noise: NoiseOption = DEFAULT_NOISE,
-    seed: Annotated[int, typer.Option(help="Seed of the box noise or of the plane RANSAC.")] = 0,
+    seed: Annotated[
+        int,
+        typer.Option(help="Seed of the box noise or of the plane RANSAC.", callback=not_negative),
+    ] = 0,
     group: GroupOption = DEFAULT_GROUP,
     unknown_quantile: UnknownQuantileOption = UNKNOWN_QUANTILE,
     up: UpOption = "auto",

@@ -6,15 +6,15 @@ from typing import Annotated
 import typer
 
 from ..defaults import DEMO_ANNOTATED, DEMO_CLASS_SETS
-from .checks import refuse
-from .common import EXPERIMENTS, app, console, errors, folder_output, say, user_errors
+from .checks import not_negative, refuse
+from .common import EXPERIMENTS, app, console, folder_output, progress_bar, say, user_errors
 
 
 @app.command(rich_help_panel=EXPERIMENTS)
 @user_errors
 def generate(
     scenes: Annotated[int, typer.Option("--scenes", help="How many scenes.")] = 26,
-    seed: Annotated[int, typer.Option(help="Seed of the whole set.")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed of the whole set.", callback=not_negative)] = 0,
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write into.")] = Path(
         "generated"
     ),
@@ -22,11 +22,9 @@ def generate(
 ) -> None:
     """Simulate office desks seen by a Kinect V2: PCD, KTH annotation XML and viewpoint each."""
     folder_output(out)
-    from rich.progress import Progress
-
     from ..sim.desks import generate_dataset
 
-    with Progress(console=errors, transient=True) as bar:
+    with progress_bar() as bar:
         task = bar.add_task("simulating", total=scenes)
         files = generate_dataset(scenes, seed, out, per_owner, lambda _: bar.advance(task))
     say(f"wrote {len(files)} scenes (.pcd, .xml, .viewpoint.json) into {out}")
@@ -46,7 +44,9 @@ def demo(
     ),
     scenes: Annotated[int, typer.Option("--scenes", help="Scenes in all.")] = 26,
     train: Annotated[int, typer.Option("--train", help="Training scenes (the rest evaluate).")] = 6,
-    seed: Annotated[int, typer.Option(help="Seed of the simulated desks.")] = 0,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the simulated desks.", callback=not_negative)
+    ] = 0,
     model: Annotated[
         str,
         typer.Option(help="Model(s), comma-separated; the first goes to the top of results.json."),
@@ -74,14 +74,14 @@ def demo(
     Perception learns from the training scenes' clouds, context from many annotated desks.
     """
     folder_output(out)
-    from rich.progress import Progress, TaskID
+    from rich.progress import TaskID
 
     from ..models.registry import check_model_names
     from ..sim.demo import run_demo
     from . import tables as show
 
     models = check_model_names(model)  # an unknown model fails before anything is written
-    with Progress(console=errors, transient=True) as bar:
+    with progress_bar() as bar:
         tasks: dict[str, TaskID] = {}
 
         def progress(stage: str, done: int, total: int) -> None:

@@ -2,11 +2,12 @@
 ``study-detectors`` (context behind a family of detectors) and ``evaluate-where``."""
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 from ..defaults import DEFAULT_GROUP
+from .checks import not_negative, refuse
 from .common import (
     EXPERIMENTS,
     ClassesOption,
@@ -19,10 +20,10 @@ from .common import (
     app,
     class_choice,
     console,
-    errors,
     folder_output,
     joint_params,
     outputs,
+    progress_bar,
     say,
     scenes_of,
     tell,
@@ -50,7 +51,9 @@ def study(
     ] = "0.005,0.01,0.02,0.04",
     classes: ClassesOption = "paper",
     min_count: MinCountOption = None,
-    seed: Annotated[int, typer.Option(help="Seeds the desks drawn and the box noise.")] = 0,
+    seed: Annotated[
+        int, typer.Option(help="Seeds the desks drawn and the box noise.", callback=not_negative)
+    ] = 0,
     group: GroupOption = DEFAULT_GROUP,
     workers: WorkersOption = 1,
     class_map: ClassMapOption = None,
@@ -70,13 +73,8 @@ def study(
     from .tables import study_table
 
     models = check_model_names(model)
-    try:
-        counts = None if desks is None else [int(v) for v in desks.split(",") if v.strip()]
-        noises = [float(v) for v in noise.split(",") if v.strip()]
-    except ValueError:
-        raise ValueError(
-            "--desks takes whole numbers and --noise numbers, comma-separated"
-        ) from None
+    counts = None if desks is None else _numbers("--desks", desks, int)
+    noises = _numbers("--noise", noise, float)
     pool = scenes_of(scenes, class_map)
     chosen = choose_classes(pool, class_choice(classes), min_count)
     result = model_study(
@@ -104,8 +102,6 @@ def evaluate_where(
 ) -> None:
     """Object search, leave one desk out: each object removed, where each model says it is."""
     outputs([json_out], [*scenes, class_map])
-    from rich.progress import Progress
-
     from ..evaluation.runs import desk_folds
     from ..evaluation.search_study import search_study
     from ..io.atomic import write_json
@@ -114,7 +110,7 @@ def evaluate_where(
 
     models = check_model_names(model)
     folds = desk_folds(scenes_of(scenes, class_map), group)
-    with Progress(console=errors, transient=True) as bar:
+    with progress_bar() as bar:
         task = bar.add_task("desks", total=len(folds))
         result = search_study(
             folds, models, resolution=resolution, progress=lambda _: bar.advance(task)
@@ -145,7 +141,9 @@ def study_detectors(
     ] = True,
     classes: ClassesOption = "paper",
     min_count: MinCountOption = None,
-    seed: Annotated[int, typer.Option(help="Seeds the detectors and the box noise.")] = 0,
+    seed: Annotated[
+        int, typer.Option(help="Seeds the detectors and the box noise.", callback=not_negative)
+    ] = 0,
     group: GroupOption = DEFAULT_GROUP,
     joint: JointOption = None,
     workers: WorkersOption = 1,
@@ -159,8 +157,6 @@ def study_detectors(
     re-ranked after calibrating to it on the training desks, cross-fitted.
     """
     outputs([json_out], [*scenes, class_map])
-    from rich.progress import Progress
-
     from ..core.classes import choose_classes
     from ..evaluation.detector_study import detector_family, detector_study
     from ..evaluation.runs import desk_folds
@@ -175,7 +171,7 @@ def study_detectors(
     chosen = choose_classes(pool, class_choice(classes), min_count)
     observer = BoxObserver(chosen, seed=seed, group_pattern=group)  # desks as the folds see them
     folds = desk_folds(pool, group)
-    with Progress(console=errors, transient=True) as bar:
+    with progress_bar() as bar:
         task = bar.add_task("desks", total=len(folds))
         result = detector_study(
             folds,
@@ -193,3 +189,12 @@ def study_detectors(
     if json_out is not None:
         write_json(json_out, result)
         say(f"wrote {json_out}")
+
+
+def _numbers(option: str, text: str, kind: type[float] | type[int]) -> list[Any]:
+    """An option's comma-separated numbers (whole ones for ``int``), refused naming it."""
+    try:
+        return [kind(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        wanted = "whole numbers" if kind is int else "numbers"
+        raise refuse(option, f"takes {wanted}, comma-separated; got {text!r}") from None

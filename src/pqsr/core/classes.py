@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import ParameterError
 from .scene import TABLE_CLASS
 
 if TYPE_CHECKING:
@@ -81,11 +82,18 @@ def choose_classes(
         min_count = 1
     if min_count is not None:
         if min_count < 1:
-            raise ValueError(f"min_count must be at least 1; got {min_count}")
+            raise ParameterError("min_count", f"must be at least 1; got {min_count}")
         labels, counts = np.unique(
             [o.label for s in scenes for o in s.objects if o.label is not None], return_counts=True
         )
         chosen = tuple(str(c) for c, n in zip(labels, counts, strict=True) if n >= min_count)
+        if len(chosen) < 2:
+            second = int(np.sort(counts)[-2]) if len(counts) > 1 else 0
+            raise ParameterError(
+                "min_count",
+                f"{min_count} leaves {len(chosen)} of the {len(labels)} classes; at least two "
+                f"need that many objects (the second most common has {second})",
+            )
     elif isinstance(classes, str):
         if classes != "paper":
             raise ValueError(f"classes must be 'paper', 'all' or a list of names; got {classes!r}")

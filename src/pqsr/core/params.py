@@ -15,6 +15,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, TypeGuard
 
+from ..errors import ParameterError
+
 
 def is_number(value: object) -> TypeGuard[int | float]:
     """A number as a file or caller may give one: an int or float, not a boolean (JSON's
@@ -113,15 +115,15 @@ def validate_params(
 
     Raises
     ------
-    ValueError
-        ``"<name> must be <what it accepts>; got <value>"``.
+    ParameterError
+        ``"<name> must be <what it accepts>; got <value>"`` (a ``ValueError``).
 
     Examples
     --------
     >>> validate_params({"alpha": 2}, {"alpha": [Options(("auto",)), Interval(0, 1)]})
     Traceback (most recent call last):
     ...
-    ValueError: alpha must be 'auto' or a number in [0, 1]; got 2
+    pqsr.errors.ParameterError: alpha must be 'auto' or a number in [0, 1]; got 2
     """
     for name, accepted in constraints.items():
         if name not in params:
@@ -132,4 +134,4 @@ def validate_params(
                 repr(c.values[0]) if isinstance(c, Options) and len(c.values) == 1 else c.describe()
                 for c in accepted
             )
-            raise ValueError(f"{name} must be {wanted}; got {value!r}")
+            raise ParameterError(name, f"must be {wanted}; got {value!r}")

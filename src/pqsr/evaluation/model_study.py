@@ -22,7 +22,7 @@ import numpy as np
 
 from ..core.classes import PAPER_CLASSES
 from ..core.scene import Scene, scene_group
-from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
+from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE, MAX_NOISE
 from ..perception.front_ends import BoxObserver
 from .runs import Fold, desk_folds, run_evaluation
 
@@ -73,7 +73,7 @@ def model_study(
     """
     if desks is not None and (not desks or any(type(n) is not int or n < 1 for n in desks)):
         raise ValueError(f"--desks: needs numbers of desks of 1 or more; got {list(desks)}")
-    if not noises or any(not (np.isfinite(s) and 0 <= s <= 1) for s in noises):
+    if not noises or any(not (np.isfinite(s) and 0 <= s <= MAX_NOISE) for s in noises):
         raise ValueError(f"--noise: needs finite noises of 0 m or more, to 1 m; got {list(noises)}")
     folds = desk_folds(scenes, pattern)
     n_desks = len(folds)

@@ -55,7 +55,7 @@ from ..context.joint import JOINT_METHODS
 from ..context.robust import keep_ruled_out_below
 from ..core.params import Constraint, Grid, InstanceOf, Interval, Options, validate_params
 from ..core.scene import Scene
-from ..errors import NotFittedError, some_of
+from ..errors import NotFittedError, ParameterError, some_of
 from ..perception.classifier import FeatureClassifier
 from ..perception.front_ends import Observation
 from ..relations.fields import FieldGrid
@@ -601,7 +601,9 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         """
         self._check_fitted()
         if class_name not in self.classes_:
-            raise ValueError(f"unknown class {class_name!r}; known: {some_of(self.classes_, 20)}")
+            raise ParameterError(
+                "class_name", f"unknown class {class_name!r}; known: {some_of(self.classes_, 20)}"
+            )
         grid = table_grid(scene, resolution)
         P = self._references(scene, probabilities)
         return search_map(

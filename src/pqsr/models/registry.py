@@ -29,6 +29,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..defaults import DEFAULT_MODEL
+from ..errors import ParameterError
 from .base import UNKNOWN, Recognition, SceneModel
 from .files import load, load_model, model_from_data, save, save_model
 from .learned import LearnedModel
@@ -73,7 +74,7 @@ def make_model(name: str, **params: Any) -> SceneModel:
     2
     """
     if name not in MODELS:
-        raise ValueError(f"unknown model {name!r}; known: {', '.join(MODELS)}")
+        raise ParameterError("model", f"unknown model {name!r}; known: {', '.join(MODELS)}")
     return MODELS[name](**params)
 
 
@@ -88,8 +89,8 @@ def check_model_names(text: str) -> list[str]:
     """
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
-        raise ValueError("--model needs at least one name")
+        raise ParameterError("model", "needs at least one name")
     for name in names:
         if name not in MODELS:
-            raise ValueError(f"unknown model {name!r}; known: {', '.join(MODELS)}")
+            raise ParameterError("model", f"unknown model {name!r}; known: {', '.join(MODELS)}")
     return names

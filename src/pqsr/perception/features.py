@@ -27,7 +27,8 @@ import numpy as np
 
 from ..core.geometry import minimum_area_rectangle
 from ..core.scene import Scene, table_height
-from ..defaults import DEFAULT_NOISE
+from ..defaults import DEFAULT_NOISE, MAX_NOISE
+from ..errors import ParameterError
 
 BOX_FEATURES: tuple[str, ...] = (
     "extent_major",
@@ -80,8 +81,8 @@ def box_features(
     >>> box_features(Scene("s", (mug,), default_viewpoint()), noise=0.0).round(4).tolist()
     [[0.1, 0.08, 0.1, 0.008, 0.0008, 0.1]]
     """
-    if not (np.isfinite(noise) and noise >= 0):
-        raise ValueError(f"noise must be a finite standard deviation >= 0; got {noise!r}")
+    if not (np.isfinite(noise) and 0 <= noise <= MAX_NOISE):
+        raise ParameterError("noise", f"must be a standard deviation of 0 to 1 m; got {noise!r}")
     if not isinstance(rng, np.random.Generator):
         rng = scene_seed(0 if rng is None else int(rng), scene)
     k = len(scene)

@@ -31,7 +31,8 @@ import numpy as np
 
 from ..core.classes import PAPER_CLASSES
 from ..core.scene import Scene, scene_group
-from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
+from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE, MAX_NOISE
+from ..errors import ParameterError
 from ..segmentation.plane import SegmentationParams
 from .cloud_training import check_indices, match_with_reasons
 from .features import BOX_FEATURES, CLOUD_FEATURES, box_features, scene_seed
@@ -185,8 +186,10 @@ class BoxObserver:
         group_pattern: str = DEFAULT_GROUP,
     ) -> None:
         check_others(others)
-        if not (np.isfinite(noise) and noise >= 0):
-            raise ValueError(f"noise must be a finite standard deviation >= 0; got {noise!r}")
+        if not (np.isfinite(noise) and 0 <= noise <= MAX_NOISE):
+            raise ParameterError(
+                "noise", f"must be a standard deviation of 0 to 1 m; got {noise!r}"
+            )
         self.classes = tuple(classes)
         self.others: Others = others
         self.noise = float(noise)

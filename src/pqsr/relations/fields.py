@@ -34,6 +34,7 @@ import numpy as np
 
 from ..core.geometry import yaw_rotation
 from ..core.scene import Viewpoint
+from ..errors import ParameterError
 from .qualitative import Boxes
 
 ReferenceMode = Literal["soft", "hard"]
@@ -217,9 +218,11 @@ def grid_targets(
         Row-major over ``(y, x)``.
     """
     if not (np.isfinite(half_width) and half_width > 0):
-        raise ValueError(f"half_width must be a positive number of metres; got {half_width!r}")
+        raise ParameterError(
+            "half_width", f"must be a positive number of metres; got {half_width!r}"
+        )
     if not (isinstance(resolution, int) and 2 <= resolution <= 2001):
-        raise ValueError(f"resolution must be an integer from 2 to 2001; got {resolution!r}")
+        raise ParameterError("resolution", f"must be an integer from 2 to 2001; got {resolution!r}")
     xs = np.linspace(-half_width, half_width, resolution)
     gx, gy = np.meshgrid(xs, xs)
     count = gx.size

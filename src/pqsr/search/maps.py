@@ -27,6 +27,7 @@ import numpy as np
 
 from ..core.geometry import footprint_corners
 from ..core.scene import TABLE_CLASS, Scene
+from ..errors import ParameterError
 
 
 @dataclass(frozen=True)
@@ -128,7 +129,9 @@ def table_grid(scene: Scene, resolution: float = 0.02) -> TableGrid:
         For a resolution that is not positive or would make the grid too large.
     """
     if not (np.isfinite(resolution) and resolution > 0):
-        raise ValueError(f"resolution must be a positive number of metres; got {resolution!r}")
+        raise ParameterError(
+            "resolution", f"must be a positive number of metres; got {resolution!r}"
+        )
     tables = [o for o in scene.objects if o.label == TABLE_CLASS]
     others = [i for i, o in enumerate(scene.objects) if o.label != TABLE_CLASS]
     corners = footprint_corners(scene.centres, scene.rotations, scene.extents)
@@ -146,7 +149,9 @@ def table_grid(scene: Scene, resolution: float = 0.02) -> TableGrid:
         low, high = flat.min(axis=0) - 0.1, flat.max(axis=0) + 0.1
     cells = np.ceil((high - low) / resolution)
     if cells[0] * cells[1] > MAX_CELLS:
-        raise ValueError(f"a {resolution} m grid over this table has over {MAX_CELLS} cells")
+        raise ParameterError(
+            "resolution", f"{resolution:g} m makes a grid of over {MAX_CELLS} cells over this table"
+        )
     x = low[0] + resolution * (np.arange(int(cells[0])) + 0.5)
     y = low[1] + resolution * (np.arange(int(cells[1])) + 0.5)
     gx, gy = np.meshgrid(x, y)

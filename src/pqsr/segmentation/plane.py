@@ -14,7 +14,7 @@ from typing import cast
 import numpy as np
 
 from ..core.geometry import minimum_area_rectangle, quaternion_matrix
-from ..errors import PqsrError
+from ..errors import ParameterError, PqsrError
 from ..io.clouds import PointCloud
 
 
@@ -55,19 +55,20 @@ class SegmentationParams:
         if self.up is not None:  # None: found from the cloud (:func:`estimate_up`)
             up = np.asarray(self.up, dtype=float)
             if up.shape != (3,) or not np.isfinite(up).all() or np.linalg.norm(up) == 0:
-                raise ValueError(f"up must be a non-zero 3-vector; got {self.up!r}")
+                raise ParameterError("up", f"must be a non-zero 3-vector; got {self.up!r}")
         for name in ("plane_threshold", "voxel", "tolerance", "max_height"):
             if not 0 < getattr(self, name) < np.inf:
-                raise ValueError(f"{name} must be positive; got {getattr(self, name)!r}")
+                raise ParameterError(name, f"must be positive; got {getattr(self, name)!r}")
         if self.ransac_iterations < 1 or self.min_points < 1:
             raise ValueError("ransac_iterations and min_points must be at least 1")
         if self.colour_tolerance is not None and not 0 < self.colour_tolerance <= 1000:
-            raise ValueError(  # RGB distances are at most 442; 'none' leaves colour out
-                f"colour_tolerance must be in (0, 1000] or None; got {self.colour_tolerance!r}"
+            raise ParameterError(  # RGB distances are at most 442; 'none' leaves colour out
+                "colour_tolerance", f"must be in (0, 1000] or none; got {self.colour_tolerance!r}"
             )
         if not 0 < self.min_table_area < 1e4:
-            raise ValueError(
-                f"min_table_area must be a positive area (m²); got {self.min_table_area!r}"
+            raise ParameterError(
+                "min_table_area",
+                f"must be a positive area below 1e4 m²; got {self.min_table_area!r}",
             )
 
     @classmethod
@@ -87,8 +88,8 @@ class SegmentationParams:
             try:
                 colour = float(colour_tolerance)
             except ValueError:
-                raise ValueError(
-                    f"colour_tolerance must be a number or 'none'; got {colour_tolerance!r}"
+                raise ParameterError(
+                    "colour_tolerance", f"must be a number or 'none'; got {colour_tolerance!r}"
                 ) from None
         vector: tuple[float, float, float] | None = None
         if up.strip().lower() != "auto":
@@ -97,7 +98,9 @@ class SegmentationParams:
             except ValueError:
                 values = ()
             if len(values) != 3:
-                raise ValueError(f"up must be 'auto' or three comma-separated numbers; got {up!r}")
+                raise ParameterError(
+                    "up", f"must be 'auto' or three comma-separated numbers; got {up!r}"
+                )
             vector = (values[0], values[1], values[2])
         return cls(up=vector, colour_tolerance=colour, min_table_area=float(min_table_area))
 

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.classes import DEMO_MANY_CLASSES, PAPER_CLASSES
+from ..core.memory import disk_at_hand, memory_at_hand, refuse_beyond
 from ..defaults import DEFAULT_GROUP, DEMO_ANNOTATED, DEMO_CLASS_SETS
 from ..errors import DataFileError
 from ..evaluation.runs import explicit_fold, fit_on_all_training, run_evaluation
@@ -31,9 +32,17 @@ from ..models.registry import make_model
 from ..perception.front_ends import BoxObserver, CloudObserver
 from ..report.evaluation_report import evaluation_document, write_html_report, write_png_report
 from ..report.figures import report_figures
-from .desks import SIMULATOR_VERSION, annotated_desks, generate_dataset
+from .desks import SCENE_FILE_BYTES, SIMULATOR_VERSION, annotated_desks, generate_dataset
 
 N_SCENES, N_TRAIN, PER_OWNER = 26, 6, 2
+
+ANNOTATED_DESK_BYTES = 50e3
+SCANNED_SCENE_BYTES = 4e6
+"""What the demo holds in memory for each annotated desk (its boxes, features and the context
+fit's pairs) and for each scanned scene (its segments and their points), bytes: about twice
+what the peak resident memory of ``pqsr demo`` grows by a desk between 200 and 1000 annotated
+desks (``/usr/bin/time -v``), and a frame's arrays. The demo's counts are checked against the
+memory at hand with them before anything is made."""
 CLASS_SETS = dict(zip(DEMO_CLASS_SETS, (PAPER_CLASSES, DEMO_MANY_CLASSES), strict=True))
 """The classes of each of :data:`pqsr.defaults.DEMO_CLASS_SETS`."""
 MANIFEST = "manifest.json"
@@ -192,6 +201,12 @@ def run_demo(
         raise ValueError(f"need at least one annotated desk for context; got {n_annotated}")
     for name in models:
         make_model(name)  # unknown names fail before any work
+    needed = n_annotated * ANNOTATED_DESK_BYTES + n_scenes * SCANNED_SCENE_BYTES
+    what = f"{n_annotated} annotated desks and {n_scenes} scenes"
+    refuse_beyond("n_annotated", what, needed, memory_at_hand(), "memory")
+    if not (folder / "scenes").exists():
+        what = f"{n_scenes} scenes"
+        refuse_beyond("n_scenes", what, n_scenes * SCENE_FILE_BYTES, disk_at_hand(folder), "disk")
     scene_folder = folder / "scenes"
 
     def generated(number: int) -> None:

@@ -41,6 +41,7 @@ from typing import cast
 import numpy as np
 
 from ..core.geometry import footprint_corners, yaw_rotation
+from ..core.memory import disk_at_hand, refuse_beyond
 from ..core.scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, plane_patch
 
 SIMULATOR_VERSION = 2
@@ -694,6 +695,11 @@ def dataset_scene(seed: int, number: int, scenes_per_owner: int = 2) -> tuple[De
     return simulate_scene(scene_seed, owner, f"Owner{k:02d}_Table_{j}")
 
 
+SCENE_FILE_BYTES = 3.6e6
+"""What a generated scene's files take on disk: the binary PCD of a 512 x 424 frame (3.4 MB,
+16 bytes a point), its annotation XML and its viewpoint."""
+
+
 def generate_dataset(
     n_scenes: int,
     seed: int,
@@ -720,6 +726,9 @@ def generate_dataset(
     if n_scenes < 1 or scenes_per_owner < 1:
         raise ValueError("n_scenes and scenes_per_owner must be at least 1")
     out = Path(out)
+    refuse_beyond(
+        "n_scenes", f"{n_scenes} scenes", n_scenes * SCENE_FILE_BYTES, disk_at_hand(out), "disk"
+    )
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for number in range(n_scenes):
