@@ -267,7 +267,7 @@ def test_cli_train_rerank_calibrate_and_detect_with_either_model(tmp_path):
     segments = json.loads((tmp_path / "d.json").read_text())["segments"]
     assert len(segments) == 3 and not any(s["unknown"] for s in segments)
     result = runner.invoke(app, ["detect", str(tmp_path / "desk.pcd"), "--json", "x.json"])
-    assert result.exit_code == 2 and "give a model file" in result.stderr
+    assert result.exit_code == 2 and result.stderr.startswith("error: --model: needed")
     result = runner.invoke(
         app,
         [
@@ -411,6 +411,31 @@ def test_perception_taken_from_other_data_keeps_the_context(tmp_path, observatio
         make_model(name).fit(context_from).take_perception_from(
             [BoxObserver(classes=("Table", "Mug"))(s) for s in synthetic_desks(2, 1)]
         )
+
+
+def test_perception_of_other_features_than_the_context_saves_and_loads(tmp_path, observations):
+    """The demo's case: the context (its boosted trees too) fitted on annotated boxes, the
+    perception on clouds, whose features are others; the model file must load back."""
+    import dataclasses
+
+    context_from = [BoxObserver(seed=5)(s) for s in synthetic_desks(5, 2, seed=3)]
+    model = make_model("learned", boosted_weight=0.5).fit(context_from)
+    assert model.boosted_ is not None
+    rng = np.random.default_rng(0)
+    clouds = [
+        dataclasses.replace(
+            o,
+            features=np.column_stack([o.features, rng.normal(size=len(o.features))]),
+            feature_names=(*o.feature_names, "extra"),
+        )
+        for o in observations
+    ]
+    model.take_perception_from(clouds)
+    assert model.features_ == (*observations[0].feature_names, "extra")
+    path = tmp_path / "m.json"
+    save_model(model, path)
+    loaded = load_model(path)
+    np.testing.assert_allclose(loaded.recognise(clouds[5]).after, model.recognise(clouds[5]).after)
 
 
 def test_evaluation_can_take_context_from_other_scenes():

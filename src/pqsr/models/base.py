@@ -311,6 +311,7 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             raise ValueError("no labelled objects to fit perception on")
         perception = self._new_perception(items)
         inner = self._inner_perceptions(items, self._new_perception)
+        context_features = list(self.features_)  # what the context itself was fitted on
         self.perception_, self.features_ = perception, names
         self._fit_unknown(items, perception, inner)
         counts = np.bincount(y, minlength=len(self.classes_))
@@ -323,6 +324,7 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
                     c: int(n) for c, n in zip(self.classes_, counts, strict=True)
                 },
                 "groups": sorted({o.group for o in items}),
+                "context_features": context_features,
             },
         }
         self.calibration_ = None

@@ -648,7 +648,7 @@ class LearnedModel(SceneModel):
         self.boosted_ = None
         if data["boosted"] is not None:
             boosted = BoostedTrees.from_dict(data["boosted"])
-            n_features = width + len(self.features_) + len(PLACEMENT_NAMES) + 4 * n_classes
+            n_features = width + self._context_measured() + len(PLACEMENT_NAMES) + 4 * n_classes
             if boosted.n_features_in_ != n_features or np.any(boosted.classes_ >= n_classes):
                 raise ValueError(
                     f"the boosted context must take {n_features} features and know the "
@@ -657,6 +657,18 @@ class LearnedModel(SceneModel):
             if self.context_ is None:
                 raise ValueError("a boosted context needs the stacked context it blends with")
             self.boosted_ = boosted
+
+    def _context_measured(self) -> int:
+        """How many measured features the boosted context was fitted with: the model's own,
+        or, when perception came from other data (:meth:`take_perception_from`), those of
+        the data the context was fitted on."""
+        separate = self.training_.get("perception_from")
+        if not isinstance(separate, dict):
+            return len(self.features_)
+        names = separate.get("context_features")
+        if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+            raise ValueError("a perception taken from other data must name the context's features")
+        return len(names)
 
     def _context_from(
         self, data: object, width: int
