@@ -185,6 +185,43 @@ def test_a_second_demo_reuses_its_scenes_and_repeats_its_figures(tmp_path):
     assert again.exit_code == 0, again.output
     assert (out / "scenes" / "Owner00_Table_0.pcd").stat().st_mtime_ns == stamp  # reused
     assert json.loads((out / "results.json").read_text()) == document
+    assert {p.name for p in (out / "models").iterdir()} == {
+        "manifest.json",
+        "paper.json",
+        "learned.json",
+    }  # the second run read the models back (same figures), as test_model_cache checks
+
+
+def test_fitted_models_are_read_back_only_under_the_same_key(tmp_path):
+    from conftest import synthetic_desks
+
+    from pqsr.models.registry import make_model
+    from pqsr.perception.front_ends import BoxObserver
+    from pqsr.sim.model_cache import MANIFEST, cache_key, cached_models
+
+    items = [BoxObserver()(s) for s in synthetic_desks(3, 1)]
+    fits: list[list[str]] = []
+
+    def fit(names):
+        fits.append(list(names))
+        return {name: make_model(name).fit(items) for name in names}
+
+    key = cache_key(seed=0)
+    first = cached_models(tmp_path, ["paper"], key, fit)
+    again = cached_models(tmp_path, ["paper"], key, fit)
+    assert fits == [["paper"]]  # read back, not fitted
+    np.testing.assert_allclose(
+        again["paper"].recognise(items[0]).after, first["paper"].recognise(items[0]).after
+    )
+    cached_models(tmp_path, ["paper"], cache_key(seed=1), fit)  # other settings: fitted anew
+    assert fits[-1] == ["paper"] and len(fits) == 2
+    (tmp_path / "paper.json").write_text("{}")  # changed since it was recorded
+    cached_models(tmp_path, ["paper"], cache_key(seed=1), fit)
+    assert len(fits) == 3
+    (tmp_path / MANIFEST).write_text("{not json")
+    cached_models(tmp_path, ["paper"], cache_key(seed=1), fit)
+    assert len(fits) == 4
+    assert cache_key(seed=0)["code"] == key["code"] and len(key["code"]) == 64
 
 
 def test_demo_scenes_are_reused_only_when_every_file_is_the_one_recorded(tmp_path):

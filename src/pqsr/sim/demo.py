@@ -24,7 +24,7 @@ from typing import Any
 from ..core.classes import DEMO_MANY_CLASSES, PAPER_CLASSES
 from ..core.memory import disk_at_hand, memory_at_hand, refuse_beyond
 from ..defaults import DEFAULT_GROUP, DEMO_ANNOTATED, DEMO_CLASS_SETS
-from ..errors import DataFileError
+from ..errors import DataFileError, ParameterError
 from ..evaluation.runs import explicit_fold, fit_on_all_training, run_evaluation
 from ..io.annotations import load_scenes
 from ..io.atomic import all_or_none, write_json, write_text_atomic
@@ -33,6 +33,7 @@ from ..perception.front_ends import BoxObserver, CloudObserver
 from ..report.evaluation_report import evaluation_document, write_html_report, write_png_report
 from ..report.figures import report_figures
 from .desks import SCENE_FILE_BYTES, SIMULATOR_VERSION, annotated_desks, generate_dataset
+from .model_cache import cache_key, cached_models
 
 N_SCENES, N_TRAIN, PER_OWNER = 26, 6, 2
 
@@ -192,7 +193,9 @@ def run_demo(
     ``class_set`` is a key of :data:`CLASS_SETS`.
     """
     if not 1 <= n_train < n_scenes:
-        raise ValueError(f"need 1 <= train scenes < scenes; got {n_train} of {n_scenes}")
+        raise ParameterError(
+            "n_train", f"must be at least 1 and fewer than the {n_scenes} scenes; got {n_train}"
+        )
     if not models:
         raise ValueError("no models to run")
     if class_set not in CLASS_SETS:
@@ -249,8 +252,21 @@ def _run(
     boxes = BoxObserver(classes, others="reference", seed=seed)
     context_from = [boxes(desk) for desk in desks]
     folds = [explicit_fold(scenes[:n_train], scenes[n_train:])]
-    # One fold: the models the report draws are the fold's own, fitted once.
-    fitted = fit_on_all_training(folds, observer, models, context_from=context_from)
+    # One fold: the models the report draws are the fold's own, fitted once (or, on the same
+    # scenes and settings, read back from the run before).
+    key = cache_key(
+        scenes=_sha256(scene_folder / MANIFEST),
+        n_train=n_train,
+        n_annotated=n_annotated,
+        seed=seed,
+        classes=list(classes),
+    )
+    fitted = cached_models(
+        folder / "models",
+        models,
+        key,
+        lambda missing: fit_on_all_training(folds, observer, missing, context_from=context_from),
+    )
     results = run_evaluation(folds, observer, models, context_from=context_from, fitted=fitted)
     split = {
         "kind": "demo",
