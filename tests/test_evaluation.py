@@ -423,7 +423,9 @@ def test_cli_evaluate_and_field_errors(tmp_path):
     result = runner.invoke(app, ["evaluate"])
     assert result.exit_code == 2 and "no scenes given" in result.stderr
     result = runner.invoke(app, ["evaluate", "--train", "a.json"])
-    assert result.exit_code == 2 and "--train and --test go together" in result.stderr
+    assert result.exit_code == 2 and result.stderr.startswith(
+        "error: --train: and --test go together"
+    )
     kb = tmp_path / "k.json"
     pqsr.SpatialKnowledge().fit(synthetic_desks(2, 1)).save(kb)
     field = ["field", "--knowledge", str(kb), "--out", str(tmp_path / "f.png")]

@@ -89,7 +89,7 @@ def detect(
 
     if out is not None:
         if json_out is not None or png is not None or where_class is not None:
-            raise ValueError("--out labels many frames; --json, --png and --where are for one")
+            raise ParameterError("out", "labels many frames; --json, --png and --where are for one")
         if model is None:
             raise ParameterError("out", "needs a model file (--model, from `pqsr train`)")
         if every < 1:

@@ -126,8 +126,8 @@ def calibrate(
     save(fitted, out)
     say(
         f"calibrated on {calibration['n_objects']} objects: tau {calibration['tau']:g}, "
-        f"beta {calibration['beta']:g}; log-loss {calibration['log_loss_detector']:.3f} "
-        f"(detector alone) -> {calibration['log_loss']:.3f}; wrote {out}"
+        f"beta {calibration['beta']:g}; log-loss {max(0.0, calibration['log_loss_detector']):.3f} "
+        f"(detector alone) -> {max(0.0, calibration['log_loss']):.3f}; wrote {out}"
     )
 
 

@@ -17,6 +17,7 @@ from typing import Any
 from ..core.classes import choose_classes
 from ..core.scene import Scene
 from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
+from ..errors import ParameterError
 from ..io.annotations import load_scenes
 from ..models.base import SceneModel
 from ..models.registry import check_model_names
@@ -74,10 +75,10 @@ def evaluation_folds(
     """
     if train or test:
         if not (train and test):
-            raise ValueError("--train and --test go together")
+            raise ParameterError("train", "and --test go together: give both or neither")
         if scenes:
-            raise ValueError(
-                "give scenes either as arguments (with --split) or with --train/--test"
+            raise ParameterError(
+                "train", "takes the place of scene arguments: give one or the other"
             )
         pool = load_scenes(list(train), class_map=class_map)
         folds = [explicit_fold(pool, load_scenes(list(test), class_map=class_map), group)]

@@ -25,6 +25,7 @@ import numpy as np
 from ..core.parallel import map_ordered
 from ..core.scene import Scene, scene_group
 from ..defaults import DEFAULT_GROUP
+from ..errors import ParameterError, some_of
 from ..models.base import Recognition, SceneModel
 from ..models.registry import DEFAULT_MODEL, make_model
 from ..perception.front_ends import Observation, Observer
@@ -49,7 +50,10 @@ def desk_folds(scenes: Sequence[Scene], pattern: str = DEFAULT_GROUP) -> list[Fo
     groups = [scene_group(s, pattern) for s in scenes]
     names = sorted(set(groups))
     if len(names) < 2:
-        raise ValueError(f"leave-one-desk-out needs at least 2 desks; found {names}")
+        raise ParameterError(
+            "group",
+            f"finds {len(names)} desk(s) ({some_of(names)}); leaving one out needs 2 or more",
+        )
     folds = []
     for name in names:
         train = tuple(s for s, g in zip(scenes, groups, strict=True) if g != name)

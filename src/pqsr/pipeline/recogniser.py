@@ -20,7 +20,7 @@ import numpy as np
 from sklearn.base import clone
 
 from ..core.scene import TABLE_CLASS
-from ..errors import DataFileError, some_of
+from ..errors import DataFileError, ParameterError, some_of
 from ..io.clouds import PointCloud, read_cloud
 from ..models.base import UNKNOWN, Recognition, SceneModel
 from ..models.files import load, load_model
@@ -177,11 +177,11 @@ class Recogniser:
         params = SegmentationParams() if params is None else params
         if model is not None:
             if perception is not None or knowledge is not None:
-                raise ValueError("give --model, or --perception with --knowledge, not both")
+                raise ParameterError("model", "goes alone, not with --perception or --knowledge")
             return cls(load_model(model), params, seed, unknown)
         if perception is None or knowledge is None:
-            raise ValueError(
-                "give a model file (--model, from `pqsr train`), or --perception with --knowledge"
+            raise ParameterError(
+                "model", "needed: a model file from `pqsr train` (or --perception with --knowledge)"
             )
         return cls.from_files(perception, knowledge, params, seed, unknown)
 
@@ -262,7 +262,7 @@ def load_reranker(
         return load_model(model), Path(model)
     if knowledge is not None and model is None:
         return load_knowledge(knowledge), Path(knowledge)
-    raise ValueError("give a model file (--model) or a knowledge file (--knowledge)")
+    raise ParameterError("model", "needed: a model file (or a knowledge file with --knowledge)")
 
 
 Recognizer = Recogniser

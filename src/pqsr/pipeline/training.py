@@ -153,6 +153,9 @@ def calibrate_from_files(
         chosen.append(kept)
     if not chosen:
         raise DataFileError(probs, "holds none of the scenes given")
+    if all(o.label == TABLE_CLASS for scene in chosen for o in scene.objects):
+        # The table alone (taken as a Table, surely right) is nothing to calibrate on.
+        raise DataFileError(probs, "holds no object's probabilities for the scenes given")
     model.calibrate(chosen, matrices, labels)
     assert model.calibration_ is not None
     return model.calibration_
