@@ -27,7 +27,16 @@ threadpool_limits(limits=1)  # BLAS, loaded with numpy
 settings.register_profile("pqsr", derandomize=True, deadline=None)
 settings.load_profile("pqsr")
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(
+    os.environ.get("PQSR_DATA")
+    or next(
+        (p for p in (ROOT / "data", ROOT.parent / "shared" / "data") if p.is_dir()),
+        ROOT / "data",
+    )
+)
+"""The real data, laid out as ``pqsr data`` lists: ``PQSR_DATA``, else ``data/`` in the
+clone (where ``pqsr data get`` puts it), else the development machine's ``../shared/data``."""
 KTH_JSON = DATA / "kth3d_total" / "scenes.json"
 KTH_XML = DATA / "kth3d_total" / "Akshaya_Table_131023_Aft_seg.xml"
 TOOL_DIR = DATA / "kth_annotation_tool"
@@ -36,7 +45,11 @@ TOOL_DIR = DATA / "kth_annotation_tool"
 def need(path: Path) -> Path:
     """Skip the calling test with a message naming ``path`` when it is absent."""
     if not path.exists():
-        pytest.skip(f"real data file {path} is absent (see shared/data/README.md)")
+        kind = path.relative_to(DATA).parts[0] if path.is_relative_to(DATA) else path.name
+        pytest.skip(
+            f"real data {path} is absent: the {kind} data set (`pqsr data` says where it "
+            "comes from; `pqsr data check` what a folder holds)"
+        )
     return path
 
 

@@ -609,3 +609,21 @@ def test_an_ascii_pcd_promising_more_values_than_its_text_holds_is_refused(tmp_p
     )
     # (above: the shortest text that holds three values)
     assert pqsr.read_cloud(path).points.tolist() == [[1.0, 2.0, 3.0]]
+
+
+def test_the_real_desks_ious_as_docs_clouds_states_them(tmp_path):
+    """docs/clouds.md: each labelled object of the real desk cloud found, with these IoUs,
+    scored through the annotation's point indices (``score-segments --labels``)."""
+    cloud = need(TOOL_DIR / "example_segmentated.pcd")
+    segments = tmp_path / "seg.json"
+    assert runner.invoke(app, ["segment", str(cloud), "--json", str(segments)]).exit_code == 0
+    scored = tmp_path / "iou.json"
+    done = runner.invoke(
+        app,
+        ["score-segments", str(cloud), "--segments", str(segments), "--json", str(scored),
+         "--labels", str(TOOL_DIR / "example_annotation.xml")],
+    )  # fmt: skip
+    assert done.exit_code == 0, done.output
+    parts = json.loads(scored.read_text())["parts"]["parts"]
+    assert [round(p["best_iou"], 2) for p in parts] == [0.89, 0.84, 0.86, 0.82]
+    assert "no labelled table points" in done.output

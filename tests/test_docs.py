@@ -1,10 +1,11 @@
 """Every bash and Python block of the README and of docs/ runs as written.
 
 The blocks of one page run in order in one folder, so a later block may use what an earlier
-one wrote. ``../shared/data`` is the real data beside the repository: a block that reads it
-skips without it, and one that also trains on it is ``slow``. The README's first block (install,
-demo, tests) is what CI itself runs; the demo's desks are made for the quick start by
-``pqsr generate``, as ``pqsr demo`` makes them.
+one wrote. ``data/`` is the real data, laid out as ``pqsr data`` lists: a block that reads
+it skips without it, and one that also trains on it is ``slow``; ``pqsr data get`` lines are
+left out (they would download: ``tests/test_data.py`` runs them against a local mirror).
+The README's first block (install, demo, tests) is what CI itself runs; the demo's desks are
+made for the quick start by ``pqsr generate``, as ``pqsr demo`` makes them.
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from conftest import DATA, need
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 BLOCK = re.compile(r"^```(bash|python)\n(.*?)^```", re.S | re.M)
-REAL_DATA = "../shared/data"
+REAL_DATA = re.compile(r"(?<![\w./-])data/(kth3d_total|kth_annotation_tool|mosd)")
+"""A path into the real data, laid out in ``data/`` as ``pqsr data`` lists; the blocks run in
+a folder where ``data`` is a link to the tests' data folder, so they run as written."""
 
 
 def _blocks() -> list[tuple[Path, int, str, str]]:
@@ -40,7 +43,7 @@ BLOCKS = _blocks()
 
 def _marks(code: str) -> list[pytest.MarkDecorator]:
     trains = "pqsr train" in code or ".fit(" in code
-    return [pytest.mark.slow] if REAL_DATA in code and trains else []
+    return [pytest.mark.slow] if REAL_DATA.search(code) and trains else []
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +60,8 @@ def _run_bash(code: str, cwd: Path) -> None:
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         words = shlex.split(line, comments=True)
+        if words[:3] == ["pqsr", "data", "get"]:
+            continue  # a download: tested against a local mirror (tests/test_data.py)
         if words[0] == "pqsr":
             words = [sys.executable, "-m", "pqsr", *words[1:]]
         completed = subprocess.run(words, cwd=cwd, capture_output=True, text=True, check=False)
@@ -74,9 +79,11 @@ def test_every_page_holds_its_blocks():
 )
 def test_block_runs(page, number, language, code, folders, monkeypatch):
     cwd = folders[page]
-    if REAL_DATA in code:
-        need(DATA)
-        code = code.replace(REAL_DATA, str(DATA))
+    if REAL_DATA.search(code):
+        for data_set in {m.group(1) for m in REAL_DATA.finditer(code)}:
+            need(DATA / data_set)
+        if not (cwd / "data").exists():
+            (cwd / "data").symlink_to(DATA.resolve(), target_is_directory=True)
     if page.name == "README.md" and "demo/scenes" in code and not (cwd / "demo").exists():
         from pqsr.sim.desks import generate_dataset
 
@@ -88,9 +95,12 @@ def test_block_runs(page, number, language, code, folders, monkeypatch):
 
             # Context makes no new hypotheses: no segment leaves it as a class its
             # perception gave under 1 % (issue 25).
-            for segment in json.loads((cwd / "real.json").read_text())["segments"]:
+            segments = json.loads((cwd / "real.json").read_text())["segments"]
+            for segment in segments:
                 after = max(segment["reranked"], key=segment["reranked"].get)
                 assert segment["perception"][after] >= 0.01, segment["id"]
+            # docs/models.md and docs/results.md: 5 of 17 segments are Unknown.
+            assert (len(segments), sum(s["unknown"] for s in segments)) == (17, 5)
         return
     monkeypatch.chdir(cwd)
     namespace: dict = {}

@@ -88,7 +88,7 @@ def test_leave_one_desk_out_never_shares_a_desk():
         test = {scene_group(s) for s in fold.test}
         assert train.isdisjoint(test) and test == {fold.name}
         assert len(fold.train) + len(fold.test) == len(scenes)
-    with pytest.raises(ValueError, match="finds 1 desk.*needs 2 or more"):
+    with pytest.raises(ValueError, match=r"finds 1 desk.*needs 2 or more"):
         desk_folds(scenes[:2])
 
 

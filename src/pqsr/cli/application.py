@@ -18,7 +18,7 @@ from typing import Annotated
 import typer
 
 from .._version import __version__
-from . import clouds, detect, experiments, models, paper, simulation, studies  # noqa: F401
+from . import clouds, data, detect, experiments, models, paper, simulation, studies  # noqa: F401
 from .common import VERBOSE, app, say, tell
 
 COMMAND_ORDER = (

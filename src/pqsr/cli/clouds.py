@@ -54,8 +54,16 @@ def segment(
 @app.command("score-segments", rich_help_panel=RECOGNISE)
 @user_errors
 def score_segments(
-    cloud: Annotated[Path, typer.Argument(help="A PCD cloud with a per-point 'label' field.")],
+    cloud: Annotated[
+        Path, typer.Argument(help="A PCD cloud with a per-point 'label' field (or --labels).")
+    ],
     segments: Annotated[Path, typer.Option(help="The segments of it, from `pqsr segment`.")],
+    labels: Annotated[
+        Path | None,
+        typer.Option(
+            help="A KTH annotation XML whose objects' point <indices> label the cloud instead."
+        ),
+    ] = None,
     json_out: Annotated[Path | None, typer.Option("--json", help="The scores as JSON.")] = None,
     min_points: Annotated[
         int, typer.Option(help="Score parts of at least this many points.")
@@ -66,12 +74,12 @@ def score_segments(
     Parts and whole objects found (IoU >= 0.5), segments per object, and the table plane's
     distance to the labelled table.
     """
-    outputs([json_out], [cloud, segments])
+    outputs([json_out], [cloud, segments, labels])
     from ..io.atomic import write_json
     from ..segmentation.scoring import score_file
     from .scene_tables import segment_score_table
 
-    parts, objects = score_file(cloud, segments, min_points)
+    parts, objects = score_file(cloud, segments, min_points, labels)
     segment_score_table(console, cloud.name, parts, objects)
     if json_out is not None:
         write_json(json_out, {"parts": parts.to_dict(), "objects": objects.to_dict()})

@@ -78,6 +78,8 @@ def option_named(command: Callable[..., Any], name: str) -> str:
     if parameter is None:
         return name
     for info in get_args(parameter.annotation)[1:]:
+        if isinstance(info, typer.models.ArgumentInfo):
+            return name.upper()  # as --help shows an argument
         if isinstance(info, typer.models.OptionInfo):
             # Inside Annotated, typer takes Option's first argument (its default) as a name.
             names = [info.default, *(info.param_decls or ())]
@@ -103,7 +105,7 @@ def tell(text: str) -> None:
 
 def say(text: str) -> None:
     """One line on stdout, as written."""
-    console.print(text, highlight=False, markup=False)
+    console.print(text, highlight=False, markup=False, soft_wrap=True)
 
 
 def outputs(paths: Sequence[Path | None], inputs: Sequence[Path | None]) -> None:

@@ -7,6 +7,7 @@ literally (never as rich markup).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -183,13 +184,16 @@ def segment_score_table(
     console.print(table)
     found = sum(p.found for p in parts.parts)
     whole = sum(p.found for p in objects.parts)
+    table_line = (
+        "no labelled table points to measure the plane against"
+        if math.isnan(parts.table_distance)
+        else f"table plane {100 * parts.table_distance:.2f} cm from the labelled table (median)"
+    )
     console.print(
         Text(
             f"{found} of {len(parts.parts)} parts found (IoU >= 0.5) among "
             f"{parts.n_segments} parts; {whole} of {len(objects.parts)} whole objects "
-            f"among {objects.n_segments} segments; table plane "
-            f"{100 * parts.table_distance:.2f} cm from the labelled table "
-            "(median)"
+            f"among {objects.n_segments} segments; {table_line}"
         )
     )
 

@@ -217,23 +217,64 @@ def _point_indices(values: object, path: str | Path, segment: int) -> np.ndarray
     return np.asarray(values, dtype=np.int64)
 
 
+def annotation_labels(path: str | Path, n_points: int) -> np.ndarray:
+    """Per-point labels from a KTH annotation XML's ``<indices>``: the points of its k-th
+    annotated object (in file order) get label ``20 + 10 k``, as one part of an object of
+    the Object Segmentation Database, every other point 0 (not scored). A cloud the KTH
+    annotation tool labelled is then scored as an mOSD cloud is; the XML gives no table
+    points, so no table distance. Shape (n_points,), int64.
+
+    Raises
+    ------
+    DataFileError
+        Naming ``path``: unreadable, no object with point indices, or indices beyond the
+        cloud's ``n_points`` points.
+    """
+    from ..io.annotations import load_scenes
+
+    path = Path(path)
+    scenes = load_scenes([path])
+    labels = np.zeros(n_points, dtype=np.int64)
+    annotated = [o for s in scenes for o in s.objects if o.indices is not None and len(o.indices)]
+    if not annotated:
+        raise DataFileError(path, "holds no object with point <indices> to score against")
+    for k, obj in enumerate(annotated):
+        indices = np.asarray(obj.indices, dtype=np.int64)
+        if indices.max() >= n_points:
+            raise DataFileError(
+                path,
+                f"object {obj.id}: point index {int(indices.max())} beyond the cloud's "
+                f"{n_points} points (the indices of another cloud?)",
+            )
+        labels[indices] = FIRST_OBJECT_LABEL + 10 * k
+    return labels
+
+
 def score_file(
-    cloud: str | Path, segments: str | Path, min_points: int = 100
+    cloud: str | Path,
+    segments: str | Path,
+    min_points: int = 100,
+    labels_from: str | Path | None = None,
 ) -> tuple[SegmentationScore, SegmentationScore]:
-    """Score ``pqsr segment``'s JSON of a labelled cloud against the cloud's labels: its
-    parts against the labelled parts, its segments against the whole objects
+    """Score ``pqsr segment``'s JSON of a labelled cloud against the cloud's labels (or,
+    with ``labels_from``, a KTH annotation XML's point indices: :func:`annotation_labels`):
+    its parts against the labelled parts, its segments against the whole objects
     (:func:`whole_objects`). A segment the file gives no ``parts`` of is one part.
 
     Raises
     ------
     DataFileError
-        Naming the cloud (unreadable, no ``label`` field) or the segments file (not one
-        ``pqsr segment`` wrote, or of another cloud).
+        Naming the cloud (unreadable, no ``label`` field), the annotation, or the segments
+        file (not one ``pqsr segment`` wrote, or of another cloud).
     """
     from ..io.clouds import read_cloud
     from ..io.files import read_json
 
-    labels = read_point_labels(cloud)
+    points = read_cloud(cloud).file_points()
+    if labels_from is None:
+        labels = read_point_labels(cloud)
+    else:
+        labels = annotation_labels(labels_from, len(points))
     document = read_json(segments)
     try:
         entries = document["segments"]  # type: ignore[index]
@@ -250,7 +291,6 @@ def score_file(
         raise
     except (KeyError, TypeError, ValueError, OverflowError):
         raise DataFileError(segments, "not a segments file from `pqsr segment`") from None
-    points = read_cloud(cloud).file_points()
     try:
         return (
             score_segmentation(labels, parts, points, plane, min_points),
