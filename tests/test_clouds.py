@@ -288,7 +288,7 @@ def test_cli_segment_train_detect_on_a_labelled_cloud(tmp_path, desk):
     assert sorted(d["label"] for d in detected) == sorted(names)
     assert (tmp_path / "d.png").stat().st_size > 5000
     result = runner.invoke(app, ["segment", str(tmp_path / "absent.pcd"), "--json", "x.json"])
-    assert result.exit_code == 2 and "cannot read" in result.stderr
+    assert result.exit_code == 2 and "no such file or folder" in result.stderr
 
 
 def test_real_desk_cloud_segments_match_the_labelled_points():

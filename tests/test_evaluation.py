@@ -422,7 +422,8 @@ def test_cli_evaluate_writes_every_objects_answers(tmp_path):
 def test_cli_evaluate_and_field_errors(tmp_path):
     result = runner.invoke(app, ["evaluate"])
     assert result.exit_code == 2 and "no scenes given" in result.stderr
-    result = runner.invoke(app, ["evaluate", "--train", "a.json"])
+    (tmp_path / "a.json").write_text("[]")
+    result = runner.invoke(app, ["evaluate", "--train", str(tmp_path / "a.json")])
     assert result.exit_code == 2 and result.stderr.startswith(
         "error: --train: and --test go together"
     )

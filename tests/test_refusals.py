@@ -130,3 +130,29 @@ def test_demo_refuses_more_desks_than_memory_holds(tmp_path):
         "error: --annotated: 1000000000 annotated desks and 26 scenes need"
     )
     assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["train", "nope.json", "--out", "m.json"],
+        ["evaluate", "nope.json"],
+        ["detect", "nope.pcd", "--model", "nope.json", "--json", "x.json"],
+        ["calibrate", "nope.json", "--model", "m.json", "--probs", "p.json", "--out", "c.json"],
+        ["where", "nope.xml", "--model", "m.json", "--class", "Mug", "--json", "w.json"],
+    ],
+)
+def test_a_missing_input_is_refused_before_any_numerical_library_loads(tmp_path, command):
+    """A mistyped path is refused at once (it took seconds, importing scikit-learn first):
+    checked by what the process imported, not by a clock."""
+    code = (
+        "import sys\nfrom pqsr.cli import main\nsys.argv = ['pqsr', *sys.argv[1:]]\n"
+        "try:\n    main()\nexcept SystemExit as done:\n"
+        "    print(done.code, sorted({'numpy', 'scipy', 'sklearn'} & set(sys.modules)))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, *command], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert done.stdout.strip() == "2 []", (done.stdout, done.stderr)
+    assert done.stderr.startswith("error: nope."), done.stderr
+    assert "no such file or folder" in done.stderr

@@ -109,9 +109,15 @@ def say(text: str) -> None:
 
 
 def outputs(paths: Sequence[Path | None], inputs: Sequence[Path | None]) -> None:
-    """Check every output before any work (see :func:`pqsr.io.atomic.check_outputs`)."""
+    """Check every input exists and every output can be written, before any work or any
+    heavy import: a mistyped path is refused at once, not after seconds of loading numerical
+    libraries (see :func:`pqsr.io.atomic.check_outputs`)."""
+    from ..errors import DataFileError
     from ..io.atomic import check_outputs
 
+    for source in inputs:
+        if source is not None and not source.exists():
+            raise DataFileError(source, "no such file or folder")
     check_outputs(list(paths), list(inputs))
 
 

@@ -85,9 +85,10 @@ def detect(
     One cloud with --json (and --png, --where); or clouds, folders, globs and bags with --out.
     """
     from ..errors import ParameterError
-    from ..segmentation.plane import SegmentationParams
 
     if out is not None:
+        from ..segmentation.plane import SegmentationParams
+
         if json_out is not None or png is not None or where_class is not None:
             raise ParameterError("out", "labels many frames; --json, --png and --where are for one")
         if model is None:
@@ -120,6 +121,7 @@ def detect(
     outputs([json_out, png], [cloud, model, perception, knowledge])
     from ..pipeline.recogniser import Recogniser
     from ..report.scene_outputs import write_detection
+    from ..segmentation.plane import SegmentationParams
     from .scene_tables import detection_table
 
     params = SegmentationParams.from_options(up, colour_tolerance, min_table_area)
@@ -130,7 +132,7 @@ def detect(
     found = None if where_class is None else recogniser.where(detection, where_class)
     write_detection(detection, json_out, png, found)
     detection_table(console, cloud.name, detection)
-    say(f"wrote {json_out}")
+    say(f"wrote {' and '.join(str(p) for p in (json_out, png) if p is not None)}")
 
 
 def _detect_many(

@@ -193,4 +193,4 @@ def where(
     document = write_search(searched, str(model), json_out, png)
     for number, peak in enumerate(document["peaks"], start=1):
         say(f"{number}. x {peak['x']:.2f} m, y {peak['y']:.2f} m: p {peak['p']:.4f}")
-    say(f"wrote {json_out}")
+    say(f"wrote {' and '.join(str(p) for p in (json_out, png) if p is not None)}")

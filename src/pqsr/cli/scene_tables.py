@@ -146,20 +146,22 @@ def detection_table(console: Console, name: str, detection: Detection) -> None:
         out.add_column(column, justify="right" if column in ("points", "p", "p'") else "left")
     for i, obj in enumerate(detection.segmented.scene.objects[1:], start=1):
         before, after = detection.labels_before[i - 1], detection.labels[i - 1]
+        unknown = bool(detection.unknown[i])
         out.add_row(
             obj.id,
             str(len(detection.segmented.indices[i - 1])),
             Text(before),
             fmt(detection.perception[i].max(), 2),
             Text(after),
-            fmt(detection.reranked[i].max(), 2),
+            # An Unknown has no probability: its best known class's would read as its own.
+            "-" if unknown else fmt(detection.reranked[i].max(), 2),
         )
     console.print(out)
     n_unknown = int(detection.unknown.sum())
     if n_unknown:
         console.print(
-            f"{n_unknown} segment(s) unlike every known class are Unknown (their best "
-            "known class and its p' are kept in the JSON)",
+            f"{n_unknown} segment(s) unlike every known class are Unknown, so p' is '-' (their "
+            "best known class and its probability are kept in the JSON)",
             highlight=False,
         )
 
