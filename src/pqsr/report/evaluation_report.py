@@ -191,6 +191,7 @@ def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str,
         raise DataFileError(
             directory, f"cannot create the report folder ({error.strerror})"
         ) from None
+    _remove_stale_pictures(directory, figures)
     written: dict[str, list[Path]] = {}
     for name, (table2, table3, titles) in figures.tables.items():
         written[f"tables:{name}"] = [
@@ -205,6 +206,23 @@ def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str,
     return written
 
 
+PICTURE_NAMES = ("tables_*.png", "field_*.png", "scene_*.png")
+"""What :func:`write_png_report` names its pictures: the only files of the folder it removes."""
+
+
+def _remove_stale_pictures(directory: Path, figures: ReportFigures) -> None:
+    """Remove the report's pictures of an earlier run that this one will not draw again
+    (another model, fewer changed scenes): the folder then holds this report's pictures
+    only, never a picture of other results beside them. Other files are left alone."""
+    coming = {f"tables_{name}.png" for name in figures.tables}
+    coming |= {f"{f.name}.png" for fields in figures.fields.values() for f in fields}
+    coming |= {f"scene_{k}.png" for k in range(1, len(figures.scenes) + 1)}
+    for pattern in PICTURE_NAMES:
+        for old in directory.glob(pattern):
+            if old.name not in coming and old.is_file() and not old.is_symlink():
+                old.unlink()
+
+
 def _image(path: Path) -> str:
     import base64
 
@@ -212,7 +230,11 @@ def _image(path: Path) -> str:
     return f'<img alt="{path.stem}" src="data:image/png;base64,{data}">'
 
 
-def _html_table(table: Any, classes: Sequence[str], digits: int) -> str:
+def _html_table(
+    table: Any, classes: Sequence[str], digits: int, marks: Mapping[str, bool | None]
+) -> str:
+    """A Table 2/3 grid; each true class's header marked as the terminal marks it: ✓ when its
+    column's highest value is on its own row (the paper's test), ✗ when not."""
     import html
 
     from ..evaluation.runs import column_best
@@ -220,7 +242,12 @@ def _html_table(table: Any, classes: Sequence[str], digits: int) -> str:
     values = np.array(table, dtype=float)
     best = column_best(values)
     names = [html.escape(c) for c in classes]
-    rows = ["<tr><th>predicted \\ true</th>" + "".join(f"<th>{c}</th>" for c in names) + "</tr>"]
+    signs: dict[bool | None, str] = {True: " ✓", False: " ✗"}
+    header = "".join(
+        f"<th>{name}{signs.get(marks.get(c), '')}</th>"
+        for c, name in zip(classes, names, strict=True)
+    )
+    rows = [f"<tr><th>predicted \\ true</th>{header}</tr>"]
     for i, name in enumerate(names):
         cells = []
         for j, v in enumerate(values[i]):
@@ -312,11 +339,13 @@ def write_html_report(
             "<p>Each column is a true class, each row a class the model could say: a cell is "
             "the mean score the model gave to its row's class over the objects of its column's "
             "class. The shaded cell is the column's highest; the paper's test is that it lies on "
-            "the diagonal for every class.</p>"
+            "the diagonal for every class (✓ where it does, ✗ where not).</p>"
             "<h3>Table 2: perception alone, mean probability</h3>"
-            + _html_table(report["table2"]["mean_probability"], classes, 3)
+            + _html_table(
+                report["table2"]["mean_probability"], classes, 3, report["headline_before"]
+            )
             + f"<h3>{html.escape(third)}</h3>"
-            + _html_table(report["table3"]["mean_score"], classes, 4)
+            + _html_table(report["table3"]["mean_score"], classes, 4, report["headline_after"])
             + "</section>"
         )
     for name, text in figures.texts.items():

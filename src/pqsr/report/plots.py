@@ -9,6 +9,7 @@ atomically and returns its path.
 from __future__ import annotations
 
 import io
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,11 +69,45 @@ def segmentation_figure(
 ) -> SceneFigure:
     """A segmented cloud: the table, every segment with its id (and a name, say its label)."""
     captions = [""] + [
-        obj.id if names is None else f"{obj.id}\n{names[i]}"
+        f"{obj.id}\n{_size(obj.extents)}" if names is None else f"{obj.id}\n{names[i]}"
         for i, obj in enumerate(scene.objects[1:])
     ]
     note = f"{len(scene) - 1} segments, top-down in the table frame"
     return SceneFigure(scene, captions, [False] * len(scene), view, note)
+
+
+def _size(extents: np.ndarray) -> str:
+    """A box's extents for a legend: ``0.26 x 0.33 x 0.05 m``."""
+    return " x ".join(f"{v:.2f}" for v in extents) + " m"
+
+
+def _marker_numbers(ids: Sequence[str]) -> list[str]:
+    """What marks each listed object in a picture and its legend: the number its id ends
+    with where every id is ``<name>_<k>`` with distinct ``k`` (a segment's ``segment_3`` is
+    3, not the fourth), else its place in the list from 1."""
+    tails = [i.rsplit("_", 1)[-1] for i in ids]
+    if all(t.isdigit() for t in tails) and len(set(tails)) == len(tails):
+        return tails
+    return [str(n) for n in range(1, len(ids) + 1)]
+
+
+def _spread(points: np.ndarray, gap: float, rounds: int = 60) -> np.ndarray:
+    """Marker positions ``points`` (n, 2) pushed apart until no two are closer than ``gap``
+    (or ``rounds`` pass): markers of boxes close together do not cover each other."""
+    placed = np.array(points, dtype=float)
+    angles = 2 * np.pi * np.arange(len(placed)) / max(len(placed), 1)
+    placed += 1e-3 * gap * np.column_stack([np.cos(angles), np.sin(angles)])  # no exact ties
+    for _ in range(rounds):
+        delta = placed[:, None, :] - placed[None, :, :]
+        distance = np.linalg.norm(delta, axis=2)
+        np.fill_diagonal(distance, np.inf)
+        close = distance < gap
+        if not close.any():
+            break
+        away = np.where(close[..., None], delta / np.maximum(distance, 1e-12)[..., None], 0.0)
+        step = np.where(close, gap - distance, 0.0)[..., None] / 2
+        placed += (away * step).sum(axis=1)
+    return placed
 
 
 def _pyplot() -> Any:
@@ -199,15 +234,19 @@ def plot_field(
             linewidth=1.5,
         )
     )
-    ax.annotate(
+    from matplotlib import patheffects
+
+    outlined = [patheffects.withStroke(linewidth=2.5, foreground="white")]
+    ax.annotate(  # black outlined in white: readable on the palest and the darkest cells
         "viewer",
         xy=(0, -half_width * 0.78),
         xytext=(0, -half_width * 0.97),
-        color="white",
+        color="black",
         ha="center",
-        arrowprops={"arrowstyle": "->", "color": "white"},
+        path_effects=outlined,
+        arrowprops={"arrowstyle": "->", "color": "black", "path_effects": outlined},
     )
-    ax.set_title(title, fontsize=10)
+    ax.set_title("\n".join(textwrap.wrap(title, 52)), fontsize=10)  # clear of the colour bar
     ax.set_xlabel("x: viewer's right (m)")
     ax.set_ylabel("y: away from the viewer (m)")
     figure.colorbar(image, ax=ax, label=colour_label)
@@ -271,12 +310,18 @@ def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
     def colour_of(i: int) -> str:
         return "red" if scene_figure.wrong[i] else ("tab:green" if changed[i] else "black")
 
-    for number, i in enumerate(listed, start=1):
+    numbers = _marker_numbers([scene.objects[i].id for i in listed])
+    centres = np.array([scene.objects[i].centre[:2] for i in listed]).reshape(-1, 2)
+    gap = 0.045 * float(max(high - low))
+    marks = _spread(centres, gap)
+    for number, i, centre, mark in zip(numbers, listed, centres, marks, strict=True):
         obj = scene.objects[i]
         colour = colour_of(i)
+        if np.linalg.norm(mark - centre) > 0.1 * gap:  # moved off its box: a leader line
+            ax.plot(*np.column_stack([centre, mark]), color=colour, linewidth=0.6)
         ax.text(
-            *obj.centre[:2],
-            str(number),
+            *mark,
+            number,
             fontsize=8,
             ha="center",
             va="center",
@@ -291,7 +336,8 @@ def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
             },
         )
         parts = scene_figure.captions[i].split("\n")
-        lines.append((f"{number}. {parts[0]}: " + "; ".join(parts[1:]), colour))
+        rest = "; ".join(p for p in parts[1:] if p)
+        lines.append((f"{number}. {parts[0]}" + (f": {rest}" if rest else ""), colour))
     for i, (obj, outline) in enumerate(zip(scene.objects, corners, strict=True)):
         table = obj.label == TABLE_CLASS
         colour = "0.35" if table and colour_of(i) == "black" else colour_of(i)
@@ -334,7 +380,7 @@ def plot_search_map(
     title: str = "",
 ) -> Path:
     """The table from above with its objects and the search map as a heat map; the true
-    position (if known) as a cross and the top peaks as numbered circles."""
+    position (if known) as a hollow red square beneath the top peaks, numbered circles."""
     plt = _pyplot()
     from matplotlib.patches import Polygon
 
@@ -363,20 +409,26 @@ def plot_search_map(
         )
         if not table and obj.label:
             ax.text(*obj.centre[:2], obj.label, fontsize=7, ha="center", va="center", color="black")
+    if truth is not None:  # beneath the peaks, hollow: it never hides a peak's number
+        ax.plot(
+            truth[0], truth[1], "s", mfc="none", mec="red", ms=15, mew=2.0, zorder=3,
+            label="true position",
+        )  # fmt: skip
     for number, peak in enumerate(found.peaks(3), start=1):
-        ax.plot(peak["x"], peak["y"], "o", mfc="none", mec="orange", ms=12, mew=1.5)
+        # Black on white in an orange ring: readable on every colour of the map.
         ax.text(
-            peak["x"], peak["y"], str(number), color="orange", fontsize=8, ha="center", va="center"
-        )
+            peak["x"], peak["y"], str(number), color="black", fontsize=8, fontweight="bold",
+            ha="center", va="center", zorder=4,
+            bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": "orange", "lw": 1.8},
+        )  # fmt: skip
     if truth is not None:
-        ax.plot(truth[0], truth[1], "x", color="red", ms=12, mew=2.5, label="true position")
         ax.legend(loc="upper right", fontsize=8)
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
     ax.set_aspect("equal")
     ax.set_title(
         title
-        or f"Where to look for a {found.class_name} (orange: the top three places; grey: occupied)",
+        or f"Where to look for a {found.class_name} (1-3: the top three places; grey: occupied)",
         fontsize=10,
     )
     ax.set_xlabel("table x (m)")
