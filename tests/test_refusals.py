@@ -156,3 +156,12 @@ def test_a_missing_input_is_refused_before_any_numerical_library_loads(tmp_path,
     assert done.stdout.strip() == "2 []", (done.stdout, done.stderr)
     assert done.stderr.startswith("error: nope."), done.stderr
     assert "no such file or folder" in done.stderr
+
+
+def test_a_missing_file_of_a_public_data_set_says_how_to_get_it(tmp_path):
+    done = pqsr("train", tmp_path / "data" / "kth3d_total" / "scenes.json", "--out", "m.json")
+    assert done.returncode == 2
+    assert done.stderr.rstrip().endswith(
+        "no such file or folder (a file of the public kth3d_total data set: `pqsr data` says "
+        "how to get it)"
+    )

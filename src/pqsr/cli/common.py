@@ -117,7 +117,11 @@ def outputs(paths: Sequence[Path | None], inputs: Sequence[Path | None]) -> None
 
     for source in inputs:
         if source is not None and not source.exists():
-            raise DataFileError(source, "no such file or folder")
+            from ..io.datasets import data_set_of
+
+            name = data_set_of(source)
+            hint = f" (a file of the public {name} data set: `pqsr data` says how to get it)"
+            raise DataFileError(source, "no such file or folder" + (hint if name else ""))
     check_outputs(list(paths), list(inputs))
 
 

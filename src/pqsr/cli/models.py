@@ -137,7 +137,10 @@ def rerank(
     scene: Annotated[Path, typer.Option(help="Scene file (KTH XML, or a JSON bundle).")],
     probs: Annotated[
         Path,
-        typer.Option(help='JSON: {"object id": {"Class": probability, ...}, ...} per object.'),
+        typer.Option(
+            help='JSON: {"object id": {"Class": probability, ...}, ...} per object; an object '
+            "id is its annotation's <name> (repeats as Name#2).",
+        ),
     ],
     out: Annotated[Path, typer.Option("--out", "-o", help="JSON file to write.")],
     model: ModelFileOption = None,

@@ -105,6 +105,13 @@ def data_set(name: str) -> DataSet:
     return known[name]
 
 
+def data_set_of(path: str | Path) -> str | None:
+    """The data set a path lies in by the layout (``.../mosd/learn/learn0.pcd`` is ``mosd``),
+    or None: a missing file of one is then named as such, with where to get it."""
+    parts = Path(path).parts
+    return next((name for name in data_sets() if name in parts), None)
+
+
 @dataclass(frozen=True)
 class FolderCheck:
     """What a data folder holds of one data set: files ``present`` with the recorded
