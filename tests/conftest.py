@@ -45,10 +45,11 @@ TOOL_DIR = DATA / "kth_annotation_tool"
 def need(path: Path) -> Path:
     """Skip the calling test with a message naming ``path`` when it is absent."""
     if not path.exists():
-        kind = path.relative_to(DATA).parts[0] if path.is_relative_to(DATA) else path.name
+        inside = path.relative_to(DATA).parts if path.is_relative_to(DATA) else ()
+        what = f"the {inside[0]} data set" if inside else "the public data sets"
         pytest.skip(
-            f"real data {path} is absent: the {kind} data set (`pqsr data` says where it "
-            "comes from; `pqsr data check` what a folder holds)"
+            f"real data {path} is absent: {what} (`pqsr data` says where it comes from; "
+            "`pqsr data check` what a folder holds)"
         )
     return path
 
