@@ -101,6 +101,12 @@ def test_block_runs(page, number, language, code, folders, monkeypatch):
                 assert segment["perception"][after] >= 0.01, segment["id"]
             # docs/models.md and docs/results.md: 5 of 17 segments are Unknown.
             assert (len(segments), sum(s["unknown"] for s in segments)) == (17, 5)
+        if (cwd / "eval.json").is_file() and "eval.json" in code:  # the README's figures
+            import json
+
+            run = json.loads((cwd / "eval.json").read_text())
+            assert (run["n_objects"], round(run["accuracy_before"], 3)) == (1872, 0.896)
+            assert round(run["accuracy_after"], 3) == 0.908
         return
     monkeypatch.chdir(cwd)
     namespace: dict = {}
