@@ -5,8 +5,8 @@ Values are drawn from what a hostile or careless user types: extreme numbers (Na
 infinities, 1e300, negative, zero), whole numbers where fractions go and back, empty and
 junk strings; for ``calibrate``, whose input is a detector's outputs, the probabilities file.
 A refusal must take the promised form, ``error: <option or file>: <problem>``.
-``PQSR_OPTION_EXAMPLES`` sets the examples a command (100 in the quick suite; ``.ci/run``
-runs 1,700 each, 10,200 in all).
+``PQSR_OPTION_EXAMPLES`` sets the examples a command (50 in the quick suite; ``.ci/run``
+runs 1,000 for each of the ten, 10,000 in all).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from pqsr.io.clouds import write_pcd
 from pqsr.models.registry import make_model, save_model
 from pqsr.perception.front_ends import BoxObserver
 
-EXAMPLES = int(os.environ.get("PQSR_OPTION_EXAMPLES", 100))
+EXAMPLES = int(os.environ.get("PQSR_OPTION_EXAMPLES", 50))
 OPTIONS = settings(
     max_examples=EXAMPLES,
     deadline=None,
@@ -69,9 +69,33 @@ def _ends_well(arguments: list[str], out: Path) -> None:
         shutil.rmtree(written) if written.is_dir() else written.unlink()
 
 
+DETECTORS = st.one_of(
+    st.builds(
+        lambda a, p, extra: f"a={a},p={p}{extra}",
+        NUMBERS,
+        NUMBERS,
+        st.sampled_from(["", ",errors=uniform", ",errors=confusion", ",errors=no.csv",
+                         ",others=similar", ",spread=0", ",spread=1e300", ",x=1", ",a=1", ","]),
+    ),
+    st.sampled_from(["true:0.5", "true:2", "true:nan", "confusion", "nonsense", "", "a=,p="]),
+)  # fmt: skip
+"""Detector specs as a user writes them, well or badly."""
+WORDS = st.sampled_from(
+    ["", "x", "none", "auto", "0,0,1", "0,0,0", "nan,0,1", "1,2", "learned", "paper", "all",
+     "Mug,Mouse", "Mug,Unicorn", "icm", "drop", "reference"]
+)  # fmt: skip
+"""Words where options take words: up vectors, class lists, models, joint methods."""
+VALUES = {"--detector": DETECTORS, "--up": WORDS, "--classes": WORDS, "--joint": WORDS,
+          "--others": WORDS}  # fmt: skip
+
+
 def _pairs(names: list[str]) -> st.SearchStrategy[list[str]]:
-    """Some of ``names``, each given a drawn value, flattened to arguments."""
-    return st.lists(st.tuples(st.sampled_from(names), NUMBERS), max_size=4).map(
+    """Some of ``names``, each given a drawn value (a number, or what the option takes),
+    flattened to arguments."""
+    pair = st.sampled_from(names).flatmap(
+        lambda name: st.tuples(st.just(name), VALUES.get(name, NUMBERS))
+    )
+    return st.lists(pair, max_size=4).map(
         lambda chosen: [word for name, value in chosen for word in (name, value)]
     )
 
@@ -104,6 +128,27 @@ COMMANDS = {
         ["learn", "{bundle}", "--out", "{out}"],
         "kb.json",
         ["--top", "--min-count", "--smoothing", "--denominator"],
+    ),
+    "train": (
+        ["train", "{bundle}", "--model", "paper", "--out", "{out}"],
+        "t.json",
+        ["--min-count", "--noise", "--seed", "--unknown-quantile", "--classes", "--others",
+         "--joint"],
+    ),
+    "study-detectors": (
+        ["study-detectors", "{bundle}", "--model", "paper", "--json", "{out}"],
+        "sd.json",
+        ["--detector", "--seed", "--workers", "--min-count", "--joint"],
+    ),
+    "segment": (
+        ["segment", "{folder}/c.pcd", "--json", "{out}"],
+        "s.json",
+        ["--min-table-area", "--colour-tolerance", "--seed", "--up"],
+    ),
+    "relations": (
+        ["relations", "{bundle}", "--scene-id", "{scene}"],
+        "none.json",
+        ["--max-rows"],
     ),
 }  # fmt: skip
 

@@ -186,7 +186,7 @@ def test_detector_evaluation_reports_before_after_and_calibration():
         assert report["detector"] == {"spec": "true:0.75", "calibrated": True, "seed": 0}
         assert report["model"]["calibration"]["tau"] >= 1
         assert report["log_loss_after"] <= report["log_loss_before"]
-    with pytest.raises(ValueError, match="calibration needs a --detector"):
+    with pytest.raises(ValueError, match="calibrate needs a --detector"):
         run_evaluation(folds, BoxObserver(), ["learned"], calibrate=True)
 
 

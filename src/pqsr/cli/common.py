@@ -83,7 +83,9 @@ def option_named(command: Callable[..., Any], name: str) -> str:
         if isinstance(info, typer.models.OptionInfo):
             # Inside Annotated, typer takes Option's first argument (its default) as a name.
             names = [info.default, *(info.param_decls or ())]
-            declared = [d for d in names if isinstance(d, str) and d.startswith("--")]
+            declared = [  # a flag "--calibrate/--no-calibrate" is named by its first half
+                d.split("/")[0] for d in names if isinstance(d, str) and d.startswith("--")
+            ]
             return max(declared, key=len) if declared else "--" + name.replace("_", "-")
     return name
 
@@ -203,7 +205,7 @@ def names(text: str | None, option: str = "--classes") -> list[str] | None:
         return None
     found = [n.strip() for n in text.split(",") if n.strip()]
     if not found:
-        raise ValueError(f"{option} needs at least one name")
+        raise ValueError(f"{option}: needs at least one name")
     return found
 
 
@@ -224,7 +226,7 @@ def joint_params(joint: str | None) -> dict[str, str]:
     from ..context.joint import JOINT_METHODS
 
     if joint not in JOINT_METHODS:
-        raise ValueError(f"--joint must be one of {', '.join(JOINT_METHODS)}; got {joint!r}")
+        raise ValueError(f"--joint: must be one of {', '.join(JOINT_METHODS)}; got {joint!r}")
     return {"joint": joint}
 
 

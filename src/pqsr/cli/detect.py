@@ -116,7 +116,7 @@ def detect(
     if json_out is None:
         raise ValueError("give --json OUT for one cloud, or --out RESULTS.jsonl for many")
     if len(inputs) != 1 or not inputs[0].lower().endswith((".pcd", ".ply")):
-        raise ValueError("--json takes one .pcd or .ply cloud; use --out for many or for bags")
+        raise ValueError("--json: takes one .pcd or .ply cloud; use --out for many or for bags")
     cloud = Path(inputs[0])
     outputs([json_out, png], [cloud, model, perception, knowledge])
     from ..pipeline.recogniser import Recogniser

@@ -95,7 +95,7 @@ def relations(
     from .scene_tables import relations_table
 
     if max_rows < 0:
-        raise ValueError(f"--max-rows must be >= 0; got {max_rows}")
+        raise ValueError(f"--max-rows: must be 0 or more; got {max_rows}")
     chosen = one_scene(scene, scene_id, class_map)
     params = RelationParams.paper() if paper else RelationParams()
     rows = relation_rows(chosen, params, every_pair=show_all)
@@ -120,7 +120,7 @@ def field(
     from ..report.plots import plot_field
 
     if not half_width > 0:
-        raise ValueError(f"--half-width must be positive; got {half_width}")
+        raise ValueError(f"--half-width: must be positive; got {half_width}")
     grid = load_knowledge(knowledge).field_grid(relation, reference, target, half_width)
     title = f"SPF {relation}({target or 'any class'}, {reference})"
     plot_field(grid, out, title, "f(r, target, reference) * r(t, s)")

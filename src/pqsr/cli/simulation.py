@@ -13,12 +13,12 @@ from .common import EXPERIMENTS, app, console, folder_output, progress_bar, say,
 @app.command(rich_help_panel=EXPERIMENTS)
 @user_errors
 def generate(
-    scenes: Annotated[int, typer.Option("--scenes", help="How many scenes.")] = 26,
+    scenes: Annotated[int, typer.Option("--scenes", min=1, help="How many scenes.")] = 26,
     seed: Annotated[int, typer.Option(help="Seed of the whole set.", callback=not_negative)] = 0,
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder to write into.")] = Path(
         "generated"
     ),
-    per_owner: Annotated[int, typer.Option(help="Scenes per desk owner.")] = 2,
+    per_owner: Annotated[int, typer.Option(min=1, help="Scenes per desk owner.")] = 2,
 ) -> None:
     """Simulate office desks seen by a Kinect V2: PCD, KTH annotation XML and viewpoint each."""
     folder_output(out)
@@ -42,7 +42,7 @@ def demo(
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for scenes and results.")] = Path(
         "demo"
     ),
-    scenes: Annotated[int, typer.Option("--scenes", help="Scenes in all.")] = 26,
+    scenes: Annotated[int, typer.Option("--scenes", min=2, help="Scenes in all.")] = 26,
     train: Annotated[int, typer.Option("--train", help="Training scenes (the rest evaluate).")] = 6,
     seed: Annotated[
         int, typer.Option(help="Seed of the simulated desks.", callback=not_negative)

@@ -104,9 +104,12 @@ def choose_classes(
         unseen = [c for c in chosen if c not in seen]
         if scenes and unseen:  # a typo would otherwise be a class of zero objects
             known = ", ".join(sorted(str(c) for c in seen if c is not None))
-            raise ValueError(
-                f"no object of class {', '.join(unseen)} in these scenes (classes: {known})"
+            raise ParameterError(
+                "classes",
+                f"no object of class {', '.join(unseen)} in these scenes (classes: {known})",
             )
     if len(chosen) < 2 or len(set(chosen)) != len(chosen):
-        raise ValueError(f"need at least two distinct classes; got {', '.join(chosen) or 'none'}")
+        raise ParameterError(
+            "classes", f"need at least two distinct ones; got {', '.join(chosen) or 'none'}"
+        )
     return chosen

@@ -160,7 +160,8 @@ def detector_study(
     for name in models:
         make_model(name, **params)
     for spec in detectors:
-        make_detector(spec, [])  # a bad spec fails before any work
+        if spec != "confusion":  # which needs the training scenes, and is always well formed
+            make_detector(spec, [])  # a bad spec fails before any work
     classes = tuple(observer.classes)
     items = observe_once(observer)
 

@@ -78,7 +78,9 @@ def paper_folds(
     evaluation scenes are drawn from the other desks.
     """
     if repeats < 1 or n_train < 1 or n_test < 1:
-        raise ValueError("repeats, n_train and n_test must be at least 1")
+        raise ParameterError(
+            "repeats", f"with n_train and n_test, must be at least 1; got {repeats}"
+        )
     if n_train + n_test > len(scenes):
         raise ValueError(f"need {n_train + n_test} scenes for one draw; have {len(scenes)}")
     groups = np.array([scene_group(s, pattern) for s in scenes])
@@ -158,7 +160,7 @@ def make_folds(
             "n_test": 20,
             "desk_disjoint": desk_disjoint,
         }
-    raise ValueError(f"--split must be 'desk' or 'paper'; got {split!r}")
+    raise ParameterError("split", f"must be 'desk' or 'paper'; got {split!r}")
 
 
 # -- metrics -------------------------------------------------------------------------------
@@ -699,7 +701,7 @@ def run_evaluation(
     fold_reports: dict[str, list[dict[str, Any]]] = {name: [] for name in models}
     description: dict[str, dict[str, Any]] = {}
     if calibrate and detector is None:
-        raise ValueError("calibration needs a --detector to calibrate to")
+        raise ParameterError("calibrate", "needs a --detector to calibrate to")
     if calibrate and context_from:
         raise ValueError("calibration to a detector takes the context from the training scenes")
     if fitted and len(folds) != 1:

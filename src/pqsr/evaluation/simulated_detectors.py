@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..models.fitting import perceive_with, training_set
 from ..perception.classifier import FeatureClassifier
 from ..perception.features import scene_seed
@@ -218,14 +219,14 @@ def parse_detector(spec: str) -> dict[str, str]:
         key, sep, value = part.partition("=")
         key, value = key.strip(), value.strip()
         if not sep or not value or key not in ("a", "p", "errors", "others", "spread"):
-            raise ValueError(
-                f"--detector {spec!r}: {part!r} is not one of a=, p=, errors=, others=, spread="
+            raise ParameterError(
+                "detector", f"{spec!r}: {part!r} is not one of a=, p=, errors=, others=, spread="
             )
         if key in parts:
-            raise ValueError(f"--detector {spec!r}: {key}= given twice")
+            raise ParameterError("detector", f"{spec!r}: {key}= given twice")
         parts[key] = value
     if "a" not in parts or "p" not in parts:
-        raise ValueError(f"--detector {spec!r}: needs a= (accuracy) and p= (confidence)")
+        raise ParameterError("detector", f"{spec!r}: needs a= (accuracy) and p= (confidence)")
     return parts
 
 
@@ -233,9 +234,11 @@ def _number(spec: str, key: str, value: str) -> float:
     try:
         number = float(value)
     except ValueError:
-        raise ValueError(f"--detector {spec!r}: {key}= must be a number; got {value!r}") from None
+        raise ParameterError(
+            "detector", f"{spec!r}: {key}= must be a number; got {value!r}"
+        ) from None
     if not np.isfinite(number):
-        raise ValueError(f"--detector {spec!r}: {key}= must be finite")
+        raise ParameterError("detector", f"{spec!r}: {key}= must be finite")
     return number
 
 
@@ -309,12 +312,13 @@ def make_detector(spec: str, training: Sequence[Observation]) -> Detector:
         try:
             return TrueClassDetector(float(spec.split(":", 1)[1]))
         except ValueError as error:
-            raise ValueError(f"--detector {spec!r}: {error}") from None
+            raise ParameterError("detector", f"{spec!r}: {error}") from None
     if "=" not in spec:
-        raise ValueError(
-            "--detector must be 'true:P' (0 < P < 1), 'confusion' or "
+        raise ParameterError(
+            "detector",
+            "must be 'true:P' (0 < P < 1), 'confusion' or "
             f"'a=A,p=P[,errors=uniform|confusion|FILE.csv][,others=random|similar][,spread=K]'; "
-            f"got {spec!r}"
+            f"got {spec!r}",
         )
     parts = parse_detector(spec)
     errors, others = parts.get("errors", "uniform"), parts.get("others", "random")
@@ -340,10 +344,10 @@ def make_detector(spec: str, training: Sequence[Observation]) -> Detector:
             scale,
         )
     except ValueError as error:
-        raise ValueError(f"--detector {spec!r}: {error}") from None
+        raise ParameterError("detector", f"{spec!r}: {error}") from None
     if not training and errors not in ("uniform", "confusion"):
         from pathlib import Path
 
         if not Path(errors).is_file():
-            raise ValueError(f"--detector {spec!r}: no confusion table {errors}")
+            raise ParameterError("detector", f"{spec!r}: no confusion table {errors}")
     return detector

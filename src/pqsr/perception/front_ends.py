@@ -112,7 +112,7 @@ def restrict(scene: Scene, classes: Sequence[str], others: Others) -> tuple[Scen
 def check_others(others: str) -> None:
     """``others`` must be "drop" or "reference"."""
     if others not in ("drop", "reference"):
-        raise ValueError(f"others must be 'drop' or 'reference'; got {others!r}")
+        raise ParameterError("others", f"must be 'drop' or 'reference'; got {others!r}")
 
 
 def observation(

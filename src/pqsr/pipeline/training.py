@@ -21,7 +21,7 @@ import numpy as np
 from ..core.classes import choose_classes
 from ..core.scene import TABLE_CLASS, Scene
 from ..defaults import DEFAULT_GROUP, DEFAULT_NOISE
-from ..errors import DataFileError
+from ..errors import DataFileError, ParameterError
 from ..io.annotations import load_scenes
 from ..io.files import read_json
 from ..io.probabilities import probability_rows
@@ -99,7 +99,7 @@ def train_model(
             chosen = (*chosen, TABLE_CLASS)
         observer = CloudObserver(clouds, chosen, others, seed, params, group_pattern)
     else:
-        raise ValueError(f"front end must be 'box' or 'cloud'; got {front_end!r}")
+        raise ParameterError("front_end", f"must be 'box' or 'cloud'; got {front_end!r}")
     estimator.fit([observer(scene) for scene in scenes])
     provenance = {"front_end": observer.describe(), "sources": [str(s) for s in sources]}
     estimator.provenance_ = provenance  # what a model file records, so that the same holds unsaved
