@@ -1,6 +1,8 @@
 """Throughput of ``pqsr detect`` on a recording: a bag of simulated Kinect V2 frames, labelled
 serially, on 2 processes and on a local Dask cluster of 2 workers (issue 13's targets: 2
-workers at least 1.7x one; per-frame cost in a long run close to the in-process pipeline's).
+workers at least 1.7x one; per-frame cost in a long run close to the in-process pipeline's),
+and serially into a recording of ROS detection messages (``--out results.mcap``; issue 30's
+target: within 10 % of the JSON Lines throughput).
 
 Run: python benchmarks/bench_bags.py [--frames 200] [--scenes 20]
 
@@ -102,13 +104,22 @@ def main() -> None:
             f"in-process pipeline (Recogniser.detect_cloud): {in_process:.3f} s a frame, "
             f"{1 / in_process:.2f} frames/s"
         )
+        rates: dict[str, float] = {}
         dask = ["--workers", "2", "--scheduler", "local"]
+        recording = folder / "results.mcap"
+        seconds = pqsr(
+            "detect", str(bag), "--model", str(folder / "model.json"), "--out", str(recording)
+        )
+        rates["recording"] = args.frames / seconds
+        print(
+            f"{'1 worker, --out results.mcap':>30}: {seconds:6.1f} s, "
+            f"{rates['recording']:5.2f} frames/s ({recording.stat().st_size / 2**20:.1f} MB)"
+        )
         runs = {
             "1 worker": [],
             "2 workers": ["--workers", "2"],
             "Dask LocalCluster, 2 workers": dask,
         }
-        rates = {}
         for label, extra in runs.items():
             out = folder / f"{label.split()[0]}{len(extra)}.jsonl"
             seconds = pqsr(
@@ -126,7 +137,8 @@ def main() -> None:
         print(
             f"2 workers / 1 worker: {rates['2 workers'] / base:.2f}x (target 1.7x); "
             f"Dask / 1 worker: {rates['Dask LocalCluster, 2 workers'] / base:.2f}x; "
-            f"serial per frame / in-process: {(1 / base) / in_process:.2f}"
+            f"serial per frame / in-process: {(1 / base) / in_process:.2f}; "
+            f"recording / JSON Lines: {rates['recording'] / base:.2f} (target at least 0.9)"
         )
 
 

@@ -50,7 +50,13 @@ def detect(
         Path | None, typer.Option("--json", help="One cloud: its objects with their labels.")
     ] = None,
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Many: one JSON line a frame (.jsonl).")
+        Path | None,
+        typer.Option(
+            "--out",
+            "-o",
+            help="Many: one JSON line a frame (.jsonl), or a recording of ROS detection and "
+            "marker messages (.mcap, .bag).",
+        ),
     ] = None,
     model: ModelFileOption = None,
     perception: Annotated[
@@ -201,6 +207,8 @@ def _detect_many(
         tell(f"warning: {problem}")
     rate = (summary.done + summary.failed) / max(summary.seconds, 1e-9)
     wrote = f"; wrote {out}" if summary.done + summary.failed else ""
+    if wrote and out.suffix.lower() in (".mcap", ".bag"):
+        wrote += f" (from its rows, {out.name}.jsonl, which --resume continues)"
     line = (
         f"{summary.done} frames labelled, {summary.failed} failed, {summary.skipped} "
         f"already in {out}; {rate:.2f} frames/s{wrote}"

@@ -324,7 +324,9 @@ def detect_many(
     model : str or Path
         A model file from ``pqsr train``.
     out : str or Path
-        The JSON lines file; it must not exist, unless ``resume``.
+        The JSON lines file; it must not exist, unless ``resume``. A ``.mcap`` or ``.bag``
+        name is a recording (:mod:`pqsr.io.recording_output`), made from the JSON lines
+        written beside it as ``<out>.jsonl``.
     workers, scheduler
         As :func:`pqsr.core.parallel.map_ordered`: the output is the same however it runs.
     resume : bool
@@ -338,6 +340,23 @@ def detect_many(
         ``resume``. Bad frames are not raised: they are lines with an ``error``.
     """
     from ..io.files import read_bytes
+    from ..io.recording_output import recording_kind, write_recording
+
+    kind = recording_kind(out)
+    if kind is not None:
+        # A recording is made from the rows, kept beside it (``results.mcap.jsonl``): resume,
+        # workers and schedulers then work on the rows exactly as for JSON Lines.
+        out = Path(out)
+        if out.exists() and not resume:
+            raise DataFileError(out, "exists; give --resume to continue it, or another --out")
+        rows = out.with_name(out.name + ".jsonl")
+        summary = detect_many(
+            inputs, model, rows, params, seed, unknown, topic, every, start, end, workers,
+            scheduler, resume, progress,
+        )  # fmt: skip
+        if summary.done + summary.skipped:
+            write_recording(rows, out, kind)
+        return summary
 
     began = time.perf_counter()
     out = Path(out)

@@ -1,0 +1,296 @@
+"""Detections as standard ROS messages in a recording: what ``pqsr detect ... --out
+results.mcap`` (or ``results.bag``) writes, for RViz and Foxglove.
+
+Each labelled frame becomes, at its message's stamp and in its ``frame_id``:
+
+* on ``/pqsr/detections``, a ``vision_msgs/msg/Detection3DArray``: per object a
+  ``Detection3D`` with its box (centre, orientation and size, in the sensor frame the cloud
+  came in), one ``ObjectHypothesisWithPose`` per class with the probability after context
+  (the box's pose as the hypothesis' pose), and ``id`` the object's id in the JSON Lines row
+  (``segment_3``). An object pqsr calls Unknown carries no hypothesis: vision_msgs takes an
+  unlisted class as score 0, so an empty ``results`` is "none of the known classes" (its
+  best known class stays in the JSON Lines row);
+* on ``/pqsr/markers``, a ``visualization_msgs/msg/MarkerArray``: a DELETEALL first (the
+  frame before's markers go), then per object a translucent cube coloured by class and a text
+  "class p" above it (grey "Unknown" for an Unknown).
+
+A cloud file has no stamp: its frames are stamped 1 s apart from 0, in the order labelled.
+``vision_msgs`` is not in rosbags' built-in type store; its definitions are written here from
+the interface the ROS 2 package documents (vision_msgs 4, Humble and later: field names, types
+and order as published) and registered with the store, so that readers find them in the file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import DataFileError
+
+VISION_MSGS = {
+    "vision_msgs/msg/ObjectHypothesis": "string class_id\nfloat64 score\n",
+    "vision_msgs/msg/ObjectHypothesisWithPose": (
+        "vision_msgs/ObjectHypothesis hypothesis\ngeometry_msgs/PoseWithCovariance pose\n"
+    ),
+    "vision_msgs/msg/BoundingBox3D": "geometry_msgs/Pose center\ngeometry_msgs/Vector3 size\n",
+    "vision_msgs/msg/Detection3D": (
+        "std_msgs/Header header\nvision_msgs/ObjectHypothesisWithPose[] results\n"
+        "vision_msgs/BoundingBox3D bbox\nstring id\n"
+    ),
+    "vision_msgs/msg/Detection3DArray": (
+        "std_msgs/Header header\nvision_msgs/Detection3D[] detections\n"
+    ),
+}
+"""The vision_msgs messages a Detection3DArray is made of, as ROS 2's vision_msgs 4 defines
+them (https://docs.ros.org/en/humble/p/vision_msgs/__message_definitions.html)."""
+
+DETECTIONS_TOPIC = "/pqsr/detections"
+MARKERS_TOPIC = "/pqsr/markers"
+DETECTIONS = "vision_msgs/msg/Detection3DArray"
+MARKERS = "visualization_msgs/msg/MarkerArray"
+
+RECORDING_SUFFIXES = {".mcap": "mcap", ".bag": "ros1"}
+"""What ``--out`` writes by its name: an MCAP file (what ROS 2 records by default, which
+``ros2 bag play`` and Foxglove open as it is) or a ROS 1 bag. :func:`write_recording` also
+writes a ROS 2 bag folder (sqlite3), kind ``"ros2"``."""
+
+
+def recording_kind(out: str | Path) -> str | None:
+    """``"mcap"`` or ``"ros1"`` for a recording output, by its suffix; None for JSON Lines."""
+    return RECORDING_SUFFIXES.get(Path(str(out)).suffix.lower())
+
+
+def typestore_for(kind: str) -> Any:
+    """rosbags' type store for ``kind`` with vision_msgs registered."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC if kind == "ros1" else Stores.ROS2_HUMBLE)
+    types: dict[str, Any] = {}
+    for name, text in VISION_MSGS.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+def _empty(store: Any, msgtype: str) -> Any:
+    """A message of ``msgtype`` with every field at its zero (nested messages too)."""
+    from rosbags.interfaces import Nodetype
+
+    def value(node: tuple[Any, Any]) -> Any:
+        kind, detail = node
+        if kind == Nodetype.NAME:
+            return _empty(store, detail)
+        if kind == Nodetype.BASE:
+            base = detail[0]
+            return (
+                ""
+                if base == "string"
+                else False
+                if base == "bool"
+                else 0.0
+                if "float" in base
+                else 0
+            )
+        inner, length = detail
+        if inner[0] == Nodetype.BASE and inner[1][0] != "string":  # numbers: a numpy array
+            base = inner[1][0]
+            dtype = np.dtype(
+                "bool" if base == "bool" else "uint8" if base in ("byte", "char") else base
+            )
+            return np.zeros(length if kind == Nodetype.ARRAY else 0, dtype=dtype)
+        if kind == Nodetype.ARRAY:
+            return [value(inner) for _ in range(length)]
+        return []  # a sequence of messages or strings
+
+    _, fields = store.fielddefs[msgtype]
+    return store.types[msgtype](**{name: value(node) for name, node in fields})
+
+
+def _quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """``(x, y, z, w)`` of a rotation matrix (Shepperd's method; ROS's order)."""
+    m = rotation
+    trace = float(np.trace(m))
+    if trace > 0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        w, x, y, z = (
+            0.25 * s,
+            (m[2, 1] - m[1, 2]) / s,
+            (m[0, 2] - m[2, 0]) / s,
+            (m[1, 0] - m[0, 1]) / s,
+        )
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+        q = np.zeros(3)
+        q[i] = 0.25 * s
+        q[j] = (m[j, i] + m[i, j]) / s
+        q[k] = (m[k, i] + m[i, k]) / s
+        w = (m[k, j] - m[j, k]) / s
+        x, y, z = q
+    return float(x), float(y), float(z), float(w)
+
+
+def box_in_sensor_frame(
+    box: dict[str, Any], table_from_cloud: np.ndarray
+) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """A JSON Lines box (centre and yaw in the table frame) as its centre (3,) and orientation
+    quaternion ``(x, y, z, w)`` in the frame the cloud came in."""
+    from ..core.geometry import yaw_rotation
+
+    T = np.asarray(table_from_cloud, dtype=float)
+    rotation, translation = T[:3, :3], T[:3, 3]
+    centre = rotation.T @ (np.asarray(box["centre"], dtype=float) - translation)
+    return centre, _quaternion(rotation.T @ yaw_rotation(float(box["yaw"])))
+
+
+def frame_messages(store: Any, row: dict[str, Any], stamp: int) -> tuple[Any, Any]:
+    """One JSON Lines row as its Detection3DArray and MarkerArray, stamped ``stamp`` (ns)."""
+    header = _empty(store, "std_msgs/msg/Header")
+    header.stamp.sec, header.stamp.nanosec = divmod(int(stamp), 10**9)
+    header.frame_id = str(row.get("frame_id") or "")
+    detections = _empty(store, DETECTIONS)
+    detections.header = header
+    markers = _empty(store, MARKERS)
+    clear = _empty(store, "visualization_msgs/msg/Marker")
+    clear.header, clear.action = header, 3  # DELETEALL
+    markers.markers.append(clear)
+    T = np.asarray(row["table"]["T_table_cloud"], dtype=float)
+    for k, obj in enumerate(row["objects"]):
+        centre, orientation = box_in_sensor_frame(obj["box"], T)
+        pose = _empty(store, "geometry_msgs/msg/Pose")
+        pose.position.x, pose.position.y, pose.position.z = (float(v) for v in centre)
+        q = pose.orientation
+        q.x, q.y, q.z, q.w = orientation
+        detection = _empty(store, "vision_msgs/msg/Detection3D")
+        detection.header, detection.id = header, str(obj["id"])
+        detection.bbox.center = pose
+        size = detection.bbox.size
+        size.x, size.y, size.z = (float(v) for v in obj["box"]["extents"])
+        unknown = obj["label"] == "Unknown"
+        for name, p in [] if unknown else sorted(obj["distribution"].items(), key=lambda c: -c[1]):
+            hypothesis = _empty(store, "vision_msgs/msg/ObjectHypothesisWithPose")
+            hypothesis.hypothesis.class_id, hypothesis.hypothesis.score = str(name), float(p)
+            hypothesis.pose.pose = pose
+            detection.results.append(hypothesis)
+        detections.detections.append(detection)
+        colour = (0.6, 0.6, 0.6) if unknown else class_colour(str(obj["label"]))
+        for n, (kind, text) in enumerate(((1, ""), (9, _caption(obj, unknown)))):
+            marker = _empty(store, "visualization_msgs/msg/Marker")
+            marker.header, marker.ns, marker.id, marker.type = header, "pqsr", 2 * k + n, kind
+            marker.pose = _empty(store, "geometry_msgs/msg/Pose")
+            marker.pose.position.x, marker.pose.position.y = pose.position.x, pose.position.y
+            marker.pose.position.z = pose.position.z
+            if kind == 1:  # CUBE
+                marker.pose.orientation = pose.orientation
+                marker.scale = size
+            else:  # TEXT_VIEW_FACING, above the box
+                marker.pose.orientation.w = 1.0
+                marker.pose.position.z += float(obj["box"]["extents"][2]) / 2 + 0.03
+                marker.scale.z = 0.03
+                marker.text = text
+            marker.color.r, marker.color.g, marker.color.b = colour
+            marker.color.a = 0.5 if kind == 1 else 1.0
+            markers.markers.append(marker)
+    return detections, markers
+
+
+PALETTE = (
+    (0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.58, 0.4, 0.74),
+    (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.09, 0.75, 0.81), (0.74, 0.74, 0.13),
+)  # fmt: skip
+"""Marker colours (matplotlib's tab10 without red and grey, which Unknown takes)."""
+
+
+def class_colour(name: str) -> tuple[float, float, float]:
+    """A class's marker colour, the same in every frame and every run."""
+    import zlib
+
+    return PALETTE[zlib.crc32(name.encode()) % len(PALETTE)]
+
+
+def _caption(obj: dict[str, Any], unknown: bool) -> str:
+    if unknown:
+        return "Unknown"
+    return f"{obj['label']} {max(obj['distribution'].values()):.2f}"
+
+
+def rows_of(path: Path) -> Iterator[dict[str, Any]]:
+    """The labelled rows of a JSON Lines results file, in order (error rows left out)."""
+    with open(path, encoding="utf-8") as lines:
+        for line in lines:
+            if line.strip():
+                row = json.loads(line)
+                if "objects" in row:
+                    yield row
+
+
+def write_recording(rows_file: str | Path, out: str | Path, kind: str) -> int:
+    """Write the recording ``out`` of kind ``"mcap"``, ``"ros1"`` or ``"ros2"`` from the
+    JSON Lines ``rows_file``; atomically (made beside it, renamed over it). Returns the
+    frames written.
+
+    Raises
+    ------
+    DataFileError
+        Naming ``out`` when it cannot be written.
+    """
+    target = Path(str(out).rstrip("/"))
+    store = typestore_for(kind)
+    scratch = Path(
+        tempfile.mkdtemp(prefix=".pqsr-", dir=target.parent if str(target.parent) else ".")
+    )
+    try:
+        made = scratch / ("bag" if kind != "ros1" else "out.bag")
+        count = _write(store, kind, made, Path(rows_file))
+        if kind == "mcap":
+            made = next(made.glob("*.mcap"))
+        if target.is_dir() and kind == "ros2":
+            shutil.rmtree(target)
+        os.replace(made, target)
+    except OSError as error:
+        raise DataFileError(target, f"cannot write the recording ({error})") from None
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return count
+
+
+def _write(store: Any, kind: str, path: Path, rows_file: Path) -> int:
+    count = 0
+    if kind == "ros1":
+        from rosbags.rosbag1 import Writer as Ros1Writer
+
+        with Ros1Writer(path) as writer:
+            detections = writer.add_connection(DETECTIONS_TOPIC, DETECTIONS, typestore=store)
+            markers = writer.add_connection(MARKERS_TOPIC, MARKERS, typestore=store)
+            for count, row in enumerate(rows_of(rows_file), start=1):
+                stamp = _stamp(row, count)
+                a, b = frame_messages(store, row, stamp)
+                writer.write(detections, stamp, store.serialize_ros1(a, DETECTIONS))
+                writer.write(markers, stamp, store.serialize_ros1(b, MARKERS))
+        return count
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    plugin = StoragePlugin.MCAP if kind == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        detections = writer.add_connection(DETECTIONS_TOPIC, DETECTIONS, typestore=store)
+        markers = writer.add_connection(MARKERS_TOPIC, MARKERS, typestore=store)
+        for count, row in enumerate(rows_of(rows_file), start=1):
+            stamp = _stamp(row, count)
+            a, b = frame_messages(store, row, stamp)
+            writer.write(detections, stamp, store.serialize_cdr(a, DETECTIONS))
+            writer.write(markers, stamp, store.serialize_cdr(b, MARKERS))
+    return count
+
+
+def _stamp(row: dict[str, Any], number: int) -> int:
+    """The row's stamp (ns), or for a cloud file 1 s a frame from 0."""
+    stamp = row.get("stamp")
+    return int(stamp) if isinstance(stamp, int) and stamp >= 0 else (number - 1) * 10**9
