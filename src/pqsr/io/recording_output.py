@@ -263,30 +263,26 @@ def write_recording(rows_file: str | Path, out: str | Path, kind: str) -> int:
 
 
 def _write(store: Any, kind: str, path: Path, rows_file: Path) -> int:
-    count = 0
+    writer: Any
     if kind == "ros1":
         from rosbags.rosbag1 import Writer as Ros1Writer
 
-        with Ros1Writer(path) as writer:
-            detections = writer.add_connection(DETECTIONS_TOPIC, DETECTIONS, typestore=store)
-            markers = writer.add_connection(MARKERS_TOPIC, MARKERS, typestore=store)
-            for count, row in enumerate(rows_of(rows_file), start=1):
-                stamp = _stamp(row, count)
-                a, b = frame_messages(store, row, stamp)
-                writer.write(detections, stamp, store.serialize_ros1(a, DETECTIONS))
-                writer.write(markers, stamp, store.serialize_ros1(b, MARKERS))
-        return count
-    from rosbags.rosbag2 import StoragePlugin, Writer
+        writer, serialize = Ros1Writer(path), store.serialize_ros1
+    else:
+        from rosbags.rosbag2 import StoragePlugin, Writer
 
-    plugin = StoragePlugin.MCAP if kind == "mcap" else StoragePlugin.SQLITE3
-    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        plugin = StoragePlugin.MCAP if kind == "mcap" else StoragePlugin.SQLITE3
+        writer = Writer(path, version=9, storage_plugin=plugin)
+        serialize = store.serialize_cdr
+    count = 0
+    with writer:
         detections = writer.add_connection(DETECTIONS_TOPIC, DETECTIONS, typestore=store)
         markers = writer.add_connection(MARKERS_TOPIC, MARKERS, typestore=store)
         for count, row in enumerate(rows_of(rows_file), start=1):
             stamp = _stamp(row, count)
-            a, b = frame_messages(store, row, stamp)
-            writer.write(detections, stamp, store.serialize_cdr(a, DETECTIONS))
-            writer.write(markers, stamp, store.serialize_cdr(b, MARKERS))
+            found, drawn = frame_messages(store, row, stamp)
+            writer.write(detections, stamp, serialize(found, DETECTIONS))
+            writer.write(markers, stamp, serialize(drawn, MARKERS))
     return count
 
 
