@@ -138,6 +138,10 @@ def test_unknown_names_and_sets_without_a_source_are_refused_before_any_fetch(tm
     done = runner.invoke(app, ["data", "get", "kth3d_total", "--to", str(tmp_path / "d")])
     assert done.exit_code == 2 and "no stable location" in done.output
     assert "strands.pdc.kth.se" in done.output
+    ftp = runner.invoke(
+        app, ["data", "get", "mosd", "--to", str(tmp_path / "d"), "--source", "ftp://x/"]
+    )
+    assert ftp.exit_code == 2 and ftp.output.startswith("error: --source: must be an https://")
     missing = runner.invoke(app, ["data", "check", str(tmp_path / "nowhere")])
     assert missing.exit_code == 2 and "is not a folder" in missing.output
 

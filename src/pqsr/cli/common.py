@@ -65,10 +65,10 @@ def user_errors(command: F) -> F:
 
 
 def option_named(command: Callable[..., Any], name: str) -> str:
-    """``command``'s option for the library's parameter ``name`` (``min_table_area`` is
-    ``--min-table-area``, ``class_name`` is ``--class`` where declared so, a count ``n_scenes``
-    is ``--scenes``), read from the
-    command's signature; ``name`` itself when the command has no such option."""
+    """``command``'s option for the library's parameter ``name``, read from the command's
+    signature (``min_table_area`` is ``--min-table-area``, ``class_name`` is ``--class`` where
+    declared so, a count ``n_scenes`` is ``--scenes``, an argument ``NAME``); ``name`` itself
+    when the command has no such parameter."""
     import inspect
     from typing import get_args
 

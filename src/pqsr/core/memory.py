@@ -21,8 +21,8 @@ from ..errors import ParameterError
 
 
 def memory_at_hand() -> int:
-    """Bytes this process may still allocate: available memory, within its address-space
-    limit (``None`` of either is not a bound)."""
+    """Bytes this process may still allocate: the available memory, or less where its
+    address-space limit leaves less (either unknown or unlimited, the other bounds it)."""
     bounds = []
     try:
         with open("/proc/meminfo", encoding="ascii") as info:
@@ -65,7 +65,7 @@ def refuse_beyond(name: str, what: str, needed: float, at_hand: int, where: str)
     Raises
     ------
     ParameterError
-        ``"<what> needs about <needed>, more than the <at_hand> of <where> at hand"``.
+        ``"<name> <what> need about <needed>, more than the <at_hand> of <where> at hand"``.
 
     Examples
     --------

@@ -69,6 +69,11 @@ def fetch(
             f"{data_set.get_by_hand} ({data_set.published})",
         )
     base = base if base.endswith("/") else base + "/"
+    scheme = urllib.parse.urlparse(base).scheme
+    if scheme not in ("http", "https", "file"):
+        from ..errors import ParameterError
+
+        raise ParameterError("source", f"must be an https://, http:// or file:// URL; got {base!r}")
     place = Path(folder) / data_set.name
     written = []
     for data_file in data_set.files:
@@ -113,9 +118,9 @@ def _fetch_file(
         raise DataFileError(target, f"{url} {refusal}") from None
     except (OSError, urllib.error.URLError, ValueError) as error:
         reason = getattr(error, "reason", None) or error
-        raise DataFileError(
-            target, f"could not fetch {url} ({reason}); run the same command to resume"
-        ) from None
+        kept = part.is_file() and part.stat().st_size > 0
+        again = "; run the same command to resume" if kept else ""
+        raise DataFileError(target, f"could not fetch {url} ({reason}){again}") from None
     if part.stat().st_size != data_file.size or file_sha256(part) != data_file.sha256:
         part.unlink()
         raise DataFileError(
@@ -138,8 +143,6 @@ def _opened(url: str, offset: int) -> Iterator[tuple[BinaryIO, int]]:
             stream.seek(offset)
             yield stream, offset
         return
-    if parsed.scheme not in ("http", "https"):
-        raise ValueError(f"a source is an http(s):// or file:// URL, not {parsed.scheme}://")
     request = urllib.request.Request(url, headers={"User-Agent": "pqsr"})
     if offset:
         request.add_header("Range", f"bytes={offset}-")
