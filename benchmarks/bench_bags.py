@@ -106,15 +106,6 @@ def main() -> None:
         )
         rates: dict[str, float] = {}
         dask = ["--workers", "2", "--scheduler", "local"]
-        recording = folder / "results.mcap"
-        seconds = pqsr(
-            "detect", str(bag), "--model", str(folder / "model.json"), "--out", str(recording)
-        )
-        rates["recording"] = args.frames / seconds
-        print(
-            f"{'1 worker, --out results.mcap':>30}: {seconds:6.1f} s, "
-            f"{rates['recording']:5.2f} frames/s ({recording.stat().st_size / 2**20:.1f} MB)"
-        )
         runs = {
             "1 worker": [],
             "2 workers": ["--workers", "2"],
@@ -133,6 +124,16 @@ def main() -> None:
             )
         outputs = {(folder / f"{k.split()[0]}{len(v)}.jsonl").read_text() for k, v in runs.items()}
         print(f"outputs identical: {len(outputs) == 1}")
+        # After the JSON Lines runs, so that both read the bag from a warm page cache.
+        recording = folder / "results.mcap"
+        seconds = pqsr(
+            "detect", str(bag), "--model", str(folder / "model.json"), "--out", str(recording)
+        )
+        rates["recording"] = args.frames / seconds
+        print(
+            f"{'1 worker, --out results.mcap':>30}: {seconds:6.1f} s, "
+            f"{rates['recording']:5.2f} frames/s ({recording.stat().st_size / 2**20:.1f} MB)"
+        )
         base = rates["1 worker"]
         print(
             f"2 workers / 1 worker: {rates['2 workers'] / base:.2f}x (target 1.7x); "
