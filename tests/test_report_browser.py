@@ -48,10 +48,37 @@ def open_in_chromium(page_path: Path, screenshot: Path | None = None) -> dict:
             "img", "els => els.map(e => [e.alt, e.complete, e.naturalWidth, e.naturalHeight])"
         )
         sections = page.eval_on_selector_all("section", "els => els.map(e => e.id)")
+        views = [_view_answers(page, name) for name in page.eval_on_selector_all(
+            "canvas", "els => els.map(e => e.id)")]  # fmt: skip
         if screenshot is not None:
             page.screenshot(path=str(screenshot), full_page=True)
         browser.close()
-    return {"problems": problems, "images": images, "sections": sections}
+    return {"problems": problems, "images": images, "sections": sections, "views": views}
+
+
+NON_WHITE = """id => { const c = document.getElementById(id);
+  const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; let n = 0;
+  for (let i = 0; i < d.length; i += 4) if (d[i] < 250 || d[i + 1] < 250 || d[i + 2] < 250) n++;
+  return n; }"""
+
+
+def _view_answers(page, name: str) -> tuple[str, int, str | None]:
+    """A 3-D view's drawn pixels (not white) and the first tooltip the pointer raises when it
+    sweeps the canvas after a drag has turned it."""
+    canvas = page.locator(f"#{name}")
+    canvas.scroll_into_view_if_needed()
+    box = canvas.bounding_box()
+    page.mouse.move(box["x"] + 300, box["y"] + 240)
+    page.mouse.down()
+    page.mouse.move(box["x"] + 360, box["y"] + 220)
+    page.mouse.up()
+    tip = page.locator(f"#{name}-tip")
+    for x in range(20, int(box["width"]), 30):
+        for y in range(20, int(box["height"]), 30):
+            page.mouse.move(box["x"] + x, box["y"] + y)
+            if tip.is_visible():
+                return name, page.evaluate(NON_WHITE, name), tip.text_content()
+    return name, page.evaluate(NON_WHITE, name), None
 
 
 def test_evaluation_report_opens_in_a_browser(tmp_path):
@@ -69,3 +96,33 @@ def test_evaluation_report_opens_in_a_browser(tmp_path):
     assert len(seen["images"]) >= 5
     for alt, complete, width, height in seen["images"]:
         assert complete and width > 100 and height > 100, alt  # every picture decoded
+    assert seen["views"], "no scene in 3-D"
+    for name, drawn, tooltip in seen["views"]:
+        assert drawn > 1000, name  # the canvas is drawn, not blank
+        assert tooltip and "perception" in tooltip and "with context" in tooltip, name
+
+
+def test_detect_html_shows_the_cloud_in_3d(tmp_path):
+    """``detect --html``: the cloud's segments in 3-D, drawn and answering the pointer."""
+    need_browser()
+    from cloudgen import desk_cloud
+
+    from pqsr.io.clouds import write_pcd
+    from pqsr.models.registry import make_model, save_model
+    from pqsr.perception.front_ends import BoxObserver
+
+    model = make_model("paper").fit([BoxObserver()(s) for s in synthetic_desks(3, 1)])
+    save_model(model, tmp_path / "m.json")
+    write_pcd(tmp_path / "c.pcd", desk_cloud(0)[0])
+    page = tmp_path / "c.html"
+    done = CliRunner().invoke(
+        app,
+        ["detect", str(tmp_path / "c.pcd"), "--model", str(tmp_path / "m.json"), "--json",
+         str(tmp_path / "c.json"), "--html", str(page)],
+    )  # fmt: skip
+    assert done.exit_code == 0, done.output
+    assert f"and {page}" in done.output
+    seen = open_in_chromium(page)
+    assert seen["problems"] == []
+    [(_, drawn, tooltip)] = seen["views"]
+    assert drawn > 1000 and tooltip and "(perception " in tooltip

@@ -64,6 +64,9 @@ def detect(
     ] = None,
     knowledge: Annotated[Path | None, typer.Option(help="File from `pqsr learn`.")] = None,
     png: Annotated[Path | None, typer.Option(help="Top-down picture with labels.")] = None,
+    html_out: Annotated[
+        Path | None, typer.Option("--html", help="One cloud: a page showing it in 3-D.")
+    ] = None,
     unknown: Annotated[
         str, typer.Option(help="'on': segments unlike every known class are Unknown; 'off'.")
     ] = "on",
@@ -95,8 +98,10 @@ def detect(
     if out is not None:
         from ..segmentation.plane import SegmentationParams
 
-        if json_out is not None or png is not None or where_class is not None:
-            raise ParameterError("out", "labels many frames; --json, --png and --where are for one")
+        if json_out is not None or png is not None or where_class is not None or html_out:
+            raise ParameterError(
+                "out", "labels many frames; --json, --png, --html and --where are for one"
+            )
         if model is None:
             raise ParameterError("out", "needs a model file (--model, from `pqsr train`)")
         if every < 1:
@@ -124,7 +129,7 @@ def detect(
     if len(inputs) != 1 or not inputs[0].lower().endswith((".pcd", ".ply")):
         raise ValueError("--json: takes one .pcd or .ply cloud; use --out for many or for bags")
     cloud = Path(inputs[0])
-    outputs([json_out, png], [cloud, model, perception, knowledge])
+    outputs([json_out, png, html_out], [cloud, model, perception, knowledge])
     from ..pipeline.recogniser import Recogniser
     from ..report.scene_outputs import write_detection
     from ..segmentation.plane import SegmentationParams
@@ -136,9 +141,9 @@ def detect(
     )
     detection = recogniser.detect(cloud)
     found = None if where_class is None else recogniser.where(detection, where_class)
-    write_detection(detection, json_out, png, found)
+    write_detection(detection, json_out, png, found, html_out)
     detection_table(console, cloud.name, detection)
-    say(f"wrote {' and '.join(str(p) for p in (json_out, png) if p is not None)}")
+    say(f"wrote {' and '.join(str(p) for p in (json_out, png, html_out) if p is not None)}")
 
 
 def _detect_many(

@@ -49,10 +49,13 @@ class TopView:
         x, y of every ``step``-th finite point in the table frame.
     segments : ndarray of int, shape (m,)
         Segment of each point, -1 for the table and noise.
+    heights : ndarray of shape (m,), optional
+        Each point's height above the table, for a view in 3-D.
     """
 
     points: np.ndarray
     segments: np.ndarray
+    heights: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,7 +117,11 @@ class SegmentedCloud:
     def top_view(self, max_points: int = 40000) -> TopView:
         """Every ``step``-th point from above, at most about ``max_points`` of them."""
         step = max(1, len(self.points_table) // max_points)
-        return TopView(self.points_table[::step, :2].copy(), self.point_segments[::step].copy())
+        return TopView(
+            self.points_table[::step, :2].copy(),
+            self.point_segments[::step].copy(),
+            self.points_table[::step, 2].copy(),
+        )
 
     def to_document(self) -> dict[str, Any]:
         """The segmentation as ``pqsr segment`` writes it (JSON-ready)."""

@@ -282,6 +282,8 @@ def write_html_report(
     """
     import html
 
+    from .scene3d import scene_3d_html, viewer_script
+
     path = Path(path)
     classes = figures.classes
     names = list(results)
@@ -324,8 +326,14 @@ def write_html_report(
         "table's outline and each object's box, numbered; the list beside gives each object's "
         "label before and after context (perceived -> re-ranked), marks the ones context "
         "changed, and gives the true class where the label after context is wrong. Green: "
-        "context put it right; red: wrong after context.</p>"
-        + "".join(_image(p) for p in pictures.get("scene", []))
+        "context put it right; red: wrong after context. Below each picture the same scene in "
+        "3-D: drag to turn it, scroll to zoom, point at an object for its probabilities.</p>"
+        + "".join(
+            _image(p) + scene_3d_html(figure, f"view3d-{k}")
+            for k, (p, figure) in enumerate(
+                zip(pictures.get("scene", []), figures.scenes, strict=False), start=1
+            )
+        )
         + "</section>"
     )
     if missed:
@@ -383,7 +391,9 @@ def write_html_report(
     )
     document = (
         '<!DOCTYPE html><html><head><meta charset="utf-8"><title>pqsr report</title>'
-        f"<style>{style}</style></head><body>" + "".join(sections) + "</body></html>"
+        f"<style>{style}</style>{viewer_script()}</head><body>"
+        + "".join(sections)
+        + "</body></html>"
     )
     write_text_atomic(path, document)
     return path

@@ -142,8 +142,9 @@ def evaluated_scene_figure(
 ) -> SceneFigure:
     """Captions ``id / perceived -> re-ranked (/ true)`` for the scored objects of a scene."""
     by_id = {pooled.object_ids[i]: i for i in rows}
-    captions, wrong, changed = [], [], []
+    captions, wrong, changed, details = [], [], [], []
     for obj, label in zip(observed.scene.objects, observed.labels, strict=True):
+        details.append(f"{obj.id} (not scored)")
         if obj.label == TABLE_CLASS and obj.id not in by_id:
             captions.append("")
             wrong.append(False)
@@ -161,8 +162,15 @@ def evaluated_scene_figure(
             captions.append("" if right_table else "\n".join(lines))
             wrong.append(after != true)
             changed.append(before != after)
+            p_before = float(np.max(pooled.before[i]))
+            p_after = float(np.max(pooled.after[i]))
+            verdict = "right" if after == true else f"wrong, true {true}"
+            details[-1] = (
+                f"{obj.id}: perception {before} {p_before:.2f}, with context {after} "
+                f"{p_after:.2f} ({verdict})"
+            )
         else:
             captions.append(f"{obj.id}\n(not scored)")
             wrong.append(False)
             changed.append(False)
-    return SceneFigure(observed.scene, captions, wrong, changed=changed)
+    return SceneFigure(observed.scene, captions, wrong, changed=changed, details=details)

@@ -54,6 +54,9 @@ class SceneFigure:
         A sentence on what the picture shows.
     changed : list of bool, optional
         One per object: did context change its label (green where that put it right).
+    details : list of str, optional
+        One per object: what a 3-D view shows when the pointer is over it (its caption when
+        not given).
     """
 
     scene: Scene
@@ -62,6 +65,7 @@ class SceneFigure:
     view: TopView | None = None
     note: str = ""
     changed: list[bool] | None = None
+    details: list[str] | None = None
 
 
 def segmentation_figure(
