@@ -362,6 +362,9 @@ def test_signals_end_a_run_with_workers_in_one_line_leaving_no_process(
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own process group, as a terminal's job
+        # with Ctrl-C at its default, as a terminal's job has it: run from a background job
+        # of a shell (a CI script's `cmd &`), the test would hand down SIGINT ignored
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     for _ in range(600):  # until the workers are at work
         if out.exists() and out.stat().st_size:
