@@ -162,3 +162,34 @@ def test_an_unknown_object_has_no_hypothesis_and_a_grey_unknown_marker():
     assert detections.detections[0].results == []
     assert markers.markers[2].text == "Unknown" and markers.markers[2].color.r == 0.6
     assert detections.header.stamp.sec == 0 and detections.header.stamp.nanosec == 5
+
+
+def test_with_cloud_the_recording_carries_each_frame_with_its_segments(tmp_path, model_file):  # noqa: F811
+    from rosbags.highlevel import AnyReader
+
+    frames = [_camera_frame(seed) for seed in range(2)]
+    write_bag(tmp_path / "desks", frames, ros=2)
+    out = tmp_path / "r.mcap"
+    arguments = ["detect", str(tmp_path / "desks"), "--model", str(model_file)]
+    done = runner.invoke(app, [*arguments, "--out", str(out), "--with-cloud"])
+    assert done.exit_code == 0, done.output
+    rows = [json.loads(line) for line in (tmp_path / "r.mcap.jsonl").read_text().splitlines()]
+    layout = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgb", "<f4"),
+                       ("segment", "<i4")])  # fmt: skip
+    clouds = []
+    with AnyReader([out], default_typestore=typestore_for("mcap")) as reader:
+        for connection, stamp, raw in reader.messages():
+            if connection.topic == "/pqsr/cloud":
+                clouds.append((stamp, reader.deserialize(raw, connection.msgtype)))
+    assert len(clouds) == 2
+    for (stamp, message), row, (points, _, width, height) in zip(clouds, rows, frames, strict=True):
+        assert stamp == row["stamp"] and (message.width, message.height) == (width, height)
+        assert [f.name for f in message.fields] == ["x", "y", "z", "rgb", "segment"]
+        data = np.frombuffer(message.data.tobytes(), dtype=layout)
+        counts = np.bincount(data["segment"] + 1)[1:]
+        assert counts.tolist() == [o["n_points"] for o in row["objects"]]
+        xyz = np.column_stack([data["x"], data["y"], data["z"]])
+        np.testing.assert_allclose(xyz, points.astype(np.float32), equal_nan=True)
+    jsonl = runner.invoke(app, [*arguments, "--out", str(tmp_path / "r.jsonl"), "--with-cloud"])
+    assert jsonl.exit_code == 2
+    assert jsonl.output.startswith("error: --with-cloud: needs a recording")

@@ -84,6 +84,12 @@ def detect(
     resume: Annotated[
         bool, typer.Option(help="--out: continue a results file, after the frames it holds.")
     ] = False,
+    with_cloud: Annotated[
+        bool,
+        typer.Option(
+            "--with-cloud", help="--out .mcap/.bag: also each frame's cloud, with its segments."
+        ),
+    ] = False,
     up: UpOption = "auto",
     colour_tolerance: ColourOption = "60",
     min_table_area: TableAreaOption = 0.1,
@@ -104,6 +110,10 @@ def detect(
             )
         if model is None:
             raise ParameterError("out", "needs a model file (--model, from `pqsr train`)")
+        if with_cloud and out.suffix.lower() not in (".mcap", ".bag"):
+            raise ParameterError(
+                "with_cloud", "needs a recording to carry the clouds: --out .mcap or .bag"
+            )
         if every < 1:
             raise ValueError(f"--every: must be at least 1; got {every}")
         if start is not None and end is not None and start >= end:
@@ -122,6 +132,7 @@ def detect(
             workers=workers,
             scheduler=scheduler,
             resume=resume,
+            with_cloud=with_cloud,
         )
         return
     if json_out is None:
@@ -161,6 +172,7 @@ def _detect_many(
     workers: int,
     scheduler: str | None,
     resume: bool,
+    with_cloud: bool = False,
 ) -> None:
     """Many frames to one JSON line each, with a progress bar on a terminal."""
     from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
@@ -207,6 +219,7 @@ def _detect_many(
             scheduler=scheduler,
             resume=resume,
             progress=progress,
+            with_cloud=with_cloud,
         )
     for problem in summary.errors or []:
         tell(f"warning: {problem}")

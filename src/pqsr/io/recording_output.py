@@ -53,6 +53,8 @@ them (https://docs.ros.org/en/humble/p/vision_msgs/__message_definitions.html)."
 
 DETECTIONS_TOPIC = "/pqsr/detections"
 MARKERS_TOPIC = "/pqsr/markers"
+CLOUD_TOPIC = "/pqsr/cloud"
+CLOUD = "sensor_msgs/msg/PointCloud2"
 DETECTIONS = "vision_msgs/msg/Detection3DArray"
 MARKERS = "visualization_msgs/msg/MarkerArray"
 
@@ -232,10 +234,13 @@ def rows_of(path: Path) -> Iterator[dict[str, Any]]:
                     yield row
 
 
-def write_recording(rows_file: str | Path, out: str | Path, kind: str) -> int:
+def write_recording(
+    rows_file: str | Path, out: str | Path, kind: str, with_cloud: bool = False
+) -> int:
     """Write the recording ``out`` of kind ``"mcap"``, ``"ros1"`` or ``"ros2"`` from the
     JSON Lines ``rows_file``; atomically (made beside it, renamed over it). Returns the
-    frames written.
+    frames written. ``with_cloud``: also, on ``/pqsr/cloud``, each frame's input cloud read
+    again from its source, with a ``segment`` field (the row's ``point_segments``).
 
     Raises
     ------
@@ -249,7 +254,7 @@ def write_recording(rows_file: str | Path, out: str | Path, kind: str) -> int:
     )
     try:
         made = scratch / ("bag" if kind != "ros1" else "out.bag")
-        count = _write(store, kind, made, Path(rows_file))
+        count = _write(store, kind, made, Path(rows_file), with_cloud)
         if kind == "mcap":
             made = next(made.glob("*.mcap"))
         if target.is_dir() and kind == "ros2":
@@ -262,7 +267,7 @@ def write_recording(rows_file: str | Path, out: str | Path, kind: str) -> int:
     return count
 
 
-def _write(store: Any, kind: str, path: Path, rows_file: Path) -> int:
+def _write(store: Any, kind: str, path: Path, rows_file: Path, with_cloud: bool) -> int:
     writer: Any
     if kind == "ros1":
         from rosbags.rosbag1 import Writer as Ros1Writer
@@ -278,12 +283,76 @@ def _write(store: Any, kind: str, path: Path, rows_file: Path) -> int:
     with writer:
         detections = writer.add_connection(DETECTIONS_TOPIC, DETECTIONS, typestore=store)
         markers = writer.add_connection(MARKERS_TOPIC, MARKERS, typestore=store)
+        clouds = writer.add_connection(CLOUD_TOPIC, CLOUD, typestore=store) if with_cloud else None
+        sources = _SourceClouds()
         for count, row in enumerate(rows_of(rows_file), start=1):
             stamp = _stamp(row, count)
             found, drawn = frame_messages(store, row, stamp)
             writer.write(detections, stamp, serialize(found, DETECTIONS))
             writer.write(markers, stamp, serialize(drawn, MARKERS))
+            if clouds is not None and "point_segments" in row:
+                message = cloud_message(store, sources.cloud(row), row, found.header)
+                writer.write(clouds, stamp, serialize(message, CLOUD))
     return count
+
+
+class _SourceClouds:
+    """Each row's input cloud, read again from its source: a cloud file, or a bag read once
+    in order (rows come in the order the bag's frames were labelled)."""
+
+    def __init__(self) -> None:
+        self.bag: tuple[tuple[str, str | None], Iterator[Any]] | None = None
+
+    def cloud(self, row: dict[str, Any]) -> Any:
+        from .bags import BagFrame, read_bag
+        from .clouds import read_cloud
+
+        source, topic, index = str(row["source"]), row.get("topic"), row.get("frame")
+        if index is None:
+            return read_cloud(source)
+        if self.bag is None or self.bag[0] != (source, topic):
+            self.bag = ((source, topic), iter(read_bag(source, topic)))
+        for item in self.bag[1]:
+            if isinstance(item, BagFrame) and item.index == index:
+                return item.cloud
+        raise DataFileError(source, f"frame {index} of {topic} is no longer in the recording")
+
+
+def cloud_message(store: Any, cloud: Any, row: dict[str, Any], header: Any) -> Any:
+    """A frame's cloud as ``sensor_msgs/PointCloud2``: x, y, z, rgb (packed as ROS packs it)
+    and ``segment`` (int32; -1 for the table, noise and missing points), every file point in
+    file order (NaN where the sensor saw nothing), organised as the input was."""
+    runs = np.asarray(row["point_segments"], dtype=np.int64).reshape(-1, 2)
+    segment = np.repeat(runs[:, 0], runs[:, 1]).astype(np.int32)
+    points = cloud.file_points()
+    if len(segment) != len(points):
+        raise DataFileError(
+            cloud.source, f"holds {len(points)} points where the line says {len(segment)}"
+        )
+    rgb = np.zeros((len(points), 3), dtype=np.uint32)
+    rgb[cloud.indices] = np.asarray(cloud.colours, dtype=np.uint32)
+    packed = (rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2]).astype(np.uint32)
+    layout = np.dtype(
+        [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgb", "<f4"), ("segment", "<i4")]
+    )
+    data = np.zeros(len(points), dtype=layout)
+    data["x"], data["y"], data["z"] = points[:, 0], points[:, 1], points[:, 2]
+    data["rgb"] = packed.view("<f4")
+    data["segment"] = segment
+    message = _empty(store, CLOUD)
+    message.header = header
+    organised = cloud.width * cloud.height == len(points)
+    message.width, message.height = (cloud.width, cloud.height) if organised else (len(points), 1)
+    for name, offset, datatype in (("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("rgb", 12, 7),
+                                   ("segment", 16, 5)):  # fmt: skip
+        field = _empty(store, "sensor_msgs/msg/PointField")
+        field.name, field.offset, field.datatype, field.count = name, offset, datatype, 1
+        message.fields.append(field)
+    message.is_bigendian, message.point_step = False, layout.itemsize
+    message.row_step = layout.itemsize * message.width
+    message.data = np.frombuffer(data.tobytes(), dtype=np.uint8)
+    message.is_dense = False
+    return message
 
 
 def _stamp(row: dict[str, Any], number: int) -> int:

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
+import numpy as np
+
 from ..core.parallel import map_ordered
 from ..errors import DataFileError, PqsrError, PqsrWarning
 from ..io.atomic import open_for_appending
@@ -61,6 +63,9 @@ class Frame:
     topic: str | None = None
     cloud: PointCloud | None = None
     error: str | None = None
+    segments_out: bool = False
+    """Give the line every file point's segment (``point_segments``, run-length coded), for a
+    recording that carries the cloud (``--with-cloud``)."""
 
     @property
     def key(self) -> FrameKey:
@@ -195,6 +200,9 @@ def detect_frame(recogniser: Recogniser, frame: Frame) -> dict[str, Any]:
         return {**head, "error": f"{frame.source}: {error}"}
     segmented = detection.segmented
     segmentation = segmented.segmentation
+    extra: dict[str, Any] = {}
+    if frame.segments_out:
+        extra["point_segments"] = point_segment_runs(segmented.indices, segmented.cloud.n_input)
     objects = []
     labels = detection.labels
     for i, obj in enumerate(segmented.scene.objects[1:], start=1):
@@ -224,7 +232,26 @@ def detect_frame(recogniser: Recogniser, frame: Frame) -> dict[str, Any]:
         },
         "objects": objects,
         "classes": list(detection.classes),
+        **extra,
     }
+
+
+def point_segment_runs(indices: Sequence[np.ndarray], n_points: int) -> list[list[int]]:
+    """Every file point's segment (-1 for none), as ``[[segment, run length], ...]``.
+
+    Examples
+    --------
+    >>> point_segment_runs([np.array([1, 2]), np.array([4])], 6)
+    [[-1, 1], [0, 2], [-1, 1], [1, 1], [-1, 1]]
+    """
+    owner = np.full(n_points, -1, dtype=np.int64)
+    for k, positions in enumerate(indices):
+        owner[np.asarray(positions, dtype=np.int64)] = k
+    if not n_points:
+        return []
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    lengths = np.diff(np.r_[starts, n_points])
+    return [[int(owner[s]), int(n)] for s, n in zip(starts, lengths, strict=True)]
 
 
 def _scene_id(frame: Frame) -> str:
@@ -244,14 +271,24 @@ class BatchSummary:
     errors: list[str] | None = None
 
 
-def run_digest(model_file: bytes, params: SegmentationParams, seed: int, unknown: bool) -> str:
+def run_digest(
+    model_file: bytes,
+    params: SegmentationParams,
+    seed: int,
+    unknown: bool,
+    with_cloud: bool = False,
+) -> str:
     """What a results file's lines were made with (the ``"run"`` of each line): the first 16
-    hex digits of the SHA-256 of the model file and of the settings that change a label."""
-    settings = json.dumps(
-        {"segmentation": dataclasses.asdict(params), "seed": seed, "unknown": unknown},
-        sort_keys=True,
-        default=str,
-    )
+    hex digits of the SHA-256 of the model file and of the settings that change a line (and
+    ``with_cloud``, which adds every point's segment, only when set)."""
+    chosen: dict[str, Any] = {
+        "segmentation": dataclasses.asdict(params),
+        "seed": seed,
+        "unknown": unknown,
+    }
+    if with_cloud:
+        chosen["with_cloud"] = True
+    settings = json.dumps(chosen, sort_keys=True, default=str)
     return hashlib.sha256(model_file + b"\0" + settings.encode()).hexdigest()[:16]
 
 
@@ -314,6 +351,7 @@ def detect_many(
     scheduler: str | None = None,
     resume: bool = False,
     progress: Callable[[int, int, int], None] | None = None,
+    with_cloud: bool = False,
 ) -> BatchSummary:
     """Label every frame of the inputs with one model, one JSON line a frame into ``out``.
 
@@ -332,6 +370,10 @@ def detect_many(
     resume : bool
         Continue ``out``: frames it already holds are left out.
     progress : callable (done, failed, skipped), optional
+    with_cloud : bool
+        Each line also gives every file point's segment (``point_segments``), and a
+        recording ``out`` carries each frame's cloud with them
+        (:func:`pqsr.io.recording_output.write_recording`).
 
     Raises
     ------
@@ -352,10 +394,10 @@ def detect_many(
         rows = out.with_name(out.name + ".jsonl")
         summary = detect_many(
             inputs, model, rows, params, seed, unknown, topic, every, start, end, workers,
-            scheduler, resume, progress,
+            scheduler, resume, progress, with_cloud,
         )  # fmt: skip
         if summary.done + summary.skipped:
-            write_recording(rows, out, kind)
+            write_recording(rows, out, kind, with_cloud)
         return summary
 
     began = time.perf_counter()
@@ -370,7 +412,7 @@ def detect_many(
     # A bad model file fails here, once, naming it; the serial loop uses this recogniser,
     # each worker loads its own from the same bytes.
     loaded = load_recogniser(model_file, str(model), params, seed, unknown)
-    run = run_digest(model_file, params, seed, unknown)
+    run = run_digest(model_file, params, seed, unknown, with_cloud)
     done_before: set[Any] = set()
     if out.is_dir():
         raise DataFileError(out, "is a folder; give a results file (.jsonl)")
@@ -398,7 +440,7 @@ def detect_many(
                 if frame.key in done_before:
                     skipped += 1
                     continue
-                yield frame
+                yield dataclasses.replace(frame, segments_out=True) if with_cloud else frame
 
         setup: Callable[[], Any] = functools.partial(
             load_recogniser, model_file, str(model), params, seed, unknown
