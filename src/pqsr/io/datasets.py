@@ -12,12 +12,12 @@ downloaded unless asked for (``pqsr data get``).
 from __future__ import annotations
 
 import functools
-import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ParameterError
+from .files import file_sha256
 
 
 @dataclass(frozen=True)
@@ -156,12 +156,3 @@ def check_folder(folder: str | Path) -> list[FolderCheck]:
                 present.append(where)
         checks.append(FolderCheck(data_set, tuple(present), tuple(changed), tuple(missing)))
     return checks
-
-
-def file_sha256(path: str | Path) -> str:
-    """SHA-256 (hex) of a file, read a megabyte at a time."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()

@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import BinaryIO
 
 from ..errors import DataFileError
-from .datasets import DataFile, DataSet, file_sha256
+from .datasets import DataFile, DataSet
+from .files import file_sha256
 
 TIMEOUT = float(os.environ.get("PQSR_DOWNLOAD_TIMEOUT", 60))
 """Seconds a connection may stay silent before the fetch is given up

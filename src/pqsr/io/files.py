@@ -164,3 +164,28 @@ def check_header(
             f"{version} ({again})",
         )
     return data
+
+
+def file_sha256(path: str | Path) -> str | None:
+    """SHA-256 (hex) of a file, read a megabyte at a time; None when it cannot be read (a
+    cache's file gone or unreadable is one to make again)."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as stream:
+            for block in iter(lambda: stream.read(1 << 20), b""):
+                digest.update(block)
+    except OSError:
+        return None
+    return digest.hexdigest()
+
+
+def read_manifest(path: str | Path) -> dict[str, Any] | None:
+    """A cache's manifest: its JSON object, or None when it is missing, damaged or not an
+    object (what it describes is then made anew, never trusted)."""
+    try:
+        recorded = json.loads(Path(path).read_bytes())
+    except (OSError, ValueError, RecursionError):
+        return None
+    return recorded if isinstance(recorded, dict) else None

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.colours import UNKNOWN_GREY, class_colour, rgb
 from ..errors import DataFileError
 
 VISION_MSGS = {
@@ -183,7 +184,7 @@ def frame_messages(store: Any, row: dict[str, Any], stamp: int) -> tuple[Any, An
             hypothesis.pose.pose = pose
             detection.results.append(hypothesis)
         detections.detections.append(detection)
-        colour = (0.6, 0.6, 0.6) if unknown else class_colour(str(obj["label"]))
+        colour = rgb(UNKNOWN_GREY) if unknown else class_colour(str(obj["label"]))
         for n, (kind, text) in enumerate(((1, ""), (9, _caption(obj, unknown)))):
             marker = _empty(store, "visualization_msgs/msg/Marker")
             marker.header, marker.ns, marker.id, marker.type = header, "pqsr", 2 * k + n, kind
@@ -202,20 +203,6 @@ def frame_messages(store: Any, row: dict[str, Any], stamp: int) -> tuple[Any, An
             marker.color.a = 0.5 if kind == 1 else 1.0
             markers.markers.append(marker)
     return detections, markers
-
-
-PALETTE = (
-    (0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.58, 0.4, 0.74),
-    (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.09, 0.75, 0.81), (0.74, 0.74, 0.13),
-)  # fmt: skip
-"""Marker colours (matplotlib's tab10 without red and grey, which Unknown takes)."""
-
-
-def class_colour(name: str) -> tuple[float, float, float]:
-    """A class's marker colour, the same in every frame and every run."""
-    import zlib
-
-    return PALETTE[zlib.crc32(name.encode()) % len(PALETTE)]
 
 
 def _caption(obj: dict[str, Any], unknown: bool) -> str:

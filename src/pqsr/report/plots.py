@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.colours import SEGMENT_COLOURS
 from ..core.geometry import footprint_corners
 from ..core.scene import TABLE_CLASS, Scene
 from ..io.atomic import write_bytes_atomic
@@ -255,21 +256,6 @@ def plot_field(
     ax.set_ylabel("y: away from the viewer (m)")
     figure.colorbar(image, ax=ax, label=colour_label)
     return _save(figure, path)
-
-
-SEGMENT_COLOURS = (
-    "#1f77b4",
-    "#ff7f0e",
-    "#2ca02c",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#17becf",
-    "#bcbd22",
-    "#7f7f7f",
-    "#aec7e8",
-)
-"""Segment colours: matplotlib's tab10 without its red, which marks wrong labels."""
 
 
 def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:

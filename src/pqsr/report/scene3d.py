@@ -16,9 +16,10 @@ import json
 
 import numpy as np
 
+from ..core.colours import SEGMENT_COLOURS
 from ..core.geometry import footprint_corners
 from ..core.scene import TABLE_CLASS
-from .plots import SEGMENT_COLOURS, SceneFigure
+from .plots import SceneFigure
 
 MAX_POINTS = 12000
 """Points drawn in one view at most (every k-th of the cloud's subsample)."""

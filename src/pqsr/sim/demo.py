@@ -13,7 +13,6 @@ owners neither saw). Objects the segmentation missed are listed with the reason,
 from __future__ import annotations
 
 import fcntl
-import hashlib
 import json
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -28,6 +27,7 @@ from ..errors import DataFileError, ParameterError
 from ..evaluation.runs import explicit_fold, fit_on_all_training, run_evaluation
 from ..io.annotations import load_scenes
 from ..io.atomic import all_or_none, write_json, write_text_atomic
+from ..io.files import file_sha256, read_manifest
 from ..models.registry import make_model
 from ..perception.front_ends import BoxObserver, CloudObserver
 from ..report.evaluation_report import evaluation_document, write_html_report, write_png_report
@@ -72,14 +72,14 @@ def ensure_scenes(
         "scenes_per_owner": PER_OWNER,
         "simulator": SIMULATOR_VERSION,
     }
-    recorded = _read_manifest(manifest)
+    recorded = read_manifest(manifest)
     if recorded is not None and {k: recorded.get(k) for k in expected} == expected:
         digests = recorded.get("sha256")
         if (
             isinstance(digests, dict)
             and digests
             and all(
-                isinstance(name, str) and "/" not in name and _sha256(folder / name) == digest
+                isinstance(name, str) and "/" not in name and file_sha256(folder / name) == digest
                 for name, digest in digests.items()
             )
         ):
@@ -97,31 +97,12 @@ def ensure_scenes(
             {
                 **expected,
                 "files": [f.name for f in files],
-                "sha256": {p.name: _sha256(p) for p in written},
+                "sha256": {p.name: file_sha256(p) for p in written},
             },
             indent=1,
         ),
     )
     return files
-
-
-def _read_manifest(path: Path) -> dict[str, Any] | None:
-    try:
-        recorded = json.loads(path.read_bytes())
-    except (OSError, ValueError, RecursionError):
-        return None
-    return recorded if isinstance(recorded, dict) else None
-
-
-def _sha256(path: Path) -> str | None:
-    digest = hashlib.sha256()
-    try:
-        with open(path, "rb") as stream:
-            for block in iter(lambda: stream.read(1 << 20), b""):
-                digest.update(block)
-    except OSError:
-        return None
-    return digest.hexdigest()
 
 
 @contextmanager
@@ -255,7 +236,7 @@ def _run(
     # One fold: the models the report draws are the fold's own, fitted once (or, on the same
     # scenes and settings, read back from the run before).
     key = cache_key(
-        scenes=_sha256(scene_folder / MANIFEST),
+        scenes=file_sha256(scene_folder / MANIFEST),
         n_train=n_train,
         n_annotated=n_annotated,
         seed=seed,

@@ -21,6 +21,7 @@ from typing import Any
 
 from ..errors import DataFileError
 from ..io.atomic import write_text_atomic
+from ..io.files import file_sha256, read_manifest
 from ..models.base import SceneModel
 from ..models.files import load_model, save_model
 
@@ -56,12 +57,12 @@ def cached_models(
     -------
     dict of model name to fitted SceneModel, in the order of ``names``
     """
-    recorded = _manifest(folder / MANIFEST)
+    recorded = read_manifest(folder / MANIFEST) or {}
     kept = recorded.get("models", {}) if recorded.get("key") == dict(key) else {}
     models: dict[str, SceneModel] = {}
     for name in names:
         path = folder / f"{name}.json"
-        if isinstance(kept, dict) and kept.get(name) == _sha256(path):
+        if isinstance(kept, dict) and kept.get(name) == file_sha256(path):
             try:
                 models[name] = load_model(path)
             except (DataFileError, ValueError):
@@ -73,23 +74,8 @@ def cached_models(
         for name, model in fit(missing).items():
             save_model(model, folder / f"{name}.json")
             models[name] = model
-        digests = {n: _sha256(folder / f"{n}.json") for n in names}
+        digests = {n: file_sha256(folder / f"{n}.json") for n in names}
         write_text_atomic(
             folder / MANIFEST, json.dumps({"key": dict(key), "models": digests}, indent=1)
         )
     return {name: models[name] for name in names}
-
-
-def _manifest(path: Path) -> dict[str, Any]:
-    try:
-        recorded = json.loads(path.read_bytes())
-    except (OSError, ValueError, RecursionError):
-        return {}
-    return recorded if isinstance(recorded, dict) else {}
-
-
-def _sha256(path: Path) -> str | None:
-    try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError:
-        return None
