@@ -13,9 +13,11 @@ runs each stage in a fresh process, so that its peak memory (``ru_maxrss``) is i
 * rerank: the paper's re-ranking of a detector's distributions for every object;
 * learned context: the learned model (fitted on small desks) labels every object.
 
-Every relation between every pair is computed (no pair is skipped), so time grows with the
-square of the objects; memory stays bounded: relations are computed for blocks of targets
-against all references, each block at most :data:`pqsr.relations.qualitative.BLOCK_ELEMENTS` pairs.
+Every relation between every pair that may hold it is computed: re-ranking, learning and the
+learned context take the scene a tile of :data:`pqsr.relations.qualitative.TILE` objects
+against as many at a time and skip the tiles too far apart for a relation to hold; the
+``relations`` table is computed for blocks of targets against all references, each block at
+most :data:`pqsr.relations.qualitative.BLOCK_ELEMENTS` pairs. Memory stays bounded either way.
 """
 
 from __future__ import annotations

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import box, moved, random_scene, rigid_motion, scene_of
@@ -9,12 +11,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pqsr import RELATION_NAMES, RelationParams, Viewpoint, relation_values
-from pqsr.core.scene import SceneObject
+from pqsr.core.scene import Scene, SceneObject, default_viewpoint
+from pqsr.relations import qualitative
+from pqsr.relations.pairs import Bounds
 from pqsr.relations.qualitative import (
     RELATIONS,
     Boxes,
     compute_relations,
     normalise,
+    spatial_order,
     weighted_relations,
 )
 
@@ -270,3 +275,118 @@ def test_weighted_relations_equal_the_product_with_the_full_tensor(seed, k, para
     )
     fast = weighted_relations(boxes, view, weights, params, dtype=np.float32)
     np.testing.assert_allclose(fast, expected, rtol=1e-4, atol=1e-4)
+
+
+REFERENCE_SUMS = Path(__file__).parent / "data" / "relation_sums.npz"
+REFERENCE_PARAMS = {
+    "pair": RelationParams(),
+    "paper": PAPER,
+    "literal": RelationParams(near_variant="literal"),
+}
+
+
+@pytest.mark.parametrize("tile", [qualitative.TILE, 16, 7])
+def test_tiled_sums_keep_the_values_of_the_blocked_code(tile, monkeypatch):
+    """The sums the code before the tiles gave (commit b3879fa; tests/data/make_relation_sums.py
+    wrote them), to 1e-12, whatever the tile: upright and tilted boxes, each reading."""
+    monkeypatch.setattr(qualitative, "TILE", tile)
+    stored = np.load(REFERENCE_SUMS)
+    for key in stored.files:
+        seed_, k_, pose, name = key.split("_")
+        seed, k = int(seed_[4:]), int(k_[1:])
+        scene = random_scene(seed, k)
+        if pose == "tilted":
+            scene = moved(scene, *rigid_motion(seed, full_3d=True), move_viewer=False)
+        weights = np.random.default_rng(seed).random((k, 2))
+        sums = weighted_relations(
+            Boxes.of(scene), scene.viewpoint.rotation, weights, REFERENCE_PARAMS[name]
+        )
+        np.testing.assert_allclose(sums, stored[key], rtol=0, atol=1e-12, err_msg=key)
+
+
+def spread_scene(seed: int, k: int, side: float) -> Scene:
+    """k boxes scattered over a side x side floor (a robot's map): most pairs far apart."""
+    rng = np.random.default_rng(seed)
+    objects = []
+    for i in range(k):
+        extents = rng.uniform([0.03, 0.03, 0.01], [0.6, 0.4, 0.5])
+        centre = [*rng.uniform(0, side, 2), extents[2] / 2 + rng.uniform(0, 0.3)]
+        label = "AB"[i % 2]
+        objects.append(SceneObject.from_yaw(f"o{i}", label, centre, rng.uniform(-3, 3), extents))
+    return Scene(f"spread{seed}", tuple(objects), default_viewpoint())
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10**6), params=param_sets, tile=st.sampled_from([5, 9, 32]))
+def test_tiles_skipped_far_apart_lose_nothing(seed, params, tile):
+    """Tiles of objects far apart are skipped (the relations vanish there); the sums stay those
+    of the whole tensor, in float64 to 1e-12 and in float32 to its precision."""
+    scene = spread_scene(seed, 90, side=6.0)
+    boxes, view = Boxes.of(scene), scene.viewpoint.rotation
+    weights = np.random.default_rng(seed).random((90, 3))
+    expected = compute_relations(boxes, view, params) @ weights
+    old = qualitative.TILE
+    try:
+        qualitative.TILE = tile
+        sums = weighted_relations(boxes, view, weights, params)
+        fast = weighted_relations(boxes, view, weights, params, dtype=np.float32)
+    finally:
+        qualitative.TILE = old
+    np.testing.assert_allclose(sums, expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast, expected, rtol=1e-4, atol=1e-4)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=seeds, shift=st.floats(0.0, 3.0), params=param_sets, full_3d=st.booleans())
+def test_a_relation_said_to_vanish_between_two_groups_is_zero_there(seed, shift, params, full_3d):
+    """Relation.vanishes is conservative: where it says a relation is 0 between two groups of
+    boxes, every pair of them has it 0 (the groups drawn apart by a random shift)."""
+    scene = random_scene(seed, 24)
+    if full_3d:
+        scene = moved(scene, *rigid_motion(seed, full_3d=True), move_viewer=False)
+    boxes, view = Boxes.of(scene), scene.viewpoint.rotation
+    first, second = boxes.take(np.arange(12)), boxes.take(np.arange(12, 24))
+    direction = np.random.default_rng(seed).normal(size=3)
+    second = second._replace(centres=second.centres + shift * direction / np.linalg.norm(direction))
+    bounds = [Bounds.of(group, view, params) for group in (first, second)]
+    values = compute_relations(first, view, params, references=second)
+    for r, name in enumerate(RELATION_NAMES):
+        if RELATIONS[name].vanishes(bounds[0], bounds[1], params, 0.0):
+            assert np.all(values[r] == 0), name
+
+
+def test_far_groups_vanish_and_near_ones_do_not():
+    """The tests skip what they can: two tables 5 m apart share no binary relation, one 1.5 m
+    ahead is in front and not behind; one table's halves share all."""
+    scene = spread_scene(0, 40, side=1.0)
+    boxes, view = Boxes.of(scene), scene.viewpoint.rotation
+    params = RelationParams()
+    near_half = Bounds.of(boxes.take(np.arange(20)), view, params)
+    other_half = Bounds.of(boxes.take(np.arange(20, 40)), view, params)
+    far = Bounds.of(boxes._replace(centres=boxes.centres + np.array([0.0, 5.0, 0.0])), view, params)
+    here = Bounds.of(boxes, view, params)
+    for name in ("near", "above", "on"):
+        assert RELATIONS[name].vanishes(here, far, params, 0.0)
+        assert not RELATIONS[name].vanishes(near_half, other_half, params, 0.0)
+    # The default viewer looks along +y: the table here is in front of one 1.5 m on (and not
+    # behind it), and 5 m on too far for either.
+    ahead = Bounds.of(
+        boxes._replace(centres=boxes.centres + np.array([0.0, 1.5, 0.0])), view, params
+    )
+    assert not RELATIONS["inFrontOf"].vanishes(here, ahead, params, 0.0)
+    assert RELATIONS["behind"].vanishes(here, ahead, params, 0.0)
+    assert RELATIONS["inFrontOf"].vanishes(here, far, params, 0.0)
+
+
+def test_spatial_order_is_a_permutation_in_patches():
+    centres = np.random.default_rng(0).uniform(0, 10, (1000, 3))
+    order = spatial_order(centres, 100)
+    assert sorted(order.tolist()) == list(range(1000))
+    runs = centres[order].reshape(10, 100, 3)
+    spans = np.ptp(runs[:, :, :2], axis=1).prod(axis=1)  # each run's bounding area
+    assert np.all(spans < 0.5 * 100)  # patches, not strips of the whole floor
+
+
+def test_near_is_exactly_symmetric():
+    values = relation_values(random_scene(3, 40))["near"]
+    np.testing.assert_array_equal(values, values.T)

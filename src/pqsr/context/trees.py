@@ -132,27 +132,67 @@ class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
                         "value": np.where(leaf, nodes["value"], 0.0).astype(float),
                     }
                 )
+        if self.trees_:
+            self._packed()  # made here, so that predicting leaves the estimator as it is
         return self
 
     def decision_function(self, X: np.ndarray) -> np.ndarray:
-        """Raw scores (logits): ndarray of shape (n, L)."""
+        """Raw scores (logits): ndarray of shape (n, L).
+
+        Every tree at once: the trees' nodes are packed into one set of arrays
+        (:meth:`_packed`), each row of ``X`` stands at one node of each tree, and each step
+        moves every row down one level of every tree, so the work is a few array operations
+        per level rather than per tree and level.
+        """
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != self.n_features_in_:
             raise ValueError(f"expected features of shape (n, {self.n_features_in_})")
         out = np.tile(self.baseline_, (len(X), 1))
-        rows = np.arange(len(X))
-        for tree in self.trees_:
-            node = np.zeros(len(X), dtype=np.int64)
-            feature = tree["feature"]
-            while True:
-                inner = feature[node] >= 0
-                if not inner.any():
-                    break
-                at = node[inner]
-                left = X[rows[inner], feature[at]] <= tree["threshold"][at]
-                node[inner] = np.where(left, tree["left"][at], tree["right"][at])
-            out[:, tree["column"]] += tree["value"][node]
+        if not self.trees_ or not len(X):
+            return out
+        feature, threshold, left, right, value, roots, columns = self._packed()
+        node = np.tile(roots, (len(X), 1))  # (n, trees)
+        rows = np.arange(len(X))[:, None]
+        for _ in range(MAX_NODES):  # a level a step; a tree has at most MAX_NODES levels
+            at = feature[node]
+            inner = at >= 0
+            if not inner.any():
+                break
+            goes_left = X[rows, at] <= threshold[node]  # at a leaf (-1) read and not used
+            node = np.where(inner, np.where(goes_left, left[node], right[node]), node)
+        out += value[node] @ columns
         return out
+
+    def _packed(self) -> tuple[np.ndarray, ...]:
+        """The trees as one node array each (children shifted to the packed positions), the
+        root of each tree, and a (trees, L) matrix that adds each tree to its class's logit;
+        made once for the trees at hand."""
+        cached = getattr(self, "_packed_trees", None)
+        if cached is not None and cached[0] is self.trees_:
+            return cast("tuple[np.ndarray, ...]", cached[1])
+        sizes = np.array([len(t["feature"]) for t in self.trees_])
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+
+        def joined(key: str, shift: bool = False) -> np.ndarray:
+            parts = [
+                t[key] + (start if shift else 0)
+                for t, start in zip(self.trees_, starts, strict=True)
+            ]
+            return np.concatenate(parts)
+
+        columns = np.zeros((len(self.trees_), len(self.baseline_)))
+        columns[np.arange(len(self.trees_)), [int(t["column"]) for t in self.trees_]] = 1.0
+        packed = (
+            joined("feature"),
+            joined("threshold"),
+            joined("left", shift=True),
+            joined("right", shift=True),
+            joined("value"),
+            starts,
+            columns,
+        )
+        self._packed_trees = (self.trees_, packed)
+        return packed
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
         """Class probabilities: ndarray of shape (n, L), rows sum to 1."""
@@ -210,6 +250,8 @@ class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
         model._check_params()
         model.classes_, model.n_features_in_, model.baseline_ = classes, n_features, baseline
         model.trees_ = [_tree(t, i, len(classes), n_features) for i, t in enumerate(data["trees"])]
+        if model.trees_:
+            model._packed()
         return model
 
 

@@ -294,6 +294,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
                     shrunk * np.outer(spread, spread)[None, :, :],
                 )
             )
+        self._packed_mixtures()  # made here, so that predicting leaves the estimator as it is
 
     def _class_mixture(self, own: np.ndarray) -> GaussianMixture:
         """The mixture of 1 to ``max_components`` components with the lowest BIC on one
@@ -336,19 +337,43 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
         return out
 
     def _mixture_log_likelihood(self, Z: np.ndarray) -> np.ndarray:
-        """``log sum_m w_Km N(z; mu_Km, Sigma_Km)`` of shape (n, C)."""
-        out = np.empty((len(Z), len(self.classes_)))
-        d = Z.shape[1]
-        for c, (weights, means, _, cholesky) in enumerate(self.mixtures_):
-            parts = np.empty((len(Z), len(weights)))
+        """``log sum_m w_Km N(z; mu_Km, Sigma_Km)`` of shape (n, C).
+
+        Every component of every class at once (:meth:`_packed_mixtures`): the Mahalanobis
+        terms through each component's inverse Cholesky factor in one product, then a
+        log-sum-exp over each class's run of components.
+        """
+        inverse, means, constant, starts = self._packed_mixtures()
+        solved = np.einsum("mij,nmj->nmi", inverse, Z[:, None, :] - means[None])
+        parts = constant - 0.5 * np.einsum("nmi,nmi->nm", solved, solved)  # (n, components)
+        top = np.maximum.reduceat(parts, starts, axis=1)  # (n, C)
+        counts = np.diff(np.append(starts, parts.shape[1]))
+        shifted = np.exp(parts - np.repeat(top, counts, axis=1))
+        return top + np.log(np.add.reduceat(shifted, starts, axis=1))
+
+    def _packed_mixtures(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The components of all classes' mixtures, class after class: inverse Cholesky
+        factors (M, d, d), means (M, d), ``log w - log det(Sigma) / 2 - d log(2 pi) / 2`` (M,)
+        and where each class's run starts (C,); made once for the mixtures at hand."""
+        cached = getattr(self, "_packed", None)
+        if cached is not None and cached[0] is self.mixtures_:
+            return cast("tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]", cached[1])
+        inverse: list[np.ndarray] = []
+        means: list[np.ndarray] = []
+        constant: list[float] = []
+        starts: list[int] = []
+        for weights, centres, _, cholesky in self.mixtures_:
+            starts.append(len(constant))
+            d = centres.shape[1]
             for m in range(len(weights)):
-                solved = np.linalg.solve(cholesky[m], (Z - means[m]).T)
-                log_det = 2.0 * np.log(np.diag(cholesky[m])).sum()
-                parts[:, m] = np.log(weights[m]) - 0.5 * (
-                    np.sum(solved**2, axis=0) + log_det + d * np.log(2 * np.pi)
-                )
-            out[:, c] = logsumexp(parts, axis=1)
-        return out
+                factor = np.asarray(cholesky[m])
+                inverse.append(np.linalg.inv(factor))
+                means.append(centres[m])
+                log_det = 2.0 * np.log(np.diag(factor)).sum()
+                constant.append(np.log(weights[m]) - 0.5 * (log_det + d * np.log(2 * np.pi)))
+        packed = (np.array(inverse), np.array(means), np.array(constant), np.array(starts))
+        self._packed = (self.mixtures_, packed)
+        return packed
 
     def _fit_weights(self, Z: np.ndarray, codes: np.ndarray, counts: np.ndarray) -> np.ndarray:
         if isinstance(self.weights, str):
@@ -569,6 +594,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
                 if not isinstance(mixtures, list) or len(mixtures) != n_c:
                     raise ValueError(f"'mixtures' must hold one mixture for each of {n_c} classes")
                 model.mixtures_ = [_mixture_from(m, n_f, model.max_components) for m in mixtures]
+                model._packed_mixtures()
         except (KeyError, TypeError, ValueError, np.linalg.LinAlgError) as error:
             raise KnowledgeFileError(path, f"inconsistent perception file ({error})") from None
         return model, list(features)

@@ -39,12 +39,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, fields
-from functools import cached_property
-from typing import Literal, NamedTuple, cast
+from typing import Literal, cast
 
 import numpy as np
 
 from ..core.scene import Scene, Viewpoint
+from .pairs import Bounds, Scratch, gap
+from .pairs import Boxes as Boxes
+from .pairs import PairGeometry as PairGeometry
+from .pairs import normalise as normalise
 
 NearVariant = Literal["scaled", "literal"]
 ProjectiveScale = Literal["pair", "reference"]
@@ -120,197 +123,6 @@ class RelationParams:
         return asdict(self)
 
 
-class Boxes(NamedTuple):
-    """The arrays every relation is computed from: k oriented boxes.
-
-    Attributes
-    ----------
-    centres : ndarray of shape (k, 3)
-    rotations : ndarray of shape (k, 3, 3)
-        ``R_world_object`` of each box.
-    extents : ndarray of shape (k, 3)
-        ``(w, h, d)`` of each box.
-    """
-
-    centres: np.ndarray
-    rotations: np.ndarray
-    extents: np.ndarray
-
-    @classmethod
-    def of(cls, scene: Scene) -> Boxes:
-        """The boxes of a scene's objects, in scene order."""
-        return cls(scene.centres, scene.rotations, scene.extents)
-
-    def take(self, indices: Sequence[int] | np.ndarray) -> Boxes:
-        """A subset of the boxes."""
-        return Boxes(self.centres[indices], self.rotations[indices], self.extents[indices])
-
-
-def normalise(
-    v: np.ndarray, holds: np.ndarray | None = None, out: np.ndarray | None = None
-) -> np.ndarray:
-    """Eq. 8: ``1 - v`` where the condition holds and ``0 <= v <= 1``, else 0.
-
-    Every relation turns its raw measure into a degree through this function.
-
-    Parameters
-    ----------
-    v : ndarray of shape (k_t, k_s)
-        Raw measure of the relation for each (target, reference) pair.
-    holds : ndarray of bool, shape (k_t, k_s), optional
-        Where the relation's condition is met; everywhere by default.
-    out : ndarray of shape (k_t, k_s), optional
-        Where to write the result (``v`` itself, to save memory on large scenes).
-
-    Returns
-    -------
-    ndarray of shape (k_t, k_s)
-        Degrees in [0, 1], of ``v``'s float type.
-
-    Examples
-    --------
-    >>> normalise(np.array([[0.0, 0.25], [1.5, 0.5]]), np.array([[1, 1], [1, 0]], bool)).tolist()
-    [[1.0, 0.75], [0.0, 0.0]]
-    """
-    # Branch-free where it matters: 1 - v is in [0, 1] exactly when v is; below 0 (v > 1, the
-    # common case far from the reference) it is clipped, above 1 (v < 0, rare) it is zeroed.
-    degree = np.subtract(1.0, v, out=out)
-    np.maximum(degree, 0.0, out=degree)
-    np.copyto(degree, 0.0, where=degree > 1.0)
-    if holds is not None:
-        degree *= holds
-    return cast("np.ndarray", degree)
-
-
-class PairGeometry:
-    """Intermediate quantities of every (target, reference) pair, each computed once.
-
-    The relations share most of their work: ``near`` and ``above`` the same measure, ``above``
-    and ``on`` the target's coordinates in the reference's frame and the footprint test, the
-    four projective relations one width scale. Each is a lazily cached array of shape
-    ``(k_t, k_s)``.
-
-    ``s_o^T (t_p - s_p)`` separates into a per-target and a per-reference term,
-    ``t_p . s_axis - s_p . s_axis``, so the reference-frame coordinates of all pairs take three
-    small matrix products instead of a ``(k_t, k_s, 3)`` array.
-
-    Parameters
-    ----------
-    targets, references : Boxes
-    view : ndarray of shape (3, 3)
-        ``R_viewer_world``.
-    params : RelationParams
-    """
-
-    def __init__(
-        self, targets: Boxes, references: Boxes, view: np.ndarray, params: RelationParams
-    ) -> None:
-        self.targets, self.references, self.view, self.params = targets, references, view, params
-
-    @cached_property
-    def local(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Coordinates of each target centre in each reference's frame: three (k_t, k_s)."""
-        axes = self.references.rotations  # axes[s, :, i] is the reference's axis i in the world
-        own = np.einsum("sj,sji->si", self.references.centres, axes)  # s_p . s_axis_i
-        coordinates = []
-        for i in range(3):
-            values = self.targets.centres @ axes[:, :, i].T
-            values -= own[:, i]
-            coordinates.append(values)
-        return tuple(coordinates)
-
-    @cached_property
-    def upright(self) -> bool:
-        """Every reference's z axis is the world's (things standing on a table)."""
-        return bool(np.all(self.references.rotations[:, 2, 2] == 1.0))
-
-    @cached_property
-    def near_measure(self) -> np.ndarray:
-        """``v_near`` of Eq. 9 in the chosen variant."""
-        x, y, z = self.local
-        squared = x * x
-        scratch = y * y
-        squared += scratch
-        np.multiply(z, z, out=scratch)
-        squared += scratch  # |t_p - s_p|^2: a rotation keeps lengths
-        area_t = self.targets.extents[:, 0] * self.targets.extents[:, 1]
-        area_s = self.references.extents[:, 0] * self.references.extents[:, 1]
-        combined = np.add.outer(area_t, area_s)
-        if self.params.near_variant == "literal":
-            combined **= 3  # v^2 = d^2 / (A^2 * A / 2)
-            combined *= 0.5
-        else:
-            combined *= self.params.k_near**2 / 2.0  # v^2 = d^2 / (k^2 A / 2)
-        np.divide(squared, combined, out=squared)
-        return cast("np.ndarray", np.sqrt(squared, out=squared))
-
-    @cached_property
-    def near_degree(self) -> np.ndarray:
-        """Eq. 8 of ``v_near``: shared by ``near`` and ``above``."""
-        return normalise(self.near_measure)
-
-    @cached_property
-    def footprint(self) -> np.ndarray:
-        """``t_p`` lies over the face of ``s``: ``|x| <= s_w / 2`` and ``|y| <= s_h / 2``."""
-        x, y, _ = self.local
-        half = self.references.extents[:, :2] / 2.0
-        inside = np.abs(x) <= half[:, 0]
-        inside &= np.abs(y) <= half[:, 1]
-        return cast("np.ndarray", inside)
-
-    @cached_property
-    def over_face(self) -> np.ndarray:
-        """The vertical line through ``t_p`` meets the face of ``s`` above ``s`` (Eq. 11)."""
-        x, y, z = self.local
-        if self.upright:  # the vertical meets the face at (x, y); t is above when z > 0
-            return self.footprint & (z > 0.0)
-        axes = self.references.rotations
-        normal_z = axes[:, 2, 2]
-        crossable = np.abs(normal_z) > 1e-9  # a vertical line never meets a vertical face
-        safe = np.where(crossable, normal_z, 1.0)
-        # Meeting point of t_p + gamma e_z with the face plane: gamma = -z / n_z; in the face's
-        # axes it lies at (x + gamma e_z . s_x, y + gamma e_z . s_y).
-        gamma = z / -safe
-        alpha = x + gamma * axes[:, 2, 0]
-        eta = y + gamma * axes[:, 2, 1]
-        half = self.references.extents[:, :2] / 2.0
-        return cast(
-            "np.ndarray",
-            (np.abs(alpha) <= half[:, 0]) & (np.abs(eta) <= half[:, 1]) & (gamma < 0.0) & crossable,
-        )
-
-    @cached_property
-    def projective_scale(self) -> np.ndarray:
-        """``scale * xi``: the separation at which projective relations fade out."""
-        width_s = self.references.extents[:, 0]
-        if self.params.projective_scale == "reference":
-            return np.broadcast_to(
-                width_s * self.params.xi, (len(self.targets.centres), len(width_s))
-            )
-        scale = np.add.outer(self.targets.extents[:, 0], width_s)
-        scale *= self.params.xi / 2.0
-        return cast("np.ndarray", scale)
-
-    def separation(self, axis: int) -> np.ndarray:
-        """``(c_o t_p) - (c_o s_p)`` along a viewer axis (0 forward, 1 left)."""
-        cache = self.__dict__.setdefault("_separation", {})
-        if axis not in cache:
-            direction = self.view[axis]
-            cache[axis] = np.subtract.outer(
-                self.targets.centres @ direction, self.references.centres @ direction
-            )
-        return cast("np.ndarray", cache[axis])
-
-    def projective_degree(self, axis: int) -> np.ndarray:
-        """Eq. 14's degree for the separation along ``axis``, before its side is chosen."""
-        cache = self.__dict__.setdefault("_projective", {})
-        if axis not in cache:
-            v = np.abs(self.separation(axis))
-            v /= self.projective_scale
-            cache[axis] = normalise(v, out=v)
-        return cast("np.ndarray", cache[axis])
-
-
 def near(pairs: PairGeometry) -> np.ndarray:
     """Degree to which each target is near each reference (Eq. 9 through Eq. 8); symmetric."""
     return pairs.near_degree
@@ -318,7 +130,9 @@ def near(pairs: PairGeometry) -> np.ndarray:
 
 def above(pairs: PairGeometry) -> np.ndarray:
     """Degree to which each target is above each reference (Eq. 10-11, over its face)."""
-    return cast("np.ndarray", pairs.near_degree * pairs.over_face)
+    return cast(
+        "np.ndarray", np.multiply(pairs.near_degree, pairs.over_face, out=pairs.array("above"))
+    )
 
 
 def on(pairs: PairGeometry) -> np.ndarray:
@@ -327,7 +141,8 @@ def on(pairs: PairGeometry) -> np.ndarray:
     ``v = z / lambda`` with ``z`` the height of ``t_p`` over the top face of ``s``; the
     condition is that ``t_p`` lies over the face, at most ``lambda`` above it.
     """
-    height = pairs.local[2] - pairs.references.extents[:, 2] / 2.0  # over the top face
+    top = pairs.references.extents[:, 2] / 2.0
+    height = np.subtract(pairs.local[2], top, out=pairs.array("on"))  # over the top face
     height *= 1.0 / pairs.params.lam  # v = z / lambda (as a product: the same bits in float32)
     return normalise(height, pairs.footprint, out=height)
 
@@ -337,8 +152,8 @@ RelationFunction = Callable[[PairGeometry], np.ndarray]
 
 def _projective(axis: int, sign: float) -> RelationFunction:
     def relation(pairs: PairGeometry) -> np.ndarray:
-        side = pairs.separation(axis) > 0.0 if sign > 0 else pairs.separation(axis) < 0.0
-        return pairs.projective_degree(axis) * side
+        degree, side = pairs.projective_degree(axis), pairs.side(axis, sign)
+        return cast("np.ndarray", np.multiply(degree, side, out=pairs.array(f"side{axis}{sign}")))
 
     return relation
 
@@ -353,6 +168,44 @@ in_front_of = _projective(axis=0, sign=-1.0)
 in_front_of.__doc__ = "Degree to which each target is in front of each reference: nearer."
 
 
+VanishTest = Callable[[Bounds, Bounds, RelationParams, float], bool]
+"""``vanishes(targets, references, params, slack)``: True when the relation is 0 between
+every target of one group and every reference of another, judged from their :class:`Bounds`
+alone; ``slack`` (metres) widens every bound by the rounding of the pairs' arithmetic."""
+
+
+def _beyond_near(targets: Bounds, references: Bounds, params: RelationParams, slack: float) -> bool:
+    """``near`` (and ``above``, which is ``near`` over a face) is 0 where ``v_near >= 1``: the
+    centres' least distance at least ``sqrt`` of the largest combined area's scale."""
+    distance = float(np.linalg.norm(gap(*targets[:2], *references[:2])))
+    area = targets.area + references.area
+    combined = area**3 / 2.0 if params.near_variant == "literal" else params.k_near**2 * area / 2.0
+    return distance - slack >= float(np.sqrt(combined)) * (1.0 + 1e-9)
+
+
+def _beyond_face(targets: Bounds, references: Bounds, params: RelationParams, slack: float) -> bool:
+    """``on`` is 0 farther than the reference's footprint reach, horizontally."""
+    horizontal = gap(targets.low[:2], targets.high[:2], references.low[:2], references.high[:2])
+    return float(np.linalg.norm(horizontal)) - slack > references.reach * (1.0 + 1e-9)
+
+
+def _beyond_side(axis: int, sign: float) -> VanishTest:
+    def vanishes(targets: Bounds, references: Bounds, params: RelationParams, slack: float) -> bool:
+        least = targets.view_low[axis] - references.view_high[axis]  # of t_p - s_p on the axis
+        most = targets.view_high[axis] - references.view_low[axis]
+        if sign < 0:
+            least, most = -most, -least
+        if most < -slack:  # every target on the other side
+            return True
+        if params.projective_scale == "reference":
+            scale = params.xi * references.width
+        else:
+            scale = params.xi * (targets.width + references.width) / 2.0
+        return bool(least - slack >= scale * (1.0 + 1e-9))  # every separation fades out
+
+    return vanishes
+
+
 @dataclass(frozen=True)
 class Relation:
     """A named relation, as the rest of the package knows it.
@@ -365,28 +218,45 @@ class Relation:
         R_beta (depends on the two boxes only: unchanged by any rigid motion of the world) or
         R_tau (judged from the viewer: unchanged when world and viewer move together).
     compute : callable
-        ``compute(pairs: PairGeometry) -> ndarray (k_t, k_s)``, degrees in [0, 1].
+        ``compute(pairs) -> ndarray``, degrees in [0, 1], of shape ``(k_t, k_s)`` for a
+        :class:`PairGeometry` and ``(m,)`` for a :class:`pqsr.relations.pairs.PairList`.
     mirror : str or None
         The relation that holds with target and reference swapped (``rightOf`` for
         ``leftOf``): with the symmetric "pair" scale ``mirror(s, t) == self(t, s)`` exactly.
+    symmetric : bool
+        ``self(s, t) == self(t, s)`` exactly, whatever the parameters (``near``).
+    vanishes : callable or None
+        A :data:`VanishTest`: lets :func:`weighted_relations` skip the tiles of a large scene
+        where the relation is 0 throughout. None: never skipped.
     """
 
     name: str
     kind: Literal["binary", "projective"]
     compute: RelationFunction
     mirror: str | None = None
+    symmetric: bool = False
+    vanishes: VanishTest | None = None
+
+    def transpose(self, params: RelationParams) -> str | None:
+        """The relation whose value on ``(s, t)`` is exactly this one's on ``(t, s)``: itself
+        when symmetric, the mirror under the "pair" scale, else None."""
+        if self.symmetric:
+            return self.name
+        if self.mirror is not None and params.projective_scale == "pair":
+            return self.mirror
+        return None
 
 
 RELATIONS: dict[str, Relation] = {
     r.name: r
     for r in (
-        Relation("near", "binary", near),
-        Relation("above", "binary", above),
-        Relation("on", "binary", on),
-        Relation("leftOf", "projective", left_of, mirror="rightOf"),
-        Relation("rightOf", "projective", right_of, mirror="leftOf"),
-        Relation("behind", "projective", behind, mirror="inFrontOf"),
-        Relation("inFrontOf", "projective", in_front_of, mirror="behind"),
+        Relation("near", "binary", near, symmetric=True, vanishes=_beyond_near),
+        Relation("above", "binary", above, vanishes=_beyond_near),
+        Relation("on", "binary", on, vanishes=_beyond_face),
+        Relation("leftOf", "projective", left_of, "rightOf", vanishes=_beyond_side(1, +1.0)),
+        Relation("rightOf", "projective", right_of, "leftOf", vanishes=_beyond_side(1, -1.0)),
+        Relation("behind", "projective", behind, "inFrontOf", vanishes=_beyond_side(0, +1.0)),
+        Relation("inFrontOf", "projective", in_front_of, "behind", vanishes=_beyond_side(0, -1.0)),
     )
 }
 """Every relation by name, in the paper's order: R_beta first, then R_tau. The one registry: a
@@ -472,16 +342,10 @@ def check_relation_names(names: Sequence[str] | None) -> tuple[str, ...]:
     return names
 
 
-def _mirrored(names: Sequence[str]) -> dict[str, str]:
-    """Of each mirror pair in ``names``, the later one (registry order) mapped to the earlier:
-    it is taken as the transpose of its partner instead of computed again."""
-    out: dict[str, str] = {}
-    for name in names:
-        partner = RELATIONS[name].mirror
-        earlier = partner is not None and RELATION_NAMES.index(partner) < RELATION_NAMES.index(name)
-        if earlier and partner in names:
-            out[name] = str(partner)
-    return out
+TILE = 192
+"""Objects per side of a tile in :func:`weighted_relations`: a tile's pair arrays (192^2
+float64, 288 kB) stay in the processor's cache while every relation of the tile is computed
+from them (benchmarks/bench_relations.py)."""
 
 
 def weighted_relations(
@@ -497,11 +361,17 @@ def weighted_relations(
     (or, given ``references``, targets related to those).
 
     The same as ``compute_relations(targets, ...) @ weights`` without holding the
-    ``(R, k, k)`` tensor: blocks of targets are related to all objects and multiplied at once,
-    which is what field intensity and context features need (``W`` = perceived distributions).
-    With the "pair" scale a relation whose mirror (:attr:`Relation.mirror`) is also asked for
-    is the transpose of it (``rightOf`` of ``leftOf``), so its sums are taken from the
-    mirror's blocks instead of computed again.
+    ``(R, k, k)`` tensor. Objects related to each other are taken a square tile of
+    :data:`TILE` targets and as many references at a time, and three facts of the relations
+    keep the work near its floor:
+
+    * a relation whose transpose is exact (:meth:`Relation.transpose`: ``near`` itself,
+      ``rightOf`` of ``leftOf`` under the "pair" scale) is computed on the tiles above the
+      diagonal alone, each tile giving the sums of both its targets and its references;
+    * a relation with a reach (``above``, ``on``: only over the reference's face) is computed
+      on the pairs within it alone, found from the horizontal distances the tiles compute
+      for ``near`` anyway and gathered into a :class:`pqsr.relations.pairs.PairList`;
+    * every relation of a tile reads the same cached geometry (:class:`PairGeometry`).
 
     Parameters
     ----------
@@ -511,8 +381,8 @@ def weighted_relations(
     params : RelationParams, optional
     relations : sequence of str, optional
     dtype : numpy float type, default float64
-        Precision of the computation; float32 is about 1.5 times faster on large scenes and
-        changes the sums by about 1e-5 (for 1000 objects).
+        Precision of the computation; float32 is faster on large scenes and changes the sums
+        by about 1e-5 (for 1000 objects).
     references : Boxes of k_s boxes, optional
         Relate the targets to these (``W`` then has one row per reference) instead of to
         each other.
@@ -523,7 +393,7 @@ def weighted_relations(
 
     Notes
     -----
-    Memory is bounded by :data:`BLOCK_ELEMENTS` pairs a block, whatever ``k``; time grows
+    Memory is bounded by a tile's pairs and :data:`LIST_ELEMENTS`, whatever ``k``; time grows
     with ``k * k_s``.
     """
     params = RelationParams() if params is None else params
@@ -536,38 +406,130 @@ def weighted_relations(
                 f"{weights.shape}"
             )
         out = np.zeros((len(names), len(targets.centres), weights.shape[1]))
-        cast = Boxes(*(np.asarray(a, dtype=dtype) for a in targets))
-        others = Boxes(*(np.asarray(a, dtype=dtype) for a in references))
         view_rotation: np.ndarray = np.asarray(viewer_rotation, dtype=dtype)
-        for start, stop, values in relation_blocks(cast, view_rotation, params, names, others):
+        blocks = relation_blocks(
+            targets.astype(dtype), view_rotation, params, names, references.astype(dtype)
+        )
+        for start, stop, values in blocks:
             out[:, start:stop] = values @ weights
         return out
     k = len(targets.centres)
     if weights.shape[0] != k:
         raise ValueError(f"weights must have one row per object ({k}); got {weights.shape}")
-    everything = Boxes(*(np.asarray(a, dtype=dtype) for a in targets))
-    view: np.ndarray = np.asarray(viewer_rotation, dtype=dtype)
-    mirrored = _mirrored(names) if params.projective_scale == "pair" else {}
-    position = {name: r for r, name in enumerate(names)}
     out = np.zeros((len(names), k, weights.shape[1]))
-    step = block_rows(k)
-    for start in range(0, k, step):
-        stop = min(start + step, k)
-        block = Boxes(*(a[start:stop] for a in everything))
-        pairs = PairGeometry(block, everything, view, params)
-        rows = np.arange(stop - start)
-        for name in names:
-            if name in mirrored:
-                continue
-            values = RELATIONS[name].compute(pairs)
-            # An object is not related to itself: take its own term back out of the sum.
-            diagonal = values[rows, start + rows][:, None] * weights[start:stop]
-            out[position[name], start:stop] += values @ weights - diagonal
-            for mirror, partner in mirrored.items():
-                if partner == name:  # mirror(s, t) = name(t, s): block rows are its columns
-                    out[position[mirror]] += values.T @ weights[start:stop]
-                    out[position[mirror], start:stop] -= diagonal
+    _TiledSums(targets.astype(dtype), np.asarray(viewer_rotation, dtype=dtype), weights, params)(
+        names, out
+    )
     return out
+
+
+def spatial_order(centres: np.ndarray, group: int) -> np.ndarray:
+    """An order of the objects in which each run of ``group`` lies close together.
+
+    Strips along the world's x axis, each of about ``sqrt(k * group)`` objects, walked along y
+    back and forth: a run of ``group`` objects is then a patch of the table, and two patches
+    far apart can be skipped by the relations that fade out with distance.
+
+    Returns
+    -------
+    ndarray of int, shape (k,)
+    """
+    k = len(centres)
+    strips = max(1, round(float(np.sqrt(k / max(group, 1)))))
+    strip = np.empty(k, dtype=int)
+    strip[np.argsort(centres[:, 0], kind="stable")] = np.arange(k) * strips // max(k, 1)
+    along = np.where(strip % 2 == 0, centres[:, 1], -centres[:, 1])
+    return cast("np.ndarray", np.lexsort((along, strip)))
+
+
+class _TiledSums:
+    """The tiles of :func:`weighted_relations` for objects related to each other."""
+
+    def __init__(
+        self, boxes: Boxes, view: np.ndarray, weights: np.ndarray, params: RelationParams
+    ) -> None:
+        self.view, self.params = view, params
+        self.k = len(boxes.centres)
+        self.order: np.ndarray | None = None
+        if self.k > TILE:  # tiles of near objects, so that far ones can be skipped
+            self.order = spatial_order(np.asarray(boxes.centres, dtype=float), TILE)
+            boxes, weights = boxes.take(self.order), weights[self.order]
+        self.boxes, self.weights = boxes, weights
+        self.groups = [slice(i, min(i + TILE, self.k)) for i in range(0, self.k, TILE)]
+        self.bounds: list[Bounds] = []
+        self.slack = 0.0
+        if len(self.groups) > 1:  # one tile has nothing to skip
+            self.bounds = [Bounds.of(boxes.take(g), view, params) for g in self.groups]
+            eps = float(np.finfo(np.asarray(boxes.centres).dtype).eps)
+            largest = float(np.max(np.abs(boxes.centres), initial=0.0))
+            self.slack = 64.0 * eps * (1.0 + largest)
+
+    def __call__(self, names: tuple[str, ...], out: np.ndarray) -> None:
+        if self.order is None:
+            self._sums(names, out)
+            return
+        ordered = np.zeros_like(out)
+        self._sums(names, ordered)
+        out[:, self.order] = ordered
+
+    def _held(self, name: str, i: int, j: int) -> bool:
+        """Whether relation ``name`` may be non-zero from group ``i``'s targets to ``j``'s."""
+        test = RELATIONS[name].vanishes
+        if test is None or not self.bounds:
+            return True
+        return not test(self.bounds[i], self.bounds[j], self.params, self.slack)
+
+    def _sums(self, names: tuple[str, ...], out: np.ndarray) -> None:
+        scratch = (Scratch(), Scratch())  # a tile and the one across the diagonal
+        transposes = [RELATIONS[n].transpose(self.params) for n in names]
+        W = self.weights
+        for i, rows in enumerate(self.groups):
+            for j in range(i, len(self.groups)):
+                columns = self.groups[j]
+                pairs = PairGeometry(
+                    self.boxes.take(rows),
+                    self.boxes.take(columns),
+                    self.view,
+                    self.params,
+                    scratch[0],
+                )
+                tile: dict[str, np.ndarray] = {}
+                swapped: PairGeometry | None = None
+                for r, transpose in enumerate(transposes):
+                    relation = RELATIONS[names[r]]
+                    if self._held(names[r], i, j):
+                        v = tile.get(names[r])
+                        if v is None:
+                            v = tile[names[r]] = relation.compute(pairs)
+                        out[r, rows] += v @ W[columns]
+                        if i == j:  # an object is not related to itself: take its term out
+                            out[r, rows] -= np.diagonal(v)[:, None] * W[rows]
+                    if i == j:
+                        continue
+                    if transpose is not None:  # the tile across the diagonal, from this one
+                        if self._held(transpose, i, j):
+                            if transpose not in tile:
+                                tile[transpose] = RELATIONS[transpose].compute(pairs)
+                            out[r, columns] += tile[transpose].T @ W[rows]
+                    elif self._held(names[r], j, i):
+                        if swapped is None:
+                            swapped = self._swapped(pairs, rows, columns, scratch[1])
+                        out[r, columns] += relation.compute(swapped) @ W[rows]
+
+    def _swapped(
+        self, pairs: PairGeometry, rows: slice, columns: slice, scratch: Scratch
+    ) -> PairGeometry:
+        """The geometry of the tile across the diagonal: what is symmetric is taken over
+        from ``pairs`` transposed instead of computed again."""
+        swapped = PairGeometry(
+            self.boxes.take(columns), self.boxes.take(rows), self.view, self.params, scratch
+        )
+        for name in ("horizontal_squared", "distance_squared", "near_degree"):
+            if name in pairs.__dict__:
+                swapped.__dict__[name] = pairs.__dict__[name].T
+        if self.params.projective_scale == "pair" and "projective_scale" in pairs.__dict__:
+            swapped.__dict__["projective_scale"] = pairs.__dict__["projective_scale"].T
+        return swapped
 
 
 @dataclass(frozen=True)

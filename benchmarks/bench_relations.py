@@ -1,0 +1,129 @@
+"""The relation hot path beside an earlier commit's, in one run (issue 29).
+
+Run: python benchmarks/bench_relations.py [--against b84fda0] [--sizes 100,1000,10000]
+
+Times ``SpatialKnowledge.rerank`` (the seven relations, the field intensity and the
+re-ranking) on random desk-like scenes of each size, for this tree and for a git worktree of
+``--against`` made beside it in a temporary folder. Each measurement runs in a fresh process
+with only that tree's ``src`` on the path; the two trees take turns, round after round, so
+that other work on the machine weighs on both alike. It prints each tree's median over the
+rounds and the ratio (this tree's time over the other's; the issue's target at 1000 objects
+is at most 0.2).
+
+The scene is ``tests/conftest.py``'s ``random_scene`` (every object on one 1.6 m table, so every
+pair is near: no pair can be skipped), drawn from a seed by numpy alone, so both trees re-rank
+exactly the same input; the knowledge is fitted on a few small
+random scenes of the same classes (the cost does not depend on what was learned).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TIMER = r"""
+import json, sys, time
+import numpy as np
+try:
+    from pqsr.core.scene import Scene, SceneObject, Viewpoint
+    from pqsr.relations.knowledge import SpatialKnowledge
+except ImportError:  # the flat layout of earlier commits
+    from pqsr.scene import Scene, SceneObject, Viewpoint
+    from pqsr.knowledge import SpatialKnowledge
+
+CLASSES = ("Keyboard", "Monitor", "Mouse", "Mug", "Phone", "Table")
+
+
+def scene(seed, k):
+    # tests/conftest.py's random_scene: k - 1 boxes on a 1.6 m x 0.8 m table, some stacked
+    rng = np.random.default_rng(seed)
+    objects = [SceneObject("table", "Table", [0.0, 0.0, 0.0], np.eye(3), [1.6, 0.8, 0.0])]
+    for i in range(k - 1):
+        extents = rng.uniform([0.03, 0.03, 0.01], [0.6, 0.4, 0.5])
+        yaw = rng.uniform(-np.pi, np.pi)
+        if i > 0 and rng.random() < 0.3:  # stack on an earlier object, maybe off-centre
+            base = objects[rng.integers(1, len(objects))]
+            xy = base.centre[:2] + rng.normal(0, 0.05, 2)
+            z = base.centre[2] + base.extents[2] / 2 + extents[2] / 2 + rng.uniform(-0.02, 0.1)
+        else:
+            xy = rng.uniform([-0.8, -0.4], [0.8, 0.4])
+            z = extents[2] / 2 + rng.uniform(-0.01, 0.05)
+        label = CLASSES[rng.integers(len(CLASSES))]
+        objects.append(SceneObject.from_yaw(f"o{i}", label, [*xy, z], yaw, extents))
+    position = [*rng.uniform(-2, 2, 2), rng.uniform(0.8, 1.8)]
+    direction = [*rng.normal(size=2), -rng.uniform(0, 1)]
+    return Scene(f"random{seed}", tuple(objects), Viewpoint(position, direction))
+
+
+size, repeats = int(sys.argv[1]), int(sys.argv[2])
+knowledge = SpatialKnowledge(classes=CLASSES).fit([scene(s, 30) for s in range(4)])
+test = scene(size, size)
+P = np.random.default_rng(size).dirichlet(np.ones(len(CLASSES)), size=size)
+knowledge.rerank(test, P)  # warm up
+times = []
+for _ in range(repeats):
+    start = time.perf_counter()
+    knowledge.rerank(test, P)
+    times.append(time.perf_counter() - start)
+print(json.dumps(times))
+"""
+
+
+def run(tree: Path, size: int, repeats: int) -> list[float]:
+    """Times of ``repeats`` re-rankings of a ``size``-object scene with ``tree``'s code."""
+    environment = {"PYTHONPATH": str(tree / "src"), "OMP_NUM_THREADS": "1", "PATH": "/usr/bin"}
+    done = subprocess.run(
+        [sys.executable, "-c", TIMER, str(size), str(repeats)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=environment,
+        cwd=tree,
+    )
+    return [float(t) for t in json.loads(done.stdout)]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--against", default="b84fda0", help="commit to compare with")
+    parser.add_argument("--sizes", default="100,1000,10000")
+    parser.add_argument("--rounds", type=int, default=3)
+    args = parser.parse_args()
+    sizes = [int(s) for s in args.sizes.split(",")]
+    with tempfile.TemporaryDirectory() as folder:
+        other = Path(folder) / "other"
+        subprocess.run(
+            ["git", "worktree", "add", "--detach", str(other), args.against],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+        )
+        try:
+            header = ("objects", "this tree ms", f"{args.against} ms", "ratio")
+            print("".join(f"{h:>16}" for h in header))
+            for size in sizes:
+                repeats = 20 if size <= 1000 else 2
+                ours: list[float] = []
+                theirs: list[float] = []
+                for _ in range(args.rounds):
+                    ours += run(ROOT, size, repeats)
+                    theirs += run(other, size, repeats)
+                mine, them = 1000 * np.median(ours), 1000 * np.median(theirs)
+                row = (size, f"{mine:.1f}", f"{them:.1f}", f"{mine / them:.3f}")
+                print("".join(f"{v:>16}" for v in row), flush=True)
+        finally:
+            subprocess.run(
+                ["git", "worktree", "remove", "--force", str(other)], cwd=ROOT, check=False
+            )
+
+
+if __name__ == "__main__":
+    main()
