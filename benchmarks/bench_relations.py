@@ -10,8 +10,10 @@ that other work on the machine weighs on both alike. It prints each tree's media
 rounds and the ratio (this tree's time over the other's; the issue's target at 1000 objects
 is at most 0.2).
 
-The scene is ``tests/conftest.py``'s ``random_scene`` (every object on one 1.6 m table, so every
-pair is near: no pair can be skipped), drawn from a seed by numpy alone, so both trees re-rank
+Two layouts: "table" is ``tests/conftest.py``'s ``random_scene`` (every object on one 1.6 m
+table, so every pair is near and no pair can be skipped), at every size; "map" is
+``benchmarks/bench_scale.py``'s (0.16 m^2 of floor an object, a robot's long-term map), at
+10,000 objects and more. Both are drawn from a seed by numpy alone, so both trees re-rank
 exactly the same input; the knowledge is fitted on a few small
 random scenes of the same classes (the cost does not depend on what was learned).
 """
@@ -63,9 +65,24 @@ def scene(seed, k):
     return Scene(f"random{seed}", tuple(objects), Viewpoint(position, direction))
 
 
-size, repeats = int(sys.argv[1]), int(sys.argv[2])
+def floor(seed, k):
+    # benchmarks/bench_scale.py's map: k boxes on a floor of 0.16 m^2 an object
+    rng = np.random.default_rng(seed)
+    side = np.sqrt(k) * 0.4
+    objects = []
+    for i in range(k):
+        extents = rng.uniform([0.05, 0.05, 0.02], [0.5, 0.3, 0.4])
+        x, y = rng.uniform(0, side, 2)
+        yaw = float(rng.uniform(-np.pi, np.pi))
+        label = CLASSES[i % len(CLASSES)]
+        objects.append(SceneObject.from_yaw(f"o{i}", label, [x, y, extents[2] / 2], yaw, extents))
+    viewer = Viewpoint([side / 2, -0.6, 1.3], [0.0, 1.0, -0.3])
+    return Scene(f"floor{seed}", tuple(objects), viewer)
+
+
+size, repeats, layout = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
 knowledge = SpatialKnowledge(classes=CLASSES).fit([scene(s, 30) for s in range(4)])
-test = scene(size, size)
+test = scene(size, size) if layout == "table" else floor(size, size)
 P = np.random.default_rng(size).dirichlet(np.ones(len(CLASSES)), size=size)
 knowledge.rerank(test, P)  # warm up
 times = []
@@ -77,11 +94,11 @@ print(json.dumps(times))
 """
 
 
-def run(tree: Path, size: int, repeats: int) -> list[float]:
+def run(tree: Path, size: int, repeats: int, layout: str) -> list[float]:
     """Times of ``repeats`` re-rankings of a ``size``-object scene with ``tree``'s code."""
     environment = {"PYTHONPATH": str(tree / "src"), "OMP_NUM_THREADS": "1", "PATH": "/usr/bin"}
     done = subprocess.run(
-        [sys.executable, "-c", TIMER, str(size), str(repeats)],
+        [sys.executable, "-c", TIMER, str(size), str(repeats), layout],
         capture_output=True,
         text=True,
         check=True,
@@ -107,17 +124,19 @@ def main() -> None:
             capture_output=True,
         )
         try:
-            header = ("objects", "this tree ms", f"{args.against} ms", "ratio")
+            header = ("layout", "objects", "this tree ms", f"{args.against} ms", "ratio")
             print("".join(f"{h:>16}" for h in header))
-            for size in sizes:
+            cases = [("table", size) for size in sizes]
+            cases += [("map", size) for size in sizes if size >= 10_000]
+            for layout, size in cases:
                 repeats = 20 if size <= 1000 else 2
                 ours: list[float] = []
                 theirs: list[float] = []
                 for _ in range(args.rounds):
-                    ours += run(ROOT, size, repeats)
-                    theirs += run(other, size, repeats)
+                    ours += run(ROOT, size, repeats, layout)
+                    theirs += run(other, size, repeats, layout)
                 mine, them = 1000 * np.median(ours), 1000 * np.median(theirs)
-                row = (size, f"{mine:.1f}", f"{them:.1f}", f"{mine / them:.3f}")
+                row = (layout, size, f"{mine:.1f}", f"{them:.1f}", f"{mine / them:.3f}")
                 print("".join(f"{v:>16}" for v in row), flush=True)
         finally:
             subprocess.run(
