@@ -141,8 +141,8 @@ class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
 
         Every tree at once: the trees' nodes are packed into one set of arrays
         (:meth:`_packed`), each row of ``X`` stands at one node of each tree, and each step
-        moves every row down one level of every tree, so the work is a few array operations
-        per level rather than per tree and level.
+        moves every (row, tree) pair not yet at a leaf down one level, so the work is a few
+        array operations per level rather than per tree and level.
         """
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != self.n_features_in_:
@@ -151,16 +151,21 @@ class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
         if not self.trees_ or not len(X):
             return out
         feature, threshold, left, right, value, roots, columns = self._packed()
-        node = np.tile(roots, (len(X), 1))  # (n, trees)
-        rows = np.arange(len(X))[:, None]
+        node = np.tile(roots, len(X))  # row r's node in tree t at r * trees + t
+        walking = np.arange(len(node))  # the (row, tree) pairs not yet at a leaf
+        row = walking // len(roots)
+        values = X.ravel()
+        width = X.shape[1]
         for _ in range(MAX_NODES):  # a level a step; a tree has at most MAX_NODES levels
-            at = feature[node]
+            at = feature[node[walking]]
             inner = at >= 0
             if not inner.any():
                 break
-            goes_left = X[rows, at] <= threshold[node]  # at a leaf (-1) read and not used
-            node = np.where(inner, np.where(goes_left, left[node], right[node]), node)
-        out += value[node] @ columns
+            walking, row, at = walking[inner], row[inner], at[inner]
+            here = node[walking]
+            goes_left = values[row * width + at] <= threshold[here]
+            node[walking] = np.where(goes_left, left[here], right[here])
+        out += value[node].reshape(len(X), len(roots)) @ columns
         return out
 
     def _packed(self) -> tuple[np.ndarray, ...]:
