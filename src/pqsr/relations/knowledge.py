@@ -394,6 +394,12 @@ class SpatialKnowledge(BaseEstimator):  # type: ignore[misc]  # sklearn is untyp
         """
         self._check_fitted()
         P = check_probabilities(probabilities, len(scene), len(self.classes_))
+        return self._field_intensity(scene, P, viewpoint)
+
+    def _field_intensity(
+        self, scene: Scene, P: np.ndarray, viewpoint: Viewpoint | None = None
+    ) -> np.ndarray:
+        """:meth:`field_intensity` of probabilities already checked (rows sum to 1)."""
         view = scene.viewpoint if viewpoint is None else viewpoint
         expected = weighted_relations(
             Boxes.of(scene),
@@ -414,7 +420,7 @@ class SpatialKnowledge(BaseEstimator):  # type: ignore[misc]  # sklearn is untyp
         ndarray of shape (k, C)
         """
         P = check_probabilities(probabilities, len(scene), len(self._fitted_classes()))
-        return rerank_scores(P, self.field_intensity(scene, P, viewpoint), self.fi_floor)
+        return rerank_scores(P, self._field_intensity(scene, P, viewpoint), self.fi_floor)
 
     context_name: ClassVar[str] = "field_intensity"
     """What :meth:`context` gives, as ``pqsr rerank``'s document names it."""
@@ -437,7 +443,8 @@ class SpatialKnowledge(BaseEstimator):  # type: ignore[misc]  # sklearn is untyp
         ndarray of shape (k, C)
         """
         P = check_probabilities(probabilities, len(scene), len(self._fitted_classes()))
-        return normalise_scores(self.scores(scene, P, viewpoint), P)
+        scores = rerank_scores(P, self._field_intensity(scene, P, viewpoint), self.fi_floor)
+        return normalise_scores(scores, P)
 
     def _fitted_classes(self) -> tuple[str, ...]:
         self._check_fitted()

@@ -191,7 +191,7 @@ class PairGeometry:
         ``(t_p, 1)`` with the references' ``(s_axis_i, -s_p . s_axis_i)``.
         """
         axes = self.references.rotations  # axes[s, :, i] is the reference's axis i in the world
-        own = np.einsum("sj,sji->si", self.references.centres, axes)  # s_p . s_axis_i
+        own = (self.references.centres[:, :, None] * axes).sum(axis=1)  # s_p . s_axis_i
         k_t, k_s = len(self.targets.centres), len(self.references.centres)
         lifted = np.ones((k_t, 4), dtype=self.dtype)
         lifted[:, :3] = self.targets.centres

@@ -480,7 +480,10 @@ class _TiledSums:
         return not test(self.bounds[i], self.bounds[j], self.params, self.slack)
 
     def _sums(self, names: tuple[str, ...], out: np.ndarray) -> None:
-        scratch = (Scratch(), Scratch())  # a tile and the one across the diagonal
+        # a tile and the one across the diagonal; one tile alone is as quick in fresh arrays
+        scratch: tuple[Scratch | None, Scratch | None] = (None, None)
+        if len(self.groups) > 1:
+            scratch = (Scratch(), Scratch())
         transposes = [RELATIONS[n].transpose(self.params) for n in names]
         W = self.weights
         for i, rows in enumerate(self.groups):
@@ -517,7 +520,7 @@ class _TiledSums:
                         out[r, columns] += relation.compute(swapped) @ W[rows]
 
     def _swapped(
-        self, pairs: PairGeometry, rows: slice, columns: slice, scratch: Scratch
+        self, pairs: PairGeometry, rows: slice, columns: slice, scratch: Scratch | None
     ) -> PairGeometry:
         """The geometry of the tile across the diagonal: what is symmetric is taken over
         from ``pairs`` transposed instead of computed again."""
