@@ -37,6 +37,7 @@ uses the mean width ``(s_w + t_w) / 2``, which makes every mirror pair exact:
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Literal, cast
@@ -423,6 +424,19 @@ def weighted_relations(
     return out
 
 
+_SCRATCH = threading.local()
+
+
+def _thread_scratch() -> tuple[Scratch, Scratch]:
+    """This thread's scratch for a tile and the one across it, kept from call to call: a
+    scene of a few hundred objects has few tiles, and fresh pages for each call's would cost
+    it more than its arithmetic. It holds at most a few dozen arrays of :data:`TILE` squared
+    numbers (about 15 MB in float64)."""
+    if not hasattr(_SCRATCH, "pair"):
+        _SCRATCH.pair = (Scratch(), Scratch())
+    return cast("tuple[Scratch, Scratch]", _SCRATCH.pair)
+
+
 def spatial_order(centres: np.ndarray, group: int) -> np.ndarray:
     """An order of the objects in which each run of ``group`` lies close together.
 
@@ -483,7 +497,7 @@ class _TiledSums:
         # a tile and the one across the diagonal; one tile alone is as quick in fresh arrays
         scratch: tuple[Scratch | None, Scratch | None] = (None, None)
         if len(self.groups) > 1:
-            scratch = (Scratch(), Scratch())
+            scratch = _thread_scratch()
         transposes = [RELATIONS[n].transpose(self.params) for n in names]
         W = self.weights
         for i, rows in enumerate(self.groups):
