@@ -351,7 +351,8 @@ def test_a_relation_said_to_vanish_between_two_groups_is_zero_there(seed, shift,
     bounds = [Bounds.of(group, view, params) for group in (first, second)]
     values = compute_relations(first, view, params, references=second)
     for r, name in enumerate(RELATION_NAMES):
-        if RELATIONS[name].vanishes(bounds[0], bounds[1], params, 0.0):
+        vanishes = RELATIONS[name].vanishes
+        if vanishes is not None and vanishes(bounds[0], bounds[1], params, 0.0):
             assert np.all(values[r] == 0), name
 
 
