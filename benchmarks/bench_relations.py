@@ -34,55 +34,16 @@ ROOT = Path(__file__).resolve().parents[1]
 TIMER = r"""
 import json, sys, time
 import numpy as np
+sys.path.insert(0, sys.argv[4])  # benchmarks/ of this tree: tracked.common draws the scenes
 try:
-    from pqsr.core.scene import Scene, SceneObject, Viewpoint
     from pqsr.relations.knowledge import SpatialKnowledge
 except ImportError:  # the flat layout of earlier commits
-    from pqsr.scene import Scene, SceneObject, Viewpoint
     from pqsr.knowledge import SpatialKnowledge
-
-CLASSES = ("Keyboard", "Monitor", "Mouse", "Mug", "Phone", "Table")
-
-
-def scene(seed, k):
-    # tests/conftest.py's random_scene: k - 1 boxes on a 1.6 m x 0.8 m table, some stacked
-    rng = np.random.default_rng(seed)
-    objects = [SceneObject("table", "Table", [0.0, 0.0, 0.0], np.eye(3), [1.6, 0.8, 0.0])]
-    for i in range(k - 1):
-        extents = rng.uniform([0.03, 0.03, 0.01], [0.6, 0.4, 0.5])
-        yaw = rng.uniform(-np.pi, np.pi)
-        if i > 0 and rng.random() < 0.3:  # stack on an earlier object, maybe off-centre
-            base = objects[rng.integers(1, len(objects))]
-            xy = base.centre[:2] + rng.normal(0, 0.05, 2)
-            z = base.centre[2] + base.extents[2] / 2 + extents[2] / 2 + rng.uniform(-0.02, 0.1)
-        else:
-            xy = rng.uniform([-0.8, -0.4], [0.8, 0.4])
-            z = extents[2] / 2 + rng.uniform(-0.01, 0.05)
-        label = CLASSES[rng.integers(len(CLASSES))]
-        objects.append(SceneObject.from_yaw(f"o{i}", label, [*xy, z], yaw, extents))
-    position = [*rng.uniform(-2, 2, 2), rng.uniform(0.8, 1.8)]
-    direction = [*rng.normal(size=2), -rng.uniform(0, 1)]
-    return Scene(f"random{seed}", tuple(objects), Viewpoint(position, direction))
-
-
-def floor(seed, k):
-    # benchmarks/bench_scale.py's map: k boxes on a floor of 0.16 m^2 an object
-    rng = np.random.default_rng(seed)
-    side = np.sqrt(k) * 0.4
-    objects = []
-    for i in range(k):
-        extents = rng.uniform([0.05, 0.05, 0.02], [0.5, 0.3, 0.4])
-        x, y = rng.uniform(0, side, 2)
-        yaw = float(rng.uniform(-np.pi, np.pi))
-        label = CLASSES[i % len(CLASSES)]
-        objects.append(SceneObject.from_yaw(f"o{i}", label, [x, y, extents[2] / 2], yaw, extents))
-    viewer = Viewpoint([side / 2, -0.6, 1.3], [0.0, 1.0, -0.3])
-    return Scene(f"floor{seed}", tuple(objects), viewer)
-
+from tracked.common import CLASSES, floor_scene, table_scene
 
 size, repeats, layout = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
-knowledge = SpatialKnowledge(classes=CLASSES).fit([scene(s, 30) for s in range(4)])
-test = scene(size, size) if layout == "table" else floor(size, size)
+knowledge = SpatialKnowledge(classes=CLASSES).fit([table_scene(s, 30, CLASSES) for s in range(4)])
+test = table_scene(size, size, CLASSES) if layout == "table" else floor_scene(size, size)
 P = np.random.default_rng(size).dirichlet(np.ones(len(CLASSES)), size=size)
 knowledge.rerank(test, P)  # warm up
 times = []
@@ -98,7 +59,7 @@ def run(tree: Path, size: int, repeats: int, layout: str) -> list[float]:
     """Times of ``repeats`` re-rankings of a ``size``-object scene with ``tree``'s code."""
     environment = {"PYTHONPATH": str(tree / "src"), "OMP_NUM_THREADS": "1", "PATH": "/usr/bin"}
     done = subprocess.run(
-        [sys.executable, "-c", TIMER, str(size), str(repeats), layout],
+        [sys.executable, "-c", TIMER, str(size), str(repeats), layout, str(ROOT / "benchmarks")],
         capture_output=True,
         text=True,
         check=True,

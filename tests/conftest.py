@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 # pytest runs two tests at a time (-n auto on two cores): one thread each, as the project's
 # own workers run, or the two oversubscribe the cores. OpenMP (scikit-learn's boosted trees)
@@ -20,6 +21,9 @@ from hypothesis import settings
 from threadpoolctl import threadpool_limits
 
 from pqsr.core.scene import Scene, SceneObject, Viewpoint, default_viewpoint
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from tracked.common import table_scene
 
 threadpool_limits(limits=1)  # BLAS, loaded with numpy
 
@@ -73,24 +77,9 @@ def scene_of(*objects: SceneObject, viewpoint: Viewpoint | None = None) -> Scene
 
 
 def random_scene(seed: int, k: int, labels: tuple[str, ...] = ("A", "B", "C")) -> Scene:
-    """A random desk-like scene: boxes on a table, some stacked on others, random viewer."""
-    rng = np.random.default_rng(seed)
-    objects = [SceneObject("table", "Table", [0.0, 0.0, 0.0], np.eye(3), [1.6, 0.8, 0.0])]
-    for i in range(k - 1):
-        extents = rng.uniform([0.03, 0.03, 0.01], [0.6, 0.4, 0.5])
-        yaw = rng.uniform(-np.pi, np.pi)
-        if i > 0 and rng.random() < 0.3:  # stack on an earlier object, maybe off-centre
-            base = objects[rng.integers(1, len(objects))]
-            xy = base.centre[:2] + rng.normal(0, 0.05, 2)
-            z = base.centre[2] + base.extents[2] / 2 + extents[2] / 2 + rng.uniform(-0.02, 0.1)
-        else:
-            xy = rng.uniform([-0.8, -0.4], [0.8, 0.4])
-            z = extents[2] / 2 + rng.uniform(-0.01, 0.05)
-        label = labels[rng.integers(len(labels))]
-        objects.append(SceneObject.from_yaw(f"o{i}", label, [*xy, z], yaw, extents))
-    position = [*rng.uniform(-2, 2, 2), rng.uniform(0.8, 1.8)]
-    direction = [*rng.normal(size=2), -rng.uniform(0, 1)]
-    return Scene(f"random{seed}", tuple(objects), Viewpoint(position, direction))
+    """A random desk-like scene: boxes on a table, some stacked on others, random viewer (the
+    benchmarks' table scene, ``benchmarks/tracked/common.py``, one definition for both)."""
+    return table_scene(seed, k, labels)
 
 
 def rigid_motion(seed: int, full_3d: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .common import camera_frame
+
 FRAMES = 5
 
 
@@ -19,13 +21,10 @@ class DecodeBag:
 
     def setup_cache(self) -> str:
         from pqsr.io.bags import write_bag
-        from pqsr.sim.desks import dataset_scene
 
-        _, frame, _ = dataset_scene(0, 0)
-        points = (frame.points - frame.camera.position) @ frame.camera.rotation
-        folder = Path(tempfile.mkdtemp(prefix="pqsr-bench-"))
-        bag = folder / "frames"
-        write_bag(bag, [(points, frame.colours, 512, 424)] * FRAMES, ros=2)
+        points, colours = camera_frame()
+        bag = Path(tempfile.mkdtemp(prefix="pqsr-bench-")) / "frames"
+        write_bag(bag, [(points, colours, 512, 424)] * FRAMES, ros=2)
         return str(bag)
 
     def setup(self, bag: str) -> None:

@@ -7,14 +7,18 @@ from pathlib import Path
 
 import numpy as np
 
-from pqsr.core.scene import Scene, SceneObject, Viewpoint
+try:
+    from pqsr.core.scene import Scene, SceneObject, Viewpoint
+except ImportError:  # the flat layout before b3879fa (benchmarks/bench_relations.py times it)
+    from pqsr.scene import Scene, SceneObject, Viewpoint  # type: ignore[no-redef]
 
 CLASSES = ("Keyboard", "Monitor", "Mouse", "Mug", "Phone", "Table")
 
 
-def table_scene(seed: int, k: int, classes: tuple[str, ...] = CLASSES) -> Scene:
-    """tests/conftest.py's random_scene: k - 1 boxes on one 1.6 m x 0.8 m table, some stacked
-    (every pair near: nothing can be skipped)."""
+def table_scene(seed: int, k: int, labels: tuple[str, ...] = ("A", "B", "C")) -> Scene:
+    """A random desk-like scene: k - 1 boxes on one 1.6 m x 0.8 m table, some stacked on
+    others, a random viewer (every pair near: nothing can be skipped). The tests' random
+    scene (``tests/conftest.py``) too."""
     rng = np.random.default_rng(seed)
     objects = [SceneObject("table", "Table", [0.0, 0.0, 0.0], np.eye(3), [1.6, 0.8, 0.0])]
     for i in range(k - 1):
@@ -27,7 +31,7 @@ def table_scene(seed: int, k: int, classes: tuple[str, ...] = CLASSES) -> Scene:
         else:
             xy = rng.uniform([-0.8, -0.4], [0.8, 0.4])
             z = extents[2] / 2 + rng.uniform(-0.01, 0.05)
-        label = classes[rng.integers(len(classes))]
+        label = labels[rng.integers(len(labels))]
         objects.append(SceneObject.from_yaw(f"o{i}", label, [*xy, z], yaw, extents))
     position = [*rng.uniform(-2, 2, 2), rng.uniform(0.8, 1.8)]
     direction = [*rng.normal(size=2), -rng.uniform(0, 1)]
@@ -46,6 +50,15 @@ def floor_scene(seed: int, k: int) -> Scene:
         label = CLASSES[i % len(CLASSES)]
         objects.append(SceneObject.from_yaw(f"o{i}", label, [x, y, extents[2] / 2], yaw, extents))
     return Scene(f"floor{seed}", tuple(objects), Viewpoint([side / 2, -0.6, 1.3], [0, 1, -0.3]))
+
+
+def camera_frame() -> tuple[np.ndarray, np.ndarray]:
+    """A simulated Kinect V2 frame in its camera's optical frame, as a robot records it:
+    points (NaN kept) and colours, 424 rows of 512."""
+    from pqsr.sim.desks import dataset_scene
+
+    _, frame, _ = dataset_scene(0, 0)
+    return (frame.points - frame.camera.position) @ frame.camera.rotation, frame.colours
 
 
 def data_folder() -> Path | None:

@@ -25,9 +25,12 @@ class Rerank:
         if layout == "map" and objects < 10_000:
             raise NotImplementedError("the map layout is timed at 10,000 objects only")
         self.knowledge = SpatialKnowledge(classes=CLASSES).fit(
-            [table_scene(s, 30) for s in range(4)]
+            [table_scene(s, 30, CLASSES) for s in range(4)]
         )
-        self.scene = table_scene(objects, objects) if layout == "table" else floor_scene(0, objects)
+        if layout == "table":
+            self.scene = table_scene(objects, objects, CLASSES)
+        else:
+            self.scene = floor_scene(objects, objects)
         rng = np.random.default_rng(objects)
         self.P = rng.dirichlet(np.ones(len(CLASSES)), size=objects)
 

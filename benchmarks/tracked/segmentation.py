@@ -8,6 +8,8 @@ from pathlib import Path
 from pqsr.io.clouds import read_cloud, write_pcd_arrays
 from pqsr.segmentation.objects import segment_cloud
 
+from .common import camera_frame
+
 
 class SegmentFrame:
     """``segment_cloud`` of a simulated 512 x 424 frame (no up given), after reading."""
@@ -17,12 +19,9 @@ class SegmentFrame:
     timeout = 300
 
     def setup_cache(self) -> str:
-        from pqsr.sim.desks import dataset_scene
-
-        _, frame, _ = dataset_scene(0, 0)
-        points = (frame.points - frame.camera.position) @ frame.camera.rotation
+        points, colours = camera_frame()
         path = Path(tempfile.mkdtemp(prefix="pqsr-bench-")) / "camera.pcd"
-        write_pcd_arrays(path, points, frame.colours, 512, 424)
+        write_pcd_arrays(path, points, colours, 512, 424)
         return str(path)
 
     def setup(self, path: str) -> None:
