@@ -68,7 +68,7 @@ def normalise(
 
     Parameters
     ----------
-    v : ndarray of shape (k_t, k_s) or (m,)
+    v : ndarray of shape (k_t, k_s)
         Raw measure of the relation for each (target, reference) pair.
     holds : ndarray of bool, same shape, optional
         Where the relation's condition is met; everywhere by default.
@@ -159,13 +159,9 @@ class PairGeometry:
         self.scratch = scratch
         self.dtype = np.result_type(targets.centres, references.centres)
         self._boolean = np.dtype(bool)
-        self.shape = self.pair_shape()
+        self.shape = (len(targets.centres), len(references.centres))
         self._separations: dict[int, np.ndarray] = {}
         self._projective: dict[int, np.ndarray] = {}
-
-    def pair_shape(self) -> tuple[int, ...]:
-        """The shape of a pair array: (k_t, k_s)."""
-        return (len(self.targets.centres), len(self.references.centres))
 
     def array(self, name: str, boolean: bool = False) -> np.ndarray | None:
         """Where to write the pair array ``name``: the scratch's, or None for a fresh one."""

@@ -219,8 +219,9 @@ class Relation:
         R_beta (depends on the two boxes only: unchanged by any rigid motion of the world) or
         R_tau (judged from the viewer: unchanged when world and viewer move together).
     compute : callable
-        ``compute(pairs) -> ndarray``, degrees in [0, 1], of shape ``(k_t, k_s)`` for a
-        :class:`PairGeometry` and ``(m,)`` for a :class:`pqsr.relations.pairs.PairList`.
+        ``compute(pairs: PairGeometry) -> ndarray (k_t, k_s)``, degrees in [0, 1]; it may
+        return an array of ``pairs``' scratch (``pairs.array(name)``), valid until the next
+        tile.
     mirror : str or None
         The relation that holds with target and reference swapped (``rightOf`` for
         ``leftOf``): with the symmetric "pair" scale ``mirror(s, t) == self(t, s)`` exactly.
@@ -368,11 +369,14 @@ def weighted_relations(
 
     * a relation whose transpose is exact (:meth:`Relation.transpose`: ``near`` itself,
       ``rightOf`` of ``leftOf`` under the "pair" scale) is computed on the tiles above the
-      diagonal alone, each tile giving the sums of both its targets and its references;
-    * a relation with a reach (``above``, ``on``: only over the reference's face) is computed
-      on the pairs within it alone, found from the horizontal distances the tiles compute
-      for ``near`` anyway and gathered into a :class:`pqsr.relations.pairs.PairList`;
-    * every relation of a tile reads the same cached geometry (:class:`PairGeometry`).
+      diagonal alone, each tile giving the sums of both its targets and its references; the
+      others (``above``, ``on``) on the tile across the diagonal too, which takes the
+      symmetric intermediates (distances, ``near``) of this one transposed;
+    * in a scene of more than one tile the objects are ordered in patches of the floor
+      (:func:`spatial_order`) and a relation is skipped on a tile where its
+      :attr:`Relation.vanishes` test says it is 0 throughout;
+    * every relation of a tile reads the same cached geometry (:class:`PairGeometry`), written
+      into scratch arrays that the next tile reuses (:func:`_thread_scratch`).
 
     Parameters
     ----------
@@ -394,8 +398,9 @@ def weighted_relations(
 
     Notes
     -----
-    Memory is bounded by a tile's pairs and :data:`LIST_ELEMENTS`, whatever ``k``; time grows
-    with ``k * k_s``.
+    Memory is bounded by a tile's pairs (a few dozen arrays of ``TILE ** 2``), whatever ``k``;
+    time grows with ``k * k_s`` where the objects crowd together, more slowly where tiles
+    are skipped.
     """
     params = RelationParams() if params is None else params
     names = check_relation_names(relations)
