@@ -175,23 +175,21 @@ class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
         cached = getattr(self, "_packed_trees", None)
         if cached is not None and cached[0] is self.trees_:
             return cast("tuple[np.ndarray, ...]", cached[1])
-        sizes = np.array([len(t["feature"]) for t in self.trees_])
+        trees = self.trees_
+        sizes = np.array([len(t["feature"]) for t in trees])
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        shift = np.repeat(starts, sizes)  # each node's tree's first packed position
 
-        def joined(key: str, shift: bool = False) -> np.ndarray:
-            parts = [
-                t[key] + (start if shift else 0)
-                for t, start in zip(self.trees_, starts, strict=True)
-            ]
-            return np.concatenate(parts)
+        def joined(key: str) -> np.ndarray:
+            return np.concatenate([t[key] for t in trees])
 
-        columns = np.zeros((len(self.trees_), len(self.baseline_)))
-        columns[np.arange(len(self.trees_)), [int(t["column"]) for t in self.trees_]] = 1.0
+        columns = np.zeros((len(trees), len(self.baseline_)))
+        columns[np.arange(len(trees)), [int(t["column"]) for t in trees]] = 1.0
         packed = (
             joined("feature"),
             joined("threshold"),
-            joined("left", shift=True),
-            joined("right", shift=True),
+            joined("left") + shift,
+            joined("right") + shift,
             joined("value"),
             starts,
             columns,
