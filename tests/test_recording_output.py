@@ -13,13 +13,12 @@ from test_bags import _camera_frame, model_file  # noqa: F401  (the fixture)
 from typer.testing import CliRunner
 
 from pqsr.cli import app
-from pqsr.core.geometry import quaternion_matrix, yaw_rotation
+from pqsr.core.geometry import matrix_quaternion, quaternion_matrix, yaw_rotation
 from pqsr.io.bags import read_bag, write_bag
 from pqsr.io.recording_output import (
     DETECTIONS_TOPIC,
     MARKERS_TOPIC,
     VISION_MSGS,
-    _quaternion,
     box_in_sensor_frame,
     frame_messages,
     typestore_for,
@@ -59,8 +58,7 @@ def test_a_box_goes_back_to_the_sensor_frame_by_hand():
     for _ in range(50):
         w, x, y, z = rng.normal(size=4)
         R = quaternion_matrix((w, x, y, z))
-        qx, qy, qz, qw = _quaternion(R)
-        np.testing.assert_allclose(quaternion_matrix((qw, qx, qy, qz)), R, atol=1e-9)
+        np.testing.assert_allclose(quaternion_matrix(matrix_quaternion(R)), R, atol=1e-9)
 
 
 def _recorded(tmp_path, model, name):

@@ -50,8 +50,8 @@ def test_depth_noise_and_step_limit_by_hand():
     assert step_limit(1.0, 0.002) == pytest.approx(0.008 + 3 * np.sqrt(2) * 0.001884)
 
 
-def test_quaternion_matrix_undoes_the_simulators_quaternion():
-    from pqsr.sim.desks import _quaternion
+def test_quaternion_matrix_undoes_matrix_quaternion():
+    from pqsr.core.geometry import matrix_quaternion
 
     rng = np.random.default_rng(1)
     for _ in range(20):
@@ -59,7 +59,9 @@ def test_quaternion_matrix_undoes_the_simulators_quaternion():
         rotation = q * np.sign(np.diag(r))
         if np.linalg.det(rotation) < 0:
             rotation[:, 0] *= -1
-        np.testing.assert_allclose(quaternion_matrix(_quaternion(rotation)), rotation, atol=1e-9)
+        np.testing.assert_allclose(
+            quaternion_matrix(matrix_quaternion(rotation)), rotation, atol=1e-9
+        )
 
 
 def test_the_rectangle_is_the_hulls_whatever_the_prefilter_keeps():

@@ -110,6 +110,11 @@ def say(text: str) -> None:
     console.print(text, highlight=False, markup=False, soft_wrap=True)
 
 
+def say_wrote(*paths: Path | None) -> None:
+    """``wrote A and B``: every file a command wrote (None: an output not asked for)."""
+    say(f"wrote {' and '.join(str(p) for p in paths if p is not None)}")
+
+
 def outputs(paths: Sequence[Path | None], inputs: Sequence[Path | None]) -> None:
     """Check every input exists and every output can be written, before any work or any
     heavy import: a mistyped path is refused at once, not after seconds of loading numerical

@@ -26,6 +26,7 @@ from .common import (
     outputs,
     progress_bar,
     say,
+    say_wrote,
     tell,
     user_errors,
     warnings_printed,
@@ -154,7 +155,7 @@ def detect(
     found = None if where_class is None else recogniser.where(detection, where_class)
     write_detection(detection, json_out, png, found, html_out)
     detection_table(console, cloud.name, detection)
-    say(f"wrote {' and '.join(str(p) for p in (json_out, png, html_out) if p is not None)}")
+    say_wrote(json_out, png, html_out)
 
 
 def _detect_many(

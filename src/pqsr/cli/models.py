@@ -29,6 +29,7 @@ from .common import (
     one_scene,
     outputs,
     say,
+    say_wrote,
     scenes_of,
     user_errors,
     warnings_printed,
@@ -196,4 +197,4 @@ def where(
     document = write_search(searched, str(model), json_out, png)
     for number, peak in enumerate(document["peaks"], start=1):
         say(f"{number}. x {peak['x']:.2f} m, y {peak['y']:.2f} m: p {peak['p']:.4f}")
-    say(f"wrote {' and '.join(str(p) for p in (json_out, png) if p is not None)}")
+    say_wrote(json_out, png)

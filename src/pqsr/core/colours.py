@@ -20,6 +20,19 @@ SEGMENT_COLOURS = (
 UNKNOWN_GREY = "#999999"
 """An Unknown object's colour."""
 
+WRONG = "#d62728"
+"""An object labelled wrong (tab10's red, kept out of :data:`SEGMENT_COLOURS`)."""
+PUT_RIGHT = "#2ca02c"
+"""An object context put right."""
+UNCHANGED = "#222222"
+"""An object neither wrong nor put right."""
+
+
+def verdict_colour(wrong: bool, put_right: bool) -> str:
+    """How a picture or a 3-D view marks an object: :data:`WRONG`, :data:`PUT_RIGHT` or
+    :data:`UNCHANGED`."""
+    return WRONG if wrong else PUT_RIGHT if put_right else UNCHANGED
+
 
 def class_colour(name: str) -> tuple[float, float, float]:
     """A class's colour as RGB in [0, 1], the same in every frame and every run (one of

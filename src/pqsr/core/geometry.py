@@ -138,6 +138,35 @@ def minimum_area_rectangle(points_2d: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return centre, size, float(np.arctan2(np.sin(angle), np.cos(angle)))
 
 
+def matrix_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """The unit quaternion ``(w, x, y, z)`` of a rotation matrix, :func:`quaternion_matrix`'s
+    inverse (Shepperd's method: accurate at every angle, a half-turn too).
+
+    Examples
+    --------
+    >>> np.round(matrix_quaternion(quaternion_matrix((0.5, 0.5, 0.5, 0.5))), 6) + 0.0
+    array([0.5, 0.5, 0.5, 0.5])
+    """
+    m = np.asarray(rotation, dtype=float)
+    trace = float(np.trace(m))
+    if trace > 0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        return (
+            0.25 * s,
+            float((m[2, 1] - m[1, 2]) / s),
+            float((m[0, 2] - m[2, 0]) / s),
+            float((m[1, 0] - m[0, 1]) / s),
+        )
+    i = int(np.argmax(np.diag(m)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+    q = np.zeros(3)
+    q[i] = 0.25 * s
+    q[j] = (m[j, i] + m[i, j]) / s
+    q[k] = (m[k, i] + m[i, k]) / s
+    return float((m[k, j] - m[j, k]) / s), float(q[0]), float(q[1]), float(q[2])
+
+
 def quaternion_matrix(quaternion: tuple[float, float, float, float] | np.ndarray) -> np.ndarray:
     """The rotation matrix of a unit quaternion ``(w, x, y, z)``: shape (3, 3).
 

@@ -16,7 +16,7 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -275,6 +275,79 @@ def _one_line(error: BaseException) -> str:
     return text if len(text) <= 160 else text[:157] + "..."
 
 
+FLOAT32, INT32 = 7, 5
+"""``sensor_msgs/PointField`` datatype codes pqsr writes (rgb is declared FLOAT32, as ROS's
+drivers do, holding the packed word's bits)."""
+
+
+def open_writer(path: Path, kind: str, compression: str | None = None) -> tuple[Any, str]:
+    """A new rosbags writer of ``kind`` ``"ros1"`` (a ``.bag`` file), ``"ros2"`` (a bag folder,
+    SQLite 3) or ``"mcap"`` (a bag folder, MCAP), and how its messages are serialised
+    (``"ros1"`` or ``"cdr"``). ``compression``: ROS 1 ``"bz2"`` or ``"lz4"`` chunks; ROS 2 zstd
+    by ``"message"``, ``"file"`` or (MCAP) ``"storage"``."""
+    if kind == "ros1":
+        from rosbags.rosbag1 import Writer as Writer1
+
+        writer: Any = Writer1(path)
+        if compression is not None:
+            writer.set_compression(Writer1.CompressionFormat[compression.upper()])
+        return writer, "ros1"
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    plugin = StoragePlugin.MCAP if kind == "mcap" else StoragePlugin.SQLITE3
+    writer = Writer2(path, version=9, storage_plugin=plugin)
+    if compression is not None:
+        writer.set_compression(CompressionMode[compression.upper()], CompressionFormat.ZSTD)
+    return writer, "cdr"
+
+
+def serialise(store: Any, message: Any, msgtype: str, how: str) -> bytes:
+    """A message's bytes, ROS 1 or CDR (ROS 2) as :func:`open_writer` says."""
+    if how == "ros1":
+        return cast(bytes, store.serialize_ros1(message, msgtype))
+    return cast(bytes, store.serialize_cdr(message, msgtype))
+
+
+def pointcloud2(
+    store: Any,
+    header: Any,
+    columns: list[tuple[str, np.ndarray, int]],
+    width: int,
+    height: int,
+    big_endian: bool = False,
+) -> Any:
+    """A ``sensor_msgs/PointCloud2`` of named columns ``(name, values (n,) of 4-byte numbers,
+    PointField datatype)``, in this order, ``height`` rows of ``width`` points; dense when
+    every x, y, z is finite."""
+    order = ">" if big_endian else "<"
+    layout = np.dtype([(name, order + values.dtype.str[1:]) for name, values, _ in columns])
+    record = np.zeros(len(columns[0][1]), dtype=layout)
+    fields = []
+    PointField = store.types["sensor_msgs/msg/PointField"]
+    for k, (name, values, datatype) in enumerate(columns):  # 4 bytes a column
+        record[name] = values
+        fields.append(PointField(name=name, offset=4 * k, datatype=datatype, count=1))
+    xyz = [values for name, values, _ in columns if name in ("x", "y", "z")]
+    return store.types["sensor_msgs/msg/PointCloud2"](
+        header=header,
+        height=height,
+        width=width,
+        fields=fields,
+        is_bigendian=big_endian,
+        point_step=layout.itemsize,
+        row_step=layout.itemsize * width,
+        data=np.frombuffer(record.tobytes(), dtype=np.uint8),
+        is_dense=bool(all(np.all(np.isfinite(v)) for v in xyz)),
+    )
+
+
+def packed_rgb(colours: np.ndarray) -> np.ndarray:
+    """RGB (n, 3) as ROS packs it in one 32-bit word: ``r << 16 | g << 8 | b``, (n,) u4."""
+    c = np.asarray(colours).astype(np.uint32)
+    return ((c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]).astype(np.uint32)
+
+
 def write_bag(
     path: str | Path,
     frames: Iterator[tuple[np.ndarray, np.ndarray | None, int, int]] | list[Any],
@@ -306,62 +379,24 @@ def write_bag(
 
     path = Path(path)
     store = get_typestore(Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE)
-    PointCloud2 = store.types["sensor_msgs/msg/PointCloud2"]
-    PointField = store.types["sensor_msgs/msg/PointField"]
+    msgtype = "sensor_msgs/msg/PointCloud2"
     Header = store.types["std_msgs/msg/Header"]
     Time = store.types["builtin_interfaces/msg/Time"]
-    order = ">" if big_endian else "<"
-    if ros == 1:
-        from rosbags.rosbag1 import Writer as Writer1
-
-        writer: Any = Writer1(path)
-        if compression is not None:
-            writer.set_compression(Writer1.CompressionFormat[compression.upper()])
-    else:
-        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
-        from rosbags.rosbag2 import Writer as Writer2
-
-        plugin = StoragePlugin.MCAP if path.suffix == ".mcap" else StoragePlugin.SQLITE3
-        writer = Writer2(path, version=9, storage_plugin=plugin)
-        if compression is not None:
-            writer.set_compression(CompressionMode[compression.upper()], CompressionFormat.ZSTD)
+    kind = "ros1" if ros == 1 else "mcap" if path.suffix == ".mcap" else "ros2"
+    writer, how = open_writer(path, kind, compression)
     with writer:
-        connection = writer.add_connection(topic, PointCloud2.__msgtype__, typestore=store)
+        connection = writer.add_connection(topic, msgtype, typestore=store)
         for number, (points, colours, width, height) in enumerate(frames):
             points = np.asarray(points, dtype=np.float32)
-            fields = [
-                PointField(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate("xyz")
-            ]
-            columns = [(n, order + "f4") for n in "xyz"]
+            columns = [(n, points[:, i], FLOAT32) for i, n in enumerate("xyz")]
             if colours is not None:
-                fields.append(PointField(name="rgb", offset=12, datatype=7, count=1))
-                columns.append(("rgb", order + "u4"))
-            record = np.zeros(len(points), dtype=columns)
-            for i, n in enumerate("xyz"):
-                record[n] = points[:, i]
-            if colours is not None:
-                c = np.asarray(colours).astype(np.uint32)
-                record["rgb"] = (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]
+                columns.append(("rgb", packed_rgb(colours), FLOAT32))
             stamp: Any = Time(sec=1_700_000_000 + number // 10, nanosec=(number % 10) * 100_000_000)
             header = (
                 Header(seq=number, stamp=stamp, frame_id=frame_id)
                 if ros == 1
                 else Header(stamp=stamp, frame_id=frame_id)
             )
-            message = PointCloud2(
-                header=header,
-                height=height,
-                width=width,
-                fields=fields,
-                is_bigendian=big_endian,
-                point_step=record.dtype.itemsize,
-                row_step=record.dtype.itemsize * width,
-                data=np.frombuffer(record.tobytes(), dtype=np.uint8),
-                is_dense=bool(np.all(np.isfinite(points))),
-            )
-            raw = (
-                store.serialize_ros1(message, PointCloud2.__msgtype__)
-                if ros == 1
-                else store.serialize_cdr(message, PointCloud2.__msgtype__)
-            )
+            message = pointcloud2(store, header, columns, width, height, big_endian)
+            raw = serialise(store, message, msgtype, how)
             writer.write(connection, stamp.sec * 10**9 + stamp.nanosec, raw)

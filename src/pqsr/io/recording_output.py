@@ -34,6 +34,7 @@ import numpy as np
 
 from ..core.colours import UNKNOWN_GREY, class_colour, rgb
 from ..errors import DataFileError
+from .bags import FLOAT32, INT32, open_writer, packed_rgb, pointcloud2, serialise
 
 VISION_MSGS = {
     "vision_msgs/msg/ObjectHypothesis": "string class_id\nfloat64 score\n",
@@ -116,42 +117,18 @@ def _empty(store: Any, msgtype: str) -> Any:
     return store.types[msgtype](**{name: value(node) for name, node in fields})
 
 
-def _quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """``(x, y, z, w)`` of a rotation matrix (Shepperd's method; ROS's order)."""
-    m = rotation
-    trace = float(np.trace(m))
-    if trace > 0:
-        s = 2.0 * np.sqrt(trace + 1.0)
-        w, x, y, z = (
-            0.25 * s,
-            (m[2, 1] - m[1, 2]) / s,
-            (m[0, 2] - m[2, 0]) / s,
-            (m[1, 0] - m[0, 1]) / s,
-        )
-    else:
-        i = int(np.argmax(np.diag(m)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
-        q = np.zeros(3)
-        q[i] = 0.25 * s
-        q[j] = (m[j, i] + m[i, j]) / s
-        q[k] = (m[k, i] + m[i, k]) / s
-        w = (m[k, j] - m[j, k]) / s
-        x, y, z = q
-    return float(x), float(y), float(z), float(w)
-
-
 def box_in_sensor_frame(
     box: dict[str, Any], table_from_cloud: np.ndarray
 ) -> tuple[np.ndarray, tuple[float, float, float, float]]:
     """A JSON Lines box (centre and yaw in the table frame) as its centre (3,) and orientation
     quaternion ``(x, y, z, w)`` in the frame the cloud came in."""
-    from ..core.geometry import yaw_rotation
+    from ..core.geometry import matrix_quaternion, yaw_rotation
 
     T = np.asarray(table_from_cloud, dtype=float)
     rotation, translation = T[:3, :3], T[:3, 3]
     centre = rotation.T @ (np.asarray(box["centre"], dtype=float) - translation)
-    return centre, _quaternion(rotation.T @ yaw_rotation(float(box["yaw"])))
+    w, x, y, z = matrix_quaternion(rotation.T @ yaw_rotation(float(box["yaw"])))
+    return centre, (x, y, z, w)  # ROS orders a quaternion x, y, z, w
 
 
 def frame_messages(store: Any, row: dict[str, Any], stamp: int) -> tuple[Any, Any]:
@@ -255,17 +232,7 @@ def write_recording(
 
 
 def _write(store: Any, kind: str, path: Path, rows_file: Path, with_cloud: bool) -> int:
-    writer: Any
-    if kind == "ros1":
-        from rosbags.rosbag1 import Writer as Ros1Writer
-
-        writer, serialize = Ros1Writer(path), store.serialize_ros1
-    else:
-        from rosbags.rosbag2 import StoragePlugin, Writer
-
-        plugin = StoragePlugin.MCAP if kind == "mcap" else StoragePlugin.SQLITE3
-        writer = Writer(path, version=9, storage_plugin=plugin)
-        serialize = store.serialize_cdr
+    writer, how = open_writer(path, kind)
     count = 0
     with writer:
         detections = writer.add_connection(DETECTIONS_TOPIC, DETECTIONS, typestore=store)
@@ -275,11 +242,11 @@ def _write(store: Any, kind: str, path: Path, rows_file: Path, with_cloud: bool)
         for count, row in enumerate(rows_of(rows_file), start=1):
             stamp = _stamp(row, count)
             found, drawn = frame_messages(store, row, stamp)
-            writer.write(detections, stamp, serialize(found, DETECTIONS))
-            writer.write(markers, stamp, serialize(drawn, MARKERS))
+            writer.write(detections, stamp, serialise(store, found, DETECTIONS, how))
+            writer.write(markers, stamp, serialise(store, drawn, MARKERS, how))
             if clouds is not None and "point_segments" in row:
                 message = cloud_message(store, sources.cloud(row), row, found.header)
-                writer.write(clouds, stamp, serialize(message, CLOUD))
+                writer.write(clouds, stamp, serialise(store, message, CLOUD, how))
     return count
 
 
@@ -316,29 +283,16 @@ def cloud_message(store: Any, cloud: Any, row: dict[str, Any], header: Any) -> A
         raise DataFileError(
             cloud.source, f"holds {len(points)} points where the line says {len(segment)}"
         )
-    rgb = np.zeros((len(points), 3), dtype=np.uint32)
-    rgb[cloud.indices] = np.asarray(cloud.colours, dtype=np.uint32)
-    packed = (rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2]).astype(np.uint32)
-    layout = np.dtype(
-        [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgb", "<f4"), ("segment", "<i4")]
-    )
-    data = np.zeros(len(points), dtype=layout)
-    data["x"], data["y"], data["z"] = points[:, 0], points[:, 1], points[:, 2]
-    data["rgb"] = packed.view("<f4")
-    data["segment"] = segment
-    message = _empty(store, CLOUD)
-    message.header = header
+    colours = np.zeros((len(points), 3), dtype=np.uint8)  # black where none was recorded
+    if cloud.colours is not None:
+        colours[cloud.indices] = cloud.colours
     organised = cloud.width * cloud.height == len(points)
-    message.width, message.height = (cloud.width, cloud.height) if organised else (len(points), 1)
-    for name, offset, datatype in (("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("rgb", 12, 7),
-                                   ("segment", 16, 5)):  # fmt: skip
-        field = _empty(store, "sensor_msgs/msg/PointField")
-        field.name, field.offset, field.datatype, field.count = name, offset, datatype, 1
-        message.fields.append(field)
-    message.is_bigendian, message.point_step = False, layout.itemsize
-    message.row_step = layout.itemsize * message.width
-    message.data = np.frombuffer(data.tobytes(), dtype=np.uint8)
-    message.is_dense = False
+    width, height = (cloud.width, cloud.height) if organised else (len(points), 1)
+    points = np.asarray(points, dtype=np.float32)
+    columns = [(n, points[:, i], FLOAT32) for i, n in enumerate("xyz")]
+    columns += [("rgb", packed_rgb(colours), FLOAT32), ("segment", segment, INT32)]
+    message = pointcloud2(store, header, columns, width, height)
+    message.is_dense = False  # as the sensor's clouds are: a point may be missing (NaN)
     return message
 
 

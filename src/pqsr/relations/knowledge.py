@@ -420,6 +420,10 @@ class SpatialKnowledge(BaseEstimator):  # type: ignore[misc]  # sklearn is untyp
         ndarray of shape (k, C)
         """
         P = check_probabilities(probabilities, len(scene), len(self._fitted_classes()))
+        return self._scores(scene, P, viewpoint)
+
+    def _scores(self, scene: Scene, P: np.ndarray, viewpoint: Viewpoint | None) -> np.ndarray:
+        """:meth:`scores` of probabilities already checked."""
         return rerank_scores(P, self._field_intensity(scene, P, viewpoint), self.fi_floor)
 
     context_name: ClassVar[str] = "field_intensity"
@@ -443,8 +447,7 @@ class SpatialKnowledge(BaseEstimator):  # type: ignore[misc]  # sklearn is untyp
         ndarray of shape (k, C)
         """
         P = check_probabilities(probabilities, len(scene), len(self._fitted_classes()))
-        scores = rerank_scores(P, self._field_intensity(scene, P, viewpoint), self.fi_floor)
-        return normalise_scores(scores, P)
+        return normalise_scores(self._scores(scene, P, viewpoint), P)
 
     def _fitted_classes(self) -> tuple[str, ...]:
         self._check_fitted()

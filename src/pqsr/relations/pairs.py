@@ -169,16 +169,6 @@ class PairGeometry:
             return None
         return self.scratch(name, self.shape, self._boolean if boolean else self.dtype)
 
-    def pair(
-        self,
-        ufunc: np.ufunc,
-        target_values: np.ndarray,
-        reference_values: np.ndarray,
-        out: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """A pair term from a per-target and a per-reference term: ``ufunc.outer``."""
-        return ufunc.outer(target_values, reference_values, out=out)
-
     @cached_property
     def local(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Coordinates of each target centre in each reference's frame: three (k_t, k_s).
@@ -208,9 +198,9 @@ class PairGeometry:
     def horizontal_squared(self) -> np.ndarray:
         """Squared distance between the centres in the world's horizontal plane."""
         t, s = self.targets.centres, self.references.centres
-        squared = self.pair(np.subtract, t[:, 0], s[:, 0], out=self.array("horizontal"))
+        squared = np.subtract.outer(t[:, 0], s[:, 0], out=self.array("horizontal"))
         squared *= squared
-        dy = self.pair(np.subtract, t[:, 1], s[:, 1], out=self.array("dy"))
+        dy = np.subtract.outer(t[:, 1], s[:, 1], out=self.array("dy"))
         dy *= dy
         squared += dy
         return squared
@@ -219,7 +209,7 @@ class PairGeometry:
     def distance_squared(self) -> np.ndarray:
         """``|t_p - s_p|^2``, the horizontal part and the vertical one."""
         t, s = self.targets.centres, self.references.centres
-        dz = self.pair(np.subtract, t[:, 2], s[:, 2], out=self.array("distance"))
+        dz = np.subtract.outer(t[:, 2], s[:, 2], out=self.array("distance"))
         dz *= dz
         dz += self.horizontal_squared
         return dz
@@ -233,7 +223,7 @@ class PairGeometry:
             np.copyto(squared, self.distance_squared)
         area_t = self.targets.extents[:, 0] * self.targets.extents[:, 1]
         area_s = self.references.extents[:, 0] * self.references.extents[:, 1]
-        combined = self.pair(np.add, area_t, area_s, out=self.array("combined"))
+        combined = np.add.outer(area_t, area_s, out=self.array("combined"))
         if self.params.near_variant == "literal":
             combined **= 3  # v^2 = d^2 / (A^2 * A / 2)
             combined *= 0.5
@@ -290,7 +280,7 @@ class PairGeometry:
         width_s = self.references.extents[:, 0]
         if self.params.projective_scale == "reference":
             return cast("np.ndarray", width_s * self.params.xi)  # broadcasts over the targets
-        scale = self.pair(np.add, self.targets.extents[:, 0], width_s, out=self.array("scale"))
+        scale = np.add.outer(self.targets.extents[:, 0], width_s, out=self.array("scale"))
         scale *= self.params.xi / 2.0
         return scale
 
@@ -298,8 +288,7 @@ class PairGeometry:
         """``(c_o t_p) - (c_o s_p)`` along a viewer axis (0 forward, 1 left)."""
         if axis not in self._separations:
             direction = self.view[axis]
-            self._separations[axis] = self.pair(
-                np.subtract,
+            self._separations[axis] = np.subtract.outer(
                 self.targets.centres @ direction,
                 self.references.centres @ direction,
                 out=self.array(f"separation{axis}"),

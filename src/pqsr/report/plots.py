@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.colours import SEGMENT_COLOURS
+from ..core.colours import SEGMENT_COLOURS, verdict_colour
 from ..core.geometry import footprint_corners
 from ..core.scene import TABLE_CLASS, Scene
 from ..io.atomic import write_bytes_atomic
@@ -298,7 +298,7 @@ def plot_scene(scene_figure: SceneFigure, path: str | Path) -> Path:
     changed = scene_figure.changed or [False] * len(scene.objects)
 
     def colour_of(i: int) -> str:
-        return "red" if scene_figure.wrong[i] else ("tab:green" if changed[i] else "black")
+        return verdict_colour(bool(scene_figure.wrong[i]), bool(changed[i]))
 
     numbers = _marker_numbers([scene.objects[i].id for i in listed])
     centres = np.array([scene.objects[i].centre[:2] for i in listed]).reshape(-1, 2)

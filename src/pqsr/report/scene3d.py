@@ -16,7 +16,7 @@ import json
 
 import numpy as np
 
-from ..core.colours import SEGMENT_COLOURS
+from ..core.colours import SEGMENT_COLOURS, verdict_colour
 from ..core.geometry import footprint_corners
 from ..core.scene import TABLE_CLASS
 from .plots import SceneFigure
@@ -106,7 +106,7 @@ def scene_3d_html(figure: SceneFigure, element_id: str) -> str:
         ring = corners2d[i]
         corners = [[*p, bottom] for p in ring.tolist()] + [[*p, top] for p in ring.tolist()]
         table = obj.label == TABLE_CLASS
-        colour = "#d62728" if figure.wrong[i] else "#2ca02c" if changed[i] else "#222222"
+        colour = verdict_colour(bool(figure.wrong[i]), bool(changed[i]))
         text = (figure.details[i] if figure.details else figure.captions[i]) or obj.id
         boxes.append(
             {"corners": np.round(corners, 3).tolist(), "colour": "#888888" if table else colour,

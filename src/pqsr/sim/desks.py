@@ -40,7 +40,7 @@ from typing import cast
 
 import numpy as np
 
-from ..core.geometry import footprint_corners, yaw_rotation
+from ..core.geometry import footprint_corners, matrix_quaternion, yaw_rotation
 from ..core.memory import disk_at_hand, refuse_beyond
 from ..core.scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, plane_patch
 
@@ -663,17 +663,6 @@ def simulate_scene(seed: int, owner: Owner, scene_id: str) -> tuple[Desk, Scan, 
     return desk, frame, annotation_scene(desk, frame, scene_id)
 
 
-def _quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of a rotation matrix."""
-    w = np.sqrt(max(1e-12, 1 + np.trace(rotation))) / 2
-    return (
-        float(w),
-        float((rotation[2, 1] - rotation[1, 2]) / (4 * w)),
-        float((rotation[0, 2] - rotation[2, 0]) / (4 * w)),
-        float((rotation[1, 0] - rotation[0, 1]) / (4 * w)),
-    )
-
-
 def dataset_scene(seed: int, number: int, scenes_per_owner: int = 2) -> tuple[Desk, Scan, Scene]:
     """Scene ``number`` of the data set :func:`generate_dataset` writes for ``seed``.
 
@@ -741,7 +730,7 @@ def generate_dataset(
             frame.colours,
             WIDTH,
             HEIGHT,
-            (*camera.position, *_quaternion(camera.rotation)),
+            (*camera.position, *matrix_quaternion(camera.rotation)),
         )
         write_text_atomic(out / f"{scene_id}.xml", kth_xml(annotation, f"{scene_id}.pcd"))
         write_text_atomic(
