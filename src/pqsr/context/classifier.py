@@ -237,7 +237,7 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
         check_is_fitted(self, "coef_")
         X = validate_data(self, X, reset=False, dtype=float)
         logits = self._standardise(X) @ self.coef_.T + self.intercept_
-        return logits[:, 1] - logits[:, 0] if len(self.classes_) == 2 else logits
+        return np.asarray(logits[:, 1] - logits[:, 0] if len(self.classes_) == 2 else logits)
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
         """The context distribution ``Q``: ndarray of shape (n, L), rows sum to 1."""

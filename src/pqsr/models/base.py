@@ -493,7 +493,7 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         unary = tau * normalised_log(P)
 
         def local(labels: np.ndarray) -> np.ndarray:
-            return beta * self.context_log_ratio(scene, np.eye(n)[labels])
+            return np.asarray(beta * self.context_log_ratio(scene, np.eye(n)[labels]))
 
         labels, _ = label_scene_local(unary, local, self.joint, int(getattr(self, "seed", 0)))
         return labels, softmax(unary + local(labels))

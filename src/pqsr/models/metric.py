@@ -430,7 +430,7 @@ class MetricModel(SceneModel):
         """The joint score's pairwise term (:func:`pqsr.context.joint.symmetric`), weighted and
         averaged over the neighbours."""
         k = len(scene)
-        return symmetric(self.pair_scores(scene)) * (weight / max(k - 1, 1))
+        return np.asarray(symmetric(self.pair_scores(scene)) * (weight / max(k - 1, 1)))
 
     def _mean_field(self, scene: Scene, P: np.ndarray, weight: float) -> np.ndarray:
         """Each object's pair terms, its neighbours weighed by ``P``: (k, C)."""

@@ -377,4 +377,4 @@ def footprint_reach(references: Boxes, params: RelationParams) -> np.ndarray:
     squared = half[:, 0] ** 2 + half[:, 1] ** 2
     tilted = np.asarray(references.rotations)[:, 2, 2] != 1.0
     squared = np.where(tilted, squared + (half[:, 2] + params.lam) ** 2, squared)
-    return np.sqrt(squared)
+    return np.asarray(np.sqrt(squared))

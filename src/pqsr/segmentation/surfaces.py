@@ -55,7 +55,7 @@ def expected_depth_noise(distance: np.ndarray) -> np.ndarray:
     ``distance`` (metres): the axial noise model of Nguyen, Izadi and Lovell (2012) for the
     Kinect, ``0.0012 + 0.0019 (d - 0.4)^2``; it grows with the square of the range."""
     distance = np.asarray(distance, dtype=float)
-    return 0.0012 + 0.0019 * (distance - 0.4) ** 2
+    return np.asarray(0.0012 + 0.0019 * (distance - 0.4) ** 2)
 
 
 def step_limit(distance: np.ndarray, angle: float) -> np.ndarray:

@@ -165,7 +165,7 @@ class Owner:
         own = dict(self.belongings).get(name)
         if own is None:  # an owner made by hand: any object of the class
             return _drawn(*SIZES[name], rng)
-        return np.maximum(np.asarray(own) * (1 + rng.normal(0, WITHIN_OWNER, 3)), 0.005)
+        return np.asarray(np.maximum(np.asarray(own) * (1 + rng.normal(0, WITHIN_OWNER, 3)), 0.005))
 
 
 @dataclass(frozen=True)
@@ -238,7 +238,7 @@ def _drawn(
     """Extents drawn around ``median`` with ``spread``, the long side kept the longer."""
     e = np.maximum(np.asarray(median) + rng.normal(0, spread), 0.005)
     e[:2] = np.sort(e[:2])[::-1]
-    return e
+    return np.asarray(e)
 
 
 def _local(centre: Vector, yaw: float, offset: Vector) -> tuple[float, float, float]:
@@ -560,7 +560,7 @@ def _across_the_edge(grid: np.ndarray) -> np.ndarray:
 
 def simulated_depth_noise(depth: np.ndarray) -> np.ndarray:
     """Standard deviation (m) of the depth noise at a depth (m): ``0.0015 + 0.0025 (z - 0.5)^2``."""
-    return 0.0015 + 0.0025 * (np.asarray(depth) - 0.5) ** 2
+    return np.asarray(0.0015 + 0.0025 * (np.asarray(depth) - 0.5) ** 2)
 
 
 @dataclass(frozen=True, eq=False)
