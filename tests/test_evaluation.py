@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import warnings
 
 import jsonschema
 import numpy as np
@@ -248,6 +249,16 @@ def test_plots_are_written_and_non_empty(tmp_path):
     ]
     for path in paths:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
+
+
+def test_a_class_without_objects_draws_an_empty_column_without_warnings(tmp_path):
+    # With many classes, a class may have no objects among those scored: its column of the
+    # mean-score table is NaN, and the picture leaves it blank rather than warn.
+    table = np.array([[0.9, np.nan, 0.2], [0.1, np.nan, 0.8], [0.0, np.nan, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        path = plot_tables([table, table], ["A", "B", "C"], tmp_path / "t.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_field_grid_follows_the_learned_relation():

@@ -157,7 +157,9 @@ def plot_tables(
     )
     for ax, table, title in zip(axes[0], tables, titles, strict=True):
         table = np.asarray(table, dtype=float)
-        peak = np.nanmax(table, axis=0, keepdims=True)
+        # A class with no objects among those scored has a column of NaN (no mean).
+        finite = np.where(np.isnan(table), -np.inf, table)
+        peak = np.max(finite, axis=0, keepdims=True) if table.size else finite
         scaled = np.divide(table, peak, out=np.zeros_like(table), where=peak > 0)
         image = ax.imshow(np.nan_to_num(scaled), cmap="Blues", vmin=0, vmax=1)
         small = np.nanmax(np.abs(table)) < 0.01 if np.isfinite(table).any() else False
