@@ -15,6 +15,7 @@ from pqsr.cli import app
 from pqsr.io.clouds import read_cloud
 from pqsr.report.evaluation_report import evaluation_schema
 from pqsr.sim.desks import (
+    GRAZING,
     Camera,
     Desk,
     Owner,
@@ -63,8 +64,22 @@ def _bare_desk() -> Desk:
     return Desk(length=1.6, width=0.8, table_height=0.72)
 
 
+def test_depth_noise_is_fankhauser_s_kinect_v2_model():
+    # sigma_z = 1.5 - 0.5 z + 0.3 z^2 + 0.1 z^1.5 theta^2 / (pi/2 - theta)^2 mm, by hand:
+    assert simulated_depth_noise(1.0) == pytest.approx(1.3e-3)
+    assert simulated_depth_noise(2.0) == pytest.approx(1.7e-3)
+    # 60 degrees: theta^2 / (pi/2 - theta)^2 = (pi/3)^2 / (pi/6)^2 = 4
+    assert simulated_depth_noise(1.0, np.pi / 3) == pytest.approx(1.7e-3)
+    assert simulated_depth_noise(4.0, np.pi / 3) == pytest.approx(1e-3 * (1.5 - 2 + 4.8 + 3.2))
+    # 45 degrees: the ratio is 1; broadcast over depths
+    got = simulated_depth_noise(np.array([[1.0], [2.0]]), np.array([0.0, np.pi / 4]))
+    expected = 1e-3 * np.array([[1.3, 1.4], [1.7, 1.7 + 0.1 * 2**1.5]])
+    np.testing.assert_allclose(got, expected)
+    grazing = np.arccos(GRAZING)
+    assert simulated_depth_noise(1.0, grazing) > 5 * simulated_depth_noise(1.0, np.pi / 4)
+
+
 def test_depth_noise_has_the_documented_spread():
-    assert simulated_depth_noise(1.0) == pytest.approx(0.0015 + 0.0025 * 0.25)
     desk = _bare_desk()
     camera = Camera(
         np.array([0.8, -0.6, 0.7]), np.column_stack([[1.0, 0, 0], [0, -0.6, -0.8], [0, 0.8, -0.6]])
@@ -77,9 +92,23 @@ def test_depth_noise_has_the_documented_spread():
     points, directions = frame.points[on_table], rays[on_table]
     distance = np.linalg.norm(points - camera.position, axis=1)
     depth = distance * (directions @ camera.rotation[:, 2])
-    standardised = points[:, 2] / (simulated_depth_noise(depth) * np.abs(directions[:, 2]))
+    incidence = np.arccos(np.abs(directions[:, 2]))  # the table's normal is +z
+    spread = simulated_depth_noise(depth, incidence) * np.abs(directions[:, 2])
+    standardised = points[:, 2] / spread
     assert len(standardised) > 10000
     assert np.std(standardised) == pytest.approx(1.0, rel=0.1)
+
+
+def test_objects_at_the_desk_s_ends_are_cut_by_the_image_border():
+    # The camera frames the desk's middle: an object at an end keeps its pixels inside the
+    # frame and loses the rest, as a real one does (scene 1 of seed 0: a monitor, a mug and
+    # a lamp run off the image).
+    desk, frame, _ = dataset_scene(0, 1)
+    grid = frame.object_of.reshape(424, 512)
+    border = np.concatenate([grid[0], grid[-1], grid[:, 0], grid[:, -1]])
+    cut = sorted({desk.objects[i][0] for i in border[border >= 0]})
+    assert cut == ["Lamp", "Monitor", "Mug"]
+    assert all(np.sum(grid == i) > 500 for i in set(border[border >= 0].tolist()))
 
 
 def test_occluded_objects_get_no_points():

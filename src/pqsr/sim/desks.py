@@ -19,15 +19,18 @@ corner, z = 0 on the top, +x to the seated user's right, +y away from the user; 
 The sensor (:func:`scan`): 512 x 424 pixels, 70.6 x 60 degrees field of view, depth range
 0.5-4.5 m, at a person's or robot's eye height 1.0-1.6 m above the floor in front of the desk,
 looking down at it. Every pixel's ray is cast against every primitive (occlusion is real);
-depth noise along the ray has standard deviation ``0.0015 + 0.0025 (z - 0.5)^2`` metres at
-depth z (2 mm at 1 m, 7 mm at 2 m: the quadratic growth Nguyen, Izadi and Lovell fitted for
-the first Kinect, "Modeling Kinect Sensor Noise for Improved 3D Reconstruction and Tracking",
-3DIMPVT 2012; it errs on the noisy side of a Kinect V2 at desk range). Returns are missing
-(NaN) where the surface is seen at more than 80 degrees from its normal, at random (1 %), for
-most rays through a glass (:data:`GLASS_RETURNS`), and for half of the pixels at depth edges (a
-neighbour 3 cm nearer or farther); the other half are *flying pixels*, as a time-of-flight
-camera's pixel that sees both sides of an edge returns a depth between the two. Each point has
-its surface's colour, shaded by the angle.
+depth noise along the ray follows the axial noise model Fankhauser et al. measured for the
+Kinect V2 indoors ("Kinect v2 for Mobile Robot Navigation: Evaluation and Modeling", ICAR
+2015): standard deviation ``1.5 - 0.5 z + 0.3 z^2 + 0.1 z^1.5 theta^2 / (pi/2 - theta)^2``
+millimetres at depth z (metres) on a surface seen at ``theta`` from its normal: 1.3 mm at 1 m
+and 1.7 mm at 2 m face on, 1.7 mm and 2.8 mm at 60 degrees, 7.7 mm and 19.8 mm at 80 degrees
+(:func:`simulated_depth_noise`). The field of view frames the desk's middle, so objects at its
+ends are often cut by the image border, and objects behind others lose what those hide.
+Returns are missing (NaN) where the surface is seen at more than 80 degrees from its normal,
+at random (1 %), for most rays through a glass (:data:`GLASS_RETURNS`), and for half of the
+pixels at depth edges (a neighbour 3 cm nearer or farther); the other half are *flying
+pixels*, as a time-of-flight camera's pixel that sees both sides of an edge returns a depth
+between the two. Each point has its surface's colour, shaded by the angle.
 """
 
 from __future__ import annotations
@@ -44,9 +47,10 @@ from ..core.geometry import footprint_corners, matrix_quaternion, yaw_rotation
 from ..core.memory import disk_at_hand, refuse_beyond
 from ..core.scene import TABLE_CLASS, Scene, SceneObject, Viewpoint, plane_patch
 
-SIMULATOR_VERSION = 2
+SIMULATOR_VERSION = 3
 """Changes whenever the same seed makes other scenes (2: owners' own objects, real size
-spreads, glasses, flying pixels), so that a demo folder of another version is made again."""
+spreads, glasses, flying pixels; 3: the Kinect V2's own depth noise, growing with the angle of
+incidence), so that a demo folder of another version is made again."""
 WIDTH, HEIGHT = 512, 424
 FOV_X, FOV_Y = np.deg2rad(70.6), np.deg2rad(60.0)
 MIN_RANGE, MAX_RANGE = 0.5, 4.5
@@ -558,9 +562,33 @@ def _across_the_edge(grid: np.ndarray) -> np.ndarray:
     return best
 
 
-def simulated_depth_noise(depth: np.ndarray) -> np.ndarray:
-    """Standard deviation (m) of the depth noise at a depth (m): ``0.0015 + 0.0025 (z - 0.5)^2``."""
-    return np.asarray(0.0015 + 0.0025 * (np.asarray(depth) - 0.5) ** 2)
+def simulated_depth_noise(
+    depth: np.ndarray | float, incidence: np.ndarray | float = 0.0
+) -> np.ndarray:
+    """Standard deviation of a Kinect V2's depth noise along the ray (Fankhauser et al., 2015).
+
+    ``sigma_z = 1.5 - 0.5 z + 0.3 z^2 + 0.1 z^(3/2) theta^2 / (pi/2 - theta)^2`` mm, the axial
+    model they fitted indoors; the first three terms grow with the distance as the returned
+    light weakens, the last with how obliquely the surface is seen.
+
+    Parameters
+    ----------
+    depth : ndarray or float
+        Depth ``z`` along the camera's axis, metres; any shape.
+    incidence : ndarray or float
+        Angle ``theta`` (radians, ``[0, pi/2)``) between the ray and the surface's normal;
+        broadcast against ``depth``. The scan drops returns beyond :data:`GRAZING` (80
+        degrees), where the term is 64 times its value at 45 degrees.
+
+    Returns
+    -------
+    ndarray
+        Standard deviation in metres, the broadcast shape.
+    """
+    z = np.asarray(depth, dtype=float)
+    theta = np.asarray(incidence, dtype=float)
+    oblique = theta**2 / (np.pi / 2 - theta) ** 2
+    return np.asarray(1e-3 * (1.5 - 0.5 * z + 0.3 * z**2 + 0.1 * z**1.5 * oblique))
 
 
 @dataclass(frozen=True, eq=False)
@@ -599,8 +627,9 @@ def scan(desk: Desk, camera: Camera, rng: np.random.Generator) -> Scan:
             mixed > 0, distance * (1 + mixed * (np.nan_to_num(across) / depth - 1)), distance
         )
     depth = distance * (directions @ camera.rotation[:, 2])
+    incidence = np.arccos(np.clip(cosine, GRAZING, 1.0))
     noisy = distance + rng.normal(0.0, 1.0, len(distance)) * simulated_depth_noise(
-        np.where(valid, depth, 1.0)
+        np.where(valid, depth, 1.0), incidence
     )
     points = camera.position + directions * np.where(valid, noisy, np.nan)[:, None]
     palette = np.array([p.colour for p in everything], dtype=float)
