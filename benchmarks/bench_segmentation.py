@@ -12,11 +12,19 @@ parts has IoU >= 0.5 with it, a whole object (``label // 10``) when one of its s
 up direction of the labelled table points (the best it can be told). ``--set`` changes a
 parameter, to see how the figures hold around the defaults. Figures are per category, as the
 data set groups its clouds: boxes 0-16, stacked boxes 17-24, occluded 25-32, cylinders 33-44.
+
+With the optional ``open3d`` extra installed (``pip install -e ".[open3d]"``), the same
+clouds are also segmented by Open3D's usual pipeline, timed and scored the same way in the
+same run, and the ratio of the times printed: RANSAC plane (1 cm, 1000 iterations), the points
+1 cm to 1.2 m above it on the camera's side, 1 cm voxels, DBSCAN (eps 2 cm, 10 voxels), each
+point labelled by its voxel's cluster, clusters under 100 points dropped. ``--no-open3d``
+leaves it out.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from dataclasses import replace
@@ -43,6 +51,35 @@ def table_up(points: np.ndarray, labels: np.ndarray) -> tuple[float, float, floa
     if normal @ (-centre) < 0:
         normal = -normal
     return tuple(float(v) for v in normal)  # type: ignore[return-value]
+
+
+def open3d_segments(points: np.ndarray, seed: int = 0) -> tuple[list[np.ndarray], np.ndarray]:
+    """Open3D's plane-and-clusters pipeline (see the module docstring) on finite camera-frame
+    points: the segments (rows of ``points``) and the plane ``(a, b, c, d)``."""
+    import open3d as o3d  # optional: the open3d extra
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    o3d.utility.random.seed(seed)
+    model, _ = cloud.segment_plane(distance_threshold=0.01, ransac_n=3, num_iterations=1000)
+    plane = np.asarray(model, dtype=float)
+    if plane[3] < 0:  # the normal towards the camera, at the frame's origin
+        plane = -plane
+    height = points @ plane[:3] + plane[3]
+    above = np.flatnonzero((height > 0.01) & (height < 1.2))
+    if len(above) == 0:
+        return [], plane
+    cells = np.floor(points[above] / 0.01).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, voxel, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    centres = np.stack(
+        [np.bincount(voxel, points[above, c], len(counts)) / counts for c in range(3)], axis=1
+    )
+    voxels = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(centres))
+    labels = np.asarray(voxels.cluster_dbscan(eps=0.02, min_points=10))[voxel]
+    segments = [above[labels == k] for k in range(int(labels.max()) + 1)]
+    return [s for s in segments if len(s) >= 100], plane
 
 
 def parse_value(name: str, value: str):
@@ -77,9 +114,16 @@ def main() -> None:
         help="another value of a SegmentationParams field (angles in degrees; none, true, "
         "false), e.g. --set concave_angle=30 or --set grid=false; repeatable",
     )
+    parser.add_argument("--no-open3d", action="store_true", help="leave Open3D out")
     args = parser.parse_args()
     if not MOSD.is_dir():
         sys.exit(f"skipped: {MOSD} is absent (see shared/data/README.md)")
+    os.environ["OMP_NUM_THREADS"] = "1"  # Open3D's DBSCAN on one core too
+    try:
+        import open3d  # noqa: F401
+    except ImportError:
+        args.no_open3d = True
+        print("Open3D is not installed (pip install -e '.[open3d]'): pqsr alone")
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1)  # one core, as the figures are quoted
@@ -92,7 +136,7 @@ def main() -> None:
         name: parse_value(name, value) for name, value in (s.split("=", 1) for s in args.set)
     }
     low, high = (int(v) for v in args.clouds.split("-"))
-    rows = []
+    rows, o3d_rows = [], []
     for number in range(low, high + 1):
         path = MOSD / f"learn{number}.pcd"
         cloud = read_cloud(path)
@@ -121,9 +165,39 @@ def main() -> None:
         rows.append(
             (number, score_segmentation(labels, surfaces, points, plane), seconds, "", whole)
         )
+        if not args.no_open3d:
+            began = time.perf_counter()
+            segments, o3d_plane = open3d_segments(cloud.points)
+            o3d_seconds = time.perf_counter() - began
+            found_by = [cloud.indices[s] for s in segments]
+            o3d_rows.append(
+                (
+                    number,
+                    score_segmentation(labels, found_by, points, o3d_plane),
+                    o3d_seconds,
+                    "",
+                    score_segmentation(whole_objects(labels), found_by, points, o3d_plane),
+                )
+            )
+    print_table("pqsr", rows)
+    if o3d_rows:
+        print_table("Open3D", o3d_rows)
+        ours = np.median([r[2] for r in rows])
+        theirs = np.median([r[2] for r in o3d_rows])
+        print(
+            f"median time a cloud, one core: pqsr {ours:.3f} s, Open3D {theirs:.3f} s, "
+            f"ratio {ours / theirs:.2f}"
+        )
+    for number, score, _, error, _ in rows:
+        if score is None:
+            print(f"learn{number}: {error}")
+
+
+def print_table(who: str, rows: list) -> None:
+    """Parts and whole objects found per category, as the module docstring says."""
     print(
-        "labelled parts (each label of 20 or more) against pqsr's parts, and whole objects "
-        "(label // 10) against its segments"
+        f"{who}: labelled parts (each label of 20 or more) against its parts, and whole "
+        "objects (label // 10) against its segments"
     )
     print(
         f"{'category':>10} {'clouds':>6} {'tables':>6} {'parts':>6} {'found':>6} "
@@ -151,9 +225,6 @@ def main() -> None:
             f"{100 * np.median(plane) if plane else float('nan'):>8.2f} "
             f"{np.median([r[2] for r in chosen]):>8.3f}"
         )
-    for number, score, _, error, _ in rows:
-        if score is None:
-            print(f"learn{number}: {error}")
 
 
 if __name__ == "__main__":

@@ -228,3 +228,25 @@ def test_objects_of_parts_by_hand():
     assert len(set(_objects_of_parts(part, i, j, concave, 0.25, red, 40.0))) == 3
     # Not folded (a rim, or no fold): one object whatever the sizes.
     assert len(set(_objects_of_parts(part, i, j, np.zeros(22, bool), 0.25))) == 1
+
+
+def test_preemptive_scoring_keeps_the_plane_most_points_lie_on():
+    from pqsr.segmentation.plane import PREVIEW_KEPT, _best_hypothesis, _inlier_counts
+
+    rng = np.random.default_rng(4)
+    on_plane = np.column_stack([rng.uniform(-1, 1, (2000, 2)), rng.normal(0, 0.002, 2000)])
+    clutter = rng.uniform(-1, 1, (2000, 3))
+    sample = np.vstack([on_plane, clutter])[rng.permutation(4000)]
+    normals = rng.normal(size=(300, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offsets = rng.uniform(-0.5, 0.5, 300)
+    normals[137], offsets[137] = [0.0, 0.0, 1.0], 0.0  # the table
+    counts = _inlier_counts(sample, normals, offsets, 0.01)
+    assert counts[137] == counts.max() and counts[137] > 1900
+    assert _best_hypothesis(sample, normals, offsets, 0.01) == 137
+    # Few hypotheses are all scored on the whole sample.
+    few = slice(130, 130 + PREVIEW_KEPT)
+    assert _best_hypothesis(sample, normals[few], offsets[few], 0.01) == 7
+    # The counts are the points within the threshold, by hand for one plane.
+    expected = np.sum(np.abs(sample @ normals[5] + offsets[5]) < 0.01)
+    assert counts[5] == expected

@@ -71,7 +71,7 @@ def _outside_octagon(points_2d: np.ndarray) -> np.ndarray:
     Akl-Toussaint heuristic; exact, and it leaves a few hundred of a plane's 10^5 points)."""
     if len(points_2d) < 64:
         return points_2d
-    x, y = points_2d[:, 0], points_2d[:, 1]
+    x, y = np.ascontiguousarray(points_2d.T)  # strided columns make every pass slower
     extremes = [
         np.argmin(x),
         np.argmin(x + y),

@@ -296,7 +296,11 @@ def segment_cloud(
     transform, size = table_frame(cloud.points, plane)
     points_table = cloud.points @ transform[:3, :3].T + transform[:3, 3]
     # The noise, so the least height, grows with the distance from the sensor.
-    distance = np.linalg.norm(cloud.points - sensor, axis=1) if known else None
+    if known:
+        offset = cloud.points - sensor
+        distance: np.ndarray | None = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+    else:
+        distance = None
     if grid:
         labels, parts = grid_objects(cloud, points_table, size, params, sensor, distance)
     else:
@@ -337,13 +341,31 @@ def grid_objects(
     """
     from .surfaces import grid_segments
 
-    inside = over_table(points_table, table_size, params, distance)
-    mask = np.zeros(cloud.n_input, dtype=bool)
-    mask[cloud.indices[inside]] = True
-    image = cloud.file_points().reshape(cloud.height, cloud.width, 3)
-    parts, objects = grid_segments(
+    inside = np.flatnonzero(over_table(points_table, table_size, params, distance))
+    objects = np.full(len(cloud), -1, dtype=np.int64)
+    parts = objects.copy()
+    if len(inside) == 0:
+        return objects, parts
+    # Only the crop of the image around the points over the table, as grid_segments would
+    # crop it (the mask's bounding box and the windows' reach), is made: the rest of the
+    # image is never looked at.
+    rows, columns = np.divmod(cloud.indices[inside], cloud.width)
+    pad = params.normal_radius + params.fold_step + 1
+    r0, c0 = max(int(rows.min()) - pad, 0), max(int(columns.min()) - pad, 0)
+    r1 = min(int(rows.max()) + pad + 1, cloud.height)
+    c1 = min(int(columns.max()) + pad + 1, cloud.width)
+    rows, columns = rows - r0, columns - c0
+    mask = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+    mask[rows, columns] = True
+    image = np.full((r1 - r0, c1 - c0, 3), np.nan)
+    image[rows, columns] = cloud.points[inside]
+    colours = None
+    if cloud.colours is not None:
+        colours = np.zeros((r1 - r0, c1 - c0, 3), dtype=np.uint8)
+        colours[rows, columns] = cloud.colours[inside]
+    crop_parts, crop_objects = grid_segments(
         image,
-        mask.reshape(cloud.height, cloud.width),
+        mask,
         sensor,
         radius=params.normal_radius,
         step=params.fold_step,
@@ -351,21 +373,12 @@ def grid_objects(
         sharp_angle=params.sharp_angle,
         min_patch=params.min_patch,
         attach_fraction=params.attach_fraction,
-        colours=None if cloud.colours is None else _image_colours(cloud),
+        colours=colours,
         colour_tolerance=params.attach_colour,
     )
-    return (
-        _by_size(objects.ravel()[cloud.indices], params.min_points),
-        _by_size(parts.ravel()[cloud.indices], params.min_points),
-    )
-
-
-def _image_colours(cloud: PointCloud) -> np.ndarray:
-    """The cloud's colours as its image, shape (height, width, 3); black where no point."""
-    image = np.zeros((cloud.n_input, 3), dtype=np.uint8)
-    if cloud.colours is not None:
-        image[cloud.indices] = cloud.colours
-    return image.reshape(cloud.height, cloud.width, 3)
+    objects[inside] = crop_objects[rows, columns]
+    parts[inside] = crop_parts[rows, columns]
+    return _by_size(objects, params.min_points), _by_size(parts, params.min_points)
 
 
 def _by_size(segments: np.ndarray, min_points: int) -> np.ndarray:

@@ -127,7 +127,7 @@ class Plane:
 def _fit_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
     """Least-squares plane: the scatter matrix's least eigenvector (as an SVD of the points
     would give, in a fraction of its time)."""
-    centroid = points.mean(axis=0)
+    centroid = np.ones(len(points)) @ points / len(points)  # a BLAS sum: axis-0 means crawl
     centred = points - centroid
     normal = np.linalg.eigh(centred.T @ centred)[1][:, 0]
     return normal, float(-normal @ centroid)
@@ -166,8 +166,7 @@ def _ransac_plane(
         return None
     normals, anchors = normals[level], triples[usable][level][:, 0]
     offsets = -np.einsum("ij,ij->i", normals, anchors)
-    counts = (np.abs(sample @ normals.T + offsets) < params.plane_threshold).sum(axis=0)
-    best = int(np.argmax(counts))
+    best = _best_hypothesis(sample, normals, offsets, params.plane_threshold)
     normal, offset = normals[best], offsets[best]
     for _ in range(2):  # refine by least squares on the inliers of the whole cloud
         inliers = np.flatnonzero(np.abs(points @ normal + offset) < params.plane_threshold)
@@ -187,6 +186,37 @@ def _ransac_plane(
     return Plane(normal, offset, _largest_patch(points, normal, inliers, params.tolerance))
 
 
+PREVIEW_POINTS = 400
+"""Sample points on which every RANSAC hypothesis is first scored (:func:`_best_hypothesis`)."""
+PREVIEW_KEPT = 24
+"""Hypotheses of the preview's best scores that are then scored on the whole sample."""
+
+
+def _inlier_counts(
+    points: np.ndarray, normals: np.ndarray, offsets: np.ndarray, threshold: float
+) -> np.ndarray:
+    """Points within ``threshold`` of each plane: shape (m,) for ``m`` planes."""
+    distances = normals @ points.T  # (m, n): each plane's row contiguous for its count
+    distances += offsets[:, None]
+    return cast("np.ndarray", np.count_nonzero(np.abs(distances) < threshold, axis=1))
+
+
+def _best_hypothesis(
+    sample: np.ndarray, normals: np.ndarray, offsets: np.ndarray, threshold: float
+) -> int:
+    """The hypothesis with most inliers in ``sample``, scored preemptively (Nistér's
+    preemptive RANSAC): every hypothesis on the sample's first :data:`PREVIEW_POINTS` points
+    (the sample is a random draw, so they are one too), then the :data:`PREVIEW_KEPT` best of
+    those on the whole sample. A plane holding a fifth of the points is seen on 80 of the
+    400, where a wrong one is not; the cost is a tenth of scoring all on the sample."""
+    if len(normals) <= PREVIEW_KEPT or len(sample) <= PREVIEW_POINTS:
+        return int(np.argmax(_inlier_counts(sample, normals, offsets, threshold)))
+    preview = _inlier_counts(sample[:PREVIEW_POINTS], normals, offsets, threshold)
+    kept = np.sort(np.argsort(-preview, kind="stable")[:PREVIEW_KEPT])
+    counts = _inlier_counts(sample, normals[kept], offsets[kept], threshold)
+    return int(kept[int(np.argmax(counts))])
+
+
 def _largest_patch(
     points: np.ndarray, normal: np.ndarray, inliers: np.ndarray, cell: float
 ) -> np.ndarray:
@@ -197,17 +227,22 @@ def _largest_patch(
     if len(inliers) == 0:
         return inliers
     e1, e2 = _plane_axes(normal)
-    flat = np.column_stack([points[inliers] @ e1, points[inliers] @ e2])
-    cells = np.floor((flat - flat.min(axis=0)) / cell).astype(np.int64)
-    shape = cells.max(axis=0) + 1
-    if np.prod(shape) > 50_000_000:  # absurdly spread: skip the patch test
+    on_plane = points[inliers]
+    # Cell coordinates along each axis, one contiguous vector each (reductions along the
+    # first axis of an (n, 2) array are many times slower); non-negative, so truncation floors.
+    u, v = on_plane @ e1, on_plane @ e2
+    cu = ((u - u.min()) / cell).astype(np.int64)
+    cv = ((v - v.min()) / cell).astype(np.int64)
+    shape = (int(cu.max()) + 1, int(cv.max()) + 1)
+    if shape[0] * shape[1] > 50_000_000:  # absurdly spread: skip the patch test
         return inliers
-    grid = np.zeros(shape, dtype=bool)
-    grid[cells[:, 0], cells[:, 1]] = True
-    patches, count = ndimage.label(grid, structure=np.ones((3, 3)))
+    linear = cu * shape[1] + cv
+    grid = np.zeros(shape[0] * shape[1], dtype=bool)
+    grid[linear] = True
+    patches, count = ndimage.label(grid.reshape(shape), structure=np.ones((3, 3)))
     if count <= 1:
         return inliers
-    patch_of = patches[cells[:, 0], cells[:, 1]]
+    patch_of = patches.ravel()[linear]
     largest = np.bincount(patch_of)[1:].argmax() + 1
     return cast("np.ndarray", inliers[patch_of == largest])
 
@@ -292,9 +327,9 @@ def _plane_axes(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _plane_rectangle(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray, float]:
-    e1, e2 = _plane_axes(plane.normal)
-    on_plane = points[plane.inliers]
-    return minimum_area_rectangle(np.column_stack([on_plane @ e1, on_plane @ e2]))
+    axes = np.stack(_plane_axes(plane.normal))  # (2, 3)
+    # (2, n) rows, so the hull's passes over each coordinate are contiguous.
+    return minimum_area_rectangle((axes @ points[plane.inliers].T).T)
 
 
 def table_frame(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray]:

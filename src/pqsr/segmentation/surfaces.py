@@ -105,9 +105,22 @@ def least_eigenvectors(matrices: np.ndarray) -> np.ndarray:
         Unit vectors (sign arbitrary); NaN for a matrix whose least eigenvalue is not single
         (all three equal, as in a zero matrix).
     """
-    a = matrices
-    a00, a11, a22 = a[:, 0, 0], a[:, 1, 1], a[:, 2, 2]
-    a01, a02, a12 = a[:, 0, 1], a[:, 0, 2], a[:, 1, 2]
+    a = np.asarray(matrices, dtype=float)
+    entries = (a[:, 0, 0], a[:, 1, 1], a[:, 2, 2], a[:, 0, 1], a[:, 0, 2], a[:, 1, 2])
+    return symmetric_least_eigenvectors(*(np.ascontiguousarray(e) for e in entries)).T
+
+
+def symmetric_least_eigenvectors(
+    a00: np.ndarray,
+    a11: np.ndarray,
+    a22: np.ndarray,
+    a01: np.ndarray,
+    a02: np.ndarray,
+    a12: np.ndarray,
+) -> np.ndarray:
+    """:func:`least_eigenvectors` of matrices given by their six distinct entries, each of
+    shape (n,); returns shape (3, n), one component a row (each a contiguous vector, which
+    keeps every step a fast pass)."""
     q = (a00 + a11 + a22) / 3.0
     p1 = a01**2 + a02**2 + a12**2
     b00, b11, b22 = a00 - q, a11 - q, a22 - q
@@ -126,14 +139,10 @@ def least_eigenvectors(matrices: np.ndarray) -> np.ndarray:
         c01 = np.stack([a01 * a12 - a02 * d1, a02 * a01 - d0 * a12, d0 * d1 - a01 * a01])
         c02 = np.stack([a01 * d2 - a02 * a12, a02 * a02 - d0 * d2, d0 * a12 - a01 * a02])
         c12 = np.stack([d1 * d2 - a12 * a12, a12 * a02 - a01 * d2, a01 * a12 - d1 * a02])
-        candidates = np.stack([c01, c02, c12])  # (3 products, 3 components, n)
-        lengths = np.sqrt(np.einsum("pcn,pcn->pn", candidates, candidates))
+        lengths = np.stack([np.sqrt(np.einsum("cn,cn->n", c, c)) for c in (c01, c02, c12)])
         best = np.argmax(lengths, axis=0)
-        columns = np.arange(len(a))
-        return cast(
-            "np.ndarray",
-            (candidates[best, :, columns] / lengths[best, columns][:, None]).reshape(-1, 3),
-        )
+        chosen = np.where(best == 0, c01, np.where(best == 1, c02, c12))
+        return cast("np.ndarray", chosen / np.choose(best, lengths))
 
 
 def grid_normals(
@@ -157,34 +166,47 @@ def grid_normals(
     ndarray of shape (h, w, 3)
         Unit normals, NaN off the mask and where a window holds fewer than three pixels.
     """
+    return np.moveaxis(_normals_by_channel(points, mask, sensor, radius), 0, -1)
+
+
+def _normals_by_channel(
+    points: np.ndarray, mask: np.ndarray, sensor: np.ndarray, radius: int
+) -> np.ndarray:
+    """:func:`grid_normals` as three (h, w) images, shape (3, h, w): each window's moments are
+    box filters of ten images (the count, the coordinates and their six products) in one
+    call, gathered at the mask once."""
     size = 2 * radius + 1
-    weight = mask.astype(float)
-    centre = points[mask].mean(axis=0) if mask.any() else np.zeros(3)
-    local = np.where(mask[..., None], points - centre, 0.0)  # centred: sums stay accurate
-
-    def box(values: np.ndarray) -> np.ndarray:
-        return cast("np.ndarray", ndimage.uniform_filter(values, size, mode="constant"))
-
-    count = box(weight)[mask]
+    out = np.full((3, *mask.shape), np.nan)
+    chosen = points[mask]
+    n = len(chosen)
+    if n == 0:
+        return out
+    centred = chosen - np.ones(n) @ chosen / n  # centred: the sums stay accurate
+    products = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+    channels = np.zeros((10, *mask.shape))
+    channels[0][mask] = 1.0
+    for c in range(3):
+        channels[1 + c][mask] = centred[:, c]
+    for k, (i, j) in enumerate(products):
+        channels[4 + k][mask] = centred[:, i] * centred[:, j]
+    means = ndimage.uniform_filter(channels, (1, size, size), mode="constant")[:, mask]
+    count = means[0]
     usable = count * size * size >= 2.5  # at least three pixels in the window
-    mean = np.stack([box(local[..., i])[mask] for i in range(3)], axis=-1) / count[:, None]
-    covariance = np.empty((len(count), 3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            moment = box(local[..., i] * local[..., j])[mask] / count
-            covariance[:, i, j] = covariance[:, j, i] = moment - mean[:, i] * mean[:, j]
-    normals = least_eigenvectors(covariance)
-    towards = sensor - points[mask]
-    normals *= np.where(np.einsum("ij,ij->i", normals, towards) < 0, -1.0, 1.0)[:, None]
-    normals[~usable] = np.nan
-    out = np.full(points.shape, np.nan)
-    out[mask] = normals
+    centre = means[1:4] / count
+    moment = means[4:] / count
+    covariance = [moment[k] - centre[i] * centre[j] for k, (i, j) in enumerate(products)]
+    c00, c01, c02, c11, c12, c22 = covariance
+    normals = symmetric_least_eigenvectors(c00, c11, c22, c01, c02, c12)
+    towards = sensor[:, None] - chosen.T
+    normals *= np.where(np.einsum("cn,cn->n", normals, towards) < 0, -1.0, 1.0)
+    normals[:, ~usable] = np.nan
+    out[:, mask] = normals
     return out
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Dot products along the last axis of two (h, w, 3) arrays."""
-    return cast("np.ndarray", a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2])
+    """Dot products along the first axis of two (3, h, w) arrays: shape (h, w)."""
+    return cast("np.ndarray", a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
 
 
 def fold_pixels(
@@ -214,36 +236,58 @@ def fold_pixels(
     concave, sharp : ndarray of bool, shape (h, w)
         Pixels on an inward fold, and on a sharp turn (a rim) that is not one.
     """
+    return _folds_by_channel(
+        np.moveaxis(points, -1, 0),
+        np.moveaxis(normals, -1, 0),
+        limit,
+        step,
+        concave_angle,
+        sharp_angle,
+    )
+
+
+def _shifted(h: int, w: int, rows: int, cols: int, reach: int) -> tuple[tuple[slice, slice], ...]:
+    """Views of an (h, w) image: the pixels ``reach`` before (a) and after (b) one another
+    along the offset ``(rows, cols)`` of :data:`NEIGHBOURS`, and the pixels midway."""
+    ra, rb = slice(0, h - reach * rows), slice(reach * rows, h)
+    if cols >= 0:
+        ca, cb = slice(0, w - reach * cols), slice(reach * cols, w)
+    else:
+        ca, cb = slice(reach, w), slice(0, w - reach)
+    half = reach // 2
+    middle = (
+        slice(half * rows, h - half * rows),
+        slice(half * abs(cols), w - half * abs(cols)) if cols else slice(0, w),
+    )
+    return (ra, ca), (rb, cb), middle
+
+
+def _folds_by_channel(
+    points: np.ndarray,
+    normals: np.ndarray,
+    limit: np.ndarray,
+    step: int,
+    concave_angle: float,
+    sharp_angle: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`fold_pixels` of points and normals given as (3, h, w) images."""
     cos_concave, cos_sharp = np.cos(concave_angle), np.cos(sharp_angle)
-    h, w = points.shape[:2]
+    h, w = points.shape[1:]
     fold = np.zeros((h, w), dtype=bool)
     sharp_turn = np.zeros((h, w), dtype=bool)
     if h <= 2 * step or w <= 2 * step:
         return fold, sharp_turn
-    reach = 2 * step
     with np.errstate(invalid="ignore", divide="ignore"):
         for rows, cols in NEIGHBOURS:
-            # views of the pixels `step` before (a) and after (b) each centre pixel
-            ra, rb = slice(0, h - reach * rows), slice(reach * rows, h)
-            if cols >= 0:
-                ca, cb = slice(0, w - reach * cols), slice(reach * cols, w)
-            else:
-                ca, cb = slice(reach, w), slice(0, w - reach)
-            x_a, x_b, n_a, n_b = points[ra, ca], points[rb, cb], normals[ra, ca], normals[rb, cb]
+            (ra, ca), (rb, cb), centres = _shifted(h, w, rows, cols, 2 * step)
+            x_a, x_b = points[:, ra, ca], points[:, rb, cb]
+            n_a, n_b = normals[:, ra, ca], normals[:, rb, cb]
             across = x_a - x_b
             distance = np.sqrt(_dot(across, across))
             cosine = _dot(n_a, n_b)
-            convexity = _dot(n_a - n_b, across) / distance
-            centre = limit[
-                step * rows : h - step * rows,
-                slice(step * abs(cols), w - step * abs(cols)) if cols else slice(0, w),
-            ]
-            same_surface = distance < 2 * step * centre
-            concave = (convexity < -0.02) & (cosine < cos_concave)
-            centres = (
-                slice(step * rows, h - step * rows),
-                slice(step * abs(cols), w - step * abs(cols)) if cols else slice(0, w),
-            )
+            same_surface = distance < 2 * step * limit[centres]
+            # (n_a - n_b) . (x_a - x_b) / |x_a - x_b| < -0.02: the normals meet inwards
+            concave = (_dot(n_a - n_b, across) < -0.02 * distance) & (cosine < cos_concave)
             fold[centres] |= same_surface & concave
             sharp_turn[centres] |= same_surface & (cosine < cos_sharp)
     return fold, sharp_turn & ~fold
@@ -324,30 +368,32 @@ def grid_segments(
     c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, w)
     crop_mask = mask[r0:r1, c0:c1]
     crop = np.where(crop_mask[..., None], points[r0:r1, c0:c1], np.nan)
-    normals = grid_normals(crop, crop_mask, sensor, radius)
-    distance = np.linalg.norm(crop - sensor, axis=2)
+    channels = np.ascontiguousarray(np.moveaxis(crop, -1, 0))  # (3, h, w): contiguous images
+    normals = _normals_by_channel(crop, crop_mask, sensor, radius)
+    offset = channels - np.asarray(sensor, dtype=float)[:, None, None]
+    distance = np.sqrt(_dot(offset, offset))
     limit = step_limit(distance, pixel_angle(crop, sensor))
-    concave, sharp = fold_pixels(crop, normals, limit, step, concave_angle, sharp_angle)
+    concave, sharp = _folds_by_channel(channels, normals, limit, step, concave_angle, sharp_angle)
     fold = (concave | sharp) & crop_mask
 
+    # Neighbouring pixels closer than the step limit, found on the image: each offset of the
+    # 8-neighbourhood once, as views of a pixel (a) and its neighbour (b).
     node = np.full(crop_mask.shape, -1, dtype=np.int64)
     node[crop_mask] = np.arange(int(crop_mask.sum()))
     first, second = [], []
     ch, cw = crop_mask.shape
-    for dr, dc in NEIGHBOURS:  # views of each pixel (a) and its neighbour (b)
-        ca, cb = (slice(0, cw - dc), slice(dc, cw)) if dc >= 0 else (slice(1, cw), slice(0, cw - 1))
-        a, b = node[: ch - dr, ca], node[dr:, cb]
-        both = (a >= 0) & (b >= 0)
-        first.append(a[both])
-        second.append(b[both])
+    squared_limit = limit * limit
+    with np.errstate(invalid="ignore"):
+        for dr, dc in NEIGHBOURS:
+            (ra, ca), (rb, cb), _ = _shifted(ch, cw, dr, dc, 1)
+            gap = channels[:, ra, ca] - channels[:, rb, cb]  # NaN where either has no point
+            near = _dot(gap, gap) < squared_limit[ra, ca]
+            first.append(node[ra, ca][near])
+            second.append(node[rb, cb][near])
     i, j = np.concatenate(first), np.concatenate(second)
-    flat = crop[crop_mask]
-    gap = flat[i] - flat[j]
-    near = np.einsum("ij,ij->i", gap, gap) < limit[crop_mask][i] ** 2
-    i, j = i[near], j[near]
     off_fold = ~fold[crop_mask]
     joined = off_fold[i] & off_fold[j]
-    n = len(flat)
+    n = len(off_fold)
     graph = coo_matrix((np.ones(int(joined.sum())), (i[joined], j[joined])), shape=(n, n))
     _, patch = connected_components(graph, directed=False)
     size = np.bincount(patch[off_fold], minlength=patch.max() + 1)
