@@ -593,12 +593,17 @@ def simulated_depth_noise(
 
 @dataclass(frozen=True, eq=False)
 class Scan:
-    """An organised simulated frame: (424 * 512, 3) points with NaN, colours, hit objects."""
+    """An organised simulated frame: (424 * 512, 3) points with NaN, colours, hit objects.
+
+    ``object_of`` is each pixel's annotated object (-1: none or no return); ``surface_of``
+    the solid it returned from: an index into the desk's primitives followed by the table
+    top, the floor and the wall (-1: no return)."""
 
     points: np.ndarray
     colours: np.ndarray
     object_of: np.ndarray
     camera: Camera
+    surface_of: np.ndarray | None = None
 
 
 def scan(desk: Desk, camera: Camera, rng: np.random.Generator) -> Scan:
@@ -638,7 +643,7 @@ def scan(desk: Desk, camera: Camera, rng: np.random.Generator) -> Scan:
     colours = np.clip(np.where(valid[:, None], colours, 0), 0, 255).astype(np.uint8)
     owners = np.array([p.owner for p in objects] + [-1] * (len(everything) - len(objects)))
     object_of = np.where(valid & (which >= 0), owners[np.maximum(which, 0)], -1)
-    return Scan(points, colours, object_of, camera)
+    return Scan(points, colours, object_of, camera, np.where(valid, which, -1))
 
 
 def annotation_scene(
