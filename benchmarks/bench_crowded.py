@@ -2,7 +2,8 @@
 objects of mixed shapes, touching, stacked and hiding one another, labelled as the Object
 Segmentation Database's clouds are, and scored as ``bench_segmentation.py`` scores those.
 
-Run: python benchmarks/bench_crowded.py [--tables N] [--first SEED]
+Run: python benchmarks/bench_crowded.py [--tables N] [--first SEED] [--why]
+[--set NAME=VALUE ...]
 
 A labelled part (each label of 20 or more) of at least 100 points is found when one of
 pqsr's parts has IoU >= 0.5 with it, a whole object (``label // 10``) when one of its
@@ -20,6 +21,7 @@ import os
 import sys
 import time
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +35,13 @@ def main() -> None:
     parser.add_argument("--first", type=int, default=0, help="seed of the first table")
     parser.add_argument("--no-open3d", action="store_true")
     parser.add_argument("--why", action="store_true", help="say why each missed object was")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="another value of a SegmentationParams field, as bench_segmentation.py takes it",
+    )
     args = parser.parse_args()
     os.environ["OMP_NUM_THREADS"] = "1"
     try:
@@ -42,14 +51,16 @@ def main() -> None:
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1)
-    from bench_segmentation import open3d_segments
+    from bench_segmentation import open3d_segments, parse_value
 
     from pqsr.io.clouds import PointCloud
     from pqsr.segmentation.objects import segment_cloud
-    from pqsr.segmentation.plane import SegmentationError
+    from pqsr.segmentation.plane import SegmentationError, SegmentationParams
     from pqsr.segmentation.scoring import score_segmentation, whole_objects
     from pqsr.sim.crowded import HEIGHT, KINDS, WIDTH, crowded_table
 
+    changes = {n: parse_value(n, v) for n, v in (s.split("=", 1) for s in args.set)}
+    params = replace(SegmentationParams(), **changes)
     who = ["pqsr"] + ([] if args.no_open3d else ["Open3D"])
     found = {w: {k: [0, 0, 0, 0] for k in (*dict.fromkeys(KINDS), "all")} for w in who}
     seconds: dict[str, list[float]] = {w: [] for w in who}
@@ -70,7 +81,7 @@ def main() -> None:
             began = time.perf_counter()
             if name == "pqsr":
                 try:
-                    s = segment_cloud(cloud, seed=0)
+                    s = segment_cloud(cloud, params, seed=0)
                 except SegmentationError as error:
                     print(f"table {seed}: {error}")
                     continue

@@ -47,7 +47,7 @@ class SegmentationParams:
     fold_step: int = 5
     concave_angle: float = np.deg2rad(40.0)
     sharp_angle: float = np.deg2rad(120.0)
-    min_patch: int = 100
+    min_patch: int = 50
     attach_fraction: float = 0.25
     attach_colour: float | None = 40.0
 

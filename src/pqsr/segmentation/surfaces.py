@@ -328,7 +328,7 @@ def grid_segments(
     step: int = 5,
     concave_angle: float = np.deg2rad(40.0),
     sharp_angle: float = np.deg2rad(120.0),
-    min_patch: int = 100,
+    min_patch: int = 50,
     regrow: int = 20,
     attach_fraction: float = 0.25,
     colours: np.ndarray | None = None,

@@ -1,6 +1,6 @@
 """Crowded tabletops to check a segmentation on: 10-20 objects of mixed shapes, touching,
 stacked and hiding one another, seen as the labelled Kinect clouds of the Object
-Segmentation Database are (a camera about a metre away, tilted 35-45 degrees down), with
+Segmentation Database are (a camera a metre or so away, tilted 35-45 degrees down), with
 per-point labels in that database's convention.
 
 The labelled learn clouds hold boxes, stacked boxes, occluded objects and cylinders, a few at
@@ -266,11 +266,13 @@ def crowded_table(seed: int, n_objects: int | None = None) -> CrowdedFrame:
 
 
 def _camera(rng: np.random.Generator) -> Camera:
-    """A camera 0.8-1.1 m from the table's middle, looking down at 35-45 degrees, from the
-    front with up to 20 degrees to either side, as the database's clouds were taken."""
+    """A camera 1.0-1.3 m from the table's middle, looking down at 35-45 degrees, from the
+    front with up to 20 degrees to either side, as the database's clouds were taken (a
+    little farther than their Kinect, so that the tall objects in front stay beyond the
+    Kinect V2's 0.5 m)."""
     tilt = np.deg2rad(rng.uniform(35.0, 45.0))
     side = np.deg2rad(rng.uniform(-20.0, 20.0))
-    distance = rng.uniform(0.8, 1.1)
+    distance = rng.uniform(1.0, 1.3)
     target = np.array([0.6, 0.4, 0.05])
     back = np.array([np.sin(side), -np.cos(side)]) * distance * np.cos(tilt)
     position = np.array([target[0] + back[0], target[1] + back[1], distance * np.sin(tilt)])
