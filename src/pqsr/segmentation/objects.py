@@ -6,8 +6,8 @@ Steps (:func:`segment_cloud`), with documented defaults:
    of the cloud, facing the sensor, at any camera tilt; the nearest to the frame's rough up
    (:func:`rough_up`) among the well-supported ones; the side the objects stand on when the
    sensor is not known. A given ``up`` is a hint: planes within ``max_tilt`` of it count.
-1. Support plane (:func:`find_support_plane`): seeded RANSAC (hypotheses scored on
-   ``ransac_sample`` points of a ``PLANE_SAMPLE``-point sample) for planes whose normal is
+1. Support plane (:func:`find_support_plane`): seeded RANSAC (hypotheses scored, preemptively,
+   on ``ransac_sample`` points of a ``PLANE_SAMPLE``-point sample) for planes whose normal is
    within ``max_tilt`` (15 degrees) of up, inlier distance ``plane_threshold`` (1 cm),
    refined by least squares and cut to the plane's largest connected patch (cells of
    ``tolerance``), so a strip of wall at table height is not part of it. It is repeated on

@@ -208,7 +208,7 @@ def _best_hypothesis(
     preemptive RANSAC): every hypothesis on the sample's first :data:`PREVIEW_POINTS` points
     (the sample is a random draw, so they are one too), then the :data:`PREVIEW_KEPT` best of
     those on the whole sample. A plane holding a fifth of the points is seen on 80 of the
-    400, where a wrong one is not; the cost is a tenth of scoring all on the sample."""
+    400, where a wrong one is not; the cost is about a fifth of scoring all on the sample."""
     if len(normals) <= PREVIEW_KEPT or len(sample) <= PREVIEW_POINTS:
         return int(np.argmax(_inlier_counts(sample, normals, offsets, threshold)))
     preview = _inlier_counts(sample[:PREVIEW_POINTS], normals, offsets, threshold)

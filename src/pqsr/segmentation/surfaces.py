@@ -209,6 +209,22 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return cast("np.ndarray", a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
 
 
+def _shifted(h: int, w: int, rows: int, cols: int, reach: int) -> tuple[tuple[slice, slice], ...]:
+    """Views of an (h, w) image: the pixels ``reach`` before (a) and after (b) one another
+    along the offset ``(rows, cols)`` of :data:`NEIGHBOURS`, and the pixels midway."""
+    ra, rb = slice(0, h - reach * rows), slice(reach * rows, h)
+    if cols >= 0:
+        ca, cb = slice(0, w - reach * cols), slice(reach * cols, w)
+    else:
+        ca, cb = slice(reach, w), slice(0, w - reach)
+    half = reach // 2
+    middle = (
+        slice(half * rows, h - half * rows),
+        slice(half * abs(cols), w - half * abs(cols)) if cols else slice(0, w),
+    )
+    return (ra, ca), (rb, cb), middle
+
+
 def fold_pixels(
     points: np.ndarray,
     normals: np.ndarray,
@@ -236,41 +252,7 @@ def fold_pixels(
     concave, sharp : ndarray of bool, shape (h, w)
         Pixels on an inward fold, and on a sharp turn (a rim) that is not one.
     """
-    return _folds_by_channel(
-        np.moveaxis(points, -1, 0),
-        np.moveaxis(normals, -1, 0),
-        limit,
-        step,
-        concave_angle,
-        sharp_angle,
-    )
-
-
-def _shifted(h: int, w: int, rows: int, cols: int, reach: int) -> tuple[tuple[slice, slice], ...]:
-    """Views of an (h, w) image: the pixels ``reach`` before (a) and after (b) one another
-    along the offset ``(rows, cols)`` of :data:`NEIGHBOURS`, and the pixels midway."""
-    ra, rb = slice(0, h - reach * rows), slice(reach * rows, h)
-    if cols >= 0:
-        ca, cb = slice(0, w - reach * cols), slice(reach * cols, w)
-    else:
-        ca, cb = slice(reach, w), slice(0, w - reach)
-    half = reach // 2
-    middle = (
-        slice(half * rows, h - half * rows),
-        slice(half * abs(cols), w - half * abs(cols)) if cols else slice(0, w),
-    )
-    return (ra, ca), (rb, cb), middle
-
-
-def _folds_by_channel(
-    points: np.ndarray,
-    normals: np.ndarray,
-    limit: np.ndarray,
-    step: int,
-    concave_angle: float,
-    sharp_angle: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`fold_pixels` of points and normals given as (3, h, w) images."""
+    points, normals = np.moveaxis(points, -1, 0), np.moveaxis(normals, -1, 0)  # (3, h, w) views
     cos_concave, cos_sharp = np.cos(concave_angle), np.cos(sharp_angle)
     h, w = points.shape[1:]
     fold = np.zeros((h, w), dtype=bool)
@@ -373,7 +355,14 @@ def grid_segments(
     offset = channels - np.asarray(sensor, dtype=float)[:, None, None]
     distance = np.sqrt(_dot(offset, offset))
     limit = step_limit(distance, pixel_angle(crop, sensor))
-    concave, sharp = _folds_by_channel(channels, normals, limit, step, concave_angle, sharp_angle)
+    concave, sharp = fold_pixels(
+        np.moveaxis(channels, 0, -1),
+        np.moveaxis(normals, 0, -1),
+        limit,
+        step,
+        concave_angle,
+        sharp_angle,
+    )
     fold = (concave | sharp) & crop_mask
 
     # Neighbouring pixels closer than the step limit, found on the image: each offset of the
