@@ -169,18 +169,22 @@ def scene_from_segmentation(
     table = plane_patch(TABLE_ID, [length / 2, width / 2], [length, width])
     objects, rows, indices = [table], [], []
     points_table = segmentation.to_table(cloud.points)
+    # Each segment's rows once, in cloud order (a stable sort of the labelled points), so
+    # that no segment scans the whole cloud.
+    labelled = np.flatnonzero(segmentation.labels >= 0)
+    rows_of = labelled[np.argsort(segmentation.labels[labelled], kind="stable")]
+    ends = np.cumsum(np.bincount(segmentation.labels[labelled], minlength=segmentation.n_segments))
     for s in range(segmentation.n_segments):
-        mask = segmentation.labels == s
-        points = points_table[mask]
+        members = rows_of[(ends[s - 1] if s else 0) : ends[s]]
+        points = points_table[members]
         centre, yaw, extents = segment_box(points)
+        file_indices = cloud.indices[members]
         objects.append(
-            SceneObject(
-                f"segment_{s}", None, centre, yaw_rotation(yaw), extents, cloud.indices[mask]
-            )
+            SceneObject(f"segment_{s}", None, centre, yaw_rotation(yaw), extents, file_indices)
         )
-        colours = None if cloud.colours is None else cloud.colours[mask]
+        colours = None if cloud.colours is None else cloud.colours[members]
         rows.append(cloud_features(points, colours, extents, float(centre[2] + extents[2] / 2)))
-        indices.append(cloud.indices[mask])
+        indices.append(file_indices)
     features = np.array(rows) if rows else np.zeros((0, len(CLOUD_FEATURES)))
     scene = Scene(scene_id, tuple(objects), default_viewpoint(table), cloud.source)
     segmented = SegmentedCloud(cloud, segmentation, scene, features, indices)
