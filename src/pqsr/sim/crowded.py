@@ -57,7 +57,8 @@ PALETTE = (
     (150, 150, 155),
     (160, 110, 60),
 )
-"""Object colours; two neighbours of one colour are as likely as on a real table."""
+"""Object colours, one drawn for each: one neighbour in eight shares an object's colour, so
+colour alone does not part every pair that touches."""
 TABLE_AREA = (np.array([0.15, 0.15]), np.array([1.05, 0.65]))
 """Where on the 1.2 x 0.8 m table objects may stand (metres, table frame)."""
 GAP = 0.01
