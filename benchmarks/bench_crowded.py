@@ -89,7 +89,7 @@ def main() -> None:
                 if args.why:
                     labels = np.full(WIDTH * HEIGHT, -1)
                     labels[cloud.indices] = s.labels
-                    reasons.update(why_missed(frame, labels))
+                    reasons.update(why_missed(frame, whole_objects(frame.labels), labels))
                 parts = [cloud.indices[s.parts == k] for k in range(int(s.parts.max()) + 1)]
                 segments = [cloud.indices[s.labels == k] for k in range(s.n_segments)]
                 plane = np.append(s.plane.normal, s.plane.offset)
@@ -126,14 +126,12 @@ def main() -> None:
             print(f"  {count:>4}  {reason}")
 
 
-def why_missed(frame, segment_of: np.ndarray) -> list[str]:
+def why_missed(frame, whole: np.ndarray, segment_of: np.ndarray) -> list[str]:
     """Why each object of 100 points or more that no segment matches (IoU >= 0.5) was
     missed: its best-overlapping segment holds other objects (merged, named by kind, and
     whether one is of its colour), or holds less than half of it (split), or it is mostly
-    in no segment."""
-    from pqsr.segmentation.scoring import whole_objects
-
-    whole = whole_objects(frame.labels)
+    in no segment. ``whole``: the frame's labels as whole objects, ``segment_of`` each pixel's
+    segment (-1 for none)."""
     reasons = []
     for label in np.unique(whole[whole >= 20]):
         mine = whole == label

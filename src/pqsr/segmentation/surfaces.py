@@ -148,7 +148,9 @@ def symmetric_least_eigenvectors(
 def grid_normals(
     points: np.ndarray, mask: np.ndarray, sensor: np.ndarray, radius: int
 ) -> np.ndarray:
-    """Surface normals of an organised cloud from its pixels' square neighbourhoods.
+    """Surface normals of an organised cloud from its pixels' square neighbourhoods: each
+    window's moments are box filters of ten images (the count, the coordinates and their six
+    products) in one call, gathered at the mask once.
 
     Parameters
     ----------
@@ -163,18 +165,10 @@ def grid_normals(
 
     Returns
     -------
-    ndarray of shape (h, w, 3)
-        Unit normals, NaN off the mask and where a window holds fewer than three pixels.
+    ndarray of shape (3, h, w)
+        The normals' three components as images (channels first, as the fold tests read
+        them), NaN off the mask and where a window holds fewer than three pixels.
     """
-    return np.moveaxis(_normals_by_channel(points, mask, sensor, radius), 0, -1)
-
-
-def _normals_by_channel(
-    points: np.ndarray, mask: np.ndarray, sensor: np.ndarray, radius: int
-) -> np.ndarray:
-    """:func:`grid_normals` as three (h, w) images, shape (3, h, w): each window's moments are
-    box filters of ten images (the count, the coordinates and their six products) in one
-    call, gathered at the mask once."""
     size = 2 * radius + 1
     out = np.full((3, *mask.shape), np.nan)
     chosen = points[mask]
@@ -351,7 +345,7 @@ def grid_segments(
     crop_mask = mask[r0:r1, c0:c1]
     crop = np.where(crop_mask[..., None], points[r0:r1, c0:c1], np.nan)
     channels = np.ascontiguousarray(np.moveaxis(crop, -1, 0))  # (3, h, w): contiguous images
-    normals = _normals_by_channel(crop, crop_mask, sensor, radius)
+    normals = grid_normals(crop, crop_mask, sensor, radius)
     offset = channels - np.asarray(sensor, dtype=float)[:, None, None]
     distance = np.sqrt(_dot(offset, offset))
     limit = step_limit(distance, pixel_angle(crop, sensor))

@@ -21,7 +21,6 @@ which is what :mod:`pqsr.segmentation.scoring` and ``pqsr score-segments`` read.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from dataclasses import replace as dataclass_replace
 from typing import cast
 
 import numpy as np
@@ -141,9 +140,11 @@ def _solids(thing: _Thing, centre: np.ndarray, yaw: float, base: float) -> list[
     if thing.kind == "bowl":
         return [Primitive("ellipsoid", (x, y, base), yaw, (e[0] / 2, e[1] / 2, e[2]), colour)]
     radius = e[1] / 2
+    # A mug's body stands half the handle's width off the box centre, the handle beside it.
+    ax, ay, _ = _local((x, y), yaw, (-0.012, 0.0, 0.0)) if thing.kind == "mug" else (x, y, 0)
     body = Primitive(
         "cylinder",
-        (x, y, base + e[2] / 2),
+        (ax, ay, base + e[2] / 2),
         0.0,
         (radius, radius, e[2]),
         colour,
@@ -151,16 +152,14 @@ def _solids(thing: _Thing, centre: np.ndarray, yaw: float, base: float) -> list[
     )
     if thing.kind != "mug":
         return [body]
-    # The body's axis is offset from the box centre by half the handle's width.
-    axis = _local((x, y), yaw, (-0.012, 0.0, 0.0))
     handle = Primitive(
         "box",
-        _local(axis, yaw, (radius + 0.012, 0.0, base + e[2] / 2)),
+        _local((ax, ay), yaw, (radius + 0.012, 0.0, base + e[2] / 2)),
         yaw,
         (0.024, 0.014, e[2] * 0.6),
         colour,
     )
-    return [dataclass_replace(body, centre=(axis[0], axis[1], body.centre[2])), handle]
+    return [body, handle]
 
 
 def _free(desk: Desk, centre: np.ndarray, yaw: float, extents: np.ndarray) -> bool:
@@ -280,10 +279,8 @@ def _camera(rng: np.random.Generator) -> Camera:
     return look_at(position, target)
 
 
-def _labels(desk: Desk, surface_of: np.ndarray | None) -> np.ndarray:
+def _labels(desk: Desk, surface_of: np.ndarray) -> np.ndarray:
     """Each pixel's label in the database's convention from the solid it returned from."""
-    if surface_of is None:
-        raise ValueError("the scan holds no surfaces")
     n = len(desk.primitives)
     part = np.zeros(n + 3, dtype=np.int64)
     seen: dict[int, int] = {}

@@ -603,7 +603,7 @@ class Scan:
     colours: np.ndarray
     object_of: np.ndarray
     camera: Camera
-    surface_of: np.ndarray | None = None
+    surface_of: np.ndarray
 
 
 def scan(desk: Desk, camera: Camera, rng: np.random.Generator) -> Scan:
