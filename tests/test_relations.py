@@ -379,6 +379,19 @@ def test_far_groups_vanish_and_near_ones_do_not():
     assert RELATIONS["inFrontOf"].vanishes(here, far, params, 0.0)
 
 
+def test_above_vanishes_beyond_the_footprint_though_near():
+    """Two 0.2 m boxes 0.5 m apart: near (reach 3 sqrt(0.04) = 0.6 m) but the target is
+    outside the reference's face, whose reach is its half diagonal, 0.14 m: above is 0."""
+    params = RelationParams()
+    view = np.eye(3)
+    box = Boxes(np.zeros((1, 3)), np.eye(3)[None], np.full((1, 3), 0.2))
+    other = box._replace(centres=np.array([[0.5, 0.0, 0.3]]))
+    here, there = (Bounds.of(b, view, params) for b in (box, other))
+    assert not RELATIONS["near"].vanishes(there, here, params, 0.0)
+    assert RELATIONS["above"].vanishes(there, here, params, 0.0)
+    assert compute_relations(other, view, params, references=box)[1, 0, 0] == 0.0  # above
+
+
 def test_spatial_order_is_a_permutation_in_patches():
     centres = np.random.default_rng(0).uniform(0, 10, (1000, 3))
     order = spatial_order(centres, 100)

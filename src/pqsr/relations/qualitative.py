@@ -190,6 +190,16 @@ def _beyond_face(targets: Bounds, references: Bounds, params: RelationParams, sl
     return float(np.linalg.norm(horizontal)) - slack > references.reach * (1.0 + 1e-9)
 
 
+def _beyond_near_or_face(
+    targets: Bounds, references: Bounds, params: RelationParams, slack: float
+) -> bool:
+    """``above`` is ``near`` where the vertical through the target meets the reference's
+    face, which lies within the footprint reach: 0 beyond either."""
+    return _beyond_face(targets, references, params, slack) or _beyond_near(
+        targets, references, params, slack
+    )
+
+
 def _beyond_side(axis: int, sign: float) -> VanishTest:
     def vanishes(targets: Bounds, references: Bounds, params: RelationParams, slack: float) -> bool:
         least = targets.view_low[axis] - references.view_high[axis]  # of t_p - s_p on the axis
@@ -253,7 +263,7 @@ RELATIONS: dict[str, Relation] = {
     r.name: r
     for r in (
         Relation("near", "binary", near, symmetric=True, vanishes=_beyond_near),
-        Relation("above", "binary", above, vanishes=_beyond_near),
+        Relation("above", "binary", above, vanishes=_beyond_near_or_face),
         Relation("on", "binary", on, vanishes=_beyond_face),
         Relation("leftOf", "projective", left_of, "rightOf", vanishes=_beyond_side(1, +1.0)),
         Relation("rightOf", "projective", right_of, "leftOf", vanishes=_beyond_side(1, -1.0)),
