@@ -16,6 +16,7 @@ from pqsr.segmentation.plane import OPTICAL_UP, SegmentationError, SegmentationP
 from pqsr.segmentation.surfaces import (
     expected_depth_noise,
     fold_pixels,
+    grid_surface,
     least_eigenvectors,
     step_limit,
 )
@@ -99,6 +100,37 @@ def test_a_valley_folds_and_a_ridge_does_not():
     normals[:, 41:] *= -1
     concave, sharp = fold_pixels(points, normals, limit, 5, np.deg2rad(40), np.deg2rad(120))
     assert sharp[:, 40].all() and not concave[:, 40].any()
+
+
+def _steps(height, offset=0.004, angle=40.0):
+    """fold_pixels' steps alone on the surface z = height(x), from its own window centroids
+    (radius 3), seen from 1 m above."""
+    points, _ = _surface(height)
+    mask = np.ones(points.shape[:2], dtype=bool)
+    normals, centroids = grid_surface(points, mask, np.array([0.0, 0.0, 1.0]), 3)
+    limit = np.full(mask.shape, 0.01)  # one surface: within 2 * 5 * 1 cm of each other
+    never = np.pi  # no turn is a fold here: what is found is a step
+    concave, _ = fold_pixels(
+        points, np.moveaxis(normals, 0, -1), limit, 5, never, never,
+        np.moveaxis(centroids, 0, -1), offset, np.deg2rad(angle),
+    )  # fmt: skip
+    return concave
+
+
+def test_a_step_parts_parallel_faces_and_a_curve_does_not():
+    """Two flat faces 1 cm apart (a handle before its mug, a box a little behind another):
+    the centroids 5 pixels to either side of the edge are 1 cm apart along the normal, so
+    the pixels within 5 + 3 of it are on a step, and no others. A cylinder of 10 cm radius
+    turns its normal by 11 degrees over the 2 cm between the centroids, and each centroid
+    lies 2 mm off the other's tangent plane (0.02^2 / (2 * 0.1)), but their chord is square
+    to the normals' bisector: no step, even at 1 mm. Nor is a flat face, whatever its
+    tilt."""
+    stepped = _steps(lambda x: np.where(x < 0, 0.0, 0.01))
+    columns = np.flatnonzero(stepped[10:-10].any(axis=0)) - 40
+    assert stepped[10:-10, 38:42].all() and columns.min() >= -8 and columns.max() <= 8
+    assert not _steps(lambda x: np.where(x < 0, 0.0, 0.003)).any()  # under 4 mm
+    assert not _steps(lambda x: np.sqrt(0.1**2 - x**2), offset=0.001).any()
+    assert not _steps(lambda x: 0.5 * x).any()
 
 
 def _rendered_desk():

@@ -50,6 +50,8 @@ class SegmentationParams:
     min_patch: int = 50
     attach_fraction: float = 0.25
     attach_colour: float | None = 40.0
+    step_offset: float | None = 0.004
+    step_angle: float = np.deg2rad(40.0)
 
     def __post_init__(self) -> None:
         if self.up is not None:  # None: found from the cloud (:func:`estimate_up`)
@@ -64,6 +66,14 @@ class SegmentationParams:
         if self.colour_tolerance is not None and not 0 < self.colour_tolerance <= 1000:
             raise ParameterError(  # RGB distances are at most 442; 'none' leaves colour out
                 "colour_tolerance", f"must be in (0, 1000] or none; got {self.colour_tolerance!r}"
+            )
+        if self.step_offset is not None and not 0 < self.step_offset <= 1.0:
+            raise ParameterError(
+                "step_offset", f"must be in (0, 1] metres or none; got {self.step_offset!r}"
+            )
+        if not 0 < self.step_angle < np.pi / 2:
+            raise ParameterError(
+                "step_angle", f"must be between 0 and 90 degrees; got {self.step_angle!r}"
             )
         if not 0 < self.min_table_area < 1e4:
             raise ParameterError(

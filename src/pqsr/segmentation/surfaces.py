@@ -18,7 +18,13 @@ table:
    stands on another, or a pot on a tin, or a handle meets its pot, the surfaces fold
    inwards; the edges of one box fold outwards and stay joined. The normals are taken
    ``step`` pixels away, beyond their own window, so a fold is seen at its full angle
-   rather than blurred by the window.
+   rather than blurred by the window. A pixel also lies on a fold where the surface
+   *steps* without turning (:func:`fold_pixels`' ``step_offset``): the centroids of the
+   windows to either side lie more than ``step_offset`` apart along the normal while the
+   normals agree within ``step_angle``, as a mug's handle stands before its body or the
+   fronts of two boxes side by side, one a little behind the other, that no depth jump
+   parts. One flat or gently curved surface keeps its centroids on itself; print and colour
+   change nothing.
 3. **Patches**: pixels off the folds are joined to their 8 neighbours closer than the
    depth-scaled step ``step_limit`` (:func:`step_limit`), so depth jumps between an object
    and the one behind it part them; connected components are the patches, and patches of
@@ -148,9 +154,17 @@ def symmetric_least_eigenvectors(
 def grid_normals(
     points: np.ndarray, mask: np.ndarray, sensor: np.ndarray, radius: int
 ) -> np.ndarray:
-    """Surface normals of an organised cloud from its pixels' square neighbourhoods: each
-    window's moments are box filters of ten images (the count, the coordinates and their six
-    products) in one call, gathered at the mask once.
+    """Surface normals of an organised cloud: :func:`grid_surface`'s normals alone, shape
+    (3, h, w)."""
+    return grid_surface(points, mask, sensor, radius)[0]
+
+
+def grid_surface(
+    points: np.ndarray, mask: np.ndarray, sensor: np.ndarray, radius: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Surface normals and window centroids of an organised cloud from its pixels' square
+    neighbourhoods: each window's moments are box filters of ten images (the count, the
+    coordinates and their six products) in one call, gathered at the mask once.
 
     Parameters
     ----------
@@ -165,17 +179,21 @@ def grid_normals(
 
     Returns
     -------
-    ndarray of shape (3, h, w)
+    normals : ndarray of shape (3, h, w)
         The normals' three components as images (channels first, as the fold tests read
         them), NaN off the mask and where a window holds fewer than three pixels.
+    centroids : ndarray of shape (3, h, w)
+        The mean of each window's masked points, NaN where its normal is.
     """
     size = 2 * radius + 1
     out = np.full((3, *mask.shape), np.nan)
+    centroids = out.copy()
     chosen = points[mask]
     n = len(chosen)
     if n == 0:
-        return out
-    centred = chosen - np.ones(n) @ chosen / n  # centred: the sums stay accurate
+        return out, centroids
+    mean = np.ones(n) @ chosen / n
+    centred = chosen - mean  # centred: the sums stay accurate
     products = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
     channels = np.zeros((10, *mask.shape))
     channels[0][mask] = 1.0
@@ -195,7 +213,10 @@ def grid_normals(
     normals *= np.where(np.einsum("cn,cn->n", normals, towards) < 0, -1.0, 1.0)
     normals[:, ~usable] = np.nan
     out[:, mask] = normals
-    return out
+    centre += mean[:, None]
+    centre[:, ~usable] = np.nan
+    centroids[:, mask] = centre
+    return out, centroids
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -226,8 +247,12 @@ def fold_pixels(
     step: int,
     concave_angle: float,
     sharp_angle: float,
+    centroids: np.ndarray | None = None,
+    step_offset: float | None = None,
+    step_angle: float = np.deg2rad(40.0),
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Pixels where the surface folds inwards or turns sharply (see the module docstring).
+    """Pixels where the surface folds inwards, steps, or turns sharply (see the module
+    docstring).
 
     Parameters
     ----------
@@ -240,13 +265,24 @@ def fold_pixels(
         Pixels to either side whose normals are compared.
     concave_angle, sharp_angle : float
         Radians.
+    centroids : ndarray of shape (h, w, 3), optional
+        The windows' centroids (:func:`grid_surface`); with ``step_offset``, steps are
+        found too.
+    step_offset : float, optional
+        Metres: the centroids ``step`` pixels to either side of a step lie farther apart than
+        this along the normal.
+    step_angle : float
+        Radians: the normals across a step agree within this.
 
     Returns
     -------
     concave, sharp : ndarray of bool, shape (h, w)
-        Pixels on an inward fold, and on a sharp turn (a rim) that is not one.
+        Pixels on an inward fold or a step, and on a sharp turn (a rim) that is neither.
     """
     points, normals = np.moveaxis(points, -1, 0), np.moveaxis(normals, -1, 0)  # (3, h, w) views
+    steps = centroids is not None and step_offset is not None
+    centres_of = np.moveaxis(centroids, -1, 0) if centroids is not None else None
+    cos_step = np.cos(step_angle)
     cos_concave, cos_sharp = np.cos(concave_angle), np.cos(sharp_angle)
     h, w = points.shape[1:]
     fold = np.zeros((h, w), dtype=bool)
@@ -266,6 +302,14 @@ def fold_pixels(
             concave = (_dot(n_a - n_b, across) < -0.02 * distance) & (cosine < cos_concave)
             fold[centres] |= same_surface & concave
             sharp_turn[centres] |= same_surface & (cosine < cos_sharp)
+            if steps:
+                assert centres_of is not None and step_offset is not None
+                # along the normals' bisector: an arc's chord is square to it (no offset),
+                # a step between parallel faces is along it
+                apart = _dot(n_a + n_b, centres_of[:, ra, ca] - centres_of[:, rb, cb])
+                bisector = np.sqrt(np.maximum(2.0 + 2.0 * cosine, 1e-12))
+                stepped = (np.abs(apart) > step_offset * bisector) & (cosine > cos_step)
+                fold[centres] |= same_surface & stepped
     return fold, sharp_turn & ~fold
 
 
@@ -309,6 +353,8 @@ def grid_segments(
     attach_fraction: float = 0.25,
     colours: np.ndarray | None = None,
     colour_tolerance: float | None = None,
+    step_offset: float | None = None,
+    step_angle: float = np.deg2rad(40.0),
 ) -> tuple[np.ndarray, np.ndarray]:
     """Parts and objects of the masked pixels of an organised cloud (see the module
     docstring).
@@ -326,6 +372,11 @@ def grid_segments(
     colours : ndarray of shape (h, w, 3), optional
         RGB of each pixel: a small part is attached to a larger only when their mean colours
         are within ``colour_tolerance`` (RGB distance; None: whatever their colours).
+    step_offset : float, optional
+        Metres: a step of the surface this high parts it as an inward fold does
+        (:func:`fold_pixels`); None: steps part nothing.
+    step_angle : float
+        Radians: the most the normals may turn across a step.
 
     Returns
     -------
@@ -345,7 +396,7 @@ def grid_segments(
     crop_mask = mask[r0:r1, c0:c1]
     crop = np.where(crop_mask[..., None], points[r0:r1, c0:c1], np.nan)
     channels = np.ascontiguousarray(np.moveaxis(crop, -1, 0))  # (3, h, w): contiguous images
-    normals = grid_normals(crop, crop_mask, sensor, radius)
+    normals, centroids = grid_surface(crop, crop_mask, sensor, radius)
     offset = channels - np.asarray(sensor, dtype=float)[:, None, None]
     distance = np.sqrt(_dot(offset, offset))
     limit = step_limit(distance, pixel_angle(crop, sensor))
@@ -356,6 +407,9 @@ def grid_segments(
         step,
         concave_angle,
         sharp_angle,
+        np.moveaxis(centroids, 0, -1),
+        step_offset,
+        step_angle,
     )
     fold = (concave | sharp) & crop_mask
 
