@@ -31,8 +31,9 @@ Steps (:func:`segment_cloud`), with documented defaults:
    * An organised cloud (an image) is parted on its pixel grid (:func:`grid_objects`,
      :mod:`pqsr.segmentation.surfaces`): at inward folds (``concave_angle``, 40 degrees, the normals
      ``fold_step`` pixels to either side, from windows of ``normal_radius``), steps of the
-     surface that do not turn (``step_offset``, 4 mm along the normal, within ``step_angle``,
-     40 degrees) and rims (``sharp_angle``, 120 degrees) into parts; parts meeting at a
+     surface that do not turn (higher than ``step_noise``, 2.5, standard deviations of the
+     depth noise, the normals within ``step_angle``, 40 degrees) and rims (``sharp_angle``,
+     120 degrees) into parts; parts meeting at a
      rim are one object, and a part of less than ``attach_fraction`` (25 %) of a
      neighbour, of a colour within ``attach_colour`` (RGB distance 40) of it, is attached
      to it.
@@ -377,7 +378,7 @@ def grid_objects(
         attach_fraction=params.attach_fraction,
         colours=colours,
         colour_tolerance=params.attach_colour,
-        step_offset=params.step_offset,
+        step_noise=params.step_noise,
         step_angle=params.step_angle,
     )
     objects[inside] = crop_objects[rows, columns]

@@ -50,7 +50,7 @@ class SegmentationParams:
     min_patch: int = 50
     attach_fraction: float = 0.25
     attach_colour: float | None = 40.0
-    step_offset: float | None = 0.004
+    step_noise: float | None = 2.5
     step_angle: float = np.deg2rad(40.0)
 
     def __post_init__(self) -> None:
@@ -67,9 +67,10 @@ class SegmentationParams:
             raise ParameterError(  # RGB distances are at most 442; 'none' leaves colour out
                 "colour_tolerance", f"must be in (0, 1000] or none; got {self.colour_tolerance!r}"
             )
-        if self.step_offset is not None and not 0 < self.step_offset <= 1.0:
+        if self.step_noise is not None and not 0 < self.step_noise <= 100:
             raise ParameterError(
-                "step_offset", f"must be in (0, 1] metres or none; got {self.step_offset!r}"
+                "step_noise",
+                f"must be in (0, 100] standard deviations or none; got {self.step_noise!r}",
             )
         if not 0 < self.step_angle < np.pi / 2:
             raise ParameterError(

@@ -20,11 +20,11 @@ table:
    ``step`` pixels away, beyond their own window, so a fold is seen at its full angle
    rather than blurred by the window. A pixel also lies on a fold where the surface
    *steps* without turning (:func:`fold_pixels`' ``step_offset``): the centroids of the
-   windows to either side lie more than ``step_offset`` apart along the normal while the
-   normals agree within ``step_angle``, as a mug's handle stands before its body or the
-   fronts of two boxes side by side, one a little behind the other, that no depth jump
-   parts. One flat or gently curved surface keeps its centroids on itself; print and colour
-   change nothing.
+   windows to either side lie farther apart along the normals' bisector than ``step_noise``
+   standard deviations of the depth noise expected at the pixel's range, while the normals
+   agree within ``step_angle``, as the fronts of two boxes side by side, one a little behind
+   the other, that no depth jump parts. One flat or evenly curved surface keeps its
+   centroids' chord square to the bisector; print and colour change nothing.
 3. **Patches**: pixels off the folds are joined to their 8 neighbours closer than the
    depth-scaled step ``step_limit`` (:func:`step_limit`), so depth jumps between an object
    and the one behind it part them; connected components are the patches, and patches of
@@ -268,9 +268,9 @@ def fold_pixels(
     centroids : ndarray of shape (h, w, 3), optional
         The windows' centroids (:func:`grid_surface`); with ``step_offset``, steps are
         found too.
-    step_offset : float, optional
-        Metres: the centroids ``step`` pixels to either side of a step lie farther apart than
-        this along the normal.
+    step_offset : float or ndarray of shape (h, w), optional
+        Metres, or metres at each pixel: the centroids ``step`` pixels to either side of a
+        step lie farther apart than this along the normals' bisector.
     step_angle : float
         Radians: the normals across a step agree within this.
 
@@ -280,11 +280,12 @@ def fold_pixels(
         Pixels on an inward fold or a step, and on a sharp turn (a rim) that is neither.
     """
     points, normals = np.moveaxis(points, -1, 0), np.moveaxis(normals, -1, 0)  # (3, h, w) views
+    h, w = points.shape[1:]
     steps = centroids is not None and step_offset is not None
+    heights = np.broadcast_to(np.asarray(step_offset, dtype=float), (h, w)) if steps else None
     centres_of = np.moveaxis(centroids, -1, 0) if centroids is not None else None
     cos_step = np.cos(step_angle)
     cos_concave, cos_sharp = np.cos(concave_angle), np.cos(sharp_angle)
-    h, w = points.shape[1:]
     fold = np.zeros((h, w), dtype=bool)
     sharp_turn = np.zeros((h, w), dtype=bool)
     if h <= 2 * step or w <= 2 * step:
@@ -303,12 +304,12 @@ def fold_pixels(
             fold[centres] |= same_surface & concave
             sharp_turn[centres] |= same_surface & (cosine < cos_sharp)
             if steps:
-                assert centres_of is not None and step_offset is not None
+                assert centres_of is not None and heights is not None
                 # along the normals' bisector: an arc's chord is square to it (no offset),
                 # a step between parallel faces is along it
                 apart = _dot(n_a + n_b, centres_of[:, ra, ca] - centres_of[:, rb, cb])
                 bisector = np.sqrt(np.maximum(2.0 + 2.0 * cosine, 1e-12))
-                stepped = (np.abs(apart) > step_offset * bisector) & (cosine > cos_step)
+                stepped = (np.abs(apart) > heights[centres] * bisector) & (cosine > cos_step)
                 fold[centres] |= same_surface & stepped
     return fold, sharp_turn & ~fold
 
@@ -353,7 +354,7 @@ def grid_segments(
     attach_fraction: float = 0.25,
     colours: np.ndarray | None = None,
     colour_tolerance: float | None = None,
-    step_offset: float | None = None,
+    step_noise: float | None = None,
     step_angle: float = np.deg2rad(40.0),
 ) -> tuple[np.ndarray, np.ndarray]:
     """Parts and objects of the masked pixels of an organised cloud (see the module
@@ -372,8 +373,9 @@ def grid_segments(
     colours : ndarray of shape (h, w, 3), optional
         RGB of each pixel: a small part is attached to a larger only when their mean colours
         are within ``colour_tolerance`` (RGB distance; None: whatever their colours).
-    step_offset : float, optional
-        Metres: a step of the surface this high parts it as an inward fold does
+    step_noise : float, optional
+        A step of the surface higher than this many standard deviations of the depth noise
+        at its range (:func:`expected_depth_noise`) parts it as an inward fold does
         (:func:`fold_pixels`); None: steps part nothing.
     step_angle : float
         Radians: the most the normals may turn across a step.
@@ -408,7 +410,7 @@ def grid_segments(
         concave_angle,
         sharp_angle,
         np.moveaxis(centroids, 0, -1),
-        step_offset,
+        None if step_noise is None else step_noise * expected_depth_noise(distance),
         step_angle,
     )
     fold = (concave | sharp) & crop_mask
