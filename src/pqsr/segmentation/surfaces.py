@@ -5,10 +5,10 @@ surface, found without a k-d tree. :func:`grid_segments` uses that grid in four 
 them whole-array numpy operations on the crop of the image that holds the points over the
 table:
 
-1. **Normals** (:func:`grid_normals`): the covariance of the points in a
+1. **Normals** (:func:`grid_surface`): the covariance of the points in a
    ``(2 radius + 1)``-pixel square window (box filters of the coordinates and their
    products, as integral-image normal estimation does), its least eigenvector turned towards
-   the sensor. A window of pixels spans more of the surface the farther it is, as the noise
+   the sensor, and its centroid, which the steps below read. A window of pixels spans more of the surface the farther it is, as the noise
    it must average grows.
 2. **Folds** (:func:`fold_pixels`): a pixel lies on a fold when the normals ``step`` pixels
    to either side of it (along rows, columns or a diagonal), on the same surface, meet
@@ -149,14 +149,6 @@ def symmetric_least_eigenvectors(
         best = np.argmax(lengths, axis=0)
         chosen = np.where(best == 0, c01, np.where(best == 1, c02, c12))
         return cast("np.ndarray", chosen / np.choose(best, lengths))
-
-
-def grid_normals(
-    points: np.ndarray, mask: np.ndarray, sensor: np.ndarray, radius: int
-) -> np.ndarray:
-    """Surface normals of an organised cloud: :func:`grid_surface`'s normals alone, shape
-    (3, h, w)."""
-    return grid_surface(points, mask, sensor, radius)[0]
 
 
 def grid_surface(
