@@ -118,7 +118,7 @@ def _steps(height, offset=0.004, angle=40.0):
 
 
 def test_a_step_parts_parallel_faces_and_a_curve_does_not():
-    """Two flat faces 1 cm apart (a handle before its mug, a box a little behind another):
+    """Two flat faces 1 cm apart (the fronts of two boxes side by side, one a little behind):
     the centroids 5 pixels to either side of the edge are 1 cm apart along the normal, so
     the pixels within 5 + 3 of it are on a step, and no others. A cylinder of 10 cm radius
     turns its normal by 11 degrees over the 2 cm between the centroids, and each centroid
@@ -131,6 +131,28 @@ def test_a_step_parts_parallel_faces_and_a_curve_does_not():
     assert not _steps(lambda x: np.where(x < 0, 0.0, 0.003)).any()  # under 4 mm
     assert not _steps(lambda x: np.sqrt(0.1**2 - x**2), offset=0.001).any()
     assert not _steps(lambda x: 0.5 * x).any()
+
+
+def test_two_faces_6_mm_apart_are_two_objects_with_steps_and_one_without():
+    """Two faces 6 mm apart: the depth jump between their neighbouring pixels is within the
+    step limit at 1 m (4 pixel footprints of 2 mm plus 3 sqrt(2) sigma: 1.6 cm), and the
+    windows across the edge tilt too little for a fold, so without steps they are one patch;
+    6 mm is more than 2.5 sigma of the noise at 1 m (4.7 mm), so with steps they are two
+    parts of equal size, and two objects. (From 7 mm on, the tilted windows fold.)"""
+    from pqsr.segmentation.surfaces import grid_segments
+
+    points, _ = _surface(lambda x: np.where(x < 0, 0.0, 0.006))
+    mask = np.ones(points.shape[:2], dtype=bool)
+    sensor = np.array([0.0, 0.0, 1.0])
+    _, alone = grid_segments(points, mask, sensor)
+    parts, objects = grid_segments(points, mask, sensor, step_noise=2.5)
+    assert len(np.unique(alone)) == 1
+    assert len(np.unique(parts)) == 2 and len(np.unique(objects)) == 2
+    assert len(np.unique(objects[:, :35])) == 1 and len(np.unique(objects[:, 46:])) == 1
+    with pytest.raises(ValueError, match="step_noise"):
+        SegmentationParams(step_noise=0.0)
+    with pytest.raises(ValueError, match="step_angle"):
+        SegmentationParams(step_angle=np.pi)
 
 
 def _rendered_desk():

@@ -8,8 +8,8 @@ table:
 1. **Normals** (:func:`grid_surface`): the covariance of the points in a
    ``(2 radius + 1)``-pixel square window (box filters of the coordinates and their
    products, as integral-image normal estimation does), its least eigenvector turned towards
-   the sensor, and its centroid, which the steps below read. A window of pixels spans more of the surface the farther it is, as the noise
-   it must average grows.
+   the sensor, and its centroid, which the steps below read. A window of pixels spans more
+   of the surface the farther it is, as the noise it must average grows.
 2. **Folds** (:func:`fold_pixels`): a pixel lies on a fold when the normals ``step`` pixels
    to either side of it (along rows, columns or a diagonal), on the same surface, meet
    *concavely* at more than ``concave_angle`` — ``(n_a - n_b) . (x_a - x_b) < 0``, the
@@ -240,7 +240,7 @@ def fold_pixels(
     concave_angle: float,
     sharp_angle: float,
     centroids: np.ndarray | None = None,
-    step_offset: float | None = None,
+    step_offset: float | np.ndarray | None = None,
     step_angle: float = np.deg2rad(40.0),
 ) -> tuple[np.ndarray, np.ndarray]:
     """Pixels where the surface folds inwards, steps, or turns sharply (see the module
