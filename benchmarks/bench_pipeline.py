@@ -3,13 +3,15 @@ unorganised cloud (512 x 424 = 217,088 points, generated here), on a simulated K
 frame in its camera's optical frame (organised, so segmented on its image grid) and on the
 real desk cloud of shared/data.
 
-Run: python benchmarks/bench_pipeline.py [--repeats N]
+Run: python benchmarks/bench_pipeline.py [--repeats N] [--set NAME=VALUE ...]
 
 Stages: read (binary PCD for the generated clouds, the ASCII file for the real one),
 segmentation as ``pqsr segment`` runs it (:func:`pqsr.segmentation.objects.segment_cloud`: up found,
 support plane, table frame, objects), features (boxes and cluster features), classification
 (Eq. 1), relations and re-ranking (field intensity). The aim (issue 4): all of detect after
-reading under 0.3 s on one core; the ratio to that is printed.
+reading under 0.3 s on one core; the ratio to that is printed. ``--set`` changes a
+:class:`pqsr.segmentation.plane.SegmentationParams` field as ``bench_segmentation.py`` takes
+it (``--set step_noise=none`` times the segmentation without its steps).
 """
 
 from __future__ import annotations
@@ -19,13 +21,16 @@ import os
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(HERE / "tests"))
+sys.path.insert(0, str(HERE / "benchmarks"))
 
+from bench_segmentation import parse_value  # noqa: E402
 from cloudgen import desk_cloud  # noqa: E402
 
 from pqsr.io.clouds import PointCloud, read_cloud, write_pcd, write_pcd_arrays  # noqa: E402
@@ -33,6 +38,7 @@ from pqsr.perception.classifier import FeatureClassifier  # noqa: E402
 from pqsr.perception.segmented_cloud import scene_from_segmentation  # noqa: E402
 from pqsr.relations.knowledge import SpatialKnowledge  # noqa: E402
 from pqsr.segmentation.objects import segment_cloud  # noqa: E402
+from pqsr.segmentation.plane import SegmentationParams  # noqa: E402
 
 KINECT_POINTS = 512 * 424
 TARGET_S = 0.3
@@ -59,13 +65,18 @@ def camera_frame() -> tuple[np.ndarray, np.ndarray]:
     return (frame.points - frame.camera.position) @ frame.camera.rotation, frame.colours
 
 
-def stages(path: Path, perception: FeatureClassifier | None, knowledge: SpatialKnowledge | None):
+def stages(
+    path: Path,
+    perception: FeatureClassifier | None,
+    knowledge: SpatialKnowledge | None,
+    params: SegmentationParams,
+):
     times = {}
     start = time.perf_counter()
     cloud = read_cloud(path)
     times["read"] = time.perf_counter() - start
     start = time.perf_counter()
-    segmentation = segment_cloud(cloud, seed=0)
+    segmentation = segment_cloud(cloud, params, seed=0)
     times["segmentation"] = time.perf_counter() - start
     start = time.perf_counter()
     segmented = scene_from_segmentation(cloud, segmentation)
@@ -89,9 +100,9 @@ def stages(path: Path, perception: FeatureClassifier | None, knowledge: SpatialK
     return times, perception, knowledge, segmentation.n_segments, len(cloud)
 
 
-def report(name: str, path: Path, repeats: int) -> None:
-    _, perception, knowledge, n_segments, n_points = stages(path, None, None)
-    runs = [stages(path, perception, knowledge)[0] for _ in range(repeats)]
+def report(name: str, path: Path, repeats: int, params: SegmentationParams) -> None:
+    _, perception, knowledge, n_segments, n_points = stages(path, None, None, params)
+    runs = [stages(path, perception, knowledge, params)[0] for _ in range(repeats)]
     print(f"\n{name}: {n_points} finite points, {n_segments} segments, median of {repeats} runs")
     total = 0.0
     for stage in runs[0]:
@@ -108,22 +119,34 @@ def report(name: str, path: Path, repeats: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="another value of a SegmentationParams field, as bench_segmentation.py takes it",
+    )
     args = parser.parse_args()
+    changes = {n: parse_value(n, v) for n, v in (s.split("=", 1) for s in args.set)}
+    params = replace(SegmentationParams(), **changes)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     with tempfile.TemporaryDirectory() as folder:
         frame = Path(folder) / "kinect.pcd"
         write_pcd(frame, kinect_frame())
-        report(f"generated Kinect V2-sized cloud ({KINECT_POINTS} points)", frame, args.repeats)
+        report(
+            f"generated Kinect V2-sized cloud ({KINECT_POINTS} points)", frame, args.repeats, params
+        )
         points, colours = camera_frame()
         write_pcd_arrays(Path(folder) / "camera.pcd", points, colours, 512, 424)
         report(
             "simulated Kinect V2 frame, camera frame, organised (512 x 424)",
             Path(folder) / "camera.pcd",
             args.repeats,
+            params,
         )
     real = HERE.parent / "shared" / "data" / "kth_annotation_tool" / "example_segmentated.pcd"
     if real.exists():
-        report("real desk cloud (example_segmentated.pcd)", real, args.repeats)
+        report("real desk cloud (example_segmentated.pcd)", real, args.repeats, params)
     else:
         print(f"\nskipped the real cloud: {real} is absent")
 

@@ -273,9 +273,10 @@ def fold_pixels(
     """
     points, normals = np.moveaxis(points, -1, 0), np.moveaxis(normals, -1, 0)  # (3, h, w) views
     h, w = points.shape[1:]
-    steps = centroids is not None and step_offset is not None
-    heights = np.broadcast_to(np.asarray(step_offset, dtype=float), (h, w)) if steps else None
-    centres_of = np.moveaxis(centroids, -1, 0) if centroids is not None else None
+    steps = None  # (centroids channels first, squared step heights) when steps are sought
+    if centroids is not None and step_offset is not None:
+        height = np.broadcast_to(np.asarray(step_offset, dtype=float), (h, w))
+        steps = (np.moveaxis(centroids, -1, 0), height * height)
     cos_step = np.cos(step_angle)
     cos_concave, cos_sharp = np.cos(concave_angle), np.cos(sharp_angle)
     fold = np.zeros((h, w), dtype=bool)
@@ -295,14 +296,14 @@ def fold_pixels(
             concave = (_dot(n_a - n_b, across) < -0.02 * distance) & (cosine < cos_concave)
             fold[centres] |= same_surface & concave
             sharp_turn[centres] |= same_surface & (cosine < cos_sharp)
-            if steps:
-                assert centres_of is not None and heights is not None
-                # along the normals' bisector: an arc's chord is square to it (no offset),
-                # a step between parallel faces is along it
+            if steps is not None:
+                # along the normals' bisector (n_a + n_b, of length sqrt(2 + 2 cos)): an
+                # arc's chord is square to it, a step between parallel faces is along it;
+                # compared squared, without a square root
+                centres_of, squared_height = steps
                 apart = _dot(n_a + n_b, centres_of[:, ra, ca] - centres_of[:, rb, cb])
-                bisector = np.sqrt(np.maximum(2.0 + 2.0 * cosine, 1e-12))
-                stepped = (np.abs(apart) > heights[centres] * bisector) & (cosine > cos_step)
-                fold[centres] |= same_surface & stepped
+                far = apart * apart > squared_height[centres] * (2.0 + 2.0 * cosine)
+                fold[centres] |= same_surface & far & (cosine > cos_step)
     return fold, sharp_turn & ~fold
 
 
