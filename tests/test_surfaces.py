@@ -14,6 +14,7 @@ from pqsr.io.clouds import PointCloud
 from pqsr.segmentation.objects import segment_cloud
 from pqsr.segmentation.plane import OPTICAL_UP, SegmentationError, SegmentationParams, rough_up
 from pqsr.segmentation.surfaces import (
+    depth_noise_scale,
     expected_depth_noise,
     fold_pixels,
     grid_surface,
@@ -49,6 +50,52 @@ def test_depth_noise_and_step_limit_by_hand():
     assert expected_depth_noise(0.4) == pytest.approx(0.0012)
     # 4 footprints of 2 mm, plus 3 sqrt(2) sigma at 1 m: 0.0012 + 0.0019 * 0.36 = 0.001884.
     assert step_limit(1.0, 0.002) == pytest.approx(0.008 + 3 * np.sqrt(2) * 0.001884)
+
+
+def test_the_noise_scale_by_hand():
+    # At 1.4 m the model's sigma is 3.1 mm. Heights of +-0.5 sigma around 1 mm (a plane a
+    # little off): the median absolute deviation is 0.5, so the scale is 1.4826 * 0.5.
+    distance = np.full(120, 1.4)
+    heights = 0.001 + np.tile([-0.5, 0.5], 60) * 0.0031
+    assert depth_noise_scale(heights, distance) == pytest.approx(0.7413, abs=1e-4)
+    assert depth_noise_scale(heights * 4, distance) == 1.0  # never above the model
+    assert depth_noise_scale(np.zeros(120), distance) == 0.25  # a noiseless table
+    assert depth_noise_scale(heights[:99], distance[:99]) == 1.0  # too few to tell
+    with pytest.raises(ValueError, match="noise_scale"):
+        SegmentationParams(noise_scale=0.0)
+
+
+def _pad_frame(scale: float) -> tuple[PointCloud, np.ndarray]:
+    """A table 1.4 m below a camera looking straight down (2 mm pixels), a 10 cm pad 6 mm
+    thick on it, the depth noise ``scale`` times the model's; the cloud and the pad's
+    pixels."""
+    h = w = 240
+    u, v = np.meshgrid(np.arange(w) - w / 2 + 0.5, np.arange(h) - h / 2 + 0.5)
+    depth = np.full((h, w), 1.4)
+    pad = (np.abs(u) < 25) & (np.abs(v) < 25)
+    depth[pad] -= 0.006
+    noise = np.random.default_rng(0).normal(0.0, 1.0, depth.shape)
+    depth = depth + noise * scale * expected_depth_noise(depth)
+    points = np.stack([u * 0.002 / 1.4 * depth, v * 0.002 / 1.4 * depth, depth], axis=-1)
+    return PointCloud(points.reshape(-1, 3), None, np.arange(h * w), h * w, w, h), pad.ravel()
+
+
+def test_a_quieter_sensor_is_measured_on_its_table_and_keeps_a_thin_pad():
+    """Seen head on, the table's heights are its depth noise: half the model's measures
+    about 0.5 (a little more: the pad's noisy feet are in the band). Three of its sigma,
+    4.7 mm, leave the 6 mm pad over the table (the least height's 5 mm floor then counts);
+    the model's own, 9.3 mm, hide it."""
+    cloud, pad = _pad_frame(0.5)
+    segmentation = segment_cloud(cloud)
+    assert 0.48 < segmentation.params.noise_scale < 0.56
+    assert segmentation.n_segments == 1
+    found = segmentation.labels == 0
+    assert np.all(pad[found]) and found.sum() > 0.5 * pad.sum()
+    assert segment_cloud(cloud, SegmentationParams(noise_scale=1.0)).n_segments == 0
+    noisy, _ = _pad_frame(1.0)  # as noisy as the model: measured so, and the pad is hidden
+    measured = segment_cloud(noisy)
+    assert measured.params.noise_scale == pytest.approx(1.0, abs=0.02)
+    assert measured.n_segments == 0
 
 
 def test_quaternion_matrix_undoes_matrix_quaternion():

@@ -23,7 +23,14 @@ Steps (:func:`segment_cloud`), with documented defaults:
    edges of the minimum-area rectangle of the plane's inliers (x the longer edge, pointing the
    way the cloud's own x points), origin at the rectangle's corner with the smallest x and y,
    as in the KTH annotations.
-3. Objects: the points over the table (its rectangle grown by ``margin``, 5 cm), from
+3. The sensor's noise: every threshold below that the depth noise sets is in standard
+   deviations of a Kinect's noise model at each point's range
+   (:func:`pqsr.segmentation.surfaces.expected_depth_noise`) times ``noise_scale``. None
+   (the default) measures the scale on the table top, whose points lie at height 0 but for
+   the noise (:func:`table_noise_scale`): a Kinect V2 is about half as noisy as the model,
+   and its thin objects then stand out of the table's noise; the Kinect v1 clouds of the
+   Object Segmentation Database measure 0.8 to 1.2 (kept at most 1).
+4. Objects: the points over the table (its rectangle grown by ``margin``, 5 cm), from
    ``min_height`` (None: three standard deviations of the depth noise at each point's range,
    at least ``MIN_HEIGHT``; 1 cm when the sensor is not known) to ``max_height`` (1.2 m)
    above it (:func:`over_table`).
@@ -31,7 +38,7 @@ Steps (:func:`segment_cloud`), with documented defaults:
    * An organised cloud (an image) is parted on its pixel grid (:func:`grid_objects`,
      :mod:`pqsr.segmentation.surfaces`): at inward folds (``concave_angle``, 40 degrees, the normals
      ``fold_step`` pixels to either side, from windows of ``normal_radius``), steps of the
-     surface that do not turn (higher than ``step_noise``, 2.5, standard deviations of the
+     surface that do not turn (higher than ``step_noise``, 3.5, standard deviations of the
      depth noise, the normals within ``step_angle``, 40 degrees) and rims (``sharp_angle``,
      120 degrees) into parts; parts meeting at a rim are one object, and a part of less
      than ``attach_fraction`` (25 %) of a neighbour, of a colour within ``attach_colour``
@@ -115,6 +122,7 @@ def over_table(
     table_size: np.ndarray,
     params: SegmentationParams,
     distance: np.ndarray | None = None,
+    noise_scale: float = 1.0,
 ) -> np.ndarray:
     """The points that may belong to objects: over the table (its rectangle grown by
     ``margin``), higher than the table's noise and lower than ``max_height``.
@@ -128,8 +136,10 @@ def over_table(
     distance : ndarray of shape (n,), optional
         Each point's distance from the sensor. With ``min_height`` None the least height
         is three standard deviations of a depth camera's noise at that distance
-        (:func:`pqsr.segmentation.surfaces.expected_depth_noise`), at least ``MIN_HEIGHT``; without
-        distances, ``UNSEEN_MIN_HEIGHT``.
+        (:func:`pqsr.segmentation.surfaces.expected_depth_noise` times ``noise_scale``), at
+        least ``MIN_HEIGHT``; without distances, ``UNSEEN_MIN_HEIGHT``.
+    noise_scale : float, default 1
+        The sensor's noise over the model's (:func:`table_noise_scale`).
 
     Returns
     -------
@@ -142,7 +152,7 @@ def over_table(
     elif distance is None:
         least = UNSEEN_MIN_HEIGHT
     else:
-        least = np.maximum(MIN_HEIGHT, 3.0 * expected_depth_noise(distance))
+        least = np.maximum(MIN_HEIGHT, 3.0 * noise_scale * expected_depth_noise(distance))
     z = points_table[:, 2]
     return cast(
         "np.ndarray",
@@ -173,7 +183,8 @@ def cluster_objects(
     colours : ndarray of shape (n, 3), optional
         RGB of each point; voxels of different colour are then not connected.
     distance : ndarray of shape (n,), optional
-        Distance of each point from the sensor (see :func:`over_table`).
+        Distance of each point from the sensor (see :func:`over_table`, which takes
+        ``params.noise_scale``, None as 1).
 
     Returns
     -------
@@ -181,7 +192,8 @@ def cluster_objects(
         Cluster of each point, ``0 .. m - 1`` ordered by size (largest first), -1 otherwise.
     """
     params = SegmentationParams() if params is None else params
-    inside = over_table(points_table, table_size, params, distance)
+    scale = 1.0 if params.noise_scale is None else params.noise_scale
+    inside = over_table(points_table, table_size, params, distance, scale)
     labels = np.full(len(points_table), -1, dtype=np.int64)
     candidates = np.flatnonzero(inside)
     if len(candidates) == 0:
@@ -303,12 +315,48 @@ def segment_cloud(
         distance: np.ndarray | None = np.sqrt(np.einsum("ij,ij->i", offset, offset))
     else:
         distance = None
+    if params.noise_scale is None and distance is not None:  # recorded, as up is
+        params = replace(params, noise_scale=table_noise_scale(points_table, size, distance))
+    scale = 1.0 if params.noise_scale is None else params.noise_scale
     if grid:
-        labels, parts = grid_objects(cloud, points_table, size, params, sensor, distance)
+        labels, parts = grid_objects(cloud, points_table, size, params, sensor, distance, scale)
     else:
         labels = cluster_objects(points_table, size, params, cloud.colours, distance)
         parts = labels
     return Segmentation(labels, plane, transform, size, int(labels.max() + 1), params, parts)
+
+
+TABLE_BAND = 0.02
+"""Half the thickness of the slab around the table top whose points measure the sensor's
+noise (:func:`table_noise_scale`), metres: about eight deviations of a Kinect's noise at 1.5 m,
+so the table's points are all in it, and a thin slab of the objects' feet."""
+
+
+def table_noise_scale(
+    points_table: np.ndarray, table_size: np.ndarray, distance: np.ndarray
+) -> float:
+    """This sensor's depth noise over the Kinect model's, measured on the table's top
+    (:func:`pqsr.segmentation.surfaces.depth_noise_scale` of the points within
+    :data:`TABLE_BAND` of it, over its rectangle).
+
+    Parameters
+    ----------
+    points_table : ndarray of shape (n, 3)
+        Points in the table frame.
+    table_size : ndarray of shape (2,)
+    distance : ndarray of shape (n,)
+        Each point's distance from the sensor, metres.
+
+    Returns
+    -------
+    float
+    """
+    from .surfaces import depth_noise_scale
+
+    x, y, z = points_table.T
+    band = (np.abs(z) < TABLE_BAND) & (x > 0) & (x < table_size[0])
+    band &= (y > 0) & (y < table_size[1])
+    return depth_noise_scale(z[band], distance[band])
 
 
 def use_grid(cloud: PointCloud, params: SegmentationParams) -> bool:
@@ -331,9 +379,11 @@ def grid_objects(
     params: SegmentationParams,
     sensor: np.ndarray,
     distance: np.ndarray | None,
+    noise_scale: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Objects and their parts over the table of an organised cloud, found on its image
-    grid (:func:`pqsr.segmentation.surfaces.grid_segments`).
+    grid (:func:`pqsr.segmentation.surfaces.grid_segments`); ``noise_scale`` as
+    :func:`over_table` takes it.
 
     Returns
     -------
@@ -343,7 +393,7 @@ def grid_objects(
     """
     from .surfaces import grid_segments
 
-    inside = np.flatnonzero(over_table(points_table, table_size, params, distance))
+    inside = np.flatnonzero(over_table(points_table, table_size, params, distance, noise_scale))
     objects = np.full(len(cloud), -1, dtype=np.int64)
     parts = objects.copy()
     if len(inside) == 0:
@@ -379,6 +429,7 @@ def grid_objects(
         colour_tolerance=params.attach_colour,
         step_noise=params.step_noise,
         step_angle=params.step_angle,
+        noise_scale=noise_scale,
     )
     objects[inside] = crop_objects[rows, columns]
     parts[inside] = crop_parts[rows, columns]

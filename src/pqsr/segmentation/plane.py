@@ -50,8 +50,9 @@ class SegmentationParams:
     min_patch: int = 50
     attach_fraction: float = 0.25
     attach_colour: float | None = 40.0
-    step_noise: float | None = 2.5
+    step_noise: float | None = 3.5
     step_angle: float = np.deg2rad(40.0)
+    noise_scale: float | None = None
 
     def __post_init__(self) -> None:
         if self.up is not None:  # None: found from the cloud (:func:`estimate_up`)
@@ -71,6 +72,12 @@ class SegmentationParams:
             raise ParameterError(
                 "step_noise",
                 f"must be in (0, 100] standard deviations or none; got {self.step_noise!r}",
+            )
+        if self.noise_scale is not None and not 0 < self.noise_scale <= 100:
+            raise ParameterError(
+                "noise_scale",
+                f"must be in (0, 100] times the Kinect model's noise or none (measured on "
+                f"the table); got {self.noise_scale!r}",
             )
         if not 0 < self.step_angle < np.pi / 2:
             raise ParameterError(

@@ -64,15 +64,53 @@ def expected_depth_noise(distance: np.ndarray) -> np.ndarray:
     return np.asarray(0.0012 + 0.0019 * (distance - 0.4) ** 2)
 
 
-def step_limit(distance: np.ndarray, angle: float) -> np.ndarray:
+NOISE_SCALES = (0.25, 1.0)
+"""The range of :func:`depth_noise_scale`: never noisier than the Kinect model (a table
+that is not flat, or a plane a little off, widens the spread without the sensor being worse),
+and no less than a quarter of it (a noiseless synthetic cloud leaves the thresholds to their
+floors)."""
+
+
+def depth_noise_scale(heights: np.ndarray, distance: np.ndarray) -> float:
+    """How noisy this sensor is against :func:`expected_depth_noise`, measured on its table.
+
+    The table's points lie at height 0 but for the depth noise, so their heights divided by
+    the noise the model expects at their range spread as a unit normal would for a sensor as
+    noisy as the model. The spread is taken robustly (1.4826 times the median absolute
+    deviation: the feet of objects and a few flying pixels in the band do not move it) and
+    clipped to :data:`NOISE_SCALES`; with fewer than 100 points it is 1, the model itself.
+    A Kinect V2 is about half as noisy as the model at a metre; the Kinect v1 clouds of the
+    Object Segmentation Database measure 0.8 to 1.2.
+
+    Parameters
+    ----------
+    heights : ndarray of shape (n,)
+        Heights over the table of points near it (within a band a few noise deviations
+        wide), metres.
+    distance : ndarray of shape (n,)
+        Their distances from the sensor, metres.
+
+    Returns
+    -------
+    float
+    """
+    heights, distance = np.asarray(heights, dtype=float), np.asarray(distance, dtype=float)
+    if len(heights) < 100:
+        return 1.0
+    ratio = heights / expected_depth_noise(distance)
+    spread = 1.4826 * float(np.median(np.abs(ratio - np.median(ratio))))
+    return float(np.clip(spread, *NOISE_SCALES))
+
+
+def step_limit(distance: np.ndarray, angle: float, noise_scale: float = 1.0) -> np.ndarray:
     """Largest distance between neighbouring pixels on one surface, metres, at range
     ``distance``, for pixels of ``angle`` radians: four pixel footprints (``distance *
     angle`` each: a surface seen at up to about 75 degrees) plus three standard deviations of
-    the depth noise on each of the two pixels."""
+    the depth noise on each of the two pixels (:func:`expected_depth_noise` times
+    ``noise_scale``)."""
     distance = np.asarray(distance, dtype=float)
-    return cast(
-        "np.ndarray", 4.0 * angle * distance + 3.0 * np.sqrt(2.0) * expected_depth_noise(distance)
-    )
+    noise = noise_scale * expected_depth_noise(distance)
+    return cast("np.ndarray", 4.0 * angle * distance + 3.0 * np.sqrt(2.0) * noise)
 
 
 def pixel_angle(points: np.ndarray, sensor: np.ndarray) -> float:
@@ -349,6 +387,7 @@ def grid_segments(
     colour_tolerance: float | None = None,
     step_noise: float | None = None,
     step_angle: float = np.deg2rad(40.0),
+    noise_scale: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Parts and objects of the masked pixels of an organised cloud (see the module
     docstring).
@@ -368,10 +407,13 @@ def grid_segments(
         are within ``colour_tolerance`` (RGB distance; None: whatever their colours).
     step_noise : float, optional
         A step of the surface higher than this many standard deviations of the depth noise
-        at its range (:func:`expected_depth_noise`) parts it as an inward fold does
-        (:func:`fold_pixels`); None: steps part nothing.
+        at its range (:func:`expected_depth_noise` times ``noise_scale``) parts it as an
+        inward fold does (:func:`fold_pixels`); None: steps part nothing.
     step_angle : float
         Radians: the most the normals may turn across a step.
+    noise_scale : float
+        This sensor's depth noise over :func:`expected_depth_noise`
+        (:func:`depth_noise_scale`): it scales the step limit and the steps' threshold.
 
     Returns
     -------
@@ -394,7 +436,8 @@ def grid_segments(
     normals, centroids = grid_surface(crop, crop_mask, sensor, radius)
     offset = channels - np.asarray(sensor, dtype=float)[:, None, None]
     distance = np.sqrt(_dot(offset, offset))
-    limit = step_limit(distance, pixel_angle(crop, sensor))
+    noise = noise_scale * expected_depth_noise(distance)
+    limit = step_limit(distance, pixel_angle(crop, sensor), noise_scale)
     concave, sharp = fold_pixels(
         np.moveaxis(channels, 0, -1),
         np.moveaxis(normals, 0, -1),
@@ -403,7 +446,7 @@ def grid_segments(
         concave_angle,
         sharp_angle,
         np.moveaxis(centroids, 0, -1),
-        None if step_noise is None else step_noise * expected_depth_noise(distance),
+        None if step_noise is None else step_noise * noise,
         step_angle,
     )
     fold = (concave | sharp) & crop_mask
