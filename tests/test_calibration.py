@@ -78,6 +78,45 @@ def test_a_pair_that_answers_otherwise_must_win_clearly():
     assert looser["log_loss"] == pytest.approx(loss[1.0, 1.0], abs=1e-12)
 
 
+def test_a_change_of_answers_must_hold_on_the_desk_left_out():
+    """Calibration cross-validated over desks: the choice made without each desk, judged on
+    it. Copies of two objects, both Class 0: context pushes the first wrong (the detector
+    alone, (1, 0), puts it right: a win over the default (1, 1)) and the second right (the
+    detector alone loses it)."""
+    log_p_one = np.log([[0.6, 0.4], [0.45, 0.55]])
+    ratio_one = np.array([[0.0, math.log(2.0)], [math.log(2.0), 0.0]])
+    grids = {"tau_grid": (1.0,), "beta_grid": (0.0, 1.0)}  # z = 1.96 for two pairs
+
+    def choice(counts: list[tuple[int, int]]) -> tuple[float, float]:
+        """Desk d holds counts[d] = (wins, losses) copies; the pair chosen by desk."""
+        which = [i for won, lost in counts for i in [0] * won + [1] * lost]
+        desks = np.array([d for d, (won, lost) in enumerate(counts) for _ in range(won + lost)])
+        chosen = choose_weights(
+            log_p_one[which],
+            ratio_one[which],
+            np.zeros(len(which), int),
+            1.0,
+            groups=desks,
+            **grids,
+        )
+        return chosen["tau"], chosen["beta"]
+
+    # Pooled, 10 wins and 1 loss: 9 > 1.96 sqrt(11) = 6.5, and (1, 0) is chosen.
+    pooled = choose_weights(
+        log_p_one[[0] * 10 + [1]], ratio_one[[0] * 10 + [1]], np.zeros(11, int), 1.0, **grids
+    )
+    assert (pooled["tau"], pooled["beta"]) == (1.0, 0.0)
+    # The wins all on one desk, the loss on another: without desk 0 nothing qualifies and
+    # desk 0 sees the default; without desk 1, (1, 0), which loses desk 1's one object.
+    # Cross-validated, 0 wins and 1 loss: the default is kept.
+    assert choice([(10, 0), (0, 1)]) == (1.0, 1.0)
+    # Ten wins on each of two desks, the loss on a third: each desk left out sees (1, 0),
+    # 20 wins and 1 loss, 19 > 1.645 sqrt(21) = 7.5: kept.
+    assert choice([(10, 0), (10, 0), (0, 1)]) == (1.0, 0.0)
+    with pytest.raises(ValueError, match="one per object"):
+        choose_weights(LOG_P, RATIO, Y, 1.0, groups=np.zeros(3, int))
+
+
 def test_the_bar_is_shared_among_the_pairs():
     # The one-sided normal quantiles of 0.05 / 4 and 0.05 / 63, from a normal table.
     assert significance(4) == pytest.approx(2.2414, abs=1e-4)
@@ -151,11 +190,14 @@ def test_cross_fitted_calibration_reads_each_desk_from_a_model_without_it(desks,
             given.append(detector(o, 3))
             labels.append(np.where(o.scored, o.labels, -1))
             context.append(half.context_log_ratio(o.scene, given[-1]))
-    by_hand.calibrate(scenes, given, labels, context=context)
+    owners = [o.group for _, held in halves for o in held]
+    by_hand.calibrate(scenes, given, labels, context=context, desks=owners)
     assert by_hand.calibration_ == chosen
     own = copy.copy(model).calibrate(scenes, given, labels)  # the full model's own context
     assert own.calibration_ is not None
     assert own.calibration_["n_objects"] == chosen["n_objects"]
+    with pytest.raises(ValueError, match="one desk per scene"):
+        copy.copy(model).calibrate(scenes, given, labels, desks=owners[:-1])
     with pytest.raises(ValueError, match="one context log-ratio per scene"):
         copy.copy(model).calibrate(scenes, given, labels, context=context[:-1])
     with pytest.raises(ValueError, match="context log-ratio is not"):

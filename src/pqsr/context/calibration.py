@@ -20,7 +20,12 @@ A different answer
     are rarely the scenes the model will meet (the study of a family of detectors calibrates
     on the training desks, their context cross-fitted by models of half the desks, which
     trust context less than the full model and so ask for too much of it, or for none); a
-    pair that wins by that much holds on the next desk.
+    pair that wins by that much holds on the next desk more often than not. Where the
+    objects' desks are known, the choice is also cross-validated: made without each desk in
+    turn and judged on that desk, it must put right more than it overrules there by more than
+    1.64 standard errors (one test, 5 %), or the answers stay the reference's. A pair that
+    wins on the pooled desks because a few of them are alike, and loses on the others, is
+    then seen for what it is.
 
 Among the qualifying pairs, the one of smallest log-loss, measured against targets that leave
 ``1 / (n + 2)`` of each of the ``n`` objects' weight to the other classes (Laplace's rule of
@@ -73,6 +78,7 @@ def choose_weights(
     tau_grid: Sequence[float] = TAU_GRID,
     beta_grid: Sequence[float] = BETA_GRID,
     z: float | None = None,
+    groups: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """The calibrated ``(tau, beta)`` for one detector.
 
@@ -91,6 +97,12 @@ def choose_weights(
     z : float, optional
         Standard errors by which a pair that answers otherwise must beat the reference; by
         default :func:`significance` of the grid's pairs.
+    groups : ndarray of shape (n,), optional
+        Each object's desk. A choice that answers otherwise is then kept only when the
+        choice made without each desk in turn, judged on that desk, puts right more of the
+        reference's errors there than it gets wrong of its right answers, by more than
+        :func:`significance` of one test: calibration itself cross-validated, since a change
+        that the calibration desks call for and a new desk does not is what it costs.
 
     Returns
     -------
@@ -113,6 +125,8 @@ def choose_weights(
         raise ValueError("a label is outside the classes")
     if 1.0 not in tau_grid or 0.0 not in beta_grid:
         raise ValueError("the grids must hold tau = 1 and beta = 0 (the detector alone)")
+    if groups is not None and np.shape(groups) != y.shape:
+        raise ValueError("groups must be (n,), one per object")
     rows = np.arange(len(y))
     P = np.exp(log_p)
 
@@ -132,15 +146,10 @@ def choose_weights(
     # The choice's loss: the log-loss against targets that keep 1 / (n + 2) of each object's
     # weight for the other classes (Laplace's rule for an error rate seen in none of n
     # objects). On objects all answered right, the plain log-loss falls for ever as the
-    # answers are sharpened, and a handful of objects would choose tau = 20.
+    # answers are sharpened, and a handful of objects would choose tau = 20. Per pair, each
+    # object's log-probability of its class and the sum of the others' (the loss of any
+    # subset of the objects is a sum of those), and its answers.
     n_classes = log_p.shape[1]
-    smooth = 1.0 / (len(y) + 2)
-    targets = np.full(log_p.shape, smooth / max(1, n_classes - 1))
-    targets[rows, y] = 1.0 - smooth
-
-    def choice_loss(tau: float, beta: float) -> float:
-        return float(-np.mean(np.sum(targets * log_after(tau, beta), axis=1)))
-
     reference = (1.0, float(default_beta))
     answers = np.argmax(logits_of(*reference), axis=1)
     kept = answers == y
@@ -148,22 +157,54 @@ def choose_weights(
     grid = {(float(t), float(b)) for t in tau_grid for b in beta_grid}
     pairs = sorted(grid | scaled)
     z = significance(len(grid)) if z is None else float(z)
-    best = None
+    own, others, given = [], [], []
     for tau, beta in pairs:
-        changed = np.argmax(logits_of(tau, beta), axis=1)
-        if (tau, beta) not in scaled and np.any(changed != answers):
-            wins = int(np.sum(~kept & (changed == y)))
-            losses = int(np.sum(kept & (changed != y)))
-            if wins - losses <= z * np.sqrt(wins + losses):
+        after = log_after(tau, beta)
+        own.append(after[rows, y])
+        others.append(after.sum(axis=1) - own[-1])
+        given.append(np.argmax(after, axis=1))
+    own_a, others_a, given_a = np.array(own), np.array(others), np.array(given)  # (pairs, n)
+    right_a = given_a == y
+    wins_a, losses_a = ~kept & right_a, kept & ~right_a
+    # The sharper copies of the reference answer as it does whatever the objects.
+    sharper = np.array([pair in scaled for pair in pairs])
+
+    def choose(among: np.ndarray, keeping_only: bool = False) -> int:
+        """The pair chosen on the objects ``among`` (boolean, (n,))."""
+        n = int(among.sum())
+        smooth = 1.0 / (n + 2)
+        share = smooth / max(1, n_classes - 1)
+        losses = -((1.0 - smooth) * own_a[:, among].sum(1) + share * others_a[:, among].sum(1))
+        wins, lost = wins_a[:, among].sum(1), losses_a[:, among].sum(1)
+        keeps = sharper | ~np.any(given_a[:, among] != answers[among], axis=1)
+        qualifies = keeps | (wins - lost > z * np.sqrt(wins + lost))
+        if keeping_only:
+            qualifies &= keeps
+        candidates = np.flatnonzero(qualifies)
+        best_loss = losses[candidates].min()
+        return int(candidates[np.flatnonzero(losses[candidates] <= best_loss + 1e-12 * n)[0]])
+
+    everything = np.ones(len(y), dtype=bool)
+    chosen = choose(everything)
+    if groups is not None and not (sharper[chosen] or np.all(given_a[chosen] == answers)):
+        # The choice made without each group in turn, judged on that group: calibration
+        # itself, cross-validated. A change of answers is kept only when, so judged, it wins
+        # by more than the one-sided 5 % normal quantile of standard errors.
+        won = lost = 0
+        for g in np.unique(groups):
+            held = groups == g
+            if held.all():
                 continue
-        candidate = choice_loss(tau, beta)
-        if best is None or candidate < best[0] - 1e-12:
-            best = (candidate, tau, beta)
-    assert best is not None  # the reference itself
+            j = choose(~held)
+            won += int(wins_a[j, held].sum())
+            lost += int(losses_a[j, held].sum())
+        if won - lost <= significance(1) * np.sqrt(won + lost):
+            chosen = choose(everything, keeping_only=True)
+    tau, beta = pairs[chosen]
     return {
-        "tau": best[1],
-        "beta": best[2],
-        "log_loss": loss(best[1], best[2]),
+        "tau": tau,
+        "beta": beta,
+        "log_loss": loss(tau, beta),
         "log_loss_detector": float(-np.mean(log_p[rows, y])),
         "log_loss_uncalibrated": loss(*reference),
         "n_objects": len(y),

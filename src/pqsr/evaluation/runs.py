@@ -456,7 +456,9 @@ def calibrate_cross_fitted(
     training desk's context is taken from a model fitted without it (``halves``,
     :func:`calibration_halves`), so that the context calibrated is what the model says on a
     new desk, and the uncalibrated default the choice must not fall below is ``model``'s own
-    (a model fitted on half the desks chooses a different weight of its own).
+    (a model fitted on half the desks chooses a different weight of its own). A choice that
+    changes the default's answers must hold when made without each desk and judged on it
+    (``desks`` of :meth:`pqsr.models.base.SceneModel.calibrate`).
 
     Parameters
     ----------
@@ -483,7 +485,8 @@ def calibrate_cross_fitted(
             context.append(half.context_log_ratio(o.scene, P))
     if not scenes:
         return None
-    model.calibrate(scenes, given, labels, context=context)
+    desks = [o.group for _, held in halves for o in held]
+    model.calibrate(scenes, given, labels, context=context, desks=desks)
     return model.calibration_
 
 

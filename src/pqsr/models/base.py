@@ -513,6 +513,7 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         tau_grid: Sequence[float] = TAU_GRID,
         beta_grid: Sequence[float] = BETA_GRID,
         context: Sequence[np.ndarray] | None = None,
+        desks: Sequence[str] | None = None,
     ) -> SceneModel:
         """Fit ``(tau, beta)`` of :meth:`rerank` to a detector, on scenes held out from training
         (:func:`pqsr.context.calibration.choose_weights`).
@@ -530,6 +531,10 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             model (from models fitted without the scene, when the scenes are this model's
             training scenes: :func:`pqsr.evaluation.runs.calibrate_cross_fitted`); by default
             :meth:`context_log_ratio`.
+        desks : sequence of str, optional
+            Each scene's desk: a choice that changes the default's answers must then also
+            hold when it is made without each desk in turn and judged on that desk
+            (``groups`` of :func:`pqsr.context.calibration.choose_weights`).
 
         Returns
         -------
@@ -545,7 +550,9 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             raise ValueError("calibration needs as many scenes, probability sets and label sets")
         if context is not None and len(context) != n:
             raise ValueError("calibration needs one context log-ratio per scene")
-        logs, ratios, truths = [], [], []
+        if desks is not None and len(desks) != n:
+            raise ValueError("calibration needs one desk per scene")
+        logs, ratios, truths, groups = [], [], [], []
         for i, (scene, P, y) in enumerate(zip(scenes, probabilities, labels, strict=True)):
             P = check_probabilities(P, len(scene), len(self.classes_))
             y = np.asarray(y, dtype=int)
@@ -558,6 +565,7 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             logs.append(normalised_log(P)[keep])
             ratios.append(np.asarray(ratio, dtype=float)[keep])
             truths.append(y[keep])
+            groups.extend([str(desks[i]) if desks is not None else ""] * int(keep.sum()))
         if not truths:
             raise ValueError("no labelled objects to calibrate on")
         self.calibration_ = choose_weights(
@@ -567,6 +575,7 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             self._context_weight(),
             tau_grid,
             beta_grid,
+            groups=None if desks is None else np.unique(groups, return_inverse=True)[1],
         )
         return self
 
