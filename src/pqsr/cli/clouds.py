@@ -44,9 +44,11 @@ def segment(
     parts = sum(len(p) for p in segmented.part_indices)
     written = " and ".join(str(p) for p in (json_out, png) if p is not None)
     found_up = ", ".join(f"{v:.2f}" for v in segmentation.params.up or ())
+    noise = segmentation.params.noise_scale
+    measured = "" if noise is None else f", depth noise {noise:.2f} of a Kinect's"
     say(
         f"{segmentation.n_segments} segments ({parts} parts) on a {size[0]:.2f} x "
-        f"{size[1]:.2f} m table ({len(segmented.cloud)} points), up {found_up}; "
+        f"{size[1]:.2f} m table ({len(segmented.cloud)} points), up {found_up}{measured}; "
         f"wrote {written}"
     )
 
