@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_segmentation import add_set_option, open3d_segments, set_values
 
 
 def main() -> None:
@@ -35,13 +36,7 @@ def main() -> None:
     parser.add_argument("--first", type=int, default=0, help="seed of the first table")
     parser.add_argument("--no-open3d", action="store_true")
     parser.add_argument("--why", action="store_true", help="say why each missed object was")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="another value of a SegmentationParams field, as bench_segmentation.py takes it",
-    )
+    add_set_option(parser)
     args = parser.parse_args()
     os.environ["OMP_NUM_THREADS"] = "1"
     try:
@@ -51,7 +46,6 @@ def main() -> None:
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1)
-    from bench_segmentation import open3d_segments, parse_value
 
     from pqsr.io.clouds import PointCloud
     from pqsr.segmentation.objects import segment_cloud
@@ -59,13 +53,13 @@ def main() -> None:
     from pqsr.segmentation.scoring import score_segmentation, whole_objects
     from pqsr.sim.crowded import HEIGHT, KINDS, WIDTH, crowded_table
 
-    changes = {n: parse_value(n, v) for n, v in (s.split("=", 1) for s in args.set)}
-    params = replace(SegmentationParams(), **changes)
+    params = replace(SegmentationParams(), **set_values(args.set))
     who = ["pqsr"] + ([] if args.no_open3d else ["Open3D"])
     found = {w: {k: [0, 0, 0, 0] for k in (*dict.fromkeys(KINDS), "all")} for w in who}
     seconds: dict[str, list[float]] = {w: [] for w in who}
     objects = stacked = touching = 0
     reasons: Counter[str] = Counter()
+    noise: list[float] = []  # the depth noise each table measured, over the Kinect model's
     for seed in range(args.first, args.first + args.tables):
         frame = crowded_table(seed)
         objects, stacked, touching = (
@@ -86,6 +80,8 @@ def main() -> None:
                     print(f"table {seed}: {error}")
                     continue
                 took = time.perf_counter() - began
+                if s.params.noise_scale is not None:
+                    noise.append(s.params.noise_scale)
                 if args.why:
                     labels = np.full(WIDTH * HEIGHT, -1)
                     labels[cloud.indices] = s.labels
@@ -120,6 +116,10 @@ def main() -> None:
                 f"objects {of:>4} / {on:<4} ({of / max(on, 1):.2f})"
             )
         print(f"  median time a table, one core: {np.median(seconds[name]):.3f} s")
+    if noise:
+        print(
+            f"depth noise measured on the tables: {min(noise):.2f}-{max(noise):.2f} of a Kinect's"
+        )
     if args.why:
         print("objects pqsr missed, by why:")
         for reason, count in reasons.most_common():

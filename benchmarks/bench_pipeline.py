@@ -30,7 +30,7 @@ HERE = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(HERE / "tests"))
 sys.path.insert(0, str(HERE / "benchmarks"))
 
-from bench_segmentation import parse_value  # noqa: E402
+from bench_segmentation import add_set_option, set_values  # noqa: E402
 from cloudgen import desk_cloud  # noqa: E402
 
 from pqsr.io.clouds import PointCloud, read_cloud, write_pcd, write_pcd_arrays  # noqa: E402
@@ -119,16 +119,9 @@ def report(name: str, path: Path, repeats: int, params: SegmentationParams) -> N
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="another value of a SegmentationParams field, as bench_segmentation.py takes it",
-    )
+    add_set_option(parser)
     args = parser.parse_args()
-    changes = {n: parse_value(n, v) for n, v in (s.split("=", 1) for s in args.set)}
-    params = replace(SegmentationParams(), **changes)
+    params = replace(SegmentationParams(), **set_values(args.set))
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     with tempfile.TemporaryDirectory() as folder:
         frame = Path(folder) / "kinect.pcd"

@@ -97,6 +97,24 @@ def parse_value(name: str, value: str):
     return int(number) if isinstance(default, int) and not isinstance(default, bool) else number
 
 
+def add_set_option(parser: argparse.ArgumentParser) -> None:
+    """``--set NAME=VALUE``, repeatable: another value of a SegmentationParams field, as
+    :func:`parse_value` reads it (the segmentation benchmarks all take it)."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="another value of a SegmentationParams field (angles in degrees; none, true, "
+        "false), e.g. --set concave_angle=30 or --set grid=false; repeatable",
+    )
+
+
+def set_values(settings: list[str]) -> dict:
+    """The fields ``--set`` changes, by name, each value read by :func:`parse_value`."""
+    return {name: parse_value(name, value) for name, value in (s.split("=", 1) for s in settings)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--up", default="auto")
@@ -106,14 +124,7 @@ def main() -> None:
         default="60",
         help="RGB distance of colour region growing, or 'none' (geometry only)",
     )
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="another value of a SegmentationParams field (angles in degrees; none, true, "
-        "false), e.g. --set concave_angle=30 or --set grid=false; repeatable",
-    )
+    add_set_option(parser)
     parser.add_argument("--no-open3d", action="store_true", help="leave Open3D out")
     args = parser.parse_args()
     if not MOSD.is_dir():
@@ -132,11 +143,10 @@ def main() -> None:
     from pqsr.segmentation.plane import SegmentationError, SegmentationParams
     from pqsr.segmentation.scoring import read_point_labels, score_segmentation, whole_objects
 
-    changes = {
-        name: parse_value(name, value) for name, value in (s.split("=", 1) for s in args.set)
-    }
+    changes = set_values(args.set)
     low, high = (int(v) for v in args.clouds.split("-"))
     rows, o3d_rows = [], []
+    noise: list[float] = []  # the depth noise each cloud measured, over the Kinect model's
     for number in range(low, high + 1):
         path = MOSD / f"learn{number}.pcd"
         cloud = read_cloud(path)
@@ -157,6 +167,8 @@ def main() -> None:
             rows.append((number, None, time.perf_counter() - began, str(error), None))
             continue
         seconds = time.perf_counter() - began
+        if segmentation.params.noise_scale is not None:
+            noise.append(segmentation.params.noise_scale)
         parts = segmentation.labels if segmentation.parts is None else segmentation.parts
         objects = [cloud.indices[segmentation.labels == s] for s in range(segmentation.n_segments)]
         surfaces = [cloud.indices[parts == s] for s in range(int(parts.max()) + 1)]
@@ -187,6 +199,10 @@ def main() -> None:
         print(
             f"median time a cloud, one core: pqsr {ours:.3f} s, Open3D {theirs:.3f} s, "
             f"ratio {ours / theirs:.2f}"
+        )
+    if noise:
+        print(
+            f"depth noise measured on the tables: {min(noise):.2f}-{max(noise):.2f} of a Kinect's"
         )
     for number, score, _, error, _ in rows:
         if score is None:

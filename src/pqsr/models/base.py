@@ -565,7 +565,8 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
             logs.append(normalised_log(P)[keep])
             ratios.append(np.asarray(ratio, dtype=float)[keep])
             truths.append(y[keep])
-            groups.extend([str(desks[i]) if desks is not None else ""] * int(keep.sum()))
+            if desks is not None:
+                groups.extend([str(desks[i])] * int(keep.sum()))
         if not truths:
             raise ValueError("no labelled objects to calibrate on")
         self.calibration_ = choose_weights(

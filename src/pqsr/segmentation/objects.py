@@ -27,9 +27,9 @@ Steps (:func:`segment_cloud`), with documented defaults:
    deviations of a Kinect's noise model at each point's range
    (:func:`pqsr.segmentation.surfaces.expected_depth_noise`) times ``noise_scale``. None
    (the default) measures the scale on the table top, whose points lie at height 0 but for
-   the noise (:func:`table_noise_scale`): a Kinect V2 is about half as noisy as the model,
-   and its thin objects then stand out of the table's noise; the Kinect v1 clouds of the
-   Object Segmentation Database measure 0.8 to 1.2 (kept at most 1).
+   the noise (:func:`table_noise_scale`): a Kinect V2 is quieter than the model, and its
+   thin objects then stand out of the table's noise; a Kinect v1 is about as noisy as the
+   model (the scale is kept at most 1; docs/results.md has what each measures).
 4. Objects: the points over the table (its rectangle grown by ``margin``, 5 cm), from
    ``min_height`` (None: three standard deviations of the depth noise at each point's range,
    at least ``MIN_HEIGHT``; 1 cm when the sensor is not known) to ``max_height`` (1.2 m)
@@ -122,7 +122,6 @@ def over_table(
     table_size: np.ndarray,
     params: SegmentationParams,
     distance: np.ndarray | None = None,
-    noise_scale: float = 1.0,
 ) -> np.ndarray:
     """The points that may belong to objects: over the table (its rectangle grown by
     ``margin``), higher than the table's noise and lower than ``max_height``.
@@ -136,10 +135,9 @@ def over_table(
     distance : ndarray of shape (n,), optional
         Each point's distance from the sensor. With ``min_height`` None the least height
         is three standard deviations of a depth camera's noise at that distance
-        (:func:`pqsr.segmentation.surfaces.expected_depth_noise` times ``noise_scale``), at
-        least ``MIN_HEIGHT``; without distances, ``UNSEEN_MIN_HEIGHT``.
-    noise_scale : float, default 1
-        The sensor's noise over the model's (:func:`table_noise_scale`).
+        (:func:`pqsr.segmentation.surfaces.expected_depth_noise` times
+        ``params.noise_scale``, None as 1), at least ``MIN_HEIGHT``; without distances,
+        ``UNSEEN_MIN_HEIGHT``.
 
     Returns
     -------
@@ -152,7 +150,7 @@ def over_table(
     elif distance is None:
         least = UNSEEN_MIN_HEIGHT
     else:
-        least = np.maximum(MIN_HEIGHT, 3.0 * noise_scale * expected_depth_noise(distance))
+        least = np.maximum(MIN_HEIGHT, 3.0 * noise_scale(params) * expected_depth_noise(distance))
     z = points_table[:, 2]
     return cast(
         "np.ndarray",
@@ -183,8 +181,7 @@ def cluster_objects(
     colours : ndarray of shape (n, 3), optional
         RGB of each point; voxels of different colour are then not connected.
     distance : ndarray of shape (n,), optional
-        Distance of each point from the sensor (see :func:`over_table`, which takes
-        ``params.noise_scale``, None as 1).
+        Distance of each point from the sensor (see :func:`over_table`).
 
     Returns
     -------
@@ -192,8 +189,7 @@ def cluster_objects(
         Cluster of each point, ``0 .. m - 1`` ordered by size (largest first), -1 otherwise.
     """
     params = SegmentationParams() if params is None else params
-    scale = 1.0 if params.noise_scale is None else params.noise_scale
-    inside = over_table(points_table, table_size, params, distance, scale)
+    inside = over_table(points_table, table_size, params, distance)
     labels = np.full(len(points_table), -1, dtype=np.int64)
     candidates = np.flatnonzero(inside)
     if len(candidates) == 0:
@@ -317,18 +313,23 @@ def segment_cloud(
         distance = None
     if params.noise_scale is None and distance is not None:  # recorded, as up is
         params = replace(params, noise_scale=table_noise_scale(points_table, size, distance))
-    scale = 1.0 if params.noise_scale is None else params.noise_scale
     if grid:
-        labels, parts = grid_objects(cloud, points_table, size, params, sensor, distance, scale)
+        labels, parts = grid_objects(cloud, points_table, size, params, sensor, distance)
     else:
         labels = cluster_objects(points_table, size, params, cloud.colours, distance)
         parts = labels
     return Segmentation(labels, plane, transform, size, int(labels.max() + 1), params, parts)
 
 
+def noise_scale(params: SegmentationParams) -> float:
+    """The sensor's depth noise over the Kinect model's that ``params`` hold
+    (:func:`table_noise_scale` measures it); 1, the model itself, when they hold none."""
+    return 1.0 if params.noise_scale is None else float(params.noise_scale)
+
+
 TABLE_BAND = 0.02
 """Half the thickness of the slab around the table top whose points measure the sensor's
-noise (:func:`table_noise_scale`), metres: about eight deviations of a Kinect's noise at 1.5 m,
+noise (:func:`table_noise_scale`), metres: nearly six deviations of a Kinect's noise at 1.5 m,
 so the table's points are all in it, and a thin slab of the objects' feet."""
 
 
@@ -379,11 +380,9 @@ def grid_objects(
     params: SegmentationParams,
     sensor: np.ndarray,
     distance: np.ndarray | None,
-    noise_scale: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Objects and their parts over the table of an organised cloud, found on its image
-    grid (:func:`pqsr.segmentation.surfaces.grid_segments`); ``noise_scale`` as
-    :func:`over_table` takes it.
+    grid (:func:`pqsr.segmentation.surfaces.grid_segments`).
 
     Returns
     -------
@@ -393,7 +392,7 @@ def grid_objects(
     """
     from .surfaces import grid_segments
 
-    inside = np.flatnonzero(over_table(points_table, table_size, params, distance, noise_scale))
+    inside = np.flatnonzero(over_table(points_table, table_size, params, distance))
     objects = np.full(len(cloud), -1, dtype=np.int64)
     parts = objects.copy()
     if len(inside) == 0:
@@ -429,7 +428,7 @@ def grid_objects(
         colour_tolerance=params.attach_colour,
         step_noise=params.step_noise,
         step_angle=params.step_angle,
-        noise_scale=noise_scale,
+        noise_scale=noise_scale(params),
     )
     objects[inside] = crop_objects[rows, columns]
     parts[inside] = crop_parts[rows, columns]

@@ -79,8 +79,7 @@ def depth_noise_scale(heights: np.ndarray, distance: np.ndarray) -> float:
     noisy as the model. The spread is taken robustly (1.4826 times the median absolute
     deviation: the feet of objects and a few flying pixels in the band do not move it) and
     clipped to :data:`NOISE_SCALES`; with fewer than 100 points it is 1, the model itself.
-    A Kinect V2 is about half as noisy as the model at a metre; the Kinect v1 clouds of the
-    Object Segmentation Database measure 0.8 to 1.2.
+    A Kinect V2 is quieter than the model, a Kinect v1 about as noisy (docs/results.md).
 
     Parameters
     ----------
@@ -102,14 +101,14 @@ def depth_noise_scale(heights: np.ndarray, distance: np.ndarray) -> float:
     return float(np.clip(spread, *NOISE_SCALES))
 
 
-def step_limit(distance: np.ndarray, angle: float, noise_scale: float = 1.0) -> np.ndarray:
+def step_limit(distance: np.ndarray, angle: float, noise: np.ndarray | None = None) -> np.ndarray:
     """Largest distance between neighbouring pixels on one surface, metres, at range
     ``distance``, for pixels of ``angle`` radians: four pixel footprints (``distance *
     angle`` each: a surface seen at up to about 75 degrees) plus three standard deviations of
-    the depth noise on each of the two pixels (:func:`expected_depth_noise` times
-    ``noise_scale``)."""
+    the depth noise on each of the two pixels (``noise``, metres, the shape of ``distance``;
+    by default :func:`expected_depth_noise`)."""
     distance = np.asarray(distance, dtype=float)
-    noise = noise_scale * expected_depth_noise(distance)
+    noise = expected_depth_noise(distance) if noise is None else noise
     return cast("np.ndarray", 4.0 * angle * distance + 3.0 * np.sqrt(2.0) * noise)
 
 
@@ -437,7 +436,7 @@ def grid_segments(
     offset = channels - np.asarray(sensor, dtype=float)[:, None, None]
     distance = np.sqrt(_dot(offset, offset))
     noise = noise_scale * expected_depth_noise(distance)
-    limit = step_limit(distance, pixel_angle(crop, sensor), noise_scale)
+    limit = step_limit(distance, pixel_angle(crop, sensor), noise)
     concave, sharp = fold_pixels(
         np.moveaxis(channels, 0, -1),
         np.moveaxis(normals, 0, -1),
