@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from pqsr import RELATION_NAMES, RelationParams, Viewpoint, relation_values
 from pqsr.core.scene import Scene, SceneObject, default_viewpoint
 from pqsr.relations import qualitative
-from pqsr.relations.pairs import Bounds
+from pqsr.relations.pairs import Bounds, outer
 from pqsr.relations.qualitative import (
     RELATIONS,
     Boxes,
@@ -404,3 +404,36 @@ def test_spatial_order_is_a_permutation_in_patches():
 def test_near_is_exactly_symmetric():
     values = relation_values(random_scene(3, 40))["near"]
     np.testing.assert_array_equal(values, values.T)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 10**6),
+    sizes=st.tuples(st.integers(1, 40), st.integers(1, 40)),
+    dtype=st.sampled_from([np.float64, np.float32]),
+)
+def test_outer_by_a_product_is_the_ufunc_outer_bit_for_bit(seed, sizes, dtype):
+    """The pair tiles' outer sums and differences are written by a matrix product; they must
+    be the numbers ``np.add.outer`` and ``np.subtract.outer`` give, not merely close."""
+    rng = np.random.default_rng(seed)
+    a = (rng.standard_normal(sizes[0]) * 10.0 ** rng.integers(-3, 3)).astype(dtype)
+    b = (rng.standard_normal(sizes[1]) * 10.0 ** rng.integers(-3, 3)).astype(dtype)
+    b[: sizes[1] // 3] = a[0]  # exact cancellations too
+    np.testing.assert_array_equal(outer(a, b), np.add.outer(a, b))
+    np.testing.assert_array_equal(outer(a, b, -1.0), np.subtract.outer(a, b))
+    out = np.empty(sizes, dtype=dtype)
+    assert outer(a, b, -1.0, out=out) is out
+    assert outer(a, b).dtype == dtype
+
+
+def test_normalise_zeroes_outside_the_unit_interval_and_the_condition():
+    """Eq. 8 by hand: 1 - v in [0, 1] only, and only where the condition holds."""
+    v = np.array([[-0.5, 0.0, 0.25, 1.0, 1.5], [0.5, 0.5, -1e-20, 2.0, 0.75]])
+    holds = np.array([[True, True, True, True, True], [True, False, True, True, False]])
+    assert normalise(v).tolist() == [[0.0, 1.0, 0.75, 0.0, 0.0], [0.5, 0.5, 1.0, 0.0, 0.25]]
+    assert normalise(v, holds).tolist() == [[0.0, 1.0, 0.75, 0.0, 0.0], [0.5, 0.0, 1.0, 0.0, 0.0]]
+    distances = np.abs(v)
+    assert normalise(distances, holds, nonnegative=True).tolist() == [
+        [0.5, 1.0, 0.75, 0.0, 0.0],
+        [0.5, 0.0, 1.0, 0.0, 0.0],
+    ]

@@ -92,11 +92,52 @@ def normalise(
     # common case far from the reference) it is clipped, above 1 (v < 0, rare) it is zeroed.
     degree = np.subtract(1.0, v, out=out)
     np.maximum(degree, 0.0, out=degree)
-    if not nonnegative:
-        np.copyto(degree, 0.0, where=degree > 1.0)
-    if holds is not None:
-        degree *= holds
+    if nonnegative:
+        keep = holds
+    else:  # one product by the mask and the condition together: a masked write is slower
+        keep = np.less_equal(degree, 1.0)
+        if holds is not None:
+            keep &= holds
+    if keep is not None:
+        degree *= keep
     return cast("np.ndarray", degree)
+
+
+def outer(
+    a: np.ndarray, b: np.ndarray, sign: float = 1.0, out: np.ndarray | None = None
+) -> np.ndarray:
+    """``a[i] + sign * b[j]`` for every pair (``sign`` is 1 or -1), in ``out`` or a new array.
+
+    The same numbers as ``np.add.outer`` or ``np.subtract.outer``, bit for bit: it is the
+    product of ``(a, 1)`` with ``(1, sign * b)``, whose only rounding is the one addition.
+    A matrix product writes a tile of pairs in about 60 % of the time of the ufunc's outer
+    loop, which broadcasts one row at a time.
+
+    Parameters
+    ----------
+    a : ndarray of shape (m,)
+    b : ndarray of shape (n,)
+    sign : {1.0, -1.0}
+    out : ndarray of shape (m, n), optional
+        Of the type of ``a`` and ``b``.
+
+    Returns
+    -------
+    ndarray of shape (m, n)
+
+    Examples
+    --------
+    >>> outer(np.array([1.0, 2.0]), np.array([0.5, 3.0]), sign=-1.0).tolist()
+    [[0.5, -2.0], [1.5, -1.0]]
+    """
+    dtype = np.result_type(a, b)
+    left = np.empty((len(a), 2), dtype=dtype)
+    left[:, 0] = a
+    left[:, 1] = 1.0
+    right = np.empty((2, len(b)), dtype=dtype)
+    right[0] = 1.0
+    np.multiply(b, sign, out=right[1])
+    return np.matmul(left, right, out=out)
 
 
 class Scratch:
@@ -198,9 +239,9 @@ class PairGeometry:
     def horizontal_squared(self) -> np.ndarray:
         """Squared distance between the centres in the world's horizontal plane."""
         t, s = self.targets.centres, self.references.centres
-        squared = np.subtract.outer(t[:, 0], s[:, 0], out=self.array("horizontal"))
+        squared = outer(t[:, 0], s[:, 0], -1.0, out=self.array("horizontal"))
         squared *= squared
-        dy = np.subtract.outer(t[:, 1], s[:, 1], out=self.array("dy"))
+        dy = outer(t[:, 1], s[:, 1], -1.0, out=self.array("dy"))
         dy *= dy
         squared += dy
         return squared
@@ -209,27 +250,23 @@ class PairGeometry:
     def distance_squared(self) -> np.ndarray:
         """``|t_p - s_p|^2``, the horizontal part and the vertical one."""
         t, s = self.targets.centres, self.references.centres
-        dz = np.subtract.outer(t[:, 2], s[:, 2], out=self.array("distance"))
+        dz = outer(t[:, 2], s[:, 2], -1.0, out=self.array("distance"))
         dz *= dz
         dz += self.horizontal_squared
         return dz
 
     def near_measure(self, out: np.ndarray | None = None) -> np.ndarray:
         """``v_near`` of Eq. 9 in the chosen variant, in ``out`` or a new array."""
-        if out is None:
-            squared = np.copy(self.distance_squared)  # the distance stays cached for others
-        else:
-            squared = out
-            np.copyto(squared, self.distance_squared)
         area_t = self.targets.extents[:, 0] * self.targets.extents[:, 1]
         area_s = self.references.extents[:, 0] * self.references.extents[:, 1]
-        combined = np.add.outer(area_t, area_s, out=self.array("combined"))
+        combined = outer(area_t, area_s, out=self.array("combined"))
         if self.params.near_variant == "literal":
             combined **= 3  # v^2 = d^2 / (A^2 * A / 2)
             combined *= 0.5
         else:
             combined *= self.params.k_near**2 / 2.0  # v^2 = d^2 / (k^2 A / 2)
-        np.divide(squared, combined, out=squared)
+        # a new array or out: the distance stays cached for the other relations
+        squared = np.divide(self.distance_squared, combined, out=out)
         return cast("np.ndarray", np.sqrt(squared, out=squared))
 
     @cached_property
@@ -280,7 +317,7 @@ class PairGeometry:
         width_s = self.references.extents[:, 0]
         if self.params.projective_scale == "reference":
             return cast("np.ndarray", width_s * self.params.xi)  # broadcasts over the targets
-        scale = np.add.outer(self.targets.extents[:, 0], width_s, out=self.array("scale"))
+        scale = outer(self.targets.extents[:, 0], width_s, out=self.array("scale"))
         scale *= self.params.xi / 2.0
         return scale
 
@@ -288,9 +325,10 @@ class PairGeometry:
         """``(c_o t_p) - (c_o s_p)`` along a viewer axis (0 forward, 1 left)."""
         if axis not in self._separations:
             direction = self.view[axis]
-            self._separations[axis] = np.subtract.outer(
+            self._separations[axis] = outer(
                 self.targets.centres @ direction,
                 self.references.centres @ direction,
+                -1.0,
                 out=self.array(f"separation{axis}"),
             )
         return self._separations[axis]
@@ -312,14 +350,19 @@ class PairGeometry:
         )
 
 
+Point = tuple[float, float, float]
+"""Three coordinates as Python floats: the bound tests run on each pair of groups, where a
+numpy call on three numbers costs more than the arithmetic."""
+
+
 class Bounds(NamedTuple):
     """What bounds the relations between a group of boxes and another.
 
     Attributes
     ----------
-    low, high : ndarray of shape (3,)
+    low, high : tuple of 3 floats
         The smallest and largest centre coordinates in the world.
-    view_low, view_high : ndarray of shape (3,)
+    view_low, view_high : tuple of 3 floats
         The same along the viewer's axes (``R_viewer_world @ centre``).
     area : float
         The largest footprint ``w * h``.
@@ -329,10 +372,10 @@ class Bounds(NamedTuple):
         The largest :func:`footprint_reach`.
     """
 
-    low: np.ndarray
-    high: np.ndarray
-    view_low: np.ndarray
-    view_high: np.ndarray
+    low: Point
+    high: Point
+    view_low: Point
+    view_high: Point
     area: float
     width: float
     reach: float
@@ -343,20 +386,34 @@ class Bounds(NamedTuple):
         centres = np.asarray(boxes.centres, dtype=float)
         seen = centres @ np.asarray(view, dtype=float).T
         extents = np.asarray(boxes.extents, dtype=float)
+
+        def point(values: np.ndarray) -> Point:
+            x, y, z = values.tolist()
+            return (x, y, z)
+
         return cls(
-            centres.min(axis=0),
-            centres.max(axis=0),
-            seen.min(axis=0),
-            seen.max(axis=0),
+            point(centres.min(axis=0)),
+            point(centres.max(axis=0)),
+            point(seen.min(axis=0)),
+            point(seen.max(axis=0)),
             float(np.max(extents[:, 0] * extents[:, 1])),
             float(np.max(extents[:, 0])),
             float(np.max(footprint_reach(boxes, params))),
         )
 
 
-def gap(low_a: np.ndarray, high_a: np.ndarray, low_b: np.ndarray, high_b: np.ndarray) -> np.ndarray:
-    """Per axis, the least distance between a point of one interval and one of the other."""
-    return cast("np.ndarray", np.maximum(0.0, np.maximum(low_a - high_b, low_b - high_a)))
+def gap(
+    low_a: Sequence[float], high_a: Sequence[float], low_b: Sequence[float], high_b: Sequence[float]
+) -> list[float]:
+    """Per axis, the least distance between a point of one interval and one of the other.
+
+    Examples
+    --------
+    >>> gap((0.0, 0.0), (1.0, 1.0), (3.0, 0.5), (4.0, 2.0))
+    [2.0, 0.0]
+    """
+    axes = zip(low_a, high_a, low_b, high_b, strict=True)
+    return [max(0.0, la - hb, lb - ha) for la, ha, lb, hb in axes]
 
 
 def footprint_reach(references: Boxes, params: RelationParams) -> np.ndarray:

@@ -37,6 +37,7 @@ uses the mean width ``(s_w + t_w) / 2``, which makes every mirror pair exact:
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, fields
@@ -178,16 +179,16 @@ alone; ``slack`` (metres) widens every bound by the rounding of the pairs' arith
 def _beyond_near(targets: Bounds, references: Bounds, params: RelationParams, slack: float) -> bool:
     """``near`` (and ``above``, which is ``near`` over a face) is 0 where ``v_near >= 1``: the
     centres' least distance at least ``sqrt`` of the largest combined area's scale."""
-    distance = float(np.linalg.norm(gap(*targets[:2], *references[:2])))
+    distance = math.hypot(*gap(*targets[:2], *references[:2]))
     area = targets.area + references.area
     combined = area**3 / 2.0 if params.near_variant == "literal" else params.k_near**2 * area / 2.0
-    return distance - slack >= float(np.sqrt(combined)) * (1.0 + 1e-9)
+    return distance - slack >= math.sqrt(combined) * (1.0 + 1e-9)
 
 
 def _beyond_face(targets: Bounds, references: Bounds, params: RelationParams, slack: float) -> bool:
     """``on`` is 0 farther than the reference's footprint reach, horizontally."""
     horizontal = gap(targets.low[:2], targets.high[:2], references.low[:2], references.high[:2])
-    return float(np.linalg.norm(horizontal)) - slack > references.reach * (1.0 + 1e-9)
+    return math.hypot(*horizontal) - slack > references.reach * (1.0 + 1e-9)
 
 
 def _beyond_near_or_face(
