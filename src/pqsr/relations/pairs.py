@@ -215,7 +215,9 @@ class PairGeometry:
         """Coordinates of each target centre in each reference's frame: three (k_t, k_s).
 
         ``x_i = t_p . s_axis_i - s_p . s_axis_i`` is one matrix product of the targets'
-        ``(t_p, 1)`` with the references' ``(s_axis_i, -s_p . s_axis_i)``.
+        ``(t_p, 1)`` with the references' ``(s_axis_i, -s_p . s_axis_i)``. Where every
+        reference is upright, ``z`` is the :attr:`rise` (the product with ``(0, 0, 1, -s_z)``
+        would give the same bits).
         """
         axes = self.references.rotations  # axes[s, :, i] is the reference's axis i in the world
         own = (self.references.centres[:, :, None] * axes).sum(axis=1)  # s_p . s_axis_i
@@ -223,11 +225,13 @@ class PairGeometry:
         lifted = np.ones((k_t, 4), dtype=self.dtype)
         lifted[:, :3] = self.targets.centres
         coordinates = []
-        for i in range(3):
+        for i in range(2 if self.upright else 3):
             reference = np.empty((4, k_s), dtype=self.dtype)
             reference[:3] = axes[:, :, i].T
             reference[3] = -own[:, i]
             coordinates.append(np.matmul(lifted, reference, out=self.array(f"local{i}")))
+        if self.upright:
+            coordinates.append(self.rise)
         return cast("tuple[np.ndarray, np.ndarray, np.ndarray]", tuple(coordinates))
 
     @cached_property
@@ -247,13 +251,17 @@ class PairGeometry:
         return squared
 
     @cached_property
+    def rise(self) -> np.ndarray:
+        """``t_z - s_z``: how far each target's centre is above each reference's."""
+        t, s = self.targets.centres, self.references.centres
+        return outer(t[:, 2], s[:, 2], -1.0, out=self.array("rise"))
+
+    @cached_property
     def distance_squared(self) -> np.ndarray:
         """``|t_p - s_p|^2``, the horizontal part and the vertical one."""
-        t, s = self.targets.centres, self.references.centres
-        dz = outer(t[:, 2], s[:, 2], -1.0, out=self.array("distance"))
-        dz *= dz
-        dz += self.horizontal_squared
-        return dz
+        squared = np.multiply(self.rise, self.rise, out=self.array("distance"))
+        squared += self.horizontal_squared
+        return cast("np.ndarray", squared)
 
     def near_measure(self, out: np.ndarray | None = None) -> np.ndarray:
         """``v_near`` of Eq. 9 in the chosen variant, in ``out`` or a new array."""
