@@ -38,6 +38,7 @@ from sklearn.model_selection import GroupKFold
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from ..core.inputs import fitted_features
 from ..relations.qualitative import RELATION_NAMES
 
 PROBABILITY_FLOOR = 1e-6
@@ -235,14 +236,14 @@ class ContextClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
         For two classes, the log-odds of the second (scikit-learn's convention): shape (n,).
         """
         check_is_fitted(self, "coef_")
-        X = validate_data(self, X, reset=False, dtype=float)
+        X = fitted_features(self, X)
         logits = self._standardise(X) @ self.coef_.T + self.intercept_
         return np.asarray(logits[:, 1] - logits[:, 0] if len(self.classes_) == 2 else logits)
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
         """The context distribution ``Q``: ndarray of shape (n, L), rows sum to 1."""
         check_is_fitted(self, "coef_")
-        X = validate_data(self, X, reset=False, dtype=float)
+        X = fitted_features(self, X)
         logits = self._standardise(X) @ self.coef_.T + self.intercept_
         logits -= logits.max(axis=1, keepdims=True)
         odds = np.exp(logits)

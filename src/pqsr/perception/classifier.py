@@ -56,6 +56,7 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from .._version import __version__
+from ..core.inputs import fitted_features
 from ..core.params import is_number as _number
 from ..errors import KnowledgeFileError, some_of
 from ..io.atomic import write_text_atomic
@@ -222,7 +223,7 @@ class FeatureClassifier(ClassifierMixin, BaseEstimator):  # type: ignore[misc]  
     def _transform(self, X: np.ndarray) -> np.ndarray:
         """Validated ``log(max(X, 1e-4))`` (or ``X``) of a fitted model's input."""
         check_is_fitted(self, "theta_")
-        Z = validate_data(self, X, reset=False, dtype=float)
+        Z = fitted_features(self, X)
         return self._log(Z)
 
     def _log(self, Z: np.ndarray) -> np.ndarray:
