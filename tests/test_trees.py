@@ -67,6 +67,7 @@ def test_a_tree_by_hand():
     [
         (lambda d: d["trees"][0].update(left=[0, 0, 0]), "child must come after"),
         (lambda d: d["trees"][0].update(right=[3, 0, 0]), "child must come after"),
+        (lambda d: d["trees"][0].update(right=[1, 0, 0]), "child of one node at most"),
         (lambda d: d["trees"][0].update(feature=[2, -1, -1]), "feature index outside"),
         (lambda d: d["trees"][0].update(feature=[1.0, -1, -1]), "whole numbers"),
         (lambda d: d["trees"][0].update(value=[0.0, True, 2.0]), "incomplete"),
@@ -159,3 +160,54 @@ def test_placement_without_a_table_uses_the_objects_and_takes_empty_scenes():
     empty = scene.replace(objects=[])
     assert table_placement(empty).shape == (0, 6)
     assert neighbour_masses(empty, np.zeros((0, 3))).shape == (0, 12)
+
+
+def test_trees_of_different_depths_walk_as_one_tree_at_a_time_does():
+    """The packed walk (deepest trees first, a leaf leading to itself) gives each tree's own
+    leaf: trees of depth 1 to 4 with rows that stop at every level, against a walk of each
+    tree alone, node by node."""
+    rng = np.random.default_rng(3)
+    X = rng.uniform(0.0, 1.0, (40, 3))
+    trees = []
+    for depth in (1, 4, 2, 3, 1):  # a chain down the left children: leaves at every level
+        feature, threshold, left, right, value = [], [], [], [], []
+        for level in range(depth):
+            node = len(feature)
+            feature.append(int(rng.integers(0, 3)))
+            threshold.append(float(rng.uniform(0.3, 0.7)))
+            left.append(node + 2 if level < depth - 1 else node + 1)
+            right.append(node + 1 if level < depth - 1 else node + 2)
+            value.append(0.0)
+            if level < depth - 1:  # the right child is a leaf here, the left goes on
+                feature.append(-1)
+                threshold.append(0.0)
+                left.append(0)
+                right.append(0)
+                value.append(float(rng.normal()))
+        for _ in range(2):
+            feature.append(-1)
+            threshold.append(0.0)
+            left.append(0)
+            right.append(0)
+            value.append(float(rng.normal()))
+        trees.append(
+            {
+                "column": len(trees) % 2,
+                "feature": feature,
+                "threshold": threshold,
+                "left": left,
+                "right": right,
+                "value": value,
+            }
+        )
+    data = {"classes": [0, 1], "n_features": 3, "baseline": [0.1, -0.2], "trees": trees}
+    model = BoostedTrees.from_dict(data)
+    expected = np.tile([0.1, -0.2], (len(X), 1))
+    for tree in trees:
+        for r, x in enumerate(X):
+            node = 0
+            while tree["feature"][node] >= 0:
+                goes_left = x[tree["feature"][node]] <= tree["threshold"][node]
+                node = tree["left"][node] if goes_left else tree["right"][node]
+            expected[r, tree["column"]] += tree["value"][node]
+    np.testing.assert_allclose(model.decision_function(X), expected, rtol=0, atol=1e-12)

@@ -141,8 +141,10 @@ class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
 
         Every tree at once: the trees' nodes are packed into one set of arrays
         (:meth:`_packed`), each row of ``X`` stands at one node of each tree, and each step
-        moves every (row, tree) pair not yet at a leaf down one level, so the work is a few
-        array operations per level rather than per tree and level.
+        moves every (row, tree) pair down one level, so the work is a few array operations
+        per level rather than per tree and level. The trees are packed deepest first and a
+        leaf leads to itself, so the pairs still walking at a level are a prefix of the
+        pairs, taken without selecting them.
         """
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != self.n_features_in_:
@@ -150,28 +152,24 @@ class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
         out = np.tile(self.baseline_, (len(X), 1))
         if not self.trees_ or not len(X):
             return out
-        feature, threshold, left, right, value, roots, columns = self._packed()
-        node = np.tile(roots, len(X))  # row r's node in tree t at r * trees + t
-        walking = np.arange(len(node))  # the (row, tree) pairs not yet at a leaf
-        row = walking // len(roots)
+        feature, threshold, left, right, value, roots, columns, walking = self._packed()
+        n = len(X)
+        node = np.repeat(roots, n)  # tree t's node for row r at t * n + r
+        offsets = np.tile(np.arange(n) * X.shape[1], len(roots))  # row r's first value
         values = X.ravel()
-        width = X.shape[1]
-        for _ in range(MAX_NODES):  # a level a step; a tree has at most MAX_NODES levels
-            at = feature[node[walking]]
-            inner = at >= 0
-            if not inner.any():
-                break
-            walking, row, at = walking[inner], row[inner], at[inner]
-            here = node[walking]
-            goes_left = values[row * width + at] <= threshold[here]
-            node[walking] = np.where(goes_left, left[here], right[here])
-        out += value[node].reshape(len(X), len(roots)) @ columns
+        for trees in walking:  # the trees deeper than this level: a prefix of the pairs
+            pairs = int(trees) * n
+            here = node[:pairs]
+            goes_left = values[offsets[:pairs] + feature[here]] <= threshold[here]
+            node[:pairs] = np.where(goes_left, left[here], right[here])
+        out += value[node].reshape(len(roots), n).T @ columns
         return out
 
     def _packed(self) -> tuple[np.ndarray, ...]:
-        """The trees as one node array each (children shifted to the packed positions), the
-        root of each tree, and a (trees, L) matrix that adds each tree to its class's logit;
-        made once for the trees at hand."""
+        """The trees as one node array each (children shifted to the packed positions, a
+        leaf its own child on both sides), the root of each tree, deepest tree first, a
+        (trees, L) matrix that adds each tree to its class's logit, and for each level the
+        number of trees deeper than it; made once for the trees at hand."""
         cached = getattr(self, "_packed_trees", None)
         if cached is not None and cached[0] is self.trees_:
             return cast("tuple[np.ndarray, ...]", cached[1])
@@ -183,16 +181,25 @@ class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
         def joined(key: str) -> np.ndarray:
             return np.concatenate([t[key] for t in trees])
 
+        feature = joined("feature")
+        leaf = feature < 0
+        itself = np.arange(len(feature))
+        left = np.where(leaf, itself, joined("left") + shift)
+        right = np.where(leaf, itself, joined("right") + shift)
+        depth = _tree_depths(starts, left, right, leaf)
+        order = np.argsort(-depth, kind="stable")
         columns = np.zeros((len(trees), len(self.baseline_)))
         columns[np.arange(len(trees)), [int(t["column"]) for t in trees]] = 1.0
+        walking = np.array([np.count_nonzero(depth > level) for level in range(depth.max())])
         packed = (
-            joined("feature"),
+            np.where(leaf, 0, feature),  # a leaf reads any feature: both ways lead back
             joined("threshold"),
-            joined("left") + shift,
-            joined("right") + shift,
+            left,
+            right,
             joined("value"),
-            starts,
-            columns,
+            starts[order],
+            columns[order],
+            walking.astype(np.int64),
         )
         self._packed_trees = (self.trees_, packed)
         return packed
@@ -258,6 +265,51 @@ class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
         return model
 
 
+def _tree_depths(
+    roots: np.ndarray, left: np.ndarray, right: np.ndarray, leaf: np.ndarray
+) -> np.ndarray:
+    """How many levels each tree's walk takes from its root to its deepest leaf.
+
+    Breadth first, all trees at once: each level's inner nodes give the next level, so the
+    work is one pass over the nodes (every node is the child of one node at most, which
+    :func:`_tree` checks of a file's trees).
+
+    Parameters
+    ----------
+    roots : ndarray of int, shape (T,)
+        Each tree's root in the packed nodes.
+    left, right : ndarray of int, shape (N,)
+        Packed children (a leaf its own).
+    leaf : ndarray of bool, shape (N,)
+
+    Returns
+    -------
+    ndarray of int, shape (T,)
+
+    Examples
+    --------
+    A stump and a tree whose left child splits again:
+
+    >>> leaf = np.array([False, True, True, False, False, True, True, True])
+    >>> left = np.array([1, 1, 2, 4, 6, 5, 6, 7])
+    >>> right = np.array([2, 1, 2, 5, 7, 5, 6, 7])
+    >>> _tree_depths(np.array([0, 3]), left, right, leaf).tolist()
+    [1, 2]
+    """
+    depth = np.zeros(len(roots), dtype=np.int64)
+    inner = ~leaf[roots]
+    frontier, owners = roots[inner], np.flatnonzero(inner)  # a level's inner nodes, their trees
+    level = 0
+    while len(frontier):
+        level += 1
+        depth[owners] = level
+        children = np.concatenate([left[frontier], right[frontier]])
+        owners = np.concatenate([owners, owners])
+        inner = ~leaf[children]
+        frontier, owners = children[inner], owners[inner]
+    return depth
+
+
 _TREE_ARRAYS = ("feature", "threshold", "left", "right", "value")
 
 
@@ -282,7 +334,8 @@ def _bounded(values: np.ndarray) -> bool:
 
 def _tree(data: Any, index: int, n_columns: int, n_features: int) -> dict[str, Any]:
     """One tree of a file, checked: every inner node's children come after it (so walking
-    ends), leaves have feature -1, features and columns are in range."""
+    ends) and no node has two parents (so it is a tree), leaves have feature -1, features
+    and columns are in range."""
     where = f"boosted context tree {index}"
     if not isinstance(data, dict):
         raise ValueError(f"{where} must be a mapping")
@@ -310,4 +363,7 @@ def _tree(data: Any, index: int, n_columns: int, n_features: int) -> dict[str, A
     for child in (left, right):
         if np.any(inner & ((child <= nodes) | (child >= n))):
             raise ValueError(f"{where}: a child must come after its node and inside the tree")
+    children = np.concatenate([left[inner], right[inner]])
+    if len(np.unique(children)) != len(children):
+        raise ValueError(f"{where}: a node must be the child of one node at most")
     return {"column": column, **arrays}
