@@ -110,8 +110,8 @@ def outer(
 
     The same numbers as ``np.add.outer`` or ``np.subtract.outer``, bit for bit: it is the
     product of ``(a, 1)`` with ``(1, sign * b)``, whose only rounding is the one addition.
-    A matrix product writes a tile of pairs in about 60 % of the time of the ufunc's outer
-    loop, which broadcasts one row at a time.
+    A matrix product writes a tile of pairs faster than the ufunc's outer loop, which
+    broadcasts one row at a time (``docs/results.md``, "Re-ranking speed").
 
     Parameters
     ----------
