@@ -364,6 +364,6 @@ def _tree(data: Any, index: int, n_columns: int, n_features: int) -> dict[str, A
         if np.any(inner & ((child <= nodes) | (child >= n))):
             raise ValueError(f"{where}: a child must come after its node and inside the tree")
     children = np.concatenate([left[inner], right[inner]])
-    if len(np.unique(children)) != len(children):
+    if np.bincount(children, minlength=n).max(initial=0) > 1:
         raise ValueError(f"{where}: a node must be the child of one node at most")
     return {"column": column, **arrays}
