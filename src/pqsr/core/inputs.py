@@ -2,9 +2,9 @@
 
 scikit-learn's ``validate_data(estimator, X, reset=False)`` asks, of every input, whether it
 is any of the data-frame types it knows; on the few rows of one scene that costs more than
-many of the predictions it guards (a sixth of the learned model's time for a 30-object
-scene). :func:`fitted_features` passes an input that is already what prediction needs
-straight through and leaves every other to scikit-learn, its conversions and its messages.
+many of the predictions it guards, and the learned model makes several per scene.
+:func:`fitted_features` passes an input that is already what prediction needs straight
+through and leaves every other to scikit-learn, its conversions and its messages.
 """
 
 from __future__ import annotations
