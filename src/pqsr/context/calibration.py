@@ -140,9 +140,6 @@ def choose_weights(
         logits -= logits.max(axis=1, keepdims=True)
         return cast("np.ndarray", logits - np.log(np.exp(logits).sum(axis=1, keepdims=True)))
 
-    def loss(tau: float, beta: float) -> float:
-        return float(-np.mean(log_after(tau, beta)[rows, y]))
-
     # The choice's loss: the log-loss against targets that keep 1 / (n + 2) of each object's
     # weight for the other classes (Laplace's rule for an error rate seen in none of n
     # objects). On objects all answered right, the plain log-loss falls for ever as the
@@ -201,11 +198,11 @@ def choose_weights(
         if won - lost <= significance(1) * np.sqrt(won + lost):
             chosen = choose(everything, keeping_only=True)
     tau, beta = pairs[chosen]
-    return {
+    return {  # the plain log-losses, read from the pairs' computed log-probabilities
         "tau": tau,
         "beta": beta,
-        "log_loss": loss(tau, beta),
+        "log_loss": float(-np.mean(own_a[chosen])),
         "log_loss_detector": float(-np.mean(log_p[rows, y])),
-        "log_loss_uncalibrated": loss(*reference),
+        "log_loss_uncalibrated": float(-np.mean(own_a[pairs.index(reference)])),
         "n_objects": len(y),
     }

@@ -80,6 +80,7 @@ from .plane import (
     rough_up,
     table_frame,
 )
+from .surfaces import depth_noise_scale, expected_depth_noise, grid_segments
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,8 +144,6 @@ def over_table(
     -------
     ndarray of bool, shape (n,)
     """
-    from .surfaces import expected_depth_noise
-
     if params.min_height is not None:
         least: np.ndarray | float = params.min_height
     elif distance is None:
@@ -352,8 +351,6 @@ def table_noise_scale(
     -------
     float
     """
-    from .surfaces import depth_noise_scale
-
     x, y, z = points_table.T
     band = (np.abs(z) < TABLE_BAND) & (x > 0) & (x < table_size[0])
     band &= (y > 0) & (y < table_size[1])
@@ -390,8 +387,6 @@ def grid_objects(
         Object and part of each cloud point (rows of ``cloud.points``), each ``0 .. m - 1``
         by size (largest first), -1 for the plane, noise and segments under ``min_points``.
     """
-    from .surfaces import grid_segments
-
     inside = np.flatnonzero(over_table(points_table, table_size, params, distance))
     objects = np.full(len(cloud), -1, dtype=np.int64)
     parts = objects.copy()
