@@ -19,6 +19,7 @@ from pqsr.evaluation.runs import desk_folds, run_evaluation
 from pqsr.evaluation.simulated_detectors import ConfusionDetector, TrueClassDetector, make_detector
 from pqsr.io.annotations import load_scenes
 from pqsr.io.clouds import write_pcd
+from pqsr.models.base import TEMPERATURE_GRID
 from pqsr.models.registry import MODELS, load_model, make_model, save_model
 from pqsr.perception.front_ends import BoxObserver
 from pqsr.pipeline.training import train_model
@@ -85,6 +86,15 @@ def test_model_file_round_trip_is_exact(tmp_path, observations, name):
         (lambda d: d.update(unknown_threshold=float("nan")), "NaN is not a JSON number"),
         (lambda d: d.update(context_weight=float("-inf")), "-Infinity is not a JSON number"),
         (lambda d: d.update(unknown_threshold="1e999"), "must be a finite number"),
+        (
+            lambda d: d["training"].update(perception_from={"temperature": 0}),
+            "temperature' must be a positive number",
+        ),
+        (
+            lambda d: d["training"].update(perception_from={"uniform": "0.1"}),
+            "uniform' must be a number in",
+        ),
+        (lambda d: d["training"].update(perception_from=[]), "must be a mapping"),
     ],
 )
 def test_damaged_model_files_are_refused_naming_the_file(tmp_path, learned_file, edit, message):
@@ -398,6 +408,7 @@ def test_perception_taken_from_other_data_keeps_the_context(tmp_path, observatio
     np.testing.assert_allclose(model.context_log_ratio(scene, flat), knowledge)
     assert model.calibration_ is not None  # to the new perception, desk by desk out of it
     assert figures["uniform"] >= model._default_uniform()
+    assert figures["temperature"] in TEMPERATURE_GRID
     item = observations[5]
     result = model.recognise(item)
     np.testing.assert_allclose(result.before, model.perceive(item))
@@ -476,22 +487,56 @@ def test_many_desks_share_a_bounded_number_of_inner_perceptions(monkeypatch, obs
         assert group in fitted_without[index]  # every desk perceived by one fitted without it
 
 
-def test_the_uniform_share_mixed_into_a_perception_fitted_apart():
+def _perception_of(log_p):
+    """A perception that gives every object the log-probabilities ``log_p`` (C,)."""
     from types import SimpleNamespace
 
-    from pqsr.models.base import UNIFORM_GRID, _uniform_share_for
+    log_p = np.asarray(log_p, dtype=float)
 
-    def item(labels):
-        return SimpleNamespace(scored=np.ones(len(labels), bool), labels=np.array(labels))
+    def logs(X):
+        return np.tile(log_p - np.logaddexp.reduce(log_p), (len(X), 1))
 
-    sure = [np.array([[1.0, 0.0], [0.0, 1.0]])]
-    # Both right and certain: any uniform share only costs, so the floor.
-    assert _uniform_share_for(sure, [item([0, 1])], 0.01) == 0.01
-    # One certain and wrong: log((1 - u) + u / 2) + log(u / 2) grows with u up to the grid's end.
-    assert _uniform_share_for(sure, [item([0, 0])], 0.01) == max(UNIFORM_GRID)
-    # Nine right, one wrong, at 0.95: -[9 log(0.95 (1 - u) + u / 2) + log(0.05 (1 - u) + u / 2)]
-    # / 10 is 0.3302, 0.3252 and 0.3324 at u = 0.05, 0.1 and 0.2: least at 0.1.
-    P = [np.tile([0.95, 0.05], (10, 1))]
-    assert _uniform_share_for(P, [item([0] * 9 + [1])], 0.01) == 0.1
-    assert _uniform_share_for(P, [item([0] * 9 + [1])], 0.2) == 0.2  # never below the floor
-    assert _uniform_share_for([], [], 0.03) == 0.03
+    return SimpleNamespace(
+        classes_=np.arange(len(log_p)),
+        predict_log_proba=logs,
+        predict_proba=lambda X: np.exp(logs(X)),
+    )
+
+
+def test_perception_is_tempered_before_the_uniform_share_is_mixed_in():
+    from pqsr.models.fitting import perceive_with
+
+    perception = _perception_of(np.log([0.9, 0.1]))
+    X = np.zeros((2, 1))
+    # sqrt(0.9) : sqrt(0.1) = 3 : 1, then a fifth of (1/2, 1/2) mixed in.
+    np.testing.assert_allclose(perceive_with(perception, X, 2, 0.2, 2.0)[0], [0.7, 0.3])
+    np.testing.assert_allclose(perceive_with(perception, X, 2, 0.0, 1.0)[0], [0.9, 0.1])
+    # 0.9^2 : 0.1^2 = 81 : 1 below 1.
+    np.testing.assert_allclose(perceive_with(perception, X, 2, 0.0, 0.5)[0], [81 / 82, 1 / 82])
+
+
+def test_the_temperature_and_uniform_share_of_a_perception_fitted_apart():
+    from types import SimpleNamespace
+
+    from pqsr.models.base import UNIFORM_GRID, _tempering_for
+
+    def item(labels, group="a"):
+        n = len(labels)
+        return SimpleNamespace(
+            scored=np.ones(n, bool), labels=np.array(labels), features=np.zeros((n, 1)), group=group
+        )
+
+    certain = {"a": _perception_of([0.0, -np.inf])}
+    # Always right and certain: tempering changes nothing and a share only costs, so (1, floor).
+    assert _tempering_for(certain, [item([0, 0])], 2, 0.01) == (1.0, 0.01)
+    # Certain and wrong: a share raises the truth from 0, as much as the grid allows.
+    assert _tempering_for(certain, [item([1])], 2, 0.01) == (1.0, max(UNIFORM_GRID))
+    # Sure of itself at (0.998, 0.0015, 0.0005), right on 9 of 10, the one wrong a class 1.
+    # At T = 2, (0.94238, 0.03653, 0.02109) with 0.05 of a uniform mixed in is (0.91193,
+    # 0.05137, 0.03670): log-loss -(9 log 0.91193 + log 0.05137) / 10 = 0.3798, the least of
+    # the grids; the best untempered is 0.3995 (u = 0.2), as a share raises class 2 as much
+    # as the class the perception put second.
+    sure = {"a": _perception_of(np.log([0.998, 0.0015, 0.0005]))}
+    assert _tempering_for(sure, [item([0] * 9 + [1])], 3, 0.01) == (2.0, 0.05)
+    assert _tempering_for(sure, [item([0] * 9 + [1])], 3, 0.1) == (2.0, 0.1)  # the floor holds
+    assert _tempering_for(sure, [], 3, 0.03) == (1.0, 0.03)

@@ -25,7 +25,10 @@ Calibration to a detector (:meth:`SceneModel.calibrate`)
     sure as the number of objects it was right on warrants.
 Perception from other data (:meth:`SceneModel.take_perception_from`)
     Context learned from many annotated desks, perception from the segments of few clouds;
-    the model then re-ranks its own perception as any detector's, calibrated to it.
+    the model then re-ranks its own perception as any detector's, calibrated to it, after
+    tempering it (a temperature and a uniform share, chosen on those clouds' desks, each
+    perceived by a perception fitted without it): fitted on few examples, perception is
+    far surer of itself than it is right.
 Unknown (:meth:`SceneModel.unknown`)
     An object whose features are unlikely under every class (its largest class-conditional
     log-density, :meth:`pqsr.perception.classifier.FeatureClassifier.log_likelihood`, below a
@@ -53,7 +56,15 @@ from .._version import __version__
 from ..context.calibration import BETA_GRID, TAU_GRID, choose_weights
 from ..context.joint import JOINT_METHODS
 from ..context.robust import keep_ruled_out_below
-from ..core.params import Constraint, Grid, InstanceOf, Interval, Options, validate_params
+from ..core.params import (
+    Constraint,
+    Grid,
+    InstanceOf,
+    Interval,
+    Options,
+    is_number,
+    validate_params,
+)
 from ..core.scene import Scene
 from ..errors import NotFittedError, ParameterError, some_of
 from ..perception.classifier import FeatureClassifier
@@ -71,6 +82,9 @@ INNER_FOLDS = 15
 leave-one-desk-out fold of the 15 KTH desks."""
 UNIFORM_GRID = (0.01, 0.02, 0.05, 0.1, 0.2, 0.3)
 """Shares of a uniform distribution :meth:`SceneModel.take_perception_from` chooses among."""
+TEMPERATURE_GRID = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0)
+"""Temperatures of perception's log-probabilities :meth:`SceneModel.take_perception_from`
+chooses among, with the uniform share."""
 SEARCH_BLOCK = 4096
 """Cells scored at once by :meth:`SceneModel.where`."""
 UNKNOWN = "Unknown"
@@ -259,6 +273,24 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         fitted = getattr(self, "training_", {}).get("perception_from", {}).get("uniform")
         return self._default_uniform() if fitted is None else float(fitted)
 
+    def _perception_temperature(self) -> float:
+        """What perception's log-probabilities are divided by: 1, or the temperature
+        :meth:`take_perception_from` chose for a perception fitted apart."""
+        fitted = getattr(self, "training_", {}).get("perception_from", {}).get("temperature")
+        return 1.0 if fitted is None else float(fitted)
+
+    def _perceive_own(self, item: Observation) -> np.ndarray:
+        """``item``'s distributions (k, C) by the model's perception, tempered and mixed with
+        a uniform distribution as fitted."""
+        self.check_features(item)
+        return perceive_with(
+            self.perception_,
+            item.features,
+            len(self.classes_),
+            self._uniform_share(),
+            self._perception_temperature(),
+        )
+
     def perception_is_separate(self) -> bool:
         """Whether perception was fitted on other data than the context
         (:meth:`take_perception_from`); the model then re-ranks its own perception as any
@@ -278,10 +310,16 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         says there is what it says on a new desk.
 
         A perception fitted on few clouds is sure of itself where it has no ground to be (an
-        owner's mug unlike the three it saw), and a class it gives under 1 % is one context
-        may not raise (:func:`pqsr.context.robust.keep_ruled_out_below`). So the share of a
-        uniform distribution mixed into it is chosen on those desks too: the one of
-        :data:`UNIFORM_GRID` of least out-of-desk log-loss, never below the model's own.
+        owner's mug unlike the three it saw): a few examples of a class give class
+        log-likelihoods far apart, so that the class it takes gets all but everything and the
+        second most likely no more than the least, and a class it gives under 1 % is one
+        context may not raise (:func:`pqsr.context.robust.keep_ruled_out_below`).
+        So how sure it is, is chosen on those desks too: its log-probabilities are divided by
+        a temperature (temperature scaling, as in Guo et al., "On Calibration of Modern
+        Neural Networks", ICML 2017), which keeps its answers and the order of the others,
+        and a share of a uniform distribution is mixed in; the pair of
+        :data:`TEMPERATURE_GRID` and :data:`UNIFORM_GRID` of least out-of-desk log-loss, the
+        share never below the model's own.
 
         Parameters
         ----------
@@ -330,13 +368,12 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         self.calibration_ = None
         held = [o for o in items if o.scored.any() and o.group in inner]
         n = len(self.classes_)
-        alone = [perceive_with(inner[o.group], o.features, n) for o in held]
-        uniform = _uniform_share_for(alone, held, self._default_uniform())
-        self.training_["perception_from"]["uniform"] = uniform
+        temperature, uniform = _tempering_for(inner, held, n, self._default_uniform())
+        self.training_["perception_from"].update(temperature=temperature, uniform=uniform)
         if held:
             self.calibrate(
                 [o.scene for o in held],
-                [(1 - uniform) * P + uniform / n for P in alone],
+                [perceive_with(inner[o.group], o.features, n, uniform, temperature) for o in held],
                 [np.where(o.scored, o.labels, -1) for o in held],
             )
         return self
@@ -750,6 +787,7 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         model.classes_ = tuple(classes)
         model.features_ = tuple(features)
         model.training_ = dict(data["training"])
+        _check_perception_from(model.training_.get("perception_from"))
         perception, names = FeatureClassifier.from_dict(data["perception"], path)
         if tuple(names) != model.features_:
             raise ValueError("the perception's features are not the model's")
@@ -775,19 +813,48 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         return model
 
 
-def _uniform_share_for(
-    perceived: Sequence[np.ndarray], items: Sequence[Observation], floor: float
-) -> float:
-    """The share of :data:`UNIFORM_GRID` (at least ``floor``) of least log-loss when mixed
-    into out-of-desk distributions ``perceived`` (one (k, C) array per item) of the items'
-    scored objects; ``floor`` without any."""
-    rows = [P[o.scored] for P, o in zip(perceived, items, strict=True)]
+def _check_perception_from(separate: object) -> None:
+    """A model file's record of a perception fitted apart (:meth:`SceneModel.take_perception_from`)
+    must give a share in [0, 1) and a positive temperature (a file before temperatures has
+    none: 1)."""
+    if separate is None:
+        return
+    if not isinstance(separate, dict):
+        raise ValueError("'training.perception_from' must be a mapping")
+    uniform, temperature = separate.get("uniform", 0.0), separate.get("temperature", 1.0)
+    if not (is_number(uniform) and 0 <= uniform < 1):
+        raise ValueError("'training.perception_from.uniform' must be a number in [0, 1)")
+    if not (is_number(temperature) and 0 < temperature < np.inf):
+        raise ValueError("'training.perception_from.temperature' must be a positive number")
+
+
+def _tempering_for(
+    inner: Mapping[str, FeatureClassifier],
+    items: Sequence[Observation],
+    n_classes: int,
+    floor: float,
+) -> tuple[float, float]:
+    """The temperature of :data:`TEMPERATURE_GRID` and the share of :data:`UNIFORM_GRID` (at
+    least ``floor``) of least log-loss on the items' scored objects, each item perceived by
+    the perception fitted without its desk (``inner``); ``(1, floor)`` without any object.
+    A tie goes to the temperature nearest 1 (on a log scale), then to the least share."""
     truths = [o.labels[o.scored] for o in items]
-    if not rows or not sum(len(y) for y in truths):
-        return floor
-    P, y = np.concatenate(rows), np.concatenate(truths)
-    n = P.shape[1]
+    if not items or not sum(len(y) for y in truths):
+        return 1.0, floor
+    y = np.concatenate(truths)
+    rows = np.arange(len(y))
     shares = sorted({floor, *(u for u in UNIFORM_GRID if u >= floor)})
-    with np.errstate(divide="ignore"):  # no share at all may leave a true class at 0
-        losses = [-np.mean(np.log((1 - u) * P[np.arange(len(y)), y] + u / n)) for u in shares]
-    return float(shares[int(np.argmin(losses))])
+    best = (np.inf, 1.0, floor)
+    for temperature in sorted(TEMPERATURE_GRID, key=lambda t: abs(np.log(t))):
+        P = np.concatenate(
+            [
+                perceive_with(inner[o.group], o.features[o.scored], n_classes, 0.0, temperature)
+                for o in items
+            ]
+        )[rows, y]
+        with np.errstate(divide="ignore"):  # no share at all may leave a true class at 0
+            for u in shares:
+                loss = float(-np.mean(np.log((1 - u) * P + u / n_classes)))
+                if loss < best[0]:
+                    best = (loss, temperature, u)
+    return best[1], best[2]

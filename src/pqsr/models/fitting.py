@@ -37,12 +37,24 @@ def training_set(items: Sequence[Observation]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def perceive_with(
-    model: FeatureClassifier, features: np.ndarray, n_classes: int, uniform: float = 0.0
+    model: FeatureClassifier,
+    features: np.ndarray,
+    n_classes: int,
+    uniform: float = 0.0,
+    temperature: float = 1.0,
 ) -> np.ndarray:
-    """A perception model's distributions over the whole class set: shape (k, C)."""
+    """A perception model's distributions over the whole class set: shape (k, C).
+
+    ``temperature`` divides the model's log-probabilities before they are normalised (1:
+    its own distributions); ``uniform`` is the share of a uniform distribution mixed in
+    after.
+    """
     P = np.zeros((len(features), n_classes))
     if len(features):
-        P[:, model.classes_] = model.predict_proba(features)
+        if temperature == 1.0:
+            P[:, model.classes_] = model.predict_proba(features)
+        else:
+            P[:, model.classes_] = softmax(model.predict_log_proba(features) / temperature)
     # An object unlike every class gets a uniform distribution rather than none.
     P = np.where(P.sum(axis=1, keepdims=True) > 0, P, 1.0 / n_classes)
     return (1.0 - uniform) * P + uniform / n_classes

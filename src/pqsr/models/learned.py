@@ -445,10 +445,7 @@ class LearnedModel(SceneModel):
         return BoostedTrees(iterations=self.trees, seed=self.seed)
 
     def perceive(self, item: Observation) -> np.ndarray:
-        self.check_features(item)
-        return perceive_with(
-            self.perception_, item.features, len(self.classes_), self._uniform_share()
-        )
+        return self._perceive_own(item)
 
     def _stacked(self, scene: Scene, P: np.ndarray, measured: np.ndarray) -> np.ndarray:
         """The stacked context's re-ranking of this model's own perception ``P`` (k, C) of

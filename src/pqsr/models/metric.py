@@ -462,10 +462,7 @@ class MetricModel(SceneModel):
         return scores
 
     def perceive(self, item: Observation) -> np.ndarray:
-        self.check_features(item)
-        return perceive_with(
-            self.perception_, item.features, len(self.classes_), self._uniform_share()
-        )
+        return self._perceive_own(item)
 
     def context_log_ratio(self, scene: Scene, probabilities: np.ndarray) -> np.ndarray:
         """The pair terms of each object, its neighbours weighed by ``probabilities``."""

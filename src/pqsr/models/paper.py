@@ -25,7 +25,7 @@ from ..relations.fields import FieldGrid, check_probabilities
 from ..relations.knowledge import SpatialKnowledge
 from ..relations.qualitative import RelationParams
 from .base import FieldView, Recognition, SceneModel
-from .fitting import perceive_with, scored_scene, training_set
+from .fitting import scored_scene, training_set
 
 FLAT_KNOWLEDGE_PARAMS = ("relation_params", "denominator", "smoothing", "reference", "fi_floor")
 """The knowledge's hyper-parameters, which model files of before held as the model's own."""
@@ -116,10 +116,7 @@ class PaperModel(SceneModel):
         return self
 
     def perceive(self, item: Observation) -> np.ndarray:
-        self.check_features(item)
-        return perceive_with(
-            self.perception_, item.features, len(self.classes_), self._uniform_share()
-        )
+        return self._perceive_own(item)
 
     def _new_perception(self, items: Sequence[Observation]) -> FeatureClassifier:
         return _eq1(items)
