@@ -247,9 +247,11 @@ class LearnedModel(SceneModel):
         if not fitted:
             return "none: fewer than min_desks training desks to validate it on"
         if self.perception_is_separate():
+            temperature = self._perception_temperature()
             return (
                 "learned from other desks than perception: a logistic regression on the "
-                "neighbours' most likely classes, calibrated to this perception"
+                "neighbours' most likely classes, calibrated to this perception (tempered "
+                f"at {temperature:g} on its own desks)"
             )
         if self.trees > 0 and getattr(self, "boosted_weight_", 0.0) > 0:
             return (
