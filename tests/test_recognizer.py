@@ -418,6 +418,13 @@ def test_perception_taken_from_other_data_keeps_the_context(tmp_path, observatio
     loaded = load_model(path)
     assert loaded.perception_is_separate()
     np.testing.assert_allclose(loaded.recognise(item).after, result.after)
+    fixed = make_model(name).fit(context_from)
+    for bad in ((), (0.0,), (np.nan,), ("2",)):  # refused before anything is changed
+        with pytest.raises(ValueError, match="temperatures must be positive"):
+            fixed.take_perception_from(observations, bad)
+    assert not fixed.perception_is_separate()
+    fixed.take_perception_from(observations, (5.0,))
+    assert fixed.training_["perception_from"]["temperature"] == 5.0
     with pytest.raises(ValueError, match="model's classes"):
         make_model(name).fit(context_from).take_perception_from(
             [BoxObserver(classes=("Table", "Mug"))(s) for s in synthetic_desks(2, 1)]
@@ -540,3 +547,5 @@ def test_the_temperature_and_uniform_share_of_a_perception_fitted_apart():
     assert _tempering_for(sure, [item([0] * 9 + [1])], 3, 0.01) == (2.0, 0.05)
     assert _tempering_for(sure, [item([0] * 9 + [1])], 3, 0.1) == (2.0, 0.1)  # the floor holds
     assert _tempering_for(sure, [], 3, 0.03) == (1.0, 0.03)
+    # One temperature given: it is the one taken, the share still chosen.
+    assert _tempering_for(sure, [item([0] * 9 + [1])], 3, 0.01, (5.0,))[0] == 5.0

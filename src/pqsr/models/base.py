@@ -297,7 +297,9 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         detector's (:meth:`rerank`)."""
         return "perception_from" in getattr(self, "training_", {})
 
-    def take_perception_from(self, items: Sequence[Observation]) -> SceneModel:
+    def take_perception_from(
+        self, items: Sequence[Observation], temperatures: Sequence[float] = TEMPERATURE_GRID
+    ) -> SceneModel:
         """Perception and the Unknown threshold fitted anew on ``items``; the context kept.
 
         Real data comes as many desks annotated with boxes and few recorded as clouds: the
@@ -325,6 +327,9 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         ----------
         items : sequence of Observation
             Of the model's classes; every one with the same features (a cloud front end's, say).
+        temperatures : sequence of float, default :data:`TEMPERATURE_GRID`
+            The temperatures to choose among; one value fixes it (to see what the choice
+            does: ``benchmarks/bench_demo_temperature.py``).
 
         Returns
         -------
@@ -333,9 +338,14 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         Raises
         ------
         ValueError
-            Other classes than the model's, features that differ, or no scored object.
+            Other classes than the model's, features that differ, no scored object, or a
+            temperature that is not a positive finite number.
         """
         self._check_fitted()
+        if not temperatures or not all(
+            is_number(t) and 0 < float(t) < np.inf for t in temperatures
+        ):
+            raise ValueError(f"temperatures must be positive numbers; got {list(temperatures)}")
         if not items or any(tuple(o.classes) != self.classes_ for o in items):
             raise ValueError(
                 "perception must be fitted on observations of the model's classes "
@@ -368,7 +378,7 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         self.calibration_ = None
         held = [o for o in items if o.scored.any() and o.group in inner]
         n = len(self.classes_)
-        temperature, uniform = _tempering_for(inner, held, n, self._default_uniform())
+        temperature, uniform = _tempering_for(inner, held, n, self._default_uniform(), temperatures)
         self.training_["perception_from"].update(temperature=temperature, uniform=uniform)
         if held:
             self.calibrate(
@@ -833,8 +843,9 @@ def _tempering_for(
     items: Sequence[Observation],
     n_classes: int,
     floor: float,
+    temperatures: Sequence[float] = TEMPERATURE_GRID,
 ) -> tuple[float, float]:
-    """The temperature of :data:`TEMPERATURE_GRID` and the share of :data:`UNIFORM_GRID` (at
+    """The temperature of ``temperatures`` and the share of :data:`UNIFORM_GRID` (at
     least ``floor``) of least log-loss on the items' scored objects, each item perceived by
     the perception fitted without its desk (``inner``); ``(1, floor)`` without any object.
     A tie goes to the temperature nearest 1 (on a log scale), then to the least share."""
@@ -845,7 +856,7 @@ def _tempering_for(
     rows = np.arange(len(y))
     shares = sorted({floor, *(u for u in UNIFORM_GRID if u >= floor)})
     best = (np.inf, 1.0, floor)
-    for temperature in sorted(TEMPERATURE_GRID, key=lambda t: abs(np.log(t))):
+    for temperature in sorted(map(float, temperatures), key=lambda t: abs(np.log(t))):
         P = np.concatenate(
             [
                 perceive_with(inner[o.group], o.features[o.scored], n_classes, 0.0, temperature)
