@@ -1,0 +1,94 @@
+"""What the temperature of a perception fitted apart does to the demo: for each temperature
+given, the demo's fold (``pqsr demo``: context from the annotated desks, perception from the
+training clouds, evaluated on the other clouds) with the temperature fixed, against the one
+the model chooses on the training clouds' desks (``chosen``).
+
+Run: python benchmarks/bench_demo_temperature.py [--out demo] [--seed 0] [--classes paper]
+     [--temperatures chosen,1,2,5,10,20] [--models learned]
+
+The scenes are those of ``pqsr demo --out OUT --seed S`` (generated into ``OUT/scenes`` when
+absent, reused when there); each model's context is fitted once and its perception taken
+from the clouds at each temperature (``SceneModel.take_perception_from(items,
+temperatures)``). It prints, per model and temperature, the temperature taken, the uniform
+share, accuracy before and after context, perception's log-loss, and what context put right
+and overruled. The temperature is chosen on the training clouds only; the other rows show how
+much the evaluation clouds would have liked another, which no choice made on the training
+clouds may look at.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("demo"))
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--classes", default="paper", choices=("paper", "many"))
+    parser.add_argument("--temperatures", default="chosen,1,2,5,10,20")
+    parser.add_argument("--models", default="learned")
+    args = parser.parse_args()
+
+    from pqsr.defaults import DEMO_ANNOTATED
+    from pqsr.evaluation.runs import explicit_fold, run_evaluation
+    from pqsr.io.annotations import load_scenes
+    from pqsr.models.base import TEMPERATURE_GRID
+    from pqsr.models.registry import make_model
+    from pqsr.perception.front_ends import BoxObserver, CloudObserver
+    from pqsr.sim.demo import CLASS_SETS, N_SCENES, N_TRAIN, PER_OWNER, ensure_scenes, folder_lock
+    from pqsr.sim.desks import annotated_desks
+
+    grids = {
+        text: TEMPERATURE_GRID if text == "chosen" else (float(text),)
+        for text in args.temperatures.split(",")
+    }
+    classes = CLASS_SETS[args.classes]
+    with folder_lock(args.out):
+        files = ensure_scenes(args.out / "scenes", N_SCENES, args.seed)
+    scenes = load_scenes(files)
+    clouds = {s.id: Path(f).with_suffix(".pcd") for s, f in zip(scenes, files, strict=True)}
+    observer = CloudObserver(clouds, classes, others="reference")
+    boxes = BoxObserver(classes, others="reference", seed=args.seed)
+    context_from = [boxes(d) for d in annotated_desks(DEMO_ANNOTATED, args.seed, PER_OWNER)]
+    folds = [explicit_fold(scenes[:N_TRAIN], scenes[N_TRAIN:])]
+    train = [observer(s) for s in scenes[:N_TRAIN]]
+    print(
+        f"seed {args.seed}, classes {args.classes}: context from {len(context_from)} "
+        f"annotated desks, perception from {len(train)} clouds, evaluated on "
+        f"{len(scenes) - N_TRAIN}"
+    )
+    header = "model    given   T taken  share  before  after  log-loss  put right  overruled"
+    print(header)
+    for name in args.models.split(","):
+        start = time.perf_counter()
+        context = make_model(name).fit(context_from)
+        fit_seconds = time.perf_counter() - start
+        for text, grid in grids.items():
+            model = copy.deepcopy(context).take_perception_from(train, grid)
+            report, predictions = run_evaluation(
+                folds, observer, [name], context_from=context_from, fitted={name: model}
+            )[name]
+            taken = model.training_["perception_from"]
+            y = predictions.y
+            before = float(np.mean(predictions.before.argmax(axis=1) == y))
+            after = float(np.mean(predictions.after.argmax(axis=1) == y))
+            truth = predictions.before[np.arange(len(y)), y]
+            loss = float(-np.mean(np.log(np.maximum(truth, 1e-12))))
+            changes = report["context_changes"]
+            errors = int(np.sum(predictions.before.argmax(axis=1) != y))
+            print(
+                f"{name:8} {text:>6} {taken['temperature']:7g} {taken['uniform']:6g} "
+                f"{before:7.3f} {after:6.3f} {loss:9.3f} {changes['corrected']:5d} / "
+                f"{errors:<3d} {changes['overruled']:9d}"
+            )
+        print(f"{name}: context fitted in {fit_seconds:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
