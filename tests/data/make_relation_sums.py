@@ -20,15 +20,29 @@ PARAMS = {
     "paper": RelationParams.paper(),
     "literal": RelationParams(near_variant="literal"),
 }
-out = {}
-for seed, k in ((0, 37), (1, 230)):
-    scene = random_scene(seed, k)
-    for tilted in (False, True):
-        s = moved(scene, *rigid_motion(seed, full_3d=True), move_viewer=False) if tilted else scene
-        W = np.random.default_rng(seed).random((k, 2))
-        for name, params in PARAMS.items():
-            if tilted and name == "literal":
-                continue
-            key = f"seed{seed}_k{k}_{'tilted' if tilted else 'upright'}_{name}"
-            out[key] = weighted_relations(Boxes.of(s), s.viewpoint.rotation, W, params)
-np.savez_compressed("tests/data/relation_sums.npz", **out)
+
+
+def main() -> None:
+    """Compute the sums and write them (only when run as a script: pytest's doctest
+    collection imports this file, and a write then would replace the reference with the
+    values of the code under test)."""
+    out = {}
+    for seed, k in ((0, 37), (1, 230)):
+        scene = random_scene(seed, k)
+        for tilted in (False, True):
+            s = (
+                moved(scene, *rigid_motion(seed, full_3d=True), move_viewer=False)
+                if tilted
+                else scene
+            )
+            W = np.random.default_rng(seed).random((k, 2))
+            for name, params in PARAMS.items():
+                if tilted and name == "literal":
+                    continue
+                key = f"seed{seed}_k{k}_{'tilted' if tilted else 'upright'}_{name}"
+                out[key] = weighted_relations(Boxes.of(s), s.viewpoint.rotation, W, params)
+    np.savez_compressed("tests/data/relation_sums.npz", **out)
+
+
+if __name__ == "__main__":
+    main()
