@@ -181,6 +181,26 @@ def file_sha256(path: str | Path) -> str | None:
     return digest.hexdigest()
 
 
+def source_digest() -> str:
+    """SHA-256 (hex) of pqsr's own source files, their paths and contents: what a cache of
+    things this code made (the demo's models, a report's pictures) is made by. Computed once
+    a process (the sources of a running process do not change under it)."""
+    global _SOURCE_DIGEST
+    if _SOURCE_DIGEST is None:
+        import hashlib
+
+        root = Path(__file__).resolve().parents[1]
+        digest = hashlib.sha256()
+        for path in sorted(root.rglob("*.py")):
+            digest.update(str(path.relative_to(root)).encode())
+            digest.update(path.read_bytes())
+        _SOURCE_DIGEST = digest.hexdigest()
+    return _SOURCE_DIGEST
+
+
+_SOURCE_DIGEST: str | None = None
+
+
 def read_manifest(path: str | Path) -> dict[str, Any] | None:
     """A cache's manifest: its JSON object, or None when it is missing, damaged or not an
     object (what it describes is then made anew, never trusted)."""

@@ -13,7 +13,6 @@ manifest that does not parse, is never read as a model: the model is fitted agai
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -21,26 +20,17 @@ from typing import Any
 
 from ..errors import DataFileError
 from ..io.atomic import write_text_atomic
-from ..io.files import file_sha256, read_manifest
+from ..io.files import file_sha256, read_manifest, source_digest
 from ..models.base import SceneModel
 from ..models.files import load_model, save_model
 
 MANIFEST = "manifest.json"
 
 
-def source_digest() -> str:
-    """SHA-256 of pqsr's own source files (paths and contents): a model fitted by other code
-    is not the model this code fits."""
-    root = Path(__file__).resolve().parents[1]
-    digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        digest.update(str(path.relative_to(root)).encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
 def cache_key(**settings: Any) -> dict[str, Any]:
-    """What the models depend on: ``settings`` (JSON values) and :func:`source_digest`."""
+    """What the models depend on: ``settings`` (JSON values) and the code that fits them
+    (:func:`pqsr.io.files.source_digest`): a model fitted by other code is not the model this
+    code fits."""
     return {"format": "pqsr-demo-models", **settings, "code": source_digest()}
 
 
