@@ -123,5 +123,74 @@ def test_a_report_folder_keeps_only_this_reports_pictures(tmp_path):
     table = np.full((2, 2), 0.5)
     figures = ReportFigures(("Mug", "Cup"), {"paper": (table, table, ("t2", "t3"))}, {}, {}, [])
     written = write_png_report(tmp_path, figures)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["my_notes.png", "tables_paper.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "my_notes.png",
+        "pictures.json",  # what each picture was drawn from (pqsr.report.picture_cache)
+        "tables_paper.png",
+    ]
     assert [p.name for p in written["tables:paper"]] == ["tables_paper.png"]
+
+
+def _counting_draw(calls):
+    def draw(values, path):
+        calls.append(path.name)
+        from pqsr.io.atomic import write_bytes_atomic
+
+        write_bytes_atomic(path, np.asarray(values, dtype=float).tobytes())
+        return path
+
+    return draw
+
+
+def test_a_picture_is_drawn_again_only_when_what_it_shows_or_its_file_changed(tmp_path):
+    from pqsr.report.picture_cache import RECORD, PictureCache
+
+    calls: list[str] = []
+    draw = _counting_draw(calls)
+
+    def run(values, name="a.png"):
+        cache = PictureCache(tmp_path)
+        path = cache.picture(draw, name, values)
+        cache.save()
+        return path, cache.drawn
+
+    path, drawn = run([1.0, 2.0])
+    assert drawn == ["a.png"] and path.read_bytes() == np.array([1.0, 2.0]).tobytes()
+    assert run([1.0, 2.0])[1] == []  # the same data: kept
+    assert run([1.0, 3.0])[1] == ["a.png"]  # other data: drawn
+    assert path.read_bytes() == np.array([1.0, 3.0]).tobytes()
+    path.write_bytes(b"edited")
+    assert run([1.0, 3.0])[1] == ["a.png"]  # the file changed since: drawn again
+    path.unlink()
+    assert run([1.0, 3.0])[1] == ["a.png"] and path.exists()  # gone: drawn again
+    assert run([1.0, 3.0], "b.png")[1] == ["b.png"]  # another name is another picture
+    assert run([1.0, 3.0])[1] == ["a.png"]  # the record holds this time's pictures only
+    for damaged in (b"{", b"[]", b'{"pictures": 3}', b'{"pictures": {"a.png": 1}}'):
+        (tmp_path / RECORD).write_bytes(damaged)
+        assert run([1.0, 3.0])[1] == ["a.png"]  # no record to trust: drawn, no error
+    assert run([1.0, 3.0])[1] == []
+
+
+def test_pictures_that_cannot_be_keyed_are_always_drawn_and_a_failed_report_writes_none(tmp_path):
+    from pqsr.io.atomic import all_or_none
+    from pqsr.report.picture_cache import RECORD, PictureCache, picture_key
+
+    calls: list[str] = []
+    draw = _counting_draw(calls)
+    assert picture_key(draw, lambda: 0) is None  # a lambda does not pickle
+    assert picture_key(draw, [1.0]) == picture_key(draw, [1.0]) != picture_key(draw, [2.0])
+    assert picture_key(draw, [1.0]) != picture_key(_counting_draw(calls), [1.0], extra=1)
+    with pytest.raises(RuntimeError), all_or_none():
+        cache = PictureCache(tmp_path)
+        cache.picture(draw, "a.png", [1.0])
+        cache.save()
+        raise RuntimeError("the page failed")
+    assert list(tmp_path.iterdir()) == []  # neither the picture nor its record
+    with all_or_none():  # inside a block the record gets the digest of the bytes to come
+        cache = PictureCache(tmp_path)
+        cache.picture(draw, "a.png", [1.0])
+        cache.save()
+    assert (tmp_path / RECORD).exists() and PictureCache(tmp_path).picture(
+        draw, "a.png", [1.0]
+    ).read_bytes() == np.array([1.0]).tobytes()
+    assert calls == ["a.png", "a.png"]  # the last one kept

@@ -208,6 +208,8 @@ def test_a_second_demo_reuses_its_scenes_and_repeats_its_figures(tmp_path):
     assert first.exit_code == 0, first.output
     document = json.loads((out / "results.json").read_text())
     stamp = (out / "scenes" / "Owner00_Table_0.pcd").stat().st_mtime_ns
+    pictures = {p.name: p.stat().st_mtime_ns for p in (out / "report_files").glob("*.png")}
+    page = (out / "report.html").read_bytes()
     again = runner.invoke(
         app, ["demo", "--out", str(out), "--scenes", "5", "--train", "4", "--annotated", "24"]
     )
@@ -219,6 +221,11 @@ def test_a_second_demo_reuses_its_scenes_and_repeats_its_figures(tmp_path):
         "paper.json",
         "learned.json",
     }  # the second run read the models back (same figures), as test_model_cache checks
+    assert (
+        pictures
+        and {p.name: p.stat().st_mtime_ns for p in (out / "report_files").glob("*.png")} == pictures
+    )  # the same pictures kept, not drawn again
+    assert (out / "report.html").read_bytes() == page
 
 
 def test_fitted_models_are_read_back_only_under_the_same_key(tmp_path):

@@ -14,6 +14,7 @@ import numpy as np
 from .._version import __version__
 from ..errors import DataFileError
 from ..io.atomic import all_or_none, read_back, write_json, write_text_atomic
+from .picture_cache import PictureCache
 
 if TYPE_CHECKING:
     from ..evaluation.experiment import Evaluation
@@ -177,6 +178,9 @@ def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str,
     * ``scene_<k>.png``: the evaluated scenes where context changed most labels, with the
       perceived and re-ranked labels, the changes and the errors marked.
 
+    A picture already in the folder, drawn from the same data by the same code and unchanged
+    since, is kept rather than drawn again (:mod:`pqsr.report.picture_cache`).
+
     Returns
     -------
     dict of str to list of Path
@@ -192,17 +196,21 @@ def write_png_report(directory: str | Path, figures: ReportFigures) -> dict[str,
             directory, f"cannot create the report folder ({error.strerror})"
         ) from None
     _remove_stale_pictures(directory, figures)
+    cache = PictureCache(directory)
     written: dict[str, list[Path]] = {}
     for name, (table2, table3, titles) in figures.tables.items():
         written[f"tables:{name}"] = [
-            plot_tables([table2, table3], figures.classes, directory / f"tables_{name}.png", titles)
+            cache.picture(
+                plot_tables, f"tables_{name}.png", [table2, table3], figures.classes, titles=titles
+            )
         ]
     for name, fields in figures.fields.items():
-        written[f"fields:{name}"] = [plot_field(f, directory / f"{f.name}.png") for f in fields]
+        written[f"fields:{name}"] = [cache.picture(plot_field, f"{f.name}.png", f) for f in fields]
     written["scene"] = [
-        plot_scene(figure, directory / f"scene_{k}.png")
+        cache.picture(plot_scene, f"scene_{k}.png", figure)
         for k, figure in enumerate(figures.scenes, start=1)
     ]
+    cache.save()
     return written
 
 
