@@ -14,6 +14,12 @@ share, accuracy before and after context, perception's log-loss, and what contex
 and overruled. The temperature is chosen on the training clouds only; the other rows show how
 much the evaluation clouds would have liked another, which no choice made on the training
 clouds may look at.
+
+``--on-boxes R`` asks instead how well three owners can choose at all, where data is
+plentiful: on the demo's annotated desks (box features), R times, a perception of the model's
+kind fitted on the desks of three owners drawn at random, the temperature those three choose
+(each owner perceived by a perception fitted without them, as ``take_perception_from``
+does), beside the temperature of least log-loss on every other owner's desks.
 """
 
 from __future__ import annotations
@@ -33,7 +39,11 @@ def main() -> None:
     parser.add_argument("--classes", default="paper", choices=("paper", "many"))
     parser.add_argument("--temperatures", default="chosen,1,2,5,10,20")
     parser.add_argument("--models", default="learned")
+    parser.add_argument("--on-boxes", type=int, default=0, metavar="R")
     args = parser.parse_args()
+    if args.on_boxes:
+        on_boxes(args.classes, args.seed, args.on_boxes)
+        return
 
     from pqsr.defaults import DEMO_ANNOTATED
     from pqsr.evaluation.runs import explicit_fold, run_evaluation
@@ -88,6 +98,51 @@ def main() -> None:
                 f"{errors:<3d} {changes['overruled']:9d}"
             )
         print(f"{name}: context fitted in {fit_seconds:.0f} s")
+
+
+def on_boxes(class_set: str, seed: int, repeats: int) -> None:
+    """Temperatures chosen by three owners' annotated desks against the best on the rest."""
+    from pqsr.defaults import DEMO_ANNOTATED
+    from pqsr.models.base import TEMPERATURE_GRID, UNIFORM_GRID, _tempering_for
+    from pqsr.models.fitting import fit_perception, perceive_with
+    from pqsr.models.learned import LearnedModel
+    from pqsr.perception.front_ends import BoxObserver
+    from pqsr.sim.demo import CLASS_SETS, PER_OWNER
+    from pqsr.sim.desks import annotated_desks
+
+    classes = CLASS_SETS[class_set]
+    n = len(classes)
+    model = LearnedModel()
+    boxes = BoxObserver(classes, others="reference", seed=seed)
+    items = [boxes(d) for d in annotated_desks(DEMO_ANNOTATED, seed, PER_OWNER)]
+    owners = sorted({o.group for o in items})
+    rng = np.random.default_rng(seed)
+    print(f"classes {class_set}, seed {seed}: {len(items)} annotated desks of {len(owners)} owners")
+    print("draw  chosen by 3 owners (T, share)  best on the others  log-loss at each T")
+    for draw in range(repeats):
+        three = set(rng.choice(owners, 3, replace=False))
+        train = [o for o in items if o.group in three]
+        rest = [o for o in items if o.group not in three and o.scored.any()]
+
+        def fit(part: list) -> object:
+            return fit_perception(part, model.perception, model.shrinkage)
+
+        inner = {g: fit([o for o in train if o.group != g]) for g in three}
+        chosen = _tempering_for(inner, [o for o in train if o.scored.any()], n, model.uniform)
+        full = fit(train)
+        y = np.concatenate([o.labels[o.scored] for o in rest])
+        losses = {}
+        for t in TEMPERATURE_GRID:
+            P = np.concatenate([perceive_with(full, o.features[o.scored], n, 0.0, t) for o in rest])
+            truth = P[np.arange(len(y)), y]
+            losses[t] = min(
+                float(-np.mean(np.log((1 - u) * truth + u / n)))
+                for u in UNIFORM_GRID
+                if u >= model.uniform
+            )
+        best = min(losses, key=losses.__getitem__)
+        curve = " ".join(f"{t:g}:{v:.3f}" for t, v in losses.items())
+        print(f"{draw:4d}  {chosen[0]:7g} {chosen[1]:5g}  {best:18g}  {curve}")
 
 
 if __name__ == "__main__":
