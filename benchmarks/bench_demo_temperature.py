@@ -28,6 +28,7 @@ import argparse
 import copy
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -63,7 +64,7 @@ def main() -> None:
         files = ensure_scenes(args.out / "scenes", N_SCENES, args.seed)
     scenes = load_scenes(files)
     clouds = {s.id: Path(f).with_suffix(".pcd") for s, f in zip(scenes, files, strict=True)}
-    observer = CloudObserver(clouds, classes, others="reference")
+    observer = SegmentedOnce(CloudObserver(clouds, classes, others="reference"))
     boxes = BoxObserver(classes, others="reference", seed=args.seed)
     context_from = [boxes(d) for d in annotated_desks(DEMO_ANNOTATED, args.seed, PER_OWNER)]
     folds = [explicit_fold(scenes[:N_TRAIN], scenes[N_TRAIN:])]
@@ -81,20 +82,16 @@ def main() -> None:
         fit_seconds = time.perf_counter() - start
         for text, grid in grids.items():
             model = copy.deepcopy(context).take_perception_from(train, grid)
-            report, predictions = run_evaluation(
+            report, _ = run_evaluation(
                 folds, observer, [name], context_from=context_from, fitted={name: model}
             )[name]
             taken = model.training_["perception_from"]
-            y = predictions.y
-            before = float(np.mean(predictions.before.argmax(axis=1) == y))
-            after = float(np.mean(predictions.after.argmax(axis=1) == y))
-            truth = predictions.before[np.arange(len(y)), y]
-            loss = float(-np.mean(np.log(np.maximum(truth, 1e-12))))
             changes = report["context_changes"]
-            errors = int(np.sum(predictions.before.argmax(axis=1) != y))
+            errors = sum(changes["errors_before_per_class"].values())
             print(
                 f"{name:8} {text:>6} {taken['temperature']:7g} {taken['uniform']:6g} "
-                f"{before:7.3f} {after:6.3f} {loss:9.3f} {changes['corrected']:5d} / "
+                f"{report['accuracy_before']:7.3f} {report['accuracy_after']:6.3f} "
+                f"{report['log_loss_before']:9.3f} {changes['corrected']:5d} / "
                 f"{errors:<3d} {changes['overruled']:9d}"
             )
         print(f"{name}: context fitted in {fit_seconds:.0f} s")
@@ -103,8 +100,8 @@ def main() -> None:
 def on_boxes(class_set: str, seed: int, repeats: int) -> None:
     """Temperatures chosen by three owners' annotated desks against the best on the rest."""
     from pqsr.defaults import DEMO_ANNOTATED
-    from pqsr.models.base import TEMPERATURE_GRID, UNIFORM_GRID, _tempering_for
-    from pqsr.models.fitting import fit_perception, perceive_with
+    from pqsr.models.base import _tempering_for, tempering_losses
+    from pqsr.models.fitting import fit_perception
     from pqsr.models.learned import LearnedModel
     from pqsr.perception.front_ends import BoxObserver
     from pqsr.sim.demo import CLASS_SETS, PER_OWNER
@@ -112,7 +109,11 @@ def on_boxes(class_set: str, seed: int, repeats: int) -> None:
 
     classes = CLASS_SETS[class_set]
     n = len(classes)
-    model = LearnedModel()
+    model = LearnedModel()  # its perception, shrinkage and uniform share, as the demo's
+
+    def fit(part: list[Any]) -> Any:
+        return fit_perception(part, model.perception, model.shrinkage)
+
     boxes = BoxObserver(classes, others="reference", seed=seed)
     items = [boxes(d) for d in annotated_desks(DEMO_ANNOTATED, seed, PER_OWNER)]
     owners = sorted({o.group for o in items})
@@ -123,26 +124,33 @@ def on_boxes(class_set: str, seed: int, repeats: int) -> None:
         three = set(rng.choice(owners, 3, replace=False))
         train = [o for o in items if o.group in three]
         rest = [o for o in items if o.group not in three and o.scored.any()]
-
-        def fit(part: list) -> object:
-            return fit_perception(part, model.perception, model.shrinkage)
-
         inner = {g: fit([o for o in train if o.group != g]) for g in three}
         chosen = _tempering_for(inner, [o for o in train if o.scored.any()], n, model.uniform)
-        full = fit(train)
-        y = np.concatenate([o.labels[o.scored] for o in rest])
-        losses = {}
-        for t in TEMPERATURE_GRID:
-            P = np.concatenate([perceive_with(full, o.features[o.scored], n, 0.0, t) for o in rest])
-            truth = P[np.arange(len(y)), y]
-            losses[t] = min(
-                float(-np.mean(np.log((1 - u) * truth + u / n)))
-                for u in UNIFORM_GRID
-                if u >= model.uniform
-            )
-        best = min(losses, key=losses.__getitem__)
-        curve = " ".join(f"{t:g}:{v:.3f}" for t, v in losses.items())
+        full = fit(train)  # the perception of all three, judged on every other owner's desks
+        losses = tempering_losses({o.group: full for o in rest}, rest, n, model.uniform)
+        per_temperature: dict[float, float] = {}
+        for (t, _), loss in losses.items():  # each temperature at its best share
+            per_temperature[t] = min(loss, per_temperature.get(t, np.inf))
+        best = min(losses, key=losses.__getitem__)[0]
+        curve = " ".join(f"{t:g}:{v:.3f}" for t, v in sorted(per_temperature.items()))
         print(f"{draw:4d}  {chosen[0]:7g} {chosen[1]:5g}  {best:18g}  {curve}")
+
+
+class SegmentedOnce:
+    """A front end that observes each scene once however many temperatures are evaluated
+    (segmenting the clouds again for each would be most of the run)."""
+
+    def __init__(self, observer: Any) -> None:
+        self._observer = observer
+        self._seen: dict[str, Any] = {}
+
+    def __call__(self, scene: Any) -> Any:
+        if scene.id not in self._seen:
+            self._seen[scene.id] = self._observer(scene)
+        return self._seen[scene.id]
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._observer, name)
 
 
 if __name__ == "__main__":

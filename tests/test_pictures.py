@@ -179,7 +179,7 @@ def test_pictures_that_cannot_be_keyed_are_always_drawn_and_a_failed_report_writ
     draw = _counting_draw(calls)
     assert picture_key(draw, lambda: 0) is None  # a lambda does not pickle
     assert picture_key(draw, [1.0]) == picture_key(draw, [1.0]) != picture_key(draw, [2.0])
-    assert picture_key(draw, [1.0]) != picture_key(_counting_draw(calls), [1.0], extra=1)
+    assert picture_key(draw, [1.0]) != picture_key(draw, [1.0], extra=1)  # options count
     with pytest.raises(RuntimeError), all_or_none():
         cache = PictureCache(tmp_path)
         cache.picture(draw, "a.png", [1.0])

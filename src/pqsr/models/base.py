@@ -838,24 +838,26 @@ def _check_perception_from(separate: object) -> None:
         raise ValueError("'training.perception_from.temperature' must be a positive number")
 
 
-def _tempering_for(
+def tempering_losses(
     inner: Mapping[str, FeatureClassifier],
     items: Sequence[Observation],
     n_classes: int,
     floor: float,
     temperatures: Sequence[float] = TEMPERATURE_GRID,
-) -> tuple[float, float]:
-    """The temperature of ``temperatures`` and the share of :data:`UNIFORM_GRID` (at
-    least ``floor``) of least log-loss on the items' scored objects, each item perceived by
-    the perception fitted without its desk (``inner``); ``(1, floor)`` without any object.
-    A tie goes to the temperature nearest 1 (on a log scale), then to the least share."""
+) -> dict[tuple[float, float], float]:
+    """The log-loss on the items' scored objects of every temperature of ``temperatures``
+    and share of :data:`UNIFORM_GRID` (at least ``floor``), each item perceived by the
+    perception of its desk in ``inner`` (one fitted without it, or any one for all): a dict
+    of ``(temperature, share)`` to log-loss, in the order of :func:`_tempering_for`'s ties
+    (temperatures nearest 1 on a log scale first, then the least share); empty without any
+    scored object."""
     truths = [o.labels[o.scored] for o in items]
     if not items or not sum(len(y) for y in truths):
-        return 1.0, floor
+        return {}
     y = np.concatenate(truths)
     rows = np.arange(len(y))
     shares = sorted({floor, *(u for u in UNIFORM_GRID if u >= floor)})
-    best = (np.inf, 1.0, floor)
+    losses: dict[tuple[float, float], float] = {}
     for temperature in sorted(map(float, temperatures), key=lambda t: abs(np.log(t))):
         P = np.concatenate(
             [
@@ -865,7 +867,19 @@ def _tempering_for(
         )[rows, y]
         with np.errstate(divide="ignore"):  # no share at all may leave a true class at 0
             for u in shares:
-                loss = float(-np.mean(np.log((1 - u) * P + u / n_classes)))
-                if loss < best[0]:
-                    best = (loss, temperature, u)
-    return best[1], best[2]
+                losses[temperature, u] = float(-np.mean(np.log((1 - u) * P + u / n_classes)))
+    return losses
+
+
+def _tempering_for(
+    inner: Mapping[str, FeatureClassifier],
+    items: Sequence[Observation],
+    n_classes: int,
+    floor: float,
+    temperatures: Sequence[float] = TEMPERATURE_GRID,
+) -> tuple[float, float]:
+    """The temperature of ``temperatures`` and the share of :data:`UNIFORM_GRID` (at
+    least ``floor``) of least log-loss (:func:`tempering_losses`); ``(1, floor)`` without any
+    object. A tie goes to the temperature nearest 1 (on a log scale), then to the least share."""
+    losses = tempering_losses(inner, items, n_classes, floor, temperatures)
+    return min(losses, key=losses.__getitem__) if losses else (1.0, floor)
