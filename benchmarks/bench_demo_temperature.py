@@ -4,7 +4,7 @@ training clouds, evaluated on the other clouds) with the temperature fixed, agai
 the model chooses on the training clouds' desks (``chosen``).
 
 Run: python benchmarks/bench_demo_temperature.py [--out demo] [--seed 0] [--classes paper]
-     [--temperatures chosen,1,2,5,10,20] [--models learned]
+     [--temperatures chosen,1,2,5,10,20] [--models learned] [--prior-sd 0.5,1,2]
 
 The scenes are those of ``pqsr demo --out OUT --seed S`` (generated into ``OUT/scenes`` when
 absent, reused when there); each model's context is fitted once and its perception taken
@@ -13,7 +13,9 @@ temperatures)``). It prints, per model and temperature, the temperature taken, t
 share, accuracy before and after context, perception's log-loss, and what context put right
 and overruled. The temperature is chosen on the training clouds only; the other rows show how
 much the evaluation clouds would have liked another, which no choice made on the training
-clouds may look at.
+clouds may look at. ``--prior-sd`` gives the ``chosen`` row once for each standard deviation
+of the prior on the temperature's log (``pqsr.models.base.TEMPERATURE_PRIOR_SD``), to see how
+much that width decides.
 
 ``--on-boxes R`` asks instead how well three owners can choose at all, where data is
 plentiful: on the demo's annotated desks (box features), R times, a perception of the model's
@@ -41,6 +43,7 @@ def main() -> None:
     parser.add_argument("--temperatures", default="chosen,1,2,5,10,20")
     parser.add_argument("--models", default="learned")
     parser.add_argument("--on-boxes", type=int, default=0, metavar="R")
+    parser.add_argument("--prior-sd", default="", help="comma-separated; '' for the model's")
     args = parser.parse_args()
     if args.on_boxes:
         on_boxes(args.classes, args.seed, args.on_boxes)
@@ -49,16 +52,21 @@ def main() -> None:
     from pqsr.defaults import DEMO_ANNOTATED
     from pqsr.evaluation.runs import explicit_fold, run_evaluation
     from pqsr.io.annotations import load_scenes
+    from pqsr.models import base
     from pqsr.models.base import TEMPERATURE_GRID
     from pqsr.models.registry import make_model
     from pqsr.perception.front_ends import BoxObserver, CloudObserver
     from pqsr.sim.demo import CLASS_SETS, N_SCENES, N_TRAIN, PER_OWNER, ensure_scenes, folder_lock
     from pqsr.sim.desks import annotated_desks
 
-    grids = {
-        text: TEMPERATURE_GRID if text == "chosen" else (float(text),)
-        for text in args.temperatures.split(",")
-    }
+    sds = [float(t) for t in args.prior_sd.split(",")] if args.prior_sd else []
+    grids: dict[str, tuple[tuple[float, ...], float]] = {}
+    for text in args.temperatures.split(","):
+        if text != "chosen":
+            grids[text] = (float(text),), base.TEMPERATURE_PRIOR_SD
+            continue
+        for sd in sds or [base.TEMPERATURE_PRIOR_SD]:  # chosen under each prior asked for
+            grids[f"sd {sd:g}" if sds else text] = TEMPERATURE_GRID, sd
     classes = CLASS_SETS[args.classes]
     with folder_lock(args.out):
         files = ensure_scenes(args.out / "scenes", N_SCENES, args.seed)
@@ -80,7 +88,8 @@ def main() -> None:
         start = time.perf_counter()
         context = make_model(name).fit(context_from)
         fit_seconds = time.perf_counter() - start
-        for text, grid in grids.items():
+        for text, (grid, sd) in grids.items():
+            base.TEMPERATURE_PRIOR_SD = sd  # what _tempering_for reads when it chooses
             model = copy.deepcopy(context).take_perception_from(train, grid)
             report, _ = run_evaluation(
                 folds, observer, [name], context_from=context_from, fitted={name: model}

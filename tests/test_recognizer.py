@@ -542,10 +542,15 @@ def test_the_temperature_and_uniform_share_of_a_perception_fitted_apart():
     # At T = 2, (0.94238, 0.03653, 0.02109) with 0.05 of a uniform mixed in is (0.91193,
     # 0.05137, 0.03670): log-loss -(9 log 0.91193 + log 0.05137) / 10 = 0.3798, the least of
     # the grids; the best untempered is 0.3995 (u = 0.2), as a share raises class 2 as much
-    # as the class the perception put second.
+    # as the class the perception put second. The prior on log T (sd 1) costs T = 2
+    # log(2)^2 / 2 = 0.2402: on these 10 objects 3.798 + 0.240 = 4.038 is more than T = 1's
+    # 3.995, so the data are too few to leave 1; on 30 such objects 11.394 + 0.240 = 11.634
+    # is less than 11.984, and T = 2 is taken.
     sure = {"a": _perception_of(np.log([0.998, 0.0015, 0.0005]))}
-    assert _tempering_for(sure, [item([0] * 9 + [1])], 3, 0.01) == (2.0, 0.05)
-    assert _tempering_for(sure, [item([0] * 9 + [1])], 3, 0.1) == (2.0, 0.1)  # the floor holds
+    ten, thirty = [item([0] * 9 + [1])], [item([0] * 9 + [1])] * 3
+    assert _tempering_for(sure, ten, 3, 0.01) == (1.0, 0.2)
+    assert _tempering_for(sure, thirty, 3, 0.01) == (2.0, 0.05)
+    assert _tempering_for(sure, thirty, 3, 0.1) == (2.0, 0.1)  # the floor holds
     assert _tempering_for(sure, [], 3, 0.03) == (1.0, 0.03)
     # One temperature given: it is the one taken, the share still chosen.
-    assert _tempering_for(sure, [item([0] * 9 + [1])], 3, 0.01, (5.0,))[0] == 5.0
+    assert _tempering_for(sure, ten, 3, 0.01, (5.0,))[0] == 5.0

@@ -85,6 +85,10 @@ UNIFORM_GRID = (0.01, 0.02, 0.05, 0.1, 0.2, 0.3)
 TEMPERATURE_GRID = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0)
 """Temperatures of perception's log-probabilities :meth:`SceneModel.take_perception_from`
 chooses among, with the uniform share."""
+TEMPERATURE_PRIOR_SD = 1.0
+"""Standard deviation of the prior on the natural log of that temperature (mean 0: a
+perception is as sure as it should be until the data say otherwise; 1: seldom wrong about it
+by more than a factor of e squared). See :func:`_tempering_for`."""
 SEARCH_BLOCK = 4096
 """Cells scored at once by :meth:`SceneModel.where`."""
 UNKNOWN = "Unknown"
@@ -320,8 +324,9 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         a temperature (temperature scaling, as in Guo et al., "On Calibration of Modern
         Neural Networks", ICML 2017), which keeps its answers and the order of the others,
         and a share of a uniform distribution is mixed in; the pair of
-        :data:`TEMPERATURE_GRID` and :data:`UNIFORM_GRID` of least out-of-desk log-loss, the
-        share never below the model's own.
+        :data:`TEMPERATURE_GRID` and :data:`UNIFORM_GRID` most probable given the out-of-desk
+        log-loss, under a prior that keeps the temperature near 1 where so few desks cannot
+        tell (:func:`_tempering_for`), the share never below the model's own.
 
         Parameters
         ----------
@@ -879,7 +884,31 @@ def _tempering_for(
     temperatures: Sequence[float] = TEMPERATURE_GRID,
 ) -> tuple[float, float]:
     """The temperature of ``temperatures`` and the share of :data:`UNIFORM_GRID` (at
-    least ``floor``) of least log-loss (:func:`tempering_losses`); ``(1, floor)`` without any
-    object. A tie goes to the temperature nearest 1 (on a log scale), then to the least share."""
+    least ``floor``) most probable given the items' scored objects; ``(1, floor)`` without any
+    object.
+
+    The temperature's log has a normal prior of mean 0 and standard deviation
+    :data:`TEMPERATURE_PRIOR_SD`; the share has none. So the pair taken is the one of least
+    ``n * log_loss + log(T)^2 / (2 sd^2)``, ``n`` the number of objects and ``log_loss`` their
+    mean (:func:`tempering_losses`): the negative log posterior, up to a constant. Why a
+    prior: the choice is made on the few clouds perception is fitted on (in the demo 33 to 41
+    objects of three owners), whose log-likelihoods at temperatures from 0.5 to 20 lie a few
+    nats apart, within the noise of so few objects; the least log-loss alone then lands
+    anywhere in that range from one draw of the data to the next, and a temperature of 20 makes
+    perception all but flat, so that context overrules right answers as readily as it puts
+    wrong ones right. The prior decides only between temperatures the data cannot tell apart,
+    and matters less the more objects there are. It also leans the way the data's own bias
+    calls for: each desk is perceived by a perception fitted without it, on fewer clouds, and
+    so surer of itself than the one fitted on all of them that the temperature is applied to.
+    A tie goes to the temperature nearest 1 (on a log scale), then to the least share.
+    """
     losses = tempering_losses(inner, items, n_classes, floor, temperatures)
-    return min(losses, key=losses.__getitem__) if losses else (1.0, floor)
+    if not losses:
+        return 1.0, floor
+    n = sum(int(np.count_nonzero(o.scored)) for o in items)
+    prior = 2.0 * TEMPERATURE_PRIOR_SD**2
+
+    def negative_log_posterior(pair: tuple[float, float]) -> float:
+        return n * losses[pair] + float(np.log(pair[0])) ** 2 / prior
+
+    return min(losses, key=negative_log_posterior)
