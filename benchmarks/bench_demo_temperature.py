@@ -14,8 +14,10 @@ share, accuracy before and after context, perception's log-loss, and what contex
 and overruled. The temperature is chosen on the training clouds only; the other rows show how
 much the evaluation clouds would have liked another, which no choice made on the training
 clouds may look at. ``--prior-sd`` gives the ``chosen`` row once for each standard deviation
-of the prior on the temperature's log (``pqsr.models.base.TEMPERATURE_PRIOR_SD``), to see how
-much that width decides.
+of the prior on the temperature's log (``take_perception_from(..., prior_sd=)``; by default
+``pqsr.models.base.TEMPERATURE_PRIOR_SD``), to see how much that width decides. Per model it
+also prints what the choice is made from: the training clouds' negative log-likelihood at
+each temperature (its best share), each owner perceived by a perception fitted without them.
 
 ``--on-boxes R`` asks instead how well three owners can choose at all, where data is
 plentiful: on the demo's annotated desks (box features), R times, a perception of the model's
@@ -52,8 +54,7 @@ def main() -> None:
     from pqsr.defaults import DEMO_ANNOTATED
     from pqsr.evaluation.runs import explicit_fold, run_evaluation
     from pqsr.io.annotations import load_scenes
-    from pqsr.models import base
-    from pqsr.models.base import TEMPERATURE_GRID
+    from pqsr.models.base import TEMPERATURE_GRID, TEMPERATURE_PRIOR_SD
     from pqsr.models.registry import make_model
     from pqsr.perception.front_ends import BoxObserver, CloudObserver
     from pqsr.sim.demo import CLASS_SETS, N_SCENES, N_TRAIN, PER_OWNER, ensure_scenes, folder_lock
@@ -63,9 +64,9 @@ def main() -> None:
     grids: dict[str, tuple[tuple[float, ...], float]] = {}
     for text in args.temperatures.split(","):
         if text != "chosen":
-            grids[text] = (float(text),), base.TEMPERATURE_PRIOR_SD
+            grids[text] = (float(text),), TEMPERATURE_PRIOR_SD
             continue
-        for sd in sds or [base.TEMPERATURE_PRIOR_SD]:  # chosen under each prior asked for
+        for sd in sds or [TEMPERATURE_PRIOR_SD]:  # chosen under each prior asked for
             grids[f"sd {sd:g}" if sds else text] = TEMPERATURE_GRID, sd
     classes = CLASS_SETS[args.classes]
     with folder_lock(args.out):
@@ -89,8 +90,7 @@ def main() -> None:
         context = make_model(name).fit(context_from)
         fit_seconds = time.perf_counter() - start
         for text, (grid, sd) in grids.items():
-            base.TEMPERATURE_PRIOR_SD = sd  # what _tempering_for reads when it chooses
-            model = copy.deepcopy(context).take_perception_from(train, grid)
+            model = copy.deepcopy(context).take_perception_from(train, grid, sd)
             report, _ = run_evaluation(
                 folds, observer, [name], context_from=context_from, fitted={name: model}
             )[name]
@@ -103,7 +103,28 @@ def main() -> None:
                 f"{report['log_loss_before']:9.3f} {changes['corrected']:5d} / "
                 f"{errors:<3d} {changes['overruled']:9d}"
             )
-        print(f"{name}: context fitted in {fit_seconds:.0f} s")
+        print(f"{name}: context fitted in {fit_seconds:.0f} s; {likelihoods(model, train)}")
+
+
+def likelihoods(model: Any, train: list[Any]) -> str:
+    """The training clouds' negative log-likelihood (nats) at each temperature of the grid,
+    at its best share, as ``take_perception_from`` computes it before the prior."""
+    from pqsr.models.base import tempering_losses
+
+    inner = model._inner_perceptions(train, model._new_perception)
+    held = [o for o in train if o.scored.any() and o.group in inner]
+    n = sum(int(o.scored.sum()) for o in held)
+    losses = tempering_losses(inner, held, len(model.classes_), model._default_uniform())
+    curve = " ".join(f"{t:g}:{n * v:.1f}" for t, v in at_best_share(losses).items())
+    return f"training clouds ({n} objects), negative log-likelihood at each T: {curve}"
+
+
+def at_best_share(losses: dict[tuple[float, float], float]) -> dict[float, float]:
+    """Each temperature's least log-loss over the shares, in increasing temperature."""
+    best: dict[float, float] = {}
+    for (t, _), loss in losses.items():
+        best[t] = min(loss, best.get(t, np.inf))
+    return dict(sorted(best.items()))
 
 
 def on_boxes(class_set: str, seed: int, repeats: int) -> None:
@@ -137,11 +158,8 @@ def on_boxes(class_set: str, seed: int, repeats: int) -> None:
         chosen = _tempering_for(inner, [o for o in train if o.scored.any()], n, model.uniform)
         full = fit(train)  # the perception of all three, judged on every other owner's desks
         losses = tempering_losses({o.group: full for o in rest}, rest, n, model.uniform)
-        per_temperature: dict[float, float] = {}
-        for (t, _), loss in losses.items():  # each temperature at its best share
-            per_temperature[t] = min(loss, per_temperature.get(t, np.inf))
         best = min(losses, key=losses.__getitem__)[0]
-        curve = " ".join(f"{t:g}:{v:.3f}" for t, v in sorted(per_temperature.items()))
+        curve = " ".join(f"{t:g}:{v:.3f}" for t, v in at_best_share(losses).items())
         print(f"{draw:4d}  {chosen[0]:7g} {chosen[1]:5g}  {best:18g}  {curve}")
 
 

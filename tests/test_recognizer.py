@@ -422,6 +422,9 @@ def test_perception_taken_from_other_data_keeps_the_context(tmp_path, observatio
     for bad in ((), (0.0,), (np.nan,), ("2",)):  # refused before anything is changed
         with pytest.raises(ValueError, match="temperatures must be positive"):
             fixed.take_perception_from(observations, bad)
+    for bad_sd in (0.0, -1.0, np.inf, np.nan):
+        with pytest.raises(ValueError, match="prior_sd must be a positive number"):
+            fixed.take_perception_from(observations, prior_sd=bad_sd)
     assert not fixed.perception_is_separate()
     fixed.take_perception_from(observations, (5.0,))
     assert fixed.training_["perception_from"]["temperature"] == 5.0
@@ -554,3 +557,7 @@ def test_the_temperature_and_uniform_share_of_a_perception_fitted_apart():
     assert _tempering_for(sure, [], 3, 0.03) == (1.0, 0.03)
     # One temperature given: it is the one taken, the share still chosen.
     assert _tempering_for(sure, ten, 3, 0.01, (5.0,))[0] == 5.0
+    # A wider prior (sd 2) costs T = 2 log(2)^2 / 8 = 0.0601: 3.798 + 0.060 = 3.858 < 3.995,
+    # and the ten objects now leave 1; a narrower one (sd 0.5, 0.961) keeps even the thirty.
+    assert _tempering_for(sure, ten, 3, 0.01, prior_sd=2.0) == (2.0, 0.05)
+    assert _tempering_for(sure, thirty, 3, 0.01, prior_sd=0.5) == (1.0, 0.2)

@@ -302,7 +302,10 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         return "perception_from" in getattr(self, "training_", {})
 
     def take_perception_from(
-        self, items: Sequence[Observation], temperatures: Sequence[float] = TEMPERATURE_GRID
+        self,
+        items: Sequence[Observation],
+        temperatures: Sequence[float] = TEMPERATURE_GRID,
+        prior_sd: float = TEMPERATURE_PRIOR_SD,
     ) -> SceneModel:
         """Perception and the Unknown threshold fitted anew on ``items``; the context kept.
 
@@ -335,6 +338,8 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         temperatures : sequence of float, default :data:`TEMPERATURE_GRID`
             The temperatures to choose among; one value fixes it (to see what the choice
             does: ``benchmarks/bench_demo_temperature.py``).
+        prior_sd : float, default :data:`TEMPERATURE_PRIOR_SD`
+            Standard deviation of the prior on the temperature's log (:func:`_tempering_for`).
 
         Returns
         -------
@@ -344,13 +349,15 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         ------
         ValueError
             Other classes than the model's, features that differ, no scored object, or a
-            temperature that is not a positive finite number.
+            temperature or prior width that is not a positive finite number.
         """
         self._check_fitted()
         if not temperatures or not all(
             is_number(t) and 0 < float(t) < np.inf for t in temperatures
         ):
             raise ValueError(f"temperatures must be positive numbers; got {list(temperatures)}")
+        if not (is_number(prior_sd) and 0 < float(prior_sd) < np.inf):
+            raise ValueError(f"prior_sd must be a positive number; got {prior_sd!r}")
         if not items or any(tuple(o.classes) != self.classes_ for o in items):
             raise ValueError(
                 "perception must be fitted on observations of the model's classes "
@@ -383,7 +390,9 @@ class SceneModel(BaseEstimator, metaclass=ABCMeta):  # type: ignore[misc]  # skl
         self.calibration_ = None
         held = [o for o in items if o.scored.any() and o.group in inner]
         n = len(self.classes_)
-        temperature, uniform = _tempering_for(inner, held, n, self._default_uniform(), temperatures)
+        temperature, uniform = _tempering_for(
+            inner, held, n, self._default_uniform(), temperatures, prior_sd
+        )
         self.training_["perception_from"].update(temperature=temperature, uniform=uniform)
         if held:
             self.calibrate(
@@ -882,31 +891,30 @@ def _tempering_for(
     n_classes: int,
     floor: float,
     temperatures: Sequence[float] = TEMPERATURE_GRID,
+    prior_sd: float = TEMPERATURE_PRIOR_SD,
 ) -> tuple[float, float]:
     """The temperature of ``temperatures`` and the share of :data:`UNIFORM_GRID` (at
     least ``floor``) most probable given the items' scored objects; ``(1, floor)`` without any
     object.
 
-    The temperature's log has a normal prior of mean 0 and standard deviation
-    :data:`TEMPERATURE_PRIOR_SD`; the share has none. So the pair taken is the one of least
+    The temperature's log has a normal prior of mean 0 and standard deviation ``prior_sd``;
+    the share has none. So the pair taken is the one of least
     ``n * log_loss + log(T)^2 / (2 sd^2)``, ``n`` the number of objects and ``log_loss`` their
     mean (:func:`tempering_losses`): the negative log posterior, up to a constant. Why a
-    prior: the choice is made on the few clouds perception is fitted on (in the demo 33 to 41
-    objects of three owners), whose log-likelihoods at temperatures from 0.5 to 20 lie a few
-    nats apart, within the noise of so few objects; the least log-loss alone then lands
+    prior: the choice is made on the few clouds perception is fitted on (in the demo a few
+    dozen objects of three owners), whose log-likelihoods at temperatures from 0.5 to 20 can
+    lie a few nats apart, within the noise of so few objects; the least log-loss alone then lands
     anywhere in that range from one draw of the data to the next, and a temperature of 20 makes
     perception all but flat, so that context overrules right answers as readily as it puts
     wrong ones right. The prior decides only between temperatures the data cannot tell apart,
-    and matters less the more objects there are. It also leans the way the data's own bias
-    calls for: each desk is perceived by a perception fitted without it, on fewer clouds, and
-    so surer of itself than the one fitted on all of them that the temperature is applied to.
-    A tie goes to the temperature nearest 1 (on a log scale), then to the least share.
+    and matters less the more objects there are. A tie goes to the temperature nearest 1 (on
+    a log scale), then to the least share.
     """
     losses = tempering_losses(inner, items, n_classes, floor, temperatures)
     if not losses:
         return 1.0, floor
     n = sum(int(np.count_nonzero(o.scored)) for o in items)
-    prior = 2.0 * TEMPERATURE_PRIOR_SD**2
+    prior = 2.0 * float(prior_sd) ** 2
 
     def negative_log_posterior(pair: tuple[float, float]) -> float:
         return n * losses[pair] + float(np.log(pair[0])) ** 2 / prior
