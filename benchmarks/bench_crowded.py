@@ -3,7 +3,7 @@ objects of mixed shapes, touching, stacked and hiding one another, labelled as t
 Segmentation Database's clouds are, and scored as ``bench_segmentation.py`` scores those.
 
 Run: python benchmarks/bench_crowded.py [--tables N] [--first SEED] [--why]
-[--set NAME=VALUE ...]
+[--set NAME=VALUE ...] [--allocator pqsr|system]
 
 A labelled part (each label of 20 or more) of at least 100 points is found when one of
 pqsr's parts has IoU >= 0.5 with it, a whole object (``label // 10``) when one of its
@@ -27,7 +27,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_segmentation import add_set_option, open3d_segments, set_values
+from bench_segmentation import (
+    add_allocator_option,
+    add_set_option,
+    open3d_segments,
+    set_values,
+    use_allocator,
+)
 
 
 def main() -> None:
@@ -37,7 +43,9 @@ def main() -> None:
     parser.add_argument("--no-open3d", action="store_true")
     parser.add_argument("--why", action="store_true", help="say why each missed object was")
     add_set_option(parser)
+    add_allocator_option(parser)
     args = parser.parse_args()
+    use_allocator(args.allocator)
     os.environ["OMP_NUM_THREADS"] = "1"
     try:
         import open3d  # noqa: F401

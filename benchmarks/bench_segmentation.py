@@ -2,7 +2,7 @@
 (``../shared/data/mosd/learn``): parts found, segments per object, table plane, seconds.
 
 Run: python benchmarks/bench_segmentation.py [--up exact|auto|X,Y,Z] [--clouds 0-44]
-[--set NAME=VALUE ...]
+[--set NAME=VALUE ...] [--allocator pqsr|system]
 
 Each cloud (640 x 480, camera frame) is read, segmented with the defaults (timed after
 reading, on one core) and scored against its per-point labels (``pqsr.segmentation.scoring``): a
@@ -110,6 +110,26 @@ def add_set_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_allocator_option(parser: argparse.ArgumentParser) -> None:
+    """``--allocator pqsr|system``: keep freed memory as the ``pqsr`` command does
+    (:func:`pqsr.core.allocator.keep_freed_memory`, the default), or leave the C library's
+    defaults (the segmentation benchmarks all take it)."""
+    parser.add_argument(
+        "--allocator",
+        choices=("pqsr", "system"),
+        default="pqsr",
+        help="keep freed memory as `pqsr` does (default), or the C library's defaults",
+    )
+
+
+def use_allocator(choice: str) -> None:
+    """Set the allocator up as ``--allocator`` says, and say how."""
+    from pqsr.core.allocator import keep_freed_memory
+
+    kept = choice == "pqsr" and keep_freed_memory()
+    print(f"allocator: {'freed memory kept, as pqsr does' if kept else 'the C library defaults'}")
+
+
 def set_values(settings: list[str]) -> dict:
     """The fields ``--set`` changes, by name, each value read by :func:`parse_value`."""
     return {name: parse_value(name, value) for name, value in (s.split("=", 1) for s in settings)}
@@ -125,10 +145,12 @@ def main() -> None:
         help="RGB distance of colour region growing, or 'none' (geometry only)",
     )
     add_set_option(parser)
+    add_allocator_option(parser)
     parser.add_argument("--no-open3d", action="store_true", help="leave Open3D out")
     args = parser.parse_args()
     if not MOSD.is_dir():
         sys.exit(f"skipped: {MOSD} is absent (see shared/data/README.md)")
+    use_allocator(args.allocator)  # for both pipelines: one process
     os.environ["OMP_NUM_THREADS"] = "1"  # Open3D's DBSCAN on one core too
     try:
         import open3d  # noqa: F401

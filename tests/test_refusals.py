@@ -4,6 +4,7 @@ processes whole; sizes an option implies are checked against the memory and disk
 
 from __future__ import annotations
 
+import os
 import pickle
 import subprocess
 import sys
@@ -114,6 +115,33 @@ def test_memory_at_hand_sees_the_address_space_limit():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert 0 < int(done.stdout) <= 64 << 20
+
+
+def test_freed_memory_is_kept_only_where_there_is_room_for_it():
+    """glibc keeps freed memory for the next arrays (the ``pqsr`` command's setting), but not
+    a quarter of the room under an address-space limit of 64 MiB more than is mapped (16
+    MiB, too little to keep arrays of up to 32 MiB); each in a process of its own."""
+    from pqsr.core.allocator import keep_freed_memory
+
+    with pytest.raises(ValueError, match="at_most"):
+        keep_freed_memory(-1)
+    code = (
+        "import os, resource; from pqsr.core.allocator import keep_freed_memory; "
+        "from pqsr.core.memory import _mapped; "
+        "limit = os.environ.get('LIMIT'); "
+        "limit and resource.setrlimit(resource.RLIMIT_AS, (_mapped() + (64 << 20),) * 2); "
+        "print(keep_freed_memory())"
+    )
+    glibc = os.confstr("CS_GNU_LIBC_VERSION") is not None
+    for limit, expected in (("", glibc), ("1", False)):
+        done = subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "LIMIT": limit},
+        )
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.strip() == str(expected)
 
 
 def test_generate_refuses_more_scenes_than_the_disk_holds(tmp_path):

@@ -72,11 +72,16 @@ def main() -> None:
     "interrupted", status 130; SIGTERM is "terminated", status 143, and ends the command
     as Ctrl-C would, so a file being written is cleaned away and nothing half-written is
     left; any other exception is a bug: one line and status 70, or the traceback with
-    ``--debug`` or ``PQSR_DEBUG=1``.
+    ``--debug`` or ``PQSR_DEBUG=1``. The process keeps freed memory for its next arrays
+    (:func:`pqsr.core.allocator.keep_freed_memory`).
     """
     import os
     import signal
     import sys
+
+    from ..core.allocator import keep_freed_memory
+
+    keep_freed_memory()
 
     debug = os.environ.get("PQSR_DEBUG") == "1" or "--debug" in sys.argv
     if "--debug" in sys.argv:
