@@ -45,6 +45,44 @@ def test_least_eigenvectors_are_numpys():
     np.testing.assert_allclose(np.abs(ours[1]), [0, 0, 1], atol=1e-9)
 
 
+def test_grid_surface_is_the_stacked_box_filters():
+    """The ten images filtered one at a time give the numbers of one filter of the ten
+    stacked (the moments of each 7 x 7 window of masked pixels), bit for bit."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(5)
+    h, w = 40, 50
+    points = rng.normal(size=(h, w, 3)) * [0.2, 0.2, 0.01] + [0.0, 0.0, 1.0]
+    mask = rng.random((h, w)) < 0.7
+    mask[:5] = False  # a band with no pixel, and windows of too few
+    normals, centroids = grid_surface(points, mask, np.zeros(3), 3)
+    chosen = points[mask]
+    mean = np.ones(len(chosen)) @ chosen / len(chosen)
+    centred = chosen - mean
+    pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+    channels = np.zeros((10, h, w))
+    channels[0][mask] = 1.0
+    for c in range(3):
+        channels[1 + c][mask] = centred[:, c]
+    for k, (i, j) in enumerate(pairs):
+        channels[4 + k][mask] = centred[:, i] * centred[:, j]
+    means = ndimage.uniform_filter(channels, (1, 7, 7), mode="constant")[:, mask]
+    usable = means[0] * 49 >= 2.5
+    centre = means[1:4] / means[0]
+    expected = centre + mean[:, None]
+    expected[:, ~usable] = np.nan
+    np.testing.assert_array_equal(centroids[:, mask], expected)
+    assert np.isnan(centroids[:, ~mask]).all() and np.isnan(normals[:, ~mask]).all()
+    moment = means[4:] / means[0]
+    c00, c01, c02, c11, c12, c22 = (
+        moment[k] - centre[i] * centre[j] for k, (i, j) in enumerate(pairs)
+    )
+    covariance = np.stack([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]]).transpose(2, 0, 1)
+    found = normals[:, mask][:, usable].T
+    least = np.linalg.eigh(covariance[usable])[1][:, :, 0]
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", found, least)), 1.0, atol=1e-6)
+
+
 def test_depth_noise_and_step_limit_by_hand():
     assert expected_depth_noise(1.4) == pytest.approx(0.0012 + 0.0019 * 1.0)
     assert expected_depth_noise(0.4) == pytest.approx(0.0012)

@@ -306,7 +306,7 @@ def segment_cloud(
     points_table = cloud.points @ transform[:3, :3].T + transform[:3, 3]
     # The noise, so the least height, grows with the distance from the sensor.
     if known:
-        offset = cloud.points - sensor
+        offset = cloud.points - sensor if sensor.any() else cloud.points  # a camera frame's: 0
         distance: np.ndarray | None = np.sqrt(np.einsum("ij,ij->i", offset, offset))
     else:
         distance = None
@@ -401,14 +401,15 @@ def grid_objects(
     r1 = min(int(rows.max()) + pad + 1, cloud.height)
     c1 = min(int(columns.max()) + pad + 1, cloud.width)
     rows, columns = rows - r0, columns - c0
+    pixel = rows * (c1 - c0) + columns  # flat positions in the crop: quick to index by
     mask = np.zeros((r1 - r0, c1 - c0), dtype=bool)
-    mask[rows, columns] = True
+    mask.reshape(-1)[pixel] = True
     image = np.full((r1 - r0, c1 - c0, 3), np.nan)
-    image[rows, columns] = cloud.points[inside]
+    image.reshape(-1, 3)[pixel] = np.take(cloud.points, inside, axis=0)
     colours = None
     if cloud.colours is not None:
         colours = np.zeros((r1 - r0, c1 - c0, 3), dtype=np.uint8)
-        colours[rows, columns] = cloud.colours[inside]
+        colours.reshape(-1, 3)[pixel] = np.take(cloud.colours, inside, axis=0)
     crop_parts, crop_objects = grid_segments(
         image,
         mask,
@@ -425,8 +426,8 @@ def grid_objects(
         step_angle=params.step_angle,
         noise_scale=noise_scale(params),
     )
-    objects[inside] = crop_objects[rows, columns]
-    parts[inside] = crop_parts[rows, columns]
+    objects[inside] = crop_objects.reshape(-1)[pixel]
+    parts[inside] = crop_parts.reshape(-1)[pixel]
     return _by_size(objects, params.min_points), _by_size(parts, params.min_points)
 
 

@@ -164,26 +164,59 @@ def symmetric_least_eigenvectors(
     """:func:`least_eigenvectors` of matrices given by their six distinct entries, each of
     shape (n,); returns shape (3, n), one component a row (each a contiguous vector, which
     keeps every step a fast pass)."""
-    q = (a00 + a11 + a22) / 3.0
-    p1 = a01**2 + a02**2 + a12**2
+    # The arithmetic of the closed form, in place where a temporary would be another
+    # array of every pixel (fresh memory costs more than these passes).
+    q = a00 + a11
+    q += a22
+    q /= 3.0
+    p1 = a01**2
+    p1 += a02**2
+    p1 += a12**2
     b00, b11, b22 = a00 - q, a11 - q, a22 - q
-    p = np.sqrt((b00**2 + b11**2 + b22**2 + 2.0 * p1) / 6.0)
+    p = b00**2
+    p += b11**2
+    p += b22**2
+    p += 2.0 * p1
+    p /= 6.0
+    np.sqrt(p, out=p)
     with np.errstate(invalid="ignore", divide="ignore"):
-        det = (
-            b00 * (b11 * b22 - a12 * a12)
-            - a01 * (a01 * b22 - a12 * a02)
-            + a02 * (a01 * a12 - b11 * a02)
-        )
-        r = np.clip(det / (2.0 * p**3), -1.0, 1.0)
-        phi = np.arccos(r) / 3.0
-        least = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+        det = b11 * b22  # b00 (b11 b22 - a12^2) - a01 (a01 b22 - a12 a02) + a02 (a01 a12 - b11 a02)
+        det -= a12 * a12
+        det *= b00
+        term = a01 * b22
+        term -= a12 * a02
+        term *= a01
+        det -= term
+        np.multiply(a01, a12, out=term)
+        term -= b11 * a02
+        term *= a02
+        det += term
+        r = p**3
+        r *= 2.0
+        np.divide(det, r, out=r)
+        np.clip(r, -1.0, 1.0, out=r)
+        phi = np.arccos(r, out=r)
+        phi /= 3.0
+        phi += 2.0 * np.pi / 3.0
+        least = np.cos(phi, out=phi)
+        least *= 2.0 * p  # q + 2 p cos(phi + 2 pi / 3)
+        np.add(q, least, out=least)
         d0, d1, d2 = a00 - least, a11 - least, a22 - least
-        # rows (d0, a01, a02), (a01, d1, a12), (a02, a12, d2); their cross products
-        c01 = np.stack([a01 * a12 - a02 * d1, a02 * a01 - d0 * a12, d0 * d1 - a01 * a01])
-        c02 = np.stack([a01 * d2 - a02 * a12, a02 * a02 - d0 * d2, d0 * a12 - a01 * a02])
-        c12 = np.stack([d1 * d2 - a12 * a12, a12 * a02 - a01 * d2, a01 * a12 - d1 * a02])
-        lengths = np.stack([np.sqrt(np.einsum("cn,cn->n", c, c)) for c in (c01, c02, c12)])
+        # rows (d0, a01, a02), (a01, d1, a12), (a02, a12, d2); their cross products, each
+        # entry x y - u v
+        crosses = np.empty((3, 3, len(a00)))
+        entries = (
+            ((a01, a12, a02, d1), (a02, a01, d0, a12), (d0, d1, a01, a01)),
+            ((a01, d2, a02, a12), (a02, a02, d0, d2), (d0, a12, a01, a02)),
+            ((d1, d2, a12, a12), (a12, a02, a01, d2), (a01, a12, d1, a02)),
+        )
+        for cross, rows in zip(crosses, entries, strict=True):
+            for entry, (x, y, u, v) in zip(cross, rows, strict=True):
+                np.multiply(x, y, out=entry)
+                entry -= u * v
+        lengths = np.sqrt(np.einsum("kcn,kcn->kn", crosses, crosses))
         best = np.argmax(lengths, axis=0)
+        c01, c02, c12 = crosses
         chosen = np.where(best == 0, c01, np.where(best == 1, c02, c12))
         return cast("np.ndarray", chosen / np.choose(best, lengths))
 
@@ -217,20 +250,33 @@ def grid_surface(
     size = 2 * radius + 1
     out = np.full((3, *mask.shape), np.nan)
     centroids = out.copy()
-    chosen = points[mask]
+    # The masked pixels by their flat positions: gathering and scattering by index is many
+    # times quicker than by a boolean image, and ``.flat`` assignment slower still.
+    flat = np.flatnonzero(mask)
+    chosen = np.take(points.reshape(-1, 3), flat, axis=0)
     n = len(chosen)
     if n == 0:
         return out, centroids
     mean = np.ones(n) @ chosen / n
-    centred = chosen - mean  # centred: the sums stay accurate
+    centred = (chosen - mean).T  # centred: the sums stay accurate; (3, n)
     products = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-    channels = np.zeros((10, *mask.shape))
-    channels[0][mask] = 1.0
-    for c in range(3):
-        channels[1 + c][mask] = centred[:, c]
-    for k, (i, j) in enumerate(products):
-        channels[4 + k][mask] = centred[:, i] * centred[:, j]
-    means = ndimage.uniform_filter(channels, (1, size, size), mode="constant")[:, mask]
+    # Each of the ten images (the count, the coordinates, their products) is box-filtered in
+    # turn through the same two images and gathered at the mask: the same numbers as one
+    # filter of all ten stacked, without two stacks of ten images of fresh memory.
+    image, filtered = np.zeros(mask.shape), np.empty(mask.shape)
+    pixels = image.reshape(-1)  # a view: writing it writes the image
+    means = np.empty((10, n))
+    for k in range(10):
+        if k == 0:
+            values: np.ndarray | float = 1.0
+        elif k < 4:
+            values = centred[k - 1]
+        else:
+            i, j = products[k - 4]
+            values = np.multiply(centred[i], centred[j], out=means[k])  # overwritten below
+        pixels[flat] = values
+        ndimage.uniform_filter(image, size, output=filtered, mode="constant")
+        np.take(filtered, flat, out=means[k])
     count = means[0]
     usable = count * size * size >= 2.5  # at least three pixels in the window
     centre = means[1:4] / count
@@ -241,10 +287,11 @@ def grid_surface(
     towards = sensor[:, None] - chosen.T
     normals *= np.where(np.einsum("cn,cn->n", normals, towards) < 0, -1.0, 1.0)
     normals[:, ~usable] = np.nan
-    out[:, mask] = normals
     centre += mean[:, None]
     centre[:, ~usable] = np.nan
-    centroids[:, mask] = centre
+    for c in range(3):
+        out[c].reshape(-1)[flat] = normals[c]
+        centroids[c].reshape(-1)[flat] = centre[c]
     return out, centroids
 
 
@@ -452,8 +499,9 @@ def grid_segments(
 
     # Neighbouring pixels closer than the step limit, found on the image: each offset of the
     # 8-neighbourhood once, as views of a pixel (a) and its neighbour (b).
+    flat = np.flatnonzero(crop_mask)  # the masked pixels by position (indexing by it is quick)
     node = np.full(crop_mask.shape, -1, dtype=np.int64)
-    node[crop_mask] = np.arange(int(crop_mask.sum()))
+    node.reshape(-1)[flat] = np.arange(len(flat))
     first, second = [], []
     ch, cw = crop_mask.shape
     squared_limit = limit * limit
@@ -465,7 +513,7 @@ def grid_segments(
             first.append(node[ra, ca][near])
             second.append(node[rb, cb][near])
     i, j = np.concatenate(first), np.concatenate(second)
-    off_fold = ~fold[crop_mask]
+    off_fold = ~fold.reshape(-1)[flat]
     joined = off_fold[i] & off_fold[j]
     n = len(off_fold)
     graph = coo_matrix((np.ones(int(joined.sum())), (i[joined], j[joined])), shape=(n, n))
@@ -475,16 +523,18 @@ def grid_segments(
     patch[off_fold & (size[np.maximum(patch, 0)] < min_patch)] = -1
     patch = _regrow(patch, i, j, regrow)
     kept = patch >= 0
-    patch[kept] = np.unique(patch[kept], return_inverse=True)[1].ravel()
+    present = np.bincount(patch[kept]) > 0  # numbered 0 .. m - 1 in their order
+    patch[kept] = (np.cumsum(present) - 1)[patch[kept]]
     mean_colour = None
     if colours is not None and colour_tolerance is not None and patch.max() >= 0:
-        rgb = colours[r0:r1, c0:c1][crop_mask].astype(float)
+        rgb = np.take(np.ascontiguousarray(colours[r0:r1, c0:c1]).reshape(-1, 3), flat, axis=0)
+        rgb = rgb.astype(float)
         kept = patch >= 0
         count = np.bincount(patch[kept], minlength=patch.max() + 1)
         sums = [np.bincount(patch[kept], rgb[kept, c], len(count)) for c in range(3)]
         mean_colour = np.stack(sums, axis=1) / np.maximum(count, 1)[:, None]
     whole = _objects_of_parts(
-        patch, i, j, concave[crop_mask], attach_fraction, mean_colour, colour_tolerance
+        patch, i, j, concave.reshape(-1)[flat], attach_fraction, mean_colour, colour_tolerance
     )
     parts[r0:r1, c0:c1][crop_mask] = patch
     objects[r0:r1, c0:c1][crop_mask] = whole
