@@ -4,14 +4,18 @@ frame in its camera's optical frame (organised, so segmented on its image grid) 
 real desk cloud of shared/data.
 
 Run: python benchmarks/bench_pipeline.py [--repeats N] [--set NAME=VALUE ...]
+[--allocator pqsr|system]
 
 Stages: read (binary PCD for the generated clouds, the ASCII file for the real one),
 segmentation as ``pqsr segment`` runs it (:func:`pqsr.segmentation.objects.segment_cloud`: up found,
-support plane, table frame, objects), features (boxes and cluster features), classification
-(Eq. 1), relations and re-ranking (field intensity). The aim (issue 4): all of detect after
-reading under 0.3 s on one core; the ratio to that is printed. ``--set`` changes a
+support plane, table frame, objects), features (boxes and cluster features), the table's
+features (which ``pqsr detect`` gives perception with the segments'), classification (Eq. 1),
+relations and re-ranking (field intensity). The aim (issue 4): all of detect after reading
+under 0.3 s on one core; the ratio to that is printed. ``--set`` changes a
 :class:`pqsr.segmentation.plane.SegmentationParams` field as ``bench_segmentation.py`` takes
-it (``--set step_noise=none`` times the segmentation without its steps).
+it (``--set step_noise=none`` times the segmentation without its steps). The process keeps
+freed memory as the ``pqsr`` command does (:func:`pqsr.core.allocator.keep_freed_memory`);
+``--allocator system`` leaves the C library's defaults, to see what that setting is worth.
 """
 
 from __future__ import annotations
@@ -30,7 +34,12 @@ HERE = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(HERE / "tests"))
 sys.path.insert(0, str(HERE / "benchmarks"))
 
-from bench_segmentation import add_set_option, set_values  # noqa: E402
+from bench_segmentation import (  # noqa: E402
+    add_allocator_option,
+    add_set_option,
+    set_values,
+    use_allocator,
+)
 from cloudgen import desk_cloud  # noqa: E402
 
 from pqsr.io.clouds import PointCloud, read_cloud, write_pcd, write_pcd_arrays  # noqa: E402
@@ -81,6 +90,9 @@ def stages(
     start = time.perf_counter()
     segmented = scene_from_segmentation(cloud, segmentation)
     times["features"] = time.perf_counter() - start
+    start = time.perf_counter()
+    _ = segmented.table_features
+    times["table features"] = time.perf_counter() - start
     if perception is None:  # first run: fit stand-ins on this cloud's own segments
         labels = [["Keyboard", "Mug", "Phone"][i % 3] for i in range(len(segmented.features))]
         perception = FeatureClassifier().fit(segmented.features, labels)
@@ -120,7 +132,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     add_set_option(parser)
+    add_allocator_option(parser)
     args = parser.parse_args()
+    use_allocator(args.allocator)
     params = replace(SegmentationParams(), **set_values(args.set))
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     with tempfile.TemporaryDirectory() as folder:

@@ -370,6 +370,20 @@ def test_segment_box_puts_the_longer_side_first_and_turns_with_it():
     assert abs(axis[1]) > 0.99  # the longer side runs along y: the box turned with it
 
 
+def test_segment_percentiles_are_numpys():
+    """The box's percentiles from one partition are np.percentile's numbers, bit for bit:
+    one point, two, ties, both ends, and either side of an index's half."""
+    from pqsr.perception.features import percentiles
+
+    rng = np.random.default_rng(7)
+    cases = [np.array([0.3]), np.array([2.0, -1.0]), np.round(rng.normal(size=500), 1)]
+    cases += [rng.normal(size=n) * 10.0 ** rng.uniform(-3, 2) for n in (3, 64, 201, 4999)]
+    for values in cases:
+        for q in ((0.5, 99.5), (2.0, 98.0), (0.0, 100.0), (37.3, 62.5)):
+            assert percentiles(values.copy(), q) == tuple(np.percentile(values, q))
+    assert percentiles(np.array([3.0, 1.0, 2.0, 10.0]), (25.0, 50.0)) == (1.75, 2.5)  # by hand
+
+
 def test_headers_that_promise_too_much_are_refused_before_allocating(tmp_path):
     import struct
 

@@ -141,6 +141,42 @@ RESTING = 0.03
 starts at the table top (the sensor cannot see the part where it touches)."""
 
 
+def percentiles(values: np.ndarray, q: tuple[float, float]) -> tuple[float, float]:
+    """``np.percentile(values, q)`` (its default, linear interpolation), the same numbers
+    from one partition of the values, without the general function's set-up, which costs
+    more than the partition on a small segment.
+
+    Parameters
+    ----------
+    values : ndarray of shape (n,)
+        Finite, n >= 1.
+    q : pair of float
+        Percentiles in [0, 100].
+
+    Returns
+    -------
+    pair of float
+
+    Examples
+    --------
+    >>> percentiles(np.array([3.0, 1.0, 2.0, 10.0]), (50.0, 100.0))
+    (2.5, 10.0)
+    """
+    n = len(values)
+    virtual = (n - 1) * np.true_divide(q, 100)  # as numpy's "linear" method computes it
+    previous = np.floor(virtual)
+    following = previous + 1
+    previous[virtual >= n - 1], following[virtual >= n - 1] = -1, -1
+    lower, upper = previous.astype(np.intp), following.astype(np.intp)
+    ordered = np.partition(values, np.unique(np.concatenate([lower % n, upper % n])))
+    a, b = ordered[lower], ordered[upper]
+    gamma = virtual - lower
+    difference = b - a
+    result = a + difference * gamma  # numpy's _lerp: from the nearer end
+    result = np.where(gamma >= 0.5, b - difference * (1 - gamma), result)
+    return float(result[0]), float(result[1])
+
+
 def segment_box(points_table: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """The upright oriented box of a cluster, in the table frame.
 
@@ -165,11 +201,15 @@ def segment_box(points_table: np.ndarray) -> tuple[np.ndarray, float, np.ndarray
     """
     _, _, yaw = minimum_area_rectangle(points_table[:, :2])
     axes = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
-    along = points_table[:, :2] @ axes.T
-    low, high = np.percentile(along, [0.5, 99.5], axis=0)
+    along = axes @ points_table[:, :2].T  # (2, n): each coordinate a contiguous row
+    (low_u, high_u), (low_v, high_v) = (
+        percentiles(along[0], (0.5, 99.5)),
+        percentiles(along[1], (0.5, 99.5)),
+    )
+    low, high = np.array([low_u, low_v]), np.array([high_u, high_v])
     size = high - low
     centre_xy = ((low + high) / 2.0) @ axes
-    bottom, top = np.percentile(points_table[:, 2], [2.0, 98.0])
+    bottom, top = percentiles(np.ascontiguousarray(points_table[:, 2]), (2.0, 98.0))
     bottom = 0.0 if bottom < RESTING else float(bottom)
     top = max(float(top), bottom + MIN_EXTENT)
     size = np.maximum(size, MIN_EXTENT)
@@ -204,9 +244,12 @@ def cloud_features(
     else:
         eigen = np.array([1.0, 0.0, 0.0])
     first = max(float(eigen[0]), 1e-12)
-    colour = (
-        colours.mean(axis=0) / 255.0 if colours is not None and len(colours) else np.full(3, 0.5)
-    )
+    if colours is not None and len(colours):
+        # the exact sums (whole numbers), so the mean's same bits, a product faster than
+        # a mean down the columns of an (n, 3) array of bytes
+        colour = (np.ones(len(colours)) @ colours) / len(colours) / 255.0
+    else:
+        colour = np.full(3, 0.5)
     box = box_feature_rows(np.asarray(extents, dtype=float)[None], np.array([top]))[0]
     return np.array(
         [

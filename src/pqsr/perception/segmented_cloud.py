@@ -109,7 +109,10 @@ class SegmentedCloud:
     def table_features(self) -> np.ndarray:
         """:data:`CLOUD_FEATURES` of the table, measured from the plane's points: shape (F,)."""
         inliers = self.segmentation.plane.inliers
-        points = self.points_table[inliers]
+        if "points_table" in self.__dict__:  # every point taken already (a picture drawn)
+            points = self.points_table[inliers]
+        else:
+            points = self.segmentation.to_table(self.cloud.points[inliers])
         _, _, extents = segment_box(points)
         colours = None if self.cloud.colours is None else self.cloud.colours[inliers]
         return cloud_features(points, colours, extents, 0.0)
@@ -168,28 +171,28 @@ def scene_from_segmentation(
     length, width = (float(v) for v in segmentation.table_size)
     table = plane_patch(TABLE_ID, [length / 2, width / 2], [length, width])
     objects, rows, indices = [table], [], []
-    points_table = segmentation.to_table(cloud.points)
     # Each segment's rows once, in cloud order (a stable sort of the labelled points), so
-    # that no segment scans the whole cloud.
+    # that no segment scans the whole cloud; only those points are taken to the table frame.
     labelled = np.flatnonzero(segmentation.labels >= 0)
     rows_of = labelled[np.argsort(segmentation.labels[labelled], kind="stable")]
     ends = np.cumsum(np.bincount(segmentation.labels[labelled], minlength=segmentation.n_segments))
+    segment_points = segmentation.to_table(cloud.points[rows_of])
+    segment_indices = cloud.indices[rows_of]
+    segment_colours = None if cloud.colours is None else cloud.colours[rows_of]
     for s in range(segmentation.n_segments):
-        members = rows_of[(ends[s - 1] if s else 0) : ends[s]]
-        points = points_table[members]
+        run = slice(ends[s - 1] if s else 0, ends[s])  # the segment's rows of the above
+        points = segment_points[run]
         centre, yaw, extents = segment_box(points)
-        file_indices = cloud.indices[members]
+        file_indices = segment_indices[run].copy()
         objects.append(
             SceneObject(f"segment_{s}", None, centre, yaw_rotation(yaw), extents, file_indices)
         )
-        colours = None if cloud.colours is None else cloud.colours[members]
+        colours = None if segment_colours is None else segment_colours[run]
         rows.append(cloud_features(points, colours, extents, float(centre[2] + extents[2] / 2)))
         indices.append(file_indices)
     features = np.array(rows) if rows else np.zeros((0, len(CLOUD_FEATURES)))
     scene = Scene(scene_id, tuple(objects), default_viewpoint(table), cloud.source)
-    segmented = SegmentedCloud(cloud, segmentation, scene, features, indices)
-    segmented.__dict__["points_table"] = points_table  # computed already
-    return segmented
+    return SegmentedCloud(cloud, segmentation, scene, features, indices)
 
 
 def segment_file(
