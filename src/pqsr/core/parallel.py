@@ -122,9 +122,15 @@ def map_ordered(
 def _worker_started(parent: int) -> None:
     """Set up a worker process: Ctrl-C, which the terminal sends to every process of the
     group, is the parent's to handle (it stops the workers; a worker would print its own
-    traceback); and a worker whose parent is gone, even killed, ends by itself."""
+    traceback); a worker whose parent is gone, even killed, ends by itself; and a worker,
+    pqsr's own process, keeps the memory it frees for its next arrays as the ``pqsr``
+    command does (:func:`pqsr.core.allocator.keep_freed_memory`; a forked one has it from
+    its parent already, a spawned one would not)."""
+    from .allocator import keep_freed_memory
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_end_with, args=(parent,), daemon=True).start()
+    keep_freed_memory()
 
 
 def _end_with(parent: int) -> None:
