@@ -125,6 +125,7 @@ def test_freed_memory_is_kept_only_where_there_is_room_for_it():
 
     with pytest.raises(ValueError, match="at_most"):
         keep_freed_memory(-1)
+    assert keep_freed_memory(16 << 20) is False  # under the arrays it would keep: nothing set
     code = (
         "import os, resource; from pqsr.core.allocator import keep_freed_memory; "
         "from pqsr.core.memory import _mapped; "

@@ -32,6 +32,7 @@ MAPPED_FROM = 32 << 20
 """Arrays of more bytes than this (32 MiB, glibc's largest threshold) are mapped on their own."""
 
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters (malloc.h)
+_LARGEST_INT = 2**31 - 1
 
 
 def _glibc() -> bool:
@@ -55,7 +56,7 @@ def keep_freed_memory(at_most: int = KEPT_FREED) -> bool:
     -------
     bool
         Whether the setting was made: False where the C library is not glibc, or where
-        ``at_most`` leaves nothing to keep.
+        ``at_most`` (so lowered) is no more than :data:`MAPPED_FROM`.
 
     Raises
     ------
@@ -66,7 +67,7 @@ def keep_freed_memory(at_most: int = KEPT_FREED) -> bool:
         raise ValueError(f"at_most must be a number of bytes, 0 or more; got {at_most}")
     if not _glibc():
         return False
-    kept = min(int(at_most), memory_at_hand() // 4)
+    kept = min(int(at_most), memory_at_hand() // 4, _LARGEST_INT)  # mallopt takes a C int
     if kept <= MAPPED_FROM:  # too little room to keep the arrays worth keeping
         return False
     try:
