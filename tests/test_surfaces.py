@@ -369,6 +369,38 @@ def test_objects_of_parts_by_hand():
     assert len(set(_objects_of_parts(part, i, j, np.zeros(22, bool), 0.25))) == 1
 
 
+def test_objects_of_parts_attach_through_an_attached_part():
+    """A monitor: panel (part 0, pixels 0-19), neck (part 1, 20-21), base (part 2, 22-25),
+    every border an inward fold. The neck (2 pixels) is under a quarter of both neighbours and
+    borders the panel most (two edges to one): it joins the panel. The base borders only the
+    neck, which is smaller than it, so among parts it stays alone; but against the panel and
+    neck together (22 pixels) its 4 are under a quarter (5.5), so it joins them: one object.
+    A base of 6 pixels (over 5.5) stays an object of its own. A base of another colour joins
+    too: it borders no larger part, so the colour test, which keeps a small object apart from
+    a larger one it stands against, does not rule on it (a small part of another colour that
+    borders larger ones stays apart: ``test_objects_of_parts_by_hand``'s red part)."""
+    from pqsr.segmentation.surfaces import _objects_of_parts
+
+    def monitor(base: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        part = np.array([0] * 20 + [1] * 2 + [2] * base)
+        i = np.array([19, 18, 21, 0])
+        j = np.array([20, 21, 22, 1])  # panel-neck twice, neck-base once, one inside the panel
+        concave = np.zeros(len(part), dtype=bool)
+        concave[[18, 19, 20, 21, 22]] = True
+        return part, i, j, concave
+
+    objects = _objects_of_parts(*monitor(4), attach_fraction=0.25)
+    assert len(set(objects)) == 1
+    objects = _objects_of_parts(*monitor(6), attach_fraction=0.25)
+    assert objects[0] == objects[20] != objects[22]
+    grey = np.array([[100.0, 100, 100], [100, 100, 100], [100, 100, 100]])
+    blue = np.array([[100.0, 100, 100], [100, 100, 100], [20, 20, 250]])
+    assert len(set(_objects_of_parts(*monitor(4), 0.25, grey, 40.0))) == 1
+    assert len(set(_objects_of_parts(*monitor(4), 0.25, blue, 40.0))) == 1
+    objects = _objects_of_parts(*monitor(6), 0.25, grey, 40.0)
+    assert objects[0] == objects[20] != objects[22]
+
+
 def test_preemptive_scoring_keeps_the_plane_most_points_lie_on():
     from pqsr.segmentation.plane import PREVIEW_KEPT, _best_hypothesis, _inlier_counts
 

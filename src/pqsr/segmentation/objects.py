@@ -42,7 +42,9 @@ Steps (:func:`segment_cloud`), with documented defaults:
      depth noise, the normals within ``step_angle``, 40 degrees) and rims (``sharp_angle``,
      120 degrees) into parts; parts meeting at a rim are one object, and a part of less
      than ``attach_fraction`` (25 %) of a neighbour, of a colour within ``attach_colour``
-     (RGB distance 40) of it, is attached to it.
+     (RGB distance 40) of it, is attached to it, and so on between the objects so made (a
+     monitor's base, attached to its neck's monitor whatever its shade, since it borders no
+     larger part).
    * An unorganised cloud (:func:`cluster_objects`) is put on a voxel grid of ``voxel``
      (1 cm) and Euclidean-clustered: voxels closer than ``tolerance`` (2 cm) are neighbours
      (a k-d tree finds them). Without colour, clusters are the connected components. With

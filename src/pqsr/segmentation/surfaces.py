@@ -35,8 +35,12 @@ table:
    (a rim: a bowl's inside and outside) are one object; across a fold, a part of less than
    ``attach_fraction`` of a neighbour's pixels and of its colour is attached to the one
    neighbour it shares most border with (a handle, a monitor's neck), so it never bridges
-   two objects; parts of similar size, or of other colours, folded against each other are
-   separate objects (a box on a box, a pot on a tin).
+   two objects; the same rule then runs between the objects so made until none attaches (a
+   monitor's base borders only its neck, smaller than the base, and joins the monitor once
+   the neck has, whatever its shade: a part that borders no larger part is exempt from the
+   colour test, which is there for a small object against a larger one); parts of similar
+   size, or of other colours, folded against each other are separate objects (a box on a
+   box, a pot on a tin).
 
 The thresholds were chosen on the 45 labelled Kinect clouds of the Object Segmentation
 Database's learn set as a whole (``benchmarks/bench_segmentation.py``), and the score holds
@@ -553,7 +557,9 @@ def _objects_of_parts(
     """Objects as unions of neighbouring parts (see the module docstring): two parts are one
     object unless most of their border is an inward fold; across a fold, a part of fewer than
     ``attach_fraction`` of a neighbour's pixels joins the one neighbour it shares most border
-    with.
+    with; then the same between the objects so made (sizes, colours and borders summed over
+    their parts), until none joins another, an object whose largest part borders no larger
+    part joining whatever its colour.
 
     Parameters
     ----------
@@ -590,21 +596,82 @@ def _objects_of_parts(
     join = folded <= edges / 2  # a rim, or no fold at all: one surface goes on
     # A small part folded against a larger one is attached to it (a handle, a monitor's
     # neck), to the one it shares most border with only, so it never bridges two objects.
+    join |= _attachments(first, second, edges, size, mean_colour, attach_fraction, colour_tolerance)
+    whole = _components(first[join], second[join], count)
+    # Then the same between the objects so made, until none is attached: a monitor's base
+    # borders its neck, smaller than the base, and reaches the panel only through it; once
+    # the neck is the panel's, the base is a small part folded against the monitor. The
+    # colour test keeps a small object apart from a larger one of another colour that it
+    # stands on or against, and such an object borders a larger part; a part that borders
+    # none (the base) was never the smaller of a pair, and is attached whatever its colour:
+    # a flat base is lit otherwise than the upright panel it belongs to.
+    borders_larger = np.zeros(count, dtype=bool)
+    borders_larger[first[size[second] > size[first]]] = True
+    borders_larger[second[size[first] > size[second]]] = True
+    for _ in range(count):
+        n_objects = int(whole.max()) + 1
+        unit_size = np.bincount(whole, weights=size, minlength=n_objects)
+        unit_colour = None
+        if mean_colour is not None:
+            sums = [np.bincount(whole, mean_colour[:, c] * size, n_objects) for c in range(3)]
+            unit_colour = np.stack(sums, axis=1) / np.maximum(unit_size, 1)[:, None]
+        u, v = whole[first], whole[second]
+        across = u != v
+        if not across.any():
+            break
+        low, high = np.minimum(u, v)[across], np.maximum(u, v)[across]
+        unit_pairs, unit_where = np.unique(low * n_objects + high, return_inverse=True)
+        unit_edges = np.bincount(unit_where, weights=edges[across], minlength=len(unit_pairs))
+        uf, us = unit_pairs // n_objects, unit_pairs % n_objects
+        by_unit = np.lexsort((size, whole))  # each unit's parts, smallest to largest
+        last = np.r_[whole[by_unit][1:] != whole[by_unit][:-1], True]
+        exempt = ~borders_larger[by_unit[last]]  # by its largest part
+        more = _attachments(
+            uf, us, unit_edges, unit_size, unit_colour, attach_fraction, colour_tolerance, exempt
+        )
+        if not more.any():
+            break
+        whole = _components(uf[more], us[more], n_objects)[whole]
+    out = np.full(len(part), -1, dtype=np.int64)
+    out[kept] = np.unique(whole, return_inverse=True)[1][part[kept]]
+    return out
+
+
+def _attachments(
+    first: np.ndarray,
+    second: np.ndarray,
+    edges: np.ndarray,
+    size: np.ndarray,
+    mean_colour: np.ndarray | None,
+    attach_fraction: float,
+    colour_tolerance: float | None,
+    exempt: np.ndarray | None = None,
+) -> np.ndarray:
+    """Which bordering pairs of units (parts, or objects of parts) attach the smaller to the
+    larger (:func:`_objects_of_parts`): the smaller holds under ``attach_fraction`` of the
+    larger's pixels, their mean colours (``mean_colour``, one row a unit) lie within
+    ``colour_tolerance`` unless the smaller is ``exempt`` (boolean, one per unit), and of
+    the pairs so qualifying the smaller is in, this one has the longest border (``edges``).
+    Boolean, one per pair."""
     smaller = np.where(size[first] <= size[second], first, second)
     larger = np.where(size[first] <= size[second], second, first)
     small = size[smaller] < attach_fraction * size[larger]
     if mean_colour is not None and colour_tolerance is not None:
         apart = np.linalg.norm(mean_colour[smaller] - mean_colour[larger], axis=1)
-        small &= apart < colour_tolerance
+        ok = apart < colour_tolerance
+        if exempt is not None:
+            ok |= exempt[smaller]
+        small &= ok
+    join = np.zeros(len(first), dtype=bool)
     attached = np.flatnonzero(small)
     if len(attached):
         order = attached[np.lexsort((-edges[attached], smaller[attached]))]
         first_of_each = np.r_[True, smaller[order][1:] != smaller[order][:-1]]
-        join[order[first_of_each]] = True  # by small part, its longest border
-    graph = coo_matrix(
-        (np.ones(int(join.sum())), (first[join], second[join])), shape=(count, count)
-    )
-    _, whole = connected_components(graph, directed=False)
-    out = np.full(len(part), -1, dtype=np.int64)
-    out[kept] = np.unique(whole, return_inverse=True)[1][part[kept]]
-    return out
+        join[order[first_of_each]] = True  # by small unit, its longest border
+    return join
+
+
+def _components(first: np.ndarray, second: np.ndarray, count: int) -> np.ndarray:
+    """The connected component of each of ``count`` nodes joined by the edges given."""
+    graph = coo_matrix((np.ones(len(first)), (first, second)), shape=(count, count))
+    return cast("np.ndarray", connected_components(graph, directed=False)[1])
