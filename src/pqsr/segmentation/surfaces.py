@@ -612,7 +612,7 @@ def _objects_of_parts(
         n_objects = int(whole.max()) + 1
         unit_size = np.bincount(whole, weights=size, minlength=n_objects)
         unit_colour = None
-        if mean_colour is not None:
+        if mean_colour is not None and colour_tolerance is not None:  # only to be compared
             sums = [np.bincount(whole, mean_colour[:, c] * size, n_objects) for c in range(3)]
             unit_colour = np.stack(sums, axis=1) / np.maximum(unit_size, 1)[:, None]
         u, v = whole[first], whole[second]
