@@ -1,6 +1,7 @@
 """The relation hot path beside an earlier commit's, in one run (issue 29).
 
 Run: python benchmarks/bench_relations.py [--against b84fda0] [--sizes 100,1000,10000]
+[--rounds 3]
 
 Times ``SpatialKnowledge.rerank`` (the seven relations, the field intensity and the
 re-ranking) on random desk-like scenes of each size, for this tree and for a git worktree of
@@ -16,11 +17,16 @@ table, so every pair is near and no pair can be skipped), at every size; "map" i
 10,000 objects and more. Both are drawn from a seed by numpy alone, so both trees re-rank
 exactly the same input; the knowledge is fitted on a few small
 random scenes of the same classes (the cost does not depend on what was learned).
+
+This tree is timed twice where numba (the ``fast`` extra) is installed: with the tiles of
+pairs computed by numpy (``PQSR_COMPILED=0``) and by the compiled kernel
+(:mod:`pqsr.relations.compiled`), each against the other commit's time of the same round.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import subprocess
 import sys
@@ -55,9 +61,15 @@ print(json.dumps(times))
 """
 
 
-def run(tree: Path, size: int, repeats: int, layout: str) -> list[float]:
-    """Times of ``repeats`` re-rankings of a ``size``-object scene with ``tree``'s code."""
-    environment = {"PYTHONPATH": str(tree / "src"), "OMP_NUM_THREADS": "1", "PATH": "/usr/bin"}
+def run(tree: Path, size: int, repeats: int, layout: str, compiled: str = "1") -> list[float]:
+    """Times of ``repeats`` re-rankings of a ``size``-object scene with ``tree``'s code
+    (``compiled``: ``PQSR_COMPILED``, "0" for numpy's tiles)."""
+    environment = {
+        "PYTHONPATH": str(tree / "src"),
+        "OMP_NUM_THREADS": "1",
+        "PATH": "/usr/bin",
+        "PQSR_COMPILED": compiled,
+    }
     done = subprocess.run(
         [sys.executable, "-c", TIMER, str(size), str(repeats), layout, str(ROOT / "benchmarks")],
         capture_output=True,
@@ -85,20 +97,28 @@ def main() -> None:
             capture_output=True,
         )
         try:
-            header = ("layout", "objects", "this tree ms", f"{args.against} ms", "ratio")
-            print("".join(f"{h:>16}" for h in header))
+            kernels = ["0", "1"] if importlib.util.find_spec("numba") else ["0"]
+            names = {"0": "numpy", "1": "compiled"}
+            header = ["layout", "objects", f"{args.against} ms"]
+            for kernel in kernels:
+                header += [f"{names[kernel]} ms", "ratio"]
+            print("".join(f"{h:>14}" for h in header))
             cases = [("table", size) for size in sizes]
             cases += [("map", size) for size in sizes if size >= 10_000]
             for layout, size in cases:
                 repeats = 20 if size <= 1000 else 2
-                ours: list[float] = []
+                ours: dict[str, list[float]] = {kernel: [] for kernel in kernels}
                 theirs: list[float] = []
                 for _ in range(args.rounds):
-                    ours += run(ROOT, size, repeats, layout)
+                    for kernel in kernels:
+                        ours[kernel] += run(ROOT, size, repeats, layout, kernel)
                     theirs += run(other, size, repeats, layout)
-                mine, them = 1000 * np.median(ours), 1000 * np.median(theirs)
-                row = (layout, size, f"{mine:.1f}", f"{them:.1f}", f"{mine / them:.3f}")
-                print("".join(f"{v:>16}" for v in row), flush=True)
+                them = 1000 * np.median(theirs)
+                row = [layout, str(size), f"{them:.1f}"]
+                for kernel in kernels:
+                    mine = 1000 * np.median(ours[kernel])
+                    row += [f"{mine:.1f}", f"{mine / them:.3f}"]
+                print("".join(f"{v:>14}" for v in row), flush=True)
         finally:
             subprocess.run(
                 ["git", "worktree", "remove", "--force", str(other)], cwd=ROOT, check=False

@@ -285,11 +285,14 @@ REFERENCE_PARAMS = {
 }
 
 
+@pytest.mark.parametrize("compiled", ["0", "1"])
 @pytest.mark.parametrize("tile", [qualitative.TILE, 16, 7])
-def test_tiled_sums_keep_the_values_of_the_blocked_code(tile, monkeypatch):
+def test_tiled_sums_keep_the_values_of_the_blocked_code(tile, compiled, monkeypatch):
     """The sums the code before the tiles gave (commit b3879fa; tests/data/make_relation_sums.py
-    wrote them), to 1e-12, whatever the tile: upright and tilted boxes, each reading."""
+    wrote them), to 1e-12, whatever the tile: upright and tilted boxes, each reading, the tiles
+    computed by numpy and (where numba is installed) by the compiled kernel."""
     monkeypatch.setattr(qualitative, "TILE", tile)
+    monkeypatch.setenv("PQSR_COMPILED", compiled)
     stored = np.load(REFERENCE_SUMS)
     for key in stored.files:
         seed_, k_, pose, name = key.split("_")

@@ -46,6 +46,15 @@ from typing import Literal, cast
 import numpy as np
 
 from ..core.scene import Scene, Viewpoint
+from .compiled import (
+    BINARY,
+    COMPILED_RELATIONS,
+    Kernel,
+    compiled_kernel,
+    constants,
+    reference_columns,
+    target_columns,
+)
 from .pairs import Bounds, Scratch, gap
 from .pairs import Boxes as Boxes
 from .pairs import PairGeometry as PairGeometry
@@ -515,25 +524,19 @@ class _TiledSums:
         if len(self.groups) > 1:
             scratch = _thread_scratch()
         transposes = [RELATIONS[n].transpose(self.params) for n in names]
+        compiled = self._compiled(names, transposes)
         W = self.weights
         for i, rows in enumerate(self.groups):
             for j in range(i, len(self.groups)):
                 columns = self.groups[j]
-                pairs = PairGeometry(
-                    self.boxes.take(rows),
-                    self.boxes.take(columns),
-                    self.view,
-                    self.params,
-                    scratch[0],
-                )
-                tile: dict[str, np.ndarray] = {}
-                swapped: PairGeometry | None = None
+                tile: _NumpyTile | _CompiledTile
+                if compiled is None:
+                    tile = _NumpyTile(self, rows, columns, scratch)
+                else:
+                    tile = _CompiledTile(compiled, i, j, scratch)
                 for r, transpose in enumerate(transposes):
-                    relation = RELATIONS[names[r]]
                     if self._held(names[r], i, j):
-                        v = tile.get(names[r])
-                        if v is None:
-                            v = tile[names[r]] = relation.compute(pairs)
+                        v = tile.value(names[r])
                         out[r, rows] += v @ W[columns]
                         if i == j:  # an object is not related to itself: take its term out
                             out[r, rows] -= np.diagonal(v)[:, None] * W[rows]
@@ -541,28 +544,138 @@ class _TiledSums:
                         continue
                     if transpose is not None:  # the tile across the diagonal, from this one
                         if self._held(transpose, i, j):
-                            if transpose not in tile:
-                                tile[transpose] = RELATIONS[transpose].compute(pairs)
-                            out[r, columns] += tile[transpose].T @ W[rows]
+                            out[r, columns] += tile.value(transpose).T @ W[rows]
                     elif self._held(names[r], j, i):
-                        if swapped is None:
-                            swapped = self._swapped(pairs, rows, columns, scratch[1])
-                        out[r, columns] += relation.compute(swapped) @ W[rows]
+                        out[r, columns] += tile.across(names[r]) @ W[rows]
 
-    def _swapped(
-        self, pairs: PairGeometry, rows: slice, columns: slice, scratch: Scratch | None
-    ) -> PairGeometry:
+    def _compiled(
+        self, names: tuple[str, ...], transposes: list[str | None]
+    ) -> _CompiledGroups | None:
+        """The groups' columns for the compiled kernel, or None where numpy computes the
+        tiles: one tile, numba not installed, or a relation the kernel does not know."""
+        if len(self.groups) < 2 or not set(names) <= set(COMPILED_RELATIONS):
+            return None
+        kernel = compiled_kernel()
+        if kernel is None:
+            return None
+        dtype = np.asarray(self.boxes.centres).dtype
+        wanted = {*names, *(t for t in transposes if t is not None)}
+        across = {n for n, t in zip(names, transposes, strict=True) if t is None}
+        groups = [self.boxes.take(g) for g in self.groups]
+        return _CompiledGroups(
+            kernel,
+            [target_columns(g, self.view) for g in groups],
+            [reference_columns(g, self.view) for g in groups],
+            constants(self.params, dtype),
+            self.params.near_variant == "literal",
+            self.params.projective_scale == "pair",
+            len(COMPILED_RELATIONS) if wanted - set(COMPILED_RELATIONS[:BINARY]) else BINARY,
+            len(COMPILED_RELATIONS) if across - set(COMPILED_RELATIONS[:BINARY]) else BINARY,
+        )
+
+
+class _NumpyTile:
+    """The relations of one tile of :class:`_TiledSums`, each computed on first use from one
+    :class:`PairGeometry`; those of the tile across the diagonal from a second one."""
+
+    def __init__(
+        self,
+        sums: _TiledSums,
+        rows: slice,
+        columns: slice,
+        scratch: tuple[Scratch | None, Scratch | None],
+    ) -> None:
+        self.sums, self.rows, self.columns, self.scratch = sums, rows, columns, scratch
+        boxes = sums.boxes
+        self.pairs = PairGeometry(
+            boxes.take(rows), boxes.take(columns), sums.view, sums.params, scratch[0]
+        )
+        self.values: dict[str, np.ndarray] = {}
+        self.swapped: PairGeometry | None = None
+
+    def value(self, name: str) -> np.ndarray:
+        """Relation ``name`` from this tile's targets to its references, (m, n)."""
+        v = self.values.get(name)
+        if v is None:
+            v = self.values[name] = RELATIONS[name].compute(self.pairs)
+        return v
+
+    def across(self, name: str) -> np.ndarray:
+        """Relation ``name`` from this tile's references to its targets, (n, m)."""
+        if self.swapped is None:
+            self.swapped = self._swapped()
+        return RELATIONS[name].compute(self.swapped)
+
+    def _swapped(self) -> PairGeometry:
         """The geometry of the tile across the diagonal: what is symmetric is taken over
-        from ``pairs`` transposed instead of computed again."""
+        from this tile's transposed instead of computed again."""
+        pairs, boxes = self.pairs, self.sums.boxes
         swapped = PairGeometry(
-            self.boxes.take(columns), self.boxes.take(rows), self.view, self.params, scratch
+            boxes.take(self.columns),
+            boxes.take(self.rows),
+            self.sums.view,
+            self.sums.params,
+            self.scratch[1],
         )
         for name in ("horizontal_squared", "distance_squared", "near_degree"):
             if name in pairs.__dict__:
                 swapped.__dict__[name] = pairs.__dict__[name].T
-        if self.params.projective_scale == "pair" and "projective_scale" in pairs.__dict__:
+        if self.sums.params.projective_scale == "pair" and "projective_scale" in pairs.__dict__:
             swapped.__dict__["projective_scale"] = pairs.__dict__["projective_scale"].T
         return swapped
+
+
+@dataclass(frozen=True)
+class _CompiledGroups:
+    """What the compiled kernel (:mod:`pqsr.relations.compiled`) reads of each group of
+    :class:`_TiledSums`, and how many of its relations each direction of a tile needs."""
+
+    kernel: Kernel
+    targets: list[np.ndarray]
+    references: list[np.ndarray]
+    consts: np.ndarray
+    literal: bool
+    pair_scale: bool
+    planes: int
+    planes_across: int
+
+
+class _CompiledTile:
+    """The relations of one tile of :class:`_TiledSums`, all from one call of the compiled
+    kernel on first use; those across the diagonal from a second call, roles swapped."""
+
+    def __init__(
+        self,
+        groups: _CompiledGroups,
+        i: int,
+        j: int,
+        scratch: tuple[Scratch | None, Scratch | None],
+    ) -> None:
+        self.groups, self.i, self.j, self.scratch = groups, i, j, scratch
+        self.forward: np.ndarray | None = None
+        self.backward: np.ndarray | None = None
+
+    def _run(self, targets: int, references: int, planes: int, scratch: Scratch) -> np.ndarray:
+        g = self.groups
+        T, S = g.targets[targets], g.references[references]
+        values = scratch("compiled", (planes, T.shape[1], S.shape[1]), g.consts.dtype)
+        g.kernel(T, S, g.consts, g.literal, g.pair_scale, values)
+        return values
+
+    def value(self, name: str) -> np.ndarray:
+        """Relation ``name`` from this tile's targets to its references, (m, n)."""
+        if self.forward is None:
+            assert self.scratch[0] is not None  # more than one tile: scratch is at hand
+            self.forward = self._run(self.i, self.j, self.groups.planes, self.scratch[0])
+        return cast("np.ndarray", self.forward[COMPILED_RELATIONS.index(name)])
+
+    def across(self, name: str) -> np.ndarray:
+        """Relation ``name`` from this tile's references to its targets, (n, m)."""
+        if self.backward is None:
+            assert self.scratch[1] is not None
+            planes = self.groups.planes_across
+            self.backward = self._run(self.j, self.i, planes, self.scratch[1])
+        return cast("np.ndarray", self.backward[COMPILED_RELATIONS.index(name)])
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,139 @@
+"""The compiled tile kernel (pqsr.relations.compiled): the numpy relations' values, in plain
+Python and compiled, and the tiled sums the same with it as without it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import moved, random_scene, rigid_motion
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pqsr.relations import compiled, qualitative
+from pqsr.relations.compiled import (
+    COMPILED_RELATIONS,
+    compiled_kernel,
+    constants,
+    reference_columns,
+    relation_tile,
+    target_columns,
+)
+from pqsr.relations.qualitative import (
+    RELATIONS,
+    Boxes,
+    PairGeometry,
+    RelationParams,
+    weighted_relations,
+)
+
+READINGS = {
+    "pair": RelationParams(),
+    "paper": RelationParams.paper(),
+    "literal": RelationParams(near_variant="literal", lam=0.2, xi=3.0),
+}
+
+
+def scene_boxes(seed: int, k: int, tilted: bool) -> tuple[Boxes, np.ndarray]:
+    scene = random_scene(seed, k)
+    if tilted:  # every box and the table tilted: the general meeting of the vertical and a face
+        scene = moved(scene, *rigid_motion(seed, full_3d=True), move_viewer=False)
+    return Boxes.of(scene), scene.viewpoint.rotation
+
+
+def tile_by(
+    function: compiled.Kernel, targets: Boxes, references: Boxes, view, params, planes=7
+) -> np.ndarray:
+    dtype = np.asarray(targets.centres).dtype
+    out = np.full((planes, len(targets.centres), len(references.centres)), np.nan, dtype)
+    function(
+        target_columns(targets, view),
+        reference_columns(references, view),
+        constants(params, dtype),
+        params.near_variant == "literal",
+        params.projective_scale == "pair",
+        out,
+    )
+    return out
+
+
+@pytest.mark.parametrize("reading", sorted(READINGS))
+@pytest.mark.parametrize("tilted", [False, True])
+def test_the_plain_python_kernel_gives_the_numpy_relations(reading, tilted):
+    """relation_tile as written (no numba needed) against each relation of PairGeometry, on a
+    tile of 9 targets and 14 references that straddle the thresholds of a desk."""
+    params = READINGS[reading]
+    boxes, view = scene_boxes(3, 23, tilted)
+    targets, references = boxes.take(np.arange(9)), boxes.take(np.arange(9, 23))
+    values = tile_by(relation_tile, targets, references, view, params)
+    pairs = PairGeometry(targets, references, view, params)
+    for r, name in enumerate(COMPILED_RELATIONS):
+        expected = RELATIONS[name].compute(pairs)
+        np.testing.assert_allclose(values[r], expected, rtol=0, atol=1e-12, err_msg=name)
+        if not tilted and reading != "literal":  # the same arithmetic in the same order
+            np.testing.assert_array_equal(values[r], expected, err_msg=name)
+    assert any(values[r].any() for r in range(7))  # the tile is not all zeros
+    binary = tile_by(relation_tile, targets, references, view, params, planes=3)
+    np.testing.assert_array_equal(binary, values[:3])
+
+
+def test_the_kernel_covers_the_registry_in_order():
+    assert COMPILED_RELATIONS == tuple(RELATIONS)
+
+
+numba_kernel = pytest.mark.skipif(
+    compiled_kernel() is None, reason="numba is not installed (the fast extra)"
+)
+
+
+@numba_kernel
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("tilted", [False, True])
+def test_the_compiled_kernel_is_the_plain_one_bit_for_bit(dtype, tilted):
+    kernel = compiled_kernel()
+    assert kernel is not None
+    boxes, view = scene_boxes(5, 40, tilted)
+    boxes, view = boxes.astype(dtype), view.astype(dtype)
+    targets, references = boxes.take(np.arange(17)), boxes.take(np.arange(17, 40))
+    for params in READINGS.values():
+        fast = tile_by(kernel, targets, references, view, params)
+        plain = tile_by(relation_tile, targets, references, view, params)
+        assert fast.dtype == dtype
+        np.testing.assert_allclose(fast, plain, rtol=0, atol=1e-12 if dtype == np.float64 else 0)
+
+
+def test_off_in_the_environment_means_numpy(monkeypatch):
+    monkeypatch.setenv("PQSR_COMPILED", "0")
+    assert compiled_kernel() is None
+
+
+@numba_kernel
+@settings(max_examples=12, deadline=None)
+@given(
+    seed=st.integers(0, 10**6),
+    reading=st.sampled_from(sorted(READINGS)),
+    tile=st.sampled_from([5, 16, 40]),
+    tilted=st.booleans(),
+)
+def test_the_tiled_sums_are_the_same_with_the_kernel_as_without(seed, reading, tile, tilted):
+    """Every tile computed by the kernel, or by numpy (``PQSR_COMPILED=0``), gives the same
+    sums: to 1e-12 in float64 (bit for bit where the boxes are upright) and float32 alike."""
+    params = READINGS[reading]
+    boxes, view = scene_boxes(seed, 61, tilted)
+    weights = np.random.default_rng(seed).random((61, 3))
+    old = qualitative.TILE
+    sums = {}
+    try:
+        qualitative.TILE = tile
+        with pytest.MonkeyPatch.context() as patch:
+            for switch in ("0", "1"):
+                patch.setenv("PQSR_COMPILED", switch)
+                for dtype in (np.float64, np.float32):
+                    sums[switch, dtype] = weighted_relations(
+                        boxes, view, weights, params, dtype=dtype
+                    )
+    finally:
+        qualitative.TILE = old
+    np.testing.assert_allclose(sums["1", np.float64], sums["0", np.float64], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sums["1", np.float32], sums["0", np.float32], rtol=1e-5, atol=1e-5)
+    if not tilted and reading != "literal":
+        np.testing.assert_array_equal(sums["1", np.float64], sums["0", np.float64])
