@@ -104,6 +104,25 @@ def test_the_compiled_kernel_is_the_plain_one_bit_for_bit(dtype, tilted):
 def test_off_in_the_environment_means_numpy(monkeypatch):
     monkeypatch.setenv("PQSR_COMPILED", "0")
     assert compiled_kernel() is None
+    assert compiled.tile_kernel(10**12) is None
+
+
+def test_the_kernel_is_taken_once_numpy_has_cost_its_load(monkeypatch):
+    """Automatic: numpy's tiles until they have computed BREAK_EVEN_PAIRS pairs, then the
+    kernel for good (where numba is installed); asked for, at once."""
+    monkeypatch.delenv("PQSR_COMPILED", raising=False)
+    monkeypatch.setattr(compiled, "BREAK_EVEN_PAIRS", 100)
+    monkeypatch.setattr(compiled, "_NUMPY_PAIRS", [0])
+    monkeypatch.setattr(compiled, "_KERNEL", [])
+    assert compiled.tile_kernel(60) is None
+    assert compiled.tile_kernel(30) is None  # 90 so far
+    installed = compiled._compile() is not None
+    assert (compiled.tile_kernel(60) is not None) == installed
+    assert (compiled.tile_kernel(1) is not None) == installed  # and from then on
+    monkeypatch.setattr(compiled, "_NUMPY_PAIRS", [0])
+    monkeypatch.setattr(compiled, "_KERNEL", [])
+    monkeypatch.setenv("PQSR_COMPILED", "1")
+    assert (compiled.tile_kernel(1) is not None) == installed
 
 
 @numba_kernel

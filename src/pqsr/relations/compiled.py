@@ -12,9 +12,12 @@ them from a matrix product), and `numba <https://numba.pydata.org>`_, when insta
 (``pip install "pqsr[fast]"``), compiles it on first use and caches the machine code beside
 this file (or in numba's user cache when this folder is not writable).
 
-It is used only for scenes of more than one tile, where numba's import and the cached code's
-load (about half a second, once a process) are small beside the sums; ``PQSR_COMPILED=0`` in
-the environment turns it off, and without numba the numpy relations run as before.
+It is used only for scenes of more than one tile, and (:func:`tile_kernel`) only once a
+process has spent in numpy's tiles about what numba's import and the cached code's load cost,
+about 0.9 s (on a fresh install the first compilation too, about 4 s once): a single
+re-ranking of a thousand objects takes about 60 ms in numpy. ``PQSR_COMPILED=1`` in the
+environment takes it at once, ``PQSR_COMPILED=0`` never; without numba the numpy relations run
+as before.
 
 Each inner loop below walks one row of the tile over the references for one or two
 relations: a loop that writes fewer arrays is one the compiler turns into vector
@@ -26,7 +29,7 @@ from __future__ import annotations
 import os
 import threading
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -192,14 +195,19 @@ def constants(params: RelationParams, dtype: np.dtype[np.floating]) -> np.ndarra
 
 Kernel = Callable[[np.ndarray, np.ndarray, np.ndarray, bool, bool, np.ndarray], None]
 
+BREAK_EVEN_PAIRS = 2**24
+"""Pairs that numpy's tiles compute in about the time numba takes to be imported and to load
+the cached kernel (0.9 s; numpy takes about 60 ns a pair, all seven relations both ways)."""
+
 _LOCK = threading.Lock()
 _KERNEL: list[Kernel | None] = []  # empty: not tried yet; [None]: numba is not to be had
+_NUMPY_PAIRS = [0]  # pairs this process has computed with numpy's tiles, in the automatic mode
 
 
 def compiled_kernel() -> Kernel | None:
     """:func:`relation_tile` compiled by numba, or None without numba or with
-    ``PQSR_COMPILED=0``. Compiled (or loaded from numba's cache) once a process."""
-    if os.environ.get("PQSR_COMPILED", "1") == "0":
+    ``PQSR_COMPILED=0``; numba's dispatcher is made once a process."""
+    if os.environ.get("PQSR_COMPILED") == "0":
         return None
     with _LOCK:
         if not _KERNEL:
@@ -207,33 +215,43 @@ def compiled_kernel() -> Kernel | None:
         return _KERNEL[0]
 
 
+def tile_kernel(pairs: int) -> Kernel | None:
+    """The kernel for the next tile of ``pairs`` pairs, or None for numpy's relations.
+
+    ``PQSR_COMPILED=1`` asks for the kernel at once, ``0`` never; by default (automatic) it is
+    taken once this process has computed :data:`BREAK_EVEN_PAIRS` pairs with numpy, as in
+    renting skis until their rent has cost their price: a process that re-ranks one scene of a
+    thousand objects never pays numba's load for the 60 ms it would save, a robot's map
+    re-ranked again and again pays it once, and no process spends more than about twice
+    the time it would have had it known in advance which to use.
+    """
+    mode = os.environ.get("PQSR_COMPILED")
+    if mode == "0":
+        return None
+    with _LOCK:
+        if _KERNEL:  # loaded (or known not to be had)
+            return _KERNEL[0]
+        if mode != "1" and _NUMPY_PAIRS[0] + pairs < BREAK_EVEN_PAIRS:
+            _NUMPY_PAIRS[0] += pairs
+            return None
+    return compiled_kernel()
+
+
 def _compile() -> Kernel | None:
+    """Numba's dispatcher of :func:`relation_tile`: it compiles each float type on its first
+    call (a few seconds) and keeps the code in its cache for the next process."""
     try:
         import numba
     except (ImportError, OSError):  # not installed, or a numba that does not fit this numpy
         return None
 
     def jit(cache: bool) -> Kernel:
-        kernel: Kernel = numba.njit(
+        kernel = numba.njit(
             relation_tile, cache=cache, nogil=True, boundscheck=False, error_model="numpy"
         )
-        _warm_up(kernel)
-        return kernel
+        return cast("Kernel", kernel)
 
     try:
         return jit(cache=True)
-    except RuntimeError:  # no folder to cache in: compile for this process alone
+    except RuntimeError:  # no folder to cache in: compile for each process alone
         return jit(cache=False)
-
-
-def _warm_up(kernel: Kernel) -> None:
-    """Compile (or load) both float types now, so that a failure to cache shows here."""
-    for dtype in (np.float64, np.float32):
-        kernel(
-            np.zeros((7, 1), dtype),
-            np.ones((22, 1), dtype),
-            np.ones(5, dtype),
-            False,
-            True,
-            np.empty((7, 1, 1), dtype),
-        )

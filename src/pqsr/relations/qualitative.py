@@ -50,10 +50,10 @@ from .compiled import (
     BINARY,
     COMPILED_RELATIONS,
     Kernel,
-    compiled_kernel,
     constants,
     reference_columns,
     target_columns,
+    tile_kernel,
 )
 from .pairs import Bounds, Scratch, gap
 from .pairs import Boxes as Boxes
@@ -502,6 +502,7 @@ class _TiledSums:
             eps = float(np.finfo(np.asarray(boxes.centres).dtype).eps)
             largest = float(np.max(np.abs(boxes.centres), initial=0.0))
             self.slack = 64.0 * eps * (1.0 + largest)
+        self._compiled: _CompiledGroups | None = None
 
     def __call__(self, names: tuple[str, ...], out: np.ndarray) -> None:
         if self.order is None:
@@ -524,16 +525,12 @@ class _TiledSums:
         if len(self.groups) > 1:
             scratch = _thread_scratch()
         transposes = [RELATIONS[n].transpose(self.params) for n in names]
-        compiled = self._compiled(names, transposes)
+        compilable = len(self.groups) > 1 and set(names) <= set(COMPILED_RELATIONS)
         W = self.weights
         for i, rows in enumerate(self.groups):
             for j in range(i, len(self.groups)):
                 columns = self.groups[j]
-                tile: _NumpyTile | _CompiledTile
-                if compiled is None:
-                    tile = _NumpyTile(self, rows, columns, scratch)
-                else:
-                    tile = _CompiledTile(compiled, i, j, scratch)
+                tile = _Tile(self, names, transposes, i, j, scratch, compilable)
                 for r, transpose in enumerate(transposes):
                     if self._held(names[r], i, j):
                         v = tile.value(names[r])
@@ -548,30 +545,70 @@ class _TiledSums:
                     elif self._held(names[r], j, i):
                         out[r, columns] += tile.across(names[r]) @ W[rows]
 
-    def _compiled(
-        self, names: tuple[str, ...], transposes: list[str | None]
-    ) -> _CompiledGroups | None:
-        """The groups' columns for the compiled kernel, or None where numpy computes the
-        tiles: one tile, numba not installed, or a relation the kernel does not know."""
-        if len(self.groups) < 2 or not set(names) <= set(COMPILED_RELATIONS):
-            return None
-        kernel = compiled_kernel()
-        if kernel is None:
-            return None
-        dtype = np.asarray(self.boxes.centres).dtype
-        wanted = {*names, *(t for t in transposes if t is not None)}
-        across = {n for n, t in zip(names, transposes, strict=True) if t is None}
-        groups = [self.boxes.take(g) for g in self.groups]
-        return _CompiledGroups(
-            kernel,
-            [target_columns(g, self.view) for g in groups],
-            [reference_columns(g, self.view) for g in groups],
-            constants(self.params, dtype),
-            self.params.near_variant == "literal",
-            self.params.projective_scale == "pair",
-            len(COMPILED_RELATIONS) if wanted - set(COMPILED_RELATIONS[:BINARY]) else BINARY,
-            len(COMPILED_RELATIONS) if across - set(COMPILED_RELATIONS[:BINARY]) else BINARY,
-        )
+    def compiled(
+        self, kernel: Kernel, names: tuple[str, ...], transposes: list[str | None]
+    ) -> _CompiledGroups:
+        """What the compiled kernel reads of each group, and the relations it must give;
+        made on the first tile that the kernel computes, kept for the others."""
+        if self._compiled is None:
+            dtype = np.asarray(self.boxes.centres).dtype
+            wanted = {*names, *(t for t in transposes if t is not None)}
+            across = {n for n, t in zip(names, transposes, strict=True) if t is None}
+            groups = [self.boxes.take(g) for g in self.groups]
+            binary = set(COMPILED_RELATIONS[:BINARY])
+            self._compiled = _CompiledGroups(
+                kernel,
+                [target_columns(g, self.view) for g in groups],
+                [reference_columns(g, self.view) for g in groups],
+                constants(self.params, dtype),
+                self.params.near_variant == "literal",
+                self.params.projective_scale == "pair",
+                len(COMPILED_RELATIONS) if wanted - binary else BINARY,
+                len(COMPILED_RELATIONS) if across - binary else BINARY,
+            )
+        return self._compiled
+
+
+class _Tile:
+    """One tile of :class:`_TiledSums`: on its first relation, numpy's (:class:`_NumpyTile`)
+    or the compiled kernel's (:class:`_CompiledTile`), as
+    :func:`pqsr.relations.compiled.tile_kernel` decides; a tile whose relations are all
+    skipped costs nothing and counts for nothing."""
+
+    def __init__(
+        self,
+        sums: _TiledSums,
+        names: tuple[str, ...],
+        transposes: list[str | None],
+        i: int,
+        j: int,
+        scratch: tuple[Scratch | None, Scratch | None],
+        compilable: bool,
+    ) -> None:
+        self.sums, self.names, self.transposes = sums, names, transposes
+        self.i, self.j, self.scratch, self.compilable = i, j, scratch, compilable
+        self._tile: _NumpyTile | _CompiledTile | None = None
+
+    def _chosen(self) -> _NumpyTile | _CompiledTile:
+        if self._tile is None:
+            rows, columns = self.sums.groups[self.i], self.sums.groups[self.j]
+            kernel = None
+            if self.compilable:
+                kernel = tile_kernel((rows.stop - rows.start) * (columns.stop - columns.start))
+            if kernel is None:
+                self._tile = _NumpyTile(self.sums, rows, columns, self.scratch)
+            else:
+                groups = self.sums.compiled(kernel, self.names, self.transposes)
+                self._tile = _CompiledTile(groups, self.i, self.j, self.scratch)
+        return self._tile
+
+    def value(self, name: str) -> np.ndarray:
+        """Relation ``name`` from this tile's targets to its references, (m, n)."""
+        return self._chosen().value(name)
+
+    def across(self, name: str) -> np.ndarray:
+        """Relation ``name`` from this tile's references to its targets, (n, m)."""
+        return self._chosen().across(name)
 
 
 class _NumpyTile:
