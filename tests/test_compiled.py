@@ -103,26 +103,33 @@ def test_the_compiled_kernel_is_the_plain_one_bit_for_bit(dtype, tilted):
 
 def test_off_in_the_environment_means_numpy(monkeypatch):
     monkeypatch.setenv("PQSR_COMPILED", "0")
+    monkeypatch.setattr(compiled, "_NUMPY_VALUES", [10**15])
     assert compiled_kernel() is None
-    assert compiled.tile_kernel(10**12) is None
+    assert compiled.tile_kernel() is None
 
 
 def test_the_kernel_is_taken_once_numpy_has_cost_its_load(monkeypatch):
-    """Automatic: numpy's tiles until they have computed BREAK_EVEN_PAIRS pairs, then the
-    kernel for good (where numba is installed); asked for, at once."""
+    """Automatic: numpy's tiles until they have computed BREAK_EVEN_VALUES relation values,
+    then the kernel for good (where numba is installed); asked for, at once."""
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(compiled, "BREAK_EVEN_PAIRS", 100)
-    monkeypatch.setattr(compiled, "_NUMPY_PAIRS", [0])
+    monkeypatch.setattr(compiled, "BREAK_EVEN_VALUES", 2 * 16 * 16 * 7)
+    monkeypatch.setattr(compiled, "_NUMPY_VALUES", [0])
     monkeypatch.setattr(compiled, "_KERNEL", [])
-    assert compiled.tile_kernel(60) is None
-    assert compiled.tile_kernel(30) is None  # 90 so far
+    monkeypatch.setattr(qualitative, "TILE", 16)
+    boxes, view = scene_boxes(2, 40, tilted=False)  # three tiles a side
+    assert compiled.tile_kernel() is None
+    weighted_relations(boxes, view, np.ones((40, 2)), relations=["near"])
+    counted = compiled._NUMPY_VALUES[0]
+    assert 0 < counted <= 6 * 16 * 16  # near on the six tiles i <= j, each computed once
+    assert compiled.tile_kernel() is None
+    weighted_relations(boxes, view, np.ones((40, 2)))  # all seven: past the break-even
+    assert compiled._NUMPY_VALUES[0] >= 2 * 16 * 16 * 7
     installed = compiled._compile() is not None
-    assert (compiled.tile_kernel(60) is not None) == installed
-    assert (compiled.tile_kernel(1) is not None) == installed  # and from then on
-    monkeypatch.setattr(compiled, "_NUMPY_PAIRS", [0])
+    assert (compiled.tile_kernel() is not None) == installed  # and from then on
+    monkeypatch.setattr(compiled, "_NUMPY_VALUES", [0])
     monkeypatch.setattr(compiled, "_KERNEL", [])
     monkeypatch.setenv("PQSR_COMPILED", "1")
-    assert (compiled.tile_kernel(1) is not None) == installed
+    assert (compiled.tile_kernel() is not None) == installed
 
 
 @numba_kernel

@@ -13,8 +13,8 @@ them from a matrix product), and `numba <https://numba.pydata.org>`_, when insta
 this file (or in numba's user cache when this folder is not writable).
 
 It is used only for scenes of more than one tile, and (:func:`tile_kernel`) only once a
-process has spent in numpy's tiles about what numba's import and the cached code's load cost,
-about 0.9 s (on a fresh install the first compilation too, about 4 s once): a single
+process has spent in numpy's tiles a few times what numba's import and the cached code's load
+cost, about 0.9 s (on a fresh install the first compilation too, about 4 s once): a single
 re-ranking of a thousand objects takes about 60 ms in numpy. ``PQSR_COMPILED=1`` in the
 environment takes it at once, ``PQSR_COMPILED=0`` never; without numba the numpy relations run
 as before.
@@ -195,13 +195,14 @@ def constants(params: RelationParams, dtype: np.dtype[np.floating]) -> np.ndarra
 
 Kernel = Callable[[np.ndarray, np.ndarray, np.ndarray, bool, bool, np.ndarray], None]
 
-BREAK_EVEN_PAIRS = 2**24
-"""Pairs that numpy's tiles compute in about the time numba takes to be imported and to load
-the cached kernel (0.9 s; numpy takes about 60 ns a pair, all seven relations both ways)."""
+BREAK_EVEN_VALUES = 2**29
+"""Relation values (a tile's pairs for each relation computed) that numpy's tiles compute
+before the kernel is taken: about 3.5 s of their work (6.5 ns a value on tables and maps of
+1,000 to 10,000 objects), four times numba's import and the cached kernel's load (0.9 s)."""
 
 _LOCK = threading.Lock()
 _KERNEL: list[Kernel | None] = []  # empty: not tried yet; [None]: numba is not to be had
-_NUMPY_PAIRS = [0]  # pairs this process has computed with numpy's tiles, in the automatic mode
+_NUMPY_VALUES = [0]  # relation values this process has computed with numpy's tiles
 
 
 def compiled_kernel() -> Kernel | None:
@@ -215,15 +216,15 @@ def compiled_kernel() -> Kernel | None:
         return _KERNEL[0]
 
 
-def tile_kernel(pairs: int) -> Kernel | None:
-    """The kernel for the next tile of ``pairs`` pairs, or None for numpy's relations.
+def tile_kernel() -> Kernel | None:
+    """The kernel for the next tile, or None for numpy's relations.
 
-    ``PQSR_COMPILED=1`` asks for the kernel at once, ``0`` never; by default (automatic) it is
-    taken once this process has computed :data:`BREAK_EVEN_PAIRS` pairs with numpy, as in
-    renting skis until their rent has cost their price: a process that re-ranks one scene of a
-    thousand objects never pays numba's load for the 60 ms it would save, a robot's map
-    re-ranked again and again pays it once, and no process spends more than about twice
-    the time it would have had it known in advance which to use.
+    ``PQSR_COMPILED=1`` asks for the kernel at once, ``0`` never. By default (automatic) it is
+    taken once this process's numpy tiles have computed :data:`BREAK_EVEN_VALUES` relation
+    values (:func:`count_numpy_values`), as one rents skis until the rent has cost a few times
+    their price: a command that re-ranks one desk, or one scene of ten thousand objects (1-3 s
+    in numpy), never pays numba's load near its end; a process that keeps re-ranking a
+    robot's map takes the kernel within a few seconds and keeps it.
     """
     mode = os.environ.get("PQSR_COMPILED")
     if mode == "0":
@@ -231,10 +232,15 @@ def tile_kernel(pairs: int) -> Kernel | None:
     with _LOCK:
         if _KERNEL:  # loaded (or known not to be had)
             return _KERNEL[0]
-        if mode != "1" and _NUMPY_PAIRS[0] + pairs < BREAK_EVEN_PAIRS:
-            _NUMPY_PAIRS[0] += pairs
+        if mode != "1" and _NUMPY_VALUES[0] < BREAK_EVEN_VALUES:
             return None
     return compiled_kernel()
+
+
+def count_numpy_values(values: int) -> None:
+    """Count relation values that numpy's tiles computed, towards :func:`tile_kernel`."""
+    with _LOCK:
+        _NUMPY_VALUES[0] += values
 
 
 def _compile() -> Kernel | None:

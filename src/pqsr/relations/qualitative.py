@@ -51,6 +51,7 @@ from .compiled import (
     COMPILED_RELATIONS,
     Kernel,
     constants,
+    count_numpy_values,
     reference_columns,
     target_columns,
     tile_kernel,
@@ -592,9 +593,7 @@ class _Tile:
     def _chosen(self) -> _NumpyTile | _CompiledTile:
         if self._tile is None:
             rows, columns = self.sums.groups[self.i], self.sums.groups[self.j]
-            kernel = None
-            if self.compilable:
-                kernel = tile_kernel((rows.stop - rows.start) * (columns.stop - columns.start))
+            kernel = tile_kernel() if self.compilable else None
             if kernel is None:
                 self._tile = _NumpyTile(self.sums, rows, columns, self.scratch)
             else:
@@ -635,13 +634,16 @@ class _NumpyTile:
         v = self.values.get(name)
         if v is None:
             v = self.values[name] = RELATIONS[name].compute(self.pairs)
+            count_numpy_values(v.size)
         return v
 
     def across(self, name: str) -> np.ndarray:
         """Relation ``name`` from this tile's references to its targets, (n, m)."""
         if self.swapped is None:
             self.swapped = self._swapped()
-        return RELATIONS[name].compute(self.swapped)
+        v = RELATIONS[name].compute(self.swapped)
+        count_numpy_values(v.size)
+        return v
 
     def _swapped(self) -> PairGeometry:
         """The geometry of the tile across the diagonal: what is symmetric is taken over
