@@ -9,6 +9,7 @@ from conftest import moved, random_scene, rigid_motion
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pqsr.core.compiled import _jit
 from pqsr.relations import compiled, qualitative
 from pqsr.relations.compiled import (
     COMPILED_RELATIONS,
@@ -103,31 +104,32 @@ def test_the_compiled_kernel_is_the_plain_one_bit_for_bit(dtype, tilted):
 
 def test_off_in_the_environment_means_numpy(monkeypatch):
     monkeypatch.setenv("PQSR_COMPILED", "0")
-    monkeypatch.setattr(compiled, "_NUMPY_VALUES", [10**15])
+    monkeypatch.setattr(compiled.RELATION_TILE, "_numpy_work", 10**15)
     assert compiled_kernel() is None
     assert compiled.tile_kernel() is None
 
 
 def test_the_kernel_is_taken_once_numpy_has_cost_its_load(monkeypatch):
-    """Automatic: numpy's tiles until they have computed BREAK_EVEN_VALUES relation values,
+    """Automatic: numpy's tiles until they have computed the break-even's relation values,
     then the kernel for good (where numba is installed); asked for, at once."""
+    loop = compiled.RELATION_TILE
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(compiled, "BREAK_EVEN_VALUES", 2 * 16 * 16 * 7)
-    monkeypatch.setattr(compiled, "_NUMPY_VALUES", [0])
-    monkeypatch.setattr(compiled, "_KERNEL", [])
+    monkeypatch.setattr(loop, "break_even", 2 * 16 * 16 * 7)
+    monkeypatch.setattr(loop, "_numpy_work", 0)
+    monkeypatch.setattr(loop, "_compiled", [])
     monkeypatch.setattr(qualitative, "TILE", 16)
     boxes, view = scene_boxes(2, 40, tilted=False)  # three tiles a side
     assert compiled.tile_kernel() is None
     weighted_relations(boxes, view, np.ones((40, 2)), relations=["near"])
-    counted = compiled._NUMPY_VALUES[0]
+    counted = loop._numpy_work
     assert 0 < counted <= 6 * 16 * 16  # near on the six tiles i <= j, each computed once
     assert compiled.tile_kernel() is None
     weighted_relations(boxes, view, np.ones((40, 2)))  # all seven: past the break-even
-    assert compiled._NUMPY_VALUES[0] >= 2 * 16 * 16 * 7
-    installed = compiled._compile() is not None
+    assert loop._numpy_work >= 2 * 16 * 16 * 7
+    installed = _jit(relation_tile) is not None
     assert (compiled.tile_kernel() is not None) == installed  # and from then on
-    monkeypatch.setattr(compiled, "_NUMPY_VALUES", [0])
-    monkeypatch.setattr(compiled, "_KERNEL", [])
+    monkeypatch.setattr(loop, "_numpy_work", 0)
+    monkeypatch.setattr(loop, "_compiled", [])
     monkeypatch.setenv("PQSR_COMPILED", "1")
     assert (compiled.tile_kernel() is not None) == installed
 

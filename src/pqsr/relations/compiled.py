@@ -8,16 +8,13 @@ pair while its numbers are in registers. It is plain Python, the same arithmetic
 order as the numpy relations of :mod:`pqsr.relations.pairs` and
 :mod:`pqsr.relations.qualitative`, so its values are theirs (bit for bit on upright boxes; a
 tilted reference's local coordinates may round in the last place otherwise, where numpy takes
-them from a matrix product), and `numba <https://numba.pydata.org>`_, when installed
-(``pip install "pqsr[fast]"``), compiles it on first use and caches the machine code beside
-this file (or in numba's user cache when this folder is not writable).
+them from a matrix product); numba, where installed, compiles it
+(:mod:`pqsr.core.compiled`).
 
-It is used only for scenes of more than one tile, and (:func:`tile_kernel`) only once a
-process has spent in numpy's tiles a few times what numba's import and the cached code's load
-cost, about 0.9 s (on a fresh install the first compilation too, about 4 s once): a single
-re-ranking of a thousand objects takes about 60 ms in numpy. ``PQSR_COMPILED=1`` in the
-environment takes it at once, ``PQSR_COMPILED=0`` never; without numba the numpy relations run
-as before.
+It is used only for scenes of more than one tile, and only once a process has spent in numpy's
+tiles a few times what numba's import and the cached code's load cost, about 0.9 s (on a
+fresh install the first compilation too, about 4 s once): a single re-ranking of a thousand
+objects takes about 60 ms in numpy. ``PQSR_COMPILED=1`` takes it at once, ``0`` never.
 
 Each inner loop below walks one row of the tile over the references for one or two
 relations: a loop that writes fewer arrays is one the compiler turns into vector
@@ -26,13 +23,12 @@ instructions, which it does not for one loop writing all seven.
 
 from __future__ import annotations
 
-import os
-import threading
 from collections.abc import Callable
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..core.compiled import CompiledLoop
 from .pairs import Boxes
 
 if TYPE_CHECKING:
@@ -200,64 +196,24 @@ BREAK_EVEN_VALUES = 2**29
 before the kernel is taken: about 3.5 s of their work (6.5 ns a value on tables and maps of
 1,000 to 10,000 objects), four times numba's import and the cached kernel's load (0.9 s)."""
 
-_LOCK = threading.Lock()
-_KERNEL: list[Kernel | None] = []  # empty: not tried yet; [None]: numba is not to be had
-_NUMPY_VALUES = [0]  # relation values this process has computed with numpy's tiles
+RELATION_TILE: CompiledLoop[Kernel] = CompiledLoop(relation_tile, BREAK_EVEN_VALUES)
+""":func:`relation_tile` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`):
+a command that re-ranks one desk, or one scene of ten thousand objects (1-3 s in numpy),
+never pays numba's load near its end; a process that keeps re-ranking a robot's map takes the
+kernel within a few seconds and keeps it."""
 
 
 def compiled_kernel() -> Kernel | None:
-    """:func:`relation_tile` compiled by numba, or None without numba or with
-    ``PQSR_COMPILED=0``; numba's dispatcher is made once a process."""
-    if os.environ.get("PQSR_COMPILED") == "0":
-        return None
-    with _LOCK:
-        if not _KERNEL:
-            _KERNEL.append(_compile())
-        return _KERNEL[0]
+    """:func:`relation_tile` compiled, or None without numba or with ``PQSR_COMPILED=0``."""
+    return RELATION_TILE.compiled()
 
 
 def tile_kernel() -> Kernel | None:
-    """The kernel for the next tile, or None for numpy's relations.
-
-    ``PQSR_COMPILED=1`` asks for the kernel at once, ``0`` never. By default (automatic) it is
-    taken once this process's numpy tiles have computed :data:`BREAK_EVEN_VALUES` relation
-    values (:func:`count_numpy_values`), as one rents skis until the rent has cost a few times
-    their price: a command that re-ranks one desk, or one scene of ten thousand objects (1-3 s
-    in numpy), never pays numba's load near its end; a process that keeps re-ranking a
-    robot's map takes the kernel within a few seconds and keeps it.
-    """
-    mode = os.environ.get("PQSR_COMPILED")
-    if mode == "0":
-        return None
-    with _LOCK:
-        if _KERNEL:  # loaded (or known not to be had)
-            return _KERNEL[0]
-        if mode != "1" and _NUMPY_VALUES[0] < BREAK_EVEN_VALUES:
-            return None
-    return compiled_kernel()
+    """The kernel for the next tile, or None for numpy's relations (the rule of
+    :data:`RELATION_TILE`)."""
+    return RELATION_TILE.chosen()
 
 
 def count_numpy_values(values: int) -> None:
     """Count relation values that numpy's tiles computed, towards :func:`tile_kernel`."""
-    with _LOCK:
-        _NUMPY_VALUES[0] += values
-
-
-def _compile() -> Kernel | None:
-    """Numba's dispatcher of :func:`relation_tile`: it compiles each float type on its first
-    call (a few seconds) and keeps the code in its cache for the next process."""
-    try:
-        import numba
-    except (ImportError, OSError):  # not installed, or a numba that does not fit this numpy
-        return None
-
-    def jit(cache: bool) -> Kernel:
-        kernel = numba.njit(
-            relation_tile, cache=cache, nogil=True, boundscheck=False, error_model="numpy"
-        )
-        return cast("Kernel", kernel)
-
-    try:
-        return jit(cache=True)
-    except RuntimeError:  # no folder to cache in: compile for each process alone
-        return jit(cache=False)
+    RELATION_TILE.count(values)

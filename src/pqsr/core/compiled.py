@@ -1,0 +1,100 @@
+"""Hot loops that numba compiles, taken only once they pay for numba's load (the ``fast`` extra).
+
+A few passes of pqsr are written twice: as whole-array numpy operations, and as one plain
+Python loop in the same arithmetic and order (so the same numbers), which `numba
+<https://numba.pydata.org>`_ compiles where it is installed (``pip install "pqsr[fast]"``).
+Compiled, such a loop keeps each element's numbers in registers where numpy reads and writes
+whole arrays a few dozen times. But numba's import and the cached machine code's load cost
+about a second a process (and the first compilation on a fresh install a few seconds, once;
+numba caches the code beside the module, or in its user cache where that is not writable),
+more than a single command on one scene or one frame would save.
+
+:class:`CompiledLoop` decides, as one rents skis until the rent has cost a few times their
+price: the numpy version counts its work (:meth:`CompiledLoop.count`) until it reaches the
+loop's break-even, about four times the load's worth, and from then on the process uses the
+compiled loop. ``PQSR_COMPILED=1`` in the environment takes it at once, ``PQSR_COMPILED=0``
+never; without numba, numpy runs as before. The choice is made by counted work, not by
+measured time, so that a run's numbers never depend on how busy the machine was.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable
+from typing import Generic, TypeVar, cast
+
+Loop = TypeVar("Loop", bound=Callable[..., None])
+
+
+class CompiledLoop(Generic[Loop]):
+    """A plain-Python loop, compiled by numba on demand and taken by the rule above.
+
+    Parameters
+    ----------
+    function : callable
+        The loop, written so that numba compiles it in nopython mode; it writes its results
+        into arrays it is given and returns None.
+    break_even : int
+        Units of the numpy version's work (:meth:`count`) after which the compiled loop is
+        taken in the automatic mode.
+    """
+
+    def __init__(self, function: Loop, break_even: int) -> None:
+        self.function, self.break_even = function, break_even
+        self._lock = threading.Lock()
+        self._compiled: list[Loop | None] = []  # empty: not tried; [None]: no numba
+        self._numpy_work = 0
+
+    def compiled(self) -> Loop | None:
+        """The compiled loop (numba's dispatcher, made once a process), or None without numba
+        or with ``PQSR_COMPILED=0``."""
+        if os.environ.get("PQSR_COMPILED") == "0":
+            return None
+        with self._lock:
+            if not self._compiled:
+                self._compiled.append(_jit(self.function))
+            return self._compiled[0]
+
+    def chosen(self) -> Loop | None:
+        """The compiled loop if it is to be used now, else None for the numpy version."""
+        mode = os.environ.get("PQSR_COMPILED")
+        if mode == "0":
+            return None
+        with self._lock:
+            if self._compiled:  # made (or known not to be had)
+                return self._compiled[0]
+            if mode != "1" and self._numpy_work < self.break_even:
+                return None
+        return self.compiled()
+
+    def count(self, work: int) -> None:
+        """Count work the numpy version did, towards :meth:`chosen`."""
+        with self._lock:
+            self._numpy_work += work
+
+    def reset(self) -> None:
+        """Forget the counted work and the compiled loop (for tests of the rule)."""
+        with self._lock:
+            self._compiled.clear()
+            self._numpy_work = 0
+
+
+def _jit(function: Loop) -> Loop | None:
+    """numba's dispatcher of ``function``: it compiles each argument type on its first call
+    and keeps the code in its cache for the next process."""
+    try:
+        import numba
+    except (ImportError, OSError):  # not installed, or a numba that does not fit this numpy
+        return None
+
+    def jit(cache: bool) -> Loop:
+        compiled = numba.njit(
+            function, cache=cache, nogil=True, boundscheck=False, error_model="numpy"
+        )
+        return cast("Loop", compiled)
+
+    try:
+        return jit(cache=True)
+    except RuntimeError:  # no folder to cache in: compile for each process alone
+        return jit(cache=False)
