@@ -56,6 +56,8 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from .compiled_folds import FOLD_TESTS
+
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
 """Pixel offsets (rows, columns) of the 8-neighbourhood, each pair once."""
 
@@ -371,6 +373,25 @@ def fold_pixels(
     sharp_turn = np.zeros((h, w), dtype=bool)
     if h <= 2 * step or w <= 2 * step:
         return fold, sharp_turn
+    compiled = FOLD_TESTS.chosen()
+    if compiled is not None:  # the same tests, pixel by pixel (pqsr.segmentation.compiled_folds)
+        centres_of, squared = (points, limit) if steps is None else steps  # unread without steps
+        compiled(
+            np.ascontiguousarray(points, dtype=float),
+            np.ascontiguousarray(normals, dtype=float),
+            np.ascontiguousarray(centres_of, dtype=float),
+            np.ascontiguousarray(limit, dtype=float),
+            np.ascontiguousarray(squared, dtype=float),
+            int(step),
+            float(cos_concave),
+            float(cos_sharp),
+            float(cos_step),
+            steps is not None,
+            fold,
+            sharp_turn,
+        )
+        return fold, sharp_turn & ~fold
+    FOLD_TESTS.count(len(NEIGHBOURS) * h * w)
     with np.errstate(invalid="ignore", divide="ignore"):
         for rows, cols in NEIGHBOURS:
             (ra, ca), (rb, cb), centres = _shifted(h, w, rows, cols, 2 * step)
