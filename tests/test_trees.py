@@ -88,6 +88,27 @@ def test_damaged_trees_are_refused(edit, message):
         BoostedTrees.from_dict(data)
 
 
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda t: t.update(right=[1, 0, 0]), "tree 2: a node must be the child of one node"),
+        (lambda t: t.update(left=[3, 0, 0]), "tree 2: a child must come after"),
+        (lambda t: t.update(feature=[1, 2, -1]), "tree 2: a feature index outside"),
+        (lambda t: t.update(threshold=[0.5, float("nan"), 0.0]), "tree 2: thresholds"),
+    ],
+)
+def test_a_damaged_tree_among_others_is_named(edit, message):
+    """The trees are checked all at once; the error still names the tree that fails, and
+    a child index that would be in range of the trees' nodes together is not."""
+    data = _stump()
+    data["trees"] = [dict(data["trees"][0]) for _ in range(4)]
+    edit(data["trees"][2])
+    with pytest.raises(ValueError, match=message):
+        BoostedTrees.from_dict(data)
+    data["trees"][2] = dict(_stump()["trees"][0])
+    assert len(BoostedTrees.from_dict(data).trees_) == 4
+
+
 def _desk() -> Scene:
     table = plane_patch("t", [0.0, 0.0], [1.6, 0.8])
     objects = [

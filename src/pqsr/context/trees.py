@@ -259,7 +259,7 @@ class BoostedTrees(BaseEstimator):  # type: ignore[misc]  # sklearn is untyped
         model = cls(**params)
         model._check_params()
         model.classes_, model.n_features_in_, model.baseline_ = classes, n_features, baseline
-        model.trees_ = [_tree(t, i, len(classes), n_features) for i, t in enumerate(data["trees"])]
+        model.trees_ = _trees(data["trees"], len(classes), n_features)
         if model.trees_:
             model._packed()
         return model
@@ -316,15 +316,23 @@ _TREE_ARRAYS = ("feature", "threshold", "left", "right", "value")
 def _whole(value: Any) -> np.ndarray | None:
     """``value`` as an int64 array if it is a list of whole JSON numbers (not booleans, not
     ``1.5``, not beyond 2^62), else None."""
-    if not isinstance(value, list) or not all(type(v) is int and abs(v) < 2**62 for v in value):
+    if not isinstance(value, list) or not set(map(type, value)) <= {int}:
         return None
-    return np.array(value, dtype=np.int64)
+    if not value:
+        return np.zeros(0, dtype=np.int64)
+    try:
+        array = np.array(value, dtype=np.int64)
+    except OverflowError:
+        return None
+    return array if np.abs(array).max() < 2**62 else None
 
 
 def _real(value: Any) -> np.ndarray:
     """``value`` as a float array if it is a list of JSON numbers (not booleans)."""
-    if not isinstance(value, list) or not all(_number(v) for v in value):
+    if not isinstance(value, list):
         raise ValueError("expected a list of numbers")
+    if not set(map(type, value)) <= {int, float} and not all(_number(v) for v in value):
+        raise ValueError("expected a list of numbers")  # (the set of types is the quick test)
     return np.array(value, dtype=float)
 
 
@@ -332,10 +340,47 @@ def _bounded(values: np.ndarray) -> bool:
     return bool(np.all(np.isfinite(values)) and np.all(np.abs(values) <= MAX_VALUE))
 
 
-def _tree(data: Any, index: int, n_columns: int, n_features: int) -> dict[str, Any]:
-    """One tree of a file, checked: every inner node's children come after it (so walking
-    ends) and no node has two parents (so it is a tree), leaves have feature -1, features
-    and columns are in range."""
+def _trees(data: list[Any], n_columns: int, n_features: int) -> list[dict[str, Any]]:
+    """A file's trees, checked: every inner node's children come after it (so walking ends)
+    and no node has two parents (so it is a tree), leaves have feature -1, features and
+    columns are in range.
+
+    Each tree's fields are read into arrays one tree at a time, and the checks then run on
+    all trees' nodes at once (a model of 600 trees would otherwise make some ten thousand
+    small numpy calls at load); a failed check names the first tree that fails it.
+    """
+    trees = [_tree_arrays(t, i, n_columns) for i, t in enumerate(data)]
+    if not trees:
+        return trees
+    sizes = np.array([len(t["feature"]) for t in trees])
+    start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    tree_of = np.repeat(np.arange(len(trees)), sizes)  # each node's tree
+    every = {k: np.concatenate([t[k] for t in trees]) for k in _TREE_ARRAYS}
+    feature, left, right = every["feature"], every["left"], every["right"]
+
+    def refuse(bad: np.ndarray, problem: str) -> None:
+        if bad.any():
+            tree = int(tree_of[np.flatnonzero(bad)[0]])
+            raise ValueError(f"boosted context tree {tree}: {problem}")
+
+    bounded = np.isfinite(every["threshold"]) & np.isfinite(every["value"])
+    bounded &= (np.abs(every["threshold"]) <= MAX_VALUE) & (np.abs(every["value"]) <= MAX_VALUE)
+    refuse(~bounded, f"thresholds and values must be within +-{MAX_VALUE:g}")
+    refuse((feature < -1) | (feature >= n_features), f"a feature index outside 0..{n_features - 1}")
+    inner = feature >= 0
+    nodes = np.arange(len(feature)) - start[tree_of]  # each node's index in its tree
+    size = sizes[tree_of]
+    for child in (left, right):
+        outside = inner & ((child <= nodes) | (child >= size))
+        refuse(outside, "a child must come after its node and inside the tree")
+    children = np.concatenate([left, right]) + np.concatenate([start[tree_of]] * 2)
+    counts = np.bincount(children[np.concatenate([inner, inner])], minlength=len(feature))
+    refuse(counts > 1, "a node must be the child of one node at most")
+    return trees
+
+
+def _tree_arrays(data: Any, index: int, n_columns: int) -> dict[str, Any]:
+    """One tree of a file as its column and arrays, each of one entry per node."""
     where = f"boosted context tree {index}"
     if not isinstance(data, dict):
         raise ValueError(f"{where} must be a mapping")
@@ -354,16 +399,4 @@ def _tree(data: Any, index: int, n_columns: int, n_features: int) -> dict[str, A
     n = len(arrays["feature"])
     if not 0 < n <= MAX_NODES or any(a.shape != (n,) for a in arrays.values()):
         raise ValueError(f"{where}: its arrays must have one entry per node (1 to {MAX_NODES})")
-    if not (_bounded(floats["threshold"]) and _bounded(floats["value"])):
-        raise ValueError(f"{where}: thresholds and values must be within +-{MAX_VALUE:g}")
-    if np.any(feature < -1) or np.any(feature >= n_features):
-        raise ValueError(f"{where}: a feature index outside 0..{n_features - 1}")
-    inner = feature >= 0
-    nodes = np.arange(n)
-    for child in (left, right):
-        if np.any(inner & ((child <= nodes) | (child >= n))):
-            raise ValueError(f"{where}: a child must come after its node and inside the tree")
-    children = np.concatenate([left[inner], right[inner]])
-    if np.bincount(children, minlength=n).max(initial=0) > 1:
-        raise ValueError(f"{where}: a node must be the child of one node at most")
     return {"column": column, **arrays}
