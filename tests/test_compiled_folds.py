@@ -120,3 +120,32 @@ def test_the_loop_is_taken_once_numpy_has_tested_its_break_even(monkeypatch):
     monkeypatch.setenv("PQSR_COMPILED", "0")
     assert FOLD_TESTS.chosen() is None and FOLD_TESTS.compiled() is None
     assert compiled_folds.BREAK_EVEN_TESTS > 0
+
+
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [(None, "auto"), ("", "auto"), ("0", "0"), ("1", "1"), (" AUTO ", "auto")],
+)
+def test_the_switch_reads_its_three_values(monkeypatch, value, expected):
+    from pqsr.core.compiled import mode
+
+    if value is None:
+        monkeypatch.delenv("PQSR_COMPILED", raising=False)
+    else:
+        monkeypatch.setenv("PQSR_COMPILED", value)
+    assert mode() == expected
+
+
+def test_another_value_of_the_switch_is_warned_of_once_and_automatic(monkeypatch):
+    from pqsr.core import compiled
+    from pqsr.errors import PqsrWarning
+
+    monkeypatch.setattr(compiled, "_warned", set())
+    monkeypatch.setenv("PQSR_COMPILED", "yes")
+    with pytest.warns(PqsrWarning, match="PQSR_COMPILED='yes' is none of 0, 1 or auto"):
+        assert compiled.mode() == "auto"
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert compiled.mode() == "auto"  # once a value per process

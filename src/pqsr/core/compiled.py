@@ -13,7 +13,8 @@ more than a single command on one scene or one frame would save.
 price: the numpy version counts its work (:meth:`CompiledLoop.count`) until it reaches the
 loop's break-even, about four times the load's worth, and from then on the process uses the
 compiled loop. ``PQSR_COMPILED=1`` in the environment takes it at once, ``PQSR_COMPILED=0``
-never; without numba, numpy runs as before. The choice is made by counted work, not by
+never, ``auto`` (or unset) by the rule; any other value is warned of once and taken as
+``auto``. Without numba, numpy runs as before. The choice is made by counted work, not by
 measured time, so that a run's numbers never depend on how busy the machine was.
 """
 
@@ -21,8 +22,11 @@ from __future__ import annotations
 
 import os
 import threading
+import warnings
 from collections.abc import Callable
 from typing import Generic, TypeVar, cast
+
+from ..errors import PqsrWarning
 
 Loop = TypeVar("Loop", bound=Callable[..., None])
 
@@ -49,7 +53,7 @@ class CompiledLoop(Generic[Loop]):
     def compiled(self) -> Loop | None:
         """The compiled loop (numba's dispatcher, made once a process), or None without numba
         or with ``PQSR_COMPILED=0``."""
-        if os.environ.get("PQSR_COMPILED") == "0":
+        if mode() == "0":
             return None
         with self._lock:
             if not self._compiled:
@@ -58,13 +62,13 @@ class CompiledLoop(Generic[Loop]):
 
     def chosen(self) -> Loop | None:
         """The compiled loop if it is to be used now, else None for the numpy version."""
-        mode = os.environ.get("PQSR_COMPILED")
-        if mode == "0":
+        switch = mode()
+        if switch == "0":
             return None
         with self._lock:
             if self._compiled:  # made (or known not to be had)
                 return self._compiled[0]
-            if mode != "1" and self._numpy_work < self.break_even:
+            if switch != "1" and self._numpy_work < self.break_even:
                 return None
         return self.compiled()
 
@@ -78,6 +82,29 @@ class CompiledLoop(Generic[Loop]):
         with self._lock:
             self._compiled.clear()
             self._numpy_work = 0
+
+
+MODES = ("0", "1", "auto")
+"""The values of ``PQSR_COMPILED``: never, at once, by the rule (unset is ``auto``)."""
+
+_warned: set[str] = set()
+
+
+def mode() -> str:
+    """``PQSR_COMPILED`` as one of :data:`MODES`: unset is ``auto``, and so is a value that is
+    none of them, after a warning (once a value per process) that names it."""
+    value = os.environ.get("PQSR_COMPILED", "auto").strip().lower() or "auto"
+    if value in MODES:
+        return value
+    if value not in _warned:
+        _warned.add(value)
+        warnings.warn(
+            f"PQSR_COMPILED={value!r} is none of 0, 1 or auto: compiled loops are taken "
+            "automatically, once they pay for numba's load",
+            PqsrWarning,
+            stacklevel=3,
+        )
+    return "auto"
 
 
 def _jit(function: Loop) -> Loop | None:
