@@ -70,6 +70,8 @@ def test_a_tree_by_hand():
         (lambda d: d["trees"][0].update(right=[1, 0, 0]), "child of one node at most"),
         (lambda d: d["trees"][0].update(feature=[2, -1, -1]), "feature index outside"),
         (lambda d: d["trees"][0].update(feature=[1.0, -1, -1]), "whole numbers"),
+        (lambda d: d["trees"][0].update(left=[-(2**63), 0, 0]), "whole numbers"),
+        (lambda d: d["trees"][0].update(right=[2**62, 0, 0]), "whole numbers"),
         (lambda d: d["trees"][0].update(value=[0.0, True, 2.0]), "incomplete"),
         (lambda d: d["trees"][0].update(value=[0.0, 1e300, 2.0]), "within"),
         (lambda d: d["trees"][0].update(value=[0.0, 1.0]), "one entry per node"),

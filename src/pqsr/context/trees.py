@@ -324,7 +324,8 @@ def _whole(value: Any) -> np.ndarray | None:
         array = np.array(value, dtype=np.int64)
     except OverflowError:
         return None
-    return array if np.abs(array).max() < 2**62 else None
+    # compared both ways: the absolute value of -2^63 wraps round to itself
+    return array if array.min() > -(2**62) and array.max() < 2**62 else None
 
 
 def _real(value: Any) -> np.ndarray:
@@ -336,8 +337,13 @@ def _real(value: Any) -> np.ndarray:
     return np.array(value, dtype=float)
 
 
+def _within(values: np.ndarray) -> np.ndarray:
+    """Whether each value is finite and within +-MAX_VALUE (NaN compares false)."""
+    return cast("np.ndarray", np.abs(values) <= MAX_VALUE)
+
+
 def _bounded(values: np.ndarray) -> bool:
-    return bool(np.all(np.isfinite(values)) and np.all(np.abs(values) <= MAX_VALUE))
+    return bool(np.all(_within(values)))
 
 
 def _trees(data: list[Any], n_columns: int, n_features: int) -> list[dict[str, Any]]:
@@ -363,8 +369,7 @@ def _trees(data: list[Any], n_columns: int, n_features: int) -> list[dict[str, A
             tree = int(tree_of[np.flatnonzero(bad)[0]])
             raise ValueError(f"boosted context tree {tree}: {problem}")
 
-    bounded = np.isfinite(every["threshold"]) & np.isfinite(every["value"])
-    bounded &= (np.abs(every["threshold"]) <= MAX_VALUE) & (np.abs(every["value"]) <= MAX_VALUE)
+    bounded = _within(every["threshold"]) & _within(every["value"])
     refuse(~bounded, f"thresholds and values must be within +-{MAX_VALUE:g}")
     refuse((feature < -1) | (feature >= n_features), f"a feature index outside 0..{n_features - 1}")
     inner = feature >= 0
