@@ -13,7 +13,7 @@ from pqsr.core.compiled import _jit
 from pqsr.relations import compiled, qualitative
 from pqsr.relations.compiled import (
     COMPILED_RELATIONS,
-    compiled_kernel,
+    RELATION_TILE,
     constants,
     reference_columns,
     relation_tile,
@@ -82,7 +82,7 @@ def test_the_kernel_covers_the_registry_in_order():
 
 
 numba_kernel = pytest.mark.skipif(
-    compiled_kernel() is None, reason="numba is not installed (the fast extra)"
+    RELATION_TILE.compiled() is None, reason="numba is not installed (the fast extra)"
 )
 
 
@@ -90,7 +90,7 @@ numba_kernel = pytest.mark.skipif(
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("tilted", [False, True])
 def test_the_compiled_kernel_is_the_plain_one_bit_for_bit(dtype, tilted):
-    kernel = compiled_kernel()
+    kernel = RELATION_TILE.compiled()
     assert kernel is not None
     boxes, view = scene_boxes(5, 40, tilted)
     boxes, view = boxes.astype(dtype), view.astype(dtype)
@@ -105,8 +105,8 @@ def test_the_compiled_kernel_is_the_plain_one_bit_for_bit(dtype, tilted):
 def test_off_in_the_environment_means_numpy(monkeypatch):
     monkeypatch.setenv("PQSR_COMPILED", "0")
     monkeypatch.setattr(compiled.RELATION_TILE, "_numpy_work", 10**15)
-    assert compiled_kernel() is None
-    assert compiled.tile_kernel() is None
+    assert RELATION_TILE.compiled() is None
+    assert RELATION_TILE.chosen() is None
 
 
 def test_the_kernel_is_taken_once_numpy_has_cost_its_load(monkeypatch):
@@ -119,19 +119,19 @@ def test_the_kernel_is_taken_once_numpy_has_cost_its_load(monkeypatch):
     monkeypatch.setattr(loop, "_compiled", [])
     monkeypatch.setattr(qualitative, "TILE", 16)
     boxes, view = scene_boxes(2, 40, tilted=False)  # three tiles a side
-    assert compiled.tile_kernel() is None
+    assert RELATION_TILE.chosen() is None
     weighted_relations(boxes, view, np.ones((40, 2)), relations=["near"])
     counted = loop._numpy_work
     assert 0 < counted <= 6 * 16 * 16  # near on the six tiles i <= j, each computed once
-    assert compiled.tile_kernel() is None
+    assert RELATION_TILE.chosen() is None
     weighted_relations(boxes, view, np.ones((40, 2)))  # all seven: past the break-even
     assert loop._numpy_work >= 2 * 16 * 16 * 7
     installed = _jit(relation_tile) is not None
-    assert (compiled.tile_kernel() is not None) == installed  # and from then on
+    assert (RELATION_TILE.chosen() is not None) == installed  # and from then on
     monkeypatch.setattr(loop, "_numpy_work", 0)
     monkeypatch.setattr(loop, "_compiled", [])
     monkeypatch.setenv("PQSR_COMPILED", "1")
-    assert (compiled.tile_kernel() is not None) == installed
+    assert (RELATION_TILE.chosen() is not None) == installed
 
 
 @numba_kernel

@@ -5,7 +5,7 @@ Python loop in the same arithmetic and order (so the same numbers), which `numba
 <https://numba.pydata.org>`_ compiles where it is installed (``pip install "pqsr[fast]"``).
 Compiled, such a loop keeps each element's numbers in registers where numpy reads and writes
 whole arrays a few dozen times. But numba's import and the cached machine code's load cost
-about a second a process (and the first compilation on a fresh install a few seconds, once;
+each process time (and the first compilation on a fresh install more, once;
 numba caches the code beside the module, or in its user cache where that is not writable),
 more than a single command on one scene or one frame would save.
 

@@ -12,9 +12,10 @@ them from a matrix product); numba, where installed, compiles it
 (:mod:`pqsr.core.compiled`).
 
 It is used only for scenes of more than one tile, and only once a process has spent in numpy's
-tiles a few times what numba's import and the cached code's load cost, about 0.9 s (on a
-fresh install the first compilation too, about 4 s once): a single re-ranking of a thousand
-objects takes about 60 ms in numpy. ``PQSR_COMPILED=1`` takes it at once, ``0`` never.
+tiles a few times what numba's import and the cached code's load cost (on a fresh install the
+first compilation too, once), which is many single re-rankings of a thousand objects in numpy
+(docs/results.md, "Re-ranking speed", has the figures and the command). ``PQSR_COMPILED=1``
+takes it at once, ``0`` never.
 
 Each inner loop below walks one row of the tile over the references for one or two
 relations: a loop that writes fewer arrays is one the compiler turns into vector
@@ -193,27 +194,11 @@ Kernel = Callable[[np.ndarray, np.ndarray, np.ndarray, bool, bool, np.ndarray], 
 
 BREAK_EVEN_VALUES = 2**29
 """Relation values (a tile's pairs for each relation computed) that numpy's tiles compute
-before the kernel is taken: about 3.5 s of their work (6.5 ns a value on tables and maps of
-1,000 to 10,000 objects), four times numba's import and the cached kernel's load (0.9 s)."""
+before the kernel is taken: chosen as about four times numba's import and the cached kernel's
+load, in numpy's time a value (``benchmarks/bench_relations.py`` and docs/results.md)."""
 
 RELATION_TILE: CompiledLoop[Kernel] = CompiledLoop(relation_tile, BREAK_EVEN_VALUES)
 """:func:`relation_tile` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`):
-a command that re-ranks one desk, or one scene of ten thousand objects (1-3 s in numpy),
-never pays numba's load near its end; a process that keeps re-ranking a robot's map takes the
+a command that re-ranks one desk, or one scene of ten thousand objects, never pays numba's
+load near its end; a process that keeps re-ranking a robot's map takes the
 kernel within a few seconds and keeps it."""
-
-
-def compiled_kernel() -> Kernel | None:
-    """:func:`relation_tile` compiled, or None without numba or with ``PQSR_COMPILED=0``."""
-    return RELATION_TILE.compiled()
-
-
-def tile_kernel() -> Kernel | None:
-    """The kernel for the next tile, or None for numpy's relations (the rule of
-    :data:`RELATION_TILE`)."""
-    return RELATION_TILE.chosen()
-
-
-def count_numpy_values(values: int) -> None:
-    """Count relation values that numpy's tiles computed, towards :func:`tile_kernel`."""
-    RELATION_TILE.count(values)

@@ -49,12 +49,11 @@ from ..core.scene import Scene, Viewpoint
 from .compiled import (
     BINARY,
     COMPILED_RELATIONS,
+    RELATION_TILE,
     Kernel,
     constants,
-    count_numpy_values,
     reference_columns,
     target_columns,
-    tile_kernel,
 )
 from .pairs import Bounds, Scratch, gap
 from .pairs import Boxes as Boxes
@@ -573,7 +572,7 @@ class _TiledSums:
 class _Tile:
     """One tile of :class:`_TiledSums`: on its first relation, numpy's (:class:`_NumpyTile`)
     or the compiled kernel's (:class:`_CompiledTile`), as
-    :func:`pqsr.relations.compiled.tile_kernel` decides; a tile whose relations are all
+    :data:`pqsr.relations.compiled.RELATION_TILE` decides; a tile whose relations are all
     skipped costs nothing and counts for nothing."""
 
     def __init__(
@@ -593,7 +592,7 @@ class _Tile:
     def _chosen(self) -> _NumpyTile | _CompiledTile:
         if self._tile is None:
             rows, columns = self.sums.groups[self.i], self.sums.groups[self.j]
-            kernel = tile_kernel() if self.compilable else None
+            kernel = RELATION_TILE.chosen() if self.compilable else None
             if kernel is None:
                 self._tile = _NumpyTile(self.sums, rows, columns, self.scratch)
             else:
@@ -634,7 +633,7 @@ class _NumpyTile:
         v = self.values.get(name)
         if v is None:
             v = self.values[name] = RELATIONS[name].compute(self.pairs)
-            count_numpy_values(v.size)
+            RELATION_TILE.count(v.size)
         return v
 
     def across(self, name: str) -> np.ndarray:
@@ -642,7 +641,7 @@ class _NumpyTile:
         if self.swapped is None:
             self.swapped = self._swapped()
         v = RELATIONS[name].compute(self.swapped)
-        count_numpy_values(v.size)
+        RELATION_TILE.count(v.size)
         return v
 
     def _swapped(self) -> PairGeometry:

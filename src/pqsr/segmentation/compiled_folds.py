@@ -132,8 +132,9 @@ FoldLoop = Callable[
 
 BREAK_EVEN_TESTS = 2**27
 """Pixel pairs (four for each pixel of the crop) tested by numpy before the compiled loop is
-taken: about 4 s of numpy's fold tests (30 ns a pair), some 230 Kinect frames, four times
-numba's import and the cached loop's load."""
+taken: chosen as about four times numba's import and the cached loop's load in numpy's time
+a pair, a few hundred Kinect frames (docs/results.md, "Segmentation on labelled Kinect
+clouds")."""
 
 FOLD_TESTS: CompiledLoop[FoldLoop] = CompiledLoop(fold_tests, BREAK_EVEN_TESTS)
 """:func:`fold_tests` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`)."""
