@@ -2,7 +2,7 @@
 (``../shared/data/mosd/learn``): parts found, segments per object, table plane, seconds.
 
 Run: python benchmarks/bench_segmentation.py [--up exact|auto|X,Y,Z] [--clouds 0-44]
-[--set NAME=VALUE ...] [--allocator pqsr|system]
+[--set NAME=VALUE ...] [--allocator pqsr|system] [--profile]
 
 Each cloud (640 x 480, camera frame) is read, segmented with the defaults (timed after
 reading, on one core) and scored against its per-point labels (``pqsr.segmentation.scoring``): a
@@ -24,7 +24,9 @@ leaves it out.
 from __future__ import annotations
 
 import argparse
+import cProfile
 import os
+import pstats
 import sys
 import time
 from dataclasses import replace
@@ -147,6 +149,12 @@ def main() -> None:
     add_set_option(parser)
     add_allocator_option(parser)
     parser.add_argument("--no-open3d", action="store_true", help="leave Open3D out")
+    parser.add_argument(
+        "--profile",
+        action="store_true",
+        help="run pqsr's segmentation under cProfile (every cloud but the first) and print "
+        "each stage's time a cloud",
+    )
     args = parser.parse_args()
     if not MOSD.is_dir():
         sys.exit(f"skipped: {MOSD} is absent (see shared/data/README.md)")
@@ -166,6 +174,7 @@ def main() -> None:
     from pqsr.segmentation.scoring import read_point_labels, score_segmentation, whole_objects
 
     changes = set_values(args.set)
+    profiler = cProfile.Profile() if args.profile else None
     low, high = (int(v) for v in args.clouds.split("-"))
     rows, o3d_rows = [], []
     noise: list[float] = []  # the depth noise each cloud measured, over the Kinect model's
@@ -184,10 +193,15 @@ def main() -> None:
         params = replace(SegmentationParams(up=up, colour_tolerance=colour), **changes)  # type: ignore[arg-type]
         began = time.perf_counter()
         try:
+            if profiler is not None and number > low:  # the first pays for imports and loads
+                profiler.enable()
             segmentation = segment_cloud(cloud, params, 0)
         except SegmentationError as error:
             rows.append((number, None, time.perf_counter() - began, str(error), None))
             continue
+        finally:
+            if profiler is not None:
+                profiler.disable()
         seconds = time.perf_counter() - began
         if segmentation.params.noise_scale is not None:
             noise.append(segmentation.params.noise_scale)
@@ -229,6 +243,37 @@ def main() -> None:
     for number, score, _, error, _ in rows:
         if score is None:
             print(f"learn{number}: {error}")
+    if profiler is not None:
+        print_stages(profiler, len(rows) - 1)
+
+
+STAGES = {
+    "segment_cloud": "all of the segmentation",
+    "estimate_up": "up found",
+    "find_support_plane": "support plane (RANSAC, largest patch, rectangle)",
+    "table_frame": "table frame (the rectangle of every inlier)",
+    "table_noise_scale": "depth noise measured on the table",
+    "grid_objects": "objects on the image grid",
+    "grid_surface": "normals (window moments)",
+    "uniform_filter1d": "  of which box filters",
+    "fold_pixels": "fold tests",
+    "_regrow": "regrowing",
+    "_objects_of_parts": "objects of parts",
+}
+"""Functions whose cumulative time :func:`print_stages` prints, and what each is."""
+
+
+def print_stages(profiler: cProfile.Profile, clouds: int) -> None:
+    """Each stage's cumulative time a cloud under the profiler (which adds its own cost:
+    shares, not absolute times, are what to read)."""
+    stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
+    total: dict[str, float] = {}
+    for (_, _, name), (_, _, _, cumulative, _) in stats.items():
+        if name in STAGES:
+            total[name] = total.get(name, 0.0) + cumulative
+    print("stages under cProfile, ms a cloud (nested: a stage includes those below it)")
+    for name, what in STAGES.items():
+        print(f"  {1000 * total.get(name, 0.0) / max(clouds, 1):7.1f}  {name}: {what}")
 
 
 def print_table(who: str, rows: list) -> None:
