@@ -147,6 +147,40 @@ def test_minimum_area_rectangle_of_a_rotated_box():
     )
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_a_planes_outline_holds_its_hull_and_gives_its_rectangle(seed):
+    """The table's rectangle is measured on the outline of its patch (the points in border
+    cells): every vertex of the patch's convex hull is among them, and the rectangle is the
+    one of every inlier, on a tilted plane with holes (objects' shadows), ragged edges and a
+    second patch at the same height that is not the table."""
+    from scipy.spatial import ConvexHull
+
+    from pqsr.segmentation.plane import Plane, _largest_patch, _plane_axes, _plane_rectangle
+
+    rng = np.random.default_rng(seed)
+    local = rng.uniform([0.0, 0.0], [1.2, 0.8], size=(20000, 2))
+    holes = rng.uniform([0.1, 0.1], [1.1, 0.7], size=(6, 2))
+    kept = np.all(np.linalg.norm(local[:, None] - holes[None], axis=2) > 0.06, axis=1)
+    local = np.vstack([local[kept], rng.uniform([1.5, 0.0], [1.7, 0.3], size=(500, 2))])
+    tilt = rng.uniform(-0.3, 0.3, size=3)
+    normal = np.array([tilt[0], tilt[1], 1.0]) / np.linalg.norm([tilt[0], tilt[1], 1.0])
+    e1, e2 = _plane_axes(normal)
+    points = local[:, :1] * e1 + local[:, 1:] * e2 + 0.7 * normal
+    points += rng.normal(0.0, 0.002, size=(len(points), 1)) * normal
+    inliers = np.arange(len(points))
+    patch, outline = _largest_patch(points, normal, inliers, 0.02)
+    assert outline is not None and len(patch) == int(kept.sum())  # the far patch left out
+    assert len(outline) < len(patch) / 3
+    projected = (np.stack([e1, e2]) @ points[patch].T).T
+    vertices = patch[ConvexHull(projected).vertices]
+    assert set(vertices.tolist()) <= set(outline.tolist())
+    offset = -0.7
+    measured = _plane_rectangle(points, Plane(normal, offset, patch, outline))
+    every = _plane_rectangle(points, Plane(normal, offset, patch))
+    for a, b in zip(measured, every, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
 def test_generated_desk_is_segmented_and_measured(desk, segmented):
     cloud, truth = desk
     segmentation, result = segmented

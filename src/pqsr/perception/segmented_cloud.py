@@ -110,11 +110,13 @@ class SegmentedCloud:
         """:data:`CLOUD_FEATURES` of the table, measured from the plane's points: shape (F,)."""
         inliers = self.segmentation.plane.inliers
         if "points_table" in self.__dict__:  # every point taken already (a picture drawn)
-            points = self.points_table[inliers]
+            points = np.take(self.points_table, inliers, axis=0)
         else:
-            points = self.segmentation.to_table(self.cloud.points[inliers])
+            points = self.segmentation.to_table(np.take(self.cloud.points, inliers, axis=0))
         _, _, extents = segment_box(points)
-        colours = None if self.cloud.colours is None else self.cloud.colours[inliers]
+        colours = (
+            None if self.cloud.colours is None else np.take(self.cloud.colours, inliers, axis=0)
+        )
         return cloud_features(points, colours, extents, 0.0)
 
     def top_view(self, max_points: int = 40000) -> TopView:
@@ -176,9 +178,9 @@ def scene_from_segmentation(
     labelled = np.flatnonzero(segmentation.labels >= 0)
     rows_of = labelled[np.argsort(segmentation.labels[labelled], kind="stable")]
     ends = np.cumsum(np.bincount(segmentation.labels[labelled], minlength=segmentation.n_segments))
-    segment_points = segmentation.to_table(cloud.points[rows_of])
+    segment_points = segmentation.to_table(np.take(cloud.points, rows_of, axis=0))
     segment_indices = cloud.indices[rows_of]
-    segment_colours = None if cloud.colours is None else cloud.colours[rows_of]
+    segment_colours = None if cloud.colours is None else np.take(cloud.colours, rows_of, axis=0)
     for s in range(segmentation.n_segments):
         run = slice(ends[s - 1] if s else 0, ends[s])  # the segment's rows of the above
         points = segment_points[run]

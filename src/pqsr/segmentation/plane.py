@@ -125,11 +125,16 @@ class SegmentationParams:
 
 @dataclass(frozen=True, eq=False)
 class Plane:
-    """A plane ``normal . p + offset = 0`` with unit ``normal`` and its inliers (point rows)."""
+    """A plane ``normal . p + offset = 0`` with unit ``normal`` and its inliers (point rows).
+
+    ``outline``, when known, holds the rows of the inliers that may be vertices of their convex
+    hull (those in the border cells of their patch, :func:`_largest_patch`): the table's
+    rectangle needs only them, a small part of a table's points."""
 
     normal: np.ndarray
     offset: float
     inliers: np.ndarray
+    outline: np.ndarray | None = None
 
     def height(self, points: np.ndarray) -> np.ndarray:
         """Signed distance of points above the plane: ndarray of shape (n,)."""
@@ -190,7 +195,7 @@ def _ransac_plane(
         inliers = np.flatnonzero(np.abs(points @ normal + offset) < params.plane_threshold)
         if len(inliers) < 3:
             return None
-        normal, offset = _fit_plane(points[inliers])
+        normal, offset = _fit_plane(np.take(points, inliers, axis=0))
         facing = (
             normal @ up
             if up is not None
@@ -201,7 +206,7 @@ def _ransac_plane(
     inliers = np.flatnonzero(np.abs(points @ normal + offset) < params.plane_threshold)
     if not patch:
         return Plane(normal, offset, inliers)
-    return Plane(normal, offset, _largest_patch(points, normal, inliers, params.tolerance))
+    return Plane(normal, offset, *_largest_patch(points, normal, inliers, params.tolerance))
 
 
 PREVIEW_POINTS = 400
@@ -237,32 +242,50 @@ def _best_hypothesis(
 
 def _largest_patch(
     points: np.ndarray, normal: np.ndarray, inliers: np.ndarray, cell: float
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray | None]:
     """The inliers of the largest connected patch of a plane (other things at the same height,
-    such as a strip of wall or another desk, are not the table)."""
+    such as a strip of wall or another desk, are not the table), and those of them in the
+    patch's border cells, which hold every vertex of the patch's convex hull (None when the
+    inliers are too spread for a grid of cells).
+
+    Why the border holds the hull: a vertex ``p`` has a line through it with every other point
+    of the patch strictly on one side, and its normal can be taken with both components
+    non-zero; the cell diagonally next to ``p``'s along that normal lies wholly beyond the
+    line, so holds no point of the patch, and ``p``'s cell has an empty neighbour.
+
+    Returns
+    -------
+    patch : ndarray of int, shape (m,)
+        Rows of ``points``, a subset of ``inliers``.
+    outline : ndarray of int, shape (k,) or None
+        The rows of ``patch`` in cells with an empty 8-neighbour (or at the grid's edge).
+    """
     from scipy import ndimage
 
     if len(inliers) == 0:
-        return inliers
-    e1, e2 = _plane_axes(normal)
-    on_plane = points[inliers]
-    # Cell coordinates along each axis, one contiguous vector each (reductions along the
-    # first axis of an (n, 2) array are many times slower); non-negative, so truncation floors.
-    u, v = on_plane @ e1, on_plane @ e2
+        return inliers, None
+    # Coordinates along the plane's axes as _plane_rectangle computes them, one contiguous
+    # row each (reductions along the first axis of an (n, 2) array are many times slower);
+    # cells non-negative, so truncation floors.
+    u, v = np.stack(_plane_axes(normal)) @ np.take(points, inliers, axis=0).T
     cu = ((u - u.min()) / cell).astype(np.int64)
     cv = ((v - v.min()) / cell).astype(np.int64)
     shape = (int(cu.max()) + 1, int(cv.max()) + 1)
     if shape[0] * shape[1] > 50_000_000:  # absurdly spread: skip the patch test
-        return inliers
+        return inliers, None
     linear = cu * shape[1] + cv
     grid = np.zeros(shape[0] * shape[1], dtype=bool)
     grid[linear] = True
-    patches, count = ndimage.label(grid.reshape(shape), structure=np.ones((3, 3)))
-    if count <= 1:
-        return inliers
-    patch_of = patches.ravel()[linear]
-    largest = np.bincount(patch_of)[1:].argmax() + 1
-    return cast("np.ndarray", inliers[patch_of == largest])
+    eight = np.ones((3, 3), dtype=bool)
+    patches, count = ndimage.label(grid.reshape(shape), structure=eight)
+    if count > 1:
+        patch_of = patches.ravel()[linear]
+        largest = np.bincount(patch_of)[1:].argmax() + 1
+        kept = patch_of == largest
+        inliers, linear = inliers[kept], linear[kept]
+        grid = patches.ravel() == largest
+    interior = ndimage.binary_erosion(grid.reshape(shape), structure=eight, border_value=0)
+    return inliers, inliers[~interior.ravel()[linear]]
 
 
 def find_support_plane(
@@ -290,15 +313,18 @@ def find_support_plane(
     rng = np.random.default_rng(seed)
     every = points
     if len(points) > PLANE_SAMPLE:  # candidates on a sample; the chosen plane on every point
-        points = points[np.sort(rng.choice(len(points), PLANE_SAMPLE, replace=False))]
+        points = np.take(
+            points, np.sort(rng.choice(len(points), PLANE_SAMPLE, replace=False)), axis=0
+        )
     least = params.min_plane_points * len(points) / len(every)
     remaining = np.arange(len(points))
     planes: list[Plane] = []
     for _ in range(3):
-        plane = _ransac_plane(points[remaining], up, params, rng)
+        plane = _ransac_plane(np.take(points, remaining, axis=0), up, params, rng)
         if plane is None or len(plane.inliers) < least:
             break
-        planes.append(Plane(plane.normal, plane.offset, remaining[plane.inliers]))
+        outline = None if plane.outline is None else remaining[plane.outline]
+        planes.append(Plane(plane.normal, plane.offset, remaining[plane.inliers], outline))
         remaining = np.delete(remaining, plane.inliers)
     if not planes:
         raise SegmentationError(
@@ -306,7 +332,7 @@ def find_support_plane(
             f"(normal within {np.rad2deg(params.max_tilt):.0f} degrees of up = {params.up})"
         )
     largest = max(len(p.inliers) for p in planes)
-    heights = {id(p): float(np.median(points[p.inliers] @ up)) for p in planes}
+    heights = {id(p): float(np.median(np.take(points, p.inliers, axis=0) @ up)) for p in planes}
 
     def on_a_larger_plane(plane: Plane) -> bool:
         return any(
@@ -330,11 +356,11 @@ def find_support_plane(
     if every is points:
         return chosen
     inliers = np.flatnonzero(np.abs(every @ chosen.normal + chosen.offset) < params.plane_threshold)
-    normal, offset = _fit_plane(every[inliers])
+    normal, offset = _fit_plane(np.take(every, inliers, axis=0))
     if normal @ up < 0:
         normal, offset = -normal, -offset
     inliers = np.flatnonzero(np.abs(every @ normal + offset) < params.plane_threshold)
-    return Plane(normal, offset, _largest_patch(every, normal, inliers, params.tolerance))
+    return Plane(normal, offset, *_largest_patch(every, normal, inliers, params.tolerance))
 
 
 def _plane_axes(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -345,9 +371,12 @@ def _plane_axes(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _plane_rectangle(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray, float]:
+    """The minimum-area rectangle of the plane's inliers, on its axes: of its outline's
+    points, which hold every vertex of the inliers' hull, when it has one."""
     axes = np.stack(_plane_axes(plane.normal))  # (2, 3)
+    rows = plane.inliers if plane.outline is None else plane.outline
     # (2, n) rows, so the hull's passes over each coordinate are contiguous.
-    return minimum_area_rectangle((axes @ points[plane.inliers].T).T)
+    return minimum_area_rectangle((axes @ np.take(points, rows, axis=0).T).T)
 
 
 def table_frame(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray]:
@@ -436,11 +465,13 @@ def estimate_up(
     n, size = len(points), min(params.ransac_sample, UP_SAMPLE)
     least = params.min_plane_points * min(1.0, size / max(n, 1))
     if n > size:  # a direction needs no more than a sample of the cloud
-        points = points[rng.choice(n, size, replace=False)]
+        points = np.take(points, rng.choice(n, size, replace=False), axis=0)
     remaining = np.arange(len(points))
     found: list[Plane] = []
     for _ in range(4):
-        plane = _ransac_plane(points[remaining], None, params, rng, sensor, patch=False)
+        plane = _ransac_plane(
+            np.take(points, remaining, axis=0), None, params, rng, sensor, patch=False
+        )
         if plane is None or len(plane.inliers) < least:
             break
         found.append(plane)
