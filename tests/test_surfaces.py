@@ -103,6 +103,27 @@ def test_the_noise_scale_by_hand():
         SegmentationParams(noise_scale=0.0)
 
 
+def test_the_noise_of_a_large_table_is_measured_on_a_comb_of_it():
+    """A table of 180,000 points is measured on every third of them: the scale is the one of
+    all its points to within a percent, and points off the band or the rectangle count not."""
+    from pqsr.segmentation.objects import NOISE_SAMPLE, table_noise_scale
+
+    rng = np.random.default_rng(3)
+    n = 180_000
+    distance = rng.uniform(0.8, 1.6, n)
+    heights = rng.normal(0.0, 0.6, n) * expected_depth_noise(distance)
+    points = np.column_stack([rng.uniform(0, 1.0, n), rng.uniform(0, 0.8, n), heights])
+    size = np.array([1.0, 0.8])
+    assert n // NOISE_SAMPLE == 3
+    every = depth_noise_scale(heights, distance)
+    assert every == pytest.approx(0.6, rel=0.01)
+    assert table_noise_scale(points, size, distance) == pytest.approx(every, rel=0.01)
+    off = points.copy()
+    off[: n // 2, 0] += 2.0  # half of them beyond the rectangle, and loud
+    off[: n // 2, 2] *= 5.0
+    assert table_noise_scale(off, size, distance) == pytest.approx(every, rel=0.015)
+
+
 def _pad_frame(scale: float) -> tuple[PointCloud, np.ndarray]:
     """A table 1.4 m below a camera looking straight down (2 mm pixels), a 10 cm pad 6 mm
     thick on it, the depth noise ``scale`` times the model's; the cloud and the pad's

@@ -334,12 +334,21 @@ noise (:func:`table_noise_scale`), metres: nearly six deviations of a Kinect's n
 so the table's points are all in it, and a thin slab of the objects' feet."""
 
 
+NOISE_SAMPLE = 50_000
+"""Points of the band on which :func:`table_noise_scale` measures the noise: every ``k``-th
+of a larger band, in the cloud's order (on an image, a comb across the whole table), as many
+as fix the robust spread to about half a percent (its standard error is about ``1.17 /
+sqrt(n)`` of it for normal noise): two medians of a Kinect table's 10^5 points and more
+are a cost the measure does not need."""
+
+
 def table_noise_scale(
     points_table: np.ndarray, table_size: np.ndarray, distance: np.ndarray
 ) -> float:
     """This sensor's depth noise over the Kinect model's, measured on the table's top
     (:func:`pqsr.segmentation.surfaces.depth_noise_scale` of the points within
-    :data:`TABLE_BAND` of it, over its rectangle).
+    :data:`TABLE_BAND` of it, over its rectangle; at most about :data:`NOISE_SAMPLE` of
+    them).
 
     Parameters
     ----------
@@ -356,7 +365,9 @@ def table_noise_scale(
     x, y, z = points_table.T
     band = (np.abs(z) < TABLE_BAND) & (x > 0) & (x < table_size[0])
     band &= (y > 0) & (y < table_size[1])
-    return depth_noise_scale(z[band], distance[band])
+    rows = np.flatnonzero(band)
+    rows = rows[:: max(1, len(rows) // NOISE_SAMPLE)]
+    return depth_noise_scale(z[rows], distance[rows])
 
 
 def use_grid(cloud: PointCloud, params: SegmentationParams) -> bool:
