@@ -390,6 +390,24 @@ def test_objects_of_parts_by_hand():
     assert len(set(_objects_of_parts(part, i, j, np.zeros(22, bool), 0.25))) == 1
 
 
+def test_regrowing_by_hand():
+    """Nodes 0-9 on a path, 10-11 joined to nothing labelled: labels 7 at node 0 and 3 at
+    node 6. Nodes 1-2 are one and two hops from 0, node 5 one from 6; 3 and 4 are three
+    and two hops from 6 but 3 is three from 0 too, a tie, which the smaller label (3)
+    takes; with two rings, 3 stays unlabelled; 10 and 11 are never reached."""
+    from pqsr.segmentation.surfaces import _regrow
+
+    patch = np.array([7, -1, -1, -1, -1, -1, 3, -1, -1, -1, -1, -1])
+    i = np.array([0, 1, 2, 3, 4, 5, 6, 7, 8, 10])
+    j = np.array([1, 2, 3, 4, 5, 6, 7, 8, 9, 11])
+    expected = [7, 7, 7, 3, 3, 3, 3, 3, 3, 3, -1, -1]
+    assert _regrow(patch, i, j, 20).tolist() == expected
+    assert _regrow(patch, j, i, 20).tolist() == expected  # edges either way round
+    assert _regrow(patch, i, j, 2).tolist() == [7, 7, 7, -1, 3, 3, 3, 3, 3, -1, -1, -1]
+    assert _regrow(np.full(3, -1), i[:2], j[:2], 5).tolist() == [-1, -1, -1]
+    assert _regrow(patch, i, j, 20)[6] == 3 and patch[1] == -1  # the input is left as it was
+
+
 def test_objects_of_parts_attach_through_an_attached_part():
     """A monitor: panel (part 0, pixels 0-19), neck (part 1, 20-21), base (part 2, 22-25),
     every border an inward fold. The neck (2 pixels) is under a quarter of both neighbours and

@@ -418,28 +418,32 @@ def fold_pixels(
 
 def _regrow(patch: np.ndarray, i: np.ndarray, j: np.ndarray, rings: int) -> np.ndarray:
     """Each unlabelled node (-1) takes the label of the nearest labelled node, in hops along
-    the edges ``(i, j)``, within ``rings`` hops (one multi-source breadth-first search)."""
-    from scipy.sparse.csgraph import dijkstra
-
-    sources = np.flatnonzero(patch >= 0)
-    if len(sources) == 0 or len(sources) == len(patch):
-        return patch
-    touching = (patch[i] < 0) | (patch[j] < 0)  # edges inside a labelled patch never matter
-    n = len(patch)
-    graph = coo_matrix(
-        (np.ones(int(touching.sum())), (i[touching], j[touching])), shape=(n, n)
-    ).tocsr()
-    _, _, nearest = dijkstra(
-        graph,
-        directed=False,
-        indices=sources,
-        limit=rings + 0.5,
-        min_only=True,
-        return_predecessors=True,
-    )
+    the edges ``(i, j)``, within ``rings`` hops: ring by ring, every unlabelled node with a
+    neighbour labelled in an earlier ring takes the smallest of those neighbours' labels (a
+    multi-source breadth-first search, its ties settled by the label)."""
     grown = patch.copy()
-    reached = (patch < 0) & (nearest >= 0)
-    grown[reached] = patch[nearest[reached]]
+    unlabelled = patch < 0
+    if unlabelled.all() or not unlabelled.any():
+        return grown
+    touching = unlabelled[i] | unlabelled[j]  # edges inside a labelled patch never matter
+    i, j = i[touching], j[touching]
+    # Each edge both ways, kept while its head (into) is unlabelled: tail -> head.
+    into, tail = np.concatenate([i, j]), np.concatenate([j, i])
+    open_ = unlabelled[into]
+    into, tail = into[open_], tail[open_]
+    for _ in range(rings):
+        label = grown[tail]  # as the ring before left them
+        reached = label >= 0
+        if not reached.any():
+            break
+        heads, labels = into[reached], label[reached]
+        order = np.lexsort((labels, heads))  # by head, then label: the smallest first
+        heads, labels = heads[order], labels[order]
+        first = np.ones(len(heads), dtype=bool)
+        first[1:] = heads[1:] != heads[:-1]
+        grown[heads[first]] = labels[first]
+        open_ = grown[into] < 0
+        into, tail = into[open_], tail[open_]
     return grown
 
 
