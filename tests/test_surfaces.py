@@ -312,6 +312,52 @@ def test_stacked_boxes_are_parted_and_a_mug_keeps_its_handle():
     assert mug[2] >= 0.95 * np.sum(owner == 2)
 
 
+def test_regions_hold_pixels_within_reach_and_leave_out_small_ones():
+    from pqsr.segmentation.surfaces import _regions
+
+    mask = np.zeros((40, 60), dtype=bool)
+    mask[5:15, 5:15] = True  # 100 pixels
+    mask[5:15, 23:33] = True  # 8 columns from the first: one group with it
+    mask[5:15, 43:53] = True  # 10 from the second: a group of its own
+    mask[30, 5:12] = True  # 7 pixels 15 rows below: too few, left out
+    regions = _regions(mask, reach=8, least=50, pad=9)
+    assert [int(inside.sum()) for _, inside in regions] == [200, 100]
+    (rows, cols), inside = regions[0]
+    assert (rows.start, rows.stop, cols.start, cols.stop) == (0, 24, 0, 42)  # pixels +- 9
+    assert np.array_equal(mask[rows, cols] & inside, inside)
+    assert _regions(mask, reach=8, least=201, pad=9) == []
+    assert _regions(np.zeros((5, 5), dtype=bool), 8, 1, 9) == []
+
+
+def test_segmenting_region_by_region_is_segmenting_the_whole_crop():
+    """The rendered desk's four objects stand apart, so its pixels over the table fall in
+    several regions; segmented region by region, each pixel gets the part and object it gets
+    when the whole crop is segmented as one (up to the numbering)."""
+    from pqsr.segmentation.surfaces import _region_segments, _regions, grid_segments, pixel_angle
+
+    cloud, owner, _ = _rendered_desk()
+    image = np.full((cloud.height * cloud.width, 3), np.nan)
+    image[cloud.indices] = cloud.points
+    image = image.reshape(cloud.height, cloud.width, 3)
+    mask = np.zeros(cloud.height * cloud.width, dtype=bool)
+    mask[cloud.indices[owner >= 0]] = True
+    mask = mask.reshape(cloud.height, cloud.width)
+    sensor = np.zeros(3)
+    assert len(_regions(mask, 8, 50, 9)) >= 3
+    parts, objects = grid_segments(image, mask, sensor)
+    crop = np.where(mask[..., None], image, np.nan)
+    angle = pixel_angle(crop, sensor)
+    defaults = (3, 5, np.deg2rad(40.0), np.deg2rad(120.0), 50, 20, 0.25, None, None, None)
+    whole_parts, whole_objects = _region_segments(
+        crop, mask, sensor, angle, *defaults, np.deg2rad(40.0), 1.0
+    )
+    for by_region, whole in ((parts[mask], whole_parts), (objects[mask], whole_objects)):
+        assert (by_region >= 0).tolist() == (whole >= 0).tolist()
+        pairs = set(zip(by_region.tolist(), whole.tolist(), strict=True))
+        assert len(pairs) == len({a for a, _ in pairs}) == len({b for _, b in pairs})
+    assert len(np.unique(objects[mask & (objects >= 0)])) == 4
+
+
 def test_the_rough_up_comes_from_how_the_sensor_was_held():
     points = np.zeros((4, 3))
     image = PointCloud(points, None, np.arange(4), 4, 2, 2)

@@ -1,9 +1,10 @@
 """Objects of an organised cloud (a depth image), parted where their surfaces fold inwards.
 
 A range camera's cloud is an image: each pixel's neighbours are its neighbours on the
-surface, found without a k-d tree. :func:`grid_segments` uses that grid in four steps, all of
-them whole-array numpy operations on the crop of the image that holds the points over the
-table:
+surface, found without a k-d tree. :func:`grid_segments` uses that grid in the steps below,
+all of them whole-array numpy operations, on each group of the pixels over the table that lie
+within reach of one another (:func:`_regions`: the box of each group, not the whole crop,
+whose table between the objects no step needs):
 
 1. **Normals** (:func:`grid_surface`): the covariance of the points in a
    ``(2 radius + 1)``-pixel square window (box filters of the coordinates and their
@@ -507,12 +508,104 @@ def grid_segments(
     c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, w)
     crop_mask = mask[r0:r1, c0:c1]
     crop = np.where(crop_mask[..., None], points[r0:r1, c0:c1], np.nan)
+    angle = pixel_angle(crop, sensor)  # of the whole crop, so the same for every region
+    crop_colours = None if colours is None else colours[r0:r1, c0:c1]
+    numbered = [0, 0]  # parts and objects numbered so far
+    for region, inside in _regions(crop_mask, radius + step, min_patch, pad):
+        points_in = crop[region]
+        if not np.array_equal(inside, crop_mask[region]):  # another region's pixels in its box
+            points_in = np.where(inside[..., None], points_in, np.nan)
+        patch, whole = _region_segments(
+            points_in,
+            inside,
+            sensor,
+            angle,
+            radius,
+            step,
+            concave_angle,
+            sharp_angle,
+            min_patch,
+            regrow,
+            attach_fraction,
+            None if crop_colours is None else crop_colours[region],
+            colour_tolerance,
+            step_noise,
+            step_angle,
+            noise_scale,
+        )
+        for out, labels, k in ((parts, patch, 0), (objects, whole, 1)):
+            view = out[r0:r1, c0:c1][region]  # a view: writing it writes ``out``
+            view[inside] = np.where(labels >= 0, labels + numbered[k], -1)
+            numbered[k] += int(labels.max()) + 1
+    return parts, objects
+
+
+def _regions(
+    mask: np.ndarray, reach: int, least: int, pad: int
+) -> list[tuple[tuple[slice, slice], np.ndarray]]:
+    """The masked pixels in groups that share nothing: pixels at most ``reach`` pixels apart
+    (Chebyshev; the windows' radius and the fold tests' step) are always in one group, so no
+    window, fold test or edge of one group reads a pixel of another, and each can be
+    segmented alone, on its own box (grown by ``pad``) rather than on the whole crop, which
+    is mostly table between the objects. A group of fewer than ``least`` pixels makes no
+    patch of ``least`` pixels and is left out: its pixels would stay unlabelled anyway.
+
+    Returns
+    -------
+    list of (box, inside)
+        ``box``: the group's rows and columns in ``mask``; ``inside``: ndarray of bool, the
+        shape of ``mask[box]``, the group's pixels.
+    """
+    half = (reach + 1) // 2  # squares of half-width ``half`` meet when pixels are ``reach`` apart
+    grown = ndimage.maximum_filter(mask, size=2 * half + 1, mode="constant")
+    labels, count = ndimage.label(grown, structure=np.ones((3, 3), dtype=bool))
+    sizes = np.bincount(labels[mask], minlength=count + 1)
+    h, w = mask.shape
+    out = []
+    for number, box in enumerate(ndimage.find_objects(labels), start=1):
+        if box is None or sizes[number] < least:
+            continue
+        extra = max(pad - half, 0)  # from the grown group's box to the pixels' box and pad
+        region = (
+            slice(max(box[0].start - extra, 0), min(box[0].stop + extra, h)),
+            slice(max(box[1].start - extra, 0), min(box[1].stop + extra, w)),
+        )
+        out.append((region, mask[region] & (labels[region] == number)))
+    return out
+
+
+def _region_segments(
+    crop: np.ndarray,
+    crop_mask: np.ndarray,
+    sensor: np.ndarray,
+    angle: float,
+    radius: int,
+    step: int,
+    concave_angle: float,
+    sharp_angle: float,
+    min_patch: int,
+    regrow: int,
+    attach_fraction: float,
+    colours: np.ndarray | None,
+    colour_tolerance: float | None,
+    step_noise: float | None,
+    step_angle: float,
+    noise_scale: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Parts and objects of one region of :func:`grid_segments` (its steps 1-5), on the
+    region's box: ``crop`` NaN off ``crop_mask``, ``angle`` the pixels' (:func:`pixel_angle`).
+
+    Returns
+    -------
+    parts, objects : ndarray of int, shape (m,)
+        Of the masked pixels in row-major order, ``0 .. k - 1``, -1 where no part reached.
+    """
     channels = np.ascontiguousarray(np.moveaxis(crop, -1, 0))  # (3, h, w): contiguous images
     normals, centroids = grid_surface(crop, crop_mask, sensor, radius)
     offset = channels - np.asarray(sensor, dtype=float)[:, None, None]
     distance = np.sqrt(_dot(offset, offset))
     noise = noise_scale * expected_depth_noise(distance)
-    limit = step_limit(distance, pixel_angle(crop, sensor), noise)
+    limit = step_limit(distance, angle, noise)
     concave, sharp = fold_pixels(
         np.moveaxis(channels, 0, -1),
         np.moveaxis(normals, 0, -1),
@@ -556,7 +649,7 @@ def grid_segments(
     patch[kept] = (np.cumsum(present) - 1)[patch[kept]]
     mean_colour = None
     if colours is not None and colour_tolerance is not None and patch.max() >= 0:
-        rgb = np.take(np.ascontiguousarray(colours[r0:r1, c0:c1]).reshape(-1, 3), flat, axis=0)
+        rgb = np.take(np.ascontiguousarray(colours).reshape(-1, 3), flat, axis=0)
         rgb = rgb.astype(float)
         kept = patch >= 0
         count = np.bincount(patch[kept], minlength=patch.max() + 1)
@@ -565,9 +658,7 @@ def grid_segments(
     whole = _objects_of_parts(
         patch, i, j, concave.reshape(-1)[flat], attach_fraction, mean_colour, colour_tolerance
     )
-    parts[r0:r1, c0:c1][crop_mask] = patch
-    objects[r0:r1, c0:c1][crop_mask] = whole
-    return parts, objects
+    return patch, whole
 
 
 def _objects_of_parts(
