@@ -356,7 +356,8 @@ def find_support_plane(
     if every is points:
         return chosen
     inliers = np.flatnonzero(np.abs(every @ chosen.normal + chosen.offset) < params.plane_threshold)
-    normal, offset = _fit_plane(np.take(every, inliers, axis=0))
+    comb = inliers[:: max(1, len(inliers) // FIT_SAMPLE)]
+    normal, offset = _fit_plane(np.take(every, comb, axis=0))
     if normal @ up < 0:
         normal, offset = -normal, -offset
     inliers = np.flatnonzero(np.abs(every @ normal + offset) < params.plane_threshold)
@@ -407,7 +408,14 @@ def table_frame(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarra
 
 PLANE_SAMPLE = 20_000
 """Points of a larger cloud on which :func:`find_support_plane` looks for candidate planes;
-the chosen plane is then refitted to the inliers among every point."""
+the chosen plane is then refitted to the inliers among every point (at most about
+:data:`FIT_SAMPLE` of them)."""
+
+FIT_SAMPLE = 50_000
+"""Inliers the chosen plane is refitted to: every ``k``-th of more, in the cloud's order (on
+an image, a comb across the whole table). The least-squares normal of 50,000 points with a
+Kinect's few millimetres of noise over a table's tens of centimetres is within about 1e-4
+radians; more points only cost time."""
 
 MIN_HEIGHT = 0.005
 """Least height of an object's point over the table, metres, however close the sensor."""
