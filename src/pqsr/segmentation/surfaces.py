@@ -701,9 +701,11 @@ def _objects_of_parts(
         return part.copy()
     count = int(part.max()) + 1
     size = np.bincount(part[kept], minlength=count)
-    border = (part[i] >= 0) & (part[j] >= 0) & (part[i] != part[j])
-    a, b = np.minimum(part[i], part[j])[border], np.maximum(part[i], part[j])[border]
-    inward = (concave[i] | concave[j])[border]
+    of_i, of_j = part[i], part[j]  # each gathered once: the edges are four for each pixel
+    border = np.flatnonzero((of_i != of_j) & (of_i >= 0) & (of_j >= 0))
+    of_i, of_j = of_i[border], of_j[border]
+    a, b = np.minimum(of_i, of_j), np.maximum(of_i, of_j)
+    inward = concave[i[border]] | concave[j[border]]
     pair = a * count + b
     pairs, where = np.unique(pair, return_inverse=True)
     edges = np.bincount(where, minlength=len(pairs))
