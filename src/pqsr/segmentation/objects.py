@@ -305,11 +305,15 @@ def segment_cloud(
     except SegmentationError as error:
         raise SegmentationError(f"{source}: {error}") from None
     transform, size = table_frame(cloud.points, plane)
-    points_table = cloud.points @ transform[:3, :3].T + transform[:3, 3]
+    # Coordinates as three contiguous rows: the products and the tests below are then passes
+    # over contiguous vectors, several times quicker than down the columns of an (n, 3) array;
+    # points_table is their transpose (a view, each column contiguous).
+    rows = np.ascontiguousarray(cloud.points.T)
+    points_table = (transform[:3, :3] @ rows + transform[:3, 3:]).T
     # The noise, so the least height, grows with the distance from the sensor.
     if known:
-        offset = cloud.points - sensor if sensor.any() else cloud.points  # a camera frame's: 0
-        distance: np.ndarray | None = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+        x, y, z = (rows - sensor[:, None]) if sensor.any() else rows  # a camera frame's: 0
+        distance: np.ndarray | None = np.sqrt(x * x + y * y + z * z)
     else:
         distance = None
     if params.noise_scale is None and distance is not None:  # recorded, as up is
