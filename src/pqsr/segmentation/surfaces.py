@@ -221,11 +221,15 @@ def symmetric_least_eigenvectors(
             for entry, (x, y, u, v) in zip(cross, rows, strict=True):
                 np.multiply(x, y, out=entry)
                 entry -= u * v
-        lengths = np.sqrt(np.einsum("kcn,kcn->kn", crosses, crosses))
-        best = np.argmax(lengths, axis=0)
+        l0, l1, l2 = np.sqrt(np.einsum("kcn,kcn->kn", crosses, crosses))
+        # The longest cross product, the first of equal ones, as np.argmax would choose it
+        # (in a fraction of its time down the short axis); a matrix's three lengths are all
+        # finite or all NaN, so no NaN is passed over.
+        first = (l0 >= l1) & (l0 >= l2)
+        second = ~first & (l1 >= l2)
         c01, c02, c12 = crosses
-        chosen = np.where(best == 0, c01, np.where(best == 1, c02, c12))
-        return cast("np.ndarray", chosen / np.choose(best, lengths))
+        chosen = np.where(first, c01, np.where(second, c02, c12))
+        return cast("np.ndarray", chosen / np.where(first, l0, np.where(second, l1, l2)))
 
 
 def grid_surface(
