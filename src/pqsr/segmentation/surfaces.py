@@ -57,6 +57,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from .compiled_components import COMPONENTS
 from .compiled_folds import FOLD_TESTS
 
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
@@ -510,17 +511,16 @@ def grid_segments(
     pad = radius + step + 1  # work on the crop around the masked pixels
     r0, r1 = max(rows.min() - pad, 0), min(rows.max() + pad + 1, h)
     c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, w)
-    crop_mask = mask[r0:r1, c0:c1]
-    crop = np.where(crop_mask[..., None], points[r0:r1, c0:c1], np.nan)
-    angle = pixel_angle(crop, sensor)  # of the whole crop, so the same for every region
+    crop_mask, crop = mask[r0:r1, c0:c1], points[r0:r1, c0:c1]
+    # The pixels' angle from 32 rows of the whole crop (pixel_angle's own choice of rows),
+    # so the same for every region; each region's points are then masked on its box alone.
+    some = slice(None, None, max(1, len(crop) // 32))
+    angle = pixel_angle(np.where(crop_mask[some, :, None], crop[some], np.nan), sensor)
     crop_colours = None if colours is None else colours[r0:r1, c0:c1]
     numbered = [0, 0]  # parts and objects numbered so far
     for region, inside in _regions(crop_mask, radius + step, min_patch, pad):
-        points_in = crop[region]
-        if not np.array_equal(inside, crop_mask[region]):  # another region's pixels in its box
-            points_in = np.where(inside[..., None], points_in, np.nan)
         patch, whole = _region_segments(
-            points_in,
+            np.where(inside[..., None], crop[region], np.nan),
             inside,
             sensor,
             angle,
@@ -641,9 +641,7 @@ def _region_segments(
     i, j = np.concatenate(first), np.concatenate(second)
     off_fold = ~fold.reshape(-1)[flat]
     joined = off_fold[i] & off_fold[j]
-    n = len(off_fold)
-    graph = coo_matrix((np.ones(int(joined.sum())), (i[joined], j[joined])), shape=(n, n))
-    _, patch = connected_components(graph, directed=False)
+    patch = _components(i[joined], j[joined], len(off_fold))
     size = np.bincount(patch[off_fold], minlength=patch.max() + 1)
     patch[~off_fold] = -1
     patch[off_fold & (size[np.maximum(patch, 0)] < min_patch)] = -1
@@ -794,6 +792,19 @@ def _attachments(
 
 
 def _components(first: np.ndarray, second: np.ndarray, count: int) -> np.ndarray:
-    """The connected component of each of ``count`` nodes joined by the edges given."""
+    """The connected component of each of ``count`` nodes joined by the edges given,
+    numbered by their smallest nodes: by scipy's sparse graphs, or by one compiled loop once
+    that pays (:mod:`pqsr.segmentation.compiled_components`), the same numbers either way."""
+    compiled = COMPONENTS.chosen()
+    if compiled is not None:
+        out = np.empty(count, dtype=np.int64)
+        compiled(
+            np.ascontiguousarray(first, dtype=np.int64),
+            np.ascontiguousarray(second, dtype=np.int64),
+            int(count),
+            out,
+        )
+        return out
+    COMPONENTS.count(len(first))
     graph = coo_matrix((np.ones(len(first)), (first, second)), shape=(count, count))
     return cast("np.ndarray", connected_components(graph, directed=False)[1])

@@ -1,0 +1,105 @@
+"""Connected components as one loop (pqsr.segmentation.compiled_components): scipy's
+components and numbering, in plain Python and compiled, and the rule that takes the loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from pqsr.core.compiled import _jit
+from pqsr.segmentation import compiled_components
+from pqsr.segmentation.compiled_components import COMPONENTS, components
+from pqsr.segmentation.surfaces import _components
+
+
+def scipys(first: np.ndarray, second: np.ndarray, count: int) -> np.ndarray:
+    graph = coo_matrix((np.ones(len(first)), (first, second)), shape=(count, count))
+    return connected_components(graph, directed=False)[1]
+
+
+def graphs(seed: int) -> list[tuple[np.ndarray, np.ndarray, int]]:
+    """Random graphs of every kind: none or many edges, self-loops, repeated edges, chains
+    whose ends are joined last (long paths for the roots), a pixel grid's neighbours."""
+    rng = np.random.default_rng(seed)
+    out = [(np.zeros(0, np.int64), np.zeros(0, np.int64), 5)]
+    for _ in range(30):
+        count = int(rng.integers(1, 300))
+        edges = int(rng.integers(0, 2 * count))
+        out.append((rng.integers(0, count, edges), rng.integers(0, count, edges), count))
+    chain = rng.permutation(500)
+    out.append((chain[1:], chain[:-1], 500))
+    h, w = 20, 30
+    node = np.arange(h * w).reshape(h, w)
+    right, down = (node[:, :-1], node[:, 1:]), (node[:-1], node[1:])
+    first = np.concatenate([right[0].ravel(), down[0].ravel()])
+    second = np.concatenate([right[1].ravel(), down[1].ravel()])
+    cut = rng.random(len(first)) < 0.45
+    out.append((first[~cut], second[~cut], h * w))
+    return out
+
+
+def by(loop, first: np.ndarray, second: np.ndarray, count: int) -> np.ndarray:
+    out = np.empty(count, dtype=np.int64)
+    loop(first.astype(np.int64), second.astype(np.int64), count, out)
+    return out
+
+
+def test_components_by_hand():
+    # 0-3, 3-1 and 5-4: components {0, 1, 3}, {2}, {4, 5}, numbered by their least nodes.
+    first, second = np.array([0, 3, 5]), np.array([3, 1, 4])
+    assert by(components, first, second, 6).tolist() == [0, 0, 1, 0, 2, 2]
+    assert by(components, second, first, 6).tolist() == [0, 0, 1, 0, 2, 2]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_plain_loop_gives_scipys_components(seed):
+    for first, second, count in graphs(seed):
+        np.testing.assert_array_equal(
+            by(components, first, second, count), scipys(first, second, count)
+        )
+
+
+@pytest.mark.skipif(_jit(components) is None, reason="numba is not installed (the fast extra)")
+def test_the_compiled_loop_gives_scipys_components():
+    compiled = _jit(components)
+    for first, second, count in graphs(7):
+        np.testing.assert_array_equal(
+            by(compiled, first, second, count), scipys(first, second, count)
+        )
+
+
+def test_the_loop_is_taken_once_scipy_has_joined_its_break_even(monkeypatch):
+    """Automatic: scipy's components count their edges until the break-even, then the loop
+    (where numba is installed) for good, the same components either way; PQSR_COMPILED=0:
+    never."""
+    first, second, count = graphs(2)[-1]
+    monkeypatch.delenv("PQSR_COMPILED", raising=False)
+    monkeypatch.setattr(COMPONENTS, "break_even", 2 * len(first))
+    monkeypatch.setattr(COMPONENTS, "_numpy_work", 0)
+    monkeypatch.setattr(COMPONENTS, "_compiled", [])
+    expected = _components(first, second, count)
+    assert COMPONENTS._numpy_work == len(first) and COMPONENTS.chosen() is None
+    _components(first, second, count)
+    assert (COMPONENTS.chosen() is not None) == (_jit(components) is not None)
+    np.testing.assert_array_equal(_components(first, second, count), expected)
+    monkeypatch.setenv("PQSR_COMPILED", "0")
+    assert COMPONENTS.chosen() is None
+    assert compiled_components.BREAK_EVEN_EDGES > 0
+
+
+@pytest.mark.skipif(_jit(components) is None, reason="numba is not installed (the fast extra)")
+def test_a_cloud_is_segmented_the_same_with_the_compiled_loops_as_without(monkeypatch):
+    from test_surfaces import _rendered_desk
+
+    from pqsr.segmentation.objects import segment_cloud
+
+    cloud, _, _ = _rendered_desk()
+    monkeypatch.setenv("PQSR_COMPILED", "0")
+    expected = segment_cloud(cloud)
+    monkeypatch.setenv("PQSR_COMPILED", "1")
+    compiled = segment_cloud(cloud)
+    np.testing.assert_array_equal(compiled.labels, expected.labels)
+    np.testing.assert_array_equal(compiled.parts, expected.parts)
+    assert expected.n_segments == 4
