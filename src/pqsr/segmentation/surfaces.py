@@ -57,8 +57,8 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .compiled_components import COMPONENTS
 from .compiled_folds import FOLD_TESTS
+from .compiled_graph import COMPONENTS, REGROWING
 
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
 """Pixel offsets (rows, columns) of the 8-neighbourhood, each pair once."""
@@ -427,10 +427,22 @@ def _regrow(patch: np.ndarray, i: np.ndarray, j: np.ndarray, rings: int) -> np.n
     the edges ``(i, j)``, within ``rings`` hops: ring by ring, every unlabelled node with a
     neighbour labelled in an earlier ring takes the smallest of those neighbours' labels (a
     multi-source breadth-first search, its ties settled by the label)."""
-    grown = patch.copy()
     unlabelled = patch < 0
     if unlabelled.all() or not unlabelled.any():
+        return patch.copy()
+    compiled = REGROWING.chosen()
+    if compiled is not None:  # the same rule, edge by edge (pqsr.segmentation.compiled_graph)
+        grown = np.empty(len(patch), dtype=np.int64)
+        compiled(
+            np.ascontiguousarray(patch, dtype=np.int64),
+            np.ascontiguousarray(i, dtype=np.int64),
+            np.ascontiguousarray(j, dtype=np.int64),
+            int(rings),
+            grown,
+        )
         return grown
+    REGROWING.count(len(i))
+    grown = patch.copy()
     touching = unlabelled[i] | unlabelled[j]  # edges inside a labelled patch never matter
     i, j = i[touching], j[touching]
     # Each edge both ways, kept while its head (into) is unlabelled: tail -> head.
@@ -794,7 +806,7 @@ def _attachments(
 def _components(first: np.ndarray, second: np.ndarray, count: int) -> np.ndarray:
     """The connected component of each of ``count`` nodes joined by the edges given,
     numbered by their smallest nodes: by scipy's sparse graphs, or by one compiled loop once
-    that pays (:mod:`pqsr.segmentation.compiled_components`), the same numbers either way."""
+    that pays (:mod:`pqsr.segmentation.compiled_graph`), the same numbers either way."""
     compiled = COMPONENTS.chosen()
     if compiled is not None:
         out = np.empty(count, dtype=np.int64)

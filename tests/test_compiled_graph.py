@@ -1,5 +1,6 @@
-"""Connected components as one loop (pqsr.segmentation.compiled_components): scipy's
-components and numbering, in plain Python and compiled, and the rule that takes the loop."""
+"""The pixel graph's loops (pqsr.segmentation.compiled_graph): scipy's connected components
+and numbering, numpy's regrowing, in plain Python and compiled, and the rule that takes
+them."""
 
 from __future__ import annotations
 
@@ -9,9 +10,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from pqsr.core.compiled import _jit
-from pqsr.segmentation import compiled_components
-from pqsr.segmentation.compiled_components import COMPONENTS, components
-from pqsr.segmentation.surfaces import _components
+from pqsr.segmentation import compiled_graph
+from pqsr.segmentation.compiled_graph import COMPONENTS, REGROWING, components, regrow
+from pqsr.segmentation.surfaces import _components, _regrow
 
 
 def scipys(first: np.ndarray, second: np.ndarray, count: int) -> np.ndarray:
@@ -86,7 +87,57 @@ def test_the_loop_is_taken_once_scipy_has_joined_its_break_even(monkeypatch):
     np.testing.assert_array_equal(_components(first, second, count), expected)
     monkeypatch.setenv("PQSR_COMPILED", "0")
     assert COMPONENTS.chosen() is None
-    assert compiled_components.BREAK_EVEN_EDGES > 0
+    assert compiled_graph.BREAK_EVEN_EDGES > 0
+
+
+def regrown_by(loop, patch: np.ndarray, first: np.ndarray, second: np.ndarray, rings: int):
+    grown = np.empty(len(patch), dtype=np.int64)
+    loop(patch.astype(np.int64), first.astype(np.int64), second.astype(np.int64), rings, grown)
+    return grown
+
+
+def labelled(seed: int, count: int) -> np.ndarray:
+    """Labels 0-5 on a fifth of ``count`` nodes, -1 on the rest."""
+    rng = np.random.default_rng(seed)
+    return np.where(rng.random(count) < 0.2, rng.integers(0, 6, count), -1)
+
+
+@pytest.mark.parametrize("rings", [1, 3, 20])
+def test_the_plain_regrowing_loop_is_numpys(monkeypatch, rings):
+    monkeypatch.setenv("PQSR_COMPILED", "0")
+    for k, (first, second, count) in enumerate(graphs(4)):
+        patch = labelled(k, count)
+        expected = _regrow(patch, first, second, rings)
+        np.testing.assert_array_equal(regrown_by(regrow, patch, first, second, rings), expected)
+    patch = np.array([7, -1, -1, -1, -1, -1, 3, -1, -1, -1, -1, -1])  # test_surfaces' by hand
+    first = np.array([0, 1, 2, 3, 4, 5, 6, 7, 8, 10])
+    second = np.array([1, 2, 3, 4, 5, 6, 7, 8, 9, 11])
+    grown = regrown_by(regrow, patch, first, second, 2)
+    assert grown.tolist() == [7, 7, 7, -1, 3, 3, 3, 3, 3, -1, -1, -1]
+
+
+@pytest.mark.skipif(_jit(regrow) is None, reason="numba is not installed (the fast extra)")
+def test_the_compiled_regrowing_loop_is_numpys(monkeypatch):
+    monkeypatch.setenv("PQSR_COMPILED", "0")
+    compiled = _jit(regrow)
+    for k, (first, second, count) in enumerate(graphs(8)):
+        patch = labelled(k, count)
+        expected = _regrow(patch, first, second, 20)
+        np.testing.assert_array_equal(regrown_by(compiled, patch, first, second, 20), expected)
+
+
+def test_regrowing_is_taken_once_numpy_has_regrown_its_break_even(monkeypatch):
+    first, second, count = graphs(2)[-1]
+    patch = labelled(0, count)
+    monkeypatch.delenv("PQSR_COMPILED", raising=False)
+    monkeypatch.setattr(REGROWING, "break_even", 2 * len(first))
+    monkeypatch.setattr(REGROWING, "_numpy_work", 0)
+    monkeypatch.setattr(REGROWING, "_compiled", [])
+    expected = _regrow(patch, first, second, 20)
+    assert REGROWING._numpy_work == len(first) and REGROWING.chosen() is None
+    _regrow(patch, first, second, 20)
+    assert (REGROWING.chosen() is not None) == (_jit(regrow) is not None)
+    np.testing.assert_array_equal(_regrow(patch, first, second, 20), expected)
 
 
 @pytest.mark.skipif(_jit(components) is None, reason="numba is not installed (the fast extra)")
