@@ -439,9 +439,8 @@ def test_objects_of_parts_by_hand():
 def test_regrowing_by_hand():
     """Nodes 0-9 on a path, 10-11 joined to nothing labelled: labels 7 at node 0 and 3 at
     node 6. Nodes 1-2 are one and two hops from 0, node 5 one from 6; 3 and 4 are three
-    and two hops from 6 but 3 is three from 0 too, a tie between patches of one node each,
-    which the smaller label (3) takes; with two rings, 3 stays unlabelled; 10 and 11 are
-    never reached."""
+    and two hops from 6 but 3 is three from 0 too, a tie, which the smaller label (3)
+    takes; with two rings, 3 stays unlabelled; 10 and 11 are never reached."""
     from pqsr.segmentation.surfaces import _regrow
 
     patch = np.array([7, -1, -1, -1, -1, -1, 3, -1, -1, -1, -1, -1])
@@ -453,10 +452,6 @@ def test_regrowing_by_hand():
     assert _regrow(patch, i, j, 2).tolist() == [7, 7, 7, -1, 3, 3, 3, 3, 3, -1, -1, -1]
     assert _regrow(np.full(3, -1), i[:2], j[:2], 5).tolist() == [-1, -1, -1]
     assert _regrow(patch, i, j, 20)[6] == 3 and patch[1] == -1  # the input is left as it was
-    # Label 7 on node 11 too (joined to 10 alone): the larger patch now, it takes node 3's tie.
-    larger = patch.copy()
-    larger[11] = 7
-    assert _regrow(larger, i, j, 20).tolist() == [7, 7, 7, 7, 3, 3, 3, 3, 3, 3, 7, 7]
 
 
 def test_objects_of_parts_attach_through_an_attached_part():

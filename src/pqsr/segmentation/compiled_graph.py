@@ -10,8 +10,7 @@ converting it, which is most of the cost; numpy regrows by sorting each ring's c
 edges: each node points towards a root, the smallest node of its component (the larger of
 two roots is hung under the smaller, paths are halved as they are walked), and the roots are
 numbered in node order, as scipy numbers its components (by their smallest node).
-:func:`regrow` follows the rule of ``surfaces._regrow`` (ties to the larger patch) edge by
-edge. numba compiles both
+:func:`regrow` follows the rule of ``surfaces._regrow`` edge by edge. numba compiles both
 where installed (the ``fast`` extra), and :data:`COMPONENTS` and :data:`REGROWING` take them
 once a process has done about four times numba's load's worth of such edges in scipy and
 numpy (:mod:`pqsr.core.compiled`).
@@ -70,23 +69,19 @@ def regrow(
     """Write ``patch`` into ``grown`` with each unlabelled node (-1) given the label of the
     nearest labelled node, in hops along the edges ``(first[e], second[e])``, within
     ``rings`` hops: ring by ring, every unlabelled node with a neighbour labelled in an
-    earlier ring takes, of those neighbours' labels, the one that held most nodes before
-    regrowing (of equally many, the smallest label).
+    earlier ring takes the smallest of those neighbours' labels.
 
     Parameters
     ----------
     patch : ndarray of int64, shape (n,)
-        A label ``0 .. n - 1`` or -1 for each node.
+        A label ``>= 0`` or -1 for each node.
     first, second : ndarray of int64, shape (e,)
     rings : int
     grown : ndarray of int64, shape (n,)
     """
     n = len(patch)
-    size = np.zeros(n + 1, dtype=np.int64)  # each label's nodes before regrowing
     for v in range(n):
         grown[v] = patch[v]
-        if patch[v] >= 0:
-            size[patch[v]] += 1
     # Each edge into an unlabelled node, tail -> head, kept while its head is unlabelled.
     heads = np.empty(2 * len(first), dtype=np.int64)
     tails = np.empty(2 * len(first), dtype=np.int64)
@@ -106,12 +101,7 @@ def regrow(
             label = grown[tails[e]]
             if label >= 0:
                 head = heads[e]
-                held = best[head]
-                if (
-                    held < 0
-                    or size[label] > size[held]
-                    or (size[label] == size[held] and label < held)
-                ):
+                if best[head] < 0 or label < best[head]:
                     best[head] = label
                 reached = True
         if not reached:

@@ -425,10 +425,8 @@ def fold_pixels(
 def _regrow(patch: np.ndarray, i: np.ndarray, j: np.ndarray, rings: int) -> np.ndarray:
     """Each unlabelled node (-1) takes the label of the nearest labelled node, in hops along
     the edges ``(i, j)``, within ``rings`` hops: ring by ring, every unlabelled node with a
-    neighbour labelled in an earlier ring takes, of those neighbours' labels, the one that
-    held most nodes before regrowing (of equally many, the smallest label). A multi-source
-    breadth-first search whose ties go to the larger patch: a fold's pixels midway between a
-    large face and a sliver go to the face, as a small part is attached to a larger one."""
+    neighbour labelled in an earlier ring takes the smallest of those neighbours' labels (a
+    multi-source breadth-first search, its ties settled by the label)."""
     unlabelled = patch < 0
     if unlabelled.all() or not unlabelled.any():
         return patch.copy()
@@ -445,7 +443,6 @@ def _regrow(patch: np.ndarray, i: np.ndarray, j: np.ndarray, rings: int) -> np.n
         return grown
     REGROWING.count(len(i))
     grown = patch.copy()
-    size = np.bincount(patch[~unlabelled])  # each label's pixels before regrowing
     touching = unlabelled[i] | unlabelled[j]  # edges inside a labelled patch never matter
     i, j = i[touching], j[touching]
     # Each edge both ways, kept while its head (into) is unlabelled: tail -> head.
@@ -458,8 +455,7 @@ def _regrow(patch: np.ndarray, i: np.ndarray, j: np.ndarray, rings: int) -> np.n
         if not reached.any():
             break
         heads, labels = into[reached], label[reached]
-        # by head, then the larger patch first, then the smaller label
-        order = np.lexsort((labels, -size[labels], heads))
+        order = np.lexsort((labels, heads))  # by head, then label: the smallest first
         heads, labels = heads[order], labels[order]
         first = np.ones(len(heads), dtype=bool)
         first[1:] = heads[1:] != heads[:-1]
