@@ -251,7 +251,7 @@ STAGES = {
     "segment_cloud": "all of the segmentation",
     "estimate_up": "up found",
     "find_support_plane": "support plane (RANSAC, largest patch, rectangle)",
-    "table_frame": "table frame (the rectangle of every inlier)",
+    "table_frame": "table frame (the rectangle of the patch's outline)",
     "table_noise_scale": "depth noise measured on the table",
     "grid_objects": "objects on the image grid",
     "grid_surface": "normals (window moments)",

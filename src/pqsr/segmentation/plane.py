@@ -312,7 +312,7 @@ def find_support_plane(
     up = up / np.linalg.norm(up)
     rng = np.random.default_rng(seed)
     every = points
-    if len(points) > PLANE_SAMPLE:  # candidates on a sample; the chosen plane on every point
+    if len(points) > PLANE_SAMPLE:  # candidates on a sample; the chosen one's inliers among all
         points = np.take(
             points, np.sort(rng.choice(len(points), PLANE_SAMPLE, replace=False)), axis=0
         )

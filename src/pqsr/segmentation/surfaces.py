@@ -577,11 +577,11 @@ def _regions(
     labels, count = ndimage.label(grown, structure=np.ones((3, 3), dtype=bool))
     sizes = np.bincount(labels[mask], minlength=count + 1)
     h, w = mask.shape
+    extra = max(pad - half, 0)  # from a grown group's box to its pixels' box and the pad
     out = []
     for number, box in enumerate(ndimage.find_objects(labels), start=1):
         if box is None or sizes[number] < least:
             continue
-        extra = max(pad - half, 0)  # from the grown group's box to the pixels' box and pad
         region = (
             slice(max(box[0].start - extra, 0), min(box[0].stop + extra, h)),
             slice(max(box[1].start - extra, 0), min(box[1].stop + extra, w)),
