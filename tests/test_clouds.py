@@ -181,6 +181,47 @@ def test_a_planes_outline_holds_its_hull_and_gives_its_rectangle(seed):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
 
 
+def test_extreme_octagon_of_a_square_and_its_area():
+    """Hand-computed: the eight extremes of a square with its centre and a point on an edge
+    are its four corners (repeats removed), area 4; a diamond's are its four tips, area 2."""
+    from pqsr.core.geometry import extreme_octagon, polygon_area
+
+    square = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [0, 0], [0.3, 1]])
+    octagon = extreme_octagon(square)
+    assert {tuple(v) for v in octagon} == {(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)}
+    assert polygon_area(octagon) == 4.0
+    diamond = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [0.1, 0.2]])
+    assert polygon_area(extreme_octagon(diamond)) == pytest.approx(2.0)
+    assert len(extreme_octagon(np.array([[0.5, 0.5]]))) == 1
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_octagon_area_bounds_the_rectangle_and_spans_decides_as_it(seed):
+    """The octagon lies in the hull, which lies in the minimum-area rectangle, so its area is
+    at most the hull's, at most the rectangle's; and _spans (the octagon first, the rectangle
+    when that does not settle it) decides every threshold as the rectangle alone does."""
+    from scipy.spatial import ConvexHull
+
+    from pqsr.core.geometry import extreme_octagon, polygon_area
+    from pqsr.segmentation.plane import Plane, _plane_axes, _plane_rectangle, _spans
+
+    rng = np.random.default_rng(seed)
+    local = rng.uniform([0.0, 0.0], rng.uniform(0.05, 1.5, size=2), size=(rng.integers(3, 3000), 2))
+    turn = rng.uniform(0, np.pi)
+    local = local @ np.array([[np.cos(turn), np.sin(turn)], [-np.sin(turn), np.cos(turn)]])
+    octagon = polygon_area(extreme_octagon(local))
+    hull = ConvexHull(local).volume
+    rectangle = float(np.prod(minimum_area_rectangle(local)[1]))
+    assert octagon <= hull * (1 + 1e-12) and hull <= rectangle * (1 + 1e-12)
+    normal = np.array([0.0, 0.0, 1.0])
+    e1, e2 = _plane_axes(normal)
+    points = local[:, :1] * e1 + local[:, 1:] * e2
+    plane = Plane(normal, 0.0, np.arange(len(points)))
+    area = float(np.prod(_plane_rectangle(points, plane)[1]))
+    for threshold in (0.5 * octagon, octagon, 0.5 * (octagon + area), area, 1.01 * area):
+        assert _spans(points, plane, threshold) == (area >= threshold)
+
+
 def test_generated_desk_is_segmented_and_measured(desk, segmented):
     cloud, truth = desk
     segmentation, result = segmented

@@ -65,12 +65,27 @@ def footprint_corners(
     return cast("np.ndarray", centres + local @ rotations.transpose(0, 2, 1))
 
 
-def _outside_octagon(points_2d: np.ndarray) -> np.ndarray:
-    """The points that may be vertices of the convex hull: those not strictly inside the
-    convex polygon of the eight extreme points along x, y and the two diagonals (the
-    Akl-Toussaint heuristic; exact, and it leaves a few hundred of a plane's 10^5 points)."""
-    if len(points_2d) < 64:
-        return points_2d
+def extreme_octagon(points_2d: np.ndarray) -> np.ndarray:
+    """The convex polygon of the extreme points along x, y and the two diagonals: its
+    vertices counter-clockwise, repeats removed (1 to 8 of them). It lies inside the points'
+    convex hull, each vertex being a point.
+
+    Parameters
+    ----------
+    points_2d : ndarray of shape (n, 2), n >= 1
+
+    Returns
+    -------
+    ndarray of shape (k, 2)
+
+    Examples
+    --------
+    >>> extreme_octagon(np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0], [1.0, 0.5]]))
+    array([[0., 0.],
+           [2., 0.],
+           [2., 1.],
+           [0., 1.]])
+    """
     x, y = np.ascontiguousarray(points_2d.T)  # strided columns make every pass slower
     extremes = [
         np.argmin(x),
@@ -83,11 +98,33 @@ def _outside_octagon(points_2d: np.ndarray) -> np.ndarray:
         np.argmin(x - y),
     ]
     polygon = points_2d[extremes]  # counter-clockwise, possibly with repeats
-    edges = np.roll(polygon, -1, axis=0) - polygon
-    keep = np.linalg.norm(edges, axis=1) > 0
-    polygon, edges = polygon[keep], edges[keep]
+    distinct = np.linalg.norm(np.roll(polygon, -1, axis=0) - polygon, axis=1) > 0
+    return polygon[distinct] if distinct.any() else polygon[:1]  # one point: all eight
+
+
+def polygon_area(polygon: np.ndarray) -> float:
+    """Area of a simple polygon (the shoelace formula), vertices in order: shape (k, 2).
+
+    Examples
+    --------
+    >>> polygon_area(np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]]))
+    2.0
+    """
+    x, y = polygon[:, 0], polygon[:, 1]
+    return float(abs(x @ np.roll(y, -1) - y @ np.roll(x, -1)) / 2)
+
+
+def _outside_octagon(points_2d: np.ndarray) -> np.ndarray:
+    """The points that may be vertices of the convex hull: those not strictly inside
+    :func:`extreme_octagon` (the Akl-Toussaint heuristic; exact, and it leaves a few hundred
+    of a plane's 10^5 points)."""
+    if len(points_2d) < 64:
+        return points_2d
+    polygon = extreme_octagon(points_2d)
     if len(polygon) < 3:
         return points_2d
+    x, y = np.ascontiguousarray(points_2d.T)
+    edges = np.roll(polygon, -1, axis=0) - polygon
     inside = np.ones(len(points_2d), dtype=bool)
     for corner, edge in zip(polygon, edges, strict=True):
         inside &= edge[0] * (y - corner[1]) - edge[1] * (x - corner[0]) > 0

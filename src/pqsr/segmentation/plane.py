@@ -13,7 +13,12 @@ from typing import cast
 
 import numpy as np
 
-from ..core.geometry import minimum_area_rectangle, quaternion_matrix
+from ..core.geometry import (
+    extreme_octagon,
+    minimum_area_rectangle,
+    polygon_area,
+    quaternion_matrix,
+)
 from ..errors import ParameterError, PqsrError
 from ..io.clouds import PointCloud
 
@@ -346,7 +351,7 @@ def find_support_plane(
         for p in planes
         if len(p.inliers) >= params.min_plane_fraction * largest
         and not on_a_larger_plane(p)
-        and np.prod(_plane_rectangle(points, p)[1]) >= params.min_table_area
+        and _spans(points, p, params.min_table_area)
     ]
     if not sizeable:
         raise SegmentationError(
@@ -378,6 +383,20 @@ def _plane_rectangle(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.n
     rows = plane.inliers if plane.outline is None else plane.outline
     # (2, n) rows, so the hull's passes over each coordinate are contiguous.
     return minimum_area_rectangle((axes @ np.take(points, rows, axis=0).T).T)
+
+
+def _spans(points: np.ndarray, plane: Plane, area: float) -> bool:
+    """Whether the minimum-area rectangle of the plane's inliers (:func:`_plane_rectangle`)
+    has at least ``area``, decided where it can be by :func:`extreme_octagon`'s area: the
+    octagon lies in the inliers' hull, which lies in the rectangle, so an octagon that large
+    settles it, and only a smaller one costs the hull."""
+    axes = np.stack(_plane_axes(plane.normal))  # (2, 3)
+    rows = plane.inliers if plane.outline is None else plane.outline
+    if len(rows) == 0:
+        return False
+    if polygon_area(extreme_octagon((axes @ np.take(points, rows, axis=0).T).T)) >= area:
+        return True
+    return bool(np.prod(_plane_rectangle(points, plane)[1]) >= area)
 
 
 def table_frame(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray]:
