@@ -181,6 +181,27 @@ def test_a_planes_outline_holds_its_hull_and_gives_its_rectangle(seed):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
 
 
+def test_least_squares_plane_hand_computed_and_as_an_svd_gives_it():
+    """Points of z = 0.5 x - 0.25 y + 2 fit to that plane exactly: normal (0.5, -0.25, -1)
+    normalised, offset 2 / |(0.5, -0.25, -1)| (the sign as the eigenvector falls); noisy
+    points give the SVD's least right singular vector of the centred points."""
+    from pqsr.segmentation.plane import _fit_plane
+
+    x, y = np.meshgrid(np.linspace(-1, 1, 7), np.linspace(0, 2, 5))
+    points = np.stack([x.ravel(), y.ravel(), 0.5 * x.ravel() - 0.25 * y.ravel() + 2], axis=1)
+    normal, offset = _fit_plane(points)
+    expected = np.array([0.5, -0.25, -1.0]) / np.linalg.norm([0.5, -0.25, -1.0])
+    sign = np.sign(normal @ expected)
+    np.testing.assert_allclose(sign * normal, expected, atol=1e-12)
+    assert sign * offset == pytest.approx(2.0 / np.linalg.norm([0.5, -0.25, -1.0]), abs=1e-12)
+    noisy = points + np.random.default_rng(0).normal(0, 0.05, size=points.shape)
+    normal, offset = _fit_plane(noisy)
+    centred = noisy - noisy.mean(axis=0)
+    least = np.linalg.svd(centred)[2][-1]
+    np.testing.assert_allclose(np.sign(normal @ least) * normal, least, atol=1e-9)
+    assert normal @ noisy.mean(axis=0) + offset == pytest.approx(0.0, abs=1e-12)
+
+
 def test_extreme_octagon_of_a_square_and_its_area():
     """Hand-computed: the eight extremes of a square with its centre and a point on an edge
     are its four corners (repeats removed), area 4; a diamond's are its four tips, area 2."""

@@ -154,10 +154,15 @@ class Plane:
 
 def _fit_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
     """Least-squares plane: the scatter matrix's least eigenvector (as an SVD of the points
-    would give, in a fraction of its time)."""
-    centroid = np.ones(len(points)) @ points / len(points)  # a BLAS sum: axis-0 means crawl
-    centred = points - centroid
-    normal = np.linalg.eigh(centred.T @ centred)[1][:, 0]
+    would give, in a fraction of its time). The scatter's six sums are dot products of the
+    centred coordinates as contiguous rows, several times quicker than a matrix product of
+    the (n, 3) array with itself."""
+    x, y, z = np.ascontiguousarray(points.T)
+    centroid = np.array([x.sum(), y.sum(), z.sum()]) / len(points)
+    x, y, z = x - centroid[0], y - centroid[1], z - centroid[2]
+    xy, xz, yz = x @ y, x @ z, y @ z
+    scatter = np.array([[x @ x, xy, xz], [xy, y @ y, yz], [xz, yz, z @ z]])
+    normal = np.linalg.eigh(scatter)[1][:, 0]
     return normal, float(-normal @ centroid)
 
 
