@@ -90,6 +90,31 @@ def test_depth_noise_and_step_limit_by_hand():
     assert step_limit(1.0, 0.002) == pytest.approx(0.008 + 3 * np.sqrt(2) * 0.001884)
 
 
+def test_pixel_angle_by_hand():
+    """Rays 0.002 rad apart along each row but the last pair, 0.01 apart: the median of the
+    pairs is 0.002. The mask leaves pixels out as NaN does; an even count takes the mean of
+    the two middle angles (0.002 and 0.01 -> 0.006), as np.median would."""
+    from pqsr.segmentation.surfaces import pixel_angle
+
+    angles = np.array([0.0, 0.002, 0.004, 0.014])  # pairs 0.002, 0.002, 0.010
+    rays = np.stack([np.sin(angles), np.zeros(4), np.cos(angles)], axis=1)
+    sensor = np.array([0.1, 0.2, 0.3])
+    # Two rows of 4 pixels, the first at different ranges along the same rays.
+    points = np.stack([rays * [[1.0], [2.0], [1.5], [3.0]], rays]) + sensor
+    assert pixel_angle(points, sensor) == pytest.approx(0.002, abs=1e-12)
+    mask = np.ones((2, 4), dtype=bool)
+    mask[:, 1] = False  # pairs left: (2, 3) of each row, 0.010 twice
+    assert pixel_angle(points, sensor, mask) == pytest.approx(0.010, abs=1e-12)
+    mask = np.zeros((2, 4), dtype=bool)
+    mask[0] = True
+    mask[1, 2:] = True  # row 0: 0.002, 0.002, 0.010; row 1: 0.010 -> (0.002 + 0.010) / 2
+    assert pixel_angle(points, sensor, mask) == pytest.approx(0.006, abs=1e-12)
+    nan = points.copy()
+    nan[~mask] = np.nan
+    assert pixel_angle(nan, sensor) == pixel_angle(points, sensor, mask)
+    assert pixel_angle(points, sensor, np.zeros((2, 4), dtype=bool)) == 1.0 / 525.0
+
+
 def test_the_noise_scale_by_hand():
     # At 1.4 m the model's sigma is 3.1 mm. Heights of +-0.5 sigma around 1 mm (a plane a
     # little off): the median absolute deviation is 0.5, so the scale is 1.4826 * 0.5.

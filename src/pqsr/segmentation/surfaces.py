@@ -120,7 +120,7 @@ def step_limit(distance: np.ndarray, angle: float, noise: np.ndarray | None = No
     return cast("np.ndarray", 4.0 * angle * distance + 3.0 * np.sqrt(2.0) * noise)
 
 
-def pixel_angle(points: np.ndarray, sensor: np.ndarray) -> float:
+def pixel_angle(points: np.ndarray, sensor: np.ndarray, mask: np.ndarray | None = None) -> float:
     """The angle one pixel spans, radians, measured from the image: the median angle between
     the sensor's rays to horizontally neighbouring points (a Kinect at 640 x 480: 1/525).
 
@@ -129,15 +129,32 @@ def pixel_angle(points: np.ndarray, sensor: np.ndarray) -> float:
     points : ndarray of shape (h, w, 3)
         NaN where there is no point.
     sensor : ndarray of shape (3,)
+    mask : ndarray of bool, shape (h, w), optional
+        The pixels to use (all with a point when None).
     """
-    rays = points[:: max(1, len(points) // 32)] - sensor  # 32 rows are plenty
-    rays = rays / np.linalg.norm(rays, axis=2, keepdims=True)
-    with np.errstate(invalid="ignore"):
-        cosine = np.einsum("hwi,hwi->hw", rays[:, :-1], rays[:, 1:])
-    cosine = cosine[np.isfinite(cosine)]
+    step = max(1, len(points) // 32)  # 32 rows are plenty
+    # The rows' rays as three contiguous images: each pass below a pass of one vector.
+    rays = np.ascontiguousarray(np.moveaxis(points[::step], -1, 0))
+    rays -= np.asarray(sensor, dtype=float)[:, None, None]
+    x, y, z = rays
+    length = np.sqrt(x * x + y * y + z * z)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dot = x[:, :-1] * x[:, 1:] + y[:, :-1] * y[:, 1:] + z[:, :-1] * z[:, 1:]
+        cosine = dot / (length[:, :-1] * length[:, 1:])
+    usable = np.isfinite(cosine)
+    if mask is not None:
+        pairs = mask[::step]
+        usable &= pairs[:, :-1] & pairs[:, 1:]
+    cosine = cosine[usable]
     if len(cosine) == 0:
         return 1.0 / 525.0
-    return float(np.median(np.arccos(np.clip(cosine, -1.0, 1.0))))
+    # The median of the angles from the middle cosines alone (the arc cosine is decreasing, so
+    # the middle angles are those of the middle cosines): two arc cosines, not one a pair.
+    half = len(cosine) // 2
+    if len(cosine) % 2:
+        return float(np.arccos(np.clip(np.partition(cosine, half)[half], -1.0, 1.0)))
+    middle = np.arccos(np.clip(np.partition(cosine, (half - 1, half))[half - 1 : half + 1], -1, 1))
+    return float((middle[0] + middle[1]) / 2)
 
 
 def least_eigenvectors(matrices: np.ndarray) -> np.ndarray:
@@ -527,7 +544,7 @@ def grid_segments(
     # The pixels' angle from 32 rows of the whole crop (pixel_angle's own choice of rows),
     # so the same for every region; each region's points are then masked on its box alone.
     some = slice(None, None, max(1, len(crop) // 32))
-    angle = pixel_angle(np.where(crop_mask[some, :, None], crop[some], np.nan), sensor)
+    angle = pixel_angle(crop[some], sensor, crop_mask[some])
     crop_colours = None if colours is None else colours[r0:r1, c0:c1]
     numbered = [0, 0]  # parts and objects numbered so far
     for region, inside in _regions(crop_mask, radius + step, min_patch, pad):
