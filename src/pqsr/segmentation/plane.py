@@ -181,8 +181,11 @@ def _ransac_plane(
     n = len(points)
     if n < 3:
         return None
-    sample = points[rng.choice(n, min(n, params.ransac_sample), replace=False)]
-    triples = sample[rng.integers(0, len(sample), size=(params.ransac_iterations, 3))]
+    # np.take: gathering rows by index is several times quicker than fancy indexing.
+    sample = np.take(points, rng.choice(n, min(n, params.ransac_sample), replace=False), axis=0)
+    triples = np.take(
+        sample, rng.integers(0, len(sample), size=(params.ransac_iterations, 3)), axis=0
+    )
     normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
     lengths = np.linalg.norm(normals, axis=1)
     usable = lengths > 1e-12
