@@ -421,12 +421,18 @@ def grid_objects(
     pixel = rows * (c1 - c0) + columns  # flat positions in the crop: quick to index by
     mask = np.zeros((r1 - r0, c1 - c0), dtype=bool)
     mask.reshape(-1)[pixel] = True
+    # Rows scattered one coordinate at a time, and colours as 3-byte items: assigning rows of
+    # an (n, 3) array by fancy index is several times slower.
     image = np.full((r1 - r0, c1 - c0, 3), np.nan)
-    image.reshape(-1, 3)[pixel] = np.take(cloud.points, inside, axis=0)
+    chosen, entries = np.take(cloud.points, inside, axis=0), image.reshape(-1)
+    for c in range(3):
+        entries[3 * pixel + c] = chosen[:, c]
     colours = None
     if cloud.colours is not None:
         colours = np.zeros((r1 - r0, c1 - c0, 3), dtype=np.uint8)
-        colours.reshape(-1, 3)[pixel] = np.take(cloud.colours, inside, axis=0)
+        rgb = np.dtype((np.void, 3))
+        triples = np.ascontiguousarray(np.take(cloud.colours, inside, axis=0)).view(rgb)
+        colours.view(rgb).reshape(-1)[pixel] = triples.reshape(-1)
     crop_parts, crop_objects = grid_segments(
         image,
         mask,
