@@ -27,7 +27,8 @@ Steps (:func:`segment_cloud`), with documented defaults:
    deviations of a Kinect's noise model at each point's range
    (:func:`pqsr.segmentation.surfaces.expected_depth_noise`) times ``noise_scale``. None
    (the default) measures the scale on the table top, whose points lie at height 0 but for
-   the noise (:func:`table_noise_scale`): a Kinect V2 is quieter than the model, and its
+   the noise (:func:`table_noise_scale`; an image's band and the points over its table are
+   found in one pass, :func:`table_rows`): a Kinect V2 is quieter than the model, and its
    thin objects then stand out of the table's noise; a Kinect v1 is about as noisy as the
    model (the scale is kept at most 1; docs/results.md has what each measures).
 4. Objects: the points over the table (its rectangle grown by ``margin``, 5 cm), from
@@ -71,6 +72,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..io.clouds import PointCloud
+from .compiled_table import TABLE_ROWS
 from .plane import (
     MIN_HEIGHT,
     UNSEEN_MIN_HEIGHT,
@@ -151,7 +153,7 @@ def over_table(
     elif distance is None:
         least = UNSEEN_MIN_HEIGHT
     else:
-        least = np.maximum(MIN_HEIGHT, 3.0 * noise_scale(params) * expected_depth_noise(distance))
+        least = _least_height(distance, params)
     z = points_table[:, 2]
     return cast(
         "np.ndarray",
@@ -162,6 +164,74 @@ def over_table(
         & (points_table[:, 1] > -params.margin)
         & (points_table[:, 1] < table_size[1] + params.margin),
     )
+
+
+def _least_height(distance: np.ndarray, params: SegmentationParams) -> np.ndarray:
+    """The least height over the table of an object's point at each ``distance`` from the
+    sensor (``min_height`` None, see :func:`over_table`): shape of ``distance``."""
+    noise = expected_depth_noise(distance)
+    return cast("np.ndarray", np.maximum(MIN_HEIGHT, 3.0 * noise_scale(params) * noise))
+
+
+def _distances(rows: np.ndarray, chosen: np.ndarray, sensor: np.ndarray) -> np.ndarray:
+    """The distances from ``sensor`` of the points ``chosen`` (indices) of ``rows``, the
+    cloud's coordinates as three rows (3, n): shape (m,)."""
+    x, y, z = (
+        np.take(rows, chosen, axis=1) - sensor[:, None]
+        if sensor.any()
+        else np.take(rows, chosen, axis=1)
+    )
+    return cast("np.ndarray", np.sqrt(x * x + y * y + z * z))
+
+
+def table_rows(
+    table: np.ndarray, table_size: np.ndarray, params: SegmentationParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of the points within :data:`TABLE_BAND` of the table's top over its
+    rectangle (those :func:`table_noise_scale` measures), and of those that may be over it
+    (:func:`over_table`'s tests with the least height's floor: ``min_height``, or
+    ``MIN_HEIGHT`` when it grows with the noise), in one compiled pass where it pays
+    (:mod:`pqsr.segmentation.compiled_table`).
+
+    Parameters
+    ----------
+    table : ndarray of shape (3, n)
+        The points in the table frame, one coordinate a contiguous row.
+    table_size : ndarray of shape (2,)
+    params : SegmentationParams
+
+    Returns
+    -------
+    band, over : ndarray of int64, shape (k,) and (m,)
+        Increasing rows.
+    """
+    floor = MIN_HEIGHT if params.min_height is None else float(params.min_height)
+    size_x, size_y = float(table_size[0]), float(table_size[1])
+    n = table.shape[1]
+    compiled = TABLE_ROWS.chosen()
+    if compiled is not None:
+        band_rows, over_rows = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+        counts = np.zeros(2, dtype=np.int64)
+        compiled(
+            np.ascontiguousarray(table),
+            size_x,
+            size_y,
+            TABLE_BAND,
+            floor,
+            float(params.max_height),
+            float(params.margin),
+            band_rows,
+            over_rows,
+            counts,
+        )
+        return band_rows[: counts[0]], over_rows[: counts[1]]
+    TABLE_ROWS.count(n)
+    x, y, z = table
+    band = _in_band(x, y, z, table_size)
+    margin = params.margin
+    over = (z > floor) & (z < params.max_height) & (x > -margin) & (x < size_x + margin)
+    over &= (y > -margin) & (y < size_y + margin)
+    return np.flatnonzero(band), np.flatnonzero(over)
 
 
 def cluster_objects(
@@ -309,20 +379,27 @@ def segment_cloud(
     # over contiguous vectors, several times quicker than down the columns of an (n, 3) array;
     # points_table is their transpose (a view, each column contiguous).
     rows = np.ascontiguousarray(cloud.points.T)
-    points_table = (transform[:3, :3] @ rows + transform[:3, 3:]).T
-    # The noise, so the least height, grows with the distance from the sensor.
+    table = transform[:3, :3] @ rows + transform[:3, 3:]
+    if grid:  # the sensor is the image's origin: distances where they are needed
+        band, over = table_rows(table, size, params)
+        if params.noise_scale is None:  # recorded, as up is
+            comb = _noise_comb(band)
+            scale = depth_noise_scale(table[2][comb], _distances(rows, comb, sensor))
+            params = replace(params, noise_scale=scale)
+        if params.min_height is None:  # the least height grows with the noise, so the range
+            over = over[table[2][over] > _least_height(_distances(rows, over, sensor), params)]
+        labels, parts = grid_objects(cloud, over, params, sensor)
+        return Segmentation(labels, plane, transform, size, int(labels.max() + 1), params, parts)
+    points_table = table.T
     if known:
-        x, y, z = (rows - sensor[:, None]) if sensor.any() else rows  # a camera frame's: 0
+        x, y, z = (rows - sensor[:, None]) if sensor.any() else rows
         distance: np.ndarray | None = np.sqrt(x * x + y * y + z * z)
     else:
         distance = None
-    if params.noise_scale is None and distance is not None:  # recorded, as up is
+    if params.noise_scale is None and distance is not None:
         params = replace(params, noise_scale=table_noise_scale(points_table, size, distance))
-    if grid:
-        labels, parts = grid_objects(cloud, points_table, size, params, sensor, distance)
-    else:
-        labels = cluster_objects(points_table, size, params, cloud.colours, distance)
-        parts = labels
+    labels = cluster_objects(points_table, size, params, cloud.colours, distance)
+    parts = labels
     return Segmentation(labels, plane, transform, size, int(labels.max() + 1), params, parts)
 
 
@@ -367,11 +444,20 @@ def table_noise_scale(
     float
     """
     x, y, z = points_table.T
+    rows = _noise_comb(np.flatnonzero(_in_band(x, y, z, table_size)))
+    return depth_noise_scale(z[rows], distance[rows])
+
+
+def _in_band(x: np.ndarray, y: np.ndarray, z: np.ndarray, table_size: np.ndarray) -> np.ndarray:
+    """Table-frame points within :data:`TABLE_BAND` of the top, over its rectangle."""
     band = (np.abs(z) < TABLE_BAND) & (x > 0) & (x < table_size[0])
     band &= (y > 0) & (y < table_size[1])
-    rows = np.flatnonzero(band)
-    rows = rows[:: max(1, len(rows) // NOISE_SAMPLE)]
-    return depth_noise_scale(z[rows], distance[rows])
+    return cast("np.ndarray", band)
+
+
+def _noise_comb(rows: np.ndarray) -> np.ndarray:
+    """Every ``k``-th of the band's rows, at most about :data:`NOISE_SAMPLE` of them."""
+    return rows[:: max(1, len(rows) // NOISE_SAMPLE)]
 
 
 def use_grid(cloud: PointCloud, params: SegmentationParams) -> bool:
@@ -388,15 +474,18 @@ def use_grid(cloud: PointCloud, params: SegmentationParams) -> bool:
 
 
 def grid_objects(
-    cloud: PointCloud,
-    points_table: np.ndarray,
-    table_size: np.ndarray,
-    params: SegmentationParams,
-    sensor: np.ndarray,
-    distance: np.ndarray | None,
+    cloud: PointCloud, inside: np.ndarray, params: SegmentationParams, sensor: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Objects and their parts over the table of an organised cloud, found on its image
     grid (:func:`pqsr.segmentation.surfaces.grid_segments`).
+
+    Parameters
+    ----------
+    cloud : PointCloud
+    inside : ndarray of int, shape (m,)
+        The rows of ``cloud.points`` over the table (:func:`over_table`'s), increasing.
+    params : SegmentationParams
+    sensor : ndarray of shape (3,)
 
     Returns
     -------
@@ -404,7 +493,6 @@ def grid_objects(
         Object and part of each cloud point (rows of ``cloud.points``), each ``0 .. m - 1``
         by size (largest first), -1 for the plane, noise and segments under ``min_points``.
     """
-    inside = np.flatnonzero(over_table(points_table, table_size, params, distance))
     objects = np.full(len(cloud), -1, dtype=np.int64)
     parts = objects.copy()
     if len(inside) == 0:
