@@ -85,10 +85,10 @@ TableLoop = Callable[
     None,
 ]
 
-BREAK_EVEN_POINTS = 2**29
+BREAK_EVEN_POINTS = 2**30
 """Points tested by numpy before the compiled loop is taken: about four times numba's import
-and the cached loop's load in numpy's time a point (a score of passes, a few nanoseconds),
-some 2,500 Kinect frames (docs/results.md, "Segmentation on labelled Kinect clouds")."""
+and the cached loop's load in numpy's time a point (a score of passes, a few nanoseconds), a
+few thousand Kinect frames (docs/results.md, "Segmentation on labelled Kinect clouds")."""
 
 TABLE_ROWS: CompiledLoop[TableLoop] = CompiledLoop(table_rows, BREAK_EVEN_POINTS)
 """:func:`table_rows` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`)."""
