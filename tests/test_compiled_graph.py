@@ -11,8 +11,15 @@ from scipy.sparse.csgraph import connected_components
 
 from pqsr.core.compiled import _jit
 from pqsr.segmentation import compiled_graph
-from pqsr.segmentation.compiled_graph import COMPONENTS, REGROWING, components, regrow
-from pqsr.segmentation.surfaces import _components, _regrow
+from pqsr.segmentation.compiled_graph import (
+    COMPONENTS,
+    EDGES,
+    REGROWING,
+    components,
+    neighbour_edges,
+    regrow,
+)
+from pqsr.segmentation.surfaces import NEIGHBOURS, _components, _neighbour_edges, _regrow
 
 
 def scipys(first: np.ndarray, second: np.ndarray, count: int) -> np.ndarray:
@@ -138,6 +145,90 @@ def test_regrowing_is_taken_once_numpy_has_regrown_its_break_even(monkeypatch):
     _regrow(patch, first, second, 20)
     assert (REGROWING.chosen() is not None) == (_jit(regrow) is not None)
     np.testing.assert_array_equal(_regrow(patch, first, second, 20), expected)
+
+
+def with_edges(monkeypatch: pytest.MonkeyPatch, loop) -> None:
+    """_neighbour_edges takes ``loop`` (None: numpy's passes)."""
+    monkeypatch.delenv("PQSR_COMPILED", raising=False)
+    if loop is None:
+        monkeypatch.setenv("PQSR_COMPILED", "0")
+    monkeypatch.setattr(EDGES, "_compiled", [loop])
+
+
+def rough_image(seed: int, h: int = 23, w: int = 31) -> tuple[np.ndarray, ...]:
+    """Points of a rough surface with holes (NaN), step limits about its steps, nodes."""
+    rng = np.random.default_rng(seed)
+    channels = np.cumsum(rng.normal(0.0, 0.002, (3, h, w)), axis=2)
+    channels[:, rng.random((h, w)) < 0.2] = np.nan
+    squared_limit = rng.uniform(0.0, 0.004, (h, w)) ** 2
+    node = rng.permutation(h * w).reshape(h, w)
+    return channels, squared_limit, node
+
+
+def test_edges_by_hand(monkeypatch):
+    """Two rows of three pixels 1 cm apart, a limit of 1.2 cm everywhere: the right, down and
+    down-right neighbours of each pixel are edges but the diagonals (1.41 cm) are not; a
+    hole (NaN) makes none, and a pixel's own limit decides its edges."""
+    x, y = np.meshgrid([0.0, 0.01, 0.02], [0.0, 0.01])
+    channels = np.stack([x, y, np.ones_like(x)])
+    squared_limit = np.full((2, 3), 0.012**2)
+    node = np.arange(6).reshape(2, 3)
+    for loop in (None, neighbour_edges):
+        with_edges(monkeypatch, loop)
+        first, second = _neighbour_edges(channels, squared_limit, node)
+        assert list(zip(first.tolist(), second.tolist(), strict=True)) == [
+            (0, 1),
+            (1, 2),
+            (3, 4),
+            (4, 5),
+            (0, 3),
+            (1, 4),
+            (2, 5),
+        ]
+        holed = channels.copy()
+        holed[:, 0, 1] = np.nan
+        tight = squared_limit.copy()
+        tight[1, 1] = 0.009**2  # pixel 4 (the first of its right pair) reaches no one
+        first, second = _neighbour_edges(holed, tight, node)
+        assert list(zip(first.tolist(), second.tolist(), strict=True)) == [(3, 4), (0, 3), (2, 5)]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_plain_edges_loop_gives_numpys_edges(monkeypatch, seed):
+    image = rough_image(seed)
+    with_edges(monkeypatch, None)
+    expected = _neighbour_edges(*image)
+    assert len(expected[0]) > 0
+    with_edges(monkeypatch, neighbour_edges)
+    for got, want in zip(_neighbour_edges(*image), expected, strict=True):
+        np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.skipif(_jit(neighbour_edges) is None, reason="numba is not installed")
+def test_the_compiled_edges_loop_gives_numpys_edges(monkeypatch):
+    for seed in range(4, 8):
+        image = rough_image(seed, 61, 47)
+        with_edges(monkeypatch, None)
+        expected = _neighbour_edges(*image)
+        with_edges(monkeypatch, _jit(neighbour_edges))
+        for got, want in zip(_neighbour_edges(*image), expected, strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_the_edges_loop_is_taken_once_numpy_has_tested_its_break_even(monkeypatch):
+    image = rough_image(9)
+    h, w = image[1].shape
+    monkeypatch.delenv("PQSR_COMPILED", raising=False)
+    monkeypatch.setattr(EDGES, "break_even", 2 * len(NEIGHBOURS) * h * w)
+    monkeypatch.setattr(EDGES, "_numpy_work", 0)
+    monkeypatch.setattr(EDGES, "_compiled", [])
+    expected = _neighbour_edges(*image)
+    assert EDGES._numpy_work == len(NEIGHBOURS) * h * w and EDGES.chosen() is None
+    _neighbour_edges(*image)
+    assert (EDGES.chosen() is not None) == (_jit(neighbour_edges) is not None)
+    for got, want in zip(_neighbour_edges(*image), expected, strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert compiled_graph.BREAK_EVEN_PAIRS > 0
 
 
 @pytest.mark.skipif(_jit(components) is None, reason="numba is not installed (the fast extra)")

@@ -1,5 +1,6 @@
-"""The grid segmentation's passes over its pixel graph as compiled loops: connected
-components (union-find) and regrowing (a breadth-first search ring by ring).
+"""The grid segmentation's passes over its pixel graph as compiled loops: its edges (the
+neighbouring pixels on one surface), connected components (union-find) and regrowing (a
+breadth-first search ring by ring).
 
 The grid segmentation joins each pixel to its neighbours on the same surface and takes the
 connected components of that graph as the patches, then regrows the pixels left out along
@@ -10,10 +11,12 @@ converting it, which is most of the cost; numpy regrows by sorting each ring's c
 edges: each node points towards a root, the smallest node of its component (the larger of
 two roots is hung under the smaller, paths are halved as they are walked), and the roots are
 numbered in node order, as scipy numbers its components (by their smallest node).
-:func:`regrow` follows the rule of ``surfaces._regrow`` edge by edge. numba compiles both
-where installed (the ``fast`` extra), and :data:`COMPONENTS` and :data:`REGROWING` take them
-once a process has done about four times numba's load's worth of such edges in scipy and
-numpy (:mod:`pqsr.core.compiled`).
+:func:`regrow` follows the rule of ``surfaces._regrow`` edge by edge, and
+:func:`neighbour_edges` tests each pair of neighbouring pixels in one pass where numpy makes
+a dozen passes of each offset's images. numba compiles them where installed (the ``fast``
+extra), and :data:`EDGES`, :data:`COMPONENTS` and :data:`REGROWING` take them once a process
+has done about four times numba's load's worth of such work in scipy and numpy
+(:mod:`pqsr.core.compiled`).
 """
 
 from __future__ import annotations
@@ -117,6 +120,56 @@ def regrow(
         m = kept
 
 
+NEIGHBOUR_ROWS = (0, 1, 1, 1)
+NEIGHBOUR_COLUMNS = (1, 0, 1, -1)
+"""The offsets of :data:`pqsr.segmentation.surfaces.NEIGHBOURS`, as two tuples."""
+
+
+def neighbour_edges(
+    channels: np.ndarray,
+    squared_limit: np.ndarray,
+    node: np.ndarray,
+    first: np.ndarray,
+    second: np.ndarray,
+    count: np.ndarray,
+) -> None:
+    """Write the graph's edges: each pair of 8-neighbouring pixels whose points lie closer
+    than the step limit of the first, the offsets of :data:`NEIGHBOUR_ROWS` and
+    :data:`NEIGHBOUR_COLUMNS` in turn, each in row-major order of its first pixel (as
+    ``surfaces._neighbour_edges`` finds them with numpy).
+
+    Parameters
+    ----------
+    channels : ndarray of shape (3, h, w)
+        The points, C-contiguous, NaN where there is none (no edge then: NaN compares false).
+    squared_limit : ndarray of shape (h, w)
+        The squared step limit of each pixel.
+    node : ndarray of int64, shape (h, w)
+        The graph's node of each pixel.
+    first, second : ndarray of int64, shape (4 h w,)
+        Filled from the start with the edges' nodes.
+    count : ndarray of int64, shape (1,)
+        Set to the number of edges written.
+    """
+    h, w = squared_limit.shape
+    edges = 0
+    for d in range(4):
+        rows, cols = NEIGHBOUR_ROWS[d], NEIGHBOUR_COLUMNS[d]
+        c0, c1 = (0, w - cols) if cols >= 0 else (1, w)
+        for r in range(h - rows):
+            rb = r + rows
+            for c in range(c0, c1):
+                cb = c + cols
+                g0 = channels[0, r, c] - channels[0, rb, cb]
+                g1 = channels[1, r, c] - channels[1, rb, cb]
+                g2 = channels[2, r, c] - channels[2, rb, cb]
+                if g0 * g0 + g1 * g1 + g2 * g2 < squared_limit[r, c]:
+                    first[edges] = node[r, c]
+                    second[edges] = node[rb, cb]
+                    edges += 1
+    count[0] = edges
+
+
 ComponentsLoop = Callable[[np.ndarray, np.ndarray, int, np.ndarray], None]
 RegrowLoop = Callable[[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray], None]
 
@@ -130,3 +183,13 @@ COMPONENTS: CompiledLoop[ComponentsLoop] = CompiledLoop(components, BREAK_EVEN_E
 
 REGROWING: CompiledLoop[RegrowLoop] = CompiledLoop(regrow, BREAK_EVEN_EDGES)
 """:func:`regrow` and the rule that takes it."""
+
+EdgesLoop = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
+
+BREAK_EVEN_PAIRS = 2**29
+"""Neighbouring pixel pairs (four for each pixel of a region's box) numpy tests for an edge
+before the compiled loop is taken: about four times numba's import and the cached loop's load
+in numpy's time a pair (a dozen passes, some 4 ns), a couple of thousand Kinect frames."""
+
+EDGES: CompiledLoop[EdgesLoop] = CompiledLoop(neighbour_edges, BREAK_EVEN_PAIRS)
+""":func:`neighbour_edges` and the rule that takes it."""

@@ -58,7 +58,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .compiled_folds import FOLD_TESTS
-from .compiled_graph import COMPONENTS, REGROWING
+from .compiled_graph import COMPONENTS, EDGES, REGROWING
 
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
 """Pixel offsets (rows, columns) of the 8-neighbourhood, each pair once."""
@@ -657,17 +657,7 @@ def _region_segments(
     flat = np.flatnonzero(crop_mask)  # the masked pixels by position (indexing by it is quick)
     node = np.full(crop_mask.shape, -1, dtype=np.int64)
     node.reshape(-1)[flat] = np.arange(len(flat))
-    first, second = [], []
-    ch, cw = crop_mask.shape
-    squared_limit = limit * limit
-    with np.errstate(invalid="ignore"):
-        for dr, dc in NEIGHBOURS:
-            (ra, ca), (rb, cb), _ = _shifted(ch, cw, dr, dc, 1)
-            gap = channels[:, ra, ca] - channels[:, rb, cb]  # NaN where either has no point
-            near = _dot(gap, gap) < squared_limit[ra, ca]
-            first.append(node[ra, ca][near])
-            second.append(node[rb, cb][near])
-    i, j = np.concatenate(first), np.concatenate(second)
+    i, j = _neighbour_edges(channels, limit * limit, node)
     off_fold = ~fold.reshape(-1)[flat]
     joined = off_fold[i] & off_fold[j]
     patch = _components(i[joined], j[joined], len(off_fold))
@@ -818,6 +808,51 @@ def _attachments(
         first_of_each = np.r_[True, smaller[order][1:] != smaller[order][:-1]]
         join[order[first_of_each]] = True  # by small unit, its longest border
     return join
+
+
+def _neighbour_edges(
+    channels: np.ndarray, squared_limit: np.ndarray, node: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The graph's edges: the nodes of each pair of 8-neighbouring pixels whose points lie
+    closer than the first's step limit, offset by offset of :data:`NEIGHBOURS`, each in
+    row-major order; by numpy's passes over shifted views, or one compiled loop once that
+    pays (:mod:`pqsr.segmentation.compiled_graph`), the same edges in the same order.
+
+    Parameters
+    ----------
+    channels : ndarray of shape (3, h, w)
+        The points, NaN where there is none.
+    squared_limit : ndarray of shape (h, w)
+    node : ndarray of int64, shape (h, w)
+
+    Returns
+    -------
+    first, second : ndarray of int64, shape (e,)
+    """
+    h, w = squared_limit.shape
+    compiled = EDGES.chosen()
+    if compiled is not None:
+        first, second = np.empty(4 * h * w, dtype=np.int64), np.empty(4 * h * w, dtype=np.int64)
+        count = np.zeros(1, dtype=np.int64)
+        compiled(
+            np.ascontiguousarray(channels, dtype=float),
+            np.ascontiguousarray(squared_limit, dtype=float),
+            np.ascontiguousarray(node, dtype=np.int64),
+            first,
+            second,
+            count,
+        )
+        return first[: count[0]], second[: count[0]]
+    EDGES.count(len(NEIGHBOURS) * h * w)
+    firsts, seconds = [], []
+    with np.errstate(invalid="ignore"):
+        for dr, dc in NEIGHBOURS:
+            (ra, ca), (rb, cb), _ = _shifted(h, w, dr, dc, 1)
+            gap = channels[:, ra, ca] - channels[:, rb, cb]  # NaN where either has no point
+            near = _dot(gap, gap) < squared_limit[ra, ca]
+            firsts.append(node[ra, ca][near])
+            seconds.append(node[rb, cb][near])
+    return np.concatenate(firsts), np.concatenate(seconds)
 
 
 def _components(first: np.ndarray, second: np.ndarray, count: int) -> np.ndarray:
