@@ -216,7 +216,8 @@ def symmetric_least_eigenvectors(
         term -= b11 * a02
         term *= a02
         det += term
-        r = p**3
+        r = p * p  # p^3 as two products, as the compiled loop computes it
+        r *= p
         r *= 2.0
         np.divide(det, r, out=r)
         np.clip(r, -1.0, 1.0, out=r)
@@ -239,7 +240,8 @@ def symmetric_least_eigenvectors(
             for entry, (x, y, u, v) in zip(cross, rows, strict=True):
                 np.multiply(x, y, out=entry)
                 entry -= u * v
-        l0, l1, l2 = np.sqrt(np.einsum("kcn,kcn->kn", crosses, crosses))
+        squares = crosses * crosses
+        l0, l1, l2 = np.sqrt(squares[:, 0] + squares[:, 1] + squares[:, 2])
         # The longest cross product, the first of equal ones, as np.argmax would choose it
         # (in a fraction of its time down the short axis); a matrix's three lengths are all
         # finite or all NaN, so no NaN is passed over.
