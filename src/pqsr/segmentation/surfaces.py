@@ -59,6 +59,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .compiled_folds import FOLD_TESTS
 from .compiled_graph import COMPONENTS, EDGES, REGROWING
+from .compiled_normals import CUBIC_TERMS, LEAST_VECTORS
 
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
 """Pixel offsets (rows, columns) of the 8-neighbourhood, each pair once."""
@@ -178,6 +179,17 @@ def least_eigenvectors(matrices: np.ndarray) -> np.ndarray:
     return symmetric_least_eigenvectors(*(np.ascontiguousarray(e) for e in entries)).T
 
 
+def _third_angle_cosine(r: np.ndarray) -> np.ndarray:
+    """``cos(arccos(r) / 3 + 2 pi / 3)`` of ``r`` clipped to [-1, 1], in place (NaN stays):
+    the least eigenvalue's from the characteristic cubic's."""
+    with np.errstate(invalid="ignore"):
+        np.clip(r, -1.0, 1.0, out=r)
+        phi = np.arccos(r, out=r)
+        phi /= 3.0
+        phi += 2.0 * np.pi / 3.0
+        return cast("np.ndarray", np.cos(phi, out=phi))
+
+
 def symmetric_least_eigenvectors(
     a00: np.ndarray,
     a11: np.ndarray,
@@ -189,6 +201,16 @@ def symmetric_least_eigenvectors(
     """:func:`least_eigenvectors` of matrices given by their six distinct entries, each of
     shape (n,); returns shape (3, n), one component a row (each a contiguous vector, which
     keeps every step a fast pass)."""
+    cubic, vectors = CUBIC_TERMS.chosen(), LEAST_VECTORS.chosen()
+    if cubic is not None and vectors is not None:  # pqsr.segmentation.compiled_normals
+        six = [np.ascontiguousarray(a, dtype=float) for a in (a00, a11, a22, a01, a02, a12)]
+        q, p, r = np.empty(len(a00)), np.empty(len(a00)), np.empty(len(a00))
+        cubic(*six, q, p, r)
+        normals = np.empty((3, len(a00)))
+        vectors(*six, q, p, _third_angle_cosine(r), normals)
+        return normals
+    CUBIC_TERMS.count(len(a00))
+    LEAST_VECTORS.count(len(a00))
     # The arithmetic of the closed form, in place where a temporary would be another
     # array of every pixel (fresh memory costs more than these passes).
     q = a00 + a11
@@ -220,11 +242,7 @@ def symmetric_least_eigenvectors(
         r *= p
         r *= 2.0
         np.divide(det, r, out=r)
-        np.clip(r, -1.0, 1.0, out=r)
-        phi = np.arccos(r, out=r)
-        phi /= 3.0
-        phi += 2.0 * np.pi / 3.0
-        least = np.cos(phi, out=phi)
+        least = _third_angle_cosine(r)
         least *= 2.0 * p  # q + 2 p cos(phi + 2 pi / 3)
         np.add(q, least, out=least)
         d0, d1, d2 = a00 - least, a11 - least, a22 - least
