@@ -21,6 +21,7 @@ from ..core.geometry import (
 )
 from ..errors import ParameterError, PqsrError
 from ..io.clouds import PointCloud
+from .compiled_plane import PLANE_CELLS
 
 
 class SegmentationError(PqsrError, ValueError):
@@ -253,6 +254,53 @@ def _best_hypothesis(
     return int(kept[int(np.argmax(counts))])
 
 
+def _cells(
+    points: np.ndarray, inliers: np.ndarray, normal: np.ndarray, cell: float
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """The cell of each inlier on a grid of ``cell`` in the plane (along :func:`_plane_axes`,
+    from the inliers' least coordinates), as a flat position, and the grid's shape: by
+    numpy's passes, or one compiled loop once that pays
+    (:mod:`pqsr.segmentation.compiled_plane`), the same cells either way.
+
+    Returns
+    -------
+    linear : ndarray of int64, shape (m,)
+    shape : tuple of int
+    """
+    first, second = _plane_axes(normal)
+    compiled = PLANE_CELLS.chosen()
+    if compiled is not None:
+        linear, extent = np.empty(len(inliers), dtype=np.int64), np.zeros(2, dtype=np.int64)
+        compiled(
+            np.ascontiguousarray(points, dtype=float),
+            np.ascontiguousarray(inliers, dtype=np.int64),
+            first,
+            second,
+            float(cell),
+            linear,
+            extent,
+        )
+        return linear, (int(extent[0]), int(extent[1]))
+    PLANE_CELLS.count(len(inliers))
+    # The coordinates as contiguous rows (passes down the columns of an (m, 3) array, and
+    # reductions along them, are many times slower), each product summed in the loop's
+    # order; cells non-negative, so truncation floors.
+    x, y, z = np.ascontiguousarray(np.take(points, inliers, axis=0).T)
+    cells = []
+    for axis in (first, second):
+        along = axis[0] * x
+        along += axis[1] * y
+        along += axis[2] * z
+        along -= along.min()
+        along /= cell
+        cells.append(along.astype(np.int64))
+    cu, cv = cells
+    shape = (int(cu.max()) + 1, int(cv.max()) + 1)
+    cu *= shape[1]
+    cu += cv
+    return cu, shape
+
+
 def _largest_patch(
     points: np.ndarray, normal: np.ndarray, inliers: np.ndarray, cell: float
 ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -277,16 +325,9 @@ def _largest_patch(
 
     if len(inliers) == 0:
         return inliers, None
-    # Coordinates along the plane's axes as _plane_rectangle computes them, one contiguous
-    # row each (reductions along the first axis of an (n, 2) array are many times slower);
-    # cells non-negative, so truncation floors.
-    u, v = np.stack(_plane_axes(normal)) @ np.take(points, inliers, axis=0).T
-    cu = ((u - u.min()) / cell).astype(np.int64)
-    cv = ((v - v.min()) / cell).astype(np.int64)
-    shape = (int(cu.max()) + 1, int(cv.max()) + 1)
+    linear, shape = _cells(points, inliers, normal, cell)
     if shape[0] * shape[1] > 50_000_000:  # absurdly spread: skip the patch test
         return inliers, None
-    linear = cu * shape[1] + cv
     grid = np.zeros(shape[0] * shape[1], dtype=bool)
     grid[linear] = True
     eight = np.ones((3, 3), dtype=bool)
