@@ -202,6 +202,17 @@ def test_least_squares_plane_hand_computed_and_as_an_svd_gives_it():
     assert normal @ noisy.mean(axis=0) + offset == pytest.approx(0.0, abs=1e-12)
 
 
+def test_cross_products_are_numpys():
+    """x cross y is z by hand; rows of random vectors give np.cross's numbers bit for bit."""
+    from pqsr.segmentation.plane import _cross
+
+    np.testing.assert_array_equal(_cross(np.array([1.0, 0, 0]), np.array([0, 1.0, 0])), [0, 0, 1])
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    np.testing.assert_array_equal(_cross(a, b), np.cross(a, b))
+    np.testing.assert_array_equal(_cross(a[0], b), np.cross(a[0], b))
+
+
 def test_extreme_octagon_of_a_square_and_its_area():
     """Hand-computed: the eight extremes of a square with its centre and a point on an edge
     are its four corners (repeats removed), area 4; a diamond's are its four tips, area 2."""

@@ -187,7 +187,7 @@ def _ransac_plane(
     triples = np.take(
         sample, rng.integers(0, len(sample), size=(params.ransac_iterations, 3)), axis=0
     )
-    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    normals = _cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
     lengths = np.linalg.norm(normals, axis=1)
     usable = lengths > 1e-12
     normals = normals[usable] / lengths[usable, None]
@@ -418,11 +418,21 @@ def find_support_plane(
     return Plane(normal, offset, *_largest_patch(every, normal, inliers, params.tolerance))
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products of 3-vectors along the last axis (np.cross's numbers, without its
+    set-up, which costs more than the products of a few hundred vectors)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def _plane_axes(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = helper - (helper @ normal) * normal
     e1 /= np.linalg.norm(e1)
-    return e1, np.cross(normal, e1)
+    return e1, _cross(normal, e1)
 
 
 def _plane_rectangle(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray, float]:
@@ -462,7 +472,7 @@ def table_frame(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarra
     x = np.cos(angle) * e1 + np.sin(angle) * e2
     if x @ np.array([1.0, 0.0, 0.0]) < 0:  # point the way the cloud's own x points
         x = -x
-    y = np.cross(z, x)
+    y = _cross(z, x)
     rotation = np.stack([x, y, z])  # rows: table axes in cloud coordinates
     # The rectangle's centre on the plane, in table axes; the corner is half its size back
     # (the rectangle's sides are the extents of the inliers along x and y).
