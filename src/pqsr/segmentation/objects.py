@@ -537,9 +537,10 @@ def grid_objects(
         step_angle=params.step_angle,
         noise_scale=noise_scale(params),
     )
-    objects[inside] = crop_objects.reshape(-1)[pixel]
-    parts[inside] = crop_parts.reshape(-1)[pixel]
-    return _by_size(objects, params.min_points), _by_size(parts, params.min_points)
+    # Numbered by size among the points over the table alone: the others are -1 anyway.
+    objects[inside] = _by_size(crop_objects.reshape(-1)[pixel], params.min_points)
+    parts[inside] = _by_size(crop_parts.reshape(-1)[pixel], params.min_points)
+    return objects, parts
 
 
 def _by_size(segments: np.ndarray, min_points: int) -> np.ndarray:

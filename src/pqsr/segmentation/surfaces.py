@@ -690,11 +690,13 @@ def _region_segments(
     patch[kept] = (np.cumsum(present) - 1)[patch[kept]]
     mean_colour = None
     if colours is not None and colour_tolerance is not None and patch.max() >= 0:
-        rgb = np.take(np.ascontiguousarray(colours).reshape(-1, 3), flat, axis=0)
-        rgb = rgb.astype(float)
-        kept = patch >= 0
-        count = np.bincount(patch[kept], minlength=patch.max() + 1)
-        sums = [np.bincount(patch[kept], rgb[kept, c], len(count)) for c in range(3)]
+        rows = np.flatnonzero(patch >= 0)
+        labelled = patch[rows]
+        # Each channel of the labelled pixels' colours as a contiguous vector of weights.
+        rgb = np.take(np.ascontiguousarray(colours).reshape(-1, 3), flat[rows], axis=0)
+        channels_rgb = np.ascontiguousarray(rgb.T, dtype=float)
+        count = np.bincount(labelled, minlength=patch.max() + 1)
+        sums = [np.bincount(labelled, channels_rgb[c], len(count)) for c in range(3)]
         mean_colour = np.stack(sums, axis=1) / np.maximum(count, 1)[:, None]
     whole = _objects_of_parts(
         patch, i, j, concave.reshape(-1)[flat], attach_fraction, mean_colour, colour_tolerance
