@@ -379,7 +379,8 @@ def segment_cloud(
     # over contiguous vectors, several times quicker than down the columns of an (n, 3) array;
     # points_table is their transpose (a view, each column contiguous).
     rows = np.ascontiguousarray(cloud.points.T)
-    table = transform[:3, :3] @ rows + transform[:3, 3:]
+    table = transform[:3, :3] @ rows
+    table += transform[:3, 3:]
     if grid:  # the sensor is the image's origin: distances where they are needed
         band, over = table_rows(table, size, params)
         if params.noise_scale is None:  # recorded, as up is
