@@ -26,6 +26,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..core.compiled import CompiledLoop
+from .compiled_folds import NEIGHBOUR_COLUMNS, NEIGHBOUR_ROWS
 
 
 def components(first: np.ndarray, second: np.ndarray, count: int, out: np.ndarray) -> None:
@@ -118,11 +119,6 @@ def regrow(
                 heads[kept], tails[kept] = head, tails[e]
                 kept += 1
         m = kept
-
-
-NEIGHBOUR_ROWS = (0, 1, 1, 1)
-NEIGHBOUR_COLUMNS = (1, 0, 1, -1)
-"""The offsets of :data:`pqsr.segmentation.surfaces.NEIGHBOURS`, as two tuples."""
 
 
 def neighbour_edges(
