@@ -381,7 +381,7 @@ def segment_cloud(
     rows = np.ascontiguousarray(cloud.points.T)
     table = transform[:3, :3] @ rows
     table += transform[:3, 3:]
-    if grid:  # the sensor is the image's origin: distances where they are needed
+    if grid:  # an image: its sensor is known, and distances are taken only where needed
         band, over = table_rows(table, size, params)
         if params.noise_scale is None:  # recorded, as up is
             comb = _noise_comb(band)
