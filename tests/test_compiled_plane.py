@@ -86,3 +86,28 @@ def test_the_loop_is_taken_once_numpy_has_placed_its_break_even(monkeypatch):
     np.testing.assert_array_equal(again[0], first[0])
     assert again[1] == first[1]
     assert compiled_plane.BREAK_EVEN_POINTS > 0
+
+
+# The voxel clustering of such a cloud casts its 1e25 m coordinates to voxels, which numpy
+# warns of: what it finds there is as absurd as the cloud, but it is not an error.
+@pytest.mark.filterwarnings("ignore:invalid value encountered in cast:RuntimeWarning")
+@pytest.mark.parametrize("loop", [None, plane_cells])
+def test_an_absurdly_spread_plane_makes_no_grid(monkeypatch, loop):
+    """Inliers 1e25 m apart (a hostile file's) would need 10^27 cells: no cell is cast, the
+    patch test is left out, and the cloud still segments, without an error (before, the
+    cast cells wrapped and indexing the grid raised an IndexError)."""
+    from pqsr.io.clouds import PointCloud
+    from pqsr.segmentation.objects import segment_cloud
+    from pqsr.segmentation.plane import MAX_CELLS, SegmentationParams
+
+    rng = np.random.default_rng(0)
+    table = np.c_[rng.uniform(0, 1, (6000, 2)), np.zeros(6000)]
+    box = np.c_[rng.uniform(0.4, 0.5, (800, 2)), rng.uniform(0.01, 0.1, 800)]
+    far = np.array([[1e25, 0.0, 0.0], [-1e25, 5.0, 0.0], [3e18, 1.0, 0.0]])
+    points = np.vstack([table, box, far])
+    with_loop(monkeypatch, loop)
+    linear, shape = _cells(points, np.r_[np.arange(6000), 6800, 6801, 6802], np.eye(3)[2], 0.02)
+    assert linear is None and shape == (0, 0) and MAX_CELLS > 0
+    cloud = PointCloud(points, None, np.arange(len(points)), len(points), len(points))
+    segmentation = segment_cloud(cloud, SegmentationParams(up=(0.0, 0.0, 1.0)))
+    assert segmentation.n_segments >= 1

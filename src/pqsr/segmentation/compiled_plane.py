@@ -25,11 +25,14 @@ def plane_cells(
     first: np.ndarray,
     second: np.ndarray,
     cell: float,
+    most: float,
     linear: np.ndarray,
     shape: np.ndarray,
 ) -> None:
     """Write each inlier's cell on the plane's axes ``first`` and ``second``, counted from the
-    inliers' least coordinate along each, as a flat position ``row * shape[1] + column``.
+    inliers' least coordinate along each, as a flat position ``row * shape[1] + column`` —
+    unless the grid would have more than ``most`` cells (judged on the coordinates' extents,
+    before any is cast to a cell), when ``shape`` is set to (0, 0) and ``linear`` not written.
 
     Parameters
     ----------
@@ -40,6 +43,8 @@ def plane_cells(
         The plane's axes.
     cell : float
         The cells' side, metres.
+    most : float
+        The most cells the grid may have.
     linear : ndarray of int64, shape (m,)
         Written: each inlier's cell.
     shape : ndarray of int64, shape (2,)
@@ -55,6 +60,11 @@ def plane_cells(
         u[k] = f0 * x + f1 * y + f2 * z
         v[k] = s0 * x + s1 * y + s2 * z
     low_u, low_v = u.min(), v.min()
+    span_u = np.floor((u.max() - low_u) / cell)  # the last cell's row, as a float
+    span_v = np.floor((v.max() - low_v) / cell)
+    if (span_u + 1.0) * (span_v + 1.0) > most:
+        shape[0], shape[1] = 0, 0
+        return
     column = np.empty(m, dtype=np.int64)
     rows, columns = np.int64(0), np.int64(0)
     for k in range(m):
@@ -71,7 +81,7 @@ def plane_cells(
 
 
 CellsLoop = Callable[
-    [np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, np.ndarray], None
+    [np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray], None
 ]
 
 BREAK_EVEN_POINTS = 2**28

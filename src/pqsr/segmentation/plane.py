@@ -254,17 +254,25 @@ def _best_hypothesis(
     return int(kept[int(np.argmax(counts))])
 
 
+MAX_CELLS = 50_000_000
+"""Cells of the grid on which a plane's largest patch is found, at most (a grid of 400 MB of
+labels): inliers spread wider are taken whole, without the patch test."""
+
+
 def _cells(
     points: np.ndarray, inliers: np.ndarray, normal: np.ndarray, cell: float
-) -> tuple[np.ndarray, tuple[int, int]]:
+) -> tuple[np.ndarray | None, tuple[int, int]]:
     """The cell of each inlier on a grid of ``cell`` in the plane (along :func:`_plane_axes`,
     from the inliers' least coordinates), as a flat position, and the grid's shape: by
     numpy's passes, or one compiled loop once that pays
-    (:mod:`pqsr.segmentation.compiled_plane`), the same cells either way.
+    (:mod:`pqsr.segmentation.compiled_plane`), the same cells either way. A grid of more than
+    :data:`MAX_CELLS` cells (inliers absurdly spread, as a hostile file's may be) is never
+    made: its size is judged on the coordinates' extents before any is cast to a cell.
 
     Returns
     -------
-    linear : ndarray of int64, shape (m,)
+    linear : ndarray of int64, shape (m,), or None
+        None for a grid of more than :data:`MAX_CELLS`.
     shape : tuple of int
     """
     first, second = _plane_axes(normal)
@@ -277,24 +285,29 @@ def _cells(
             first,
             second,
             float(cell),
+            float(MAX_CELLS),
             linear,
             extent,
         )
-        return linear, (int(extent[0]), int(extent[1]))
+        shape = (int(extent[0]), int(extent[1]))
+        return (None if shape == (0, 0) else linear), shape
     PLANE_CELLS.count(len(inliers))
     # The coordinates as contiguous rows (passes down the columns of an (m, 3) array, and
     # reductions along them, are many times slower), each product summed in the loop's
     # order; cells non-negative, so truncation floors.
     x, y, z = np.ascontiguousarray(np.take(points, inliers, axis=0).T)
-    cells = []
+    steps = []
     for axis in (first, second):
         along = axis[0] * x
         along += axis[1] * y
         along += axis[2] * z
         along -= along.min()
         along /= cell
-        cells.append(along.astype(np.int64))
-    cu, cv = cells
+        steps.append(along)
+    spans = [np.floor(along.max()) for along in steps]  # the last cells' rows and columns
+    if (spans[0] + 1) * (spans[1] + 1) > MAX_CELLS:
+        return None, (0, 0)
+    cu, cv = (along.astype(np.int64) for along in steps)
     shape = (int(cu.max()) + 1, int(cv.max()) + 1)
     cu *= shape[1]
     cu += cv
@@ -326,7 +339,7 @@ def _largest_patch(
     if len(inliers) == 0:
         return inliers, None
     linear, shape = _cells(points, inliers, normal, cell)
-    if shape[0] * shape[1] > 50_000_000:  # absurdly spread: skip the patch test
+    if linear is None:  # absurdly spread: skip the patch test
         return inliers, None
     grid = np.zeros(shape[0] * shape[1], dtype=bool)
     grid[linear] = True
