@@ -200,7 +200,9 @@ def symmetric_least_eigenvectors(
 ) -> np.ndarray:
     """:func:`least_eigenvectors` of matrices given by their six distinct entries, each of
     shape (n,); returns shape (3, n), one component a row (each a contiguous vector, which
-    keeps every step a fast pass)."""
+    keeps every step a fast pass). By numpy's passes, or by two compiled loops around numpy's
+    arc cosine and cosine once they pay (:mod:`pqsr.segmentation.compiled_normals`), the same
+    numbers either way."""
     cubic, vectors = CUBIC_TERMS.chosen(), LEAST_VECTORS.chosen()
     if cubic is not None and vectors is not None:  # pqsr.segmentation.compiled_normals
         six = [np.ascontiguousarray(a, dtype=float) for a in (a00, a11, a22, a01, a02, a12)]
