@@ -165,3 +165,23 @@ def test_the_tiled_sums_are_the_same_with_the_kernel_as_without(seed, reading, t
     np.testing.assert_allclose(sums["1", np.float32], sums["0", np.float32], rtol=1e-5, atol=1e-5)
     if not tilted and reading != "literal":
         np.testing.assert_array_equal(sums["1", np.float64], sums["0", np.float64])
+
+
+def test_chosen_for_counts_only_the_work_numpy_does(monkeypatch):
+    """A loop not yet taken counts each call's work and answers None; at the break-even the
+    compiled loop (where numba is installed) is answered and nothing more is counted."""
+    from pqsr.core.compiled import CompiledLoop, _jit
+
+    def loop(out: np.ndarray) -> None:
+        out[0] = 1.0
+
+    monkeypatch.delenv("PQSR_COMPILED", raising=False)
+    rule = CompiledLoop(loop, break_even=10)
+    assert rule.chosen_for(6) is None and rule._numpy_work == 6
+    assert rule.chosen_for(6) is None and rule._numpy_work == 12
+    installed = _jit(loop) is not None
+    assert (rule.chosen_for(6) is not None) == installed
+    assert rule._numpy_work == (12 if installed else 18)
+    monkeypatch.setenv("PQSR_COMPILED", "0")
+    rule.reset()
+    assert rule.chosen_for(100) is None and rule.chosen_for(100) is None

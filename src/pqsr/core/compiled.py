@@ -77,6 +77,14 @@ class CompiledLoop(Generic[Loop]):
         with self._lock:
             self._numpy_work += work
 
+    def chosen_for(self, work: int) -> Loop | None:
+        """:meth:`chosen` for a call of ``work`` units: the compiled loop, or None after
+        counting the work the numpy version is about to do."""
+        compiled = self.chosen()
+        if compiled is None:
+            self.count(work)
+        return compiled
+
     def reset(self) -> None:
         """Forget the counted work and the compiled loop (for tests of the rule)."""
         with self._lock:

@@ -154,16 +154,24 @@ def over_table(
         least = UNSEEN_MIN_HEIGHT
     else:
         least = _least_height(distance, params)
-    z = points_table[:, 2]
-    return cast(
-        "np.ndarray",
-        (z > least)
-        & (z < params.max_height)
-        & (points_table[:, 0] > -params.margin)
-        & (points_table[:, 0] < table_size[0] + params.margin)
-        & (points_table[:, 1] > -params.margin)
-        & (points_table[:, 1] < table_size[1] + params.margin),
-    )
+    x, y, z = points_table.T
+    return _over(x, y, z, table_size, params, least)
+
+
+def _over(
+    x: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+    table_size: np.ndarray,
+    params: SegmentationParams,
+    least: np.ndarray | float,
+) -> np.ndarray:
+    """Table-frame points over the rectangle grown by ``margin``, higher than ``least`` and
+    lower than ``max_height``: the tests of :func:`over_table` and :func:`table_rows`."""
+    margin = params.margin
+    over = (z > least) & (z < params.max_height) & (x > -margin) & (x < table_size[0] + margin)
+    over &= (y > -margin) & (y < table_size[1] + margin)
+    return cast("np.ndarray", over)
 
 
 def _least_height(distance: np.ndarray, params: SegmentationParams) -> np.ndarray:
@@ -173,14 +181,10 @@ def _least_height(distance: np.ndarray, params: SegmentationParams) -> np.ndarra
     return cast("np.ndarray", np.maximum(MIN_HEIGHT, 3.0 * noise_scale(params) * noise))
 
 
-def _distances(rows: np.ndarray, chosen: np.ndarray, sensor: np.ndarray) -> np.ndarray:
-    """The distances from ``sensor`` of the points ``chosen`` (indices) of ``rows``, the
-    cloud's coordinates as three rows (3, n): shape (m,)."""
-    x, y, z = (
-        np.take(rows, chosen, axis=1) - sensor[:, None]
-        if sensor.any()
-        else np.take(rows, chosen, axis=1)
-    )
+def _distances(rows: np.ndarray, sensor: np.ndarray) -> np.ndarray:
+    """The distances from ``sensor`` of points given as three coordinate rows (3, m): shape
+    (m,)."""
+    x, y, z = rows - sensor[:, None] if sensor.any() else rows  # a camera frame's: 0
     return cast("np.ndarray", np.sqrt(x * x + y * y + z * z))
 
 
@@ -208,7 +212,7 @@ def table_rows(
     floor = MIN_HEIGHT if params.min_height is None else float(params.min_height)
     size_x, size_y = float(table_size[0]), float(table_size[1])
     n = table.shape[1]
-    compiled = TABLE_ROWS.chosen()
+    compiled = TABLE_ROWS.chosen_for(n)
     if compiled is not None:
         band_rows, over_rows = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
         counts = np.zeros(2, dtype=np.int64)
@@ -225,12 +229,8 @@ def table_rows(
             counts,
         )
         return band_rows[: counts[0]], over_rows[: counts[1]]
-    TABLE_ROWS.count(n)
     x, y, z = table
-    band = _in_band(x, y, z, table_size)
-    margin = params.margin
-    over = (z > floor) & (z < params.max_height) & (x > -margin) & (x < size_x + margin)
-    over &= (y > -margin) & (y < size_y + margin)
+    band, over = _in_band(x, y, z, table_size), _over(x, y, z, table_size, params, floor)
     return np.flatnonzero(band), np.flatnonzero(over)
 
 
@@ -385,18 +385,17 @@ def segment_cloud(
         band, over = table_rows(table, size, params)
         if params.noise_scale is None:  # recorded, as up is
             comb = _noise_comb(band)
-            scale = depth_noise_scale(table[2][comb], _distances(rows, comb, sensor))
+            scale = depth_noise_scale(
+                table[2][comb], _distances(np.take(rows, comb, axis=1), sensor)
+            )
             params = replace(params, noise_scale=scale)
         if params.min_height is None:  # the least height grows with the noise, so the range
-            over = over[table[2][over] > _least_height(_distances(rows, over, sensor), params)]
+            least = _least_height(_distances(np.take(rows, over, axis=1), sensor), params)
+            over = over[table[2][over] > least]
         labels, parts = grid_objects(cloud, over, params, sensor)
         return Segmentation(labels, plane, transform, size, int(labels.max() + 1), params, parts)
     points_table = table.T
-    if known:
-        x, y, z = (rows - sensor[:, None]) if sensor.any() else rows
-        distance: np.ndarray | None = np.sqrt(x * x + y * y + z * z)
-    else:
-        distance = None
+    distance = _distances(rows, sensor) if known else None
     if params.noise_scale is None and distance is not None:
         params = replace(params, noise_scale=table_noise_scale(points_table, size, distance))
     labels = cluster_objects(points_table, size, params, cloud.colours, distance)

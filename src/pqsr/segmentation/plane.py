@@ -276,7 +276,7 @@ def _cells(
     shape : tuple of int
     """
     first, second = _plane_axes(normal)
-    compiled = PLANE_CELLS.chosen()
+    compiled = PLANE_CELLS.chosen_for(len(inliers))
     if compiled is not None:
         linear, extent = np.empty(len(inliers), dtype=np.int64), np.zeros(2, dtype=np.int64)
         compiled(
@@ -291,7 +291,6 @@ def _cells(
         )
         shape = (int(extent[0]), int(extent[1]))
         return (None if shape == (0, 0) else linear), shape
-    PLANE_CELLS.count(len(inliers))
     # The coordinates as contiguous rows (passes down the columns of an (m, 3) array, and
     # reductions along them, are many times slower), each product summed in the loop's
     # order; cells non-negative, so truncation floors.
@@ -448,13 +447,18 @@ def _plane_axes(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, _cross(normal, e1)
 
 
-def _plane_rectangle(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray, float]:
-    """The minimum-area rectangle of the plane's inliers, on its axes: of its outline's
-    points, which hold every vertex of the inliers' hull, when it has one."""
+def _hull_candidates(points: np.ndarray, plane: Plane) -> np.ndarray:
+    """The plane's inliers that may be vertices of their hull (its outline's points, when it
+    has one; else every inlier) on its axes: shape (k, 2), from (2, k) rows, so the hull's
+    passes over each coordinate are contiguous."""
     axes = np.stack(_plane_axes(plane.normal))  # (2, 3)
     rows = plane.inliers if plane.outline is None else plane.outline
-    # (2, n) rows, so the hull's passes over each coordinate are contiguous.
-    return minimum_area_rectangle((axes @ np.take(points, rows, axis=0).T).T)
+    return cast("np.ndarray", (axes @ np.take(points, rows, axis=0).T).T)
+
+
+def _plane_rectangle(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray, float]:
+    """The minimum-area rectangle of the plane's inliers, on its axes."""
+    return minimum_area_rectangle(_hull_candidates(points, plane))
 
 
 def _spans(points: np.ndarray, plane: Plane, area: float) -> bool:
@@ -462,13 +466,12 @@ def _spans(points: np.ndarray, plane: Plane, area: float) -> bool:
     has at least ``area``, decided where it can be by :func:`extreme_octagon`'s area: the
     octagon lies in the inliers' hull, which lies in the rectangle, so an octagon that large
     settles it, and only a smaller one costs the hull."""
-    axes = np.stack(_plane_axes(plane.normal))  # (2, 3)
-    rows = plane.inliers if plane.outline is None else plane.outline
-    if len(rows) == 0:
+    candidates = _hull_candidates(points, plane)
+    if len(candidates) == 0:
         return False
-    if polygon_area(extreme_octagon((axes @ np.take(points, rows, axis=0).T).T)) >= area:
+    if polygon_area(extreme_octagon(candidates)) >= area:
         return True
-    return bool(np.prod(_plane_rectangle(points, plane)[1]) >= area)
+    return bool(np.prod(minimum_area_rectangle(candidates)[1]) >= area)
 
 
 def table_frame(points: np.ndarray, plane: Plane) -> tuple[np.ndarray, np.ndarray]:

@@ -203,7 +203,7 @@ def symmetric_least_eigenvectors(
     keeps every step a fast pass). By numpy's passes, or by two compiled loops around numpy's
     arc cosine and cosine once they pay (:mod:`pqsr.segmentation.compiled_normals`), the same
     numbers either way."""
-    cubic, vectors = CUBIC_TERMS.chosen(), LEAST_VECTORS.chosen()
+    cubic, vectors = CUBIC_TERMS.chosen_for(len(a00)), LEAST_VECTORS.chosen_for(len(a00))
     if cubic is not None and vectors is not None:  # pqsr.segmentation.compiled_normals
         six = [np.ascontiguousarray(a, dtype=float) for a in (a00, a11, a22, a01, a02, a12)]
         q, p, r = np.empty(len(a00)), np.empty(len(a00)), np.empty(len(a00))
@@ -211,8 +211,6 @@ def symmetric_least_eigenvectors(
         normals = np.empty((3, len(a00)))
         vectors(*six, q, p, _third_angle_cosine(r), normals)
         return normals
-    CUBIC_TERMS.count(len(a00))
-    LEAST_VECTORS.count(len(a00))
     # The arithmetic of the closed form, in place where a temporary would be another
     # array of every pixel (fresh memory costs more than these passes).
     q = a00 + a11
@@ -418,7 +416,7 @@ def fold_pixels(
     sharp_turn = np.zeros((h, w), dtype=bool)
     if h <= 2 * step or w <= 2 * step:
         return fold, sharp_turn
-    compiled = FOLD_TESTS.chosen()
+    compiled = FOLD_TESTS.chosen_for(len(NEIGHBOURS) * h * w)
     if compiled is not None:  # the same tests, pixel by pixel (pqsr.segmentation.compiled_folds)
         centres_of, squared = (points, limit) if steps is None else steps  # unread without steps
         compiled(
@@ -436,7 +434,6 @@ def fold_pixels(
             sharp_turn,
         )
         return fold, sharp_turn & ~fold
-    FOLD_TESTS.count(len(NEIGHBOURS) * h * w)
     with np.errstate(invalid="ignore", divide="ignore"):
         for rows, cols in NEIGHBOURS:
             (ra, ca), (rb, cb), centres = _shifted(h, w, rows, cols, 2 * step)
@@ -469,7 +466,7 @@ def _regrow(patch: np.ndarray, i: np.ndarray, j: np.ndarray, rings: int) -> np.n
     unlabelled = patch < 0
     if unlabelled.all() or not unlabelled.any():
         return patch.copy()
-    compiled = REGROWING.chosen()
+    compiled = REGROWING.chosen_for(len(i))
     if compiled is not None:  # the same rule, edge by edge (pqsr.segmentation.compiled_graph)
         grown = np.empty(len(patch), dtype=np.int64)
         compiled(
@@ -480,7 +477,6 @@ def _regrow(patch: np.ndarray, i: np.ndarray, j: np.ndarray, rings: int) -> np.n
             grown,
         )
         return grown
-    REGROWING.count(len(i))
     grown = patch.copy()
     touching = unlabelled[i] | unlabelled[j]  # edges inside a labelled patch never matter
     i, j = i[touching], j[touching]
@@ -854,7 +850,7 @@ def _neighbour_edges(
     first, second : ndarray of int64, shape (e,)
     """
     h, w = squared_limit.shape
-    compiled = EDGES.chosen()
+    compiled = EDGES.chosen_for(len(NEIGHBOURS) * h * w)
     if compiled is not None:
         first, second = np.empty(4 * h * w, dtype=np.int64), np.empty(4 * h * w, dtype=np.int64)
         count = np.zeros(1, dtype=np.int64)
@@ -867,7 +863,6 @@ def _neighbour_edges(
             count,
         )
         return first[: count[0]], second[: count[0]]
-    EDGES.count(len(NEIGHBOURS) * h * w)
     firsts, seconds = [], []
     with np.errstate(invalid="ignore"):
         for dr, dc in NEIGHBOURS:
@@ -883,7 +878,7 @@ def _components(first: np.ndarray, second: np.ndarray, count: int) -> np.ndarray
     """The connected component of each of ``count`` nodes joined by the edges given,
     numbered by their smallest nodes: by scipy's sparse graphs, or by one compiled loop once
     that pays (:mod:`pqsr.segmentation.compiled_graph`), the same numbers either way."""
-    compiled = COMPONENTS.chosen()
+    compiled = COMPONENTS.chosen_for(len(first))
     if compiled is not None:
         out = np.empty(count, dtype=np.int64)
         compiled(
@@ -893,6 +888,5 @@ def _components(first: np.ndarray, second: np.ndarray, count: int) -> np.ndarray
             out,
         )
         return out
-    COMPONENTS.count(len(first))
     graph = coo_matrix((np.ones(len(first)), (first, second)), shape=(count, count))
     return cast("np.ndarray", connected_components(graph, directed=False)[1])
