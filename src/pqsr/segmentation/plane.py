@@ -22,6 +22,7 @@ from ..core.geometry import (
 from ..errors import ParameterError, PqsrError
 from ..io.clouds import PointCloud
 from .compiled_plane import PLANE_CELLS
+from .masks import square_erosion
 
 
 class SegmentationError(PqsrError, ValueError):
@@ -342,15 +343,14 @@ def _largest_patch(
         return inliers, None
     grid = np.zeros(shape[0] * shape[1], dtype=bool)
     grid[linear] = True
-    eight = np.ones((3, 3), dtype=bool)
-    patches, count = ndimage.label(grid.reshape(shape), structure=eight)
+    patches, count = ndimage.label(grid.reshape(shape), structure=np.ones((3, 3), dtype=bool))
     if count > 1:
         patch_of = patches.ravel()[linear]
         largest = np.bincount(patch_of)[1:].argmax() + 1
         kept = patch_of == largest
         inliers, linear = inliers[kept], linear[kept]
         grid = patches.ravel() == largest
-    interior = ndimage.binary_erosion(grid.reshape(shape), structure=eight, border_value=0)
+    interior = square_erosion(grid.reshape(shape), 1)
     return inliers, inliers[~interior.ravel()[linear]]
 
 

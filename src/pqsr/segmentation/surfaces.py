@@ -60,6 +60,7 @@ from scipy.sparse.csgraph import connected_components
 from .compiled_folds import FOLD_TESTS
 from .compiled_graph import COMPONENTS, EDGES, REGROWING
 from .compiled_normals import CUBIC_TERMS, LEAST_VECTORS
+from .masks import square_dilation
 
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
 """Pixel offsets (rows, columns) of the 8-neighbourhood, each pair once."""
@@ -608,7 +609,7 @@ def _regions(
         shape of ``mask[box]``, the group's pixels.
     """
     half = (reach + 1) // 2  # squares of half-width ``half`` meet when pixels are ``reach`` apart
-    grown = ndimage.maximum_filter(mask, size=2 * half + 1, mode="constant")
+    grown = square_dilation(mask, half)
     labels, count = ndimage.label(grown, structure=np.ones((3, 3), dtype=bool))
     sizes = np.bincount(labels[mask], minlength=count + 1)
     h, w = mask.shape
