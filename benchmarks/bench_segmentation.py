@@ -256,7 +256,7 @@ STAGES = {
     "depth_noise_scale": "depth noise measured on the band",
     "grid_objects": "objects on the image grid",
     "grid_surface": "normals (window moments)",
-    "uniform_filter1d": "  of which box filters",
+    "window_sums": "  of which the windows' moment sums",
     "fold_pixels": "fold tests",
     "_regrow": "regrowing",
     "_objects_of_parts": "objects of parts",

@@ -45,42 +45,90 @@ def test_least_eigenvectors_are_numpys():
     np.testing.assert_allclose(np.abs(ours[1]), [0, 0, 1], atol=1e-9)
 
 
-def test_grid_surface_is_the_stacked_box_filters():
-    """The ten images filtered one at a time give the numbers of one filter of the ten
-    stacked (the moments of each 7 x 7 window of masked pixels), bit for bit."""
+def window_sums_by_loops(values: np.ndarray, mask: np.ndarray, radius: int) -> np.ndarray:
+    """Each masked pixel's sum of ``values`` (an (h, w) image, 0 off the mask) over its
+    window, by plain loops: along each row of the window first, ``((v_0 + v_1) + v_2) + ...``
+    with the pixels beyond the image as 0, then those row sums down the window the same way."""
+    h, w = mask.shape
+    out = []
+    for r, c in zip(*np.nonzero(mask), strict=True):
+        rows = []
+        for rr in range(r - radius, r + radius + 1):
+            total = 0.0
+            for t, cc in enumerate(range(c - radius, c + radius + 1)):
+                inside = 0 <= rr < h and 0 <= cc < w
+                value = float(values[rr, cc]) if inside else 0.0
+                total = value if t == 0 else total + value
+            rows.append(total)
+        total = rows[0]
+        for row in rows[1:]:
+            total += row
+        out.append(total)
+    return np.array(out)
+
+
+def test_window_sums_by_hand():
+    """A 3 x 4 image with pixels (0, 0), (0, 1), (1, 1) and (2, 3) masked, coordinates
+    x = 1, 2, 3, 4 (y = 0, z = 0.5 x): with radius 1, pixel (0, 0)'s window holds the first
+    three, so a count of 3, a sum of x of 6, of z of 3 and of x z of (1 + 4 + 9) / 2 = 7;
+    pixel (2, 3)'s holds only itself: 1, 4, 2 and 8."""
+    from pqsr.segmentation.surfaces import window_sums
+
+    mask = np.zeros((3, 4), dtype=bool)
+    mask[[0, 0, 1, 2], [0, 1, 1, 3]] = True
+    x = np.array([1.0, 2.0, 3.0, 4.0])
+    centred = np.stack([x, np.zeros(4), 0.5 * x])
+    sums = window_sums(centred, np.flatnonzero(mask), mask.shape, 1)
+    assert sums.shape == (10, 4)
+    np.testing.assert_array_equal(sums[[0, 1, 3, 6], 0], [3.0, 6.0, 3.0, 7.0])  # count, x, z, xz
+    np.testing.assert_array_equal(sums[[0, 1, 3, 6], 3], [1.0, 4.0, 2.0, 8.0])
+    np.testing.assert_array_equal(sums[[2, 5, 7, 8]], 0.0)  # every product with y
+
+
+def test_window_sums_are_each_windows_sums_in_their_order():
+    """Every moment of every masked pixel is the sum of its window's masked pixels, added
+    along the window's rows and then down them, bit for bit (the order the compiled loop
+    repeats), for windows of 1, 3, 7 and 11 pixels and images smaller than a window."""
+    from pqsr.segmentation.surfaces import PRODUCTS, window_sums
+
+    rng = np.random.default_rng(5)
+    for h, w, radius in ((12, 15, 3), (9, 7, 1), (4, 3, 5), (6, 8, 0)):
+        mask = rng.random((h, w)) < 0.7
+        flat = np.flatnonzero(mask)
+        centred = rng.normal(size=(3, len(flat)))
+        sums = window_sums(centred, flat, (h, w), radius)
+        moments = [np.ones(len(flat)), *centred]
+        moments += [centred[i] * centred[j] for i, j in PRODUCTS]
+        for k, moment in enumerate(moments):
+            image = np.zeros((h, w))
+            image[mask] = moment
+            np.testing.assert_array_equal(sums[k], window_sums_by_loops(image, mask, radius))
+
+
+def test_grid_surface_centroids_are_the_windows_means():
+    """Each masked pixel's centroid is the mean of its 7 x 7 window's masked points (to
+    rounding: the sums are of centred points), NaN where the window holds fewer than three
+    and off the mask."""
     from scipy import ndimage
 
     rng = np.random.default_rng(5)
     h, w = 40, 50
     points = rng.normal(size=(h, w, 3)) * [0.2, 0.2, 0.01] + [0.0, 0.0, 1.0]
     mask = rng.random((h, w)) < 0.7
-    mask[:5] = False  # a band with no pixel, and windows of too few
+    mask[:12] = False  # a band with no pixel but two alone, whose windows hold too few
+    mask[3, 10] = mask[3, 30] = True
     normals, centroids = grid_surface(points, mask, np.zeros(3), 3)
-    chosen = points[mask]
-    mean = np.ones(len(chosen)) @ chosen / len(chosen)
-    centred = chosen - mean
-    pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-    channels = np.zeros((10, h, w))
-    channels[0][mask] = 1.0
-    for c in range(3):
-        channels[1 + c][mask] = centred[:, c]
-    for k, (i, j) in enumerate(pairs):
-        channels[4 + k][mask] = centred[:, i] * centred[:, j]
-    means = ndimage.uniform_filter(channels, (1, 7, 7), mode="constant")[:, mask]
-    usable = means[0] * 49 >= 2.5
-    centre = means[1:4] / means[0]
-    expected = centre + mean[:, None]
-    expected[:, ~usable] = np.nan
-    np.testing.assert_array_equal(centroids[:, mask], expected)
+    count = ndimage.uniform_filter(mask.astype(float), 7, mode="constant") * 49
+    sums = [
+        ndimage.uniform_filter(np.where(mask, points[..., c], 0.0), 7, mode="constant") * 49
+        for c in range(3)
+    ]
+    with np.errstate(invalid="ignore", divide="ignore"):  # 0 / 0 beyond the mask's reach
+        expected = np.stack(sums) / count
+    usable = mask & (count >= 2.5)
+    np.testing.assert_allclose(centroids[:, usable], expected[:, usable], rtol=0, atol=1e-12)
+    assert np.isnan(centroids[:, mask & ~usable]).all() and (mask & ~usable).any()
     assert np.isnan(centroids[:, ~mask]).all() and np.isnan(normals[:, ~mask]).all()
-    moment = means[4:] / means[0]
-    c00, c01, c02, c11, c12, c22 = (
-        moment[k] - centre[i] * centre[j] for k, (i, j) in enumerate(pairs)
-    )
-    covariance = np.stack([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]]).transpose(2, 0, 1)
-    found = normals[:, mask][:, usable].T
-    least = np.linalg.eigh(covariance[usable])[1][:, :, 0]
-    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", found, least)), 1.0, atol=1e-6)
 
 
 def test_depth_noise_and_step_limit_by_hand():

@@ -7,8 +7,8 @@ within reach of one another (:func:`_regions`: the box of each group, not the wh
 whose table between the objects no step needs):
 
 1. **Normals** (:func:`grid_surface`): the covariance of the points in a
-   ``(2 radius + 1)``-pixel square window (box filters of the coordinates and their
-   products, as integral-image normal estimation does), its least eigenvector turned towards
+   ``(2 radius + 1)``-pixel square window (box sums of the coordinates and their
+   products, as integral-image normal estimation takes them), its least eigenvector turned towards
    the sensor, and its centroid, which the steps below read. A window of pixels spans more
    of the surface the farther it is, as the noise it must average grows.
 2. **Folds** (:func:`fold_pixels`): a pixel lies on a fold when the normals ``step`` pixels
@@ -59,6 +59,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .compiled_folds import FOLD_TESTS
 from .compiled_graph import COMPONENTS, EDGES, REGROWING
+from .compiled_moments import WINDOW_SUMS
 from .compiled_normals import CUBIC_TERMS, LEAST_VECTORS
 from .masks import square_dilation
 
@@ -275,8 +276,9 @@ def grid_surface(
     points: np.ndarray, mask: np.ndarray, sensor: np.ndarray, radius: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """Surface normals and window centroids of an organised cloud from its pixels' square
-    neighbourhoods: each window's moments are box filters of ten images (the count, the
-    coordinates and their six products) in one call, gathered at the mask once.
+    neighbourhoods: each window's moments (the count, the coordinates and their six
+    products, summed over its masked pixels) are box sums of ten images
+    (:func:`window_sums`), gathered at the mask.
 
     Parameters
     ----------
@@ -297,7 +299,6 @@ def grid_surface(
     centroids : ndarray of shape (3, h, w)
         The mean of each window's masked points, NaN where its normal is.
     """
-    size = 2 * radius + 1
     out = np.full((3, *mask.shape), np.nan)
     centroids = out.copy()
     # The masked pixels by their flat positions: gathering and scattering by index is many
@@ -308,30 +309,13 @@ def grid_surface(
     if n == 0:
         return out, centroids
     mean = np.ones(n) @ chosen / n
-    centred = (chosen - mean).T  # centred: the sums stay accurate; (3, n)
-    products = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-    # Each of the ten images (the count, the coordinates, their products) is box-filtered in
-    # turn through the same two images and gathered at the mask: the same numbers as one
-    # filter of all ten stacked, without two stacks of ten images of fresh memory.
-    image, filtered = np.zeros(mask.shape), np.empty(mask.shape)
-    pixels = image.reshape(-1)  # a view: writing it writes the image
-    means = np.empty((10, n))
-    for k in range(10):
-        if k == 0:
-            values: np.ndarray | float = 1.0
-        elif k < 4:
-            values = centred[k - 1]
-        else:
-            i, j = products[k - 4]
-            values = np.multiply(centred[i], centred[j], out=means[k])  # overwritten below
-        pixels[flat] = values
-        ndimage.uniform_filter(image, size, output=filtered, mode="constant")
-        np.take(filtered, flat, out=means[k])
-    count = means[0]
-    usable = count * size * size >= 2.5  # at least three pixels in the window
-    centre = means[1:4] / count
-    moment = means[4:] / count
-    covariance = [moment[k] - centre[i] * centre[j] for k, (i, j) in enumerate(products)]
+    centred = np.ascontiguousarray((chosen - mean).T)  # centred: the sums stay accurate
+    sums = window_sums(centred, flat, mask.shape, radius)
+    count = sums[0]
+    usable = count >= 2.5  # at least three pixels in the window
+    centre = sums[1:4] / count
+    moment = sums[4:] / count
+    covariance = [moment[k] - centre[i] * centre[j] for k, (i, j) in enumerate(PRODUCTS)]
     c00, c01, c02, c11, c12, c22 = covariance
     normals = symmetric_least_eigenvectors(c00, c11, c22, c01, c02, c12)
     towards = sensor[:, None] - chosen.T
@@ -343,6 +327,88 @@ def grid_surface(
         out[c].reshape(-1)[flat] = normals[c]
         centroids[c].reshape(-1)[flat] = centre[c]
     return out, centroids
+
+
+PRODUCTS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+"""The coordinates' products whose window sums :func:`window_sums` takes, in its order."""
+
+
+def window_sums(
+    centred: np.ndarray, flat: np.ndarray, shape: tuple[int, int], radius: int
+) -> np.ndarray:
+    """Each masked pixel's sums over its ``(2 radius + 1)``-pixel square window of the ten
+    moments of the masked pixels in it: their count, their (centred) coordinates, and the
+    coordinates' :data:`PRODUCTS`; pixels beyond the image count as unmasked.
+
+    Each moment is scattered into a zero image padded by ``radius``, summed along rows as
+    ``((v_0 + v_1) + v_2) + ...`` over the window's columns, then so down the columns of
+    those sums, and read at the mask: the order a compiled loop repeats bit for bit
+    (:mod:`pqsr.segmentation.compiled_moments`), which it takes once that pays. (A
+    running sum, as scipy's uniform filter makes, is no quicker in numpy and not to be
+    repeated in a loop without relying on scipy's own order.)
+
+    Parameters
+    ----------
+    centred : ndarray of shape (3, n)
+        The masked pixels' coordinates, less their mean (contiguous rows).
+    flat : ndarray of int, shape (n,)
+        Their positions in the image, row-major, increasing.
+    shape : tuple of int
+        The image's ``(h, w)``.
+    radius : int
+
+    Returns
+    -------
+    ndarray of shape (10, n)
+        The count, the three coordinates' sums and the six products' sums, a row each.
+    """
+    h, w = shape
+    size, n = 2 * radius + 1, len(flat)
+    sums = np.empty((10, n))
+    wide = w + 2 * radius  # the padded image's width
+    padded = np.zeros((h + 2 * radius, wide))
+    rows, cols = np.divmod(flat, w)
+    at = (rows + radius) * wide + cols + radius  # the masked pixels in the padded image
+    compiled = WINDOW_SUMS.chosen_for(padded.size)
+    if compiled is not None:  # the same sums, row by row (pqsr.segmentation.compiled_moments)
+        horizontal, vertical = np.empty((h + 2 * radius, w)), np.empty((h, w))
+        contiguous = np.ascontiguousarray(centred, dtype=float)
+        positions = np.ascontiguousarray(flat, dtype=np.int64)
+        compiled(contiguous, positions, at, int(radius), padded, horizontal, vertical, sums)
+        return sums
+    # The passes run over the padded image as one flat run of pixels, so each is one
+    # contiguous pass: a sum along a row is read at the first w pixels of the row (the others
+    # run into the next row, and are never read), and a sum down the columns is that of
+    # pixels ``wide`` apart; pixel (r, c)'s sums are then at ``r wide + c``.
+    pixels = padded.reshape(-1)  # a view: writing it writes the padded image
+    along = np.empty(len(pixels) - 2 * radius)
+    down = np.empty((h - 1) * wide + w)
+    read = rows * wide + cols
+    for k in range(10):
+        if k == 0:
+            values: np.ndarray | float = 1.0
+        elif k < 4:
+            values = centred[k - 1]
+        else:
+            i, j = PRODUCTS[k - 4]
+            values = np.multiply(centred[i], centred[j], out=sums[k])  # overwritten below
+        pixels[at] = values
+        _run_sums(pixels, size, 1, along)
+        _run_sums(along, size, wide, down)
+        np.take(down, read, out=sums[k])
+    return sums
+
+
+def _run_sums(values: np.ndarray, size: int, apart: int, out: np.ndarray) -> None:
+    """``out[i]``: the sum of ``size`` of ``values`` from ``i`` on, ``apart`` from one another,
+    as ``((v_0 + v_1) + v_2) + ...``, for the first ``len(out)`` of them."""
+    n = len(out)
+    if size == 1:
+        np.copyto(out, values[:n])
+    else:
+        np.add(values[:n], values[apart : apart + n], out=out)
+    for t in range(2, size):
+        out += values[t * apart : t * apart + n]
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
