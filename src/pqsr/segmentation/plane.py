@@ -236,7 +236,11 @@ def _inlier_counts(
     """Points within ``threshold`` of each plane: shape (m,) for ``m`` planes."""
     distances = normals @ points.T  # (m, n): each plane's row contiguous for its count
     distances += offsets[:, None]
-    return cast("np.ndarray", np.count_nonzero(np.abs(distances) < threshold, axis=1))
+    np.abs(distances, out=distances)
+    # Counted as bytes summed along each row: count_nonzero along an axis converts the
+    # booleans to a fresh array of integers first.
+    inside = distances < threshold
+    return cast("np.ndarray", inside.view(np.uint8).sum(axis=1, dtype=np.intp))
 
 
 def _best_hypothesis(
