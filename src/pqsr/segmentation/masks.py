@@ -56,25 +56,13 @@ def square_dilation(mask: np.ndarray, half: int) -> np.ndarray:
     array([[1, 1, 1, 0],
            [1, 1, 1, 0]])
     """
-    mask = np.asarray(mask, dtype=bool)
-    if half < 0:
-        raise ValueError(f"half must be non-negative, not {half}")
-    return _runs(_runs(mask, half, 0, False), half, 1, False)
+    return _square(np.asarray(mask, dtype=bool), half, False)
 
 
 def square_erosion(mask: np.ndarray, half: int) -> np.ndarray:
     """Pixels whose square of ``half`` pixels about them is wholly set and wholly inside the
-    image: ``scipy.ndimage.binary_erosion(mask, np.ones((2 half + 1,) * 2), border_value=0)``.
-
-    Parameters
-    ----------
-    mask : ndarray of bool, shape (h, w)
-    half : int
-        Non-negative.
-
-    Returns
-    -------
-    ndarray of bool, shape (h, w)
+    image: ``scipy.ndimage.binary_erosion(mask, np.ones((2 half + 1,) * 2), border_value=0)``,
+    as :func:`square_dilation` takes and gives images.
 
     Examples
     --------
@@ -83,7 +71,11 @@ def square_erosion(mask: np.ndarray, half: int) -> np.ndarray:
            [0, 1, 1, 0],
            [0, 0, 0, 0]])
     """
-    mask = np.asarray(mask, dtype=bool)
+    return ~_square(~np.asarray(mask, dtype=bool), half, True)
+
+
+def _square(mask: np.ndarray, half: int, outside: bool) -> np.ndarray:
+    """The OR over each pixel's square: runs down the columns, then along the rows."""
     if half < 0:
         raise ValueError(f"half must be non-negative, not {half}")
-    return ~_runs(_runs(~mask, half, 0, True), half, 1, True)
+    return _runs(_runs(mask, half, 0, outside), half, 1, outside)
