@@ -106,6 +106,7 @@ def test_the_loop_is_taken_once_numpy_has_tested_its_break_even(monkeypatch):
     h, w = surface["limit"].shape
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
     monkeypatch.setattr(FOLD_TESTS, "break_even", 2 * len(NEIGHBOURS) * h * w)
+    monkeypatch.setattr(FOLD_TESTS, "own_share", 1.0)  # the break-even whole
     monkeypatch.setattr(FOLD_TESTS, "_numpy_work", 0)
     monkeypatch.setattr(FOLD_TESTS, "_compiled", [])
     first = folds_by(surface, 2, True)

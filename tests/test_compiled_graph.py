@@ -85,6 +85,7 @@ def test_the_loop_is_taken_once_scipy_has_joined_its_break_even(monkeypatch):
     first, second, count = graphs(2)[-1]
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
     monkeypatch.setattr(COMPONENTS, "break_even", 2 * len(first))
+    monkeypatch.setattr(COMPONENTS, "own_share", 1.0)  # the break-even whole
     monkeypatch.setattr(COMPONENTS, "_numpy_work", 0)
     monkeypatch.setattr(COMPONENTS, "_compiled", [])
     expected = _components(first, second, count)
@@ -138,6 +139,7 @@ def test_regrowing_is_taken_once_numpy_has_regrown_its_break_even(monkeypatch):
     patch = labelled(0, count)
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
     monkeypatch.setattr(REGROWING, "break_even", 2 * len(first))
+    monkeypatch.setattr(REGROWING, "own_share", 1.0)  # the break-even whole
     monkeypatch.setattr(REGROWING, "_numpy_work", 0)
     monkeypatch.setattr(REGROWING, "_compiled", [])
     expected = _regrow(patch, first, second, 20)
@@ -220,6 +222,7 @@ def test_the_edges_loop_is_taken_once_numpy_has_tested_its_break_even(monkeypatc
     h, w = image[1].shape
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
     monkeypatch.setattr(EDGES, "break_even", 2 * len(NEIGHBOURS) * h * w)
+    monkeypatch.setattr(EDGES, "own_share", 1.0)  # the break-even whole
     monkeypatch.setattr(EDGES, "_numpy_work", 0)
     monkeypatch.setattr(EDGES, "_compiled", [])
     expected = _neighbour_edges(*image)

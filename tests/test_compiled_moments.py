@@ -61,6 +61,7 @@ def test_the_loop_is_taken_once_numpy_has_summed_its_break_even(monkeypatch):
     padded = (h + 2 * radius) * (w + 2 * radius)
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
     monkeypatch.setattr(WINDOW_SUMS, "break_even", 2 * padded)
+    monkeypatch.setattr(WINDOW_SUMS, "own_share", 1.0)  # the break-even whole
     monkeypatch.setattr(WINDOW_SUMS, "_numpy_work", 0)
     monkeypatch.setattr(WINDOW_SUMS, "_compiled", [])
     first = numpy_or_loop(centred, flat, (h, w), radius)

@@ -90,6 +90,7 @@ def test_the_loops_are_taken_once_numpy_has_solved_their_break_even(monkeypatch)
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
     for loop in (CUBIC_TERMS, LEAST_VECTORS):
         monkeypatch.setattr(loop, "break_even", 200)
+        monkeypatch.setattr(loop, "own_share", 1.0)  # the break-even whole
         monkeypatch.setattr(loop, "_numpy_work", 0)
         monkeypatch.setattr(loop, "_compiled", [])
     first = symmetric_least_eigenvectors(*entries)

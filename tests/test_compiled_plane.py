@@ -76,6 +76,7 @@ def test_the_loop_is_taken_once_numpy_has_placed_its_break_even(monkeypatch):
     points, inliers, normal = tilted(9)
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
     monkeypatch.setattr(PLANE_CELLS, "break_even", 2 * len(inliers))
+    monkeypatch.setattr(PLANE_CELLS, "own_share", 1.0)  # the break-even whole
     monkeypatch.setattr(PLANE_CELLS, "_numpy_work", 0)
     monkeypatch.setattr(PLANE_CELLS, "_compiled", [])
     first = _cells(points, inliers, normal, 0.02)

@@ -114,6 +114,7 @@ def test_the_loop_is_taken_once_numpy_has_tested_its_break_even(monkeypatch):
     params = SegmentationParams()
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
     monkeypatch.setattr(TABLE_ROWS, "break_even", 2 * table.shape[1])
+    monkeypatch.setattr(TABLE_ROWS, "own_share", 1.0)  # the break-even whole
     monkeypatch.setattr(TABLE_ROWS, "_numpy_work", 0)
     monkeypatch.setattr(TABLE_ROWS, "_compiled", [])
     first = rows_of(table, SIZE, params)

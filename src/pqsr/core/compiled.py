@@ -12,15 +12,22 @@ more than a single command on one scene or one frame would save.
 :class:`CompiledLoop` decides, as one rents skis until the rent has cost a few times their
 price: the numpy version counts its work (:meth:`CompiledLoop.count`) until it reaches the
 loop's break-even, about four times the load's worth, and from then on the process uses the
-compiled loop. ``PQSR_COMPILED=1`` in the environment takes it at once, ``PQSR_COMPILED=0``
-never, ``auto`` (or unset) by the rule; any other value is warned of once and taken as
-``auto``. Without numba, numpy runs as before. The choice is made by counted work, not by
-measured time, so that a run's numbers never depend on how busy the machine was.
+compiled loop. The price is numba's import and the loop's own cached code; a process pays the
+import once, so once numba is imported (by another loop, or by the program) a loop whose own
+code is a small part of its price is taken after that part of its break-even
+(``own_share``): the segmentation's loops load in some 25 ms each against numba's 130-280 ms,
+so a process segmenting frame after frame takes every one of them within a few hundred
+frames of the first, rather than thousands. ``PQSR_COMPILED=1`` in the environment takes it
+at once, ``PQSR_COMPILED=0`` never, ``auto`` (or unset) by the rule; any other value is
+warned of once and taken as ``auto``. Without numba, numpy runs as before. The choice is
+made by counted work, not by measured time, so that a run's numbers never depend on how busy
+the machine was.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import threading
 import warnings
 from collections.abc import Callable
@@ -42,10 +49,15 @@ class CompiledLoop(Generic[Loop]):
     break_even : int
         Units of the numpy version's work (:meth:`count`) after which the compiled loop is
         taken in the automatic mode.
+    own_share : float
+        The share of the break-even that is the loop's own load, in (0, 1]: once numba is
+        imported, the loop is taken after ``own_share * break_even`` units.
     """
 
-    def __init__(self, function: Loop, break_even: int) -> None:
-        self.function, self.break_even = function, break_even
+    def __init__(self, function: Loop, break_even: int, own_share: float = 1.0) -> None:
+        if not 0.0 < own_share <= 1.0:
+            raise ValueError(f"own_share must be in (0, 1], not {own_share}")
+        self.function, self.break_even, self.own_share = function, break_even, own_share
         self._lock = threading.Lock()
         self._compiled: list[Loop | None] = []  # empty: not tried; [None]: no numba
         self._numpy_work = 0
@@ -68,9 +80,14 @@ class CompiledLoop(Generic[Loop]):
         with self._lock:
             if self._compiled:  # made (or known not to be had)
                 return self._compiled[0]
-            if switch != "1" and self._numpy_work < self.break_even:
+            if switch != "1" and self._numpy_work < self.threshold():
                 return None
         return self.compiled()
+
+    def threshold(self) -> float:
+        """The numpy work after which the automatic mode takes the loop: its break-even, or its
+        own share of it once numba is imported (:func:`numba_imported`)."""
+        return self.break_even * (self.own_share if numba_imported() else 1.0)
 
     def count(self, work: int) -> None:
         """Count work the numpy version did, towards :meth:`chosen`."""
@@ -90,6 +107,20 @@ class CompiledLoop(Generic[Loop]):
         with self._lock:
             self._compiled.clear()
             self._numpy_work = 0
+
+
+SMALL_LOOP_SHARE = 1 / 6
+"""The own share (:class:`CompiledLoop`'s ``own_share``) of a small loop's break-even: a
+segmentation loop's cached code loads in some 25 ms, numba's import takes 130-280 ms
+(docs/results.md, "Segmentation on labelled Kinect clouds"), so its own load is a sixth of
+its price at most. The relations' kernel, whose code loads in about 330 ms, keeps its
+whole break-even."""
+
+
+def numba_imported() -> bool:
+    """Whether this process has imported numba: its import, the larger part of a loop's
+    load, is then paid."""
+    return "numba" in sys.modules
 
 
 MODES = ("0", "1", "auto")

@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..core.compiled import CompiledLoop
+from ..core.compiled import SMALL_LOOP_SHARE, CompiledLoop
 
 
 def plane_cells(
@@ -89,5 +89,7 @@ BREAK_EVEN_POINTS = 2**28
 and the cached loop's load in numpy's time a point (a dozen passes, about 10 ns), a thousand
 Kinect frames or so."""
 
-PLANE_CELLS: CompiledLoop[CellsLoop] = CompiledLoop(plane_cells, BREAK_EVEN_POINTS)
+PLANE_CELLS: CompiledLoop[CellsLoop] = CompiledLoop(
+    plane_cells, BREAK_EVEN_POINTS, SMALL_LOOP_SHARE
+)
 """:func:`plane_cells` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`)."""
