@@ -46,6 +46,17 @@ KTH_XML = DATA / "kth3d_total" / "Akshaya_Table_131023_Aft_seg.xml"
 TOOL_DIR = DATA / "kth_annotation_tool"
 
 
+def fresh_rule(monkeypatch, loop, break_even: int) -> None:
+    """A compiled loop's rule as a new process has it, in the automatic mode, with
+    ``break_even`` whole (whether numba is already imported or not): no numpy work counted,
+    no compiled loop made."""
+    monkeypatch.delenv("PQSR_COMPILED", raising=False)
+    monkeypatch.setattr(loop, "break_even", break_even)
+    monkeypatch.setattr(loop, "own_share", 1.0)
+    monkeypatch.setattr(loop, "_numpy_work", 0)
+    monkeypatch.setattr(loop, "_compiled", [])
+
+
 def need(path: Path) -> Path:
     """Skip the calling test with a message naming ``path`` when it is absent."""
     if not path.exists():

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import moved, random_scene, rigid_motion
+from conftest import fresh_rule, moved, random_scene, rigid_motion
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -113,10 +113,7 @@ def test_the_kernel_is_taken_once_numpy_has_cost_its_load(monkeypatch):
     """Automatic: numpy's tiles until they have computed the break-even's relation values,
     then the kernel for good (where numba is installed); asked for, at once."""
     loop = compiled.RELATION_TILE
-    monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(loop, "break_even", 2 * 16 * 16 * 7)
-    monkeypatch.setattr(loop, "_numpy_work", 0)
-    monkeypatch.setattr(loop, "_compiled", [])
+    fresh_rule(monkeypatch, loop, 2 * 16 * 16 * 7)
     monkeypatch.setattr(qualitative, "TILE", 16)
     boxes, view = scene_boxes(2, 40, tilted=False)  # three tiles a side
     assert RELATION_TILE.chosen() is None

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import fresh_rule
 
 from pqsr.core.compiled import _jit
 from pqsr.segmentation import compiled_folds
@@ -104,11 +105,7 @@ def test_the_loop_is_taken_once_numpy_has_tested_its_break_even(monkeypatch):
     the compiled loop for good (where numba is installed); PQSR_COMPILED=0: never."""
     surface = rough_surface(1)
     h, w = surface["limit"].shape
-    monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(FOLD_TESTS, "break_even", 2 * len(NEIGHBOURS) * h * w)
-    monkeypatch.setattr(FOLD_TESTS, "own_share", 1.0)  # the break-even whole
-    monkeypatch.setattr(FOLD_TESTS, "_numpy_work", 0)
-    monkeypatch.setattr(FOLD_TESTS, "_compiled", [])
+    fresh_rule(monkeypatch, FOLD_TESTS, 2 * len(NEIGHBOURS) * h * w)
     first = folds_by(surface, 2, True)
     assert FOLD_TESTS._numpy_work == len(NEIGHBOURS) * h * w
     assert FOLD_TESTS.chosen() is None

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import fresh_rule
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
@@ -83,11 +84,7 @@ def test_the_loop_is_taken_once_scipy_has_joined_its_break_even(monkeypatch):
     (where numba is installed) for good, the same components either way; PQSR_COMPILED=0:
     never."""
     first, second, count = graphs(2)[-1]
-    monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(COMPONENTS, "break_even", 2 * len(first))
-    monkeypatch.setattr(COMPONENTS, "own_share", 1.0)  # the break-even whole
-    monkeypatch.setattr(COMPONENTS, "_numpy_work", 0)
-    monkeypatch.setattr(COMPONENTS, "_compiled", [])
+    fresh_rule(monkeypatch, COMPONENTS, 2 * len(first))
     expected = _components(first, second, count)
     assert COMPONENTS._numpy_work == len(first) and COMPONENTS.chosen() is None
     _components(first, second, count)
@@ -137,11 +134,7 @@ def test_the_compiled_regrowing_loop_is_numpys(monkeypatch):
 def test_regrowing_is_taken_once_numpy_has_regrown_its_break_even(monkeypatch):
     first, second, count = graphs(2)[-1]
     patch = labelled(0, count)
-    monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(REGROWING, "break_even", 2 * len(first))
-    monkeypatch.setattr(REGROWING, "own_share", 1.0)  # the break-even whole
-    monkeypatch.setattr(REGROWING, "_numpy_work", 0)
-    monkeypatch.setattr(REGROWING, "_compiled", [])
+    fresh_rule(monkeypatch, REGROWING, 2 * len(first))
     expected = _regrow(patch, first, second, 20)
     assert REGROWING._numpy_work == len(first) and REGROWING.chosen() is None
     _regrow(patch, first, second, 20)
@@ -220,11 +213,7 @@ def test_the_compiled_edges_loop_gives_numpys_edges(monkeypatch):
 def test_the_edges_loop_is_taken_once_numpy_has_tested_its_break_even(monkeypatch):
     image = rough_image(9)
     h, w = image[1].shape
-    monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(EDGES, "break_even", 2 * len(NEIGHBOURS) * h * w)
-    monkeypatch.setattr(EDGES, "own_share", 1.0)  # the break-even whole
-    monkeypatch.setattr(EDGES, "_numpy_work", 0)
-    monkeypatch.setattr(EDGES, "_compiled", [])
+    fresh_rule(monkeypatch, EDGES, 2 * len(NEIGHBOURS) * h * w)
     expected = _neighbour_edges(*image)
     assert EDGES._numpy_work == len(NEIGHBOURS) * h * w and EDGES.chosen() is None
     _neighbour_edges(*image)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import fresh_rule
 
 from pqsr.core.compiled import _jit
 from pqsr.segmentation import compiled_moments
@@ -59,11 +60,7 @@ def test_the_loop_is_taken_once_numpy_has_summed_its_break_even(monkeypatch):
     h, w, radius = 20, 30, 3
     flat, centred = image(9, h, w)
     padded = (h + 2 * radius) * (w + 2 * radius)
-    monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(WINDOW_SUMS, "break_even", 2 * padded)
-    monkeypatch.setattr(WINDOW_SUMS, "own_share", 1.0)  # the break-even whole
-    monkeypatch.setattr(WINDOW_SUMS, "_numpy_work", 0)
-    monkeypatch.setattr(WINDOW_SUMS, "_compiled", [])
+    fresh_rule(monkeypatch, WINDOW_SUMS, 2 * padded)
     first = numpy_or_loop(centred, flat, (h, w), radius)
     assert WINDOW_SUMS._numpy_work == padded and WINDOW_SUMS.chosen() is None
     numpy_or_loop(centred, flat, (h, w), radius)

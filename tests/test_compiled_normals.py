@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import fresh_rule
 
 from pqsr.core.compiled import _jit
 from pqsr.segmentation import compiled_normals
@@ -87,12 +88,8 @@ def test_the_compiled_loops_give_numpys_normals_bit_for_bit(monkeypatch):
 
 def test_the_loops_are_taken_once_numpy_has_solved_their_break_even(monkeypatch):
     entries = covariances(9, 100)
-    monkeypatch.delenv("PQSR_COMPILED", raising=False)
     for loop in (CUBIC_TERMS, LEAST_VECTORS):
-        monkeypatch.setattr(loop, "break_even", 200)
-        monkeypatch.setattr(loop, "own_share", 1.0)  # the break-even whole
-        monkeypatch.setattr(loop, "_numpy_work", 0)
-        monkeypatch.setattr(loop, "_compiled", [])
+        fresh_rule(monkeypatch, loop, 200)
     first = symmetric_least_eigenvectors(*entries)
     assert CUBIC_TERMS._numpy_work == LEAST_VECTORS._numpy_work == 100
     assert CUBIC_TERMS.chosen() is None and LEAST_VECTORS.chosen() is None

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import fresh_rule
 
 from pqsr.core.compiled import _jit
 from pqsr.segmentation import compiled_plane
@@ -74,11 +75,7 @@ def test_the_compiled_loop_gives_numpys_cells(monkeypatch):
 
 def test_the_loop_is_taken_once_numpy_has_placed_its_break_even(monkeypatch):
     points, inliers, normal = tilted(9)
-    monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(PLANE_CELLS, "break_even", 2 * len(inliers))
-    monkeypatch.setattr(PLANE_CELLS, "own_share", 1.0)  # the break-even whole
-    monkeypatch.setattr(PLANE_CELLS, "_numpy_work", 0)
-    monkeypatch.setattr(PLANE_CELLS, "_compiled", [])
+    fresh_rule(monkeypatch, PLANE_CELLS, 2 * len(inliers))
     first = _cells(points, inliers, normal, 0.02)
     assert PLANE_CELLS._numpy_work == len(inliers) and PLANE_CELLS.chosen() is None
     _cells(points, inliers, normal, 0.02)

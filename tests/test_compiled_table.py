@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import fresh_rule
 
 from pqsr.core.compiled import _jit
 from pqsr.segmentation import compiled_table
@@ -112,11 +113,7 @@ def test_the_loop_is_taken_once_numpy_has_tested_its_break_even(monkeypatch):
     loop for good (where numba is installed); PQSR_COMPILED=0: never."""
     table = scattered(9)
     params = SegmentationParams()
-    monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(TABLE_ROWS, "break_even", 2 * table.shape[1])
-    monkeypatch.setattr(TABLE_ROWS, "own_share", 1.0)  # the break-even whole
-    monkeypatch.setattr(TABLE_ROWS, "_numpy_work", 0)
-    monkeypatch.setattr(TABLE_ROWS, "_compiled", [])
+    fresh_rule(monkeypatch, TABLE_ROWS, 2 * table.shape[1])
     first = rows_of(table, SIZE, params)
     assert TABLE_ROWS._numpy_work == table.shape[1]
     assert TABLE_ROWS.chosen() is None
