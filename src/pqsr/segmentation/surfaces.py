@@ -368,7 +368,8 @@ def window_sums(
     wide = w + 2 * radius  # the padded image's width
     padded = np.zeros((h + 2 * radius, wide))
     rows, cols = np.divmod(flat, w)
-    at = (rows + radius) * wide + cols + radius  # the masked pixels in the padded image
+    read = rows * wide + cols  # pixel (r, c)'s sums at r wide + c of the passes below
+    at = read + radius * (wide + 1)  # the masked pixels in the padded image
     compiled = WINDOW_SUMS.chosen_for(padded.size)
     if compiled is not None:  # the same sums, row by row (pqsr.segmentation.compiled_moments)
         horizontal, vertical = np.empty((h + 2 * radius, w)), np.empty((h, w))
@@ -383,7 +384,6 @@ def window_sums(
     pixels = padded.reshape(-1)  # a view: writing it writes the padded image
     along = np.empty(len(pixels) - 2 * radius)
     down = np.empty((h - 1) * wide + w)
-    read = rows * wide + cols
     for k in range(10):
         if k == 0:
             values: np.ndarray | float = 1.0
