@@ -173,7 +173,7 @@ def test_chosen_for_counts_only_the_work_numpy_does(monkeypatch):
         out[0] = 1.0
 
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    rule = CompiledLoop(loop, break_even=10)
+    rule = CompiledLoop(loop, break_even=10, own_share=1.0)  # the break-even whole
     assert rule.chosen_for(6) is None and rule._numpy_work == 6
     assert rule.chosen_for(6) is None and rule._numpy_work == 12
     installed = _jit(loop) is not None
@@ -184,28 +184,33 @@ def test_chosen_for_counts_only_the_work_numpy_does(monkeypatch):
     assert rule.chosen_for(100) is None and rule.chosen_for(100) is None
 
 
-def test_a_loop_is_taken_after_its_own_share_once_numba_is_imported(monkeypatch):
-    """Before numba's import a loop waits for its whole break-even; once numba is imported
-    (its import paid, by another loop or by the program), for its own share of it. The
-    segmentation's loops take a sixth, the relations' kernel its whole break-even."""
+def test_a_loop_is_taken_after_its_own_share_once_a_compiled_loop_has_run(monkeypatch):
+    """Before the process has taken any compiled loop a loop waits for its whole break-even;
+    once one has run (numba's import and its runtime's start paid), for its own share of it,
+    the segmentation's loops and the relations' kernel alike; making a loop's compiled code
+    marks the start."""
     from pqsr.core import compiled as rule_module
-    from pqsr.core.compiled import SMALL_LOOP_SHARE, CompiledLoop
+    from pqsr.core.compiled import LOADED_SHARE, CompiledLoop
     from pqsr.segmentation.compiled_folds import FOLD_TESTS
 
     def loop(out: np.ndarray) -> None:
         out[0] = 1.0
 
     monkeypatch.delenv("PQSR_COMPILED", raising=False)
-    monkeypatch.setattr(rule_module, "numba_imported", lambda: False)
+    monkeypatch.setattr(rule_module, "_started", [])
     rule = CompiledLoop(loop, break_even=60, own_share=1 / 6)
-    assert rule.threshold() == 60
+    assert not rule_module.numba_started() and rule.threshold() == 60
     assert rule.chosen_for(30) is None and rule.chosen() is None  # 30 of 60: numpy still
-    monkeypatch.setattr(rule_module, "numba_imported", lambda: True)
+    monkeypatch.setattr(rule_module, "numba_started", lambda: True)
     assert rule.threshold() == pytest.approx(10)
     installed = _jit(loop) is not None
     assert (rule.chosen() is not None) == installed  # 30 past the own share of 10
-    assert FOLD_TESTS.own_share == SMALL_LOOP_SHARE == pytest.approx(1 / 6)
-    assert RELATION_TILE.own_share == 1.0
+    monkeypatch.undo()
+    monkeypatch.setattr(rule_module, "_started", [])
+    monkeypatch.setenv("PQSR_COMPILED", "1")
+    assert (CompiledLoop(loop, break_even=60).compiled() is not None) == installed
+    assert rule_module.numba_started() == installed
+    assert FOLD_TESTS.own_share == RELATION_TILE.own_share == LOADED_SHARE == pytest.approx(1 / 6)
     for share in (0.0, -0.5, 1.5):
         with pytest.raises(ValueError, match="own_share must be in"):
             CompiledLoop(loop, break_even=10, own_share=share)

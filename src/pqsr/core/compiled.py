@@ -12,12 +12,13 @@ more than a single command on one scene or one frame would save.
 :class:`CompiledLoop` decides, as one rents skis until the rent has cost a few times their
 price: the numpy version counts its work (:meth:`CompiledLoop.count`) until it reaches the
 loop's break-even, about four times the load's worth, and from then on the process uses the
-compiled loop. The price is numba's import and the loop's own cached code; a process pays the
-import once, so once numba is imported (by another loop, or by the program) a loop whose own
-code is a small part of its price is taken after that part of its break-even
-(``own_share``): the segmentation's loops load in some 25 ms each against numba's 130-280 ms,
-so a process segmenting frame after frame takes every one of them within a few hundred
-frames of the first, rather than thousands. ``PQSR_COMPILED=1`` in the environment takes it
+compiled loop. The price is mostly paid once a process: numba's import and the start of its
+machine-code runtime on the first compiled call, some 0.4 s, against 5-10 ms for each
+further loop's cached code (:data:`LOADED_SHARE`). So once a process has taken one
+compiled loop, every other is taken after its ``own_share`` of its break-even: a process
+segmenting frame after frame takes all of the segmentation's loops within a few hundred frames
+of the first, rather than thousands, and one that segments and re-ranks takes the relations'
+kernel sooner too. ``PQSR_COMPILED=1`` in the environment takes it
 at once, ``PQSR_COMPILED=0`` never, ``auto`` (or unset) by the rule; any other value is
 warned of once and taken as ``auto``. Without numba, numpy runs as before. The choice is
 made by counted work, not by measured time, so that a run's numbers never depend on how busy
@@ -27,7 +28,6 @@ the machine was.
 from __future__ import annotations
 
 import os
-import sys
 import threading
 import warnings
 from collections.abc import Callable
@@ -36,6 +36,14 @@ from typing import Generic, TypeVar, cast
 from ..errors import PqsrWarning
 
 Loop = TypeVar("Loop", bound=Callable[..., None])
+
+LOADED_SHARE = 1 / 6
+"""A loop's own share of its break-even (:class:`CompiledLoop`'s ``own_share``). The first
+compiled loop of a process pays 0.4-0.45 s: numba's import (0.11-0.17 s) and the start of its
+runtime with that loop's code (some 0.27 s); each further loop's cached code then loads in
+5-10 ms (the segmentation's nine in 50-60 ms after the relations' kernel, the kernel in 7-10
+ms after them: ``python benchmarks/bench_compiled_switch.py --loads``), a fortieth of the
+price or less. A sixth leaves that a wide margin."""
 
 
 class CompiledLoop(Generic[Loop]):
@@ -50,11 +58,12 @@ class CompiledLoop(Generic[Loop]):
         Units of the numpy version's work (:meth:`count`) after which the compiled loop is
         taken in the automatic mode.
     own_share : float
-        The share of the break-even that is the loop's own load, in (0, 1]: once numba is
-        imported, the loop is taken after ``own_share * break_even`` units.
+        The share of the break-even that is the loop's own load, in (0, 1]: once the process
+        has taken a compiled loop (:func:`numba_started`), this one is taken after
+        ``own_share * break_even`` units.
     """
 
-    def __init__(self, function: Loop, break_even: int, own_share: float = 1.0) -> None:
+    def __init__(self, function: Loop, break_even: int, own_share: float = LOADED_SHARE) -> None:
         if not 0.0 < own_share <= 1.0:
             raise ValueError(f"own_share must be in (0, 1], not {own_share}")
         self.function, self.break_even, self.own_share = function, break_even, own_share
@@ -70,6 +79,8 @@ class CompiledLoop(Generic[Loop]):
         with self._lock:
             if not self._compiled:
                 self._compiled.append(_jit(self.function))
+                if self._compiled[0] is not None:  # to be called now: numba's start is paid
+                    _started.append(True)
             return self._compiled[0]
 
     def chosen(self) -> Loop | None:
@@ -86,8 +97,8 @@ class CompiledLoop(Generic[Loop]):
 
     def threshold(self) -> float:
         """The numpy work after which the automatic mode takes the loop: its break-even, or its
-        own share of it once numba is imported (:func:`numba_imported`)."""
-        return self.break_even * (self.own_share if numba_imported() else 1.0)
+        own share of it once the process has taken a compiled loop (:func:`numba_started`)."""
+        return self.break_even * (self.own_share if numba_started() else 1.0)
 
     def count(self, work: int) -> None:
         """Count work the numpy version did, towards :meth:`chosen`."""
@@ -109,18 +120,13 @@ class CompiledLoop(Generic[Loop]):
             self._numpy_work = 0
 
 
-SMALL_LOOP_SHARE = 1 / 6
-"""The own share (:class:`CompiledLoop`'s ``own_share``) of a small loop's break-even: a
-segmentation loop's cached code loads in some 25 ms, numba's import takes 130-280 ms
-(docs/results.md, "Segmentation on labelled Kinect clouds"), so its own load is a sixth of
-its price at most. The relations' kernel, whose code loads in about 330 ms, keeps its
-whole break-even."""
+_started: list[bool] = []  # a True once any loop's compiled code was made in this process
 
 
-def numba_imported() -> bool:
-    """Whether this process has imported numba: its import, the larger part of a loop's
-    load, is then paid."""
-    return "numba" in sys.modules
+def numba_started() -> bool:
+    """Whether this process has taken a compiled loop: numba's import and its runtime's start,
+    most of any loop's load, are then paid."""
+    return bool(_started)
 
 
 MODES = ("0", "1", "auto")

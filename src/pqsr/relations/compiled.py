@@ -201,4 +201,5 @@ RELATION_TILE: CompiledLoop[Kernel] = CompiledLoop(relation_tile, BREAK_EVEN_VAL
 """:func:`relation_tile` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`):
 a command that re-ranks one desk, or one scene of ten thousand objects, never pays numba's
 load near its end; a process that keeps re-ranking a robot's map takes the
-kernel within a few seconds and keeps it."""
+kernel within a few seconds and keeps it (sooner where a compiled loop, the segmentation's,
+has already run: its ``own_share``)."""

@@ -18,7 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..core.compiled import SMALL_LOOP_SHARE, CompiledLoop
+from ..core.compiled import CompiledLoop
 
 NEIGHBOUR_ROWS = (0, 1, 1, 1)
 NEIGHBOUR_COLUMNS = (1, 0, 1, -1)
@@ -136,5 +136,5 @@ taken: chosen as about four times numba's import and the cached loop's load in n
 a pair, a few hundred Kinect frames (docs/results.md, "Segmentation on labelled Kinect
 clouds")."""
 
-FOLD_TESTS: CompiledLoop[FoldLoop] = CompiledLoop(fold_tests, BREAK_EVEN_TESTS, SMALL_LOOP_SHARE)
+FOLD_TESTS: CompiledLoop[FoldLoop] = CompiledLoop(fold_tests, BREAK_EVEN_TESTS)
 """:func:`fold_tests` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`)."""

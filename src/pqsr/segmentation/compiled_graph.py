@@ -25,7 +25,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..core.compiled import SMALL_LOOP_SHARE, CompiledLoop
+from ..core.compiled import CompiledLoop
 from .compiled_folds import NEIGHBOUR_COLUMNS, NEIGHBOUR_ROWS
 
 
@@ -174,12 +174,10 @@ BREAK_EVEN_EDGES = 2**27
 about four times numba's import and the cached loop's load in their time an edge
 (docs/results.md, "Segmentation on labelled Kinect clouds"), a thousand frames or so."""
 
-COMPONENTS: CompiledLoop[ComponentsLoop] = CompiledLoop(
-    components, BREAK_EVEN_EDGES, SMALL_LOOP_SHARE
-)
+COMPONENTS: CompiledLoop[ComponentsLoop] = CompiledLoop(components, BREAK_EVEN_EDGES)
 """:func:`components` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`)."""
 
-REGROWING: CompiledLoop[RegrowLoop] = CompiledLoop(regrow, BREAK_EVEN_EDGES, SMALL_LOOP_SHARE)
+REGROWING: CompiledLoop[RegrowLoop] = CompiledLoop(regrow, BREAK_EVEN_EDGES)
 """:func:`regrow` and the rule that takes it."""
 
 EdgesLoop = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
@@ -189,5 +187,5 @@ BREAK_EVEN_PAIRS = 2**29
 before the compiled loop is taken: about four times numba's import and the cached loop's load
 in numpy's time a pair (a dozen passes, some 4 ns), a couple of thousand Kinect frames."""
 
-EDGES: CompiledLoop[EdgesLoop] = CompiledLoop(neighbour_edges, BREAK_EVEN_PAIRS, SMALL_LOOP_SHARE)
+EDGES: CompiledLoop[EdgesLoop] = CompiledLoop(neighbour_edges, BREAK_EVEN_PAIRS)
 """:func:`neighbour_edges` and the rule that takes it."""

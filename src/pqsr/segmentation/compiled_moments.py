@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..core.compiled import SMALL_LOOP_SHARE, CompiledLoop
+from ..core.compiled import CompiledLoop
 
 
 def window_sums(
@@ -94,5 +94,5 @@ taken: about four times numba's import and the cached loop's load in numpy's tim
 (ten scatters, some 140 passes of the images and ten gathers, about 40 ns), a thousand Kinect
 frames or so."""
 
-WINDOW_SUMS: CompiledLoop[SumsLoop] = CompiledLoop(window_sums, BREAK_EVEN_PIXELS, SMALL_LOOP_SHARE)
+WINDOW_SUMS: CompiledLoop[SumsLoop] = CompiledLoop(window_sums, BREAK_EVEN_PIXELS)
 """:func:`window_sums` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`)."""

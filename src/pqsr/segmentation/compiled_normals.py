@@ -19,7 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..core.compiled import SMALL_LOOP_SHARE, CompiledLoop
+from ..core.compiled import CompiledLoop
 
 
 def cubic_terms(
@@ -103,12 +103,8 @@ BREAK_EVEN_WINDOWS = 2**26
 numba's import and the cached loops' load in numpy's time a window (some sixty passes, about
 50 ns), several hundred Kinect frames."""
 
-CUBIC_TERMS: CompiledLoop[CubicLoop] = CompiledLoop(
-    cubic_terms, BREAK_EVEN_WINDOWS, SMALL_LOOP_SHARE
-)
+CUBIC_TERMS: CompiledLoop[CubicLoop] = CompiledLoop(cubic_terms, BREAK_EVEN_WINDOWS)
 """:func:`cubic_terms` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`)."""
 
-LEAST_VECTORS: CompiledLoop[VectorsLoop] = CompiledLoop(
-    least_vectors, BREAK_EVEN_WINDOWS, SMALL_LOOP_SHARE
-)
+LEAST_VECTORS: CompiledLoop[VectorsLoop] = CompiledLoop(least_vectors, BREAK_EVEN_WINDOWS)
 """:func:`least_vectors` and the rule that takes it, counted with :data:`CUBIC_TERMS`."""

@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..core.compiled import SMALL_LOOP_SHARE, CompiledLoop
+from ..core.compiled import CompiledLoop
 
 
 def plane_cells(
@@ -89,7 +89,5 @@ BREAK_EVEN_POINTS = 2**28
 and the cached loop's load in numpy's time a point (a dozen passes, about 10 ns), a thousand
 Kinect frames or so."""
 
-PLANE_CELLS: CompiledLoop[CellsLoop] = CompiledLoop(
-    plane_cells, BREAK_EVEN_POINTS, SMALL_LOOP_SHARE
-)
+PLANE_CELLS: CompiledLoop[CellsLoop] = CompiledLoop(plane_cells, BREAK_EVEN_POINTS)
 """:func:`plane_cells` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`)."""

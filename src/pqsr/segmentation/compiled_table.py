@@ -18,7 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..core.compiled import SMALL_LOOP_SHARE, CompiledLoop
+from ..core.compiled import CompiledLoop
 
 
 def table_rows(
@@ -90,5 +90,5 @@ BREAK_EVEN_POINTS = 2**30
 and the cached loop's load in numpy's time a point (a score of passes, a few nanoseconds), a
 few thousand Kinect frames (docs/results.md, "Segmentation on labelled Kinect clouds")."""
 
-TABLE_ROWS: CompiledLoop[TableLoop] = CompiledLoop(table_rows, BREAK_EVEN_POINTS, SMALL_LOOP_SHARE)
+TABLE_ROWS: CompiledLoop[TableLoop] = CompiledLoop(table_rows, BREAK_EVEN_POINTS)
 """:func:`table_rows` and the rule that takes it (:class:`pqsr.core.compiled.CompiledLoop`)."""
